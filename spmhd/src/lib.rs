@@ -1,0 +1,1 @@
+//! SPMHD harness (work in progress).
