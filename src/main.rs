@@ -1,2 +1,40 @@
 //! `nimhd`: command-line front end for the `nicil` coefficient library and the `spmhd` harness.
-fn main() {}
+//!
+//! One subcommand per job; each lives in its own module so that it can grow on its own.
+use clap::{Parser, Subcommand};
+
+mod run;
+mod table;
+
+#[derive(Parser)]
+#[command(name = "nimhd", version, about = "Non-ideal MHD coefficients (NICIL port) and SPMHD runs")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Tabulate η_OR, η_HE, η_AD, conductivities and the ionisation over a list or grid of (ρ, T, B).
+    Table(table::TableArgs),
+    /// Run an SPMHD scene (TOML) with progress, a per-step log, dumps and an error report.
+    Run(run::RunArgs),
+    /// Time a built-in SPMHD benchmark problem.
+    Bench(run::BenchArgs),
+}
+
+fn main() -> std::process::ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Table(args) => table::run(args),
+        Command::Run(args) => run::run(args),
+        Command::Bench(args) => run::bench(args),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("nimhd: error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
