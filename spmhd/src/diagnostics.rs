@@ -1,0 +1,46 @@
+//! Global diagnostics: energies and the divergence error h|∇·B|/|B| (Phantom's `.ev` quantities).
+use crate::particles::Particles;
+use crate::vec3::norm2;
+
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Energies {
+    /// Σ ½ m v²
+    pub kinetic: f64,
+    /// Σ m u (zero without an energy equation: isothermal and barotropic gas store no u)
+    pub thermal: f64,
+    /// Σ ½ m B²/ρ (μ0 = 1)
+    pub magnetic: f64,
+    pub total: f64,
+    /// mean and max of h|∇·B|/|B| over particles with B ≠ 0 (zero in hydro)
+    pub divb_mean: f64,
+    pub divb_max: f64,
+}
+
+pub fn energies(p: &Particles) -> Energies {
+    let mut e = Energies::default();
+    for i in 0..p.len() {
+        e.kinetic += 0.5 * p.m[i] * norm2(p.v[i]);
+    }
+    if let Some(t) = p.thermal.as_ref() {
+        e.thermal = p.m.iter().zip(&t.u).map(|(m, u)| m * u).sum();
+    }
+    if let Some(m) = p.mhd.as_ref() {
+        let mut cnt = 0usize;
+        for i in 0..p.len() {
+            let rho = p.rho[i];
+            let b2 = norm2(m.b[i]);
+            e.magnetic += 0.5 * p.m[i] * b2 / rho;
+            if b2 > 0.0 {
+                let d = p.h[i] * m.divb[i].abs() / b2.sqrt();
+                e.divb_mean += d;
+                e.divb_max = e.divb_max.max(d);
+                cnt += 1;
+            }
+        }
+        if cnt > 0 {
+            e.divb_mean /= cnt as f64;
+        }
+    }
+    e.total = e.kinetic + e.thermal + e.magnetic;
+    e
+}

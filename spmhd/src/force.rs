@@ -1,0 +1,325 @@
+//! Force loop (spec §3–4): momentum with the MHD stress and the Børve correction, artificial
+//! viscosity, energy equation with artificial conductivity and resistive heating, induction for
+//! B/ρ with artificial resistivity and cleaning, dψ̃/dt, and the Courant/force/cleaning timesteps.
+//!
+//! With F_a = C w'(q_a)/(h_a⁴ Ω_a) (< 0) and r̂ = r_ab/|r_ab| (Price et al. 2018 PASA eqs. 34–39,
+//! Phantom `force.F90`):
+//!   dv_a/dt = −Σ_b m_b [(P_a + ½B_a² + q_a) F_a/ρ_a² + (P_b + ½B_b² + q_b) F_b/ρ_b²] r̂
+//!             + Σ_b m_b [B_a (B_a·r̂) F_a/ρ_a² + B_b (B_b·r̂) F_b/ρ_b²]
+//!             − f(β_a) B_a Σ_b m_b [(B_a·r̂) F_a/ρ_a² + (B_b·r̂) F_b/ρ_b²]   (Børve et al. 2001)
+//!   with f = 1 (β < 2), (10 − β)/8 (2 ≤ β < 10), 0 (β ≥ 10), β = 2P/B²;
+//!   q_a = −½ ρ_a v_sig,a (v_ab·r̂), v_sig,a = max(α_a v_w,a − β_AV v_ab·r̂, 0) if v_ab·r̂ < 0;
+//!   du_a/dt = (P_a/ρ_a²) Σ_b m_b (v_ab·r̂) F_a + Σ_b m_b (q_a/ρ_a²)(v_ab·r̂) F_a
+//!             + Σ_b ½ α_u v_sig,u (u_a − u_b) m_b [F_a/ρ_a + F_b/ρ_b],  v_sig,u = √(|P_a − P_b|/ρ̄)
+//!             − ½ Σ_b c_ab |B_ab|²   (resistive heating, `resistivity.rs`);
+//!   d(B/ρ)_a/dt = −Σ_b m_b v_ab (B_a·r̂) F_a/ρ_a² + Σ_b c_ab B_ab
+//!                 − Σ_b m_b [ψ_a F_a/ρ_a² + ψ_b F_b/ρ_b²] r̂,  ψ = c_h ψ̃.
+//! Each pair is evaluated from both sides (a gather loop), so the loop is parallel without
+//! write conflicts and every particle's sum is done in a fixed order (bitwise reproducible).
+use crate::cleaning::{cleaning_speed, dpsi_dt};
+use crate::density::NeighbourList;
+use crate::kernel::Kernel;
+use crate::neighbours::Domain;
+use crate::particles::Particles;
+use crate::physics::{Physics, Resistivity, Viscosity};
+use crate::resistivity::{pair_coefficient, tp13_alpha, ResSide};
+use crate::timestep::{TimestepParams, Timesteps};
+use crate::vec3::*;
+use rayon::prelude::*;
+
+/// Per-particle quantities the pair loop reads for both a and b.
+#[derive(Clone, Copy, Default)]
+struct Pre {
+    x: Vec3,
+    v: Vec3,
+    b: Vec3,
+    m: f64,
+    hinv: f64,
+    omega_inv: f64,
+    rho: f64,
+    rho2inv: f64,
+    p: f64,
+    /// (P + ½B²)/ρ²
+    piso: f64,
+    /// v_w = √(c_s² + v_A²)
+    vw: f64,
+    alpha: f64,
+    u: f64,
+    /// ψ = c_h ψ̃
+    psi: f64,
+    res_alpha: f64,
+    res_v: f64,
+}
+
+struct Out {
+    a: Vec3,
+    dudt: f64,
+    db: Vec3,
+    dpsi: f64,
+    dtc: f64,
+    dtf: f64,
+    dtclean: f64,
+}
+
+/// Plasma-β taper of the Børve correction (Phantom `force.F90`, spec §3).
+#[inline]
+pub fn borve_taper(p: f64, b2: f64) -> f64 {
+    if b2 <= 0.0 {
+        return 0.0;
+    }
+    let beta = 2.0 * p / b2;
+    if beta < 2.0 {
+        1.0
+    } else if beta < 10.0 {
+        (10.0 - beta) / 8.0
+    } else {
+        0.0
+    }
+}
+
+/// Evaluate all rates. Uses ρ, Ω, P, c_s, ∇·B, ∇·v from the density loop and equation of state.
+pub fn force<K: Kernel>(
+    p: &mut Particles,
+    list: &NeighbourList,
+    domain: &Domain,
+    physics: &Physics,
+    ts: &TimestepParams,
+) -> Timesteps {
+    let n = p.len();
+    let mhd = physics.mhd.as_ref();
+    let cleaning = mhd.and_then(|m| m.cleaning.clone());
+    let resist = mhd
+        .map(|m| m.resistivity.clone())
+        .unwrap_or(Resistivity::None);
+    let borve = mhd.map(|m| m.borve).unwrap_or(false);
+    let tp13_max = match resist {
+        Resistivity::TriccoPrice2013 { alpha_max }
+        | Resistivity::TriccoPrice2013Averaged { alpha_max } => Some(alpha_max),
+        _ => None,
+    };
+    let (visc_on, alpha_const, beta) = match physics.viscosity {
+        Viscosity::None => (false, 0.0, 0.0),
+        Viscosity::Constant { alpha, beta } => (true, alpha, beta),
+        Viscosity::CullenDehnen { beta, .. } => (true, 0.0, beta),
+    };
+    // Signal speed for the Courant condition uses Phantom's β_AV = 2 whatever the viscosity.
+    let beta_dt = 2.0;
+    let energy = p.thermal.is_some();
+    let alpha_u = physics.conductivity.unwrap_or(0.0);
+    let cond_on = energy && alpha_u > 0.0;
+    let half = [
+        0.5 * domain.side(0),
+        0.5 * domain.side(1),
+        0.5 * domain.side(2),
+    ];
+    let side = [domain.side(0), domain.side(1), domain.side(2)];
+    let per = domain.periodic;
+
+    let pre: Vec<Pre> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let rho = p.rho[i];
+            let rho2inv = 1.0 / (rho * rho);
+            let (b, b2) = match p.mhd.as_ref() {
+                Some(m) => (m.b[i], norm2(m.b[i])),
+                None => ([0.0; 3], 0.0),
+            };
+            let cs = p.cs[i];
+            let vw = (cs * cs + b2 / rho).sqrt();
+            let psi = match (&cleaning, p.mhd.as_ref().and_then(|m| m.cleaning.as_ref())) {
+                (Some(c), Some(cl)) => cleaning_speed(c.overcleanfac, cs, b2, rho) * cl.psi[i],
+                _ => 0.0,
+            };
+            let (res_alpha, res_v) = match (tp13_max, p.mhd.as_ref()) {
+                (Some(amax), Some(m)) => (tp13_alpha(p.h[i], m.gradb[i], b2, amax), vw),
+                _ => (0.0, 0.0),
+            };
+            Pre {
+                x: p.x[i],
+                v: p.v[i],
+                b,
+                m: p.m[i],
+                hinv: 1.0 / p.h[i],
+                omega_inv: 1.0 / p.omega[i],
+                rho,
+                rho2inv,
+                p: p.pressure[i],
+                piso: (p.pressure[i] + 0.5 * b2) * rho2inv,
+                vw,
+                alpha: if p.alpha.is_empty() {
+                    alpha_const
+                } else {
+                    p.alpha[i]
+                },
+                u: p.thermal.as_ref().map(|t| t.u[i]).unwrap_or(0.0),
+                psi,
+                res_alpha,
+                res_v,
+            }
+        })
+        .collect();
+
+    let has_mhd = p.mhd.is_some();
+    let r2k = K::RADIUS * K::RADIUS;
+    let out: Vec<Out> = (0..n)
+        .into_par_iter()
+        .map(|a| {
+            let pa = pre[a];
+            let mut acc = [0.0; 3];
+            let mut du = 0.0;
+            let mut du_res = 0.0;
+            let mut db = [0.0; 3];
+            let mut divb_sym = 0.0;
+            let mut vsigmax: f64 = 0.0;
+            let hia4 = pa.hinv.powi(4) * K::CNORM * pa.omega_inv;
+            for &jj in list.of(a) {
+                let pb = &pre[jj as usize];
+                let mut dx = sub(pa.x, pb.x);
+                for d in 0..3 {
+                    if per[d] {
+                        if dx[d] > half[d] {
+                            dx[d] -= side[d];
+                        } else if dx[d] < -half[d] {
+                            dx[d] += side[d];
+                        }
+                    }
+                }
+                let r2 = norm2(dx);
+                let rinv = 1.0 / r2.sqrt();
+                let r = r2 * rinv;
+                let rhat = scale(dx, rinv);
+                let qa2 = r2 * pa.hinv * pa.hinv;
+                let fa = if qa2 < r2k {
+                    K::w_dw(r * pa.hinv).1 * hia4
+                } else {
+                    0.0
+                };
+                let qb2 = r2 * pb.hinv * pb.hinv;
+                let fb = if qb2 < r2k {
+                    K::w_dw(r * pb.hinv).1 * pb.hinv.powi(4) * K::CNORM * pb.omega_inv
+                } else {
+                    0.0
+                };
+                let vab = sub(pa.v, pb.v);
+                let projv = dot(vab, rhat);
+                vsigmax = vsigmax.max(pa.vw.max(pb.vw) - beta_dt * projv);
+                let (qa, qb) = if visc_on && projv < 0.0 {
+                    let vsa = (pa.alpha * pa.vw - beta * projv).max(0.0);
+                    let vsb = (pb.alpha * pb.vw - beta * projv).max(0.0);
+                    (-0.5 * pa.rho * vsa * projv, -0.5 * pb.rho * vsb * projv)
+                } else {
+                    (0.0, 0.0)
+                };
+                let mb = pb.m;
+                let fa_r2 = fa * pa.rho2inv;
+                let fb_r2 = fb * pb.rho2inv;
+                let iso = (pa.piso + qa * pa.rho2inv) * fa + (pb.piso + qb * pb.rho2inv) * fb;
+                axpy(&mut acc, -mb * iso, rhat);
+                if energy {
+                    du += mb * (pa.p + qa) * fa_r2 * projv;
+                    if cond_on {
+                        let vsu = ((pa.p - pb.p).abs() * 2.0 / (pa.rho + pb.rho)).sqrt();
+                        du +=
+                            0.5 * alpha_u * vsu * (pa.u - pb.u) * mb * (fa / pa.rho + fb / pb.rho);
+                    }
+                }
+                if has_mhd {
+                    let ta = dot(pa.b, rhat) * fa_r2;
+                    let tb = dot(pb.b, rhat) * fb_r2;
+                    axpy(&mut acc, mb * ta, pa.b);
+                    axpy(&mut acc, mb * tb, pb.b);
+                    divb_sym += mb * (ta + tb);
+                    // Ideal induction term, a-kernel only.
+                    axpy(&mut db, -mb * ta, vab);
+                    // Artificial resistivity.
+                    if !matches!(resist, Resistivity::None) {
+                        let sa = ResSide {
+                            f_rho2: fa_r2,
+                            alpha: pa.res_alpha,
+                            vsig: pa.res_v,
+                        };
+                        let sb = ResSide {
+                            f_rho2: fb_r2,
+                            alpha: pb.res_alpha,
+                            vsig: pb.res_v,
+                        };
+                        let c = mb * pair_coefficient(&resist, vab, rhat, sa, sb);
+                        let bab = sub(pa.b, pb.b);
+                        axpy(&mut db, c, bab);
+                        du_res -= 0.5 * c * norm2(bab);
+                    }
+                    // Cleaning: symmetric gradient of ψ.
+                    if cleaning.is_some() {
+                        axpy(&mut db, -mb * (pa.psi * fa_r2 + pb.psi * fb_r2), rhat);
+                    }
+                    // Non-ideal MHD (issue 6) adds here, per pair:
+                    //   −m_b [D_a × r̂ F_a/ρ_a² + D_b × r̂ F_b/ρ_b²], D = −η_O J − η_H J×B̂ + η_A (J×B̂)×B̂,
+                    // with D precomputed per particle in `Pre` like ψ, and its heating in du.
+                }
+            }
+            let h = 1.0 / pa.hinv;
+            let mut dpsi = 0.0;
+            let mut dtclean = f64::INFINITY;
+            if has_mhd {
+                let mm = p.mhd.as_ref().unwrap();
+                if borve {
+                    let f = borve_taper(pa.p, norm2(pa.b));
+                    axpy(&mut acc, -f * divb_sym, pa.b);
+                }
+                if let (Some(c), Some(cl)) = (&cleaning, mm.cleaning.as_ref()) {
+                    let ch = cleaning_speed(c.overcleanfac, p.cs[a], norm2(pa.b), pa.rho);
+                    dpsi = dpsi_dt(ch, mm.divb[a], cl.psi[a], h, c.psidecayfac, p.divv[a]);
+                    if ch > 0.0 {
+                        dtclean = ts.c_cour * h / ch;
+                    }
+                }
+            }
+            if energy {
+                du += du_res;
+            }
+            let vs = vsigmax.max(pa.vw);
+            let dtc = if vs > 0.0 {
+                ts.c_cour * h / vs
+            } else {
+                f64::INFINITY
+            };
+            let amag = norm2(acc).sqrt();
+            let dtf = if amag > 0.0 {
+                ts.c_force * (h / amag).sqrt()
+            } else {
+                f64::INFINITY
+            };
+            Out {
+                a: acc,
+                dudt: du,
+                db,
+                dpsi,
+                dtc,
+                dtf,
+                dtclean,
+            }
+        })
+        .collect();
+
+    let mut t = Timesteps {
+        courant: f64::INFINITY,
+        force: f64::INFINITY,
+        cleaning: f64::INFINITY,
+    };
+    for (i, o) in out.into_iter().enumerate() {
+        p.a[i] = o.a;
+        if let Some(th) = p.thermal.as_mut() {
+            th.dudt[i] = o.dudt;
+        }
+        if let Some(m) = p.mhd.as_mut() {
+            m.db_rho_dt[i] = o.db;
+            if let Some(c) = m.cleaning.as_mut() {
+                c.dpsidt[i] = o.dpsi;
+            }
+        }
+        t.courant = t.courant.min(o.dtc);
+        t.force = t.force.min(o.dtf);
+        t.cleaning = t.cleaning.min(o.dtclean);
+    }
+    t
+}

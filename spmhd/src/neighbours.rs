@@ -1,0 +1,298 @@
+//! Neighbour search: a cell list over a periodic or open box.
+//!
+//! Cells have side ≥ reach/`nsub` and a query visits the (2 nsub + 1)³ cells around the query point,
+//! so every particle within `reach` is found. Periodic axes are handled by explicit images: a cell
+//! index that runs off the grid is wrapped and the query point shifted by the box side, so no
+//! minimum-image arithmetic is done per pair. This is exact as long as reach ≤ L/2 on every periodic
+//! axis (checked at build), which also guarantees that no two images of one particle are both found.
+//! Positions are copied in cell order, so a query streams through contiguous memory.
+use crate::error::{Result, SpmhdError};
+use crate::vec3::Vec3;
+use serde::{Deserialize, Serialize};
+
+/// The computational box. Periodic axes use `lo..hi`; open axes ignore them.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Domain {
+    pub lo: Vec3,
+    pub hi: Vec3,
+    pub periodic: [bool; 3],
+}
+
+impl Domain {
+    pub fn periodic_box(lo: Vec3, hi: Vec3) -> Self {
+        Domain {
+            lo,
+            hi,
+            periodic: [true; 3],
+        }
+    }
+    pub fn side(&self, d: usize) -> f64 {
+        self.hi[d] - self.lo[d]
+    }
+    /// Wrap a position into the box along periodic axes.
+    #[inline]
+    pub fn wrap(&self, mut x: Vec3) -> Vec3 {
+        for d in 0..3 {
+            if self.periodic[d] {
+                let l = self.side(d);
+                if x[d] < self.lo[d] || x[d] >= self.hi[d] {
+                    x[d] -= l * ((x[d] - self.lo[d]) / l).floor();
+                    if x[d] >= self.hi[d] {
+                        x[d] -= l;
+                    }
+                }
+            }
+        }
+        x
+    }
+    /// Minimum-image separation along periodic axes.
+    #[inline]
+    pub fn min_image(&self, mut dx: Vec3) -> Vec3 {
+        for d in 0..3 {
+            if self.periodic[d] {
+                let l = self.side(d);
+                dx[d] -= l * (dx[d] / l).round();
+            }
+        }
+        dx
+    }
+}
+
+/// A cell list built for a fixed reach.
+#[derive(Clone, Debug)]
+pub struct CellList {
+    lo: Vec3,
+    cell: Vec3,
+    side: Vec3,
+    n: [i64; 3],
+    nsub: i64,
+    periodic: [bool; 3],
+    start: Vec<u32>,
+    pos: Vec<Vec3>,
+    idx: Vec<u32>,
+    reach: f64,
+}
+
+impl CellList {
+    /// Build for queries of radius ≤ `reach`. `nsub` cells per reach (2 is a good default).
+    pub fn build(x: &[Vec3], domain: &Domain, reach: f64, nsub: usize) -> Result<Self> {
+        if !(reach.is_finite() && reach > 0.0) {
+            return Err(crate::error::invalid(
+                "neighbour reach",
+                reach,
+                "must be > 0",
+            ));
+        }
+        let nsub = nsub.max(1) as i64;
+        let mut lo = [0.0; 3];
+        let mut side = [0.0; 3];
+        for d in 0..3 {
+            if domain.periodic[d] {
+                lo[d] = domain.lo[d];
+                side[d] = domain.side(d);
+                if reach > 0.5 * side[d] {
+                    return Err(SpmhdError::BoxTooSmall {
+                        axis: d,
+                        side: side[d],
+                        reach,
+                    });
+                }
+            } else {
+                let (mn, mx) = x
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                        (a.min(p[d]), b.max(p[d]))
+                    });
+                let (mn, mx) = if x.is_empty() { (0.0, 1.0) } else { (mn, mx) };
+                lo[d] = mn;
+                side[d] = (mx - mn).max(reach) * (1.0 + 1e-12);
+            }
+        }
+        let mut n = [1i64; 3];
+        let mut cell = [0.0; 3];
+        for d in 0..3 {
+            n[d] = ((side[d] * nsub as f64 / reach).floor() as i64).clamp(1, 1 << 20);
+            cell[d] = side[d] / n[d] as f64;
+        }
+        let ncell = (n[0] * n[1] * n[2]) as usize;
+        let cell_of = |p: &Vec3| -> usize {
+            let mut c = [0i64; 3];
+            for d in 0..3 {
+                c[d] = (((p[d] - lo[d]) / cell[d]).floor() as i64).clamp(0, n[d] - 1);
+            }
+            ((c[2] * n[1] + c[1]) * n[0] + c[0]) as usize
+        };
+        let cells: Vec<usize> = x.iter().map(cell_of).collect();
+        let mut count = vec![0u32; ncell + 1];
+        for &c in &cells {
+            count[c + 1] += 1;
+        }
+        for c in 0..ncell {
+            count[c + 1] += count[c];
+        }
+        let start = count.clone();
+        let mut fill = count;
+        let mut pos = vec![[0.0; 3]; x.len()];
+        let mut idx = vec![0u32; x.len()];
+        for (i, &c) in cells.iter().enumerate() {
+            let k = fill[c] as usize;
+            fill[c] += 1;
+            pos[k] = x[i];
+            idx[k] = i as u32;
+        }
+        Ok(CellList {
+            lo,
+            cell,
+            side,
+            n,
+            nsub,
+            periodic: domain.periodic,
+            start,
+            pos,
+            idx,
+            reach,
+        })
+    }
+
+    /// The largest query radius this list answers exactly.
+    pub fn reach(&self) -> f64 {
+        self.reach
+    }
+
+    /// Call `f(j, dx, r²)` for every particle j with |p − x_j| < radius, where dx = p − x_j (the
+    /// nearest image on periodic axes). `radius` must not exceed [`CellList::reach`].
+    #[inline]
+    pub fn for_each_within(&self, p: Vec3, radius: f64, mut f: impl FnMut(usize, Vec3, f64)) {
+        debug_assert!(radius <= self.reach * (1.0 + 1e-12));
+        let r2max = radius * radius;
+        let mut c0 = [0i64; 3];
+        for d in 0..3 {
+            c0[d] = (((p[d] - self.lo[d]) / self.cell[d]).floor() as i64).clamp(0, self.n[d] - 1);
+        }
+        let ns = self.nsub;
+        for oz in -ns..=ns {
+            let Some((cz, sz)) = self.axis(2, c0[2] + oz) else {
+                continue;
+            };
+            for oy in -ns..=ns {
+                let Some((cy, sy)) = self.axis(1, c0[1] + oy) else {
+                    continue;
+                };
+                let row = (cz * self.n[1] + cy) * self.n[0];
+                for ox in -ns..=ns {
+                    let Some((cx, sx)) = self.axis(0, c0[0] + ox) else {
+                        continue;
+                    };
+                    let c = (row + cx) as usize;
+                    let q = [p[0] + sx, p[1] + sy, p[2] + sz];
+                    let (s, e) = (self.start[c] as usize, self.start[c + 1] as usize);
+                    for k in s..e {
+                        let xj = self.pos[k];
+                        let dx = [q[0] - xj[0], q[1] - xj[1], q[2] - xj[2]];
+                        let r2 = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2];
+                        if r2 < r2max {
+                            f(self.idx[k] as usize, dx, r2);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Wrapped cell index and the shift to add to the query point, or None off an open edge.
+    #[inline(always)]
+    fn axis(&self, d: usize, c: i64) -> Option<(i64, f64)> {
+        let n = self.n[d];
+        if c >= 0 && c < n {
+            Some((c, 0.0))
+        } else if self.periodic[d] {
+            let q = c.div_euclid(n);
+            Some((c - q * n, -(q as f64) * self.side[d]))
+        } else {
+            None
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Deterministic pseudo-random numbers in [0, 1) (splitmix64), for test inputs.
+    pub(crate) fn uniform(seed: &mut u64) -> f64 {
+        *seed = seed.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = *seed;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    fn compare(domain: &Domain, nsub: usize) {
+        let mut seed = 7;
+        let x: Vec<Vec3> = (0..2000)
+            .map(|_| {
+                [
+                    domain.lo[0] + uniform(&mut seed) * domain.side(0),
+                    domain.lo[1] + uniform(&mut seed) * domain.side(1),
+                    domain.lo[2] + uniform(&mut seed) * domain.side(2),
+                ]
+            })
+            .collect();
+        let reach = 0.23;
+        let cl = CellList::build(&x, domain, reach, nsub).unwrap();
+        let mut pairs = 0usize;
+        for (i, &p) in x.iter().enumerate().step_by(7) {
+            let mut got: Vec<(usize, f64)> = Vec::new();
+            cl.for_each_within(p, reach, |j, dx, r2| {
+                assert!((r2 - (dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])).abs() < 1e-15);
+                got.push((j, r2));
+            });
+            got.sort_by_key(|a| a.0);
+            let mut want: Vec<(usize, f64)> = x
+                .iter()
+                .enumerate()
+                .filter_map(|(j, &q)| {
+                    let d = domain.min_image(crate::vec3::sub(p, q));
+                    let r2 = crate::vec3::norm2(d);
+                    (r2 < reach * reach).then_some((j, r2))
+                })
+                .collect();
+            want.sort_by_key(|a| a.0);
+            assert_eq!(got.len(), want.len(), "particle {i}");
+            for (g, w) in got.iter().zip(&want) {
+                assert_eq!(g.0, w.0);
+                assert!((g.1 - w.1).abs() < 1e-14);
+            }
+            pairs += got.len();
+        }
+        eprintln!(
+            "cell list = brute force for {pairs} pairs (periodic {:?}, nsub {nsub})",
+            domain.periodic
+        );
+    }
+
+    #[test]
+    fn periodic_matches_brute_force() {
+        let d = Domain::periodic_box([-0.5, 0.0, 0.0], [0.5, 0.6, 0.47]);
+        compare(&d, 1);
+        compare(&d, 2);
+        compare(&d, 3);
+    }
+
+    #[test]
+    fn open_and_mixed_match_brute_force() {
+        let mut d = Domain::periodic_box([0.0; 3], [1.0, 0.7, 0.5]);
+        d.periodic = [false; 3];
+        compare(&d, 2);
+        d.periodic = [true, false, true];
+        compare(&d, 2);
+    }
+
+    #[test]
+    fn box_too_small_is_an_error() {
+        let d = Domain::periodic_box([0.0; 3], [1.0, 0.3, 1.0]);
+        let e = CellList::build(&[[0.5; 3]], &d, 0.2, 2).unwrap_err();
+        assert!(e.to_string().contains("axis 1"), "{e}");
+    }
+}

@@ -1,0 +1,131 @@
+//! Particles as a structure of arrays. Optional physics has optional storage: the thermal arrays
+//! exist only with an energy equation, the MHD arrays only with magnetic fields, ψ only with
+//! cleaning, α only with the Cullen–Dehnen switch.
+use crate::physics::{Physics, Viscosity};
+use crate::vec3::Vec3;
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Thermal {
+    /// Specific internal energy u.
+    pub u: Vec<f64>,
+    /// du/dt from the last force evaluation.
+    pub dudt: Vec<f64>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Cleaning {
+    /// ψ̃ = ψ/c_h, the evolved cleaning field (Tricco, Price & Bate 2016).
+    pub psi: Vec<f64>,
+    /// dψ̃/dt from the last force evaluation.
+    pub dpsidt: Vec<f64>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Magnetic {
+    /// Evolved variable B/ρ.
+    pub b_rho: Vec<Vec3>,
+    /// d(B/ρ)/dt from the last force evaluation.
+    pub db_rho_dt: Vec<Vec3>,
+    /// B = ρ (B/ρ) with the current density (derived).
+    pub b: Vec<Vec3>,
+    /// Difference-form ∇·B (spec §2).
+    pub divb: Vec<f64>,
+    /// J = ∇×B (spec §2).
+    pub curlb: Vec<Vec3>,
+    /// |∇B| = (Σ_ij (∂_j B_i)²)^{1/2}, only for the Tricco & Price (2013) switch (else empty).
+    pub gradb: Vec<f64>,
+    pub cleaning: Option<Cleaning>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Particles {
+    pub x: Vec<Vec3>,
+    pub v: Vec<Vec3>,
+    pub m: Vec<f64>,
+    pub h: Vec<f64>,
+    /// Acceleration from the last force evaluation.
+    pub a: Vec<Vec3>,
+    // Derived by the density loop:
+    pub rho: Vec<f64>,
+    /// Ω_a (grad-h term, spec §2).
+    pub omega: Vec<f64>,
+    pub divv: Vec<f64>,
+    pub curlv: Vec<Vec3>,
+    // Derived by the equation of state:
+    pub pressure: Vec<f64>,
+    pub cs: Vec<f64>,
+    /// Cullen–Dehnen: evolved α, d(∇·v)/dt and the target α_loc (empty otherwise).
+    pub alpha: Vec<f64>,
+    pub ddivvdt: Vec<f64>,
+    pub alpha_loc: Vec<f64>,
+    pub thermal: Option<Thermal>,
+    pub mhd: Option<Magnetic>,
+}
+
+impl Particles {
+    /// Allocate for `n` particles with the storage that `physics` needs. Positions, velocities,
+    /// masses, h (and u, B/ρ where present) are then filled by a setup.
+    pub fn new(n: usize, physics: &Physics) -> Self {
+        let z3 = vec![[0.0; 3]; n];
+        let z = vec![0.0; n];
+        let cd = matches!(physics.viscosity, Viscosity::CullenDehnen { .. });
+        let alpha0 = match physics.viscosity {
+            Viscosity::CullenDehnen { alpha_max, .. } => alpha_max,
+            _ => 0.0,
+        };
+        Particles {
+            x: z3.clone(),
+            v: z3.clone(),
+            m: z.clone(),
+            h: z.clone(),
+            a: z3.clone(),
+            rho: z.clone(),
+            omega: vec![1.0; n],
+            divv: z.clone(),
+            curlv: z3.clone(),
+            pressure: z.clone(),
+            cs: z.clone(),
+            alpha: if cd { vec![alpha0; n] } else { Vec::new() },
+            ddivvdt: if cd { z.clone() } else { Vec::new() },
+            alpha_loc: if cd { z.clone() } else { Vec::new() },
+            thermal: physics.eos.has_energy().then(|| Thermal {
+                u: z.clone(),
+                dudt: z.clone(),
+            }),
+            mhd: physics.mhd.as_ref().map(|m| Magnetic {
+                b_rho: z3.clone(),
+                db_rho_dt: z3.clone(),
+                b: z3.clone(),
+                divb: z.clone(),
+                curlb: z3.clone(),
+                gradb: if m.needs_gradb() {
+                    z.clone()
+                } else {
+                    Vec::new()
+                },
+                cleaning: m.cleaning.as_ref().map(|_| Cleaning {
+                    psi: z.clone(),
+                    dpsidt: z.clone(),
+                }),
+            }),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    /// Set B (with ρ from h via ρ = m (h_fact/h)³) as the evolved B/ρ.
+    pub fn set_b(&mut self, hfact: f64, b: impl Fn(Vec3) -> Vec3) {
+        if let Some(mhd) = self.mhd.as_mut() {
+            for i in 0..self.x.len() {
+                let rho = self.m[i] * (hfact / self.h[i]).powi(3);
+                let bi = b(self.x[i]);
+                mhd.b_rho[i] = [bi[0] / rho, bi[1] / rho, bi[2] / rho];
+            }
+        }
+    }
+}

@@ -1,0 +1,2 @@
+//! Initial conditions, one per file.
+pub mod lattice;
