@@ -39,3 +39,6 @@ pub mod vec3;
 pub mod viscosity;
 
 pub use error::{Result, SpmhdError};
+
+#[cfg(test)]
+mod test_derivs;
