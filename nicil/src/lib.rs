@@ -1,1 +1,579 @@
-//! NICIL: Non-Ideal mhd Coefficient and Ionisation Library (Rust port of v2.1.1).
+//! # nicil — Non-Ideal mhd Coefficient and Ionisation Library
+//!
+//! A Rust port of NICIL 2.1.1 (Wurster 2016, PASA 33:e041; Wurster 2021, MNRAS 501:5873). From the total
+//! density ρ [g cm⁻³], temperature T [K] and field strength B [G] it computes the ionisation (cosmic rays
+//! and thermal), the grain charges, the conductivities and the non-ideal MHD coefficients η_OR, η_HE and
+//! η_AD [cm² s⁻¹]. Everything is cgs.
+//!
+//! ```
+//! use nicil::{Config, Nicil};
+//! let nicil = Nicil::new(Config::default()).unwrap();
+//! let mut state = nicil.new_state();              // the warm start a simulation keeps per particle
+//! let out = nicil.update(1e-12, 20.0, 1e-3, &mut state).unwrap();
+//! assert!(out.eta.ohm > 0.0 && out.eta.ambi > 0.0);
+//! assert!(out.converged);
+//! ```
+//!
+//! Three calls match NICIL's modes: [`Nicil::update`] (ionisation and coefficients, `icall = 0`),
+//! [`Nicil::update_ionisation`] (`icall = 1`) and [`Nicil::coefficients`] (`icall = 2`, from the stored
+//! network state). [`Nicil::update_batch`] runs many points in parallel.
+//!
+//! ## Decisions where NICIL's behaviour is a choice (spec §12)
+//! * **T = 0** (T ≤ ε²): η = 0, the state is reset, `diag.zero_temperature` is counted (as NICIL).
+//! * **B = 0**: the ionisation is solved and kept; η_OR (independent of B) is returned and η_HE = η_AD = 0,
+//!   their B → 0 limits; `diag.zero_field` is counted. NICIL instead returns η_OR = 0 and resets the state.
+//! * **ρ ≤ 0, T < 0, B < 0, NaN, ∞**: [`NicilError::InvalidInput`] naming the value.
+//! * **No network solution** (NICIL's `itry = 262`): the network part is zeroed, the thermal ionisation
+//!   kept, `converged = false`, `diag.network_not_converged` counted.
+//! * **ρ_n ≤ 0** (ions outweigh the gas): η = 0, σ = 0, `fully_ionised = true` (NICIL reports σ = −1).
+//! * **Thermal n_e**: a bracketed Newton solve that gives the cold-start answer from any warm start.
+//! * **Tolerance**: Newton stops at `NRtol` as NICIL, then polishes to a relative step ≤ 1e-13, and n_e is
+//!   taken from the final state; η_AD uses the non-cancelling pairwise form of S throughout.
+use std::cell::RefCell;
+
+pub mod coefficients;
+pub mod composition;
+pub mod conductivity;
+pub mod config;
+pub mod constants;
+pub mod cosmic_rays;
+pub mod diagnostics;
+pub mod drift;
+pub mod error;
+pub mod grains;
+pub mod heating;
+pub mod solve;
+pub mod thermal;
+pub mod timestep;
+
+pub use coefficients::{Eta, Terms};
+pub use config::{Config, ConstantEta};
+pub use diagnostics::Diagnostics;
+pub use error::{ConfigError, NicilError};
+pub use timestep::Timesteps;
+
+use constants::{ion, neutral, ION_MASS, M_E, M_P};
+use error::finite;
+use rayon::prelude::*;
+use solve::{NewtonControls, Workspace, GAVE_UP};
+
+/// The caller-owned ionisation state of one point (NICIL's `nden`): the cosmic-ray network unknowns in
+/// NICIL's order — (n_G+, n_G−) per grain bin, then H3⁺, HCO⁺, O2⁺, H⁺, He⁺, C⁺, O⁺, Si⁺, S⁺, Mg⁺ — and the
+/// thermal electron density [cm⁻³]. It is both the initial guess and the result.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Ionisation {
+    pub network: Vec<f64>,
+    pub n_e_thermal: f64,
+}
+
+impl Ionisation {
+    /// Zeroes the state (a cold start on the next call).
+    pub fn reset(&mut self) {
+        self.network.fill(0.0);
+        self.n_e_thermal = 0.0;
+    }
+}
+
+/// Everything one call computes (NICIL's η's and `data_out`, plus solver information).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Output {
+    /// η_OR, η_HE, η_AD [cm² s⁻¹].
+    pub eta: Eta,
+    /// Ohmic, Hall and Pedersen conductivities [s⁻¹].
+    pub sigma_o: f64,
+    pub sigma_h: f64,
+    pub sigma_p: f64,
+    /// Neutral mass density ρ_gas − Σ(ion + electron mass densities) [g cm⁻³].
+    pub rho_n: f64,
+    /// ρ_gas/(μ_cold m_p) [cm⁻³].
+    pub n_gas: f64,
+    /// Neutral H2 and H after dissociation and thermal ionisation [cm⁻³].
+    pub n_h2: f64,
+    pub n_h: f64,
+    /// Electron density: total, thermal, and from the cosmic-ray network [cm⁻³].
+    pub n_e: f64,
+    pub n_e_thermal: f64,
+    pub n_e_cr: f64,
+    /// Ion densities (network + thermal) in [`constants::ion`] order [cm⁻³].
+    pub ions: [f64; ion::COUNT],
+    /// Mean grain charge (Σ n_G+ − Σ n_G−)/Σ n_G (0 without grains).
+    pub zbar: f64,
+    /// Cosmic-ray ionisation rate used [s⁻¹].
+    pub zeta: f64,
+    /// Neutral mean mass [m_p].
+    pub mu_n: f64,
+    /// NICIL's `itry`: −1 converged from the incoming state, g ≥ 0 from fallback guess g, 262 none.
+    pub itry: i32,
+    /// False if the network found no solution (then only thermal ionisation is included).
+    pub converged: bool,
+    /// ρ_n ≤ 0: η set to 0.
+    pub fully_ionised: bool,
+    /// Condition number κ_H of σ_H (∞ if σ_H is 0); η_HE is good to about ε κ_H.
+    pub kappa_hall: f64,
+    /// What this call counted.
+    pub diag: Diagnostics,
+}
+
+/// Summary of an ionisation-only call ([`Nicil::update_ionisation`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct IonisationSummary {
+    pub n_e: f64,
+    pub n_e_thermal: f64,
+    pub n_e_cr: f64,
+    pub zeta: f64,
+    pub itry: i32,
+    pub converged: bool,
+    pub diag: Diagnostics,
+}
+
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Mode {
+    Full,
+    IonisationOnly,
+    CoefficientsOnly,
+}
+
+thread_local! {
+    static WORKSPACE: RefCell<Workspace> = RefCell::new(Workspace::default());
+}
+
+/// The library object: a checked configuration and everything that does not depend on (ρ, T, B).
+#[derive(Clone, Debug)]
+pub struct Nicil {
+    cfg: Config,
+    terms: Terms,
+    constant: Option<ConstantEta>,
+    grains: Option<grains::GrainBins>,
+    network: cosmic_rays::NetworkModel,
+    collisions: conductivity::CollisionModel,
+    saha: thermal::Saha,
+    chi_diss_k: f64,
+    mu_cold: f64,
+    controls: NewtonControls,
+}
+
+impl Nicil {
+    /// Validates `cfg` (NICIL's initialisation checks) and precomputes grain bins, rate prefactors,
+    /// collision constants and the Saha constants.
+    pub fn new(cfg: Config) -> Result<Nicil, ConfigError> {
+        cfg.validate()?;
+        let grains = if cfg.eta_constant {
+            None
+        } else {
+            grains::GrainBins::from_config(&cfg)
+        };
+        let bins: Vec<(f64, f64)> = grains
+            .iter()
+            .flat_map(|g| g.radius.iter().copied().zip(g.mass.iter().copied()))
+            .collect();
+        Ok(Nicil {
+            terms: Terms {
+                ohm: cfg.use_ohm,
+                hall: cfg.use_hall,
+                ambi: cfg.use_ambi,
+            },
+            constant: cfg.constant_eta(),
+            network: cosmic_rays::NetworkModel::new(grains.as_ref(), cfg.prob_i, cfg.prob_e),
+            collisions: conductivity::CollisionModel::new(cfg.pn_h2, cfg.delta_gn, &bins),
+            saha: thermal::Saha::new(cfg.texp_thresh0),
+            chi_diss_k: constants::ev_to_kelvin(constants::CHI_H2_DISSOCIATION_EV),
+            mu_cold: constants::mu_cold(),
+            controls: NewtonControls {
+                tol: cfg.nr_tol,
+                max_iter: cfg.nr_ctr_max as usize,
+                mp_tol: cfg.mp_tol,
+            },
+            grains,
+            cfg,
+        })
+    }
+
+    /// The configuration this object was built from.
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+
+    /// The grain bins in use (`None` without grains or in a constant-η mode).
+    pub fn grains(&self) -> Option<&grains::GrainBins> {
+        self.grains.as_ref()
+    }
+
+    /// Number of grain bins in the network.
+    pub fn bins(&self) -> usize {
+        self.network.na
+    }
+
+    /// A zeroed state of the right size (a cold start).
+    pub fn new_state(&self) -> Ionisation {
+        Ionisation {
+            network: vec![0.0; self.network.len()],
+            n_e_thermal: 0.0,
+        }
+    }
+
+    /// NICIL's suggested initial state (`nden0`): the solution at ρ = 1e-12 g cm⁻³, T = 100 K.
+    pub fn suggested_state(&self) -> Ionisation {
+        let mut s = self.new_state();
+        let _ = self.update_ionisation(1e-12, 100.0, &mut s);
+        s
+    }
+
+    /// Grain number density of each bin at (ρ, T), after evaporation [cm⁻³].
+    pub fn grain_number_densities(&self, rho: f64, t: f64) -> impl Iterator<Item = f64> + '_ {
+        let f = grains::evaporation_factor(t);
+        self.grains
+            .iter()
+            .flat_map(move |g| g.number_per_rho.iter().map(move |c| c * rho * f))
+    }
+
+    /// Ionisation and coefficients at one point (NICIL's `icall = 0`); `state` is the warm start and is
+    /// updated.
+    pub fn update(
+        &self,
+        rho: f64,
+        t: f64,
+        b: f64,
+        state: &mut Ionisation,
+    ) -> Result<Output, NicilError> {
+        self.evaluate(rho, t, b, state, Mode::Full, None)
+    }
+
+    /// Ionisation only (NICIL's `icall = 1`): updates `state`; B is not needed.
+    pub fn update_ionisation(
+        &self,
+        rho: f64,
+        t: f64,
+        state: &mut Ionisation,
+    ) -> Result<IonisationSummary, NicilError> {
+        let o = self.evaluate(rho, t, 1.0, state, Mode::IonisationOnly, None)?;
+        Ok(IonisationSummary {
+            n_e: o.n_e,
+            n_e_thermal: o.n_e_thermal,
+            n_e_cr: o.n_e_cr,
+            zeta: o.zeta,
+            itry: o.itry,
+            converged: o.converged,
+            diag: o.diag,
+        })
+    }
+
+    /// Coefficients from the stored network state (NICIL's `icall = 2`); the thermal part is re-solved.
+    pub fn coefficients(
+        &self,
+        rho: f64,
+        t: f64,
+        b: f64,
+        state: &mut Ionisation,
+    ) -> Result<Output, NicilError> {
+        self.evaluate(rho, t, b, state, Mode::CoefficientsOnly, None)
+    }
+
+    /// As [`Nicil::update`], with the dust mass fraction of each bin given by the caller (`use_fdg_in`):
+    /// ρ_gas = ρ(1 − Σ f_j), n_G,j = f_j ρ/m_g,j, no evaporation.
+    pub fn update_with_dust(
+        &self,
+        rho: f64,
+        t: f64,
+        b: f64,
+        fdg: &[f64],
+        state: &mut Ionisation,
+    ) -> Result<Output, NicilError> {
+        self.evaluate(rho, t, b, state, Mode::Full, Some(fdg))
+    }
+
+    /// [`Nicil::update`] over slices, in parallel (rayon). Each point keeps its own state; one result per
+    /// point. Panics only if the slices differ in length.
+    pub fn update_batch(
+        &self,
+        rho: &[f64],
+        t: &[f64],
+        b: &[f64],
+        states: &mut [Ionisation],
+    ) -> Vec<Result<Output, NicilError>> {
+        assert!(
+            rho.len() == t.len() && t.len() == b.len() && b.len() == states.len(),
+            "slice lengths differ"
+        );
+        states
+            .par_iter_mut()
+            .zip(rho.par_iter().zip(t.par_iter().zip(b.par_iter())))
+            .map(|(s, (&r, (&t, &b)))| self.update(r, t, b, s))
+            .collect()
+    }
+
+    /// Non-ideal timesteps for η at smoothing length h [cm], with `Cdt_diff` and `Cdt_hall`.
+    pub fn timesteps(&self, eta: &Eta, h: f64) -> Timesteps {
+        timestep::timesteps(eta, h, self.cfg.cdt_diff, self.cfg.cdt_hall)
+    }
+
+    fn evaluate(
+        &self,
+        rho: f64,
+        t: f64,
+        b: f64,
+        state: &mut Ionisation,
+        mode: Mode,
+        fdg_in: Option<&[f64]>,
+    ) -> Result<Output, NicilError> {
+        let rho = finite("rho", rho)?;
+        let t = finite("T", t)?;
+        let b = finite("B", b)?;
+        if rho <= 0.0 {
+            return Err(NicilError::InvalidInput {
+                name: "rho",
+                value: rho,
+                reason: "density must be > 0",
+            });
+        }
+        if t < 0.0 {
+            return Err(NicilError::InvalidInput {
+                name: "T",
+                value: t,
+                reason: "temperature must be ≥ 0",
+            });
+        }
+        if b < 0.0 {
+            return Err(NicilError::InvalidInput {
+                name: "B",
+                value: b,
+                reason: "field strength must be ≥ 0 (pass |B|)",
+            });
+        }
+        let mut out = Output {
+            converged: true,
+            itry: -1,
+            ..Default::default()
+        };
+        out.diag.calls = 1;
+        if let Some(law) = self.constant {
+            out.eta = coefficients::constant(&self.cfg, law, rho, b, self.terms);
+            return Ok(out);
+        }
+        let nx = self.network.len();
+        if state.network.len() != nx {
+            return Err(NicilError::StateSize {
+                found: state.network.len(),
+                expected: nx,
+                na: self.network.na,
+            });
+        }
+        if t <= constants::EPS2 {
+            state.reset();
+            out.diag.zero_temperature = 1;
+            return Ok(out);
+        }
+        let mut rho_gas = (1.0 - self.cfg.fdg) * rho;
+        WORKSPACE.with(|cell| {
+            let mut ws = cell.borrow_mut();
+            let ws = &mut *ws;
+            let mut totals = std::mem::take(&mut ws.grain_total);
+            totals.clear();
+            match fdg_in {
+                Some(f) => {
+                    if f.len() != self.network.na {
+                        return Err(NicilError::DustFraction {
+                            bin: f.len(),
+                            value: f64::NAN,
+                            reason: "one fraction per bin needed",
+                        });
+                    }
+                    let mut sum = 0.0;
+                    for (j, &fj) in f.iter().enumerate() {
+                        if !(fj.is_finite() && (0.0..1.0).contains(&fj)) {
+                            return Err(NicilError::DustFraction {
+                                bin: j,
+                                value: fj,
+                                reason: "must lie in [0, 1)",
+                            });
+                        }
+                        let fj = if fj < self.cfg.mp_val { 0.0 } else { fj };
+                        sum += fj;
+                        totals.push(fj * rho / self.grains.as_ref().map_or(1.0, |g| g.mass[j]));
+                    }
+                    if sum >= self.cfg.fdg_max {
+                        state.reset();
+                        out.diag.dust_fraction_too_high = 1;
+                        ws.grain_total = totals;
+                        return Ok(());
+                    }
+                    rho_gas = rho * (1.0 - sum);
+                }
+                None => totals.extend(self.grain_number_densities(rho, t)),
+            }
+            let r = self.chemistry(rho, rho_gas, t, b, state, mode, &totals, ws, &mut out);
+            ws.grain_total = totals;
+            r
+        })?;
+        for (name, v) in [
+            ("eta_ohm", out.eta.ohm),
+            ("eta_hall", out.eta.hall),
+            ("eta_ambi", out.eta.ambi),
+            ("sigma_O", out.sigma_o),
+            ("sigma_H", out.sigma_h),
+            ("sigma_P", out.sigma_p),
+            ("n_e", out.n_e),
+            ("rho_n", out.rho_n),
+        ] {
+            if !v.is_finite() {
+                return Err(NicilError::NonFinite {
+                    quantity: name,
+                    rho,
+                    temperature: t,
+                    b,
+                });
+            }
+        }
+        Ok(out)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn chemistry(
+        &self,
+        rho: f64,
+        rho_gas: f64,
+        t: f64,
+        b: f64,
+        state: &mut Ionisation,
+        mode: Mode,
+        totals: &[f64],
+        ws: &mut Workspace,
+        out: &mut Output,
+    ) -> Result<(), NicilError> {
+        let cfg = &self.cfg;
+        out.n_gas = rho_gas / (self.mu_cold * M_P);
+        let mut n = composition::neutral_densities(out.n_gas);
+        composition::dissociate_h2(&mut n, t, self.chi_diss_k, cfg.texp_thresh0);
+        out.mu_n = composition::neutral_mean_mass(&n);
+
+        let thermal = if cfg.ion_thermal && !self.saha.inactive(t) {
+            self.saha.solve(&mut n, t, state.n_e_thermal).ok_or(
+                NicilError::ThermalNotConverged {
+                    rho,
+                    temperature: t,
+                    n_e: state.n_e_thermal,
+                    iterations: 200,
+                },
+            )?
+        } else {
+            thermal::ThermalState::default()
+        };
+        state.n_e_thermal = thermal.n_e;
+        out.n_h2 = n[neutral::H2];
+        out.n_h = n[neutral::H];
+
+        out.zeta = if !cfg.ion_rays {
+            0.0
+        } else if cfg.zeta_of_rho {
+            cosmic_rays::attenuated_zeta(
+                cfg.zeta_cgs,
+                cfg.zeta_cgs_min,
+                cfg.sigma_cr,
+                t,
+                rho_gas,
+                out.mu_n,
+            )
+        } else {
+            cfg.zeta_cgs
+        };
+
+        let na = self.network.na;
+        if cfg.ion_rays {
+            if mode == Mode::CoefficientsOnly {
+                out.n_e_cr = self.network.electrons(&state.network).max(0.0);
+            } else {
+                self.network.prepare(&mut ws.point, &n, out.zeta, t, totals);
+                let sol =
+                    solve::solve_network(&self.network, ws, &n, &mut state.network, self.controls);
+                out.itry = sol.itry;
+                out.n_e_cr = sol.n_e;
+                out.diag.network_iterations = sol.iterations as u64;
+                out.diag.fallback_guesses = if sol.itry >= 0 {
+                    sol.itry as u64 + 1
+                } else {
+                    0
+                };
+                if sol.itry == GAVE_UP {
+                    out.converged = false;
+                    out.diag.network_not_converged = 1;
+                }
+            }
+        } else {
+            state.network.fill(0.0);
+        }
+        out.n_e_thermal = thermal.n_e;
+        out.n_e = out.n_e_cr + thermal.n_e;
+        for k in 0..ion::COUNT {
+            let cr = if k < ion::N_CR {
+                state.network[2 * na + k]
+            } else {
+                0.0
+            };
+            out.ions[k] = cr + thermal.ions[k];
+        }
+        let (mut gpos, mut gneg) = (0.0, 0.0);
+        for j in 0..na {
+            gpos += state.network[2 * j];
+            gneg += state.network[2 * j + 1];
+        }
+        let gtot: f64 = totals.iter().sum();
+        out.zbar = if gtot > 0.0 {
+            (gpos - gneg) / gtot
+        } else {
+            0.0
+        };
+
+        let charged_mass: f64 = out
+            .ions
+            .iter()
+            .zip(ION_MASS.iter())
+            .map(|(n, m)| n * m * M_P)
+            .sum::<f64>()
+            + out.n_e * M_E;
+        out.rho_n = rho_gas - charged_mass;
+        if cfg.warn_approx {
+            if !(0.9 * rho_gas..=1.1 * rho_gas).contains(&out.rho_n) {
+                out.diag.strong_coupling_neutral = 1;
+            }
+            if charged_mass > 0.01 * rho_gas {
+                out.diag.strong_coupling_ion = 1;
+            }
+        }
+        if mode == Mode::IonisationOnly {
+            return Ok(());
+        }
+        if out.rho_n <= 0.0 {
+            out.fully_ionised = true;
+            out.diag.fully_ionised = 1;
+            out.rho_n = 0.0;
+            return Ok(());
+        }
+        if b == 0.0 {
+            out.diag.zero_field = 1;
+        }
+        let grains = (0..na).map(|j| (state.network[2 * j], state.network[2 * j + 1]));
+        let c = self.collisions.conductivities(
+            out.n_e,
+            &out.ions,
+            grains,
+            out.rho_n,
+            out.mu_n,
+            t,
+            b,
+            self.terms.hall,
+            self.terms.ambi,
+        );
+        out.sigma_o = c.sigma_o;
+        out.sigma_h = c.sigma_h;
+        out.sigma_p = c.sigma_p;
+        out.kappa_hall = c.kappa_hall;
+        if c.sigma_h_zeroed {
+            out.diag.sigma_hall_zeroed = 1;
+        }
+        out.eta = coefficients::from_conductivities(&c, self.terms);
+        let th = cfg.eta_thresh_cgs;
+        out.diag.eta_ohm_large = (out.eta.ohm > th) as u64;
+        out.diag.eta_hall_large = (out.eta.hall.abs() > th) as u64;
+        out.diag.eta_ambi_large = (out.eta.ambi > th) as u64;
+        Ok(())
+    }
+}

@@ -1,0 +1,273 @@
+//! Momentum-transfer rates, Hall parameters and the Ohmic, Hall and Pedersen conductivities (spec §7).
+use crate::constants::{ion, C_LIGHT, EPS, ION_MASS, K_B, ME_MP, M_P, PI, Q_E};
+
+/// The parts of the conductivity calculation that do not depend on (ρ, T, B).
+#[derive(Clone, Debug)]
+pub struct CollisionModel {
+    /// Langevin rate 2.81e-9 √(α_H2/μ) [cm³ s⁻¹] for ions without a fitted rate (H2 the only partner).
+    langevin: [f64; ion::COUNT],
+    /// δ_gn √(128π k_B/(9 m_p)) a_j² for each grain bin.
+    grain_rate: Vec<f64>,
+    /// Grain mass in m_p for each bin.
+    grain_mu: Vec<f64>,
+}
+
+/// One charged carrier: number density, sign of its (unit) charge, Ohmic conductivity n e²/(m ν) and β.
+#[derive(Clone, Copy, Debug, Default)]
+struct Carrier {
+    n: f64,
+    positive: bool,
+    sigma: f64,
+    beta: f64,
+}
+
+/// σ_O, σ_H, σ_P [s⁻¹] and the ambipolar combination S = σ_Oσ_P − σ_P² − σ_H² [s⁻²].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Conductivities {
+    pub sigma_o: f64,
+    pub sigma_h: f64,
+    pub sigma_p: f64,
+    /// S/(σ_O (σ_P² + σ_H²)) · σ_O … kept as the two stable factors η_AD is built from, see [`Conductivities::ambi_ratio`].
+    ambi_ratio: f64,
+    /// σ_H was below the rounding of its positive and negative parts and was set to 0.
+    pub sigma_h_zeroed: bool,
+    /// (S₊ + |S₋|)/|S₊ + S₋| of the Hall sum, its condition number κ_H.
+    pub kappa_hall: f64,
+}
+
+impl Conductivities {
+    /// S/(σ_O (σ_P² + σ_H²)) [s], so that η_AD = (c²/4π)·ambi_ratio.
+    pub fn ambi_ratio(&self) -> f64 {
+        self.ambi_ratio
+    }
+}
+
+/// Pinto & Galli (2008) fits with x = log10 T [V2:1361-1364]: (H3⁺, HCO⁺, H⁺, e) [cm³ s⁻¹].
+pub fn fitted_rates(t: f64) -> (f64, f64, f64, f64) {
+    let x = t.log10();
+    let st = t.sqrt();
+    let h3 = 1e-9 * (2.693 - 1.238 * x + 0.664 * x * x - 0.089 * x * x * x);
+    let hco = (1e-9 * st * (1.476 - 1.409 * x + 0.555 * x * x - 0.0775 * x * x * x)).max(0.0);
+    let hp = 1e-9 * (1.003 + 0.050 * x + 0.136 * x * x - 0.014 * x * x * x);
+    let e = 1e-9 * st * (0.535 + 0.203 * x - 0.163 * x * x + 0.050 * x * x * x);
+    (h3, hco, hp, e)
+}
+
+impl CollisionModel {
+    /// `pn_h2` is the H2 polarisability [Å³], `delta_gn` the grain drag enhancement; grains as (radius, mass [g]).
+    pub fn new(pn_h2: f64, delta_gn: f64, grains: &[(f64, f64)]) -> CollisionModel {
+        const M_H2: f64 = crate::constants::NEUTRAL_MASS[crate::constants::neutral::H2];
+        let langevin = ION_MASS.map(|m| {
+            let mu = m * M_H2 / (m + M_H2);
+            2.81e-9 * (pn_h2 / mu).sqrt()
+        });
+        let pref = delta_gn * (128.0 * PI * K_B / (9.0 * M_P)).sqrt();
+        CollisionModel {
+            langevin,
+            grain_rate: grains.iter().map(|(a, _)| pref * a * a).collect(),
+            grain_mu: grains.iter().map(|(_, m)| m / M_P).collect(),
+        }
+    }
+
+    /// The Langevin rate used for ion k [cm³ s⁻¹].
+    pub fn langevin(&self, k: usize) -> f64 {
+        self.langevin[k]
+    }
+
+    /// Conductivities from the charged populations. `ions` are the 13 ion densities, `grains` the
+    /// (n_G+, n_G−) of each bin, ρ_n the neutral mass density and μ_n the neutral mean mass [m_p].
+    /// B = 0 gives the B → 0 limit: σ_P = σ_O, σ_H = 0 and S = 0.
+    ///
+    /// ν_jn = ρ_n⟨σv⟩_j/(m_p(μ_n+μ_j)), β_j = e B/(m_j c ν_jn) and σ_j = n_j e²/(m_j ν_jn), so that
+    /// σ_O = Σσ_j, σ_P = Σσ_j/(1+β_j²), σ_H = (ec/B)Σ s_j n_j/(1+β_j²) (Wurster 2016, eqs. 17–19 and 22–24).
+    #[allow(clippy::too_many_arguments)]
+    pub fn conductivities(
+        &self,
+        n_e: f64,
+        ions: &[f64; ion::COUNT],
+        grains: impl Iterator<Item = (f64, f64)>,
+        rho_n: f64,
+        mu_n: f64,
+        t: f64,
+        b: f64,
+        need_hall: bool,
+        need_ambi: bool,
+    ) -> Conductivities {
+        let (h3, hco, hp, e_rate) = fitted_rates(t);
+        let sqrt_t_mu = (t / mu_n).sqrt();
+        let carrier = |n: f64, positive: bool, mu: f64, rate: f64| -> Carrier {
+            let m = mu * M_P;
+            let nu = rho_n * rate / (M_P * (mu_n + mu));
+            if nu > 0.0 {
+                Carrier {
+                    n,
+                    positive,
+                    sigma: n * Q_E * Q_E / (m * nu),
+                    beta: Q_E * b / (m * C_LIGHT * nu),
+                }
+            } else {
+                // NICIL sets β = 0 where the rate vanishes (HCO⁺ above ≈ 1e4 K); the carrier then adds nothing
+                // to σ_O or σ_P but still counts in σ_H.
+                Carrier {
+                    n,
+                    positive,
+                    sigma: 0.0,
+                    beta: 0.0,
+                }
+            }
+        };
+        let mut buf = [Carrier::default(); 64];
+        let mut list: Vec<Carrier> = Vec::new();
+        let mut count = 0;
+        let mut push = |c: Carrier| {
+            if c.n > 0.0 {
+                if count < buf.len() {
+                    buf[count] = c;
+                } else {
+                    if list.is_empty() {
+                        list.extend_from_slice(&buf);
+                    }
+                    list.push(c);
+                }
+                count += 1;
+            }
+        };
+        push(carrier(n_e, false, ME_MP, e_rate));
+        for k in 0..ion::COUNT {
+            let rate = match k {
+                ion::H3P => h3,
+                ion::HCOP => hco,
+                ion::HP => hp,
+                _ => self.langevin[k],
+            };
+            push(carrier(ions[k], true, ION_MASS[k], rate));
+        }
+        for (j, (gp, gm)) in grains.enumerate() {
+            let rate = self.grain_rate[j] * sqrt_t_mu;
+            push(carrier(gp, true, self.grain_mu[j], rate));
+            push(carrier(gm, false, self.grain_mu[j], rate));
+        }
+        let carriers: &[Carrier] = if count <= buf.len() {
+            &buf[..count]
+        } else {
+            &list
+        };
+        let sigma_o: f64 = carriers.iter().map(|c| c.sigma).sum();
+        let mut out = Conductivities {
+            sigma_o,
+            ..Default::default()
+        };
+        if b == 0.0 {
+            out.sigma_p = sigma_o;
+            return out;
+        }
+        out.sigma_p = carriers
+            .iter()
+            .map(|c| c.sigma / (1.0 + c.beta * c.beta))
+            .sum();
+        if need_hall || need_ambi {
+            let (mut pos, mut neg) = (0.0, 0.0);
+            for c in carriers {
+                let v = c.n / (1.0 + c.beta * c.beta);
+                if c.positive {
+                    pos += v;
+                } else {
+                    neg += v;
+                }
+            }
+            let ecb = Q_E * C_LIGHT / b;
+            let net = pos - neg;
+            out.kappa_hall = if net != 0.0 {
+                (pos + neg) / net.abs()
+            } else {
+                f64::INFINITY
+            };
+            if net.abs() < 10.0 * EPS * pos.max(neg) {
+                out.sigma_h_zeroed = true;
+            } else {
+                out.sigma_h = ecb * net;
+            }
+        }
+        if need_ambi {
+            // S = Σ_{i<p} P_i P_p (s_iβ_i − s_pβ_p)² with P = σ_j/(1+β_j²) (exact under charge neutrality),
+            // evaluated as (ΣP)·ΣP(u − ū)², u = sβ, ū the P-weighted mean: no cancellation.
+            let total: f64 = out.sigma_p;
+            let u = |c: &Carrier| if c.positive { c.beta } else { -c.beta };
+            let mean: f64 = carriers
+                .iter()
+                .map(|c| c.sigma / (1.0 + c.beta * c.beta) * u(c))
+                .sum::<f64>()
+                / total;
+            let spread: f64 = carriers
+                .iter()
+                .map(|c| {
+                    let d = u(c) - mean;
+                    c.sigma / (1.0 + c.beta * c.beta) * d * d
+                })
+                .sum();
+            // η_AD/(c²/4π) = S/(σ_O(σ_P² + σ_H²)) = (σ_P/r)(spread/σ_O)/r with r = hypot(σ_P, σ_H).
+            let r = out.sigma_p.hypot(out.sigma_h);
+            out.ambi_ratio = if r > 0.0 && sigma_o > 0.0 {
+                (total / r) * (spread / sigma_o) / r
+            } else {
+                0.0
+            };
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::constants::M_E;
+    use approx::assert_relative_eq;
+
+    #[test]
+    fn single_carrier_pair_conductivity() {
+        // Electrons and one ion species (Mg⁺): σ_O = Σ n e²/(m ν), the classic Drude result, and with
+        // two carriers S reduces to P_e P_i (β_e + β_i)².
+        let model = CollisionModel::new(0.804, 1.3, &[]);
+        let mut ions = [0.0; ion::COUNT];
+        let n = 1e3;
+        ions[ion::MGP] = n;
+        let (rho_n, mu_n, t, b) = (1e-15, 2.3, 50.0, 1e-4);
+        let c = model.conductivities(n, &ions, std::iter::empty(), rho_n, mu_n, t, b, true, true);
+        let (_, _, _, e_rate) = fitted_rates(t);
+        let nu_e = rho_n * e_rate / (M_P * (mu_n + ME_MP));
+        let m_i = ION_MASS[ion::MGP];
+        let nu_i = rho_n * model.langevin(ion::MGP) / (M_P * (mu_n + m_i));
+        let s_e = n * Q_E * Q_E / (M_E * nu_e);
+        let s_i = n * Q_E * Q_E / (m_i * M_P * nu_i);
+        assert_relative_eq!(c.sigma_o, s_e + s_i, max_relative = 1e-14);
+        let be = Q_E * b / (M_E * C_LIGHT * nu_e);
+        let bi = Q_E * b / (m_i * M_P * C_LIGHT * nu_i);
+        let pe = s_e / (1.0 + be * be);
+        let pi = s_i / (1.0 + bi * bi);
+        assert_relative_eq!(c.sigma_p, pe + pi, max_relative = 1e-14);
+        let sh = Q_E * C_LIGHT / b * (n / (1.0 + bi * bi) - n / (1.0 + be * be));
+        assert_relative_eq!(c.sigma_h, sh, max_relative = 1e-12);
+        let s = pe * pi * (be + bi).powi(2);
+        let direct = c.sigma_o * c.sigma_p - c.sigma_p.powi(2) - c.sigma_h.powi(2);
+        assert_relative_eq!(s, direct, max_relative = 1e-8);
+        assert_relative_eq!(
+            c.ambi_ratio(),
+            s / (c.sigma_o * (c.sigma_p.powi(2) + c.sigma_h.powi(2))),
+            max_relative = 1e-13
+        );
+        // B → 0: σ_O is independent of B.
+        let c0 = model.conductivities(
+            n,
+            &ions,
+            std::iter::empty(),
+            rho_n,
+            mu_n,
+            t,
+            0.0,
+            true,
+            true,
+        );
+        assert_relative_eq!(c0.sigma_o, c.sigma_o, max_relative = 1e-15);
+        assert_eq!(c0.sigma_h, 0.0);
+    }
+}

@@ -1,0 +1,459 @@
+//! The cosmic-ray ionisation network: ζ, rate coefficients, and the rate equations f(x) = 0 with their
+//! analytic Jacobian (spec §6.2–6.4, §6.7).
+//!
+//! Unknowns, in NICIL's order: (n_G+,j, n_G−,j) for each bin j, then the ten ions H3⁺, HCO⁺, O2⁺, H⁺, He⁺,
+//! C⁺, O⁺, Si⁺, S⁺, Mg⁺. Electrons follow from charge neutrality within the network,
+//! n_e = Σ ions + Σ_j (n_G+,j − n_G−,j), and neutral grains from n_G0,j = n_G,j − n_G+,j − n_G−,j.
+use crate::constants::{ion, neutral, G_NEWTON, ION_MASS, K_B, M_E, M_P, PI, Q_E};
+use crate::grains::{focus_neutral, focus_opposite, GrainBins};
+
+/// (α [cm³ s⁻¹], β, γ [K]) of k = α (T/300)^β exp(−γ/T) for NICIL's 30 reactions (UMIST, McElroy et al.
+/// 2013; spec §6.3 table, numbered from 0 here).
+pub const REACTIONS: [(f64, f64, f64); 30] = [
+    (1.36e-9, -0.14, -3.4),   // 1  H3+ + CO → HCO+ + H2
+    (1.00e-9, 0.0, 0.0),      // 2  H3+ + Mg → Mg+ + H + H2
+    (4.36e-8, -0.52, 0.0),    // 3  H3+ + e → H2 + H
+    (2.34e-8, -0.52, 0.0),    // 4  H3+ + e → 3H
+    (2.90e-9, 0.0, 0.0),      // 5  HCO+ + Mg → Mg+ + HCO
+    (2.40e-7, -0.69, 0.0),    // 6  HCO+ + e → CO + H
+    (6.86e-10, 0.26, 224.3),  // 7  H+ + O → O+ + H
+    (2.00e-9, 0.0, 0.0),      // 8  H+ + O2 → O2+ + H
+    (9.9e-10, 0.0, 0.0),      // 9  H+ + Si → Si+ + H
+    (1.30e-9, 0.0, 0.0),      // 10 H+ + S → S+ + H
+    (1.10e-9, 0.0, 0.0),      // 11 H+ + Mg → Mg+ + H
+    (3.50e-12, -0.75, 0.0),   // 12 H+ + e → H + γ
+    (3.70e-14, 0.0, 35.0),    // 13 He+ + H2 → H+ + H + He
+    (1.60e-9, 0.0, 0.0),      // 14 He+ + CO → C+ + O + He
+    (1.10e-9, 0.0, 0.0),      // 15 He+ + O2 → O+ + O + He
+    (3.30e-9, 0.0, 0.0),      // 16 He+ + Si → Si+ + He
+    (5.36e-12, -0.50, 0.0),   // 17 He+ + e → He + γ
+    (2.10e-9, 0.0, 0.0),      // 18 C+ + Si → Si+ + C
+    (5.00e-11, 0.0, 0.0),     // 19 C+ + S → S+ + C
+    (2.36e-12, -0.29, -17.6), // 20 C+ + e → C + γ
+    (3.24e-12, -0.66, 0.0),   // 21 O+ + e → O + γ
+    (1.60e-9, 0.0, 0.0),      // 22 O2+ + Si → Si+ + O2
+    (5.4e-10, 0.0, 0.0),      // 23 O2+ + S → S+ + O2
+    (1.95e-7, -0.70, 0.0),    // 24 O2+ + e → O + O
+    (2.90e-9, 0.0, 0.0),      // 25 Si+ + Mg → Mg+ + Si
+    (4.26e-12, -0.62, 0.0),   // 26 Si+ + e → Si + γ
+    (1.60e-9, 0.0, 0.0),      // 27 S+ + Si → Si+ + S
+    (2.80e-10, 0.0, 0.0),     // 28 S+ + Mg → Mg+ + S
+    (5.49e-12, -0.59, 0.0),   // 29 S+ + e → S + γ
+    (2.78e-12, -0.68, 0.0),   // 30 Mg+ + e → Mg + γ
+];
+
+/// Ion–neutral reactions: (reaction, reactant ion, neutral partner, product ion).
+const TRANSFERS: [(usize, usize, usize, usize); 19] = [
+    (0, ion::H3P, neutral::CO, ion::HCOP),
+    (1, ion::H3P, neutral::MG, ion::MGP),
+    (4, ion::HCOP, neutral::MG, ion::MGP),
+    (6, ion::HP, neutral::O, ion::OP),
+    (7, ion::HP, neutral::O2, ion::O2P),
+    (8, ion::HP, neutral::SI, ion::SIP),
+    (9, ion::HP, neutral::S, ion::SP),
+    (10, ion::HP, neutral::MG, ion::MGP),
+    (12, ion::HEP, neutral::H2, ion::HP),
+    (13, ion::HEP, neutral::CO, ion::CP),
+    (14, ion::HEP, neutral::O2, ion::OP),
+    (15, ion::HEP, neutral::SI, ion::SIP),
+    (17, ion::CP, neutral::SI, ion::SIP),
+    (18, ion::CP, neutral::S, ion::SP),
+    (21, ion::O2P, neutral::SI, ion::SIP),
+    (22, ion::O2P, neutral::S, ion::SP),
+    (24, ion::SIP, neutral::MG, ion::MGP),
+    (26, ion::SP, neutral::SI, ion::SIP),
+    (27, ion::SP, neutral::MG, ion::MGP),
+];
+
+/// Radiative/dissociative recombination of each network ion with electrons (reaction numbers).
+const RECOMBINATION: [&[usize]; ion::N_CR] = [
+    &[2, 3],
+    &[5],
+    &[23],
+    &[11],
+    &[16],
+    &[19],
+    &[20],
+    &[25],
+    &[28],
+    &[29],
+];
+
+/// All 30 rate coefficients at T [cm³ s⁻¹], from one ln(T/300).
+pub fn rate_coefficients(t: f64) -> [f64; 30] {
+    let ln = (t / 300.0).ln();
+    REACTIONS.map(|(a, b, g)| {
+        if b == 0.0 && g == 0.0 {
+            a
+        } else {
+            a * (b * ln - g / t).exp()
+        }
+    })
+}
+
+/// ζ = ζ₀ exp(−Σ/Σ_CR) + ζ_min with the column Σ = √(k_B T ρ_gas/(π G μ_n m_p)) (Wurster 2021; spec §6.7).
+pub fn attenuated_zeta(
+    zeta0: f64,
+    zeta_min: f64,
+    sigma_cr: f64,
+    t: f64,
+    rho_gas: f64,
+    mu_n: f64,
+) -> f64 {
+    let column = (K_B * t * rho_gas / (PI * G_NEWTON * mu_n * M_P)).sqrt();
+    zeta0 * (-column / sigma_cr).exp() + zeta_min
+}
+
+/// The parts of the network that do not depend on (ρ, T): grain geometry and collision prefactors.
+#[derive(Clone, Debug)]
+pub struct NetworkModel {
+    /// Number of grain bins in the network (0 without grains).
+    pub na: usize,
+    radius: Vec<f64>,
+    /// e²/(a_j k_B)⁻¹ factor: τ_j = tau_per_t[j]·T.
+    tau_per_t: Vec<f64>,
+    /// ProbI √(8π k_B/m_i) for each network ion.
+    ion_speed: [f64; ion::N_CR],
+    /// ProbE √(8π k_B/m_e).
+    electron_speed: f64,
+    /// Grain pairs j ≤ l: (j, l, A², √(8π k_B/μ_jl), A k_B/e², a_l²/(a_j²+a_l²)).
+    pairs: Vec<(usize, usize, f64, f64, f64, f64)>,
+}
+
+/// Coefficients of one (ρ, T) point: sources, linear losses and grain rates, fixed during the Newton solve.
+#[derive(Clone, Debug, Default)]
+pub struct NetworkPoint {
+    pub source: [f64; ion::N_CR],
+    pub linear_loss: [f64; ion::N_CR],
+    pub transfer: [f64; 19],
+    pub recombination: [f64; ion::N_CR],
+    /// Grain number density per bin (after evaporation) [cm⁻³].
+    pub grain_total: Vec<f64>,
+    /// Ion capture by neutral grains, [ion][bin].
+    pub k_ion_g0: Vec<f64>,
+    /// Ion capture by negative grains, [ion][bin].
+    pub k_ion_gneg: Vec<f64>,
+    /// Electron capture by neutral grains, per bin.
+    pub k_e_g0: Vec<f64>,
+    /// Electron capture by positive grains, per bin.
+    pub k_e_gpos: Vec<f64>,
+    /// G⁺_j + G⁻_l → G0 + G0, [j][l].
+    pub k_gg: Vec<f64>,
+    /// G^±_j + G0_l → G0_j + G^±_l, [j][l] (zero on the diagonal).
+    pub k_ct: Vec<f64>,
+    /// n(H2) + 2n(H) + n(He), the scale of NICIL's floors and guesses.
+    pub scale: f64,
+}
+
+impl NetworkModel {
+    pub fn new(grains: Option<&GrainBins>, prob_i: f64, prob_e: f64) -> NetworkModel {
+        let (radius, mass): (Vec<f64>, Vec<f64>) = match grains {
+            Some(g) => (g.radius.clone(), g.mass.clone()),
+            None => (vec![], vec![]),
+        };
+        let na = radius.len();
+        let e2 = Q_E * Q_E;
+        let mut pairs = vec![];
+        for j in 0..na {
+            for l in j..na {
+                let a = radius[j] + radius[l];
+                let mu = mass[j] * mass[l] / (mass[j] + mass[l]);
+                let share = radius[l].powi(2) / (radius[j].powi(2) + radius[l].powi(2));
+                pairs.push((
+                    j,
+                    l,
+                    a * a,
+                    (8.0 * PI * K_B / mu).sqrt(),
+                    a * K_B / e2,
+                    share,
+                ));
+            }
+        }
+        NetworkModel {
+            na,
+            tau_per_t: radius.iter().map(|a| a * K_B / e2).collect(),
+            radius,
+            ion_speed: std::array::from_fn(|i| {
+                prob_i * (8.0 * PI * K_B / (ION_MASS[i] * M_P)).sqrt()
+            }),
+            electron_speed: prob_e * (8.0 * PI * K_B / M_E).sqrt(),
+            pairs,
+        }
+    }
+
+    /// Number of unknowns, 10 + 2na.
+    pub fn len(&self) -> usize {
+        ion::N_CR + 2 * self.na
+    }
+
+    /// True if the network has no unknowns (never: the ten ions are always there).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+
+    /// Fills `p` for neutral densities `n` (after thermal depletion), ζ, T and grain densities.
+    pub fn prepare(
+        &self,
+        p: &mut NetworkPoint,
+        n: &[f64; neutral::COUNT],
+        zeta: f64,
+        t: f64,
+        grain_total: &[f64],
+    ) {
+        let k = rate_coefficients(t);
+        let na = self.na;
+        p.source = [0.0; ion::N_CR];
+        p.source[ion::H3P] = 2.0 * zeta * n[neutral::H2];
+        p.source[ion::HP] = zeta * (0.0248 * n[neutral::H2] + 0.498 * n[neutral::H]);
+        p.source[ion::HEP] = 0.542 * zeta * n[neutral::HE];
+        p.source[ion::CP] = 1.92 * zeta * n[neutral::C];
+        p.source[ion::OP] = 2.83 * zeta * n[neutral::O];
+        p.linear_loss = [0.0; ion::N_CR];
+        for (m, &(r, from, partner, _)) in TRANSFERS.iter().enumerate() {
+            p.transfer[m] = k[r] * n[partner];
+            p.linear_loss[from] += p.transfer[m];
+        }
+        for (i, rs) in RECOMBINATION.iter().enumerate() {
+            p.recombination[i] = rs.iter().map(|&r| k[r]).sum();
+        }
+        p.scale = n[neutral::H2] + 2.0 * n[neutral::H] + n[neutral::HE];
+        p.grain_total.clear();
+        p.grain_total.extend_from_slice(grain_total);
+        let sqrt_t = t.sqrt();
+        p.k_ion_g0.resize(ion::N_CR * na, 0.0);
+        p.k_ion_gneg.resize(ion::N_CR * na, 0.0);
+        p.k_e_g0.resize(na, 0.0);
+        p.k_e_gpos.resize(na, 0.0);
+        for j in 0..na {
+            let tau = self.tau_per_t[j] * t;
+            let base = self.radius[j] * self.radius[j] * sqrt_t;
+            let (fn_, fo) = (focus_neutral(tau), focus_opposite(tau));
+            for i in 0..ion::N_CR {
+                p.k_ion_g0[i * na + j] = self.ion_speed[i] * base * fn_;
+                p.k_ion_gneg[i * na + j] = self.ion_speed[i] * base * fo;
+            }
+            p.k_e_g0[j] = self.electron_speed * base * fn_;
+            p.k_e_gpos[j] = self.electron_speed * base * fo;
+        }
+        p.k_gg.clear();
+        p.k_gg.resize(na * na, 0.0);
+        p.k_ct.clear();
+        p.k_ct.resize(na * na, 0.0);
+        for &(j, l, a2, speed, tau_per_t, share) in &self.pairs {
+            let tau = tau_per_t * t;
+            let v = a2 * speed * sqrt_t;
+            let kgg = v * focus_opposite(tau);
+            p.k_gg[j * na + l] = kgg;
+            p.k_gg[l * na + j] = kgg;
+            if j != l {
+                let kn = v * focus_neutral(tau);
+                p.k_ct[j * na + l] = kn * share;
+                p.k_ct[l * na + j] = kn * (1.0 - share);
+            }
+        }
+    }
+
+    /// Electron density of a network state, from charge neutrality.
+    pub fn electrons(&self, x: &[f64]) -> f64 {
+        let g: f64 = (0..self.na).map(|j| x[2 * j] - x[2 * j + 1]).sum();
+        x[2 * self.na..].iter().sum::<f64>() + g
+    }
+
+    /// Residual f(x) (production − loss of each unknown) and its Jacobian J = ∂f/∂x (row-major) at x.
+    /// Returns n_e. Follows the rate equations of spec §6.4 term by term.
+    pub fn evaluate(&self, p: &NetworkPoint, x: &[f64], f: &mut [f64], jac: &mut [f64]) -> f64 {
+        let na = self.na;
+        let n = self.len();
+        let off = 2 * na;
+        let ne = self.electrons(x);
+        f[..n].fill(0.0);
+        jac[..n * n].fill(0.0);
+        // ∂n_e/∂x_m: +1 for ions and G+, −1 for G−.
+        let dne = |m: usize| if m < off && m % 2 == 1 { -1.0 } else { 1.0 };
+        for i in 0..ion::N_CR {
+            let r = off + i;
+            let rec = p.recombination[i];
+            f[r] += p.source[i] - (p.linear_loss[i] + rec * ne) * x[r];
+            jac[r * n + r] -= p.linear_loss[i] + rec * ne;
+            let c = rec * x[r];
+            for m in 0..n {
+                jac[r * n + m] -= c * dne(m);
+            }
+        }
+        for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
+            let c = p.transfer[m];
+            f[off + to] += c * x[off + from];
+            jac[(off + to) * n + off + from] += c;
+        }
+        for j in 0..na {
+            let (gp, gm) = (2 * j, 2 * j + 1);
+            let g0 = p.grain_total[j] - x[gp] - x[gm];
+            for i in 0..ion::N_CR {
+                let r = off + i;
+                let xi = x[r];
+                // Ion + G0 → G+.
+                let k0 = p.k_ion_g0[i * na + j];
+                f[r] -= k0 * xi * g0;
+                f[gp] += k0 * xi * g0;
+                jac[r * n + r] -= k0 * g0;
+                jac[r * n + gp] += k0 * xi;
+                jac[r * n + gm] += k0 * xi;
+                jac[gp * n + r] += k0 * g0;
+                jac[gp * n + gp] -= k0 * xi;
+                jac[gp * n + gm] -= k0 * xi;
+                // Ion + G− → G0.
+                let km = p.k_ion_gneg[i * na + j];
+                f[r] -= km * xi * x[gm];
+                f[gm] -= km * xi * x[gm];
+                jac[r * n + r] -= km * x[gm];
+                jac[r * n + gm] -= km * xi;
+                jac[gm * n + r] -= km * x[gm];
+                jac[gm * n + gm] -= km * xi;
+            }
+            // e + G0 → G−.
+            let ke0 = p.k_e_g0[j];
+            f[gm] += ke0 * ne * g0;
+            for m in 0..n {
+                jac[gm * n + m] += ke0 * g0 * dne(m);
+            }
+            jac[gm * n + gp] -= ke0 * ne;
+            jac[gm * n + gm] -= ke0 * ne;
+            // e + G+ → G0.
+            let kep = p.k_e_gpos[j];
+            f[gp] -= kep * ne * x[gp];
+            for m in 0..n {
+                jac[gp * n + m] -= kep * x[gp] * dne(m);
+            }
+            jac[gp * n + gp] -= kep * ne;
+        }
+        for j in 0..na {
+            let gpj = 2 * j;
+            let gmj = 2 * j + 1;
+            for l in 0..na {
+                let gpl = 2 * l;
+                let gml = 2 * l + 1;
+                // G+_j + G−_l → G0 + G0.
+                let k = p.k_gg[j * na + l];
+                let r = k * x[gpj] * x[gml];
+                f[gpj] -= r;
+                f[gml] -= r;
+                jac[gpj * n + gpj] -= k * x[gml];
+                jac[gpj * n + gml] -= k * x[gpj];
+                jac[gml * n + gpj] -= k * x[gml];
+                jac[gml * n + gml] -= k * x[gpj];
+                if j == l {
+                    continue;
+                }
+                // Charge transfer G±_j + G0_l → G0_j + G±_l.
+                let kc = p.k_ct[j * na + l];
+                let g0l = p.grain_total[l] - x[gpl] - x[gml];
+                for (sj, sl) in [(gpj, gpl), (gmj, gml)] {
+                    let r = kc * x[sj] * g0l;
+                    f[sj] -= r;
+                    f[sl] += r;
+                    let d_own = kc * g0l;
+                    let d_other = -kc * x[sj];
+                    jac[sj * n + sj] -= d_own;
+                    jac[sl * n + sj] += d_own;
+                    jac[sj * n + gpl] -= d_other;
+                    jac[sj * n + gml] -= d_other;
+                    jac[sl * n + gpl] += d_other;
+                    jac[sl * n + gml] += d_other;
+                }
+            }
+        }
+        ne
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::composition::neutral_densities;
+    use crate::config::Config;
+    use approx::assert_relative_eq;
+
+    fn point(model: &NetworkModel, t: f64, rho: f64) -> NetworkPoint {
+        let mut p = NetworkPoint::default();
+        let n = neutral_densities(rho * 0.99 / (2.3082451254 * M_P));
+        let g = GrainBins::from_config(&Config {
+            na: model.na.max(1),
+            ..Config::default()
+        });
+        let tot: Vec<f64> = match (model.na, g) {
+            (0, _) | (_, None) => vec![],
+            (_, Some(g)) => g.number_per_rho.iter().map(|c| c * rho).collect(),
+        };
+        model.prepare(&mut p, &n, 1.2e-17, t, &tot);
+        p
+    }
+
+    /// The analytic Jacobian against central differences, for one grain size and MRN.
+    #[test]
+    fn jacobian_matches_finite_differences() {
+        for na in [0usize, 1, 4] {
+            let cfg = Config {
+                na: na.max(1),
+                ..Config::default()
+            };
+            let g = GrainBins::from_config(&cfg).unwrap();
+            let model = NetworkModel::new(if na == 0 { None } else { Some(&g) }, 1.0, 0.6);
+            let p = point(&model, 50.0, 1e-15);
+            let n = model.len();
+            let x: Vec<f64> = (0..n)
+                .map(|m| {
+                    if m < 2 * model.na {
+                        1e-3 * p.grain_total[m / 2] * (1.0 + 0.1 * m as f64)
+                    } else {
+                        1e-4 * (1.0 + m as f64)
+                    }
+                })
+                .collect();
+            let (mut f, mut jac) = (vec![0.0; n], vec![0.0; n * n]);
+            model.evaluate(&p, &x, &mut f, &mut jac);
+            let (mut fp, mut fm, mut scratch) = (vec![0.0; n], vec![0.0; n], vec![0.0; n * n]);
+            let mut worst: f64 = 0.0;
+            for c in 0..n {
+                let h = 1e-6 * x[c];
+                let mut xp = x.clone();
+                xp[c] += h;
+                model.evaluate(&p, &xp, &mut fp, &mut scratch);
+                let mut xm = x.clone();
+                xm[c] -= h;
+                model.evaluate(&p, &xm, &mut fm, &mut scratch);
+                for r in 0..n {
+                    let fd = (fp[r] - fm[r]) / (2.0 * h);
+                    let row_scale = (0..n)
+                        .map(|m| (jac[r * n + m] * x[m]).abs())
+                        .fold(0.0, f64::max);
+                    let err = (fd - jac[r * n + c]).abs() * x[c] / row_scale.max(1e-300);
+                    worst = worst.max(err);
+                }
+            }
+            eprintln!("na = {na}: worst Jacobian error relative to row scale {worst:.2e} (tolerance 1e-7)");
+            assert!(worst < 1e-7);
+        }
+    }
+
+    #[test]
+    fn rate_coefficients_at_300k_are_alpha() {
+        let k = rate_coefficients(300.0);
+        assert_relative_eq!(k[2], 4.36e-8, max_relative = 1e-15);
+        assert_relative_eq!(
+            k[6],
+            6.86e-10 * (-224.3f64 / 300.0).exp(),
+            max_relative = 1e-15
+        );
+        let k = rate_coefficients(30.0);
+        assert_relative_eq!(k[29], 2.78e-12 * 0.1f64.powf(-0.68), max_relative = 1e-14);
+    }
+
+    #[test]
+    fn zeta_attenuation_matches_closed_form() {
+        // Σ/Σ_CR = 2.0668e5 √(T ρ_gas/μ_n) in cgs for Σ_CR = 96 g cm⁻² (spec §6.7).
+        let (t, rho, mu) = (20.0, 1e-12, 2.3);
+        let z = attenuated_zeta(1.2e-17, 1.1e-22, 96.0, t, rho, mu);
+        let expect = 1.2e-17 * (-2.0668e5 * (t * rho / mu).sqrt()).exp() + 1.1e-22;
+        assert_relative_eq!(z, expect, max_relative = 1e-4);
+    }
+}

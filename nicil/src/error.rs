@@ -1,0 +1,76 @@
+//! Typed errors. Every variant names the offending value so that a caller can act on it.
+use thiserror::Error;
+
+/// A rejected configuration: the key (NICIL's own parameter name), its value and why.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum ConfigError {
+    /// A parameter fails one of NICIL's initialisation checks [V2:665-688].
+    #[error("invalid value {value} for `{key}`{}: {reason}", line.map(|l| format!(" (line {l})")).unwrap_or_default())]
+    Invalid {
+        key: &'static str,
+        value: String,
+        reason: &'static str,
+        line: Option<usize>,
+    },
+    /// The TOML text could not be read (syntax, unknown key, wrong type); the message carries line and key.
+    #[error("configuration: {0}")]
+    Parse(String),
+    /// The configuration file could not be read.
+    #[error("cannot read configuration file {path}: {message}")]
+    Io { path: String, message: String },
+}
+
+/// An input or a solve the library refuses to turn into a number.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum NicilError {
+    /// ρ ≤ 0, T < 0, B < 0, or a NaN or infinite input.
+    #[error("invalid input {name} = {value:e}: {reason}")]
+    InvalidInput {
+        name: &'static str,
+        value: f64,
+        reason: &'static str,
+    },
+    /// The caller's state was built for a different number of grain bins.
+    #[error("ionisation state holds {found} network unknowns but this library needs {expected} (na = {na})")]
+    StateSize {
+        found: usize,
+        expected: usize,
+        na: usize,
+    },
+    /// Per-bin dust fractions: wrong count, or a value outside [0, 1).
+    #[error("dust fractions: {reason} (got {value:e} at bin {bin})")]
+    DustFraction {
+        bin: usize,
+        value: f64,
+        reason: &'static str,
+    },
+    /// A result came out NaN or infinite (a bug or an input far outside the physics' range).
+    #[error("non-finite {quantity} at rho = {rho:e}, T = {temperature:e}, B = {b:e}")]
+    NonFinite {
+        quantity: &'static str,
+        rho: f64,
+        temperature: f64,
+        b: f64,
+    },
+    /// The thermal (Saha) electron density did not converge (NICIL's fatal `ierr_neTconv`).
+    #[error("thermal ionisation did not converge at rho = {rho:e}, T = {temperature:e}: n_e = {n_e:e} after {iterations} iterations")]
+    ThermalNotConverged {
+        rho: f64,
+        temperature: f64,
+        n_e: f64,
+        iterations: usize,
+    },
+}
+
+/// Checks that `value` is finite; `name` is the caller-facing name of the input.
+pub(crate) fn finite(name: &'static str, value: f64) -> Result<f64, NicilError> {
+    if value.is_finite() {
+        Ok(value)
+    } else {
+        Err(NicilError::InvalidInput {
+            name,
+            value,
+            reason: "must be finite",
+        })
+    }
+}

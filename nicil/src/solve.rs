@@ -1,0 +1,360 @@
+//! Newton–Raphson solve of the cosmic-ray network with NICIL's acceptance rules and fallback guesses
+//! (spec §6.5), a tight polishing step, and an LU factorisation with partial pivoting.
+use crate::constants::{ion, neutral, EPS, EPS2, ION_PARENT};
+use crate::cosmic_rays::{NetworkModel, NetworkPoint};
+
+/// Scratch space for one solve, reused between calls on the same thread (no allocation per point).
+#[derive(Default)]
+pub struct Workspace {
+    pub point: NetworkPoint,
+    f: Vec<f64>,
+    jac: Vec<f64>,
+    perm: Vec<usize>,
+    trial: Vec<f64>,
+    saved: Vec<f64>,
+    pub grain_total: Vec<f64>,
+}
+
+impl Workspace {
+    fn ensure(&mut self, n: usize) {
+        self.f.resize(n, 0.0);
+        self.jac.resize(n * n, 0.0);
+        self.perm.resize(n, 0);
+        self.trial.resize(n, 0.0);
+        self.saved.resize(n, 0.0);
+    }
+}
+
+/// Solver controls (NICIL's `NRtol`, `NRctrmax`, `MPtol`).
+#[derive(Clone, Copy, Debug)]
+pub struct NewtonControls {
+    pub tol: f64,
+    pub max_iter: usize,
+    pub mp_tol: f64,
+}
+
+/// Which guess the network converged from, NICIL's `itry`: −1 the incoming state, g ≥ 0 fallback g,
+/// [`GAVE_UP`] none.
+pub type Itry = i32;
+/// `itry` when every guess failed.
+pub const GAVE_UP: Itry = 262;
+
+/// Result of [`solve_network`].
+#[derive(Clone, Copy, Debug)]
+pub struct NetworkSolution {
+    pub itry: Itry,
+    /// Newton iterations over all guesses.
+    pub iterations: usize,
+    /// Electron density of the accepted state (ε if NICIL's round-off rule replaced a tiny negative).
+    pub n_e: f64,
+}
+
+/// In-place LU factorisation P A = L U with partial pivoting (Golub & Van Loan, Alg. 3.4.1).
+/// Fails if a pivot is zero or not finite.
+pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), ()> {
+    for (i, p) in perm.iter_mut().enumerate().take(n) {
+        *p = i;
+    }
+    for k in 0..n {
+        let mut piv = k;
+        let mut big = a[k * n + k].abs();
+        for r in k + 1..n {
+            let v = a[r * n + k].abs();
+            if v > big {
+                big = v;
+                piv = r;
+            }
+        }
+        if big == 0.0 || !big.is_finite() {
+            return Err(());
+        }
+        if piv != k {
+            for c in 0..n {
+                a.swap(k * n + c, piv * n + c);
+            }
+            perm.swap(k, piv);
+        }
+        let inv = 1.0 / a[k * n + k];
+        for r in k + 1..n {
+            let l = a[r * n + k] * inv;
+            if l != 0.0 {
+                a[r * n + k] = l;
+                let (top, bottom) = a.split_at_mut(r * n);
+                let urow = &top[k * n + k + 1..k * n + n];
+                let row = &mut bottom[k + 1..n];
+                for (x, u) in row.iter_mut().zip(urow) {
+                    *x -= l * u;
+                }
+            } else {
+                a[r * n + k] = 0.0;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Solves L U x = P b in place (b is overwritten by x); `tmp` has length n.
+pub fn lu_solve(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
+    for i in 0..n {
+        tmp[i] = b[perm[i]];
+    }
+    for i in 0..n {
+        let s: f64 = (0..i).map(|k| a[i * n + k] * tmp[k]).sum();
+        tmp[i] -= s;
+    }
+    for i in (0..n).rev() {
+        let s: f64 = (i + 1..n).map(|k| a[i * n + k] * tmp[k]).sum();
+        tmp[i] = (tmp[i] - s) / a[i * n + i];
+    }
+    b[..n].copy_from_slice(&tmp[..n]);
+}
+
+/// One Newton iteration x ← x − J⁻¹f with NICIL's floors. Returns (all components converged at `tol`,
+/// largest relative change), or `Err` on a singular Jacobian, a non-finite value or |x| > 10N.
+fn newton_step(
+    model: &NetworkModel,
+    ws: &mut Workspace,
+    x: &mut [f64],
+    tol: f64,
+) -> Result<(bool, f64), ()> {
+    let n = model.len();
+    let Workspace {
+        point,
+        f,
+        jac,
+        perm,
+        trial,
+        ..
+    } = ws;
+    model.evaluate(point, x, f, jac);
+    lu_factor(jac, n, perm)?;
+    lu_solve(jac, n, perm, f, trial);
+    let scale = point.scale;
+    let floor = EPS2 * scale;
+    let mut converged = true;
+    let mut change: f64 = 0.0;
+    for i in 0..n {
+        let old = x[i];
+        let mut new = old - f[i];
+        if !new.is_finite() || new.abs() > 10.0 * scale {
+            return Err(());
+        }
+        if new != 0.0 && new.abs() < floor {
+            new = 0.0;
+        } else {
+            let d = (old - new).abs();
+            if d > tol * old.abs() {
+                converged = false;
+            }
+            if old != 0.0 {
+                change = change.max(d / old.abs());
+            } else if d != 0.0 {
+                change = f64::INFINITY;
+            }
+        }
+        x[i] = new;
+    }
+    Ok((converged, change))
+}
+
+/// NICIL's acceptance test [V2:1539-1563]: neutral grains ≥ 0, n_e > 0 (a tiny negative is round-off and
+/// becomes ε), and tiny negative components zeroed. Returns the accepted n_e.
+fn accept(model: &NetworkModel, p: &NetworkPoint, x: &mut [f64], mp_tol: f64) -> Option<f64> {
+    let na = model.na;
+    for j in 0..na {
+        if p.grain_total[j] - x[2 * j] - x[2 * j + 1] < 0.0 {
+            return None;
+        }
+    }
+    let xmax = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let mut ne = model.electrons(x);
+    if ne < 0.0 {
+        if ne.abs() < mp_tol * xmax {
+            ne = EPS;
+        } else {
+            return None;
+        }
+    }
+    for v in x.iter_mut() {
+        if *v < 0.0 {
+            if v.abs() < mp_tol * xmax {
+                *v = 0.0;
+            } else {
+                return None;
+            }
+        }
+    }
+    Some(ne)
+}
+
+/// Newton iterations from the current x; Ok(iterations) if converged and accepted.
+fn iterate(
+    model: &NetworkModel,
+    ws: &mut Workspace,
+    x: &mut [f64],
+    c: NewtonControls,
+    used: &mut usize,
+) -> Option<f64> {
+    for _ in 0..c.max_iter {
+        *used += 1;
+        match newton_step(model, ws, x, c.tol) {
+            Err(()) => return None,
+            Ok((false, _)) => continue,
+            Ok((true, change)) => {
+                let ne = accept(model, &ws.point, x, c.mp_tol)?;
+                return Some(polish(model, ws, x, c, change, ne, used));
+            }
+        }
+    }
+    None
+}
+
+/// After convergence at NRtol, continue Newton while the relative change exceeds 1e-13 (at most three
+/// steps), keeping the last accepted state if a step fails. Newton converges quadratically, so this costs
+/// one step from a cold start and none from a converged warm start, and it removes the 1e-8-level
+/// error that NICIL's default tolerance leaves (the tables' `_tight` twins are solved to 1e-14).
+fn polish(
+    model: &NetworkModel,
+    ws: &mut Workspace,
+    x: &mut [f64],
+    c: NewtonControls,
+    mut change: f64,
+    mut ne: f64,
+    used: &mut usize,
+) -> f64 {
+    let n = model.len();
+    let mut saved = std::mem::take(&mut ws.saved);
+    for _ in 0..3 {
+        if change <= 1e-13 {
+            break;
+        }
+        saved[..n].copy_from_slice(&x[..n]);
+        *used += 1;
+        let ok = newton_step(model, ws, x, 1e-13).ok().and_then(|(_, ch)| {
+            change = ch;
+            accept(model, &ws.point, x, c.mp_tol)
+        });
+        match ok {
+            Some(e) => ne = e,
+            None => {
+                x[..n].copy_from_slice(&saved[..n]);
+                break;
+            }
+        }
+    }
+    ws.saved = saved;
+    ne
+}
+
+/// Fills x with NICIL's fallback guess g = 0..=261 [V2:1566-1620].
+fn fallback_guess(
+    model: &NetworkModel,
+    p: &NetworkPoint,
+    neutrals: &[f64; neutral::COUNT],
+    g: usize,
+    x: &mut [f64],
+) {
+    let na = model.na;
+    let off = 2 * na;
+    let big_n = p.scale;
+    let parents = |x: &mut [f64], factor: f64| {
+        for i in 0..ion::N_CR {
+            x[off + i] = ION_PARENT[i].map_or(0.0, |k| factor * neutrals[k]);
+        }
+    };
+    let grains = |x: &mut [f64], factor: f64| {
+        for j in 0..na {
+            x[2 * j] = factor * p.grain_total[j];
+            x[2 * j + 1] = factor * p.grain_total[j];
+        }
+    };
+    match g {
+        0 => {
+            x.fill(1e-12 * big_n);
+            // As NICIL: H⁺ and He⁺ both start at the He density.
+            x[off + ion::HP] = neutrals[neutral::HE];
+            x[off + ion::HEP] = neutrals[neutral::HE];
+        }
+        1..=256 => {
+            let i2 = (g - 1) / 16 + 1;
+            let i1 = (g - 1) % 16 + 1;
+            parents(x, 10f64.powi(-(i1 as i32)));
+            grains(x, 10f64.powi(-(i2 as i32)));
+        }
+        257 => x.fill(big_n),
+        258 => x.fill(1e-12 * big_n),
+        259 => x.fill(1e-32 * big_n),
+        260 => {
+            parents(x, 1.0);
+            grains(x, 1.0);
+        }
+        _ => {
+            parents(x, 10.0);
+            grains(x, 10.0);
+        }
+    }
+}
+
+/// Solves the network from the incoming state x (if not all zero), then from each fallback guess.
+/// On total failure x is zeroed and `itry` = [`GAVE_UP`].
+pub fn solve_network(
+    model: &NetworkModel,
+    ws: &mut Workspace,
+    neutrals: &[f64; neutral::COUNT],
+    x: &mut [f64],
+    c: NewtonControls,
+) -> NetworkSolution {
+    let n = model.len();
+    ws.ensure(n);
+    let mut used = 0;
+    if x.iter().any(|&v| v != 0.0) && x.iter().all(|v| v.is_finite()) {
+        if let Some(ne) = iterate(model, ws, x, c, &mut used) {
+            return NetworkSolution {
+                itry: -1,
+                iterations: used,
+                n_e: ne,
+            };
+        }
+    }
+    for g in 0..GAVE_UP as usize {
+        fallback_guess(model, &ws.point, neutrals, g, x);
+        if let Some(ne) = iterate(model, ws, x, c, &mut used) {
+            return NetworkSolution {
+                itry: g as Itry,
+                iterations: used,
+                n_e: ne,
+            };
+        }
+    }
+    x.fill(0.0);
+    NetworkSolution {
+        itry: GAVE_UP,
+        iterations: used,
+        n_e: 0.0,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lu_solves_a_system_that_needs_pivoting() {
+        let n = 3;
+        let a0 = [0.0, 2.0, 1.0, 1.0, 1.0, 1.0, 4.0, -1.0, 3.0];
+        let x_true = [1.0, -2.0, 0.5];
+        let mut b: Vec<f64> = (0..n)
+            .map(|r| (0..n).map(|c| a0[r * n + c] * x_true[c]).sum())
+            .collect();
+        let mut a = a0.to_vec();
+        let mut perm = vec![0; n];
+        lu_factor(&mut a, n, &mut perm).unwrap();
+        let mut tmp = vec![0.0; n];
+        lu_solve(&a, n, &perm, &mut b, &mut tmp);
+        for i in 0..n {
+            assert!((b[i] - x_true[i]).abs() < 1e-14, "{b:?}");
+        }
+        let mut singular = vec![1.0, 2.0, 2.0, 4.0];
+        assert!(lu_factor(&mut singular, 2, &mut perm).is_err());
+    }
+}
