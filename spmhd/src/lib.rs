@@ -24,6 +24,7 @@ pub mod cleaning;
 pub mod density;
 pub mod derivs;
 pub mod diagnostics;
+pub mod dump;
 pub mod eos;
 pub mod error;
 pub mod force;
@@ -33,7 +34,9 @@ pub mod neighbours;
 pub mod particles;
 pub mod physics;
 pub mod resistivity;
+pub mod scene;
 pub mod setups;
+pub mod simulation;
 pub mod timestep;
 pub mod vec3;
 pub mod viscosity;
@@ -42,3 +45,5 @@ pub use error::{Result, SpmhdError};
 
 #[cfg(test)]
 mod test_derivs;
+#[cfg(test)]
+mod test_evolve;

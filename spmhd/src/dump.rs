@@ -1,0 +1,255 @@
+//! Snapshot dumps that restart a run exactly.
+//!
+//! Binary, little-endian: magic `SPMHDDMP`, version u32, then time, the three timestep limits (f64), step (u64),
+//! the domain, presence flags, and every per-particle array including the rates of the last force
+//! evaluation (the KDK leapfrog's first kick uses them). Written to `<path>.tmp`, synced, then
+//! renamed, so an interrupted write never leaves a truncated dump under the final name.
+use crate::error::{Result, SpmhdError};
+use crate::neighbours::Domain;
+use crate::particles::{Cleaning, Magnetic, Particles, Thermal};
+use crate::vec3::Vec3;
+use std::io::{Read, Write};
+use std::path::Path;
+
+const MAGIC: &[u8; 8] = b"SPMHDDMP";
+const VERSION: u32 = 1;
+
+/// Everything a dump holds.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Snapshot {
+    pub time: f64,
+    pub dt_next: crate::timestep::Timesteps,
+    pub step: u64,
+    pub domain: Domain,
+    pub particles: Particles,
+}
+
+struct W(Vec<u8>);
+impl W {
+    fn f(&mut self, x: f64) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn u(&mut self, x: u64) {
+        self.0.extend_from_slice(&x.to_le_bytes());
+    }
+    fn s(&mut self, v: &[f64]) {
+        self.u(v.len() as u64);
+        for &x in v {
+            self.f(x);
+        }
+    }
+    fn v(&mut self, v: &[Vec3]) {
+        self.u(v.len() as u64);
+        for x in v {
+            for &c in x {
+                self.f(c);
+            }
+        }
+    }
+}
+
+struct R<'a> {
+    b: &'a [u8],
+    at: usize,
+    path: &'a str,
+}
+impl R<'_> {
+    fn err(&self, why: &str) -> SpmhdError {
+        SpmhdError::Dump {
+            path: self.path.into(),
+            why: format!("{why} at byte {}", self.at),
+        }
+    }
+    fn take(&mut self, n: usize) -> Result<&[u8]> {
+        if self.at + n > self.b.len() {
+            return Err(self.err("truncated"));
+        }
+        let s = &self.b[self.at..self.at + n];
+        self.at += n;
+        Ok(s)
+    }
+    fn f(&mut self) -> Result<f64> {
+        Ok(f64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+    }
+    fn u(&mut self) -> Result<u64> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+    }
+    fn len(&mut self) -> Result<usize> {
+        let n = self.u()? as usize;
+        if n > (self.b.len() - self.at) / 8 {
+            return Err(self.err("array length larger than the file"));
+        }
+        Ok(n)
+    }
+    fn s(&mut self) -> Result<Vec<f64>> {
+        let n = self.len()?;
+        (0..n).map(|_| self.f()).collect()
+    }
+    fn v(&mut self) -> Result<Vec<Vec3>> {
+        let n = self.len()?;
+        (0..n)
+            .map(|_| Ok([self.f()?, self.f()?, self.f()?]))
+            .collect()
+    }
+}
+
+pub fn write(path: &Path, snap: &Snapshot) -> Result<()> {
+    let p = &snap.particles;
+    let mut w = W(Vec::with_capacity(p.len() * 300));
+    w.0.extend_from_slice(MAGIC);
+    w.0.extend_from_slice(&VERSION.to_le_bytes());
+    w.f(snap.time);
+    w.f(snap.dt_next.courant);
+    w.f(snap.dt_next.force);
+    w.f(snap.dt_next.cleaning);
+    w.u(snap.step);
+    for d in 0..3 {
+        w.f(snap.domain.lo[d]);
+        w.f(snap.domain.hi[d]);
+        w.u(snap.domain.periodic[d] as u64);
+    }
+    let flags = p.thermal.is_some() as u64
+        | (p.mhd.is_some() as u64) << 1
+        | (p.mhd.as_ref().is_some_and(|m| m.cleaning.is_some()) as u64) << 2;
+    w.u(flags);
+    for v in [&p.x, &p.v, &p.a, &p.curlv] {
+        w.v(v);
+    }
+    for s in [
+        &p.m,
+        &p.h,
+        &p.rho,
+        &p.omega,
+        &p.divv,
+        &p.pressure,
+        &p.cs,
+        &p.alpha,
+        &p.ddivvdt,
+        &p.alpha_loc,
+    ] {
+        w.s(s);
+    }
+    if let Some(t) = &p.thermal {
+        w.s(&t.u);
+        w.s(&t.dudt);
+    }
+    if let Some(m) = &p.mhd {
+        for v in [&m.b_rho, &m.db_rho_dt, &m.b, &m.curlb] {
+            w.v(v);
+        }
+        w.s(&m.divb);
+        w.s(&m.gradb);
+        if let Some(c) = &m.cleaning {
+            w.s(&c.psi);
+            w.s(&c.dpsidt);
+        }
+    }
+    let io = |e| SpmhdError::Io {
+        path: path.display().to_string(),
+        source: e,
+    };
+    let tmp = path.with_extension("tmp");
+    {
+        let mut f = std::fs::File::create(&tmp).map_err(io)?;
+        f.write_all(&w.0).map_err(io)?;
+        f.sync_all().map_err(io)?;
+    }
+    std::fs::rename(&tmp, path).map_err(io)?;
+    Ok(())
+}
+
+pub fn read(path: &Path) -> Result<Snapshot> {
+    let name = path.display().to_string();
+    let mut bytes = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_to_end(&mut bytes))
+        .map_err(|e| SpmhdError::Io {
+            path: name.clone(),
+            source: e,
+        })?;
+    let mut r = R {
+        b: &bytes,
+        at: 0,
+        path: &name,
+    };
+    if r.take(8)? != MAGIC {
+        return Err(r.err("not an spmhd dump (bad magic)"));
+    }
+    let ver = u32::from_le_bytes(r.take(4)?.try_into().unwrap());
+    if ver != VERSION {
+        return Err(r.err(&format!("version {ver}, this build reads {VERSION}")));
+    }
+    let time = r.f()?;
+    let dt_next = crate::timestep::Timesteps {
+        courant: r.f()?,
+        force: r.f()?,
+        cleaning: r.f()?,
+    };
+    let step = r.u()?;
+    let mut domain = Domain {
+        lo: [0.0; 3],
+        hi: [0.0; 3],
+        periodic: [false; 3],
+    };
+    for d in 0..3 {
+        domain.lo[d] = r.f()?;
+        domain.hi[d] = r.f()?;
+        domain.periodic[d] = r.u()? != 0;
+    }
+    let flags = r.u()?;
+    let mut p = Particles {
+        x: r.v()?,
+        v: r.v()?,
+        a: r.v()?,
+        curlv: r.v()?,
+        ..Default::default()
+    };
+    p.m = r.s()?;
+    p.h = r.s()?;
+    p.rho = r.s()?;
+    p.omega = r.s()?;
+    p.divv = r.s()?;
+    p.pressure = r.s()?;
+    p.cs = r.s()?;
+    p.alpha = r.s()?;
+    p.ddivvdt = r.s()?;
+    p.alpha_loc = r.s()?;
+    if flags & 1 != 0 {
+        p.thermal = Some(Thermal {
+            u: r.s()?,
+            dudt: r.s()?,
+        });
+    }
+    if flags & 2 != 0 {
+        let mut m = Magnetic {
+            b_rho: r.v()?,
+            db_rho_dt: r.v()?,
+            b: r.v()?,
+            curlb: r.v()?,
+            divb: r.s()?,
+            gradb: r.s()?,
+            cleaning: None,
+        };
+        if flags & 4 != 0 {
+            m.cleaning = Some(Cleaning {
+                psi: r.s()?,
+                dpsidt: r.s()?,
+            });
+        }
+        p.mhd = Some(m);
+    }
+    if r.at != bytes.len() {
+        return Err(r.err("trailing bytes"));
+    }
+    let n = p.x.len();
+    if p.v.len() != n || p.m.len() != n || p.h.len() != n {
+        return Err(r.err("array lengths disagree"));
+    }
+    Ok(Snapshot {
+        time,
+        dt_next,
+        step,
+        domain,
+        particles: p,
+    })
+}

@@ -1,0 +1,217 @@
+//! Scenes (TOML): setup + physics + run control + outputs.
+//!
+//! ```toml
+//! [setup]
+//! type = "circular_alfven"
+//! nx = 32
+//! [physics]
+//! kernel = "cubic"
+//! eos = { type = "adiabatic", gamma = 1.6666666666666667 }
+//! viscosity = { type = "none" }
+//! [physics.mhd]
+//! resistivity = { type = "none" }
+//! [run]
+//! t_end = 1.0
+//! [output]
+//! dir = "out/alfven"
+//! dump_interval = 0.5
+//! ```
+//! Unknown keys are errors; toml's message names the key, line and column.
+use crate::error::{invalid, Result, SpmhdError};
+use crate::physics::Physics;
+use crate::setups::Setup;
+use crate::timestep::TimestepParams;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    #[serde(default)]
+    pub name: Option<String>,
+    pub setup: Setup,
+    pub physics: Physics,
+    pub run: RunControl,
+    #[serde(default)]
+    pub output: Output,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunControl {
+    pub t_end: f64,
+    /// Upper limit on dt (default: no limit).
+    #[serde(default)]
+    pub dt_max: Option<f64>,
+    /// Fixed dt instead of the computed one (the run stops with an error if the computed step is
+    /// ever smaller, as Phantom's fixed-step tests do).
+    #[serde(default)]
+    pub dt_fixed: Option<f64>,
+    /// Phantom's velocity iteration tolerance tol_v (absent: off).
+    #[serde(default)]
+    pub tol_v: Option<f64>,
+    #[serde(default)]
+    pub max_steps: Option<u64>,
+    #[serde(default)]
+    pub timestep: TimestepParams,
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Output {
+    /// Directory for the log and dumps (created).
+    #[serde(default = "default_dir")]
+    pub dir: String,
+    /// Simulated time between dumps (absent: only the final dump).
+    #[serde(default)]
+    pub dump_interval: Option<f64>,
+    /// Log every n-th step (default 1).
+    #[serde(default = "one")]
+    pub log_every: u64,
+}
+
+fn default_dir() -> String {
+    "out".into()
+}
+fn one() -> u64 {
+    1
+}
+
+impl Default for Output {
+    fn default() -> Self {
+        Output {
+            dir: default_dir(),
+            dump_interval: None,
+            log_every: 1,
+        }
+    }
+}
+
+impl Scene {
+    /// Parse and validate a scene.
+    pub fn from_toml(text: &str) -> Result<Scene> {
+        let scene: Scene = toml::from_str(text).map_err(|e| SpmhdError::Scene(e.to_string()))?;
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        self.physics.validate()?;
+        let r = &self.run;
+        if !(r.t_end > 0.0 && r.t_end.is_finite()) {
+            return Err(invalid("run.t_end", r.t_end, "must be > 0"));
+        }
+        for (k, v) in [
+            ("run.dt_max", r.dt_max),
+            ("run.dt_fixed", r.dt_fixed),
+            ("run.tol_v", r.tol_v),
+        ] {
+            if let Some(v) = v {
+                if !(v > 0.0 && v.is_finite()) {
+                    return Err(invalid(k, v, "must be > 0"));
+                }
+            }
+        }
+        if let Some(d) = self.output.dump_interval {
+            if !(d > 0.0 && d.is_finite()) {
+                return Err(invalid("output.dump_interval", d, "must be > 0"));
+            }
+        }
+        if self.output.log_every == 0 {
+            return Err(invalid("output.log_every", 0, "must be ≥ 1"));
+        }
+        let ts = &r.timestep;
+        if !(ts.c_cour > 0.0 && ts.c_cour <= 1.0) {
+            return Err(invalid(
+                "run.timestep.c_cour",
+                ts.c_cour,
+                "must be in (0, 1]",
+            ));
+        }
+        if !(ts.c_force > 0.0 && ts.c_force <= 1.0) {
+            return Err(invalid(
+                "run.timestep.c_force",
+                ts.c_force,
+                "must be in (0, 1]",
+            ));
+        }
+        match &self.setup {
+            Setup::StandingAlfven { nx, .. }
+            | Setup::CircularAlfven { nx, .. }
+            | Setup::OrszagTang { nx, .. }
+            | Setup::CurrentLoop { nx, .. } => {
+                if *nx < 4 {
+                    return Err(invalid("setup.nx", nx, "must be ≥ 4"));
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GOOD: &str = r#"
+[setup]
+type = "circular_alfven"
+nx = 16
+[physics]
+eos = { type = "adiabatic", gamma = 1.6666666666666667 }
+viscosity = { type = "none" }
+[physics.mhd]
+resistivity = { type = "tricco_price2013_averaged" }
+[run]
+t_end = 1.0
+"#;
+
+    #[test]
+    fn parses_and_defaults() {
+        let s = Scene::from_toml(GOOD).unwrap();
+        let m = s.physics.mhd.as_ref().unwrap();
+        assert_eq!(
+            m.resistivity,
+            crate::physics::Resistivity::TriccoPrice2013Averaged { alpha_max: 1.0 }
+        );
+        assert!(
+            m.cleaning.is_none(),
+            "cleaning is off unless the scene names it"
+        );
+        assert_eq!(s.physics.kernel, crate::kernel::KernelKind::Cubic);
+    }
+
+    #[test]
+    fn unknown_key_is_named_with_its_line() {
+        // Inside a tagged table (`[setup]`) toml points at the table's line ...
+        let bad = GOOD.replace("nx = 16", "nx = 16\nnz = 3");
+        let e = Scene::from_toml(&bad).unwrap_err().to_string();
+        eprintln!("{e}");
+        assert!(
+            e.contains("unknown field `nz`") && e.contains("line 2"),
+            "{e}"
+        );
+        // ... and for a plain table too (toml 0.8 reports the table header line).
+        let bad = GOOD.replace("t_end = 1.0", "t_end = 1.0\nt_stop = 2.0");
+        let e = Scene::from_toml(&bad).unwrap_err().to_string();
+        eprintln!("{e}");
+        assert!(
+            e.contains("unknown field `t_stop`") && e.contains("line 12"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn invalid_value_is_named() {
+        let bad = GOOD.replace("t_end = 1.0", "t_end = -1.0");
+        let e = Scene::from_toml(&bad).unwrap_err().to_string();
+        assert!(e.contains("run.t_end") && e.contains("-1"), "{e}");
+        let bad = GOOD.replace("gamma = 1.6666666666666667", "gamma = 0.5");
+        let e = Scene::from_toml(&bad).unwrap_err().to_string();
+        assert!(e.contains("eos.gamma") && e.contains("0.5"), "{e}");
+        let bad = GOOD.replace(
+            "viscosity = { type = \"none\" }",
+            "conductivity = 1.0\neos2 = 1",
+        );
+        assert!(Scene::from_toml(&bad).is_err());
+    }
+}

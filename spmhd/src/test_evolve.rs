@@ -1,0 +1,170 @@
+//! Time-integration tests: uniform motion (Phantom `test_step`), the circularly polarised Alfvén
+//! wave after one period (error and energy conservation), and exact restart from a dump.
+use crate::derivs::derivs;
+use crate::eos::Eos;
+use crate::integrate::step;
+use crate::kernel::KernelKind;
+use crate::neighbours::Domain;
+use crate::particles::Particles;
+use crate::physics::{Cleaning, Mhd, Physics, Resistivity, Viscosity};
+use crate::scene::{Output, RunControl, Scene};
+use crate::setups::lattice::{lattice, Lattice};
+use crate::setups::waves::circular_alfven_l1;
+use crate::setups::Setup;
+use crate::simulation::Simulation;
+use crate::timestep::TimestepParams;
+use crate::vec3::norm2;
+
+#[test]
+fn uniformly_moving_lattice_has_exactly_zero_derivatives() {
+    // 16³ cubic lattice moving with v = (1,1,1), P = 0 (u = 0), B = 0, ψ = 0, Cullen–Dehnen
+    // viscosity, Price resistivity and cleaning on; 10 steps of dt = 0.2 cross the periodic box.
+    // h must stay at its lattice value (tol 3e-4, Phantom's) and every rate must be exactly 0.
+    let ph = Physics {
+        kernel: KernelKind::Cubic,
+        hfact: None,
+        tol_h: 1e-5,
+        eos: Eos::Adiabatic { gamma: 5.0 / 3.0 },
+        viscosity: Viscosity::default(),
+        conductivity: Some(1.0),
+        mhd: Some(Mhd {
+            cleaning: Some(Cleaning::default()),
+            ..Mhd::default()
+        }),
+    };
+    let dom = Domain::periodic_box([0.0; 3], [1.0; 3]);
+    let x = lattice(Lattice::Cubic, &dom, 16).unwrap();
+    let mut p = Particles::new(x.len(), &ph);
+    let h0 = 1.2 / 16.0;
+    for i in 0..x.len() {
+        p.x[i] = x[i];
+        p.v[i] = [1.0, 1.0, 1.0];
+        p.m[i] = 1.0 / x.len() as f64;
+        p.h[i] = h0;
+    }
+    let ts = TimestepParams::default();
+    derivs(&mut p, &dom, &ph, &ts).unwrap();
+    let mut worst_h: f64 = 0.0;
+    for _ in 0..10 {
+        step(&mut p, &dom, &ph, &ts, 0.2, None).unwrap();
+        worst_h = worst_h.max(p.h.iter().map(|h| (h / h0 - 1.0).abs()).fold(0.0, f64::max));
+        let m = p.mhd.as_ref().unwrap();
+        let c = m.cleaning.as_ref().unwrap();
+        let t = p.thermal.as_ref().unwrap();
+        for i in 0..p.len() {
+            assert_eq!(norm2(p.a[i]), 0.0, "dv/dt at {i}");
+            assert_eq!(t.dudt[i], 0.0, "du/dt at {i}");
+            assert_eq!(norm2(m.db_rho_dt[i]), 0.0, "d(B/rho)/dt at {i}");
+            assert_eq!(c.dpsidt[i], 0.0, "dpsi/dt at {i}");
+        }
+    }
+    eprintln!("uniform motion: max |h/h0 − 1| over 10 steps = {worst_h:.3e} (tol 3e-4); all rates exactly 0");
+    assert!(worst_h < 3e-4);
+}
+
+fn alfven_scene(nx: usize, dissipative: bool) -> Scene {
+    Scene {
+        name: Some("alfven-test".into()),
+        setup: Setup::CircularAlfven {
+            nx,
+            ny: 8,
+            amplitude: 0.1,
+            pressure: 0.1,
+        },
+        physics: Physics {
+            kernel: KernelKind::Cubic,
+            hfact: None,
+            tol_h: 1e-4,
+            eos: Eos::Adiabatic { gamma: 5.0 / 3.0 },
+            viscosity: if dissipative {
+                Viscosity::default()
+            } else {
+                Viscosity::None
+            },
+            conductivity: None,
+            mhd: Some(Mhd {
+                resistivity: if dissipative {
+                    Resistivity::Price2018 { alpha_b: 1.0 }
+                } else {
+                    Resistivity::None
+                },
+                cleaning: dissipative.then(Cleaning::default),
+                ..Mhd::default()
+            }),
+        },
+        run: RunControl {
+            t_end: 1.0,
+            dt_max: None,
+            dt_fixed: None,
+            tol_v: None,
+            max_steps: None,
+            timestep: TimestepParams::default(),
+        },
+        output: Output::default(),
+    }
+}
+
+#[test]
+fn circular_alfven_wave_after_one_period() {
+    // Exact solution: B_y = 0.1 sin(2π(x + t)); after one period the wave is back where it
+    // started. Non-dissipative (α = 0, β = 0, α_B = 0, no cleaning): L1(B_y) and total energy
+    // conservation |ΔE/E|; dissipative (Cullen–Dehnen, Price 2018 resistivity, cleaning): L1 only.
+    // Tolerances: ~1.3× the figures measured when the test was written (1.47e-2, 6.87e-3,
+    // 7.06e-3 dissipative); the error must also fall with resolution.
+    let mut l1s = Vec::new();
+    for (nx, dissipative, tol_l1) in [(16, false, 1.9e-2), (32, false, 9e-3), (32, true, 9.5e-3)] {
+        let mut sim = Simulation::new(alfven_scene(nx, dissipative)).unwrap();
+        let e0 = sim.initial.total;
+        let mut de: f64 = 0.0;
+        while !sim.finished() {
+            let r = sim.advance(None).unwrap();
+            de = de.max((r.energies.total - e0).abs() / e0);
+        }
+        let l1 = circular_alfven_l1(&sim.particles, 0.1, sim.time);
+        eprintln!(
+            "circular Alfvén nx = {nx} ({} particles, {} steps, dissipative {dissipative}): L1(B_y) = {l1:.3e} (tol {tol_l1:.1e}), max |ΔE/E| = {de:.2e}",
+            sim.particles.len(),
+            sim.step
+        );
+        assert!(l1 < tol_l1, "L1 {l1}");
+        if !dissipative {
+            // Leapfrog energy error, O(dt²): measured 7.1e-5 (16) and 1.3e-5 (32).
+            assert!(de < 1e-4, "energy error {de}");
+        }
+        l1s.push(l1);
+    }
+    let order = (l1s[0] / l1s[1]).log2();
+    eprintln!("circular Alfvén L1 order between nx = 16 and 32: {order:.2} (min 0.8)");
+    assert!(order > 0.8);
+}
+
+#[test]
+fn restart_from_dump_reproduces_the_run_bitwise() {
+    let dir = std::env::temp_dir().join(format!("spmhd-restart-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("dump_00005.bin");
+    let mut scene = alfven_scene(16, true);
+    scene.run.tol_v = Some(1e-2);
+    let mut a = Simulation::new(scene.clone()).unwrap();
+    for _ in 0..10 {
+        a.advance(None).unwrap();
+    }
+    let mut b = Simulation::new(scene.clone()).unwrap();
+    for _ in 0..5 {
+        b.advance(None).unwrap();
+    }
+    b.write_dump(&path).unwrap();
+    drop(b);
+    let mut c = Simulation::from_dump(scene, &path).unwrap();
+    assert_eq!(c.step, 5);
+    for _ in 0..5 {
+        c.advance(None).unwrap();
+    }
+    assert_eq!(a.time, c.time);
+    assert_eq!(a.particles, c.particles, "restarted run differs");
+    eprintln!(
+        "restart: 10 steps straight = 5 + dump + 5, bitwise (t = {})",
+        c.time
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
