@@ -18,10 +18,12 @@ pub fn h2_dissociation_constant(t: f64, chi_k: f64) -> f64 {
 /// of N x² + K x − K = 0, x = 1 if 8e7 N < K, and x = 0 below T = `threshold`·χ_diss [V2:2171-2202].
 ///
 /// x = 2K/(K + √(K(K+4N))) and 1 − x = 4KN/(K + √(K(K+4N)))² are the cancellation-free forms of the root.
-pub fn dissociate_h2(n: &mut [f64; neutral::COUNT], t: f64, chi_k: f64, threshold: f64) {
+/// Returns K/(2N(1−x)), the factor by which NICIL's own form (√(K(K+4N)) − K)/(2N) amplifies rounding
+/// in n(H2) (1 when nothing is dissociated).
+pub fn dissociate_h2(n: &mut [f64; neutral::COUNT], t: f64, chi_k: f64, threshold: f64) -> f64 {
     let big_n = n[neutral::H2];
     if t <= threshold * chi_k || big_n <= 0.0 {
-        return;
+        return 1.0;
     }
     let k = h2_dissociation_constant(t, chi_k);
     let (x, one_minus_x) = if 8.0e7 * big_n < k {
@@ -33,6 +35,11 @@ pub fn dissociate_h2(n: &mut [f64; neutral::COUNT], t: f64, chi_k: f64, threshol
     };
     n[neutral::H2] = one_minus_x * big_n;
     n[neutral::H] += 2.0 * x * big_n;
+    if one_minus_x > 0.0 {
+        (k / (2.0 * big_n * one_minus_x)).max(1.0)
+    } else {
+        1.0
+    }
 }
 
 /// Neutral mean mass μ_n = Σ n_k m_k / Σ n_k in m_p (used by every collision rate).

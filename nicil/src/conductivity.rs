@@ -31,8 +31,10 @@ pub struct Conductivities {
     ambi_ratio: f64,
     /// σ_H was below the rounding of its positive and negative parts and was set to 0.
     pub sigma_h_zeroed: bool,
-    /// (S₊ + |S₋|)/|S₊ + S₋| of the Hall sum, its condition number κ_H.
+    /// Condition number of the σ_H sum that was used; σ_H is good to about ε κ.
     pub kappa_hall: f64,
+    /// (S₊ + |S₋|)/|S₊ + S₋| of NICIL's own form Σ s n/(1+β²): NICIL's σ_H is good only to about ε κ.
+    pub kappa_hall_nicil: f64,
 }
 
 impl Conductivities {
@@ -80,6 +82,7 @@ impl CollisionModel {
     ///
     /// ν_jn = ρ_n⟨σv⟩_j/(m_p(μ_n+μ_j)), β_j = e B/(m_j c ν_jn) and σ_j = n_j e²/(m_j ν_jn), so that
     /// σ_O = Σσ_j, σ_P = Σσ_j/(1+β_j²), σ_H = (ec/B)Σ s_j n_j/(1+β_j²) (Wurster 2016, eqs. 17–19 and 22–24).
+    /// `need_hall`/`need_ambi` false skip σ_H and S.
     #[allow(clippy::too_many_arguments)]
     pub fn conductivities(
         &self,
@@ -166,26 +169,43 @@ impl CollisionModel {
             .map(|c| c.sigma / (1.0 + c.beta * c.beta))
             .sum();
         if need_hall || need_ambi {
-            let (mut pos, mut neg) = (0.0, 0.0);
+            // σ_H = (ec/B) Σ s_j n_j w_j with w_j = 1/(1+β_j²). Under charge neutrality (Σ s_j n_j = 0) the same
+            // value is −(ec/B) Σ s_j n_j (1 − w_j). NICIL uses the first form only; where all β ≪ 1 its positive
+            // and negative parts cancel to κ_H ~ 1e12 and the result is rounding noise. Each form is evaluated
+            // with its condition number and the better conditioned one is used.
+            let (mut pos_a, mut neg_a, mut pos_b, mut neg_b) = (0.0, 0.0, 0.0, 0.0);
             for c in carriers {
-                let v = c.n / (1.0 + c.beta * c.beta);
+                let b2 = c.beta * c.beta;
+                let w = 1.0 / (1.0 + b2);
+                let v = c.n * w;
+                let u = c.n * (b2 * w);
                 if c.positive {
-                    pos += v;
+                    pos_a += v;
+                    pos_b += u;
                 } else {
-                    neg += v;
+                    neg_a += v;
+                    neg_b += u;
                 }
             }
-            let ecb = Q_E * C_LIGHT / b;
-            let net = pos - neg;
-            out.kappa_hall = if net != 0.0 {
-                (pos + neg) / net.abs()
-            } else {
-                f64::INFINITY
+            let kappa = |p: f64, n: f64| {
+                if p != n {
+                    (p + n) / (p - n).abs()
+                } else {
+                    f64::INFINITY
+                }
             };
+            let (ka, kb) = (kappa(pos_a, neg_a), kappa(pos_b, neg_b));
+            let (net, pos, neg, k) = if ka <= kb {
+                (pos_a - neg_a, pos_a, neg_a, ka)
+            } else {
+                (neg_b - pos_b, pos_b, neg_b, kb)
+            };
+            out.kappa_hall = k;
+            out.kappa_hall_nicil = ka;
             if net.abs() < 10.0 * EPS * pos.max(neg) {
                 out.sigma_h_zeroed = true;
             } else {
-                out.sigma_h = ecb * net;
+                out.sigma_h = Q_E * C_LIGHT / b * net;
             }
         }
         if need_ambi {

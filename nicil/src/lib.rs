@@ -110,6 +110,12 @@ pub struct Output {
     pub fully_ionised: bool,
     /// Condition number κ_H of σ_H (∞ if σ_H is 0); η_HE is good to about ε κ_H.
     pub kappa_hall: f64,
+    /// κ_H of NICIL's own form of the σ_H sum; where ε κ is large NICIL's η_HE is rounding noise.
+    pub kappa_hall_nicil: f64,
+    /// Largest loss of precision NICIL's own arithmetic suffers in the neutral densities the network sees:
+    /// n_k/(n_k − n_k⁺) for thermally ionised species and the H2-dissociation factor. This port uses
+    /// cancellation-free forms; NICIL's neutral remainders (and the ions made from them) are good only to ε κ.
+    pub kappa_neutral: f64,
     /// What this call counted.
     pub diag: Diagnostics,
 }
@@ -442,9 +448,10 @@ impl Nicil {
         let cfg = &self.cfg;
         out.n_gas = rho_gas / (self.mu_cold * M_P);
         let mut n = composition::neutral_densities(out.n_gas);
-        composition::dissociate_h2(&mut n, t, self.chi_diss_k, cfg.texp_thresh0);
+        out.kappa_neutral =
+            composition::dissociate_h2(&mut n, t, self.chi_diss_k, cfg.texp_thresh0);
         out.mu_n = composition::neutral_mean_mass(&n);
-
+        let before = n;
         let thermal = if cfg.ion_thermal && !self.saha.inactive(t) {
             self.saha.solve(&mut n, t, state.n_e_thermal).ok_or(
                 NicilError::ThermalNotConverged {
@@ -458,6 +465,11 @@ impl Nicil {
             thermal::ThermalState::default()
         };
         state.n_e_thermal = thermal.n_e;
+        for (a, b) in before.iter().zip(n.iter()) {
+            if *b > 0.0 {
+                out.kappa_neutral = out.kappa_neutral.max(a / b);
+            }
+        }
         out.n_h2 = n[neutral::H2];
         out.n_h = n[neutral::H];
 
@@ -566,6 +578,7 @@ impl Nicil {
         out.sigma_h = c.sigma_h;
         out.sigma_p = c.sigma_p;
         out.kappa_hall = c.kappa_hall;
+        out.kappa_hall_nicil = c.kappa_hall_nicil;
         if c.sigma_h_zeroed {
             out.diag.sigma_hall_zeroed = 1;
         }
@@ -575,5 +588,55 @@ impl Nicil {
         out.diag.eta_hall_large = (out.eta.hall.abs() > th) as u64;
         out.diag.eta_ambi_large = (out.eta.ambi > th) as u64;
         Ok(())
+    }
+}
+
+impl Nicil {
+    /// Residual of each network equation at `state` (ρ, T), divided by the largest production or loss
+    /// term of that equation: a scale-free check that a state solves the rate equations.
+    pub fn network_residual(&self, rho: f64, t: f64, state: &Ionisation) -> Option<Vec<f64>> {
+        let n_x = self.network.len();
+        if self.constant.is_some() || state.network.len() != n_x || !(rho > 0.0 && t > 0.0) {
+            return None;
+        }
+        let rho_gas = (1.0 - self.cfg.fdg) * rho;
+        let mut n = composition::neutral_densities(rho_gas / (self.mu_cold * M_P));
+        composition::dissociate_h2(&mut n, t, self.chi_diss_k, self.cfg.texp_thresh0);
+        let mu_n = composition::neutral_mean_mass(&n);
+        if self.cfg.ion_thermal && !self.saha.inactive(t) {
+            self.saha.solve(&mut n, t, 0.0)?;
+        }
+        let zeta = if self.cfg.zeta_of_rho {
+            cosmic_rays::attenuated_zeta(
+                self.cfg.zeta_cgs,
+                self.cfg.zeta_cgs_min,
+                self.cfg.sigma_cr,
+                t,
+                rho_gas,
+                mu_n,
+            )
+        } else {
+            self.cfg.zeta_cgs
+        };
+        let totals: Vec<f64> = self.grain_number_densities(rho, t).collect();
+        let mut p = cosmic_rays::NetworkPoint::default();
+        self.network.prepare(&mut p, &n, zeta, t, &totals);
+        let (mut f, mut jac) = (vec![0.0; n_x], vec![0.0; n_x * n_x]);
+        self.network.evaluate(&p, &state.network, &mut f, &mut jac);
+        // Largest term of row r: max_m |J_rm x_m| bounds the size of the production and loss terms.
+        Some(
+            (0..n_x)
+                .map(|r| {
+                    let scale = (0..n_x)
+                        .map(|m| (jac[r * n_x + m] * state.network[m]).abs())
+                        .fold(0.0, f64::max);
+                    if scale > 0.0 {
+                        f[r] / scale
+                    } else {
+                        f[r]
+                    }
+                })
+                .collect(),
+        )
     }
 }

@@ -187,7 +187,7 @@ fn accept(model: &NetworkModel, p: &NetworkPoint, x: &mut [f64], mp_tol: f64) ->
     Some(ne)
 }
 
-/// Newton iterations from the current x; Ok(iterations) if converged and accepted.
+/// Newton iterations from the current x; the accepted n_e if it converged and passed [`accept`].
 fn iterate(
     model: &NetworkModel,
     ws: &mut Workspace,
