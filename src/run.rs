@@ -1,16 +1,233 @@
 //! `nimhd run` and `nimhd bench`: SPMHD scenes.
+use anyhow::{bail, Context};
 use clap::Args;
+use spmhd::scene::Scene;
+use spmhd::simulation::{Simulation, StepRecord};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 #[derive(Args)]
-pub struct RunArgs {}
-
-#[derive(Args)]
-pub struct BenchArgs {}
-
-pub fn run(_args: RunArgs) -> anyhow::Result<()> {
-    anyhow::bail!("nimhd run is not built yet")
+pub struct RunArgs {
+    /// Scene file (TOML): setup, physics, run control, output.
+    pub scene: PathBuf,
+    /// Continue from a dump written by an earlier run of the same scene.
+    #[arg(long)]
+    pub restart: Option<PathBuf>,
+    /// Worker threads (default: rayon's choice, all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
 }
 
-pub fn bench(_args: BenchArgs) -> anyhow::Result<()> {
-    anyhow::bail!("nimhd bench is not built yet")
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Benchmark problem: `spmhd-wave` (30 720-particle close-packed Alfvén wave, Wendland C4).
+    pub problem: String,
+    /// Threads to time (default: 1 and 2).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Timed steps per measurement.
+    #[arg(long, default_value_t = 10)]
+    pub steps: u64,
+    /// Particles along x (32 gives 30 720).
+    #[arg(long, default_value_t = 32)]
+    pub nx: usize,
+}
+
+const LOG_HEADER: &str =
+    "step,t,dt,dt_limit,ekin,etherm,emag,etot,divb_mean,divb_max,velocity_iterations";
+
+fn log_row(r: &StepRecord) -> String {
+    let e = &r.energies;
+    format!(
+        "{},{:.17e},{:.17e},{},{:.17e},{:.17e},{:.17e},{:.17e},{:.6e},{:.6e},{}",
+        r.step,
+        r.time,
+        r.dt,
+        r.limit.name(),
+        e.kinetic,
+        e.thermal,
+        e.magnetic,
+        e.total,
+        e.divb_mean,
+        e.divb_max,
+        r.velocity_iterations
+    )
+}
+
+fn dump_path(dir: &Path, step: u64) -> PathBuf {
+    dir.join(format!("dump_{step:07}.bin"))
+}
+
+pub fn run(args: RunArgs) -> anyhow::Result<()> {
+    let text = std::fs::read_to_string(&args.scene)
+        .with_context(|| format!("reading {}", args.scene.display()))?;
+    let scene =
+        Scene::from_toml(&text).with_context(|| format!("scene {}", args.scene.display()))?;
+    let pool = {
+        let mut b = rayon::ThreadPoolBuilder::new();
+        if let Some(n) = args.threads {
+            if n == 0 {
+                bail!("--threads 0: need at least one thread");
+            }
+            b = b.num_threads(n);
+        }
+        b.build()?
+    };
+    pool.install(|| run_scene(scene, &args))
+}
+
+fn run_scene(scene: Scene, args: &RunArgs) -> anyhow::Result<()> {
+    let dir = PathBuf::from(&scene.output.dir);
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let log_path = dir.join("log.csv");
+    let started = Instant::now();
+    let mut sim = match &args.restart {
+        Some(d) => Simulation::from_dump(scene.clone(), d)
+            .with_context(|| format!("restarting from {}", d.display()))?,
+        None => Simulation::new(scene.clone())?,
+    };
+    let mut log = if args.restart.is_some() {
+        std::fs::OpenOptions::new()
+            .append(true)
+            .create(true)
+            .open(&log_path)
+    } else {
+        std::fs::File::create(&log_path)
+    }
+    .with_context(|| format!("opening {}", log_path.display()))?;
+    if args.restart.is_none() {
+        writeln!(log, "{LOG_HEADER}")?;
+    } else {
+        writeln!(
+            log,
+            "# restart from step {} at t = {:e}",
+            sim.step, sim.time
+        )?;
+    }
+    let t_end = scene.run.t_end;
+    let bar = if args.quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        let b = indicatif::ProgressBar::new(1000);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{elapsed_precise} [{bar:40}] t = {msg}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    };
+    let interval = scene.output.dump_interval;
+    let next_dump = |t: f64| interval.map(|d| ((t / d + 1e-9).floor() + 1.0) * d);
+    let mut dump_at = next_dump(sim.time);
+    while !sim.finished() {
+        let rec = sim.advance(dump_at)?;
+        if rec.step % scene.output.log_every == 0 {
+            writeln!(log, "{}", log_row(&rec))?;
+        }
+        if let Some(td) = dump_at {
+            if sim.time >= td * (1.0 - 1e-12) {
+                sim.write_dump(&dump_path(&dir, sim.step))?;
+                dump_at = next_dump(sim.time);
+            }
+        }
+        bar.set_position((1000.0 * sim.time / t_end) as u64);
+        bar.set_message(format!(
+            "{:.4} dt = {:.3e} ({})",
+            sim.time,
+            rec.dt,
+            rec.limit.name()
+        ));
+    }
+    bar.finish_and_clear();
+    let final_dump = dump_path(&dir, sim.step);
+    sim.write_dump(&final_dump)?;
+    let wall = started.elapsed().as_secs_f64();
+    let mut lines = Vec::new();
+    for (q, v) in sim.errors() {
+        lines.push(format!("error {q} = {v:.6e}"));
+    }
+    lines.push(format!("steps = {}", sim.step));
+    lines.push(format!("particles = {}", sim.particles.len()));
+    lines.push(format!("wall time = {wall:.3} s"));
+    for l in &lines {
+        println!("{l}");
+        writeln!(log, "# {l}")?;
+    }
+    println!(
+        "log {} ; final dump {}",
+        log_path.display(),
+        final_dump.display()
+    );
+    Ok(())
+}
+
+/// The benchmark scene of issue 5: 30 720-particle close-packed wave, Wendland C4, ρ = 1, B = x̂,
+/// c_s = 1, v_z = 0.01 sin 2πx, Cullen–Dehnen α, α_B = 1 (Price 2018), cleaning on.
+fn wave_scene(nx: usize) -> anyhow::Result<Scene> {
+    let text = format!(
+        r#"
+[setup]
+type = "standing_alfven"
+nx = {nx}
+amplitude = 0.01
+[physics]
+kernel = "wendland_c4"
+eos = {{ type = "isothermal", cs = 1.0 }}
+viscosity = {{ type = "cullen_dehnen" }}
+[physics.mhd]
+resistivity = {{ type = "price2018", alpha_b = 1.0 }}
+cleaning = {{}}
+[run]
+t_end = 1e30
+"#
+    );
+    Ok(Scene::from_toml(&text)?)
+}
+
+pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
+    if args.problem != "spmhd-wave" {
+        bail!(
+            "unknown benchmark problem `{}` (known: spmhd-wave)",
+            args.problem
+        );
+    }
+    if args.steps == 0 {
+        bail!("--steps 0: need at least one step");
+    }
+    let threads: Vec<usize> = match args.threads {
+        Some(0) => bail!("--threads 0: need at least one thread"),
+        Some(n) => vec![n],
+        None => vec![1, 2],
+    };
+    let mut base = None;
+    for &n in &threads {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build()?;
+        let (us, np, setup_s) = pool.install(|| -> anyhow::Result<(f64, usize, f64)> {
+            let t0 = Instant::now();
+            let mut sim = Simulation::new(wave_scene(args.nx)?)?;
+            let setup_s = t0.elapsed().as_secs_f64();
+            // One untimed step to warm caches and settle h.
+            sim.advance(None)?;
+            let t1 = Instant::now();
+            for _ in 0..args.steps {
+                sim.advance(None)?;
+            }
+            let secs = t1.elapsed().as_secs_f64();
+            let np = sim.particles.len();
+            Ok((secs * 1e6 / (np as f64 * args.steps as f64), np, setup_s))
+        })?;
+        let speedup = base.map(|b: f64| b / us);
+        if base.is_none() {
+            base = Some(us);
+        }
+        println!(
+            "spmhd-wave: {np} particles, {n} thread(s), {} steps: {us:.2} µs per particle per step{} (setup + first derivs {setup_s:.2} s)",
+            args.steps,
+            speedup.map(|s| format!(", speed-up {s:.2}x")).unwrap_or_default()
+        );
+    }
+    Ok(())
 }
