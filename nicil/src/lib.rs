@@ -209,10 +209,15 @@ impl Nicil {
         self.network.na
     }
 
-    /// A zeroed state of the right size (a cold start).
+    /// A zeroed state of the right size (a cold start); empty in a constant-η mode, which solves nothing.
     pub fn new_state(&self) -> Ionisation {
+        let n = if self.constant.is_some() {
+            0
+        } else {
+            self.network.len()
+        };
         Ionisation {
-            network: vec![0.0; self.network.len()],
+            network: vec![0.0; n],
             n_e_thermal: 0.0,
         }
     }

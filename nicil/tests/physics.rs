@@ -1,0 +1,286 @@
+//! Behaviour across regimes: limits, conservation laws, bad input and extremes (tolerances stated inline).
+use nicil::constants::ion;
+use nicil::{Config, Nicil, NicilError};
+use proptest::prelude::*;
+
+fn default() -> Nicil {
+    Nicil::new(Config::default()).unwrap()
+}
+
+/// Without grains and below every Saha threshold, each cosmic-ray ionisation is balanced by one
+/// recombination: Σ sources = n_e Σ_i k_rec,i n_i (charge conservation of the network).
+#[test]
+fn pure_cosmic_ray_balance_without_grains() {
+    let nicil = Nicil::new(Config {
+        na: 0,
+        ..Config::default()
+    })
+    .unwrap();
+    for &(rho, t) in &[(1e-20, 10.0), (1e-16, 30.0), (1e-12, 100.0), (1e-9, 200.0)] {
+        let mut s = nicil.new_state();
+        let out = nicil.update(rho, t, 1e-3, &mut s).unwrap();
+        assert!(out.converged);
+        let res = nicil.network_residual(rho, t, &s).unwrap();
+        let worst = res.iter().fold(0.0f64, |m, r| m.max(r.abs()));
+        eprintln!(
+            "rho {rho:e}: n_e {:.4e}, worst scaled residual {worst:.1e} (tol 1e-10)",
+            out.n_e
+        );
+        assert!(worst < 1e-10);
+        // Charge balance: production of charge = recombination, with the network's own rates.
+        let n = nicil::composition::neutral_densities(
+            0.99 * rho / (nicil::constants::mu_cold() * nicil::constants::M_P),
+        );
+        let zeta = out.zeta;
+        let produced =
+            zeta * (2.0 * n[0] + 0.0248 * n[0] + 0.542 * n[2] + 1.92 * n[3] + 2.83 * n[4]);
+        let k = nicil::cosmic_rays::rate_coefficients(t);
+        let rec = [
+            k[2] + k[3],
+            k[5],
+            k[23],
+            k[11],
+            k[16],
+            k[19],
+            k[20],
+            k[25],
+            k[28],
+            k[29],
+        ];
+        let lost: f64 = (0..ion::N_CR)
+            .map(|i| rec[i] * out.n_e * s.network[i])
+            .sum();
+        eprintln!("  ionisation {produced:.6e} vs recombination {lost:.6e}");
+        assert!((produced - lost).abs() <= 1e-9 * produced);
+        assert_eq!(out.n_e, out.n_e_cr);
+    }
+}
+
+/// A converged state is a root of the rate equations for single-size grains and MRN.
+#[test]
+fn converged_states_solve_the_rate_equations() {
+    for na in [1, 10] {
+        let nicil = Nicil::new(Config {
+            na,
+            ..Config::default()
+        })
+        .unwrap();
+        for &(rho, t) in &[
+            (1e-18, 10.0),
+            (1e-13, 15.0),
+            (1e-9, 300.0),
+            (1e-6, 30.0),
+            (1e-3, 1000.0),
+        ] {
+            let mut s = nicil.new_state();
+            let out = nicil.update(rho, t, 0.1, &mut s).unwrap();
+            assert!(out.converged, "na {na} rho {rho:e}");
+            let worst = nicil
+                .network_residual(rho, t, &s)
+                .unwrap()
+                .iter()
+                .fold(0.0f64, |m, r| m.max(r.abs()));
+            assert!(
+                worst < 1e-9,
+                "na {na} rho {rho:e} T {t}: residual {worst:e}"
+            );
+        }
+    }
+}
+
+/// Warm starts from any previous point give the cold-start answer (spec §6.6, §12).
+#[test]
+fn warm_start_from_elsewhere_matches_cold() {
+    let nicil = default();
+    let points = [
+        (1e-18, 10.0, 1e-5),
+        (1e-10, 800.0, 1e-2),
+        (1e-8, 2000.0, 0.1),
+        (1e-14, 15.0, 1e-4),
+        (1e-5, 1500.0, 1.0),
+    ];
+    let mut warm = nicil.new_state();
+    let mut worst: f64 = 0.0;
+    for _ in 0..3 {
+        for &(r, t, b) in &points {
+            let w = nicil.update(r, t, b, &mut warm).unwrap();
+            let mut cold = nicil.new_state();
+            let c = nicil.update(r, t, b, &mut cold).unwrap();
+            worst = worst.max((w.eta.ohm - c.eta.ohm).abs() / c.eta.ohm);
+            assert!((w.n_e_thermal - c.n_e_thermal).abs() <= 1e-12 * c.n_e_thermal.max(1e-300));
+        }
+    }
+    eprintln!("worst warm/cold η_OR difference {worst:.2e} (tol 1e-9)");
+    assert!(worst < 1e-9);
+}
+
+/// Where thermal ionisation turns on (≈ 1000 K at ρ = 1e-13 the alkali metals), n_e rises by orders of
+/// magnitude and η_OR falls; below 252 K (K's threshold) the thermal part is exactly zero.
+#[test]
+fn thermal_ionisation_turns_on() {
+    let nicil = default();
+    let mut s = nicil.new_state();
+    let cold = nicil.update(1e-13, 200.0, 1e-2, &mut s).unwrap();
+    assert_eq!(cold.n_e_thermal, 0.0);
+    let warm = nicil.update(1e-13, 2000.0, 1e-2, &mut s).unwrap();
+    assert!(
+        warm.n_e_thermal > 100.0 * cold.n_e,
+        "{} vs {}",
+        warm.n_e_thermal,
+        cold.n_e
+    );
+    assert!(warm.eta.ohm < 1e-2 * cold.eta.ohm);
+}
+
+/// η_HE changes sign across the density range where grains take over the charge (Wurster 2016 fig. 3):
+/// at fixed B both signs occur along the barotropic sweep.
+#[test]
+fn hall_coefficient_changes_sign() {
+    let nicil = default();
+    let (mut pos, mut neg) = (0, 0);
+    for i in 0..=100 {
+        let rho = 10f64.powf(-20.0 + 0.15 * i as f64);
+        let mut s = nicil.new_state();
+        let o = nicil.update(rho, 10.0, 0.1, &mut s).unwrap();
+        if o.eta.hall > 0.0 {
+            pos += 1;
+        } else if o.eta.hall < 0.0 {
+            neg += 1;
+        }
+    }
+    eprintln!("η_HE > 0 at {pos} densities, < 0 at {neg}");
+    assert!(pos > 0 && neg > 0);
+}
+
+#[test]
+fn bad_input_is_a_typed_error_naming_the_value() {
+    let nicil = default();
+    let mut s = nicil.new_state();
+    for (rho, t, b, name) in [
+        (0.0, 10.0, 1.0, "rho"),
+        (-1e-10, 10.0, 1.0, "rho"),
+        (f64::NAN, 10.0, 1.0, "rho"),
+        (1e-10, -1.0, 1.0, "T"),
+        (1e-10, f64::INFINITY, 1.0, "T"),
+        (1e-10, 10.0, -1.0, "B"),
+        (1e-10, 10.0, f64::NAN, "B"),
+    ] {
+        match nicil.update(rho, t, b, &mut s) {
+            Err(NicilError::InvalidInput { name: n, .. }) => assert_eq!(n, name),
+            other => panic!("{rho} {t} {b}: {other:?}"),
+        }
+    }
+    let mut wrong = nicil::Ionisation {
+        network: vec![0.0; 3],
+        n_e_thermal: 0.0,
+    };
+    assert!(matches!(
+        nicil.update(1e-10, 10.0, 1.0, &mut wrong),
+        Err(NicilError::StateSize { .. })
+    ));
+}
+
+/// T = 0: η = 0, state reset, counted. B = 0: η_OR kept (it does not depend on B), η_HE = η_AD = 0.
+#[test]
+fn zero_temperature_and_zero_field() {
+    let nicil = default();
+    let mut s = nicil.new_state();
+    let reference = nicil.update(1e-12, 20.0, 1e-3, &mut s).unwrap();
+    let keep = s.clone();
+    let o = nicil.update(1e-12, 0.0, 1e-3, &mut s).unwrap();
+    assert_eq!((o.eta.ohm, o.eta.hall, o.eta.ambi), (0.0, 0.0, 0.0));
+    assert_eq!(o.diag.zero_temperature, 1);
+    assert!(s.network.iter().all(|&v| v == 0.0) && s.n_e_thermal == 0.0);
+    let mut s = keep.clone();
+    let o = nicil.update(1e-12, 20.0, 0.0, &mut s).unwrap();
+    assert_eq!(o.diag.zero_field, 1);
+    assert!((o.eta.ohm - reference.eta.ohm).abs() <= 1e-9 * reference.eta.ohm);
+    assert_eq!((o.eta.hall, o.eta.ambi), (0.0, 0.0));
+    // The B → 0 limit is continuous: η_HE ∝ B and η_AD ∝ B² at weak field.
+    let mut s2 = keep.clone();
+    let weak = nicil.update(1e-12, 20.0, 1e-9, &mut s2).unwrap();
+    assert!((weak.eta.ohm - o.eta.ohm).abs() <= 1e-9 * o.eta.ohm);
+    let mut s3 = keep;
+    let weaker = nicil.update(1e-12, 20.0, 1e-10, &mut s3).unwrap();
+    assert!((weak.eta.hall / weaker.eta.hall - 10.0).abs() < 1e-3);
+    assert!((weak.eta.ambi / weaker.eta.ambi - 100.0).abs() < 1e-2);
+}
+
+/// The three call modes agree: ionisation then coefficients equals the combined call.
+#[test]
+fn call_modes_agree() {
+    let nicil = default();
+    let mut a = nicil.new_state();
+    let full = nicil.update(1e-11, 40.0, 3e-3, &mut a).unwrap();
+    let mut b = nicil.new_state();
+    nicil.update_ionisation(1e-11, 40.0, &mut b).unwrap();
+    let split = nicil.coefficients(1e-11, 40.0, 3e-3, &mut b).unwrap();
+    assert!((full.eta.ohm - split.eta.ohm).abs() <= 1e-12 * full.eta.ohm);
+    assert!((full.eta.ambi - split.eta.ambi).abs() <= 1e-12 * full.eta.ambi);
+    assert!((full.eta.hall - split.eta.hall).abs() <= 1e-10 * full.eta.hall.abs());
+}
+
+/// Switched-off coefficients are exactly zero; a constant-η library needs no state at all.
+#[test]
+fn switches_and_constant_modes() {
+    let nicil = Nicil::new(Config {
+        use_hall: false,
+        use_ambi: false,
+        ..Config::default()
+    })
+    .unwrap();
+    let mut s = nicil.new_state();
+    let o = nicil.update(1e-12, 20.0, 1e-3, &mut s).unwrap();
+    assert!(o.eta.ohm > 0.0 && o.eta.hall == 0.0 && o.eta.ambi == 0.0);
+    let c = Nicil::new(Config {
+        eta_constant: true,
+        eta_const_type: 3,
+        ..Config::default()
+    })
+    .unwrap();
+    assert!(c.new_state().network.is_empty());
+    let mut s = c.new_state();
+    let o = c.update(1e-12, 20.0, 1e-3, &mut s).unwrap();
+    assert_eq!((o.eta.ohm, o.eta.hall, o.eta.ambi), (0.1, -0.5, 0.01));
+}
+
+/// The batch call equals point-by-point calls.
+#[test]
+fn batch_matches_points() {
+    let nicil = default();
+    let rho: Vec<f64> = (0..64)
+        .map(|i| 10f64.powf(-20.0 + 0.3 * i as f64))
+        .collect();
+    let t: Vec<f64> = rho.iter().map(|r| 10.0 + 1e10 * r.powf(0.6)).collect();
+    let b: Vec<f64> = rho
+        .iter()
+        .map(|r| 1e-3 * (r / 1e-20f64).sqrt().min(1e3))
+        .collect();
+    let mut states = vec![nicil.new_state(); rho.len()];
+    let batch = nicil.update_batch(&rho, &t, &b, &mut states);
+    for i in 0..rho.len() {
+        let mut s = nicil.new_state();
+        let o = nicil.update(rho[i], t[i], b[i], &mut s);
+        assert_eq!(o, batch[i]);
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+    /// Extreme ρ, T and B anywhere in 1e-30…1e5 g cm⁻³, 0.5…1e7 K and 0…1e8 G: never a panic, never NaN,
+    /// never a negative Ohmic or ambipolar coefficient.
+    #[test]
+    fn extremes_never_give_nan(lr in -30.0f64..5.0, lt in -0.3f64..7.0, lb in -14.0f64..8.0, zero_b in proptest::bool::weighted(0.1)) {
+        let nicil = default();
+        let mut s = nicil.new_state();
+        let b = if zero_b { 0.0 } else { 10f64.powf(lb) };
+        match nicil.update(10f64.powf(lr), 10f64.powf(lt), b, &mut s) {
+            Ok(o) => {
+                prop_assert!(o.eta.ohm.is_finite() && o.eta.hall.is_finite() && o.eta.ambi.is_finite());
+                prop_assert!(o.eta.ohm >= 0.0 && o.eta.ambi >= 0.0);
+                prop_assert!(o.n_e >= 0.0);
+            }
+            Err(e) => prop_assert!(false, "unexpected error {e}"),
+        }
+    }
+}
