@@ -3,16 +3,24 @@
 //! One subcommand per job; each lives in its own module so that it can grow on its own.
 use clap::{Parser, Subcommand};
 
+mod common;
+mod laws;
 mod run;
 mod table;
 
 #[derive(Parser)]
-#[command(name = "nimhd", version, about = "Non-ideal MHD coefficients (NICIL port) and SPMHD runs")]
+#[command(
+    name = "nimhd",
+    version,
+    about = "Non-ideal MHD coefficients (NICIL port) and SPMHD runs"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
 }
 
+// Parsed once per process: the size of the largest variant does not matter.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// Tabulate η_OR, η_HE, η_AD, conductivities and the ionisation over a list or grid of (ρ, T, B).
@@ -34,7 +42,12 @@ fn main() -> std::process::ExitCode {
         Ok(()) => std::process::ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("nimhd: error: {e:#}");
-            std::process::ExitCode::FAILURE
+            // Unusable arguments or input files exit with 2, like clap's own usage errors.
+            if e.downcast_ref::<common::InputError>().is_some() {
+                std::process::ExitCode::from(2)
+            } else {
+                std::process::ExitCode::FAILURE
+            }
         }
     }
 }
