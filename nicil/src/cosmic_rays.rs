@@ -268,17 +268,23 @@ impl NetworkModel {
         let ne = self.electrons(x);
         f[..n].fill(0.0);
         jac[..n * n].fill(0.0);
-        // ∂n_e/∂x_m: +1 for ions and G+, −1 for G−.
-        let dne = |m: usize| if m < off && m % 2 == 1 { -1.0 } else { 1.0 };
+        // ∂n_e/∂x_m: +1 for ions and G+, −1 for G−. `add_dne(row, c)` adds c ∂n_e/∂x to a Jacobian row.
+        let add_dne = |row: &mut [f64], c: f64| {
+            for pair in row[..off].chunks_exact_mut(2) {
+                pair[0] += c;
+                pair[1] -= c;
+            }
+            for v in &mut row[off..] {
+                *v += c;
+            }
+        };
         for i in 0..ion::N_CR {
             let r = off + i;
             let rec = p.recombination[i];
             f[r] += p.source[i] - (p.linear_loss[i] + rec * ne) * x[r];
-            jac[r * n + r] -= p.linear_loss[i] + rec * ne;
-            let c = rec * x[r];
-            for m in 0..n {
-                jac[r * n + m] -= c * dne(m);
-            }
+            let row = &mut jac[r * n..(r + 1) * n];
+            add_dne(row, -rec * x[r]);
+            row[r] -= p.linear_loss[i] + rec * ne;
         }
         for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
             let c = p.transfer[m];
@@ -313,17 +319,13 @@ impl NetworkModel {
             // e + G0 → G−.
             let ke0 = p.k_e_g0[j];
             f[gm] += ke0 * ne * g0;
-            for m in 0..n {
-                jac[gm * n + m] += ke0 * g0 * dne(m);
-            }
+            add_dne(&mut jac[gm * n..(gm + 1) * n], ke0 * g0);
             jac[gm * n + gp] -= ke0 * ne;
             jac[gm * n + gm] -= ke0 * ne;
             // e + G+ → G0.
             let kep = p.k_e_gpos[j];
             f[gp] -= kep * ne * x[gp];
-            for m in 0..n {
-                jac[gp * n + m] -= kep * x[gp] * dne(m);
-            }
+            add_dne(&mut jac[gp * n..(gp + 1) * n], -kep * x[gp]);
             jac[gp * n + gp] -= kep * ne;
         }
         for j in 0..na {

@@ -64,6 +64,11 @@ use solve::{NewtonControls, Workspace, GAVE_UP};
 pub struct Ionisation {
     pub network: Vec<f64>,
     pub n_e_thermal: f64,
+    /// (ρ, T) at which the network last found no solution from any guess. From a zero state the network
+    /// solve depends on (ρ, T) alone, so a repeat call there returns the same flagged result without
+    /// re-running all 262 guesses.
+    #[serde(default)]
+    pub gave_up_at: Option<(f64, f64)>,
 }
 
 impl Ionisation {
@@ -71,6 +76,7 @@ impl Ionisation {
     pub fn reset(&mut self) {
         self.network.fill(0.0);
         self.n_e_thermal = 0.0;
+        self.gave_up_at = None;
     }
 }
 
@@ -219,6 +225,7 @@ impl Nicil {
         Ionisation {
             network: vec![0.0; n],
             n_e_thermal: 0.0,
+            gave_up_at: None,
         }
     }
 
@@ -498,9 +505,19 @@ impl Nicil {
             if mode == Mode::CoefficientsOnly {
                 out.n_e_cr = self.network.electrons(&state.network).max(0.0);
             } else {
-                self.network.prepare(&mut ws.point, &n, out.zeta, t, totals);
-                let sol =
-                    solve::solve_network(&self.network, ws, &n, &mut state.network, self.controls);
+                let repeat_failure =
+                    state.gave_up_at == Some((rho, t)) && state.network.iter().all(|&v| v == 0.0);
+                let sol = if repeat_failure {
+                    solve::NetworkSolution {
+                        itry: GAVE_UP,
+                        iterations: 0,
+                        n_e: 0.0,
+                    }
+                } else {
+                    self.network.prepare(&mut ws.point, &n, out.zeta, t, totals);
+                    solve::solve_network(&self.network, ws, &n, &mut state.network, self.controls)
+                };
+                state.gave_up_at = (sol.itry == GAVE_UP).then_some((rho, t));
                 out.itry = sol.itry;
                 out.n_e_cr = sol.n_e;
                 out.diag.network_iterations = sol.iterations as u64;

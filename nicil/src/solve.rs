@@ -49,17 +49,17 @@ pub struct NetworkSolution {
     pub n_e: f64,
 }
 
-/// In-place LU factorisation P A = L U with partial pivoting (Golub & Van Loan, Alg. 3.4.1).
+/// In-place LU factorisation P A = L U with partial pivoting (Golub & Van Loan, Alg. 3.4.1), row-major.
 /// Fails if a pivot is zero or not finite.
 pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), ()> {
+    let a = &mut a[..n * n];
     for (i, p) in perm.iter_mut().enumerate().take(n) {
         *p = i;
     }
     for k in 0..n {
-        let mut piv = k;
-        let mut big = a[k * n + k].abs();
-        for r in k + 1..n {
-            let v = a[r * n + k].abs();
+        let (mut piv, mut big) = (k, 0.0f64);
+        for (r, row) in a.chunks_exact(n).enumerate().skip(k) {
+            let v = row[k].abs();
             if v > big {
                 big = v;
                 piv = r;
@@ -69,24 +69,21 @@ pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), ()> 
             return Err(());
         }
         if piv != k {
-            for c in 0..n {
-                a.swap(k * n + c, piv * n + c);
-            }
+            let (top, bottom) = a.split_at_mut(piv * n);
+            top[k * n..k * n + n].swap_with_slice(&mut bottom[..n]);
             perm.swap(k, piv);
         }
-        let inv = 1.0 / a[k * n + k];
-        for r in k + 1..n {
-            let l = a[r * n + k] * inv;
+        let (top, bottom) = a.split_at_mut((k + 1) * n);
+        let urow = &top[k * n + k..k * n + n];
+        let inv = 1.0 / urow[0];
+        for row in bottom.chunks_exact_mut(n) {
+            let tail = &mut row[k..];
+            let l = tail[0] * inv;
+            tail[0] = l;
             if l != 0.0 {
-                a[r * n + k] = l;
-                let (top, bottom) = a.split_at_mut(r * n);
-                let urow = &top[k * n + k + 1..k * n + n];
-                let row = &mut bottom[k + 1..n];
-                for (x, u) in row.iter_mut().zip(urow) {
+                for (x, u) in tail[1..].iter_mut().zip(&urow[1..]) {
                     *x -= l * u;
                 }
-            } else {
-                a[r * n + k] = 0.0;
             }
         }
     }
@@ -95,18 +92,27 @@ pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), ()> 
 
 /// Solves L U x = P b in place (b is overwritten by x); `tmp` has length n.
 pub fn lu_solve(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
-    for i in 0..n {
-        tmp[i] = b[perm[i]];
+    let (b, tmp) = (&mut b[..n], &mut tmp[..n]);
+    for (t, &p) in tmp.iter_mut().zip(perm) {
+        *t = b[p];
     }
-    for i in 0..n {
-        let s: f64 = (0..i).map(|k| a[i * n + k] * tmp[k]).sum();
+    for (i, row) in a.chunks_exact(n).enumerate() {
+        let s: f64 = row[..i]
+            .iter()
+            .zip(tmp[..i].iter())
+            .map(|(l, y)| l * y)
+            .sum();
         tmp[i] -= s;
     }
-    for i in (0..n).rev() {
-        let s: f64 = (i + 1..n).map(|k| a[i * n + k] * tmp[k]).sum();
-        tmp[i] = (tmp[i] - s) / a[i * n + i];
+    for (i, row) in a.chunks_exact(n).enumerate().rev() {
+        let s: f64 = row[i + 1..]
+            .iter()
+            .zip(tmp[i + 1..].iter())
+            .map(|(u, x)| u * x)
+            .sum();
+        tmp[i] = (tmp[i] - s) / row[i];
     }
-    b[..n].copy_from_slice(&tmp[..n]);
+    b.copy_from_slice(tmp);
 }
 
 /// One Newton iteration x ← x − J⁻¹f with NICIL's floors. Returns (all components converged at `tol`,

@@ -173,6 +173,7 @@ fn bad_input_is_a_typed_error_naming_the_value() {
     let mut wrong = nicil::Ionisation {
         network: vec![0.0; 3],
         n_e_thermal: 0.0,
+        gave_up_at: None,
     };
     assert!(matches!(
         nicil.update(1e-10, 10.0, 1.0, &mut wrong),
