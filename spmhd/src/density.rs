@@ -79,11 +79,13 @@ pub fn density_h<K: Kernel>(
         }
     }
     let hmax = p.h.iter().cloned().fold(0.0, f64::max);
+    let hmin = p.h.iter().cloned().fold(f64::INFINITY, f64::min);
     let mut reach = K::RADIUS * hmax * 1.25;
+    let cell = 0.5 * K::RADIUS * hmin * 1.25;
     let x = &p.x;
     let m = &p.m;
     loop {
-        let cl = CellList::build(x, domain, reach, 2)?;
+        let cl = CellList::build(x, domain, reach, cell)?;
         let out: Vec<HOutcome> =
             p.h.par_iter()
                 .enumerate()
@@ -136,7 +138,7 @@ pub fn density_h<K: Kernel>(
         let hmax_new = p.h.iter().cloned().fold(0.0, f64::max);
         if K::RADIUS * hmax_new > cl.reach() {
             // Converged h outgrew the list: pass 2 needs the reach, so rebuild.
-            let cl = CellList::build(x, domain, K::RADIUS * hmax_new * 1.05, 2)?;
+            let cl = CellList::build(x, domain, K::RADIUS * hmax_new * 1.05, cell)?;
             return Ok((cl, stats));
         }
         return Ok((cl, stats));
@@ -234,7 +236,9 @@ struct Grad {
     gradb: f64,
 }
 
-/// Pass 2: gradients with converged densities and the force neighbour list.
+/// Pass 2: gradients with converged densities and the force neighbour list. Each particle gathers
+/// j with r < R h_a; pairs that only the other side sees (R h_a ≤ r < R h_j) are added to a's list
+/// afterwards, so the list is {j : r < R max(h_a, h_j)} without scanning R h_max around everyone.
 /// `need_ddivv`: compute d(∇·v)/dt for the Cullen–Dehnen switch from the stored accelerations,
 /// d(∇·v)/dt = ∇·a − Σ_ij ∂_i v^j ∂_j v^i (Cullen & Dehnen 2010, MNRAS 408 669, eq. 10; without
 /// their linear-exactness correction matrix).
@@ -246,15 +250,14 @@ pub fn gradients<K: Kernel>(
 ) -> NeighbourList {
     let _ = domain;
     let n = p.len();
-    let hmax = p.h.iter().cloned().fold(0.0, f64::max);
-    let reach = (K::RADIUS * hmax).min(cl.reach());
     let (x, v, m, h, rho, omega, acc) = (&p.x, &p.v, &p.m, &p.h, &p.rho, &p.omega, &p.a);
     let (b, want_gradb) = match p.mhd.as_ref() {
         Some(mm) => (Some(&mm.b), !mm.gradb.is_empty()),
         None => (None, false),
     };
     const CHUNK: usize = 512;
-    let chunks: Vec<(Vec<u32>, Vec<u32>, Vec<Grad>)> = (0..n.div_ceil(CHUNK))
+    #[allow(clippy::type_complexity)]
+    let chunks: Vec<(Vec<u32>, Vec<u32>, Vec<Grad>, Vec<(u32, u32)>)> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
             let lo = c * CHUNK;
@@ -262,26 +265,26 @@ pub fn gradients<K: Kernel>(
             let mut js = Vec::with_capacity((hi - lo) * 120);
             let mut counts = Vec::with_capacity(hi - lo);
             let mut grads = Vec::with_capacity(hi - lo);
+            let mut extra = Vec::new();
             for a in lo..hi {
                 let before = js.len();
                 let ha = h[a];
                 let hia = 1.0 / ha;
-                let r2a = K::RADIUS * K::RADIUS * ha * ha;
                 let (va, aa) = (v[a], acc[a]);
                 let ba = b.map(|bb| bb[a]).unwrap_or([0.0; 3]);
                 let mut dv = [[0.0; 3]; 3]; // Σ m v_ab^i r̂^j F
                 let mut diva = 0.0;
                 let mut db = [[0.0; 3]; 3];
-                cl.for_each_within(x[a], reach, |j, dx, r2| {
+                cl.for_each_within(x[a], (K::RADIUS * ha).min(cl.reach()), |j, dx, r2| {
                     if j == a {
                         return;
                     }
                     let hj = h[j];
-                    if r2 >= r2a && r2 >= K::RADIUS * K::RADIUS * hj * hj {
-                        return;
-                    }
                     js.push(j as u32);
-                    if r2 < r2a {
+                    if r2 >= K::RADIUS * K::RADIUS * hj * hj {
+                        extra.push((j as u32, a as u32));
+                    }
+                    {
                         let r = r2.sqrt();
                         let q = r * hia;
                         let f = K::dw(q) * K::CNORM * hia.powi(4);
@@ -353,21 +356,29 @@ pub fn gradients<K: Kernel>(
                     gradb,
                 });
             }
-            (js, counts, grads)
+            (js, counts, grads, extra)
         })
         .collect();
-    let total: usize = chunks.iter().map(|c| c.0.len()).sum();
+    let mut extra: Vec<(u32, u32)> = chunks.iter().flat_map(|c| c.3.iter().copied()).collect();
+    extra.sort_unstable();
+    let total: usize = chunks.iter().map(|c| c.0.len()).sum::<usize>() + extra.len();
     let mut list = NeighbourList {
         start: Vec::with_capacity(n + 1),
         j: Vec::with_capacity(total),
     };
     list.start.push(0);
     let mut a = 0;
-    for (js, counts, grads) in chunks {
-        list.j.extend_from_slice(&js);
+    let mut e = 0;
+    for (js, counts, grads, _) in chunks {
+        let mut off = 0;
         for (cnt, g) in counts.into_iter().zip(grads) {
-            let last = *list.start.last().unwrap();
-            list.start.push(last + cnt as usize);
+            list.j.extend_from_slice(&js[off..off + cnt as usize]);
+            off += cnt as usize;
+            while e < extra.len() && extra[e].0 as usize == a {
+                list.j.push(extra[e].1);
+                e += 1;
+            }
+            list.start.push(list.j.len());
             p.divv[a] = g.divv;
             p.curlv[a] = g.curlv;
             if need_ddivv {

@@ -1,7 +1,8 @@
 //! Neighbour search: a cell list over a periodic or open box.
 //!
-//! Cells have side ≥ reach/`nsub` and a query visits the (2 nsub + 1)³ cells around the query point,
-//! so every particle within `reach` is found. Periodic axes are handled by explicit images: a cell
+//! Cells have side ≥ `cell_size`; a query of radius r visits the cells within ⌈r/side⌉ cells of the
+//! query point along each axis, so every particle within r is found and small-h particles in a box
+//! with large-h regions scan only their own neighbourhood. Periodic axes are handled by explicit images: a cell
 //! index that runs off the grid is wrapped and the query point shifted by the box side, so no
 //! minimum-image arithmetic is done per pair. This is exact as long as reach ≤ L/2 on every periodic
 //! axis (checked at build), which also guarantees that no two images of one particle are both found.
@@ -65,7 +66,6 @@ pub struct CellList {
     cell: Vec3,
     side: Vec3,
     n: [i64; 3],
-    nsub: i64,
     periodic: [bool; 3],
     start: Vec<u32>,
     pos: Vec<Vec3>,
@@ -74,8 +74,9 @@ pub struct CellList {
 }
 
 impl CellList {
-    /// Build for queries of radius ≤ `reach`. `nsub` cells per reach (2 is a good default).
-    pub fn build(x: &[Vec3], domain: &Domain, reach: f64, nsub: usize) -> Result<Self> {
+    /// Build for queries of radius ≤ `reach` with cells of side ≥ `cell_size` (about half the
+    /// typical query radius is a good choice). The number of cells is capped at 4 per particle.
+    pub fn build(x: &[Vec3], domain: &Domain, reach: f64, cell_size: f64) -> Result<Self> {
         if !(reach.is_finite() && reach > 0.0) {
             return Err(crate::error::invalid(
                 "neighbour reach",
@@ -83,7 +84,9 @@ impl CellList {
                 "must be > 0",
             ));
         }
-        let nsub = nsub.max(1) as i64;
+        if !(cell_size.is_finite() && cell_size > 0.0) {
+            return Err(crate::error::invalid("cell size", cell_size, "must be > 0"));
+        }
         let mut lo = [0.0; 3];
         let mut side = [0.0; 3];
         for d in 0..3 {
@@ -110,9 +113,16 @@ impl CellList {
         }
         let mut n = [1i64; 3];
         let mut cell = [0.0; 3];
-        for d in 0..3 {
-            n[d] = ((side[d] * nsub as f64 / reach).floor() as i64).clamp(1, 1 << 20);
-            cell[d] = side[d] / n[d] as f64;
+        let mut cs = cell_size;
+        loop {
+            for d in 0..3 {
+                n[d] = ((side[d] / cs).floor() as i64).clamp(1, 1 << 20);
+                cell[d] = side[d] / n[d] as f64;
+            }
+            if (n[0] * n[1] * n[2]) as usize <= 4 * x.len().max(1) {
+                break;
+            }
+            cs *= 1.25;
         }
         let ncell = (n[0] * n[1] * n[2]) as usize;
         let cell_of = |p: &Vec3| -> usize {
@@ -145,7 +155,6 @@ impl CellList {
             cell,
             side,
             n,
-            nsub,
             periodic: domain.periodic,
             start,
             pos,
@@ -169,17 +178,18 @@ impl CellList {
         for d in 0..3 {
             c0[d] = (((p[d] - self.lo[d]) / self.cell[d]).floor() as i64).clamp(0, self.n[d] - 1);
         }
-        let ns = self.nsub;
-        for oz in -ns..=ns {
+        let ns = |d: usize| (radius / self.cell[d]).ceil() as i64;
+        let (nx, ny, nz) = (ns(0), ns(1), ns(2));
+        for oz in -nz..=nz {
             let Some((cz, sz)) = self.axis(2, c0[2] + oz) else {
                 continue;
             };
-            for oy in -ns..=ns {
+            for oy in -ny..=ny {
                 let Some((cy, sy)) = self.axis(1, c0[1] + oy) else {
                     continue;
                 };
                 let row = (cz * self.n[1] + cy) * self.n[0];
-                for ox in -ns..=ns {
+                for ox in -nx..=nx {
                     let Some((cx, sx)) = self.axis(0, c0[0] + ox) else {
                         continue;
                     };
@@ -229,6 +239,13 @@ mod tests {
     }
 
     fn compare(domain: &Domain, nsub: usize) {
+        let reach = 0.23;
+        compare_r(domain, reach, reach / nsub as f64, nsub);
+        // Queries smaller than the build reach, cells much smaller than the query.
+        compare_r(domain, 0.17, 0.03, nsub);
+    }
+
+    fn compare_r(domain: &Domain, reach: f64, cell: f64, nsub: usize) {
         let mut seed = 7;
         let x: Vec<Vec3> = (0..2000)
             .map(|_| {
@@ -239,8 +256,7 @@ mod tests {
                 ]
             })
             .collect();
-        let reach = 0.23;
-        let cl = CellList::build(&x, domain, reach, nsub).unwrap();
+        let cl = CellList::build(&x, domain, 0.23, cell).unwrap();
         let mut pairs = 0usize;
         for (i, &p) in x.iter().enumerate().step_by(7) {
             let mut got: Vec<(usize, f64)> = Vec::new();
@@ -292,7 +308,7 @@ mod tests {
     #[test]
     fn box_too_small_is_an_error() {
         let d = Domain::periodic_box([0.0; 3], [1.0, 0.3, 1.0]);
-        let e = CellList::build(&[[0.5; 3]], &d, 0.2, 2).unwrap_err();
+        let e = CellList::build(&[[0.5; 3]], &d, 0.2, 0.1).unwrap_err();
         assert!(e.to_string().contains("axis 1"), "{e}");
     }
 }

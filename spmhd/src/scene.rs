@@ -138,7 +138,8 @@ impl Scene {
             Setup::StandingAlfven { nx, .. }
             | Setup::CircularAlfven { nx, .. }
             | Setup::OrszagTang { nx, .. }
-            | Setup::CurrentLoop { nx, .. } => {
+            | Setup::CurrentLoop { nx, .. }
+            | Setup::ShockTube { nx, .. } => {
                 if *nx < 4 {
                     return Err(invalid("setup.nx", nx, "must be ≥ 4"));
                 }

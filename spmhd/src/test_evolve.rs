@@ -168,3 +168,55 @@ fn restart_from_dump_reproduces_the_run_bitwise() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn brio_wu_l1_errors_at_two_resolutions() {
+    // Brio & Wu shock tube at t = 0.1 against the 1D reference (`setups/mhd1d.rs`), cubic kernel,
+    // Cullen–Dehnen viscosity, conductivity α_u = 1, Price 2018 resistivity, cleaning. L1 over
+    // |x| < ½. Tolerances ~1.3× the figures measured when written (nx 32: ρ 2.73e-2, v_x 4.77e-2,
+    // B_y 9.74e-2; nx 64: ρ 1.73e-2, v_x 4.41e-2, B_y 5.45e-2); ρ must converge with order ≥ 0.4.
+    let text = r#"
+[setup]
+type = "shock_tube"
+problem = "brio_wu"
+nx = NX
+[physics]
+kernel = "cubic"
+eos = { type = "adiabatic", gamma = 2.0 }
+viscosity = { type = "cullen_dehnen" }
+conductivity = 1.0
+[physics.mhd]
+resistivity = { type = "price2018" }
+cleaning = {}
+[run]
+t_end = 0.1
+"#;
+    let mut rho = Vec::new();
+    for (nx, tol) in [
+        (32, [3.6e-2, 6.2e-2, 1.27e-1]),
+        (64, [2.3e-2, 5.7e-2, 7.1e-2]),
+    ] {
+        let scene = Scene::from_toml(&text.replace("NX", &nx.to_string())).unwrap();
+        let mut sim = Simulation::new(scene).unwrap();
+        while !sim.finished() {
+            sim.advance(None).unwrap();
+        }
+        let e = sim.errors();
+        let get = |k: &str| e.iter().find(|(q, _)| q == k).unwrap().1;
+        let (r, v, b) = (get("rho_l1"), get("vx_l1"), get("by_l1"));
+        eprintln!(
+            "Brio–Wu nx = {nx} ({} particles, {} steps): L1 rho {r:.3e} (tol {:.1e}), vx {v:.3e} (tol {:.1e}), By {b:.3e} (tol {:.1e}), P {:.3e}",
+            sim.particles.len(),
+            sim.step,
+            tol[0],
+            tol[1],
+            tol[2],
+            get("p_l1")
+        );
+        assert!(r < tol[0] && v < tol[1] && b < tol[2]);
+        rho.push(r);
+    }
+    let order = (rho[0] / rho[1]).log2();
+    eprintln!("Brio–Wu L1(rho) order between nx = 32 and 64: {order:.2} (min 0.4)");
+    assert!(order > 0.4);
+}

@@ -106,7 +106,7 @@ mod tests {
         // In an unstretched close-packed lattice every point has 12 nearest neighbours at dx;
         // here dz is stretched by 0.02722/0.02552, so count neighbours within 1.1 dx: 12 expected.
         let dx = 1.0 / 32.0;
-        let cl = CellList::build(&x, &d, 1.2 * dx, 1).unwrap();
+        let cl = CellList::build(&x, &d, 1.2 * dx, 1.2 * dx).unwrap();
         for (i, &p) in x.iter().enumerate().step_by(97) {
             let mut c = 0;
             cl.for_each_within(p, 1.1 * dx, |j, _, _| c += (j != i) as usize);

@@ -1,5 +1,7 @@
 //! Initial conditions, one family per file, and the scene's `[setup]` table.
 pub mod lattice;
+pub mod mhd1d;
+pub mod shock_tube;
 pub mod vortices;
 pub mod waves;
 
@@ -37,6 +39,13 @@ pub enum Setup {
         #[serde(default = "six")]
         nz: usize,
     },
+    /// MHD shock tube (Brio–Wu) in a doubly periodic tube, with a 1D reference solution.
+    ShockTube {
+        problem: shock_tube::TubeProblem,
+        nx: usize,
+        #[serde(default = "eight")]
+        nt: usize,
+    },
     /// Current-loop advection (Gardiner & Stone 2005).
     CurrentLoop {
         nx: usize,
@@ -57,6 +66,9 @@ fn one() -> f64 {
 fn six() -> usize {
     6
 }
+fn eight() -> usize {
+    8
+}
 fn p_toth() -> f64 {
     0.1
 }
@@ -75,6 +87,9 @@ impl Setup {
             } => waves::circular_alfven(nx, ny, amplitude, pressure, physics),
             Setup::OrszagTang { nx, nz } => vortices::orszag_tang(nx, nz, physics),
             Setup::CurrentLoop { nx, nz } => vortices::current_loop(nx, nz, physics),
+            Setup::ShockTube { problem, nx, nt } => {
+                shock_tube::shock_tube(problem, nx, nt, physics)
+            }
         }
     }
 
@@ -108,6 +123,10 @@ impl Setup {
                 )]
             }
             Setup::OrszagTang { .. } => Vec::new(),
+            Setup::ShockTube { problem, .. } => match shock_tube::tube_errors(problem, p, t) {
+                Ok(e) => e,
+                Err(e) => vec![(format!("reference failed: {e}"), f64::NAN)],
+            },
         }
     }
 }

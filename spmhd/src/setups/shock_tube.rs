@@ -1,0 +1,143 @@
+//! MHD shock tubes in a doubly periodic 3D tube.
+//!
+//! The tube is x ∈ [−1, 1) with the left state on x < 0 and the right state on x ≥ 0, periodic in
+//! x, y and z: the periodic wrap makes a second, mirrored discontinuity at x = ±1 whose waves do not
+//! reach |x| < ½ before the end time, so no boundary particles are needed. Cubic lattices of equal-
+//! mass particles: dx_R = dx_L (ρ_L/ρ_R)^{1/3}; the cross-section is `nt` right-state spacings wide.
+//! Errors are L1 norms over particles with |x| < ½ against the 1D reference solution of
+//! `mhd1d.rs` (2 000 cells on [−½, ½]; its own error is ~1e-3 in L1(ρ), see its tests).
+//!
+//! * Brio & Wu (1988, JCP 75 400), γ = 2, t = 0.1: left ρ = 1, P = 1, B = (0.75, 1, 0); right
+//!   ρ = 0.125, P = 0.1, B = (0.75, −1, 0); v = 0 (B in code units, μ0 = 1).
+use super::mhd1d::{solve, State};
+use crate::eos::Eos;
+use crate::error::{invalid, Result};
+use crate::neighbours::Domain;
+use crate::particles::Particles;
+use crate::physics::Physics;
+use crate::setups::lattice::{lattice, Lattice};
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TubeProblem {
+    BrioWu,
+}
+
+impl TubeProblem {
+    pub fn states(self) -> (State, State) {
+        match self {
+            TubeProblem::BrioWu => brio_wu_states(),
+        }
+    }
+    pub fn gamma(self) -> f64 {
+        match self {
+            TubeProblem::BrioWu => 2.0,
+        }
+    }
+    /// The time the problem is usually shown at.
+    pub fn t_end(self) -> f64 {
+        match self {
+            TubeProblem::BrioWu => 0.1,
+        }
+    }
+}
+
+pub fn brio_wu_states() -> (State, State) {
+    (
+        State {
+            rho: 1.0,
+            p: 1.0,
+            v: [0.0; 3],
+            b: [0.75, 1.0, 0.0],
+        },
+        State {
+            rho: 0.125,
+            p: 0.1,
+            v: [0.0; 3],
+            b: [0.75, -1.0, 0.0],
+        },
+    )
+}
+
+/// `nx` particles per unit length in the left state; cross-section `nt` right-state spacings.
+pub fn shock_tube(
+    problem: TubeProblem,
+    nx: usize,
+    nt: usize,
+    physics: &Physics,
+) -> Result<(Particles, Domain)> {
+    let gamma = problem.gamma();
+    match physics.eos {
+        Eos::Adiabatic { gamma: g } if g == gamma => {}
+        _ => {
+            return Err(invalid(
+                "physics.eos",
+                format!("{:?}", physics.eos),
+                &format!("this shock tube needs {{ type = \"adiabatic\", gamma = {gamma} }}"),
+            ))
+        }
+    }
+    if physics.mhd.is_none() {
+        return Err(invalid(
+            "physics.mhd",
+            "absent",
+            "an MHD shock tube needs a magnetic field",
+        ));
+    }
+    let (l, r) = problem.states();
+    let dxl = 1.0 / nx as f64;
+    let dxr = dxl * (l.rho / r.rho).cbrt();
+    let w = nt as f64 * dxr;
+    let dl = Domain::periodic_box([-1.0, 0.0, 0.0], [0.0, w, w]);
+    let dr = Domain::periodic_box([0.0, 0.0, 0.0], [1.0, w, w]);
+    let xl = lattice(Lattice::Cubic, &dl, nx)?;
+    let xr = lattice(Lattice::Cubic, &dr, ((1.0 / dxr).round() as usize).max(1))?;
+    let n = xl.len() + xr.len();
+    let mut p = Particles::new(n, physics);
+    let hfact = physics.hfact();
+    for (k, (xs, s)) in [(&xl, l), (&xr, r)].into_iter().enumerate() {
+        let m = s.rho * w * w / xs.len() as f64;
+        let h = hfact * (m / s.rho).cbrt();
+        let off = if k == 0 { 0 } else { xl.len() };
+        for (i, x) in xs.iter().enumerate() {
+            p.x[off + i] = *x;
+            p.m[off + i] = m;
+            p.h[off + i] = h;
+            p.v[off + i] = s.v;
+            if let Some(t) = p.thermal.as_mut() {
+                t.u[off + i] = s.p / ((gamma - 1.0) * s.rho);
+            }
+        }
+    }
+    p.set_b(hfact, |x| if x[0] < 0.0 { l.b } else { r.b });
+    let dom = Domain::periodic_box([-1.0, 0.0, 0.0], [1.0, w, w]);
+    Ok((p, dom))
+}
+
+/// L1 errors of ρ, v_x, B_y and P over particles with |x| < ½ against the reference at time t.
+pub fn tube_errors(problem: TubeProblem, p: &Particles, t: f64) -> Result<Vec<(String, f64)>> {
+    let (l, r) = problem.states();
+    let prof = solve(l, r, 0.0, -0.5, 0.5, 2000, problem.gamma(), t)?;
+    let m = p.mhd.as_ref().expect("MHD");
+    let mut e = [0.0; 4];
+    let mut cnt = 0usize;
+    for i in 0..p.len() {
+        let x = p.x[i][0];
+        if x.abs() >= 0.5 {
+            continue;
+        }
+        cnt += 1;
+        e[0] += (p.rho[i] - prof.at(|k| prof.rho[k], x)).abs();
+        e[1] += (p.v[i][0] - prof.at(|k| prof.v[k][0], x)).abs();
+        e[2] += (m.b[i][1] - prof.at(|k| prof.b[k][1], x)).abs();
+        e[3] += (p.pressure[i] - prof.at(|k| prof.p[k], x)).abs();
+    }
+    let c = cnt.max(1) as f64;
+    Ok(vec![
+        ("rho_l1".into(), e[0] / c),
+        ("vx_l1".into(), e[1] / c),
+        ("by_l1".into(), e[2] / c),
+        ("p_l1".into(), e[3] / c),
+    ])
+}
