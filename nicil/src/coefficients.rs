@@ -23,7 +23,7 @@ pub struct Terms {
 /// η_OR = c²/(4πσ_O), η_HE = (c²/4π) σ_H/(σ_P²+σ_H²), η_AD = (c²/4π) S/(σ_O(σ_P²+σ_H²))
 /// (Wurster 2016, eqs. 25–27). All zero unless σ_O > 0, as in NICIL [V2:2212-2240].
 pub fn from_conductivities(c: &Conductivities, terms: Terms) -> Eta {
-    if !(c.sigma_o > 0.0) {
+    if c.sigma_o.is_nan() || c.sigma_o <= 0.0 {
         return Eta::default();
     }
     let mut eta = Eta::default();

@@ -3,7 +3,8 @@
 //! All values are cgs and are the exact numbers NICIL uses, so that the port reproduces its tables.
 //! "Masses in m_p" means multiples of the proton mass (NICIL never uses the atomic mass unit).
 
-/// π as NICIL writes it.
+/// π as NICIL writes it (10 decimals; kept so the port reproduces NICIL's numbers).
+#[allow(clippy::approx_constant)]
 pub const PI: f64 = 3.1415926536;
 /// 4π as NICIL writes it.
 pub const FOUR_PI: f64 = 12.5663706144;
@@ -255,7 +256,7 @@ mod tests {
     #[test]
     fn mean_molecular_mass_matches_nicil_log() {
         // NICIL's start-up log prints 2.3082451254138321 for the driver's meanmolmass.
-        assert_relative_eq!(mu_cold(), 2.308_245_125_413_832_1, max_relative = 1e-15);
+        assert_relative_eq!(mu_cold(), 2.308_245_125_413_832, max_relative = 1e-15);
         assert_relative_eq!(ABUNDANCE.iter().sum::<f64>(), 0.539047, max_relative = 1e-6);
     }
 

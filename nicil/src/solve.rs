@@ -3,6 +3,10 @@
 use crate::constants::{ion, neutral, EPS, EPS2, ION_PARENT};
 use crate::cosmic_rays::{NetworkModel, NetworkPoint};
 
+/// A factorisation or Newton step failed: zero or non-finite pivot, non-finite value, or a runaway component.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct StepFailed;
+
 /// Scratch space for one solve, reused between calls on the same thread (no allocation per point).
 #[derive(Default)]
 pub struct Workspace {
@@ -50,8 +54,84 @@ pub struct NetworkSolution {
 }
 
 /// In-place LU factorisation P A = L U with partial pivoting (Golub & Van Loan, Alg. 3.4.1), row-major.
-/// Fails if a pivot is zero or not finite.
-pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), ()> {
+/// Fails if a pivot is zero or not finite. Sizes 10 (no grains) and 12 (one grain size) use a version
+/// whose loop bounds are known at compile time.
+pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {
+    match n {
+        10 => lu_factor_fixed::<10>(a, perm),
+        12 => lu_factor_fixed::<12>(a, perm),
+        _ => lu_factor_dyn(a, n, perm),
+    }
+}
+
+/// Solves L U x = P b in place (b is overwritten by x); `tmp` has length n.
+pub fn lu_solve(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
+    match n {
+        10 => lu_solve_fixed::<10>(a, perm, b, tmp),
+        12 => lu_solve_fixed::<12>(a, perm, b, tmp),
+        _ => lu_solve_dyn(a, n, perm, b, tmp),
+    }
+}
+
+fn lu_factor_fixed<const N: usize>(a: &mut [f64], perm: &mut [usize]) -> Result<(), StepFailed> {
+    let (m, _) = a[..N * N].as_chunks_mut::<N>();
+    let perm = &mut perm[..N];
+    for (i, p) in perm.iter_mut().enumerate() {
+        *p = i;
+    }
+    for k in 0..N {
+        let (mut piv, mut big) = (k, 0.0f64);
+        for (r, row) in m.iter().enumerate().skip(k) {
+            if row[k].abs() > big {
+                big = row[k].abs();
+                piv = r;
+            }
+        }
+        if big == 0.0 || !big.is_finite() {
+            return Err(StepFailed);
+        }
+        if piv != k {
+            m.swap(k, piv);
+            perm.swap(k, piv);
+        }
+        let (top, bottom) = m.split_at_mut(k + 1);
+        let urow = &top[k];
+        let inv = 1.0 / urow[k];
+        for row in bottom.iter_mut() {
+            let l = row[k] * inv;
+            row[k] = l;
+            if l != 0.0 {
+                for c in k + 1..N {
+                    row[c] -= l * urow[c];
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn lu_solve_fixed<const N: usize>(a: &[f64], perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
+    let (m, _) = a[..N * N].as_chunks::<N>();
+    let mut y = [0.0; N];
+    for i in 0..N {
+        let mut s = b[perm[i]];
+        for k in 0..i {
+            s -= m[i][k] * y[k];
+        }
+        y[i] = s;
+    }
+    for i in (0..N).rev() {
+        let mut s = y[i];
+        for k in i + 1..N {
+            s -= m[i][k] * y[k];
+        }
+        y[i] = s / m[i][i];
+    }
+    b[..N].copy_from_slice(&y);
+    tmp[..N].copy_from_slice(&y);
+}
+
+fn lu_factor_dyn(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {
     let a = &mut a[..n * n];
     for (i, p) in perm.iter_mut().enumerate().take(n) {
         *p = i;
@@ -66,7 +146,7 @@ pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), ()> 
             }
         }
         if big == 0.0 || !big.is_finite() {
-            return Err(());
+            return Err(StepFailed);
         }
         if piv != k {
             let (top, bottom) = a.split_at_mut(piv * n);
@@ -90,8 +170,7 @@ pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), ()> 
     Ok(())
 }
 
-/// Solves L U x = P b in place (b is overwritten by x); `tmp` has length n.
-pub fn lu_solve(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
+fn lu_solve_dyn(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
     let (b, tmp) = (&mut b[..n], &mut tmp[..n]);
     for (t, &p) in tmp.iter_mut().zip(perm) {
         *t = b[p];
@@ -122,7 +201,7 @@ fn newton_step(
     ws: &mut Workspace,
     x: &mut [f64],
     tol: f64,
-) -> Result<(bool, f64), ()> {
+) -> Result<(bool, f64), StepFailed> {
     let n = model.len();
     let Workspace {
         point,
@@ -143,7 +222,7 @@ fn newton_step(
         let old = x[i];
         let mut new = old - f[i];
         if !new.is_finite() || new.abs() > 10.0 * scale {
-            return Err(());
+            return Err(StepFailed);
         }
         if new != 0.0 && new.abs() < floor {
             new = 0.0;
@@ -204,7 +283,7 @@ fn iterate(
     for _ in 0..c.max_iter {
         *used += 1;
         match newton_step(model, ws, x, c.tol) {
-            Err(()) => return None,
+            Err(StepFailed) => return None,
             Ok((false, _)) => continue,
             Ok((true, change)) => {
                 let ne = accept(model, &ws.point, x, c.mp_tol)?;
@@ -359,6 +438,38 @@ mod tests {
         lu_solve(&a, n, &perm, &mut b, &mut tmp);
         for i in 0..n {
             assert!((b[i] - x_true[i]).abs() < 1e-14, "{b:?}");
+        }
+        // The fixed-size (12) and general paths agree on a pivoting-heavy random system.
+        for n in [10usize, 12, 13] {
+            let mut seed = 12345u64;
+            let mut rnd = || {
+                seed = seed
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            };
+            // Tiny diagonal: elimination without row exchanges would be unstable.
+            let a0: Vec<f64> = (0..n * n)
+                .map(|k| {
+                    if k % (n + 1) == 0 {
+                        1e-12 * rnd()
+                    } else {
+                        rnd()
+                    }
+                })
+                .collect();
+            let xt: Vec<f64> = (0..n).map(|i| 1.0 + i as f64).collect();
+            let mut b: Vec<f64> = (0..n)
+                .map(|r| (0..n).map(|c| a0[r * n + c] * xt[c]).sum())
+                .collect();
+            let mut a = a0.clone();
+            let mut perm = vec![0; n];
+            let mut tmp = vec![0.0; n];
+            lu_factor(&mut a, n, &mut perm).unwrap();
+            lu_solve(&a, n, &perm, &mut b, &mut tmp);
+            for i in 0..n {
+                assert!((b[i] - xt[i]).abs() < 1e-9 * xt[i], "n = {n}: {b:?}");
+            }
         }
         let mut singular = vec![1.0, 2.0, 2.0, 4.0];
         assert!(lu_factor(&mut singular, 2, &mut perm).is_err());
