@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 
 mod common;
 mod laws;
+mod point;
 mod run;
 mod table;
 
@@ -25,6 +26,8 @@ struct Cli {
 enum Command {
     /// Tabulate η_OR, η_HE, η_AD, conductivities and the ionisation over a list or grid of (ρ, T, B).
     Table(table::TableArgs),
+    /// Report one (ρ, T, B) state: composition, densities, grain charges, σ's and their carriers, η, timesteps.
+    Point(point::PointArgs),
     /// Run an SPMHD scene (TOML) with progress, a per-step log, dumps and an error report.
     Run(run::RunArgs),
     /// Time a built-in SPMHD benchmark problem.
@@ -35,6 +38,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Table(args) => table::run(args),
+        Command::Point(args) => point::run(args),
         Command::Run(args) => run::run(args),
         Command::Bench(args) => run::bench(args),
     };

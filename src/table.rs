@@ -718,9 +718,22 @@ pub fn write_output(
     if output == "-" {
         let stdout = std::io::stdout();
         let mut lock = std::io::BufWriter::new(stdout.lock());
-        body(&mut lock)?;
-        lock.flush()?;
-        return Ok(());
+        let r = body(&mut lock).and_then(|_| Ok(lock.flush()?));
+        // A reader that stopped early (`| head`) is not an error.
+        return match r {
+            Err(e)
+                if e.chain().any(|c| {
+                    c.downcast_ref::<std::io::Error>()
+                        .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+                        || c.downcast_ref::<csv::Error>().is_some_and(|ce| {
+                            matches!(ce.kind(), csv::ErrorKind::Io(io) if io.kind() == std::io::ErrorKind::BrokenPipe)
+                        })
+                }) =>
+            {
+                Ok(())
+            }
+            r => r,
+        };
     }
     let path = Path::new(output);
     let name = path
