@@ -131,6 +131,9 @@ pub struct Config {
     /// Coefficient of the Hall timestep.
     #[serde(rename = "Cdt_hall")]
     pub cdt_hall: f64,
+    /// Port extension: after converging at `NRtol`, polish the network solution to a relative step of
+    /// 1e-13 (one extra Newton step from a cold start). `false` reproduces NICIL's own stopping rule.
+    pub polish: bool,
 }
 
 impl Default for Config {
@@ -179,6 +182,7 @@ impl Default for Config {
             mp_val: 1.0e-100,
             cdt_diff: 0.12,
             cdt_hall: 0.0795774,
+            polish: true,
         }
     }
 }

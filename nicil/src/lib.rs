@@ -194,6 +194,7 @@ impl Nicil {
                 tol: cfg.nr_tol,
                 max_iter: cfg.nr_ctr_max as usize,
                 mp_tol: cfg.mp_tol,
+                polish: cfg.polish,
             },
             grains,
             cfg,

@@ -35,6 +35,8 @@ pub struct NewtonControls {
     pub tol: f64,
     pub max_iter: usize,
     pub mp_tol: f64,
+    /// Polish to a relative step of 1e-13 after convergence at `tol`.
+    pub polish: bool,
 }
 
 /// Which guess the network converged from, NICIL's `itry`: −1 the incoming state, g ≥ 0 fallback g,
@@ -309,7 +311,7 @@ fn polish(
 ) -> f64 {
     let n = model.len();
     let mut saved = std::mem::take(&mut ws.saved);
-    for _ in 0..3 {
+    for _ in 0..if c.polish { 3 } else { 0 } {
         if change <= 1e-13 {
             break;
         }
