@@ -285,3 +285,76 @@ proptest! {
         }
     }
 }
+
+/// Dust fractions passed in (`use_fdg_in`) with the default dust fraction in one bin reproduce the
+/// default calculation where no grains evaporate (T < 725 K); too much dust gives η = 0 and a warning.
+#[test]
+fn dust_fractions_passed_in() {
+    let base = default();
+    let fdg = Nicil::new(Config {
+        use_fdg_in: true,
+        ..Config::default()
+    })
+    .unwrap();
+    for &(rho, t) in &[(1e-16, 10.0), (1e-12, 30.0), (1e-9, 300.0)] {
+        let a = base.update(rho, t, 1e-2, &mut base.new_state()).unwrap();
+        let b = fdg
+            .update_with_dust(rho, t, 1e-2, &[0.01], &mut fdg.new_state())
+            .unwrap();
+        assert!(
+            (a.eta.ohm - b.eta.ohm).abs() <= 1e-12 * a.eta.ohm,
+            "{rho:e}"
+        );
+        assert!(
+            (a.eta.ambi - b.eta.ambi).abs() <= 1e-9 * a.eta.ambi,
+            "{rho:e}"
+        );
+    }
+    let o = fdg
+        .update_with_dust(1e-12, 30.0, 1e-2, &[0.995], &mut fdg.new_state())
+        .unwrap();
+    assert_eq!(o.diag.dust_fraction_too_high, 1);
+    assert_eq!(o.eta.ohm, 0.0);
+    assert!(fdg
+        .update_with_dust(1e-12, 30.0, 1e-2, &[0.01, 0.01], &mut fdg.new_state())
+        .is_err());
+    assert!(fdg
+        .update_with_dust(1e-12, 30.0, 1e-2, &[-0.1], &mut fdg.new_state())
+        .is_err());
+}
+
+/// ζ(Σ) = ζ₀ exp(−Σ/Σ_CR) + ζ_min: unattenuated at low column, down to the floor at high column.
+#[test]
+fn attenuated_ionisation_rate() {
+    let nicil = Nicil::new(Config {
+        zeta_of_rho: true,
+        ..Config::default()
+    })
+    .unwrap();
+    let low = nicil
+        .update(1e-20, 10.0, 1e-6, &mut nicil.new_state())
+        .unwrap();
+    assert!((low.zeta - 1.2e-17).abs() < 1e-3 * 1.2e-17, "{}", low.zeta);
+    let high = nicil
+        .update(1e-6, 100.0, 1.0, &mut nicil.new_state())
+        .unwrap();
+    assert!(
+        (high.zeta - 1.1e-22).abs() < 1e-6 * 1.1e-22,
+        "{}",
+        high.zeta
+    );
+    let const_zeta = default()
+        .update(1e-6, 100.0, 1.0, &mut default().new_state())
+        .unwrap();
+    assert!(high.eta.ohm > 10.0 * const_zeta.eta.ohm);
+}
+
+/// NICIL's suggested initial state (`nden0`) converges at once at its own point.
+#[test]
+fn suggested_state_is_converged() {
+    let nicil = default();
+    let mut s = nicil.suggested_state();
+    let o = nicil.update(1e-12, 100.0, 1e-3, &mut s).unwrap();
+    assert_eq!(o.itry, -1);
+    assert_eq!(o.diag.network_iterations, 1);
+}
