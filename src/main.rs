@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 mod common;
 mod config_cmd;
 mod laws;
+mod plot;
 mod point;
 mod run;
 mod table;
@@ -29,6 +30,8 @@ enum Command {
     Table(table::TableArgs),
     /// Report one (ρ, T, B) state: composition, densities, grain charges, σ's and their carriers, η, timesteps.
     Point(point::PointArgs),
+    /// Draw η, number densities (along one axis) or η maps (over two axes) to PNG or SVG.
+    Plot(plot::PlotArgs),
     /// Print the default NICIL configuration as commented TOML (--defaults), or check a file (--check).
     Config(config_cmd::ConfigArgs),
     /// Run an SPMHD scene (TOML) with progress, a per-step log, dumps and an error report.
@@ -42,6 +45,7 @@ fn main() -> std::process::ExitCode {
     let result = match cli.command {
         Command::Table(args) => table::run(args),
         Command::Point(args) => point::run(args),
+        Command::Plot(args) => plot::run(args),
         Command::Config(args) => config_cmd::run(args),
         Command::Run(args) => run::run(args),
         Command::Bench(args) => run::bench(args),

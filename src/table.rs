@@ -109,6 +109,11 @@ files, 1 if the output cannot be written. A file output is written to a temporar
 Column groups for --columns: default (the columns below up to `error`), all (default + extras), inputs,
 eta, sigma, electrons, ions, grains (n_gpos_j, n_gneu_j, n_gneg_j for every bin), or any column name.";
 
+/// The presets and laws part of the help (shared with `nimhd plot`).
+pub fn presets_help() -> String {
+    PRESET_HELP[..PRESET_HELP.find("\n\nRows:").unwrap_or(PRESET_HELP.len())].to_string()
+}
+
 fn long_help() -> String {
     let mut s = String::from(PRESET_HELP);
     s.push_str("\n\nColumns (default order; floats in shortest round-trip form):\n");
@@ -118,21 +123,9 @@ fn long_help() -> String {
     s
 }
 
-#[derive(Args, Debug)]
-#[command(after_long_help = long_help())]
-pub struct TableArgs {
-    /// CSV of points with header columns rho_cgs, T_K, B_G (other columns ignored).
-    #[arg(long, value_name = "IN.csv", conflicts_with_all = ["preset", "rho", "temp", "temp_law", "bfield", "bfield_law", "zeta"])]
-    pub points: Option<PathBuf>,
-    /// Output CSV file; `-` (the default) is standard output.
-    #[arg(short = 'o', long, value_name = "OUT.csv", default_value = "-")]
-    pub output: String,
-    /// NICIL parameters: a flat TOML table of NICIL's names (e.g. `na = 10`, `zeta_cgs = 1e-16`).
-    #[arg(short, long, value_name = "FILE.toml")]
-    pub config: Option<PathBuf>,
-    /// Carry the ionisation state from row to row (sequential); default: every row cold, in parallel.
-    #[arg(long)]
-    pub warm: bool,
+/// The grid options shared by `table` and `plot`: a preset and the axes or laws that replace its axes.
+#[derive(Args, Debug, Clone, Default)]
+pub struct GridArgs {
     /// Named set of points (see below); the grid and law options override its axes.
     #[arg(long, value_enum)]
     pub preset: Option<Preset>,
@@ -154,6 +147,40 @@ pub struct TableArgs {
     /// Cosmic-ray ionisation rate axis [s^-1] (replaces the configuration's zeta_cgs per row).
     #[arg(long, value_name = "MIN:MAX:N")]
     pub zeta: Option<LogGrid>,
+}
+
+impl GridArgs {
+    /// The scene these options describe (the `baro` preset if none is given).
+    pub fn scene(&self) -> anyhow::Result<Scene> {
+        Scene::from_options(
+            self.preset,
+            self.rho,
+            self.temp,
+            self.temp_law,
+            self.bfield,
+            self.bfield_law,
+            self.zeta,
+        )
+    }
+}
+
+#[derive(Args, Debug)]
+#[command(after_long_help = long_help())]
+pub struct TableArgs {
+    /// CSV of points with header columns rho_cgs, T_K, B_G (other columns ignored).
+    #[arg(long, value_name = "IN.csv", conflicts_with_all = ["preset", "rho", "temp", "temp_law", "bfield", "bfield_law", "zeta"])]
+    pub points: Option<PathBuf>,
+    /// Output CSV file; `-` (the default) is standard output.
+    #[arg(short = 'o', long, value_name = "OUT.csv", default_value = "-")]
+    pub output: String,
+    /// NICIL parameters: a flat TOML table of NICIL's names (e.g. `na = 10`, `zeta_cgs = 1e-16`).
+    #[arg(short, long, value_name = "FILE.toml")]
+    pub config: Option<PathBuf>,
+    /// Carry the ionisation state from row to row (sequential); default: every row cold, in parallel.
+    #[arg(long)]
+    pub warm: bool,
+    #[command(flatten)]
+    pub grid: GridArgs,
     /// Comma-separated columns or groups to write, in this order (default: `default`).
     #[arg(long, value_delimiter = ',', value_name = "A,B,...")]
     pub columns: Option<Vec<String>>,
@@ -778,15 +805,7 @@ pub fn run(args: TableArgs) -> anyhow::Result<()> {
     let (points, zetas) = match &args.points {
         Some(path) => (read_points(path)?, None),
         None => {
-            let scene = Scene::from_options(
-                args.preset,
-                args.rho,
-                args.temp,
-                args.temp_law,
-                args.bfield,
-                args.bfield_law,
-                args.zeta,
-            )?;
+            let scene = args.grid.scene()?;
             (scene.points(), scene.zeta_values())
         }
     };

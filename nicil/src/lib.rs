@@ -486,20 +486,7 @@ impl Nicil {
         out.n_h2 = n[neutral::H2];
         out.n_h = n[neutral::H];
 
-        out.zeta = if !cfg.ion_rays {
-            0.0
-        } else if cfg.zeta_of_rho {
-            cosmic_rays::attenuated_zeta(
-                cfg.zeta_cgs,
-                cfg.zeta_cgs_min,
-                cfg.sigma_cr,
-                t,
-                rho_gas,
-                out.mu_n,
-            )
-        } else {
-            cfg.zeta_cgs
-        };
+        out.zeta = self.ionisation_rate(t, rho_gas, out.mu_n);
 
         let na = self.network.na;
         if cfg.ion_rays {
@@ -615,6 +602,25 @@ impl Nicil {
 }
 
 impl Nicil {
+    /// ζ [s⁻¹]: 0 without cosmic rays, `zeta_cgs`, or the attenuated ζ(Σ) of spec §6.7.
+    fn ionisation_rate(&self, t: f64, rho_gas: f64, mu_n: f64) -> f64 {
+        let cfg = &self.cfg;
+        if !cfg.ion_rays {
+            0.0
+        } else if cfg.zeta_of_rho {
+            cosmic_rays::attenuated_zeta(
+                cfg.zeta_cgs,
+                cfg.zeta_cgs_min,
+                cfg.sigma_cr,
+                t,
+                rho_gas,
+                mu_n,
+            )
+        } else {
+            cfg.zeta_cgs
+        }
+    }
+
     /// Residual of each network equation at `state` (ρ, T), divided by the largest production or loss
     /// term of that equation: a scale-free check that a state solves the rate equations.
     pub fn network_residual(&self, rho: f64, t: f64, state: &Ionisation) -> Option<Vec<f64>> {
@@ -629,18 +635,7 @@ impl Nicil {
         if self.cfg.ion_thermal && !self.saha.inactive(t) {
             self.saha.solve(&mut n, t, 0.0)?;
         }
-        let zeta = if self.cfg.zeta_of_rho {
-            cosmic_rays::attenuated_zeta(
-                self.cfg.zeta_cgs,
-                self.cfg.zeta_cgs_min,
-                self.cfg.sigma_cr,
-                t,
-                rho_gas,
-                mu_n,
-            )
-        } else {
-            self.cfg.zeta_cgs
-        };
+        let zeta = self.ionisation_rate(t, rho_gas, mu_n);
         let totals: Vec<f64> = self.grain_number_densities(rho, t).collect();
         let mut p = cosmic_rays::NetworkPoint::default();
         self.network.prepare(&mut p, &n, zeta, t, &totals);

@@ -60,14 +60,14 @@ enum HOutcome {
     },
 }
 
-/// Pass 1: iterate h and ρ for every particle. Returns the cell list used (its reach covers
-/// R max h) and iteration statistics.
+/// Pass 1: iterate h and ρ for every particle. Returns each particle's gather neighbours
+/// (j ≠ a with r < R h_a at the converged h) and iteration statistics.
 pub fn density_h<K: Kernel>(
     p: &mut Particles,
     domain: &Domain,
     hfact: f64,
     tol_h: f64,
-) -> Result<(CellList, DensityStats)> {
+) -> Result<(NeighbourList, DensityStats)> {
     let mut stats = DensityStats::default();
     for (i, &h) in p.h.iter().enumerate() {
         if !(h > 0.0 && h.is_finite()) {
@@ -84,28 +84,51 @@ pub fn density_h<K: Kernel>(
     let cell = 0.5 * K::RADIUS * hmin * 1.25;
     let x = &p.x;
     let m = &p.m;
+    let n = x.len();
+    const CHUNK: usize = 256;
     loop {
         let cl = CellList::build(x, domain, reach, cell)?;
-        let out: Vec<HOutcome> =
-            p.h.par_iter()
-                .enumerate()
-                .map_init(Vec::<(u32, f64)>::new, |buf, (a, &h0)| {
-                    iterate_h::<K>(a, h0, x, m, &cl, hfact, tol_h, buf)
-                })
-                .collect();
-        let mut need = 0.0f64;
-        for (a, o) in out.iter().enumerate() {
-            match *o {
-                HOutcome::NeedReach(r) => need = need.max(r),
-                HOutcome::Failed { h, change } => {
-                    return Err(SpmhdError::DensityNotConverged {
-                        index: a,
-                        iterations: MAX_ITER,
-                        h,
-                        change,
-                    })
+        #[allow(clippy::type_complexity)]
+        let res: Vec<(Vec<HOutcome>, Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+                let mut buf = Vec::<(u32, f64)>::new();
+                let mut outs = Vec::with_capacity(hi - lo);
+                let mut js = Vec::with_capacity((hi - lo) * 128);
+                let mut counts = Vec::with_capacity(hi - lo);
+                for a in lo..hi {
+                    let o = iterate_h::<K>(a, p.h[a], x, m, &cl, hfact, tol_h, &mut buf);
+                    let before = js.len();
+                    if let HOutcome::Done { h, .. } = o {
+                        let r2max = K::RADIUS * K::RADIUS * h * h;
+                        for &(j, r2) in buf.iter() {
+                            if r2 < r2max && j as usize != a {
+                                js.push(j);
+                            }
+                        }
+                    }
+                    counts.push((js.len() - before) as u32);
+                    outs.push(o);
                 }
-                HOutcome::Done { .. } => {}
+                (outs, js, counts)
+            })
+            .collect();
+        let mut need = 0.0f64;
+        for (c, (outs, _, _)) in res.iter().enumerate() {
+            for (k, o) in outs.iter().enumerate() {
+                match *o {
+                    HOutcome::NeedReach(r) => need = need.max(r),
+                    HOutcome::Failed { h, change } => {
+                        return Err(SpmhdError::DensityNotConverged {
+                            index: c * CHUNK + k,
+                            iterations: MAX_ITER,
+                            h,
+                            change,
+                        })
+                    }
+                    HOutcome::Done { .. } => {}
+                }
             }
         }
         if need > 0.0 {
@@ -121,27 +144,34 @@ pub fn density_h<K: Kernel>(
             }
             continue;
         }
-        for (a, o) in out.into_iter().enumerate() {
-            if let HOutcome::Done {
-                h,
-                rho,
-                omega,
-                iters,
-            } = o
-            {
-                p.h[a] = h;
-                p.rho[a] = rho;
-                p.omega[a] = omega;
-                stats.max_iterations = stats.max_iterations.max(iters);
+        let total: usize = res.iter().map(|r| r.1.len()).sum();
+        let mut list = NeighbourList {
+            start: Vec::with_capacity(n + 1),
+            j: Vec::with_capacity(total),
+        };
+        list.start.push(0);
+        let mut a = 0;
+        for (outs, js, counts) in res {
+            list.j.extend_from_slice(&js);
+            for (o, cnt) in outs.into_iter().zip(counts) {
+                let last = *list.start.last().unwrap();
+                list.start.push(last + cnt as usize);
+                if let HOutcome::Done {
+                    h,
+                    rho,
+                    omega,
+                    iters,
+                } = o
+                {
+                    p.h[a] = h;
+                    p.rho[a] = rho;
+                    p.omega[a] = omega;
+                    stats.max_iterations = stats.max_iterations.max(iters);
+                }
+                a += 1;
             }
         }
-        let hmax_new = p.h.iter().cloned().fold(0.0, f64::max);
-        if K::RADIUS * hmax_new > cl.reach() {
-            // Converged h outgrew the list: pass 2 needs the reach, so rebuild.
-            let cl = CellList::build(x, domain, K::RADIUS * hmax_new * 1.05, cell)?;
-            return Ok((cl, stats));
-        }
-        return Ok((cl, stats));
+        return Ok((list, stats));
     }
 }
 
@@ -244,11 +274,10 @@ struct Grad {
 /// their linear-exactness correction matrix).
 pub fn gradients<K: Kernel>(
     p: &mut Particles,
-    cl: &CellList,
+    gather: &NeighbourList,
     domain: &Domain,
     need_ddivv: bool,
 ) -> NeighbourList {
-    let _ = domain;
     let n = p.len();
     let (x, v, m, h, rho, omega, acc) = (&p.x, &p.v, &p.m, &p.h, &p.rho, &p.omega, &p.a);
     let (b, want_gradb) = match p.mhd.as_ref() {
@@ -275,10 +304,11 @@ pub fn gradients<K: Kernel>(
                 let mut dv = [[0.0; 3]; 3]; // Σ m v_ab^i r̂^j F
                 let mut diva = 0.0;
                 let mut db = [[0.0; 3]; 3];
-                cl.for_each_within(x[a], (K::RADIUS * ha).min(cl.reach()), |j, dx, r2| {
-                    if j == a {
-                        return;
-                    }
+                let xa = x[a];
+                for &jj in gather.of(a) {
+                    let j = jj as usize;
+                    let dx = domain.nearest(sub(xa, x[j]));
+                    let r2 = norm2(dx);
                     let hj = h[j];
                     js.push(j as u32);
                     if r2 >= K::RADIUS * K::RADIUS * hj * hj {
@@ -307,7 +337,7 @@ pub fn gradients<K: Kernel>(
                             }
                         }
                     }
-                });
+                }
                 let norm = -1.0 / (omega[a] * rho[a]);
                 // ∂_k v^i = norm · dv[i][k]
                 let gv = |i: usize, k: usize| norm * dv[i][k];

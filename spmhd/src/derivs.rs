@@ -67,9 +67,9 @@ pub fn derivs(
         _ => None,
     };
     with_kernel!(physics.kernel, K, {
-        let (cl, density) = density_h::<K>(p, domain, hfact, physics.tol_h)?;
+        let (gather, density) = density_h::<K>(p, domain, hfact, physics.tol_h)?;
         recover_b(p);
-        let list = gradients::<K>(p, &cl, domain, cd.is_some());
+        let list = gradients::<K>(p, &gather, domain, cd.is_some());
         equation_of_state(p, physics)?;
         if let Some((amin, amax)) = cd {
             update_alpha_loc(p, amin, amax);

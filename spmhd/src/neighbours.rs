@@ -46,6 +46,22 @@ impl Domain {
         }
         x
     }
+    /// Nearest image of a separation whose components are already within one box side (as for
+    /// any two wrapped positions): one branch per periodic axis, no rounding.
+    #[inline(always)]
+    pub fn nearest(&self, mut dx: Vec3) -> Vec3 {
+        for d in 0..3 {
+            if self.periodic[d] {
+                let l = self.hi[d] - self.lo[d];
+                if dx[d] > 0.5 * l {
+                    dx[d] -= l;
+                } else if dx[d] < -0.5 * l {
+                    dx[d] += l;
+                }
+            }
+        }
+        dx
+    }
     /// Minimum-image separation along periodic axes.
     #[inline]
     pub fn min_image(&self, mut dx: Vec3) -> Vec3 {

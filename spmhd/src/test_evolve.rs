@@ -220,3 +220,31 @@ t_end = 0.1
     eprintln!("Brio–Wu L1(rho) order between nx = 32 and 64: {order:.2} (min 0.4)");
     assert!(order > 0.4);
 }
+
+#[test]
+fn sod_hydro_scene_allocates_no_mhd_and_matches_the_reference() {
+    // Hydrodynamic scene: no [physics.mhd] → no MHD arrays. L1(ρ) against the reference at
+    // t = 0.2, nx = 32; tolerance 1.3× the figure measured when written (printed).
+    let text = r#"
+[setup]
+type = "shock_tube"
+problem = "sod"
+nx = 32
+[physics]
+eos = { type = "adiabatic", gamma = 1.4 }
+viscosity = { type = "cullen_dehnen" }
+conductivity = 1.0
+[run]
+t_end = 0.2
+"#;
+    let mut sim = Simulation::new(Scene::from_toml(text).unwrap()).unwrap();
+    assert!(sim.particles.mhd.is_none());
+    while !sim.finished() {
+        sim.advance(None).unwrap();
+    }
+    assert!(sim.particles.mhd.is_none());
+    let e = sim.errors();
+    eprintln!("Sod nx = 32 ({} particles, {} steps): {e:?} (tol rho_l1 < 1.7e-2)", sim.particles.len(), sim.step);
+    assert!(e.iter().all(|(q, _)| q != "by_l1"));
+    assert!(e[0].1 < 1.7e-2);
+}

@@ -1,4 +1,4 @@
-//! MHD shock tubes in a doubly periodic 3D tube.
+//! Shock tubes (MHD and hydrodynamic) in a doubly periodic 3D tube.
 //!
 //! The tube is x ∈ [−1, 1) with the left state on x < 0 and the right state on x ≥ 0, periodic in
 //! x, y and z: the periodic wrap makes a second, mirrored discontinuity at x = ±1 whose waves do not
@@ -22,23 +22,32 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "snake_case")]
 pub enum TubeProblem {
     BrioWu,
+    /// Sod (1978, JCP 27 1), γ = 1.4, t = 0.2: (ρ, P) = (1, 1) | (0.125, 0.1), v = 0, B = 0.
+    /// A hydrodynamic scene (no `[physics.mhd]`) allocates no MHD arrays.
+    Sod,
 }
 
 impl TubeProblem {
     pub fn states(self) -> (State, State) {
         match self {
             TubeProblem::BrioWu => brio_wu_states(),
+            TubeProblem::Sod => (
+                State { rho: 1.0, p: 1.0, v: [0.0; 3], b: [0.0; 3] },
+                State { rho: 0.125, p: 0.1, v: [0.0; 3], b: [0.0; 3] },
+            ),
         }
     }
     pub fn gamma(self) -> f64 {
         match self {
             TubeProblem::BrioWu => 2.0,
+            TubeProblem::Sod => 1.4,
         }
     }
     /// The time the problem is usually shown at.
     pub fn t_end(self) -> f64 {
         match self {
             TubeProblem::BrioWu => 0.1,
+            TubeProblem::Sod => 0.2,
         }
     }
 }
@@ -78,14 +87,10 @@ pub fn shock_tube(
             ))
         }
     }
-    if physics.mhd.is_none() {
-        return Err(invalid(
-            "physics.mhd",
-            "absent",
-            "an MHD shock tube needs a magnetic field",
-        ));
-    }
     let (l, r) = problem.states();
+    if physics.mhd.is_none() && (l.b != [0.0; 3] || r.b != [0.0; 3]) {
+        return Err(invalid("physics.mhd", "absent", "an MHD shock tube needs a magnetic field"));
+    }
     let dxl = 1.0 / nx as f64;
     let dxr = dxl * (l.rho / r.rho).cbrt();
     let w = nt as f64 * dxr;
@@ -119,7 +124,7 @@ pub fn shock_tube(
 pub fn tube_errors(problem: TubeProblem, p: &Particles, t: f64) -> Result<Vec<(String, f64)>> {
     let (l, r) = problem.states();
     let prof = solve(l, r, 0.0, -0.5, 0.5, 2000, problem.gamma(), t)?;
-    let m = p.mhd.as_ref().expect("MHD");
+    let m = p.mhd.as_ref();
     let mut e = [0.0; 4];
     let mut cnt = 0usize;
     for i in 0..p.len() {
@@ -130,14 +135,16 @@ pub fn tube_errors(problem: TubeProblem, p: &Particles, t: f64) -> Result<Vec<(S
         cnt += 1;
         e[0] += (p.rho[i] - prof.at(|k| prof.rho[k], x)).abs();
         e[1] += (p.v[i][0] - prof.at(|k| prof.v[k][0], x)).abs();
-        e[2] += (m.b[i][1] - prof.at(|k| prof.b[k][1], x)).abs();
+        if let Some(m) = m {
+            e[2] += (m.b[i][1] - prof.at(|k| prof.b[k][1], x)).abs();
+        }
         e[3] += (p.pressure[i] - prof.at(|k| prof.p[k], x)).abs();
     }
     let c = cnt.max(1) as f64;
-    Ok(vec![
-        ("rho_l1".into(), e[0] / c),
-        ("vx_l1".into(), e[1] / c),
-        ("by_l1".into(), e[2] / c),
-        ("p_l1".into(), e[3] / c),
-    ])
+    let mut out = vec![("rho_l1".into(), e[0] / c), ("vx_l1".into(), e[1] / c)];
+    if m.is_some() {
+        out.push(("by_l1".into(), e[2] / c));
+    }
+    out.push(("p_l1".into(), e[3] / c));
+    Ok(out)
 }
