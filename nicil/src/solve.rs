@@ -56,23 +56,31 @@ pub struct NetworkSolution {
 }
 
 /// In-place LU factorisation P A = L U with partial pivoting (Golub & Van Loan, Alg. 3.4.1), row-major.
-/// Fails if a pivot is zero or not finite. Sizes 10 (no grains) and 12 (one grain size) use a version
-/// whose loop bounds are known at compile time.
+/// Fails if a pivot is zero or not finite.
 pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {
-    match n {
-        10 => lu_factor_fixed::<10>(a, perm),
-        12 => lu_factor_fixed::<12>(a, perm),
-        _ => lu_factor_dyn(a, n, perm),
+    macro_rules! fixed {
+        ($($n:literal),*) => {
+            match n {
+                $($n => lu_factor_fixed::<$n>(a, perm),)*
+                _ => lu_factor_dyn(a, n, perm),
+            }
+        };
     }
+    // The network has 10 + 2na unknowns: sizes up to na = 20 get a compile-time-sized factorisation.
+    fixed!(10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30, 32, 34, 36, 38, 40, 42, 44, 46, 48, 50)
 }
 
 /// Solves L U x = P b in place (b is overwritten by x); `tmp` has length n.
 pub fn lu_solve(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
-    match n {
-        10 => lu_solve_fixed::<10>(a, perm, b, tmp),
-        12 => lu_solve_fixed::<12>(a, perm, b, tmp),
-        _ => lu_solve_dyn(a, n, perm, b, tmp),
+    macro_rules! fixed {
+        ($($n:literal),*) => {
+            match n {
+                $($n => lu_solve_fixed::<$n>(a, perm, b, tmp),)*
+                _ => lu_solve_dyn(a, n, perm, b, tmp),
+            }
+        };
     }
+    fixed!(10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30, 32, 34, 36, 38, 40, 42, 44, 46, 48, 50)
 }
 
 fn lu_factor_fixed<const N: usize>(a: &mut [f64], perm: &mut [usize]) -> Result<(), StepFailed> {
@@ -442,7 +450,7 @@ mod tests {
             assert!((b[i] - x_true[i]).abs() < 1e-14, "{b:?}");
         }
         // The fixed-size (12) and general paths agree on a pivoting-heavy random system.
-        for n in [10usize, 12, 13] {
+        for n in [10usize, 12, 13, 30, 52] {
             let mut seed = 12345u64;
             let mut rnd = || {
                 seed = seed
