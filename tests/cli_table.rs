@@ -520,3 +520,56 @@ fn help_documents_every_column_with_its_unit() {
         );
     }
 }
+
+#[test]
+fn large_table_off_a_terminal_prints_only_the_summary() {
+    // 21 000 rows: above the progress-bar threshold, but stderr is a pipe here, so no bar.
+    let out = nimhd(&[
+        "table",
+        "--rho",
+        "1e-20:1e-4:150",
+        "--temp",
+        "10:1e4:140",
+        "--columns",
+        "eta",
+    ]);
+    assert!(out.status.success());
+    let err = String::from_utf8(out.stderr).unwrap();
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.starts_with("nimhd table: 21000 rows (0 rejected"),
+        "{err}"
+    );
+    assert_eq!(
+        String::from_utf8(out.stdout).unwrap().lines().count(),
+        21001
+    );
+}
+
+#[test]
+fn warm_run_goes_on_past_rejected_rows() {
+    let dir = scratch("warm_bad");
+    let input = dir.join("in.csv");
+    std::fs::write(
+        &input,
+        "rho_cgs,T_K,B_G\n1e-14,15,1e-4\n1e-13,inf,1e-4\n1e-12,20,-1\n1e-12,20,1e-3\n",
+    )
+    .unwrap();
+    let csv = stdout_csv(&["table", "-q", "--warm", "--points", input.to_str().unwrap()]);
+    assert_eq!(csv.rows.len(), 4);
+    assert!(csv.get(1, "error").contains("T"));
+    assert!(csv.get(2, "error").contains("B"));
+    // The library sees the same sequence with one state; rejected calls leave the state alone.
+    let nicil = Nicil::new(Config::default()).unwrap();
+    let mut state = nicil.new_state();
+    for (row, (rho, t, b)) in [(0, (1e-14, 15.0, 1e-4)), (3, (1e-12, 20.0, 1e-3))] {
+        if row == 3 {
+            assert!(nicil
+                .update(1e-13, f64::INFINITY, 1e-4, &mut state)
+                .is_err());
+            assert!(nicil.update(1e-12, 20.0, -1.0, &mut state).is_err());
+        }
+        let out = nicil.update(rho, t, b, &mut state).unwrap();
+        check_row_against_library(&csv, row, &out, &nicil, rho, t);
+    }
+}
