@@ -7,6 +7,12 @@
 //! Errors are L1 norms over particles with |x| < ½ against the 1D reference solution of
 //! `mhd1d.rs` (2 000 cells on [−½, ½]; its own error is ~1e-3 in L1(ρ), see its tests).
 //!
+//! Known limitation: in a planar expansion the cubic lattice is stretched in x only (2.4× in the
+//! Sod rarefaction), so with h_fact 1.2 the kernel spans about one x-layer; the Sod plateau
+//! pressure then settles at ≈ 0.39 instead of 0.303 at every resolution tried (nx 32–128), and
+//! ≈ 0.32 with h_fact 1.6 (`physics.hfact`, with `nt` ≥ 12). Brio–Wu errors do fall with
+//! resolution (tests), but the same bias is present.
+//!
 //! * Brio & Wu (1988, JCP 75 400), γ = 2, t = 0.1: left ρ = 1, P = 1, B = (0.75, 1, 0); right
 //!   ρ = 0.125, P = 0.1, B = (0.75, −1, 0); v = 0 (B in code units, μ0 = 1).
 use super::mhd1d::{solve, State};
@@ -32,8 +38,18 @@ impl TubeProblem {
         match self {
             TubeProblem::BrioWu => brio_wu_states(),
             TubeProblem::Sod => (
-                State { rho: 1.0, p: 1.0, v: [0.0; 3], b: [0.0; 3] },
-                State { rho: 0.125, p: 0.1, v: [0.0; 3], b: [0.0; 3] },
+                State {
+                    rho: 1.0,
+                    p: 1.0,
+                    v: [0.0; 3],
+                    b: [0.0; 3],
+                },
+                State {
+                    rho: 0.125,
+                    p: 0.1,
+                    v: [0.0; 3],
+                    b: [0.0; 3],
+                },
             ),
         }
     }
@@ -89,7 +105,11 @@ pub fn shock_tube(
     }
     let (l, r) = problem.states();
     if physics.mhd.is_none() && (l.b != [0.0; 3] || r.b != [0.0; 3]) {
-        return Err(invalid("physics.mhd", "absent", "an MHD shock tube needs a magnetic field"));
+        return Err(invalid(
+            "physics.mhd",
+            "absent",
+            "an MHD shock tube needs a magnetic field",
+        ));
     }
     let dxl = 1.0 / nx as f64;
     let dxr = dxl * (l.rho / r.rho).cbrt();
@@ -115,8 +135,23 @@ pub fn shock_tube(
             }
         }
     }
-    p.set_b(hfact, |x| if x[0] < 0.0 { l.b } else { r.b });
     let dom = Domain::periodic_box([-1.0, 0.0, 0.0], [1.0, w, w]);
+    // The SPH density is smooth across the interface over ~2h; setting u from the state's nominal
+    // ρ would make P = (γ−1)ρu jump by up to ρ_L/ρ_R there and launch spurious waves. Instead set
+    // u = P_state/((γ−1)ρ_SPH) with the summed density, so the initial pressure is exactly the
+    // piecewise-constant P of the problem (and B/ρ from the same ρ).
+    crate::with_kernel!(physics.kernel, K, {
+        crate::density::density_h::<K>(&mut p, &dom, hfact, physics.tol_h)?;
+    });
+    for i in 0..n {
+        let s = if p.x[i][0] < 0.0 { l } else { r };
+        if let Some(t) = p.thermal.as_mut() {
+            t.u[i] = s.p / ((gamma - 1.0) * p.rho[i]);
+        }
+        if let Some(m) = p.mhd.as_mut() {
+            m.b_rho[i] = [s.b[0] / p.rho[i], s.b[1] / p.rho[i], s.b[2] / p.rho[i]];
+        }
+    }
     Ok((p, dom))
 }
 
