@@ -716,23 +716,37 @@ pub fn compute(
 
 /// Writes the CSV: header then one record per row.
 pub fn write_csv(
-    w: impl Write,
+    mut w: impl Write,
     cols: &[Col],
     points: &[Point],
     rows: &[Result<Eval, String>],
 ) -> anyhow::Result<()> {
-    let mut wtr = csv::Writer::from_writer(w);
-    wtr.write_record(cols.iter().map(|c| c.name()))?;
-    let mut cell = String::new();
-    for (p, row) in points.iter().zip(rows) {
-        for c in cols {
-            cell.clear();
-            c.write(&mut cell, p, row);
-            wtr.write_field(&cell)?;
-        }
-        wtr.write_record(None::<&[u8]>)?;
+    let mut head = csv::Writer::from_writer(Vec::new());
+    head.write_record(cols.iter().map(|c| c.name()))?;
+    w.write_all(&head.into_inner().map_err(|e| anyhow::anyhow!("{e}"))?)?;
+    // Rows are formatted in parallel blocks (formatting is ~8 % of a cold run), then written in order.
+    const BLOCK: usize = 2048;
+    let blocks: Vec<anyhow::Result<Vec<u8>>> = points
+        .par_chunks(BLOCK)
+        .zip(rows.par_chunks(BLOCK))
+        .map(|(ps, rs)| {
+            let mut wtr = csv::Writer::from_writer(Vec::with_capacity(BLOCK * 64 * cols.len()));
+            let mut cell = String::new();
+            for (p, row) in ps.iter().zip(rs) {
+                for c in cols {
+                    cell.clear();
+                    c.write(&mut cell, p, row);
+                    wtr.write_field(&cell)?;
+                }
+                wtr.write_record(None::<&[u8]>)?;
+            }
+            wtr.into_inner().map_err(|e| anyhow::anyhow!("{e}"))
+        })
+        .collect();
+    for block in blocks {
+        w.write_all(&block?)?;
     }
-    wtr.flush()?;
+    w.flush()?;
     Ok(())
 }
 
