@@ -358,3 +358,38 @@ fn suggested_state_is_converged() {
     assert_eq!(o.itry, -1);
     assert_eq!(o.diag.network_iterations, 1);
 }
+
+/// Spec §12: NICIL carried warm over a random (ρ, T, B) sweep accepts n_e,thermal = 0 in ~10 % of rows.
+/// Here a random sweep carried row to row gives the cold-start thermal n_e in every row, and η_OR to 1e-8.
+#[test]
+fn random_warm_sweep_matches_cold() {
+    let nicil = default();
+    let mut seed = 2024u64;
+    let mut uniform = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut warm = nicil.new_state();
+    let (mut worst_ne, mut worst_eta, mut rows) = (0.0f64, 0.0f64, 0);
+    for _ in 0..300 {
+        let rho = 10f64.powf(-20.0 + 19.0 * uniform());
+        let t = 10f64.powf(1.0 + 3.5 * uniform());
+        let b = 10f64.powf(-6.0 + 6.0 * uniform());
+        let w = nicil.update(rho, t, b, &mut warm).unwrap();
+        let c = nicil.update(rho, t, b, &mut nicil.new_state()).unwrap();
+        if !(w.converged && c.converged) {
+            continue;
+        }
+        rows += 1;
+        if c.n_e_thermal > 0.0 {
+            worst_ne = worst_ne.max((w.n_e_thermal - c.n_e_thermal).abs() / c.n_e_thermal);
+        } else {
+            assert_eq!(w.n_e_thermal, 0.0);
+        }
+        worst_eta = worst_eta.max((w.eta.ohm - c.eta.ohm).abs() / c.eta.ohm);
+    }
+    eprintln!("{rows} rows: worst thermal n_e {worst_ne:.1e} (tol 1e-12), η_OR {worst_eta:.1e} (tol 1e-8)");
+    assert!(worst_ne <= 1e-12 && worst_eta <= 1e-8);
+}
