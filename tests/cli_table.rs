@@ -573,3 +573,25 @@ fn warm_run_goes_on_past_rejected_rows() {
         check_row_against_library(&csv, row, &out, &nicil, rho, t);
     }
 }
+
+#[test]
+fn readme_section_documents_every_column() {
+    let readme =
+        std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/README.md")).unwrap();
+    let start = readme
+        .find("\n## nimhd table")
+        .expect("README has a `## nimhd table` section");
+    let section = &readme[start..];
+    let all = stdout_csv(&["table", "-q", "--preset", "vsT", "--columns", "all"]);
+    for name in &all.header {
+        let generic = name
+            .strip_suffix("_1")
+            .filter(|s| s.starts_with("n_g"))
+            .map(|s| format!("{s}_j"))
+            .unwrap_or_else(|| name.clone());
+        assert!(
+            section.contains(&format!("`{generic}`")),
+            "README lacks column {name}"
+        );
+    }
+}
