@@ -445,3 +445,109 @@ fn cleaning_gradient_and_psi_evolution() {
         rel_err(&num, &exact)
     });
 }
+
+#[test]
+fn viscosity_and_conductivity_conserve_energy_and_conduct_downhill() {
+    // Dissipative parts = (with) − (without): Σ m (v·Δa + Δdu) = 0 for viscosity (constant α = 1)
+    // and Σ m Δdu = 0 for conductivity, relative to Σ m |Δdu|, tolerance 1e-10 (round-off).
+    // Conductivity must cool where u is hottest (negative Δdu at the particle with max u).
+    let eos = Eos::Adiabatic { gamma: 5.0 / 3.0 };
+    let v = vfield();
+    let ufield = Field {
+        c: [1.0, 0.0, 0.0],
+        a: [[0.3, 0.2, 0.1], [0.0; 3], [0.0; 3]],
+        ph: [[0.2, 0.9, 1.4], [0.0; 3], [0.0; 3]],
+    };
+    let run = |visc: Viscosity, cond: Option<f64>| {
+        let mut ph = physics(None, eos.clone());
+        ph.viscosity = visc;
+        ph.conductivity = cond;
+        let dom = Domain::periodic_box([0.0; 3], [1.0; 3]);
+        let x = lattice(Lattice::Cubic, &dom, 16).unwrap();
+        let mut p = Particles::new(x.len(), &ph);
+        for i in 0..x.len() {
+            p.x[i] = x[i];
+            p.m[i] = 1.0 / x.len() as f64;
+            p.h[i] = 1.2 / 16.0;
+            p.v[i] = v.value(x[i]);
+            p.thermal.as_mut().unwrap().u[i] = ufield.value(x[i])[0];
+        }
+        derivs(&mut p, &dom, &ph, &TimestepParams::default()).unwrap();
+        p
+    };
+    let p0 = run(Viscosity::None, None);
+    let pv = run(
+        Viscosity::Constant {
+            alpha: 1.0,
+            beta: 2.0,
+        },
+        None,
+    );
+    let pc = run(Viscosity::None, Some(1.0));
+    let (t0, tv, tc) = (
+        p0.thermal.as_ref().unwrap(),
+        pv.thermal.as_ref().unwrap(),
+        pc.thermal.as_ref().unwrap(),
+    );
+    let (mut ev, mut sv, mut ec, mut sc) = (0.0, 0.0, 0.0, 0.0);
+    for i in 0..p0.len() {
+        let du = tv.dudt[i] - t0.dudt[i];
+        ev += p0.m[i] * (dot(p0.v[i], sub(pv.a[i], p0.a[i])) + du);
+        sv += p0.m[i] * du.abs();
+        let duc = tc.dudt[i] - t0.dudt[i];
+        ec += p0.m[i] * duc;
+        sc += p0.m[i] * duc.abs();
+    }
+    eprintln!("viscosity: energy balance {:.2e} of heating {sv:.3e}; conductivity: {:.2e} of {sc:.3e} (tol 1e-10)", ev / sv, ec / sc);
+    assert!(sv > 0.0 && (ev / sv).abs() < 1e-10);
+    assert!(sc > 0.0 && (ec / sc).abs() < 1e-10);
+    let hot = (0..p0.len())
+        .max_by(|&a, &b| t0.u[a].total_cmp(&t0.u[b]))
+        .unwrap();
+    assert!(
+        tc.dudt[hot] - t0.dudt[hot] < 0.0,
+        "conductivity heats the hottest particle"
+    );
+}
+
+#[test]
+fn courant_step_of_a_static_lattice() {
+    // v = 0, uniform B and c_s: v_sig = v_w = √(c_s² + B²/ρ) for every pair, so
+    // dt_C = 0.3 h/v_w exactly (tolerance 1e-12 relative); no force, so dt_f = ∞.
+    let cs = 0.7;
+    let unif = Field {
+        c: [0.3, 0.4, 0.0],
+        a: [[0.0; 3]; 3],
+        ph: [[0.0; 3]; 3],
+    };
+    let ph = physics(
+        ideal(Resistivity::Price2018 { alpha_b: 1.0 }, None, true),
+        Eos::Isothermal { cs },
+    );
+    let dom = Domain::periodic_box([0.0; 3], [1.0; 3]);
+    let x = lattice(Lattice::Cubic, &dom, 12).unwrap();
+    let mut p = Particles::new(x.len(), &ph);
+    for i in 0..x.len() {
+        p.x[i] = x[i];
+        p.m[i] = 1.0 / x.len() as f64;
+        p.h[i] = 1.2 / 12.0;
+    }
+    p.set_b(ph.hfact(), |x| unif.value(x));
+    let info = derivs(&mut p, &dom, &ph, &TimestepParams::default()).unwrap();
+    let b2 = norm2(p.mhd.as_ref().unwrap().b[0]);
+    let expect = (0..p.len())
+        .map(|i| 0.3 * p.h[i] / (cs * cs + b2 / p.rho[i]).sqrt())
+        .fold(f64::INFINITY, f64::min);
+    eprintln!(
+        "static lattice: dt_C = {:.15e}, expected {expect:.15e}; dt_f = {}",
+        info.dt.courant, info.dt.force
+    );
+    assert!((info.dt.courant / expect - 1.0).abs() < 1e-12);
+    // Round-off forces on a perfect lattice are ≤ 1e-12 of B²/(ρ h); dt_f is then huge.
+    let amax = p.a.iter().map(|a| norm2(*a).sqrt()).fold(0.0, f64::max);
+    eprintln!(
+        "static lattice: max |a| = {amax:.2e} (tol 1e-12 × B²/(ρh) = {:.2e})",
+        1e-12 * b2 / p.h[0]
+    );
+    assert!(amax < 1e-12 * b2 / p.h[0]);
+}

@@ -173,8 +173,8 @@ fn restart_from_dump_reproduces_the_run_bitwise() {
 fn brio_wu_l1_errors_at_two_resolutions() {
     // Brio & Wu shock tube at t = 0.1 against the 1D reference (`setups/mhd1d.rs`), cubic kernel,
     // Cullen–Dehnen viscosity, conductivity α_u = 1, Price 2018 resistivity, cleaning. L1 over
-    // |x| < ½. Tolerances ~1.3× the figures measured when written (nx 32: ρ 2.73e-2, v_x 4.77e-2,
-    // B_y 9.74e-2; nx 64: ρ 1.73e-2, v_x 4.41e-2, B_y 5.45e-2); ρ must converge with order ≥ 0.4.
+    // |x| < ½. Tolerances ~1.3× the figures measured when written (nx 32: ρ 2.48e-2, v_x 4.19e-2,
+    // B_y 7.73e-2; nx 64: ρ 1.47e-2, v_x 3.50e-2, B_y 4.56e-2); ρ must converge with order ≥ 0.5.
     let text = r#"
 [setup]
 type = "shock_tube"
@@ -217,8 +217,8 @@ t_end = 0.1
         rho.push(r);
     }
     let order = (rho[0] / rho[1]).log2();
-    eprintln!("Brio–Wu L1(rho) order between nx = 32 and 64: {order:.2} (min 0.4)");
-    assert!(order > 0.4);
+    eprintln!("Brio–Wu L1(rho) order between nx = 32 and 64: {order:.2} (min 0.5)");
+    assert!(order > 0.5);
 }
 
 #[test]
