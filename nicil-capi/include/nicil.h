@@ -208,6 +208,20 @@ int nicil_coefficients(const struct NicilHandle *handle,
                        struct NicilEta *eta,
                        struct NicilOutput *out);
 
+// As [`nicil_update`], with the dust mass fraction of each grain bin given by the caller (`use_fdg_in`;
+// NICIL's optional `fdg_in`): `fdg[0..n_fdg]`, one per bin ([`nicil_bins`]). ρ_gas = ρ(1 − Σ f_j), no
+// evaporation. `out` may be NULL.
+int nicil_update_with_dust(const struct NicilHandle *handle,
+                           double rho,
+                           double temperature,
+                           double b,
+                           const double *fdg,
+                           uintptr_t n_fdg,
+                           double *state,
+                           uintptr_t state_len,
+                           struct NicilEta *eta,
+                           struct NicilOutput *out);
+
 // [`nicil_update`] over `n` points in parallel (rayon; `RAYON_NUM_THREADS` sets the thread count).
 // `states` holds `n * nicil_state_size(handle)` doubles, point i at `states[i * size ..]`; each point keeps
 // its own warm start. η goes to `eta_ohm[i]`, `eta_hall[i]`, `eta_ambi[i]`. `status`, if not NULL,

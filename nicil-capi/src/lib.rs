@@ -546,6 +546,44 @@ pub extern "C" fn nicil_coefficients(
     })
 }
 
+/// As [`nicil_update`], with the dust mass fraction of each grain bin given by the caller (`use_fdg_in`;
+/// NICIL's optional `fdg_in`): `fdg[0..n_fdg]`, one per bin ([`nicil_bins`]). ρ_gas = ρ(1 − Σ f_j), no
+/// evaporation. `out` may be NULL.
+#[no_mangle]
+pub extern "C" fn nicil_update_with_dust(
+    handle: *const NicilHandle,
+    rho: f64,
+    temperature: f64,
+    b: f64,
+    fdg: *const f64,
+    n_fdg: usize,
+    state: *mut f64,
+    state_len: usize,
+    eta: *mut NicilEta,
+    out: *mut NicilOutput,
+) -> c_int {
+    guard(|| {
+        let h = handle_ref(handle)?;
+        if eta.is_null() {
+            return Err(Failure::null("eta"));
+        }
+        if fdg.is_null() && n_fdg > 0 {
+            return Err(Failure::null("fdg"));
+        }
+        let f: &[f64] = if n_fdg == 0 {
+            &[]
+        } else {
+            // SAFETY: the caller passes n_fdg doubles at `fdg`.
+            unsafe { std::slice::from_raw_parts(fdg, n_fdg) }
+        };
+        let st = state_slice(&h.nicil, state, state_len)?;
+        let o = with_state(st, |s| h.nicil.update_with_dust(rho, temperature, b, f, s))?;
+        write(eta, o.eta.into());
+        write(out, NicilOutput::from(&o));
+        Ok(())
+    })
+}
+
 /// [`nicil_update`] over `n` points in parallel (rayon; `RAYON_NUM_THREADS` sets the thread count).
 /// `states` holds `n * nicil_state_size(handle)` doubles, point i at `states[i * size ..]`; each point keeps
 /// its own warm start. η goes to `eta_ohm[i]`, `eta_hall[i]`, `eta_ambi[i]`. `status`, if not NULL,

@@ -417,3 +417,51 @@ fn one_handle_is_shared_by_threads() {
     });
     nicil_free(h as *mut NicilHandle);
 }
+
+#[test]
+fn dust_fractions_passed_in_match_the_library() {
+    let toml = "use_fdg_in = true\nna = 3";
+    let h = handle(Some(toml));
+    let lib = Nicil::new(Config::from_toml_str(toml).unwrap()).unwrap();
+    let size = nicil_state_size(h);
+    let fdg = [0.002, 0.004, 0.001];
+    let mut st = vec![0.0; size];
+    let mut eta = NicilEta::default();
+    let rc = nicil_update_with_dust(
+        h,
+        1e-13,
+        25.0,
+        1e-3,
+        fdg.as_ptr(),
+        3,
+        st.as_mut_ptr(),
+        size,
+        &mut eta,
+        ptr::null_mut(),
+    );
+    assert_eq!(rc, NICIL_OK, "{}", last_error());
+    let mut s = lib.new_state();
+    let o = lib
+        .update_with_dust(1e-13, 25.0, 1e-3, &fdg, &mut s)
+        .unwrap();
+    assert_eq!(NicilEta::from(o.eta), eta);
+    let rc = nicil_update_with_dust(
+        h,
+        1e-13,
+        25.0,
+        1e-3,
+        fdg.as_ptr(),
+        2,
+        st.as_mut_ptr(),
+        size,
+        &mut eta,
+        ptr::null_mut(),
+    );
+    assert_eq!(rc, NICIL_ERR_DUST_FRACTION);
+    assert!(
+        last_error().contains("one fraction per bin"),
+        "{}",
+        last_error()
+    );
+    nicil_free(h);
+}
