@@ -23,6 +23,10 @@ pub const MAX_VITER: usize = 30;
 pub struct StepInfo {
     pub dt: Timesteps,
     pub velocity_iterations: usize,
+    /// Final max_a |v_a − v*_a| / ⟨v²⟩^{½} of the velocity iteration (NaN when it is off). If it
+    /// is still ≥ tol_v after 30 iterations the step is kept, as Phantom does with a warning;
+    /// the caller can see it here.
+    pub velocity_error: f64,
     pub density_iterations: usize,
 }
 
@@ -122,6 +126,7 @@ pub fn step(
     restore(p, &half);
     kick_all(p, 0.5 * dt);
     let mut iters = 0;
+    let mut verr = f64::NAN;
     if let Some(tol) = tol_v {
         let mut vpred = vstar;
         loop {
@@ -133,6 +138,7 @@ pub fn step(
                     .fold(0.0, f64::max)
                     .sqrt();
             let err = if vmean > 0.0 { err / vmean } else { err };
+            verr = err;
             if err < tol || iters >= MAX_VITER {
                 break;
             }
@@ -147,6 +153,7 @@ pub fn step(
     Ok(StepInfo {
         dt: dtinfo,
         velocity_iterations: iters,
+        velocity_error: verr,
         density_iterations: info.density.max_iterations,
     })
 }

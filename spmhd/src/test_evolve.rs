@@ -255,3 +255,41 @@ t_end = 0.2
     assert!(e.iter().all(|(q, _)| q != "by_l1"));
     assert!(e[0].1 < 3.4e-2);
 }
+
+#[test]
+fn velocity_iteration_converges() {
+    // Dissipative circular Alfvén wave, 16 × 8 × 8, one step after the start: the fixed-point
+    // iteration v* ← v must contract; with tol_v = 1e-9 it reaches the tolerance within the 30
+    // allowed iterations, and each further pass must reduce the error (measured figures printed).
+    let mut errs = Vec::new();
+    for tol in [1e30, 1e-3, 1e-6, 1e-9] {
+        let mut scene = alfven_scene(16, true);
+        scene.run.tol_v = Some(tol);
+        let mut sim = Simulation::new(scene.clone()).unwrap();
+        sim.advance(None).unwrap();
+        let dom = sim.domain.clone();
+        let dt = sim.dt_next.choose(f64::INFINITY).0;
+        let info = step(
+            &mut sim.particles,
+            &dom,
+            &scene.physics,
+            &scene.run.timestep,
+            dt,
+            Some(tol),
+        )
+        .unwrap();
+        eprintln!(
+            "tol_v {tol:e}: {} iterations, final error {:.3e}",
+            info.velocity_iterations, info.velocity_error
+        );
+        if tol < 1.0 {
+            assert!(info.velocity_error < tol);
+        }
+        errs.push((info.velocity_iterations, info.velocity_error));
+    }
+    assert_eq!(errs[0].0, 0);
+    assert!(
+        errs[3].0 > errs[1].0,
+        "a tighter tolerance needs more passes"
+    );
+}
