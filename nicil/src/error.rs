@@ -24,7 +24,7 @@ pub enum ConfigError {
 #[derive(Debug, Error, Clone, PartialEq)]
 pub enum NicilError {
     /// ρ ≤ 0, T < 0, B < 0, or a NaN or infinite input.
-    #[error("invalid input {name} = {value:e}: {reason}")]
+    #[error("invalid input {name} = {value:?}: {reason}")]
     InvalidInput {
         name: &'static str,
         value: f64,
@@ -38,7 +38,7 @@ pub enum NicilError {
         na: usize,
     },
     /// Per-bin dust fractions: wrong count, or a value outside [0, 1).
-    #[error("dust fractions: {reason} (got {value:e} at bin {bin})")]
+    #[error("dust fractions: {reason} (got {value:?} at bin {bin})")]
     DustFraction {
         bin: usize,
         value: f64,

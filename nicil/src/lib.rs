@@ -81,7 +81,7 @@ impl Ionisation {
 }
 
 /// Everything one call computes (NICIL's η's and `data_out`, plus solver information).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Output {
     /// η_OR, η_HE, η_AD [cm² s⁻¹].
     pub eta: Eta,
@@ -127,7 +127,7 @@ pub struct Output {
 }
 
 /// Summary of an ionisation-only call ([`Nicil::update_ionisation`]).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct IonisationSummary {
     pub n_e: f64,
     pub n_e_thermal: f64,
