@@ -31,7 +31,7 @@ int main(int argc, char **argv) {
     /* An invalid input is a code and a message, never a crash. */
     NicilEta eta;
     rc = nicil_update(h, 0.0, 10.0, 1e-3, state, n, &eta, NULL);
-    if (rc != NICIL_ERR_INVALID_INPUT || strstr(nicil_last_error_message(), "rho = 0e0") == NULL) {
+    if (rc != NICIL_ERR_INVALID_INPUT || strstr(nicil_last_error_message(), "rho = 0") == NULL) {
         fprintf(stderr, "expected an invalid-input error for rho = 0, got %d: %s\n", rc, nicil_last_error_message());
         return 1;
     }

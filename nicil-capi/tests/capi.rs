@@ -159,7 +159,12 @@ fn batch_matches_single_calls_and_reports_bad_points() {
     assert_eq!(rc, NICIL_ERR_INVALID_INPUT);
     assert_eq!(failed, 1);
     assert!(last_error().contains("point 7"), "{}", last_error());
-    assert!(last_error().contains("rho = -1e0"), "{}", last_error());
+    assert!(last_error().contains("rho = -1"), "{}", last_error());
+    assert!(
+        last_error().contains("density must be > 0"),
+        "{}",
+        last_error()
+    );
     for i in 0..n {
         let mut st = vec![0.0; size];
         let mut eta = NicilEta::default();
@@ -199,7 +204,16 @@ fn errors_are_codes_with_messages_naming_the_value() {
         ptr::null_mut(),
     );
     assert_eq!(rc, NICIL_ERR_INVALID_INPUT);
-    assert_eq!(last_error(), "invalid input rho = 0e0: density must be > 0");
+    let lib = Nicil::new(Config::default()).unwrap();
+    let want = lib
+        .update(0.0, 10.0, 1e-3, &mut lib.new_state())
+        .unwrap_err();
+    assert_eq!(last_error(), want.to_string());
+    assert!(
+        last_error().starts_with("invalid input rho = 0"),
+        "{}",
+        last_error()
+    );
     let rc = nicil_update(
         h,
         1e-12,

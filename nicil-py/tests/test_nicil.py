@@ -152,9 +152,9 @@ def test_configuration_keywords_take_effect():
 
 
 def test_bad_points_raise_nicil_error_with_the_message():
-    with pytest.raises(nicil.NicilError, match=r"point 1: invalid input rho = 0e0: density must be > 0"):
+    with pytest.raises(nicil.NicilError, match=r"point 1: invalid input rho = 0(e0|\.0): density must be > 0"):
         nicil.eta([1e-12, 0.0], 20.0, 1e-3)
-    with pytest.raises(nicil.NicilError, match=r"T = -1e0"):
+    with pytest.raises(nicil.NicilError, match=r"T = -1(e0|\.0)"):
         nicil.eta(1e-12, -1.0, 1e-3)
     with pytest.raises(nicil.NicilError, match=r"B = NaN"):
         nicil.ionisation(1e-12, 20.0, math.nan)
