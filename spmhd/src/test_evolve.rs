@@ -293,3 +293,53 @@ fn velocity_iteration_converges() {
         "a tighter tolerance needs more passes"
     );
 }
+
+#[test]
+fn ryu_jones_2a_l1_errors_at_two_resolutions() {
+    // Ryu & Jones 2a (seven waves) at t = 0.2 against the 1D reference, same physics as Brio–Wu.
+    // Tolerances ~1.3× the figures measured when written (nx 32: ρ 4.27e-2, v_x 4.11e-2,
+    // B_y 3.97e-2; nx 64: ρ 2.82e-2, v_x 2.53e-2, B_y 2.86e-2); ρ order ≥ 0.4 (measured 0.60).
+    let text = r#"
+[setup]
+type = "shock_tube"
+problem = "ryu_jones2a"
+nx = NX
+[physics]
+eos = { type = "adiabatic", gamma = 1.6666666666666667 }
+viscosity = { type = "cullen_dehnen" }
+conductivity = 1.0
+[physics.mhd]
+resistivity = { type = "price2018" }
+cleaning = {}
+[run]
+t_end = 0.2
+"#;
+    let mut rho = Vec::new();
+    for (nx, tol) in [
+        (32, [5.6e-2, 5.4e-2, 5.2e-2]),
+        (64, [3.7e-2, 3.3e-2, 3.7e-2]),
+    ] {
+        let mut sim =
+            Simulation::new(Scene::from_toml(&text.replace("NX", &nx.to_string())).unwrap())
+                .unwrap();
+        while !sim.finished() {
+            sim.advance(None).unwrap();
+        }
+        let e = sim.errors();
+        let get = |k: &str| e.iter().find(|(q, _)| q == k).unwrap().1;
+        let (r, v, b) = (get("rho_l1"), get("vx_l1"), get("by_l1"));
+        eprintln!(
+            "Ryu–Jones 2a nx = {nx} ({} particles, {} steps): L1 rho {r:.3e} (tol {:.1e}), vx {v:.3e} (tol {:.1e}), By {b:.3e} (tol {:.1e})",
+            sim.particles.len(),
+            sim.step,
+            tol[0],
+            tol[1],
+            tol[2]
+        );
+        assert!(r < tol[0] && v < tol[1] && b < tol[2]);
+        rho.push(r);
+    }
+    let order = (rho[0] / rho[1]).log2();
+    eprintln!("Ryu–Jones 2a L1(rho) order between nx = 32 and 64: {order:.2} (min 0.4)");
+    assert!(order > 0.4);
+}

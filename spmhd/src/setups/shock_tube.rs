@@ -1,11 +1,12 @@
 //! Shock tubes (MHD and hydrodynamic) in a doubly periodic 3D tube.
 //!
-//! The tube is x ∈ [−1, 1) with the left state on x < 0 and the right state on x ≥ 0, periodic in
-//! x, y and z: the periodic wrap makes a second, mirrored discontinuity at x = ±1 whose waves do not
-//! reach |x| < ½ before the end time, so no boundary particles are needed. Cubic lattices of equal-
-//! mass particles: dx_R = dx_L (ρ_L/ρ_R)^{1/3}; the cross-section is `nt` right-state spacings wide.
-//! Errors are L1 norms over particles with |x| < ½ against the 1D reference solution of
-//! `mhd1d.rs` (2 000 cells on [−½, ½]; its own error is ~1e-3 in L1(ρ), see its tests).
+//! The tube is x ∈ [−L, L) (L = 1, or 1.5 for Ryu–Jones 2a) with the left state on x < 0 and the
+//! right state on x ≥ 0, periodic in x, y and z: the periodic wrap makes a second, mirrored
+//! discontinuity at x = ±L whose waves do not reach |x| < ½ before the end time, so no boundary
+//! particles are needed. Cubic lattices of equal-mass particles: dx_R = dx_L (ρ_L/ρ_R)^{1/3} (one
+//! lattice and masses ∝ ρ when the contrast is below 2); the cross-section is `nt` right-state
+//! spacings wide. Errors are L1 norms over particles with |x| < ½ against the 1D reference of
+//! `mhd1d.rs` (2 000 cells per unit length; its own error is ~1e-3 in L1(ρ), see its tests).
 //!
 //! Known limitation: in a planar expansion the cubic lattice is stretched in x only (2.4× in the
 //! Sod rarefaction), so with h_fact 1.2 the kernel spans about one x-layer; the Sod plateau
@@ -31,6 +32,11 @@ pub enum TubeProblem {
     /// Sod (1978, JCP 27 1), γ = 1.4, t = 0.2: (ρ, P) = (1, 1) | (0.125, 0.1), v = 0, B = 0.
     /// A hydrodynamic scene (no `[physics.mhd]`) allocates no MHD arrays.
     Sod,
+    /// Ryu & Jones (1995, ApJ 442 228) test 2a, γ = 5/3, t = 0.2, all seven MHD waves:
+    /// left ρ = 1.08, P = 0.95, v = (1.2, 0.01, 0.5), B = (2, 3.6, 2)/√(4π);
+    /// right ρ = 1, P = 1, v = 0, B = (2, 4, 2)/√(4π). Tube half-length 1.5 so the mirrored
+    /// interface's waves (fast speed + flow ≈ 3.1) stay out of |x| < ½.
+    RyuJones2a,
 }
 
 impl TubeProblem {
@@ -51,19 +57,52 @@ impl TubeProblem {
                     b: [0.0; 3],
                 },
             ),
+            TubeProblem::RyuJones2a => {
+                let f = 1.0 / (4.0 * std::f64::consts::PI).sqrt();
+                (
+                    State {
+                        rho: 1.08,
+                        p: 0.95,
+                        v: [1.2, 0.01, 0.5],
+                        b: [2.0 * f, 3.6 * f, 2.0 * f],
+                    },
+                    State {
+                        rho: 1.0,
+                        p: 1.0,
+                        v: [0.0; 3],
+                        b: [2.0 * f, 4.0 * f, 2.0 * f],
+                    },
+                )
+            }
         }
     }
     pub fn gamma(self) -> f64 {
         match self {
             TubeProblem::BrioWu => 2.0,
             TubeProblem::Sod => 1.4,
+            TubeProblem::RyuJones2a => 5.0 / 3.0,
         }
     }
     /// The time the problem is usually shown at.
     pub fn t_end(self) -> f64 {
         match self {
             TubeProblem::BrioWu => 0.1,
-            TubeProblem::Sod => 0.2,
+            TubeProblem::Sod | TubeProblem::RyuJones2a => 0.2,
+        }
+    }
+    /// Half-length L of the periodic tube x ∈ [−L, L).
+    pub fn half_length(self) -> f64 {
+        match self {
+            TubeProblem::BrioWu | TubeProblem::Sod => 1.0,
+            TubeProblem::RyuJones2a => 1.5,
+        }
+    }
+    /// The reference is computed on [−W, W] (W ≥ ½ beyond the fastest wave at t_end, so its
+    /// zero-gradient ends do not matter in |x| < ½).
+    fn reference_half_width(self) -> f64 {
+        match self {
+            TubeProblem::BrioWu | TubeProblem::Sod => 0.5,
+            TubeProblem::RyuJones2a => 1.0,
         }
     }
 }
@@ -111,18 +150,26 @@ pub fn shock_tube(
             "an MHD shock tube needs a magnetic field",
         ));
     }
+    let hl = problem.half_length();
     let dxl = 1.0 / nx as f64;
-    let dxr = dxl * (l.rho / r.rho).cbrt();
+    // Equal masses (spacing ∝ ρ^{-1/3}) for real contrasts; for ρ_L/ρ_R within [½, 2] the
+    // spacing ratio would not fit one cross-section, so use one lattice and masses ∝ ρ.
+    let ratio = l.rho / r.rho;
+    let dxr = if (0.5..=2.0).contains(&ratio) {
+        dxl
+    } else {
+        dxl * ratio.cbrt()
+    };
     let w = nt as f64 * dxr;
-    let dl = Domain::periodic_box([-1.0, 0.0, 0.0], [0.0, w, w]);
-    let dr = Domain::periodic_box([0.0, 0.0, 0.0], [1.0, w, w]);
-    let xl = lattice(Lattice::Cubic, &dl, nx)?;
-    let xr = lattice(Lattice::Cubic, &dr, ((1.0 / dxr).round() as usize).max(1))?;
+    let dl = Domain::periodic_box([-hl, 0.0, 0.0], [0.0, w, w]);
+    let dr = Domain::periodic_box([0.0, 0.0, 0.0], [hl, w, w]);
+    let xl = lattice(Lattice::Cubic, &dl, ((hl / dxl).round() as usize).max(1))?;
+    let xr = lattice(Lattice::Cubic, &dr, ((hl / dxr).round() as usize).max(1))?;
     let n = xl.len() + xr.len();
     let mut p = Particles::new(n, physics);
     let hfact = physics.hfact();
     for (k, (xs, s)) in [(&xl, l), (&xr, r)].into_iter().enumerate() {
-        let m = s.rho * w * w / xs.len() as f64;
+        let m = s.rho * hl * w * w / xs.len() as f64;
         let h = hfact * (m / s.rho).cbrt();
         let off = if k == 0 { 0 } else { xl.len() };
         for (i, x) in xs.iter().enumerate() {
@@ -135,7 +182,7 @@ pub fn shock_tube(
             }
         }
     }
-    let dom = Domain::periodic_box([-1.0, 0.0, 0.0], [1.0, w, w]);
+    let dom = Domain::periodic_box([-hl, 0.0, 0.0], [hl, w, w]);
     // The SPH density is smooth across the interface over ~2h; setting u from the state's nominal
     // ρ would make P = (γ−1)ρu jump by up to ρ_L/ρ_R there and launch spurious waves. Instead set
     // u = P_state/((γ−1)ρ_SPH) with the summed density, so the initial pressure is exactly the
@@ -158,7 +205,17 @@ pub fn shock_tube(
 /// L1 errors of ρ, v_x, B_y and P over particles with |x| < ½ against the reference at time t.
 pub fn tube_errors(problem: TubeProblem, p: &Particles, t: f64) -> Result<Vec<(String, f64)>> {
     let (l, r) = problem.states();
-    let prof = solve(l, r, 0.0, -0.5, 0.5, 2000, problem.gamma(), t)?;
+    let rw = problem.reference_half_width();
+    let prof = solve(
+        l,
+        r,
+        0.0,
+        -rw,
+        rw,
+        (4000.0 * rw).round() as usize,
+        problem.gamma(),
+        t,
+    )?;
     let m = p.mhd.as_ref();
     let mut e = [0.0; 4];
     let mut cnt = 0usize;
