@@ -80,7 +80,13 @@ pub fn density_h<K: Kernel>(
     }
     let hmax = p.h.iter().cloned().fold(0.0, f64::max);
     let hmin = p.h.iter().cloned().fold(f64::INFINITY, f64::min);
-    let mut reach = K::RADIUS * hmax * 1.25;
+    // Reach of the cell list: R h_max with a 25 % margin for h growing in the iteration, but no
+    // more than half the shortest periodic side (thin slabs), where the images would overlap.
+    let half_min = (0..3)
+        .filter(|&d| domain.periodic[d])
+        .map(|d| 0.5 * domain.side(d))
+        .fold(f64::INFINITY, f64::min);
+    let mut reach = (K::RADIUS * hmax * 1.25).min(half_min.max(K::RADIUS * hmax));
     let cell = 0.5 * K::RADIUS * hmin * 1.25;
     let x = &p.x;
     let m = &p.m;
