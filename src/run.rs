@@ -205,26 +205,34 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
     let mut base = None;
     for &n in &threads {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(n).build()?;
-        let (us, np, setup_s) = pool.install(|| -> anyhow::Result<(f64, usize, f64)> {
-            let t0 = Instant::now();
-            let mut sim = Simulation::new(wave_scene(args.nx)?)?;
-            let setup_s = t0.elapsed().as_secs_f64();
-            // One untimed step to warm caches and settle h.
-            sim.advance(None)?;
-            let t1 = Instant::now();
-            for _ in 0..args.steps {
+        let (us, np, setup_s, dens_it) =
+            pool.install(|| -> anyhow::Result<(f64, usize, f64, usize)> {
+                let t0 = Instant::now();
+                let mut sim = Simulation::new(wave_scene(args.nx)?)?;
+                let setup_s = t0.elapsed().as_secs_f64();
+                // One untimed step to warm caches and settle h.
                 sim.advance(None)?;
-            }
-            let secs = t1.elapsed().as_secs_f64();
-            let np = sim.particles.len();
-            Ok((secs * 1e6 / (np as f64 * args.steps as f64), np, setup_s))
-        })?;
+                let t1 = Instant::now();
+                let mut dens_it = 0;
+                for _ in 0..args.steps {
+                    dens_it = dens_it.max(sim.advance(None)?.density_iterations);
+                }
+                let secs = t1.elapsed().as_secs_f64();
+
+                let np = sim.particles.len();
+                Ok((
+                    secs * 1e6 / (np as f64 * args.steps as f64),
+                    np,
+                    setup_s,
+                    dens_it,
+                ))
+            })?;
         let speedup = base.map(|b: f64| b / us);
         if base.is_none() {
             base = Some(us);
         }
         println!(
-            "spmhd-wave: {np} particles, {n} thread(s), {} steps: {us:.2} µs per particle per step{} (setup + first derivs {setup_s:.2} s)",
+            "spmhd-wave: {np} particles, {n} thread(s), {} steps: {us:.2} µs per particle per step{} (setup + first derivs {setup_s:.2} s, h-rho iterations per step ≤ {dens_it})",
             args.steps,
             speedup.map(|s| format!(", speed-up {s:.2}x")).unwrap_or_default()
         );

@@ -33,6 +33,8 @@ pub struct StepRecord {
     pub limit: Limit,
     pub energies: Energies,
     pub velocity_iterations: usize,
+    /// Largest number of h–ρ Newton iterations any particle needed in this step.
+    pub density_iterations: usize,
 }
 
 impl Simulation {
@@ -177,6 +179,7 @@ impl Simulation {
             limit,
             energies: e,
             velocity_iterations: info.velocity_iterations,
+            density_iterations: info.density_iterations,
         })
     }
 
