@@ -323,3 +323,23 @@ pub fn force<K: Kernel>(
     }
     t
 }
+
+#[cfg(test)]
+mod tests {
+    use super::borve_taper;
+
+    #[test]
+    fn borve_taper_follows_phantoms_beta_law() {
+        // f = 1 (β < 2), (10 − β)/8 (2 ≤ β < 10), 0 (β ≥ 10), β = 2P/B²; no field, no correction.
+        for (p, b2, f) in [
+            (0.5, 1.0, 1.0),
+            (1.0, 1.0, 1.0),
+            (3.0, 1.0, 0.5),
+            (5.0, 1.0, 0.0),
+            (1.0, 0.0, 0.0),
+        ] {
+            assert_eq!(borve_taper(p, b2), f, "P = {p}, B² = {b2}");
+        }
+        assert!((borve_taper(1.5, 1.0) - 7.0 / 8.0).abs() < 1e-15);
+    }
+}

@@ -1,7 +1,7 @@
 //! Neighbour search: a cell list over a periodic or open box.
 //!
-//! Cells have side ≥ `cell_size`; a query of radius r visits the cells within ⌈r/side⌉ cells of the
-//! query point along each axis, so every particle within r is found and small-h particles in a box
+//! Cells have side ≥ `cell_size`; a query of radius r visits exactly the cells that overlap
+//! [p − r, p + r] on each axis, so every particle within r is found and small-h particles in a box
 //! with large-h regions scan only their own neighbourhood. Periodic axes are handled by explicit images: a cell
 //! index that runs off the grid is wrapped and the query point shifted by the box side, so no
 //! minimum-image arithmetic is done per pair. This is exact as long as reach ≤ L/2 on every periodic
@@ -190,23 +190,28 @@ impl CellList {
     pub fn for_each_within(&self, p: Vec3, radius: f64, mut f: impl FnMut(usize, Vec3, f64)) {
         debug_assert!(radius <= self.reach * (1.0 + 1e-12));
         let r2max = radius * radius;
-        let mut c0 = [0i64; 3];
+        // Exactly the cells that overlap [p − r, p + r] on each axis.
+        let mut lo_c = [0i64; 3];
+        let mut hi_c = [0i64; 3];
         for d in 0..3 {
-            c0[d] = (((p[d] - self.lo[d]) / self.cell[d]).floor() as i64).clamp(0, self.n[d] - 1);
+            lo_c[d] = ((p[d] - radius - self.lo[d]) / self.cell[d]).floor() as i64;
+            hi_c[d] = ((p[d] + radius - self.lo[d]) / self.cell[d]).floor() as i64;
+            if !self.periodic[d] {
+                lo_c[d] = lo_c[d].max(0);
+                hi_c[d] = hi_c[d].min(self.n[d] - 1);
+            }
         }
-        let ns = |d: usize| (radius / self.cell[d]).ceil() as i64;
-        let (nx, ny, nz) = (ns(0), ns(1), ns(2));
-        for oz in -nz..=nz {
-            let Some((cz, sz)) = self.axis(2, c0[2] + oz) else {
+        for oz in lo_c[2]..=hi_c[2] {
+            let Some((cz, sz)) = self.axis(2, oz) else {
                 continue;
             };
-            for oy in -ny..=ny {
-                let Some((cy, sy)) = self.axis(1, c0[1] + oy) else {
+            for oy in lo_c[1]..=hi_c[1] {
+                let Some((cy, sy)) = self.axis(1, oy) else {
                     continue;
                 };
                 let row = (cz * self.n[1] + cy) * self.n[0];
-                for ox in -nx..=nx {
-                    let Some((cx, sx)) = self.axis(0, c0[0] + ox) else {
+                for ox in lo_c[0]..=hi_c[0] {
+                    let Some((cx, sx)) = self.axis(0, ox) else {
                         continue;
                     };
                     let c = (row + cx) as usize;
