@@ -39,6 +39,23 @@ impl NeighbourList {
     }
 }
 
+/// Concatenate slices into one vector, copying in parallel (the neighbour lists are tens of MB).
+fn concat_par(parts: &[&[u32]]) -> Vec<u32> {
+    let total = parts.iter().map(|p| p.len()).sum();
+    let mut out = vec![0u32; total];
+    let mut dst: Vec<&mut [u32]> = Vec::with_capacity(parts.len());
+    let mut rest = &mut out[..];
+    for p in parts {
+        let (a, b) = rest.split_at_mut(p.len());
+        dst.push(a);
+        rest = b;
+    }
+    dst.into_par_iter()
+        .zip(parts.par_iter())
+        .for_each(|(d, s)| d.copy_from_slice(s));
+    out
+}
+
 /// Summary of one density evaluation.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct DensityStats {
@@ -150,15 +167,13 @@ pub fn density_h<K: Kernel>(
             }
             continue;
         }
-        let total: usize = res.iter().map(|r| r.1.len()).sum();
         let mut list = NeighbourList {
             start: Vec::with_capacity(n + 1),
-            j: Vec::with_capacity(total),
+            j: concat_par(&res.iter().map(|r| &r.1[..]).collect::<Vec<_>>()),
         };
         list.start.push(0);
         let mut a = 0;
-        for (outs, js, counts) in res {
-            list.j.extend_from_slice(&js);
+        for (outs, _, counts) in res {
             for (o, cnt) in outs.into_iter().zip(counts) {
                 let last = *list.start.last().unwrap();
                 list.start.push(last + cnt as usize);
@@ -400,21 +415,33 @@ pub fn gradients<K: Kernel>(
     let total: usize = chunks.iter().map(|c| c.0.len()).sum::<usize>() + extra.len();
     let mut list = NeighbourList {
         start: Vec::with_capacity(n + 1),
-        j: Vec::with_capacity(total),
+        j: if extra.is_empty() {
+            // Nearly uniform h: every pair is seen from both sides, copy the chunks in parallel.
+            concat_par(&chunks.iter().map(|c| &c.0[..]).collect::<Vec<_>>())
+        } else {
+            Vec::with_capacity(total)
+        },
     };
+    let merge = !extra.is_empty();
     list.start.push(0);
     let mut a = 0;
     let mut e = 0;
+    let mut end = 0;
     for (js, counts, grads, _) in chunks {
         let mut off = 0;
         for (cnt, g) in counts.into_iter().zip(grads) {
-            list.j.extend_from_slice(&js[off..off + cnt as usize]);
-            off += cnt as usize;
-            while e < extra.len() && extra[e].0 as usize == a {
-                list.j.push(extra[e].1);
-                e += 1;
+            if merge {
+                list.j.extend_from_slice(&js[off..off + cnt as usize]);
+                while e < extra.len() && extra[e].0 as usize == a {
+                    list.j.push(extra[e].1);
+                    e += 1;
+                }
+                end = list.j.len();
+            } else {
+                end += cnt as usize;
             }
-            list.start.push(list.j.len());
+            off += cnt as usize;
+            list.start.push(end);
             p.divv[a] = g.divv;
             p.curlv[a] = g.curlv;
             if need_ddivv {
