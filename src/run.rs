@@ -58,6 +58,30 @@ fn log_row(r: &StepRecord) -> String {
     )
 }
 
+/// On restart from step `keep`, drop the log rows written after that step by the interrupted run
+/// (and its closing `#` summary), so the continued log has each step once. Rewritten atomically.
+fn truncate_log(path: &Path, keep: u64) -> anyhow::Result<()> {
+    let Ok(text) = std::fs::read_to_string(path) else {
+        return Ok(()); // no log yet: the restarted run starts one
+    };
+    let mut out = String::with_capacity(text.len());
+    for line in text.lines() {
+        let step = line.split(',').next().and_then(|s| s.parse::<u64>().ok());
+        let keep_line = match step {
+            Some(s) => s <= keep,
+            None => line.starts_with("step,") || line.starts_with("# restart"),
+        };
+        if keep_line {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    let tmp = path.with_extension("csv.tmp");
+    std::fs::write(&tmp, out).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("replacing {}", path.display()))?;
+    Ok(())
+}
+
 fn dump_path(dir: &Path, step: u64) -> PathBuf {
     dir.join(format!("dump_{step:07}.bin"))
 }
@@ -90,6 +114,9 @@ fn run_scene(scene: Scene, args: &RunArgs) -> anyhow::Result<()> {
             .with_context(|| format!("restarting from {}", d.display()))?,
         None => Simulation::new(scene.clone())?,
     };
+    if args.restart.is_some() {
+        truncate_log(&log_path, sim.step)?;
+    }
     let mut log = if args.restart.is_some() {
         std::fs::OpenOptions::new()
             .append(true)

@@ -343,3 +343,45 @@ t_end = 0.2
     eprintln!("Ryu–Jones 2a L1(rho) order between nx = 32 and 64: {order:.2} (min 0.4)");
     assert!(order > 0.4);
 }
+
+#[test]
+fn standing_alfven_wave_in_the_close_packed_box() {
+    // The wave-damping box of spec §9.1(a) without any dissipation (Wendland C4, isothermal
+    // c_s = 1, B = x̂, v_z = 0.01 sin 2πx, α = 0, α_B = 0, no cleaning), n_x = 16 (3 840
+    // particles): B_z,rms(t) against the exact (0.01/√2)|sin 2πt| over a quarter period, as
+    // Phantom's L2 over steps. Tolerance 1.3× the value measured when written (6.03e-5; Phantom's
+    // damped-wave test at n_x 32 allows 7.15e-5).
+    let text = r#"
+[setup]
+type = "standing_alfven"
+nx = 16
+[physics]
+kernel = "wendland_c4"
+eos = { type = "isothermal", cs = 1.0 }
+viscosity = { type = "none" }
+[physics.mhd]
+resistivity = { type = "none" }
+[run]
+t_end = 0.25
+"#;
+    let mut sim = Simulation::new(Scene::from_toml(text).unwrap()).unwrap();
+    let mut sq = 0.0;
+    let mut n = 0;
+    while !sim.finished() {
+        sim.advance(None).unwrap();
+        let e = sim.errors();
+        let (num, exact) = (e[0].1, e[1].1);
+        sq += (num - exact).powi(2);
+        n += 1;
+    }
+    let l2 = (sq / n as f64).sqrt();
+    let last = sim.errors();
+    eprintln!(
+        "standing Alfvén (n_x 16, {} particles, {n} steps): L2(B_z,rms) = {l2:.3e} (tol 7.8e-5); at t = {}: {:.5e} vs exact {:.5e}",
+        sim.particles.len(),
+        sim.time,
+        last[0].1,
+        last[1].1
+    );
+    assert!(l2 < 7.8e-5);
+}
