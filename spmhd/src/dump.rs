@@ -129,6 +129,8 @@ pub fn write(path: &Path, snap: &Snapshot) -> Result<()> {
     ] {
         w.s(s);
     }
+    let fixed: Vec<f64> = p.fixed.iter().map(|&f| f as u8 as f64).collect();
+    w.s(&fixed);
     if let Some(t) = &p.thermal {
         w.s(&t.u);
         w.s(&t.dudt);
@@ -214,6 +216,7 @@ pub fn read(path: &Path) -> Result<Snapshot> {
     p.alpha = r.s()?;
     p.ddivvdt = r.s()?;
     p.alpha_loc = r.s()?;
+    p.fixed = r.s()?.into_iter().map(|f| f != 0.0).collect();
     if flags & 1 != 0 {
         p.thermal = Some(Thermal {
             u: r.s()?,

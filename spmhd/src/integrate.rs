@@ -30,15 +30,26 @@ pub struct StepInfo {
     pub density_iterations: usize,
 }
 
-fn kick3(y: &mut [Vec3], dy: &[Vec3], s: f64) {
+/// y += s dy, except for boundary particles (`fixed[i]`; `fixed` empty: none).
+fn kick3(y: &mut [Vec3], dy: &[Vec3], s: f64, fixed: &[bool]) {
     y.par_iter_mut()
         .zip(dy.par_iter())
-        .for_each(|(y, d)| axpy(y, s, *d));
+        .enumerate()
+        .for_each(|(i, (y, d))| {
+            if fixed.is_empty() || !fixed[i] {
+                axpy(y, s, *d)
+            }
+        });
 }
-fn kick1(y: &mut [f64], dy: &[f64], s: f64) {
+fn kick1(y: &mut [f64], dy: &[f64], s: f64, fixed: &[bool]) {
     y.par_iter_mut()
         .zip(dy.par_iter())
-        .for_each(|(y, d)| *y += s * d);
+        .enumerate()
+        .for_each(|(i, (y, d))| {
+            if fixed.is_empty() || !fixed[i] {
+                *y += s * d
+            }
+        });
 }
 
 /// Half-step state of the evolved variables besides x.
@@ -49,15 +60,17 @@ struct Half {
     psi: Option<Vec<f64>>,
 }
 
+/// Kick every evolved variable; boundary particles keep v, u, B/ρ and ψ̃ (they only drift).
 fn kick_all(p: &mut Particles, s: f64) {
-    kick3(&mut p.v, &p.a, s);
+    let fixed = &p.fixed;
+    kick3(&mut p.v, &p.a, s, fixed);
     if let Some(t) = p.thermal.as_mut() {
-        kick1(&mut t.u, &t.dudt, s);
+        kick1(&mut t.u, &t.dudt, s, fixed);
     }
     if let Some(m) = p.mhd.as_mut() {
-        kick3(&mut m.b_rho, &m.db_rho_dt, s);
+        kick3(&mut m.b_rho, &m.db_rho_dt, s, fixed);
         if let Some(c) = m.cleaning.as_mut() {
-            kick1(&mut c.psi, &c.dpsidt, s);
+            kick1(&mut c.psi, &c.dpsidt, s, fixed);
         }
     }
 }

@@ -60,6 +60,9 @@ pub struct Particles {
     pub alpha_loc: Vec<f64>,
     pub thermal: Option<Thermal>,
     pub mhd: Option<Magnetic>,
+    /// Boundary particles: never kicked (v, u, B/ρ, ψ̃ stay at their set values), they drift and
+    /// take part in every sum (Phantom's shock-tube boundaries). Empty: no boundary particles.
+    pub fixed: Vec<bool>,
 }
 
 impl Particles {
@@ -108,6 +111,7 @@ impl Particles {
                     dpsidt: z.clone(),
                 }),
             }),
+            fixed: Vec::new(),
         }
     }
 

@@ -171,10 +171,11 @@ fn restart_from_dump_reproduces_the_run_bitwise() {
 
 #[test]
 fn brio_wu_l1_errors_at_two_resolutions() {
-    // Brio & Wu shock tube at t = 0.1 against the 1D reference (`setups/mhd1d.rs`), cubic kernel,
+    // Brio & Wu shock tube at t = 0.1 against the 1D reference (`setups/mhd1d.rs`), cubic kernel
+    // with h_fact 1.5 (≈113 neighbours, as Phantom's shock builds; see shock_tube.rs for why),
     // Cullen–Dehnen viscosity, conductivity α_u = 1, Price 2018 resistivity, cleaning. L1 over
-    // |x| < ½. Tolerances ~1.3× the figures measured when written (nx 32: ρ 2.48e-2, v_x 4.19e-2,
-    // B_y 7.73e-2; nx 64: ρ 1.47e-2, v_x 3.50e-2, B_y 4.56e-2); ρ must converge with order ≥ 0.5.
+    // |x| < ½. Tolerances ~1.3× the figures measured when written (nx 32: ρ 3.55e-2, v_x 5.92e-2,
+    // B_y 8.63e-2; nx 64: ρ 2.25e-2, v_x 3.15e-2, B_y 5.03e-2); ρ must converge with order ≥ 0.5.
     let text = r#"
 [setup]
 type = "shock_tube"
@@ -182,6 +183,7 @@ problem = "brio_wu"
 nx = NX
 [physics]
 kernel = "cubic"
+hfact = 1.5
 eos = { type = "adiabatic", gamma = 2.0 }
 viscosity = { type = "cullen_dehnen" }
 conductivity = 1.0
@@ -224,36 +226,45 @@ t_end = 0.1
 #[test]
 fn sod_hydro_scene_allocates_no_mhd_and_matches_the_reference() {
     // Hydrodynamic scene: no [physics.mhd] → no MHD arrays. L1(ρ) against the reference at
-    // t = 0.2, nx = 32; tolerance 1.3× the figure measured when written (2.60e-2, printed).
-    // Known limitation (see shock_tube.rs): with h_fact 1.2 the planar expansion stretches the
-    // cubic lattice 2.4× in x, the kernel spans ~1 x-layer and the post-rarefaction plateau
-    // pressure sits at 0.39 instead of 0.303 independently of resolution (0.32 with h_fact 1.6).
+    // t = 0.2 at nx = 32 and 64 with h_fact 1.5; tolerances 1.3× the figures measured when
+    // written (1.58e-2, 1.03e-2), order ≥ 0.4 (measured 0.62). With h_fact 1.2 the plateau is
+    // biased and L1 stalls at ~2.4e-2 (see shock_tube.rs).
     let text = r#"
 [setup]
 type = "shock_tube"
 problem = "sod"
-nx = 32
+nx = NX
 [physics]
+hfact = 1.5
 eos = { type = "adiabatic", gamma = 1.4 }
 viscosity = { type = "cullen_dehnen" }
 conductivity = 1.0
 [run]
 t_end = 0.2
 "#;
-    let mut sim = Simulation::new(Scene::from_toml(text).unwrap()).unwrap();
-    assert!(sim.particles.mhd.is_none());
-    while !sim.finished() {
-        sim.advance(None).unwrap();
+    let mut l1 = Vec::new();
+    for (nx, tol) in [(32, 2.1e-2), (64, 1.35e-2)] {
+        let mut sim =
+            Simulation::new(Scene::from_toml(&text.replace("NX", &nx.to_string())).unwrap())
+                .unwrap();
+        assert!(sim.particles.mhd.is_none());
+        while !sim.finished() {
+            sim.advance(None).unwrap();
+        }
+        assert!(sim.particles.mhd.is_none());
+        let e = sim.errors();
+        eprintln!(
+            "Sod nx = {nx} ({} particles, {} steps): {e:?} (tol rho_l1 < {tol:.2e})",
+            sim.particles.len(),
+            sim.step
+        );
+        assert!(e.iter().all(|(q, _)| q != "by_l1"));
+        assert!(e[0].1 < tol);
+        l1.push(e[0].1);
     }
-    assert!(sim.particles.mhd.is_none());
-    let e = sim.errors();
-    eprintln!(
-        "Sod nx = 32 ({} particles, {} steps): {e:?} (tol rho_l1 < 3.4e-2)",
-        sim.particles.len(),
-        sim.step
-    );
-    assert!(e.iter().all(|(q, _)| q != "by_l1"));
-    assert!(e[0].1 < 3.4e-2);
+    let order = (l1[0] / l1[1]).log2();
+    eprintln!("Sod L1(rho) order between nx = 32 and 64: {order:.2} (min 0.4)");
+    assert!(order > 0.4);
 }
 
 #[test]
@@ -297,14 +308,16 @@ fn velocity_iteration_converges() {
 #[test]
 fn ryu_jones_2a_l1_errors_at_two_resolutions() {
     // Ryu & Jones 2a (seven waves) at t = 0.2 against the 1D reference, same physics as Brio–Wu.
-    // Tolerances ~1.3× the figures measured when written (nx 32: ρ 4.27e-2, v_x 4.11e-2,
-    // B_y 3.97e-2; nx 64: ρ 2.82e-2, v_x 2.53e-2, B_y 2.86e-2); ρ order ≥ 0.4 (measured 0.60).
+    // h_fact 1.5. Tolerances ~1.3× the figures measured when written (nx 32: ρ 4.59e-2,
+    // v_x 4.30e-2, B_y 4.29e-2; nx 64: ρ 3.10e-2, v_x 2.65e-2, B_y 2.81e-2); ρ order ≥ 0.4
+    // (measured 0.57).
     let text = r#"
 [setup]
 type = "shock_tube"
 problem = "ryu_jones2a"
 nx = NX
 [physics]
+hfact = 1.5
 eos = { type = "adiabatic", gamma = 1.6666666666666667 }
 viscosity = { type = "cullen_dehnen" }
 conductivity = 1.0
@@ -384,4 +397,50 @@ t_end = 0.25
         last[1].1
     );
     assert!(l2 < 7.8e-5);
+}
+
+#[test]
+fn ryu_jones_1a_with_boundary_particles() {
+    // Colliding flows (v = ±10) in an open tube with boundary particles at |x| > 1.5, t = 0.08,
+    // nx = 32 (8 192 particles), h_fact 1.5. Boundary particles must keep their velocity exactly;
+    // L1 errors against the reference, tolerances 1.3× the figures measured when written
+    // (ρ 1.62e-1, v_x 4.67e-1, B_y 2.68e-1; with h_fact 1.2 they were 3.31e-1, 1.03, 5.08e-1).
+    let text = r#"
+[setup]
+type = "shock_tube"
+problem = "ryu_jones1a"
+nx = 32
+[physics]
+hfact = 1.5
+eos = { type = "adiabatic", gamma = 1.6666666666666667 }
+viscosity = { type = "cullen_dehnen" }
+conductivity = 1.0
+[physics.mhd]
+resistivity = { type = "price2018" }
+cleaning = {}
+[run]
+t_end = 0.08
+"#;
+    let mut sim = Simulation::new(Scene::from_toml(text).unwrap()).unwrap();
+    let v0: Vec<_> = sim.particles.v.clone();
+    let nfixed = sim.particles.fixed.iter().filter(|&&f| f).count();
+    assert!(nfixed > 0);
+    while !sim.finished() {
+        sim.advance(None).unwrap();
+    }
+    let p = &sim.particles;
+    for i in 0..p.len() {
+        if p.fixed[i] {
+            assert_eq!(p.v[i], v0[i], "boundary particle {i} was kicked");
+        }
+    }
+    let e = sim.errors();
+    let get = |k: &str| e.iter().find(|(q, _)| q == k).unwrap().1;
+    let (r, v, b) = (get("rho_l1"), get("vx_l1"), get("by_l1"));
+    eprintln!(
+        "Ryu–Jones 1a nx = 32 ({} particles, {nfixed} boundary, {} steps): L1 rho {r:.3e} (tol 2.1e-1), vx {v:.3e} (tol 6.1e-1), By {b:.3e} (tol 3.5e-1)",
+        p.len(),
+        sim.step
+    );
+    assert!(r < 2.1e-1 && v < 6.1e-1 && b < 3.5e-1);
 }

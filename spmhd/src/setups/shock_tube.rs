@@ -8,11 +8,14 @@
 //! spacings wide. Errors are L1 norms over particles with |x| < ½ against the 1D reference of
 //! `mhd1d.rs` (2 000 cells per unit length; its own error is ~1e-3 in L1(ρ), see its tests).
 //!
-//! Known limitation: in a planar expansion the cubic lattice is stretched in x only (2.4× in the
-//! Sod rarefaction), so with h_fact 1.2 the kernel spans about one x-layer; the Sod plateau
-//! pressure then settles at ≈ 0.39 instead of 0.303 at every resolution tried (nx 32–128), and
-//! ≈ 0.32 with h_fact 1.6 (`physics.hfact`, with `nt` ≥ 12). Brio–Wu errors do fall with
-//! resolution (tests), but the same bias is present.
+//! Neighbour number matters: a planar shock compresses (or a rarefaction stretches) the cubic
+//! lattice in x only, 2.7× in Ryu–Jones 1a and 2.4× in the Sod rarefaction. With the cubic
+//! kernel at h_fact 1.2 (58 neighbours) the kernel then spans about one lattice row across the
+//! flow and the summed density is biased by a few per cent independently of resolution: the Sod
+//! plateau pressure settled at 0.39 instead of 0.303 (nx 32–128) and the Ryu–Jones 1a post-shock
+//! density at 2.61 instead of 2.68 (nx 32, 64). With h_fact 1.5 (113 neighbours, like Phantom's
+//! quintic/Wendland shock builds) both match the reference (2.68–2.69) and L1 errors converge, so
+//! the shock-tube scenes and tests set `hfact = 1.5`.
 //!
 //! * Brio & Wu (1988, JCP 75 400), γ = 2, t = 0.1: left ρ = 1, P = 1, B = (0.75, 1, 0); right
 //!   ρ = 0.125, P = 0.1, B = (0.75, −1, 0); v = 0 (B in code units, μ0 = 1).
@@ -37,6 +40,13 @@ pub enum TubeProblem {
     /// right ρ = 1, P = 1, v = 0, B = (2, 4, 2)/√(4π). Tube half-length 1.5 so the mirrored
     /// interface's waves (fast speed + flow ≈ 3.1) stay out of |x| < ½.
     RyuJones2a,
+    /// Ryu & Jones (1995) test 1a, γ = 5/3, t = 0.08, colliding flows:
+    /// left ρ = 1, P = 20, v = (10, 0, 0), B = (5, 5, 0)/√(4π);
+    /// right ρ = 1, P = 1, v = (−10, 0, 0), B = (5, 5, 0)/√(4π).
+    /// The receding flows at a periodic wrap would open a vacuum, so this tube is open in x,
+    /// x ∈ [−2, 2], with boundary particles (never kicked) at |x| > 1.5; they move 0.8 inwards by
+    /// t = 0.08 and stay outside |x| < ½.
+    RyuJones1a,
 }
 
 impl TubeProblem {
@@ -57,6 +67,23 @@ impl TubeProblem {
                     b: [0.0; 3],
                 },
             ),
+            TubeProblem::RyuJones1a => {
+                let f = 1.0 / (4.0 * std::f64::consts::PI).sqrt();
+                (
+                    State {
+                        rho: 1.0,
+                        p: 20.0,
+                        v: [10.0, 0.0, 0.0],
+                        b: [5.0 * f, 5.0 * f, 0.0],
+                    },
+                    State {
+                        rho: 1.0,
+                        p: 1.0,
+                        v: [-10.0, 0.0, 0.0],
+                        b: [5.0 * f, 5.0 * f, 0.0],
+                    },
+                )
+            }
             TubeProblem::RyuJones2a => {
                 let f = 1.0 / (4.0 * std::f64::consts::PI).sqrt();
                 (
@@ -80,7 +107,7 @@ impl TubeProblem {
         match self {
             TubeProblem::BrioWu => 2.0,
             TubeProblem::Sod => 1.4,
-            TubeProblem::RyuJones2a => 5.0 / 3.0,
+            TubeProblem::RyuJones2a | TubeProblem::RyuJones1a => 5.0 / 3.0,
         }
     }
     /// The time the problem is usually shown at.
@@ -88,6 +115,7 @@ impl TubeProblem {
         match self {
             TubeProblem::BrioWu => 0.1,
             TubeProblem::Sod | TubeProblem::RyuJones2a => 0.2,
+            TubeProblem::RyuJones1a => 0.08,
         }
     }
     /// Half-length L of the periodic tube x ∈ [−L, L).
@@ -95,6 +123,14 @@ impl TubeProblem {
         match self {
             TubeProblem::BrioWu | TubeProblem::Sod => 1.0,
             TubeProblem::RyuJones2a => 1.5,
+            TubeProblem::RyuJones1a => 2.0,
+        }
+    }
+    /// For open tubes: |x| beyond which particles are boundary particles.
+    pub fn boundary_from(self) -> Option<f64> {
+        match self {
+            TubeProblem::RyuJones1a => Some(1.5),
+            _ => None,
         }
     }
     /// The reference is computed on [−W, W] (W ≥ ½ beyond the fastest wave at t_end, so its
@@ -102,7 +138,7 @@ impl TubeProblem {
     fn reference_half_width(self) -> f64 {
         match self {
             TubeProblem::BrioWu | TubeProblem::Sod => 0.5,
-            TubeProblem::RyuJones2a => 1.0,
+            TubeProblem::RyuJones2a | TubeProblem::RyuJones1a => 1.0,
         }
     }
 }
@@ -182,7 +218,11 @@ pub fn shock_tube(
             }
         }
     }
-    let dom = Domain::periodic_box([-hl, 0.0, 0.0], [hl, w, w]);
+    let mut dom = Domain::periodic_box([-hl, 0.0, 0.0], [hl, w, w]);
+    if let Some(xb) = problem.boundary_from() {
+        dom.periodic[0] = false;
+        p.fixed = p.x.iter().map(|x| x[0].abs() > xb).collect();
+    }
     // The SPH density is smooth across the interface over ~2h; setting u from the state's nominal
     // ρ would make P = (γ−1)ρu jump by up to ρ_L/ρ_R there and launch spurious waves. Instead set
     // u = P_state/((γ−1)ρ_SPH) with the summed density, so the initial pressure is exactly the
