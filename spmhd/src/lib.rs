@@ -17,6 +17,22 @@
 //! `cleaning`, `force`, `timestep`, `integrate`, `derivs` (one evaluation), `diagnostics`,
 //! `setups/`, `scene` (TOML), `dump` (restartable snapshots), `run` (a scene's run loop).
 //! Physics a scene does not name is not allocated nor computed.
+//!
+//! ## Scenes and the command line
+//! A scene (TOML, [`scene::Scene`]) names a `[setup]` (`standing_alfven`, `circular_alfven`,
+//! `orszag_tang`, `current_loop`, `shock_tube` with `problem` = `brio_wu`, `ryu_jones1a`,
+//! `ryu_jones2a` or `sod`), `[physics]` (kernel, h_fact, eos, viscosity, conductivity and an
+//! optional `[physics.mhd]` with `resistivity` = `none` | `price2018` | `tricco_price2013` |
+//! `tricco_price2013_averaged` and optional `cleaning`), `[run]` (t_end, dt_max, dt_fixed,
+//! tol_v, timestep coefficients) and `[output]`. `nimhd run SCENE.toml [--restart DUMP]
+//! [--threads N]` runs it (ready scenes in `examples/scenes/`); `nimhd bench spmhd-wave` times
+//! the issue-5 benchmark (figures in `spmhd/BENCHMARKS.md`).
+//!
+//! ## Extending to non-ideal MHD
+//! Constant-coefficient non-ideal terms add a field to [`physics::Mhd`], a per-particle
+//! D = −η_O J − η_H J×B̂ + η_A (J×B̂)×B̂ computed after the gradient pass (J is already there,
+//! with converged neighbour densities), its pair term at the marked place in `force.rs`, and
+//! the η timesteps in `timestep.rs`.
 // Component loops over the three axes read like the equations; keep them.
 #![allow(clippy::needless_range_loop)]
 
