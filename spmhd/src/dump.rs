@@ -256,3 +256,68 @@ pub fn read(path: &Path) -> Result<Snapshot> {
         particles: p,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::physics::{Mhd, Physics};
+
+    #[test]
+    fn round_trip_and_damaged_files() {
+        let ph = Physics {
+            kernel: crate::kernel::KernelKind::Cubic,
+            hfact: None,
+            tol_h: 1e-4,
+            eos: crate::eos::Eos::Adiabatic { gamma: 1.4 },
+            viscosity: crate::physics::Viscosity::default(),
+            conductivity: None,
+            mhd: Some(Mhd::default()),
+        };
+        let mut p = Particles::new(5, &ph);
+        for i in 0..5 {
+            p.x[i] = [i as f64 * 0.1, 0.2, -0.3];
+            p.v[i] = [1.0 / (i as f64 + 1.0), 0.0, f64::MIN_POSITIVE];
+            p.m[i] = 0.2;
+            p.h[i] = 0.05 + i as f64 * 1e-17;
+        }
+        p.fixed = vec![true, false, false, true, false];
+        let snap = Snapshot {
+            time: 0.125,
+            dt_next: crate::timestep::Timesteps {
+                courant: 1e-3,
+                force: f64::INFINITY,
+                cleaning: 2e-3,
+            },
+            step: 7,
+            domain: Domain::periodic_box([0.0; 3], [1.0; 3]),
+            particles: p,
+        };
+        let dir = std::env::temp_dir().join(format!("spmhd-dump-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("d.bin");
+        write(&path, &snap).unwrap();
+        assert!(
+            !path.with_extension("tmp").exists(),
+            "temporary file left behind"
+        );
+        let back = read(&path).unwrap();
+        assert_eq!(back, snap, "round trip is not exact");
+        let bytes = std::fs::read(&path).unwrap();
+        std::fs::write(&path, &bytes[..bytes.len() - 5]).unwrap();
+        let e = read(&path).unwrap_err().to_string();
+        assert!(
+            e.contains("d.bin") && (e.contains("truncated") || e.contains("larger than the file")),
+            "{e}"
+        );
+        let mut bad = bytes.clone();
+        bad[0] = b'X';
+        std::fs::write(&path, &bad).unwrap();
+        let e = read(&path).unwrap_err().to_string();
+        assert!(e.contains("bad magic"), "{e}");
+        eprintln!(
+            "dump: exact round trip of {} bytes; truncated and bad-magic files rejected",
+            bytes.len()
+        );
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}
