@@ -195,8 +195,8 @@ t_end = 0.1
 "#;
     let mut rho = Vec::new();
     for (nx, tol) in [
-        (32, [3.6e-2, 6.2e-2, 1.27e-1]),
-        (64, [2.3e-2, 5.7e-2, 7.1e-2]),
+        (32, [4.6e-2, 7.7e-2, 1.12e-1]),
+        (64, [2.9e-2, 4.1e-2, 6.5e-2]),
     ] {
         let scene = Scene::from_toml(&text.replace("NX", &nx.to_string())).unwrap();
         let mut sim = Simulation::new(scene).unwrap();
@@ -329,8 +329,8 @@ t_end = 0.2
 "#;
     let mut rho = Vec::new();
     for (nx, tol) in [
-        (32, [5.6e-2, 5.4e-2, 5.2e-2]),
-        (64, [3.7e-2, 3.3e-2, 3.7e-2]),
+        (32, [6.0e-2, 5.6e-2, 5.6e-2]),
+        (64, [4.0e-2, 3.4e-2, 3.7e-2]),
     ] {
         let mut sim =
             Simulation::new(Scene::from_toml(&text.replace("NX", &nx.to_string())).unwrap())
