@@ -551,3 +551,40 @@ fn courant_step_of_a_static_lattice() {
     );
     assert!(amax < 1e-12 * b2 / p.h[0]);
 }
+
+#[test]
+fn cullen_dehnen_source_d_divv_dt() {
+    // d(∇·v)/dt = ∇·a − Σ_ij ∂_i v^j ∂_j v^i (Cullen & Dehnen 2010 eq. 10) from the stored
+    // accelerations (set to an analytic field before the density loop) and the velocity field.
+    let (v, a) = (vfield(), bfield());
+    let mut ph = physics(None, Eos::Isothermal { cs: 1.0 });
+    ph.viscosity = Viscosity::default();
+    converge("d(div v)/dt (Cullen-Dehnen source)", 3e-2, 1.8, |n| {
+        let dom = Domain::periodic_box([0.0; 3], [1.0; 3]);
+        let x = lattice(Lattice::Cubic, &dom, n).unwrap();
+        let mut p = Particles::new(x.len(), &ph);
+        for i in 0..x.len() {
+            p.x[i] = x[i];
+            p.m[i] = 1.0 / x.len() as f64;
+            p.h[i] = 1.2 / n as f64;
+            p.v[i] = v.value(x[i]);
+            p.a[i] = a.value(x[i]);
+        }
+        derivs(&mut p, &dom, &ph, &TimestepParams::default()).unwrap();
+        let num: Vec<Vec3> = p.ddivvdt.iter().map(|d| [*d, 0.0, 0.0]).collect();
+        let exact: Vec<Vec3> = x
+            .iter()
+            .map(|&xi| {
+                let g = v.grad(xi);
+                let mut tr = 0.0;
+                for i in 0..3 {
+                    for j in 0..3 {
+                        tr += g[i][j] * g[j][i];
+                    }
+                }
+                [a.div(xi) - tr, 0.0, 0.0]
+            })
+            .collect();
+        rel_err(&num, &exact)
+    });
+}
