@@ -10,6 +10,7 @@
 //!   or n(H2) after dissociation) lose precision: 25 ε κ_neutral > 1e-5.
 //! * At ρ ≥ 1e4 g cm⁻³ NICIL's absolute floor ε² n zeroes real trace ions (README); η_OR, σ_O and σ_P are
 //!   compared there at 2e-2.
+//!
 //! Every skipped comparison is counted and printed.
 use nicil::constants::ion;
 use nicil::{Config, ConstantEta, Nicil};
