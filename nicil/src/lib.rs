@@ -80,6 +80,49 @@ impl Ionisation {
     }
 }
 
+/// A borrowed view of one point's state: the [`Ionisation`] fields, or a flat NICIL `nden` slice.
+struct StateView<'a> {
+    network: &'a mut [f64],
+    n_e_thermal: &'a mut f64,
+    gave_up_at: Option<&'a mut Option<(f64, f64)>>,
+}
+
+impl<'a> StateView<'a> {
+    fn of(s: &'a mut Ionisation) -> Self {
+        StateView {
+            network: &mut s.network,
+            n_e_thermal: &mut s.n_e_thermal,
+            gave_up_at: Some(&mut s.gave_up_at),
+        }
+    }
+
+    /// NICIL's `nden` layout: the network unknowns, then the thermal electron density.
+    fn flat(nden: &'a mut [f64]) -> Self {
+        let (n_e_thermal, network) = nden.split_last_mut().expect("nden is never empty here");
+        StateView {
+            network,
+            n_e_thermal,
+            gave_up_at: None,
+        }
+    }
+
+    fn reset(&mut self) {
+        self.network.fill(0.0);
+        *self.n_e_thermal = 0.0;
+        self.set_gave_up(None);
+    }
+
+    fn gave_up_here(&self, rho: f64, t: f64) -> bool {
+        self.gave_up_at.as_deref() == Some(&Some((rho, t)))
+    }
+
+    fn set_gave_up(&mut self, v: Option<(f64, f64)>) {
+        if let Some(g) = self.gave_up_at.as_deref_mut() {
+            *g = v;
+        }
+    }
+}
+
 /// Everything one call computes (NICIL's η's and `data_out`, plus solver information).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct Output {
@@ -254,7 +297,7 @@ impl Nicil {
         b: f64,
         state: &mut Ionisation,
     ) -> Result<Output, NicilError> {
-        self.evaluate(rho, t, b, state, Mode::Full, None)
+        self.evaluate(rho, t, b, &mut StateView::of(state), Mode::Full, None)
     }
 
     /// Ionisation only (NICIL's `icall = 1`): updates `state`; B is not needed.
@@ -264,7 +307,14 @@ impl Nicil {
         t: f64,
         state: &mut Ionisation,
     ) -> Result<IonisationSummary, NicilError> {
-        let o = self.evaluate(rho, t, 1.0, state, Mode::IonisationOnly, None)?;
+        let o = self.evaluate(
+            rho,
+            t,
+            1.0,
+            &mut StateView::of(state),
+            Mode::IonisationOnly,
+            None,
+        )?;
         Ok(IonisationSummary {
             n_e: o.n_e,
             n_e_thermal: o.n_e_thermal,
@@ -284,7 +334,14 @@ impl Nicil {
         b: f64,
         state: &mut Ionisation,
     ) -> Result<Output, NicilError> {
-        self.evaluate(rho, t, b, state, Mode::CoefficientsOnly, None)
+        self.evaluate(
+            rho,
+            t,
+            b,
+            &mut StateView::of(state),
+            Mode::CoefficientsOnly,
+            None,
+        )
     }
 
     /// As [`Nicil::update`], with the dust mass fraction of each bin given by the caller (`use_fdg_in`):
@@ -297,7 +354,7 @@ impl Nicil {
         fdg: &[f64],
         state: &mut Ionisation,
     ) -> Result<Output, NicilError> {
-        self.evaluate(rho, t, b, state, Mode::Full, Some(fdg))
+        self.evaluate(rho, t, b, &mut StateView::of(state), Mode::Full, Some(fdg))
     }
 
     /// [`Nicil::update`] over slices, in parallel (rayon). Each point keeps its own state; one result per
@@ -320,6 +377,69 @@ impl Nicil {
             .collect()
     }
 
+    /// Length of a flat state in NICIL's `nden` layout (`n_nden` = 11 + 2na): the network unknowns, then the
+    /// thermal electron density. 0 in a constant-η mode.
+    pub fn nden_len(&self) -> usize {
+        if self.constant.is_some() {
+            0
+        } else {
+            self.network.len() + 1
+        }
+    }
+
+    /// [`Nicil::update`] on a caller-owned flat state in NICIL's `nden` layout (length [`Nicil::nden_len`]),
+    /// for callers that keep states in one array (C, Fortran, Python). The memo of a total network failure
+    /// that [`Ionisation`] carries has no slot there, so a repeated failure re-runs the guesses.
+    pub fn update_nden(
+        &self,
+        rho: f64,
+        t: f64,
+        b: f64,
+        nden: &mut [f64],
+    ) -> Result<Output, NicilError> {
+        if nden.len() != self.nden_len() {
+            return Err(NicilError::StateSize {
+                found: nden.len(),
+                expected: self.nden_len(),
+                na: self.network.na,
+            });
+        }
+        if nden.is_empty() {
+            let mut empty = self.new_state();
+            return self.update(rho, t, b, &mut empty);
+        }
+        self.evaluate(rho, t, b, &mut StateView::flat(nden), Mode::Full, None)
+    }
+
+    /// [`Nicil::update_nden`] over arrays in parallel: `nden` holds one state of length
+    /// [`Nicil::nden_len`] per point, back to back. Panics only if the lengths disagree.
+    pub fn update_batch_nden(
+        &self,
+        rho: &[f64],
+        t: &[f64],
+        b: &[f64],
+        nden: &mut [f64],
+    ) -> Vec<Result<Output, NicilError>> {
+        let stride = self.nden_len().max(1);
+        assert!(
+            rho.len() == t.len() && t.len() == b.len() && nden.len() == stride * rho.len()
+                || self.nden_len() == 0,
+            "slice lengths differ"
+        );
+        if self.nden_len() == 0 {
+            return rho
+                .iter()
+                .zip(t)
+                .zip(b)
+                .map(|((&r, &t), &b)| self.update(r, t, b, &mut self.new_state()))
+                .collect();
+        }
+        nden.par_chunks_mut(stride)
+            .zip(rho.par_iter().zip(t.par_iter().zip(b.par_iter())))
+            .map(|(s, (&r, (&t, &b)))| self.update_nden(r, t, b, s))
+            .collect()
+    }
+
     /// Non-ideal timesteps for η at smoothing length h [cm], with `Cdt_diff` and `Cdt_hall`.
     pub fn timesteps(&self, eta: &Eta, h: f64) -> Timesteps {
         timestep::timesteps(eta, h, self.cfg.cdt_diff, self.cfg.cdt_hall)
@@ -330,7 +450,7 @@ impl Nicil {
         rho: f64,
         t: f64,
         b: f64,
-        state: &mut Ionisation,
+        state: &mut StateView,
         mode: Mode,
         fdg_in: Option<&[f64]>,
     ) -> Result<Output, NicilError> {
@@ -452,7 +572,7 @@ impl Nicil {
         rho_gas: f64,
         t: f64,
         b: f64,
-        state: &mut Ionisation,
+        state: &mut StateView,
         mode: Mode,
         totals: &[f64],
         ws: &mut Workspace,
@@ -466,18 +586,18 @@ impl Nicil {
         out.mu_n = composition::neutral_mean_mass(&n);
         let before = n;
         let thermal = if cfg.ion_thermal && !self.saha.inactive(t) {
-            self.saha.solve(&mut n, t, state.n_e_thermal).ok_or(
+            self.saha.solve(&mut n, t, *state.n_e_thermal).ok_or(
                 NicilError::ThermalNotConverged {
                     rho,
                     temperature: t,
-                    n_e: state.n_e_thermal,
+                    n_e: *state.n_e_thermal,
                     iterations: 200,
                 },
             )?
         } else {
             thermal::ThermalState::default()
         };
-        state.n_e_thermal = thermal.n_e;
+        *state.n_e_thermal = thermal.n_e;
         for (a, b) in before.iter().zip(n.iter()) {
             if *b > 0.0 {
                 out.kappa_neutral = out.kappa_neutral.max(a / b);
@@ -491,10 +611,10 @@ impl Nicil {
         let na = self.network.na;
         if cfg.ion_rays {
             if mode == Mode::CoefficientsOnly {
-                out.n_e_cr = self.network.electrons(&state.network).max(0.0);
+                out.n_e_cr = self.network.electrons(state.network).max(0.0);
             } else {
                 let repeat_failure =
-                    state.gave_up_at == Some((rho, t)) && state.network.iter().all(|&v| v == 0.0);
+                    state.gave_up_here(rho, t) && state.network.iter().all(|&v| v == 0.0);
                 let sol = if repeat_failure {
                     solve::NetworkSolution {
                         itry: GAVE_UP,
@@ -503,9 +623,9 @@ impl Nicil {
                     }
                 } else {
                     self.network.prepare(&mut ws.point, &n, out.zeta, t, totals);
-                    solve::solve_network(&self.network, ws, &n, &mut state.network, self.controls)
+                    solve::solve_network(&self.network, ws, &n, state.network, self.controls)
                 };
-                state.gave_up_at = (sol.itry == GAVE_UP).then_some((rho, t));
+                state.set_gave_up((sol.itry == GAVE_UP).then_some((rho, t)));
                 out.itry = sol.itry;
                 out.n_e_cr = sol.n_e;
                 out.diag.network_iterations = sol.iterations as u64;

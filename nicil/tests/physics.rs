@@ -393,3 +393,39 @@ fn random_warm_sweep_matches_cold() {
     eprintln!("{rows} rows: worst thermal n_e {worst_ne:.1e} (tol 1e-12), η_OR {worst_eta:.1e} (tol 1e-8)");
     assert!(worst_ne <= 1e-12 && worst_eta <= 1e-8);
 }
+
+/// The flat `nden` form (NICIL's layout) gives the same results and states as `Ionisation`.
+#[test]
+fn flat_nden_states_match_ionisation() {
+    for na in [1, 10] {
+        let nicil = Nicil::new(Config {
+            na,
+            ..Config::default()
+        })
+        .unwrap();
+        assert_eq!(nicil.nden_len(), 11 + 2 * na);
+        let rho: Vec<f64> = (0..40)
+            .map(|i| 10f64.powf(-20.0 + 0.5 * i as f64))
+            .collect();
+        let t: Vec<f64> = rho.iter().map(|r| 10.0 + 3e9 * r.powf(0.5)).collect();
+        let b: Vec<f64> = rho
+            .iter()
+            .map(|r| 1e-3 * (r / 1e-20f64).powf(0.3))
+            .collect();
+        let mut flat = vec![0.0; nicil.nden_len() * rho.len()];
+        let batch = nicil.update_batch_nden(&rho, &t, &b, &mut flat);
+        for i in 0..rho.len() {
+            let mut s = nicil.new_state();
+            let o = nicil.update(rho[i], t[i], b[i], &mut s);
+            assert_eq!(o, batch[i]);
+            let chunk = &flat[i * nicil.nden_len()..(i + 1) * nicil.nden_len()];
+            assert_eq!(&chunk[..chunk.len() - 1], &s.network[..]);
+            assert_eq!(chunk[chunk.len() - 1], s.n_e_thermal);
+        }
+        let mut short = vec![0.0; 3];
+        assert!(matches!(
+            nicil.update_nden(1e-12, 20.0, 1e-3, &mut short),
+            Err(NicilError::StateSize { .. })
+        ));
+    }
+}
