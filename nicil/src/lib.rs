@@ -254,6 +254,12 @@ impl Nicil {
         self.grains.as_ref()
     }
 
+    /// The collision-rate model (Langevin and fitted rates, grain drag) the conductivities use, for
+    /// callers that split σ by carrier.
+    pub fn collisions(&self) -> &conductivity::CollisionModel {
+        &self.collisions
+    }
+
     /// Number of grain bins in the network.
     pub fn bins(&self) -> usize {
         self.network.na
