@@ -1,5 +1,5 @@
 //! One evaluation of all time derivatives: density loop → B recovery → gradients → equation of
-//! state → Cullen–Dehnen target → force loop (DESIGN.md "a step is").
+//! state → non-ideal η (only if the scene names it) → Cullen–Dehnen target → force loop (DESIGN.md "a step is").
 use crate::density::{density_h, gradients, recover_b, DensityStats, NeighbourList};
 use crate::error::{Result, SpmhdError};
 use crate::force::force;
@@ -71,6 +71,9 @@ pub fn derivs(
         recover_b(p);
         let list = gradients::<K>(p, &gather, domain, cd.is_some());
         equation_of_state(p, physics)?;
+        if let Some(ni) = physics.mhd.as_ref().and_then(|m| m.nonideal.as_ref()) {
+            crate::nonideal::update_eta(p, ni)?;
+        }
         if let Some((amin, amax)) = cd {
             update_alpha_loc(p, amin, amax);
         }

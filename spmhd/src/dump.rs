@@ -1,7 +1,7 @@
 //! Snapshot dumps that restart a run exactly.
 //!
-//! Binary, little-endian: magic `SPMHDDMP`, version u32, then time, the three timestep limits (f64), step (u64),
-//! the domain, presence flags, and every per-particle array including the rates of the last force
+//! Binary, little-endian: magic `SPMHDDMP`, version u32, then time, the seven timestep limits (f64: Courant, force, cleaning, Ohmic, Hall, ambipolar, diffusion), step (u64),
+//! the domain, presence flags, and every evolved per-particle array including the rates of the last force
 //! evaluation (the KDK leapfrog's first kick uses them). Written to `<path>.tmp`, synced, then
 //! renamed, so an interrupted write never leaves a truncated dump under the final name.
 use crate::error::{Result, SpmhdError};
@@ -12,7 +12,7 @@ use std::io::{Read, Write};
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"SPMHDDMP";
-const VERSION: u32 = 1;
+const VERSION: u32 = 2;
 
 /// Everything a dump holds.
 #[derive(Clone, Debug, PartialEq)]
@@ -102,6 +102,10 @@ pub fn write(path: &Path, snap: &Snapshot) -> Result<()> {
     w.f(snap.dt_next.courant);
     w.f(snap.dt_next.force);
     w.f(snap.dt_next.cleaning);
+    w.f(snap.dt_next.ohmic);
+    w.f(snap.dt_next.hall);
+    w.f(snap.dt_next.ambipolar);
+    w.f(snap.dt_next.diffusion);
     w.u(snap.step);
     for d in 0..3 {
         w.f(snap.domain.lo[d]);
@@ -186,6 +190,10 @@ pub fn read(path: &Path) -> Result<Snapshot> {
         courant: r.f()?,
         force: r.f()?,
         cleaning: r.f()?,
+        ohmic: r.f()?,
+        hall: r.f()?,
+        ambipolar: r.f()?,
+        diffusion: r.f()?,
     };
     let step = r.u()?;
     let mut domain = Domain {
@@ -232,6 +240,8 @@ pub fn read(path: &Path) -> Result<Snapshot> {
             divb: r.s()?,
             gradb: r.s()?,
             cleaning: None,
+            eta: Vec::new(),
+            network: None,
         };
         if flags & 4 != 0 {
             m.cleaning = Some(Cleaning {
@@ -287,6 +297,10 @@ mod tests {
                 courant: 1e-3,
                 force: f64::INFINITY,
                 cleaning: 2e-3,
+                ohmic: 4e-3,
+                hall: f64::INFINITY,
+                ambipolar: 5e-3,
+                diffusion: 4e-3,
             },
             step: 7,
             domain: Domain::periodic_box([0.0; 3], [1.0; 3]),

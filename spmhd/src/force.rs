@@ -13,7 +13,11 @@
 //!             + Σ_b ½ α_u v_sig,u (u_a − u_b) m_b [F_a/ρ_a + F_b/ρ_b],  v_sig,u = √(|P_a − P_b|/ρ̄)
 //!             − ½ Σ_b c_ab |B_ab|²   (resistive heating, `resistivity.rs`);
 //!   d(B/ρ)_a/dt = −Σ_b m_b v_ab (B_a·r̂) F_a/ρ_a² + Σ_b c_ab B_ab
-//!                 − Σ_b m_b [ψ_a F_a/ρ_a² + ψ_b F_b/ρ_b²] r̂,  ψ = c_h ψ̃.
+//!                 − Σ_b m_b [ψ_a F_a/ρ_a² + ψ_b F_b/ρ_b²] r̂,  ψ = c_h ψ̃
+//!                 − Σ_b m_b [D_a × r̂ F_a/ρ_a² + D_b × r̂ F_b/ρ_b²]   (non-ideal, spec §4),
+//!   D = −η_O J − η_H J×B̂ + η_A (J×B̂)×B̂ per particle (`nonideal.rs`), with the heating
+//!   du_a/dt += (η_O|J_a|² + η_A|J_a×B̂_a|²)/ρ_a and the timesteps dt_O, dt_H, dt_A.
+//!   With STS/RKL2 the Ohmic and ambipolar parts are left out here (operator split, `integrate.rs`).
 //! Each pair is evaluated from both sides (a gather loop), so the loop is parallel without
 //! write conflicts and every particle's sum is done in a fixed order (bitwise reproducible).
 use crate::cleaning::{cleaning_speed, dpsi_dt};
@@ -49,6 +53,11 @@ struct Pre {
     psi: f64,
     res_alpha: f64,
     res_v: f64,
+    /// Non-ideal D (zero without non-ideal terms).
+    d: Vec3,
+    /// Non-ideal heating per unit mass and (dt_O, dt_H, dt_A).
+    q_ni: f64,
+    dt_ni: [f64; 3],
 }
 
 struct Out {
@@ -59,6 +68,7 @@ struct Out {
     dtc: f64,
     dtf: f64,
     dtclean: f64,
+    dt_ni: [f64; 3],
 }
 
 /// Plasma-β taper of the Børve correction (Phantom `force.F90`, spec §3).
@@ -114,6 +124,20 @@ pub fn force<K: Kernel>(
     ];
     let side = [domain.side(0), domain.side(1), domain.side(2)];
     let per = domain.periodic;
+    let nonideal = mhd.and_then(|m| m.nonideal.as_ref());
+    let (ni_use, ni_c) = match nonideal {
+        Some(ni) => {
+            let t = ni.terms();
+            let split = ni.split();
+            (
+                [t.ohm && !split, t.hall, t.ambi && !split],
+                (ni.c_diff, ni.c_hall),
+            )
+        }
+        None => ([false; 3], (0.0, 0.0)),
+    };
+    let ni_on = ni_use.iter().any(|&u| u);
+    let ni_all = nonideal.map(|ni| ni.terms());
 
     let pre: Vec<Pre> = (0..n)
         .into_par_iter()
@@ -133,6 +157,31 @@ pub fn force<K: Kernel>(
             let (res_alpha, res_v) = match (tp13_max, p.mhd.as_ref()) {
                 (Some(amax), Some(m)) => (tp13_alpha(p.h[i], m.gradb[i], b2, amax), vw),
                 _ => (0.0, 0.0),
+            };
+            let (d, q_ni, dt_ni) = match (ni_all, p.mhd.as_ref()) {
+                (Some(all), Some(m)) => {
+                    let eta = m.eta[i];
+                    let j = m.curlb[i];
+                    let d = if ni_on {
+                        crate::nonideal::d_vector(eta, j, b, ni_use)
+                    } else {
+                        [0.0; 3]
+                    };
+                    let q = crate::nonideal::heating(eta, j, b, rho, ni_use[0], ni_use[2]);
+                    // All named terms' limits; the split ones only feed `diffusion`.
+                    let mut e = eta;
+                    if !all.ohm {
+                        e[0] = 0.0;
+                    }
+                    if !all.hall {
+                        e[1] = 0.0;
+                    }
+                    if !all.ambi {
+                        e[2] = 0.0;
+                    }
+                    (d, q, crate::nonideal::timesteps(e, p.h[i], ni_c.0, ni_c.1))
+                }
+                _ => ([0.0; 3], 0.0, [f64::INFINITY; 3]),
             };
             Pre {
                 x: p.x[i],
@@ -155,6 +204,9 @@ pub fn force<K: Kernel>(
                 psi,
                 res_alpha,
                 res_v,
+                d,
+                q_ni,
+                dt_ni,
             }
         })
         .collect();
@@ -252,9 +304,14 @@ pub fn force<K: Kernel>(
                     if cleaning.is_some() {
                         axpy(&mut db, -mb * (pa.psi * fa_r2 + pb.psi * fb_r2), rhat);
                     }
-                    // Non-ideal MHD (issue 6) adds here, per pair:
-                    //   −m_b [D_a × r̂ F_a/ρ_a² + D_b × r̂ F_b/ρ_b²], D = −η_O J − η_H J×B̂ + η_A (J×B̂)×B̂,
-                    // with D precomputed per particle in `Pre` like ψ, and its heating in du.
+                    // Non-ideal: −m_b [D_a × r̂ F_a/ρ_a² + D_b × r̂ F_b/ρ_b²] (spec §4).
+                    if ni_on {
+                        let t = add(
+                            scale(cross(pa.d, rhat), fa_r2),
+                            scale(cross(pb.d, rhat), fb_r2),
+                        );
+                        axpy(&mut db, -mb, t);
+                    }
                 }
             }
             let h = 1.0 / pa.hinv;
@@ -275,7 +332,7 @@ pub fn force<K: Kernel>(
                 }
             }
             if energy {
-                du += du_res;
+                du += du_res + pa.q_ni;
             }
             let vs = vsigmax.max(pa.vw);
             let dtc = if vs > 0.0 {
@@ -297,15 +354,13 @@ pub fn force<K: Kernel>(
                 dtc,
                 dtf,
                 dtclean,
+                dt_ni: pa.dt_ni,
             }
         })
         .collect();
 
-    let mut t = Timesteps {
-        courant: f64::INFINITY,
-        force: f64::INFINITY,
-        cleaning: f64::INFINITY,
-    };
+    let mut t = Timesteps::unlimited();
+    let split = nonideal.is_some_and(|ni| ni.split());
     for (i, o) in out.into_iter().enumerate() {
         p.a[i] = o.a;
         if let Some(th) = p.thermal.as_mut() {
@@ -320,6 +375,14 @@ pub fn force<K: Kernel>(
         t.courant = t.courant.min(o.dtc);
         t.force = t.force.min(o.dtf);
         t.cleaning = t.cleaning.min(o.dtclean);
+        t.ohmic = t.ohmic.min(o.dt_ni[0]);
+        t.hall = t.hall.min(o.dt_ni[1]);
+        t.ambipolar = t.ambipolar.min(o.dt_ni[2]);
+    }
+    t.diffusion = t.ohmic.min(t.ambipolar);
+    if split {
+        t.ohmic = f64::INFINITY;
+        t.ambipolar = f64::INFINITY;
     }
     t
 }

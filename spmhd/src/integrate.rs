@@ -6,6 +6,11 @@
 //!   kick   v^{n+1} = v^{n+½} + ½dt a^{n+1}
 //!   iterate (optional): while max_a |v_a − v*_a| / ⟨v²⟩^{½} ≥ tol_v, set v* = v^{n+1}, redo the
 //!   force loop only and kick again (at most 30 times).
+//!   diffuse (only with `integrator = "sts"` or `"rkl2"`): the Ohmic + ambipolar part, left out of
+//!   the force loop, advances B/ρ (and u) over the same dt at the new positions, operator split
+//!   (Lie), with AAG96 Chebyshev sub-steps or RKL2 stages whose explicit limit is
+//!   dt_diff = min(dt_O, dt_A) of this step's evaluation (spec §7; `nonideal::diffuse`). Hall is
+//!   never split. Unlike Phantom's former STS, each sub-step evaluates only the diffusion operator.
 use crate::derivs::{derivs, force_again, DerivInfo};
 use crate::error::{Result, SpmhdError};
 use crate::neighbours::Domain;
@@ -28,6 +33,8 @@ pub struct StepInfo {
     /// the caller can see it here.
     pub velocity_error: f64,
     pub density_iterations: usize,
+    /// Evaluations of the split diffusion operator in this step (0 unless STS/RKL2).
+    pub diffusion_evaluations: usize,
 }
 
 /// y += s dy, except for boundary particles (`fixed[i]`; `fixed` empty: none).
@@ -163,7 +170,22 @@ pub fn step(
         }
     }
     crate::density::recover_b(p);
+    let mut devals = 0;
+    if let Some(ni) = physics
+        .mhd
+        .as_ref()
+        .and_then(|m| m.nonideal.as_ref())
+        .filter(|ni| ni.split())
+    {
+        devals = crate::with_kernel!(
+            physics.kernel,
+            K,
+            crate::nonideal::diffuse::<K>(p, &info.list, domain, ni, dt, dtinfo.diffusion)?
+        );
+        crate::density::recover_b(p);
+    }
     Ok(StepInfo {
+        diffusion_evaluations: devals,
         dt: dtinfo,
         velocity_iterations: iters,
         velocity_error: verr,

@@ -47,12 +47,14 @@ pub mod force;
 pub mod integrate;
 pub mod kernel;
 pub mod neighbours;
+pub mod nonideal;
 pub mod particles;
 pub mod physics;
 pub mod resistivity;
 pub mod scene;
 pub mod setups;
 pub mod simulation;
+pub mod sts;
 pub mod timestep;
 pub mod vec3;
 pub mod viscosity;
@@ -63,3 +65,5 @@ pub use error::{Result, SpmhdError};
 mod test_derivs;
 #[cfg(test)]
 mod test_evolve;
+#[cfg(test)]
+mod test_nonideal;

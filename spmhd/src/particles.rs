@@ -35,6 +35,11 @@ pub struct Magnetic {
     /// |∇B| = (Σ_ij (∂_j B_i)²)^{1/2}, only for the Tricco & Price (2013) switch (else empty).
     pub gradb: Vec<f64>,
     pub cleaning: Option<Cleaning>,
+    /// Non-ideal coefficients (η_O, η_H, η_A) in code units from the last evaluation (empty for
+    /// ideal MHD; `nonideal.rs`).
+    pub eta: Vec<[f64; 3]>,
+    /// nicil warm-start ionisation per particle (only when the scene asks for the network).
+    pub network: Option<crate::nonideal::NetworkState>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -110,8 +115,35 @@ impl Particles {
                     psi: z.clone(),
                     dpsidt: z.clone(),
                 }),
+                eta: if m.nonideal.is_some() {
+                    vec![[0.0; 3]; n]
+                } else {
+                    Vec::new()
+                },
+                network: m
+                    .nonideal
+                    .as_ref()
+                    .filter(|ni| ni.uses_network())
+                    .map(|_| crate::nonideal::NetworkState::default()),
             }),
             fixed: Vec::new(),
+        }
+    }
+
+    /// Allocate the non-ideal storage `physics` needs if it is missing (a particle set read from a
+    /// dump, which does not hold the derived η nor the ionisation warm start: that restarts cold).
+    pub fn ensure_nonideal(&mut self, physics: &Physics) {
+        let n = self.len();
+        if let (Some(m), Some(ni)) = (
+            self.mhd.as_mut(),
+            physics.mhd.as_ref().and_then(|m| m.nonideal.as_ref()),
+        ) {
+            if m.eta.len() != n {
+                m.eta = vec![[0.0; 3]; n];
+            }
+            if ni.uses_network() && m.network.is_none() {
+                m.network = Some(crate::nonideal::NetworkState::default());
+            }
         }
     }
 

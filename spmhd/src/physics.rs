@@ -211,8 +211,9 @@ pub struct Mhd {
     /// Stop when max h|∇·B|/|B| exceeds this (Phantom 100).
     #[serde(default = "default_divb_max")]
     pub divb_stop_max: f64,
-    // Non-ideal MHD (issue 6) adds a field here, e.g. `nonideal: Option<NonIdeal>`, consumed by
-    // `force.rs` at the marked place in the induction equation.
+    /// Non-ideal MHD (`nonideal.rs`). Absent: ideal MHD, no η arrays, nothing computed.
+    #[serde(default)]
+    pub nonideal: Option<crate::nonideal::NonIdeal>,
 }
 
 fn yes() -> bool {
@@ -233,6 +234,7 @@ impl Default for Mhd {
             borve: true,
             divb_stop_mean: 0.1,
             divb_stop_max: 100.0,
+            nonideal: None,
         }
     }
 }
@@ -260,6 +262,9 @@ impl Mhd {
                     ));
                 }
             }
+        }
+        if let Some(ni) = &self.nonideal {
+            ni.validate()?;
         }
         if let Some(c) = &self.cleaning {
             if !(c.overcleanfac > 0.0 && c.overcleanfac.is_finite()) {

@@ -139,6 +139,7 @@ impl Scene {
             | Setup::CircularAlfven { nx, .. }
             | Setup::OrszagTang { nx, .. }
             | Setup::CurrentLoop { nx, .. }
+            | Setup::SineDecay { nx, .. }
             | Setup::ShockTube { nx, .. } => {
                 if *nx < 4 {
                     return Err(invalid("setup.nx", nx, "must be ≥ 4"));

@@ -22,6 +22,9 @@ pub struct Simulation {
     /// Energies at t = 0 (for relative errors); from the dump's first record on restart it is
     /// recomputed from the setup.
     pub initial: Energies,
+    /// Per-step sums of squared (analytic − numerical) samples and their count (`Setup::samples`);
+    /// reported by [`Simulation::errors`] as `L2_<name>`. A restarted run samples from the restart.
+    pub tracked: Vec<(&'static str, f64, usize)>,
 }
 
 /// One step's record for the log.
@@ -35,6 +38,8 @@ pub struct StepRecord {
     pub velocity_iterations: usize,
     /// Largest number of h–ρ Newton iterations any particle needed in this step.
     pub density_iterations: usize,
+    /// Evaluations of the split Ohmic/ambipolar operator (STS, RKL2) in this step.
+    pub diffusion_evaluations: usize,
 }
 
 impl Simulation {
@@ -53,13 +58,15 @@ impl Simulation {
             step: 0,
             dt_next,
             initial,
+            tracked: Vec::new(),
         })
     }
 
     /// Continue from a dump written by [`Simulation::write_dump`] of the same scene.
     pub fn from_dump(scene: Scene, path: &Path) -> Result<Self> {
         scene.validate()?;
-        let snap = dump::read(path)?;
+        let mut snap = dump::read(path)?;
+        snap.particles.ensure_nonideal(&scene.physics);
         let p = &snap.particles;
         let name = path.display().to_string();
         let want = (
@@ -96,6 +103,7 @@ impl Simulation {
             step: snap.step,
             dt_next: snap.dt_next,
             initial,
+            tracked: Vec::new(),
         })
     }
 
@@ -156,6 +164,19 @@ impl Simulation {
         self.step += 1;
         self.dt_next = info.dt;
         let e = energies(&self.particles);
+        for (name, d) in self
+            .scene
+            .setup
+            .samples(&self.particles, self.time, &self.scene.physics)
+        {
+            match self.tracked.iter_mut().find(|t| t.0 == name) {
+                Some(t) => {
+                    t.1 += d * d;
+                    t.2 += 1;
+                }
+                None => self.tracked.push((name, d * d, 1)),
+            }
+        }
         if let Some(m) = &self.scene.physics.mhd {
             if e.divb_mean > m.divb_stop_mean {
                 return Err(SpmhdError::DivergenceError {
@@ -180,13 +201,21 @@ impl Simulation {
             energies: e,
             velocity_iterations: info.velocity_iterations,
             density_iterations: info.density_iterations,
+            diffusion_evaluations: info.diffusion_evaluations,
         })
     }
 
     /// Errors against the setup's known solution at the current time.
     pub fn errors(&self) -> Vec<(String, f64)> {
-        self.scene
-            .setup
-            .errors(&self.particles, self.time, &self.initial)
+        let mut e = self.scene.setup.errors(
+            &self.particles,
+            self.time,
+            &self.initial,
+            &self.scene.physics,
+        );
+        for (name, s, n) in &self.tracked {
+            e.push((format!("L2_{name}"), (s / *n as f64).sqrt()));
+        }
+        e
     }
 }

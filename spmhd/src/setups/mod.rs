@@ -46,6 +46,17 @@ pub enum Setup {
         #[serde(default = "eight")]
         nt: usize,
     },
+    /// Resistive decay of a sine mode of B_z at rest (`waves::sine_decay`).
+    SineDecay {
+        nx: usize,
+        /// Cubic-lattice slab this many cells thick (absent: the close-packed box).
+        #[serde(default)]
+        slab: Option<usize>,
+        #[serde(default = "amp_small")]
+        amplitude: f64,
+        #[serde(default)]
+        bx: f64,
+    },
     /// Current-loop advection (Gardiner & Stone 2005).
     CurrentLoop {
         nx: usize,
@@ -87,9 +98,43 @@ impl Setup {
             } => waves::circular_alfven(nx, ny, amplitude, pressure, physics),
             Setup::OrszagTang { nx, nz } => vortices::orszag_tang(nx, nz, physics),
             Setup::CurrentLoop { nx, nz } => vortices::current_loop(nx, nz, physics),
+            Setup::SineDecay {
+                nx,
+                slab,
+                amplitude,
+                bx,
+            } => waves::sine_decay(nx, slab, amplitude, bx, physics),
             Setup::ShockTube { problem, nx, nt } => {
                 shock_tube::shock_tube(problem, nx, nt, physics)
             }
+        }
+    }
+
+    /// Per-step samples (name, analytic − numerical) whose root mean square over the steps is
+    /// reported as `L2_<name>` (Phantom's wave-damping L2, spec §9.1(a)). The standing Alfvén wave
+    /// samples B_z,rms against the damped solution with η = η_O + η_A of a (semi-)constant scene
+    /// (both act on B_z here since J ⊥ B): `Bz_rms` with Phantom's test formula, `Bz_rms_exact`
+    /// with the exact linear solution.
+    pub fn samples(&self, p: &Particles, t: f64, physics: &Physics) -> Vec<(&'static str, f64)> {
+        match *self {
+            Setup::StandingAlfven { amplitude, bx, .. } => {
+                let Some(m) = p.mhd.as_ref() else {
+                    return Vec::new();
+                };
+                let eta = wave_eta(physics, bx);
+                let rms = (m.b.iter().map(|b| b[2] * b[2]).sum::<f64>() / p.len() as f64).sqrt();
+                vec![
+                    (
+                        "Bz_rms",
+                        waves::damped_bz_rms(amplitude, bx, eta, t, true) - rms,
+                    ),
+                    (
+                        "Bz_rms_exact",
+                        waves::damped_bz_rms(amplitude, bx, eta, t, false) - rms,
+                    ),
+                ]
+            }
+            _ => Vec::new(),
         }
     }
 
@@ -100,8 +145,20 @@ impl Setup {
         p: &Particles,
         t: f64,
         initial: &crate::diagnostics::Energies,
+        physics: &Physics,
     ) -> Vec<(String, f64)> {
         match *self {
+            Setup::SineDecay { amplitude, bx, .. } => {
+                let eta = decay_eta(physics, amplitude, bx);
+                let x0 = -0.5;
+                let a = waves::sine_amplitude(p, x0);
+                let exact = amplitude * (-eta * 4.0 * std::f64::consts::PI.powi(2) * t).exp();
+                vec![
+                    ("bz_amplitude".into(), a),
+                    ("bz_amplitude_exact".into(), exact),
+                    ("bz_amplitude_rel_err".into(), (a - exact).abs() / exact),
+                ]
+            }
             Setup::StandingAlfven { amplitude, bx, .. } => {
                 let m = p.mhd.as_ref().expect("MHD");
                 let rms = (m.b.iter().map(|b| b[2] * b[2]).sum::<f64>() / p.len() as f64).sqrt();
@@ -128,5 +185,43 @@ impl Setup {
                 Err(e) => vec![(format!("reference failed: {e}"), f64::NAN)],
             },
         }
+    }
+}
+
+/// η acting on B_z of the standing wave (B = B_x x̂, ρ = 1, J ∥ ŷ): η_O + η_A, with η_A = C_AD B_x²
+/// in semi-constant mode; 0 without non-ideal terms or with the network.
+pub fn wave_eta(physics: &Physics, bx: f64) -> f64 {
+    use crate::nonideal::EtaSource;
+    match physics
+        .mhd
+        .as_ref()
+        .and_then(|m| m.nonideal.as_ref())
+        .map(|n| &n.eta)
+    {
+        Some(EtaSource::SemiConstant { c_or, c_ad, .. }) => {
+            c_or.unwrap_or(0.0) + c_ad.unwrap_or(0.0) * bx * bx
+        }
+        Some(EtaSource::Constant {
+            eta_ohm, eta_ambi, ..
+        }) => eta_ohm.unwrap_or(0.0) + eta_ambi.unwrap_or(0.0),
+        _ => 0.0,
+    }
+}
+
+/// η of the sine decay: η_O, plus η_A when it is constant (the semi-constant η_A ∝ |B|² makes the
+/// decay non-linear and is left out).
+pub fn decay_eta(physics: &Physics, _amplitude: f64, _bx: f64) -> f64 {
+    use crate::nonideal::EtaSource;
+    match physics
+        .mhd
+        .as_ref()
+        .and_then(|m| m.nonideal.as_ref())
+        .map(|n| &n.eta)
+    {
+        Some(EtaSource::SemiConstant { c_or, .. }) => c_or.unwrap_or(0.0),
+        Some(EtaSource::Constant {
+            eta_ohm, eta_ambi, ..
+        }) => eta_ohm.unwrap_or(0.0) + eta_ambi.unwrap_or(0.0),
+        _ => 0.0,
     }
 }

@@ -8,6 +8,12 @@
 //! * `circular_alfven`: circularly polarised Alfvén wave along x (Tóth 2000 §6.1 in 1D form):
 //!   ρ = 1, B = (1, a sin kx, a cos kx), v = (0, a sin kx, a cos kx), an exact non-linear solution
 //!   travelling in −x at v_A = 1: B_y(x, t) = a sin(k(x + t)). Cubic lattice, thin periodic y, z.
+//! * `sine_decay`: resistive decay of a sine mode at rest, B = (B_x, 0, A sin kξ), v = 0, ρ = 1,
+//!   k = 2π, in the close-packed box or (with `slab = n_t`) a cubic-lattice slab n_t cells thick.
+//!   With B_x = 0 the current J = (0, −Ak cos kξ, 0) is perpendicular to B, so Ohmic and ambipolar
+//!   diffusion both give ∂B_z/∂t = η ∂²B_z/∂x², i.e. A(t) = A e^{−ηk²t} with η = η_O (+ η_A for a
+//!   constant η_A). The magnetic pressure A² sin² kξ/2 drives flows of relative size A²/c_s², kept
+//!   negligible by a small A.
 use crate::error::{invalid, Result};
 use crate::neighbours::Domain;
 use crate::particles::Particles;
@@ -123,5 +129,85 @@ pub(crate) fn set_pressure(p: &mut Particles, physics: &Physics, pressure: impl 
             let rho = p.m[i] * (physics.hfact() / p.h[i]).powi(3);
             *u = pressure(p.x[i]) / ((gamma - 1.0) * rho);
         }
+    }
+}
+
+/// Sine-mode decay (module docs); `slab = Some(n_t)` uses a cubic slab n_x × n_t × n_t.
+pub fn sine_decay(
+    nx: usize,
+    slab: Option<usize>,
+    amplitude: f64,
+    bx: f64,
+    physics: &Physics,
+) -> Result<(Particles, Domain)> {
+    if physics.mhd.is_none() {
+        return Err(invalid(
+            "physics.mhd",
+            "absent",
+            "the sine decay needs a magnetic field",
+        ));
+    }
+    let (x, dom, vol) = match slab {
+        None => {
+            let dom = Domain::periodic_box(
+                [-0.5, -3f64.sqrt() / 4.0, -6f64.sqrt() / 6.0],
+                [0.5, 3f64.sqrt() / 4.0, 6f64.sqrt() / 6.0],
+            );
+            let x = lattice(Lattice::ClosePacked, &dom, nx)?;
+            let vol = dom.side(0) * dom.side(1) * dom.side(2);
+            (x, dom, vol)
+        }
+        Some(nt) => {
+            if nt < 4 {
+                return Err(invalid("setup.slab", nt, "must be ≥ 4 cells"));
+            }
+            let side = nt as f64 / nx as f64;
+            let dom = Domain::periodic_box([-0.5, 0.0, 0.0], [0.5, side, side]);
+            let x = lattice(Lattice::Cubic, &dom, nx)?;
+            (x, dom, side * side)
+        }
+    };
+    let mut p = Particles::new(x.len(), physics);
+    fill(&mut p, &x, 1.0, vol, physics.hfact());
+    let k = 2.0 * PI;
+    let x0 = dom.lo[0];
+    p.set_b(physics.hfact(), |x| {
+        [bx, 0.0, amplitude * (k * (x[0] - x0)).sin()]
+    });
+    init_u(&mut p, physics, 1.0);
+    Ok((p, dom))
+}
+
+/// Amplitude of the sin kξ mode of B_z: 2 Σ B_z sin kξ / N (the projection on the lattice).
+pub fn sine_amplitude(p: &Particles, x0: f64) -> f64 {
+    let m = p.mhd.as_ref().expect("MHD");
+    let k = 2.0 * PI;
+    2.0 * (0..p.len())
+        .map(|i| m.b[i][2] * (k * (p.x[i][0] - x0)).sin())
+        .sum::<f64>()
+        / p.len() as f64
+}
+
+/// B_z,rms of the standing wave damped by a diffusivity η acting on B_z (spec §9.1(a)):
+/// `phantom_form` = Phantom's test formula (A/√2)|sin ω_R t| e^{−at}; else the exact linear
+/// solution (A/√2)(k v_A/ω_R)|sin ω_R t| e^{−at}, overdamped (A/√2)(k v_A/γ) sinh(γt) e^{−at},
+/// with a = k²η/2, ω_R = √(k²v_A² − a²), γ = √(a² − k²v_A²), v_A = |B_x| (ρ = 1).
+pub fn damped_bz_rms(amplitude: f64, bx: f64, eta: f64, t: f64, phantom_form: bool) -> f64 {
+    let k = 2.0 * PI;
+    let a = 0.5 * k * k * eta;
+    let kv = k * bx.abs();
+    let base = amplitude / 2f64.sqrt() * (-a * t).exp();
+    if phantom_form {
+        let wr = (kv * kv - a * a).max(0.0).sqrt();
+        return base * (wr * t).sin().abs();
+    }
+    if kv > a {
+        let wr = (kv * kv - a * a).sqrt();
+        base * kv / wr * (wr * t).sin().abs()
+    } else if kv < a {
+        let g = (a * a - kv * kv).sqrt();
+        base * kv / g * (g * t).sinh()
+    } else {
+        base * kv * t
     }
 }
