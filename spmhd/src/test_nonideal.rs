@@ -216,3 +216,125 @@ t_end = 1.0
     .to_string();
     assert!(e.contains("C_XX"), "{e}");
 }
+
+/// The wave-damping scene of `examples/scenes/wavedamp.toml` at another resolution.
+fn wavedamp_scene(nx: usize) -> Scene {
+    let text = include_str!("../../examples/scenes/wavedamp.toml")
+        .replace("nx = 32", &format!("nx = {nx}"));
+    Scene::from_toml(&text).unwrap()
+}
+
+#[test]
+fn wave_damping_by_ambipolar_diffusion_ci_size() {
+    // Phantom's test (spec §9.1(a)) at n_x = 16 (3 840 particles) instead of 32: fixed dt 4e-3,
+    // 125 steps; the run fails if the computed dt ever drops below 4e-3 (Simulation::advance).
+    // Phantom's tolerance at n_x = 32 is L2 ≤ 7.15e-5 (the full size is the scene
+    // `examples/scenes/wavedamp.toml`: measured 5.36e-5, Phantom 5.41e-5). The error is second
+    // order in h, so at half the resolution the tolerance is 4 × 7.15e-5 = 2.86e-4.
+    let mut sim = Simulation::new(wavedamp_scene(16)).unwrap();
+    let mut dt_min = f64::INFINITY;
+    while !sim.finished() {
+        sim.advance(None).unwrap();
+        dt_min = dt_min.min(sim.dt_next.choose(f64::INFINITY).0);
+    }
+    let l2 = err(&sim, "L2_Bz_rms");
+    let l2x = err(&sim, "L2_Bz_rms_exact");
+    eprintln!(
+        "wave damping n_x = 16, {} particles, {} steps: L2_Bz_rms = {l2:.4e} (exact form {l2x:.4e}), smallest computed dt {dt_min:.4e}",
+        sim.particles.len(),
+        sim.step
+    );
+    assert_eq!(sim.step, 125);
+    assert!(dt_min >= 4e-3);
+    assert!(l2 <= 2.86e-4, "L2 {l2:.4e} > 2.86e-4");
+}
+
+#[test]
+fn nicil_eta_through_the_pipeline() {
+    // Spec §9.1(c): the two states of Phantom's test (ρ = 7.42e-18 g cm⁻³, B = 8.13e-5 G,
+    // T ≈ 13.72 K; ρ = 4.6e-3, B = 192 G, T ≈ 7638.88 K), nicil's full network (defaults), all three
+    // terms. Code units: udist = 1e16 cm, umass such that code ρ = 1 is the state's density,
+    // G = 1 for utime; c_s set so that T = μ m_p c_s²/k_B is the state's temperature. A uniform box
+    // (n_x = 8 close-packed, B = B_x x̂); two evaluations, so the second starts from the first's
+    // per-particle warm state. Every particle's η·unit_eta must match nicil called directly (cold
+    // start) at that particle's ρ, T, |B| to 1e-10 relative (Ohm, AD) and 2e-7 (Hall), Phantom's
+    // tolerances.
+    let g = 6.67408e-8;
+    for (rho_cgs, b_g, t_k) in [(7.42e-18, 8.13e-5, 13.7198), (4.6e-3, 192.0, 7638.88)] {
+        let udist: f64 = 1e16;
+        let umass = rho_cgs * udist * udist * udist;
+        let utime = (udist.powi(3) / (g * umass)).sqrt();
+        let units = crate::nonideal::Units {
+            udist,
+            umass,
+            utime,
+        };
+        let mu = nicil::constants::mu_cold();
+        let cs =
+            (nicil::constants::K_B * t_k / (mu * nicil::constants::M_P)).sqrt() / units.velocity();
+        let bx = units.b_from_gauss(b_g);
+        let text = format!(
+            r#"
+[setup]
+type = "standing_alfven"
+nx = 8
+amplitude = 0.0
+bx = {bx:e}
+[physics]
+kernel = "cubic"
+eos = {{ type = "isothermal", cs = {cs:e} }}
+viscosity = {{ type = "none" }}
+[physics.mhd]
+resistivity = {{ type = "none" }}
+[physics.mhd.nonideal]
+eta = {{ type = "network" }}
+units = {{ udist = {udist:e}, umass = {umass:e}, utime = {utime:e} }}
+[run]
+t_end = 1.0
+"#
+        );
+        let scene = Scene::from_toml(&text).unwrap();
+        let mut sim = Simulation::new(scene.clone()).unwrap();
+        crate::derivs::derivs(
+            &mut sim.particles,
+            &sim.domain,
+            &scene.physics,
+            &scene.run.timestep,
+        )
+        .unwrap();
+        let direct = nicil::Nicil::new(nicil::Config::default()).unwrap();
+        let p = &sim.particles;
+        let m = p.mhd.as_ref().unwrap();
+        assert_eq!(m.network.as_ref().unwrap().states.len(), p.len());
+        let ue = units.eta();
+        let mut worst = [0.0f64; 3];
+        for i in 0..p.len() {
+            let rc = p.rho[i] * units.density();
+            let t = crate::nonideal::temperature(p.pressure[i] / p.rho[i], &units, mu);
+            let bg = crate::vec3::norm2(m.b[i]).sqrt() * units.b();
+            let o = direct.update(rc, t, bg, &mut direct.new_state()).unwrap();
+            let want = [o.eta.ohm, o.eta.hall, o.eta.ambi];
+            for k in 0..3 {
+                worst[k] = worst[k].max((m.eta[i][k] * ue / want[k] - 1.0).abs());
+            }
+        }
+        let e0 = m.eta[0];
+        eprintln!(
+            "state rho = {:.4e} g/cm3, T = {:.4} K, B = {:.4e} G: eta = ({:.10e}, {:.10e}, {:.10e}) cm2/s; worst rel. diff vs nicil direct (Ohm, Hall, AD) = {:.2e} {:.2e} {:.2e}",
+            p.rho[0] * units.density(),
+            crate::nonideal::temperature(p.pressure[0] / p.rho[0], &units, mu),
+            crate::vec3::norm2(m.b[0]).sqrt() * units.b(),
+            e0[0] * ue,
+            e0[1] * ue,
+            e0[2] * ue,
+            worst[0],
+            worst[1],
+            worst[2],
+        );
+        assert!(
+            worst[0] <= 1e-10 && worst[2] <= 1e-10 && worst[1] <= 2e-7,
+            "{worst:?}"
+        );
+        assert!(e0[0] > 0.0 && e0[2] > 0.0 && e0[1] != 0.0);
+    }
+}
