@@ -449,7 +449,7 @@ pub fn timesteps(eta: [f64; 3], h: f64, c_diff: f64, c_hall: f64) -> [f64; 3] {
 
 /// The operator-split Ohmic + ambipolar update dy/dt = L(y) at fixed positions, h, ρ, Ω and
 /// neighbour list (from the last density pass). y = (B/ρ)_a (3 per particle), followed by u_a if
-/// there is an energy equation. L: B = ρ y, J_a = −(1/(Ω_a ρ_a)) Σ_b m_b (B_a − B_b) × r̂ F_a
+/// there is an energy equation. L: B = ρ y, J_a = (1/ρ_a) Σ_b m_b (B_a − B_b) × r̂ F_a
 /// (the density loop's difference curl, a-kernel), η from the law (network: η of the evaluation,
 /// held), D_a = −η_O J_a + η_A (J_a×B̂_a)×B̂_a, then
 /// d(B/ρ)_a/dt = −Σ_b m_b [D_a × r̂ F_a/ρ_a² + D_b × r̂ F_b/ρ_b²] and
@@ -543,8 +543,8 @@ impl<K: Kernel> Diffusion for SplitDiffusion<'_, K> {
                         axpy(&mut j, p.m[bb] * fa, cross(sub(b[a], b[bb]), rhat));
                     }
                 }
-                // J_a = −(1/ρ_a) Σ m_b (B_a − B_b) × ∇_aW_ab with ∇_aW = r̂ F_a (Ω in F_a).
-                let j = scale(j, -1.0 / rho[a]);
+                // J_a = (1/ρ_a) Σ m_b (B_a − B_b) × ∇_aW_ab with ∇_aW = r̂ F_a (Ω in F_a).
+                let j = scale(j, 1.0 / rho[a]);
                 let eta = if network {
                     held[a]
                 } else {

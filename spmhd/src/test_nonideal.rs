@@ -1,7 +1,9 @@
 //! Non-ideal MHD tests (spec §9.1 and issue 6): Ohmic decay of a sine mode against e^{−ηk²t},
 //! Phantom's wave damping by ambipolar diffusion in a CI-sized box, nicil's η through the pipeline,
 //! the heating/induction energy balance, and super-timestepping (stability and accuracy).
+use crate::integrate::step;
 use crate::scene::Scene;
+use crate::setups::waves::sine_amplitude;
 use crate::simulation::Simulation;
 use crate::timestep::Limit;
 use std::f64::consts::PI;
@@ -336,5 +338,131 @@ t_end = 1.0
             "{worst:?}"
         );
         assert!(e0[0] > 0.0 && e0[2] > 0.0 && e0[1] != 0.0);
+    }
+}
+
+/// Sine-decay scene on the n_x = 32 slab with η_O chosen so that dt_Courant/dt_O = `ratio`
+/// (dt_C = 0.3 h/c_s, dt_O = 0.12 h²/η ⇒ η = ratio · 0.12 h²/dt_C), run to `courant_steps` × dt_C.
+fn stiff_decay(ratio: f64, integrator: &str, courant_steps: f64) -> (Scene, f64) {
+    let probe = decay_scene(
+        32,
+        "{ type = \"semi_constant\", C_OR = 1.0 }",
+        "explicit",
+        1.0,
+        "{ type = \"isothermal\", cs = 1.0 }",
+    );
+    let sim = Simulation::new(probe).unwrap();
+    let (dtc, dto1) = (sim.dt_next.courant, sim.dt_next.ohmic);
+    let eta = ratio * dto1 / dtc;
+    let scene = decay_scene(
+        32,
+        &format!("{{ type = \"semi_constant\", C_OR = {eta:e} }}"),
+        integrator,
+        courant_steps * dtc,
+        "{ type = \"isothermal\", cs = 1.0 }",
+    );
+    (scene, dtc)
+}
+
+/// Simulation with 1e-6 A of deterministic pseudo-random noise added to B_z as a function of x only
+/// (∇·B stays 0; seeds the short lattice modes that a perfect sine on a perfect lattice lacks),
+/// derivatives recomputed.
+fn seeded(scene: Scene) -> Simulation {
+    let mut sim = Simulation::new(scene).unwrap();
+    let m = sim.particles.mhd.as_mut().unwrap();
+    for (b, x) in m.b_rho.iter_mut().zip(&sim.particles.x) {
+        let mut s: u64 = 0x9E3779B97F4A7C15 ^ ((x[0] * 1e6).round() as i64 as u64);
+        s ^= s << 13;
+        s ^= s >> 7;
+        s ^= s << 17;
+        b[2] += 1e-9 * ((s >> 11) as f64 / (1u64 << 53) as f64 - 0.5);
+    }
+    let ph = sim.scene.physics.clone();
+    let ts = sim.scene.run.timestep.clone();
+    sim.dt_next = crate::derivs::derivs(&mut sim.particles, &sim.domain, &ph, &ts)
+        .unwrap()
+        .dt;
+    sim
+}
+
+fn run_to_end(scene: Scene) -> (Simulation, usize, usize, Vec<Limit>) {
+    let mut sim = seeded(scene);
+    let (mut evals, mut steps, mut limits) = (0, 0, Vec::new());
+    while !sim.finished() {
+        let r = sim.advance(None).unwrap();
+        evals += r.diffusion_evaluations;
+        steps += 1;
+        limits.push(r.limit);
+    }
+    (sim, steps, evals, limits)
+}
+
+#[test]
+fn super_timestepping_is_stable_where_explicit_steps_blow_up() {
+    // dt_Courant/dt_O = 30. Explicit steps at the Courant step (the super-step): the shortest
+    // lattice modes grow each step and B_z must exceed 10 × its initial amplitude within 20 steps
+    // (or the run must fail). STS and RKL2 at the same Courant steps (the step log must say
+    // "courant") must stay bounded (max|B_z| ≤ A) and follow the explicit run at dt = dt_O (the
+    // reference) in the amplitude after 20 steps of λ dt_C ≈ 0.22 each (decay e^{−4.4}): RKL2
+    // (second order) to 2 % (measured 0.99 %); AAG96 (first order in the super-step, unequal
+    // sub-steps) to 25 % (measured 17.7 %, i.e. 4.5 % in the decay rate). This is the accuracy
+    // cost of a super-step that decays the mode by 20 % per step; `nimhd converge` maps it.
+    let a0 = 0.001;
+    let (scene, dtc) = stiff_decay(30.0, "explicit", 20.0);
+    let mut sim = seeded(scene.clone());
+    let mut grew = f64::NAN;
+    for _ in 0..20 {
+        match step(
+            &mut sim.particles,
+            &sim.domain,
+            &scene.physics,
+            &scene.run.timestep,
+            dtc,
+            None,
+        ) {
+            Ok(_) => {
+                let m = sim.particles.mhd.as_ref().unwrap();
+                grew = m.b.iter().map(|b| b[2].abs()).fold(0.0, f64::max) / a0;
+                if !grew.is_finite() || grew > 1e3 {
+                    break;
+                }
+            }
+            Err(e) => {
+                eprintln!("explicit at the super-step failed: {e}");
+                grew = f64::INFINITY;
+                break;
+            }
+        }
+    }
+    eprintln!("explicit at dt_C = 30 dt_O: max|B_z|/A = {grew:.3e}");
+    assert!(
+        grew.is_nan() || grew > 10.0,
+        "explicit stepping at the super-step did not blow up: {grew}"
+    );
+    let (reference, ref_steps, _, ref_limits) = run_to_end(stiff_decay(30.0, "explicit", 20.0).0);
+    assert!(ref_limits.iter().all(|l| *l == Limit::Ohmic));
+    let a_ref = sine_amplitude(&reference.particles, -0.5);
+    for (name, tol) in [("rkl2", 2e-2), ("sts", 0.25)] {
+        let (sim, steps, evals, limits) = run_to_end(stiff_decay(30.0, name, 20.0).0);
+        assert!(
+            limits.iter().all(|l| *l == Limit::Courant),
+            "{name}: {limits:?}"
+        );
+        let a = sine_amplitude(&sim.particles, -0.5);
+        let bmax = sim
+            .particles
+            .mhd
+            .as_ref()
+            .unwrap()
+            .b
+            .iter()
+            .map(|b| b[2].abs())
+            .fold(0.0, f64::max);
+        let rel = (a / a_ref - 1.0).abs();
+        eprintln!(
+            "{name}: {steps} steps, {evals} diffusion evaluations (explicit reference: {ref_steps} full steps); amplitude {a:.6e} vs reference {a_ref:.6e}, rel diff {rel:.3e}; max|B_z|/A {:.3e}",
+            bmax / a0
+        );
+        assert!(bmax <= a0 && rel <= tol, "{name}: rel {rel:.3e} > {tol}");
     }
 }
