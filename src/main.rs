@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 
 mod common;
 mod config_cmd;
+mod converge;
 mod laws;
 mod plot;
 mod point;
@@ -38,6 +39,8 @@ enum Command {
     Run(run::RunArgs),
     /// Time a built-in SPMHD benchmark problem.
     Bench(run::BenchArgs),
+    /// Error against run time of the explicit, STS and RKL2 Ohmic integrators (CSV).
+    Converge(converge::ConvergeArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -49,6 +52,7 @@ fn main() -> std::process::ExitCode {
         Command::Config(args) => config_cmd::run(args),
         Command::Run(args) => run::run(args),
         Command::Bench(args) => run::bench(args),
+        Command::Converge(args) => converge::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

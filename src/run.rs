@@ -38,12 +38,12 @@ pub struct BenchArgs {
 }
 
 const LOG_HEADER: &str =
-    "step,t,dt,dt_limit,ekin,etherm,emag,etot,divb_mean,divb_max,velocity_iterations";
+    "step,t,dt,dt_limit,ekin,etherm,emag,etot,divb_mean,divb_max,velocity_iterations,diffusion_evaluations";
 
 fn log_row(r: &StepRecord) -> String {
     let e = &r.energies;
     format!(
-        "{},{:.17e},{:.17e},{},{:.17e},{:.17e},{:.17e},{:.17e},{:.6e},{:.6e},{}",
+        "{},{:.17e},{:.17e},{},{:.17e},{:.17e},{:.17e},{:.17e},{:.6e},{:.6e},{},{}",
         r.step,
         r.time,
         r.dt,
@@ -54,7 +54,8 @@ fn log_row(r: &StepRecord) -> String {
         e.total,
         e.divb_mean,
         e.divb_max,
-        r.velocity_iterations
+        r.velocity_iterations,
+        r.diffusion_evaluations
     )
 }
 

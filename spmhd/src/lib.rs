@@ -14,13 +14,14 @@
 //! ## Layout (one file per stage)
 //! `kernel` (cubic, Wendland C4, quintic), `neighbours` (cell lists, periodic/open), `density`,
 //! `eos`, `viscosity` (Cullen–Dehnen), `resistivity` (three artificial-resistivity variants),
-//! `cleaning`, `force`, `timestep`, `integrate`, `derivs` (one evaluation), `diagnostics`,
+//! `cleaning`, `nonideal` (η, D, heating, split diffusion), `sts` (AAG96, RKL2), `force`,
+//! `timestep`, `integrate`, `derivs` (one evaluation), `diagnostics`,
 //! `setups/`, `scene` (TOML), `dump` (restartable snapshots), `run` (a scene's run loop).
 //! Physics a scene does not name is not allocated nor computed.
 //!
 //! ## Scenes and the command line
 //! A scene (TOML, [`scene::Scene`]) names a `[setup]` (`standing_alfven`, `circular_alfven`,
-//! `orszag_tang`, `current_loop`, `shock_tube` with `problem` = `brio_wu`, `ryu_jones1a`,
+//! `orszag_tang`, `current_loop`, `sine_decay`, `shock_tube` with `problem` = `brio_wu`, `ryu_jones1a`,
 //! `ryu_jones2a` or `sod`), `[physics]` (kernel, h_fact, eos, viscosity, conductivity and an
 //! optional `[physics.mhd]` with `resistivity` = `none` | `price2018` | `tricco_price2013` |
 //! `tricco_price2013_averaged` and optional `cleaning`), `[run]` (t_end, dt_max, dt_fixed,
@@ -28,11 +29,18 @@
 //! [--threads N]` runs it (ready scenes in `examples/scenes/`); `nimhd bench spmhd-wave` times
 //! the issue-5 benchmark (figures in `spmhd/BENCHMARKS.md`).
 //!
-//! ## Extending to non-ideal MHD
-//! Constant-coefficient non-ideal terms add a field to [`physics::Mhd`], a per-particle
-//! D = −η_O J − η_H J×B̂ + η_A (J×B̂)×B̂ computed after the gradient pass (J is already there,
-//! with converged neighbour densities), its pair term at the marked place in `force.rs`, and
-//! the η timesteps in `timestep.rs`.
+//! ## Non-ideal MHD (`nonideal`, `sts`)
+//! `[physics.mhd.nonideal]` with `eta = { type = "semi_constant", C_OR, C_HE, C_AD }` (code units,
+//! η_O = C_OR, η_H = C_HE|B|, η_A = C_AD|B|²/ρ), `{ type = "constant", eta_ohm, eta_hall, eta_ambi }`
+//! or `{ type = "network", nicil = { <NICIL flat names> }, mu }` (nicil per particle with a warm
+//! start kept in [`particles::Magnetic::network`]); `units = { udist, umass, utime }` (cgs per code
+//! unit, for the network), `c_diff` (0.12), `c_hall` (1/4π) and `integrator` = `explicit` |
+//! `sts` | `rkl2`. η is computed once per evaluation after the density pass; the force loop adds
+//! −m_b [D_a × r̂ F_a/ρ_a² + D_b × r̂ F_b/ρ_b²] with D = −η_O J − η_H J×B̂ + η_A (J×B̂)×B̂, the heating
+//! (η_O|J|² + η_A|J×B̂|²)/ρ and dt_O, dt_H, dt_A (named in the step log: `ohmic`, `hall`,
+//! `ambipolar`). With `sts`/`rkl2` the Ohmic and ambipolar parts are operator split and
+//! sub-cycled over each Courant/force/Hall step (`integrate`). `nimhd converge` maps error
+//! against wall time of the three integrators (figures in `spmhd/BENCHMARKS.md`).
 // Component loops over the three axes read like the equations; keep them.
 #![allow(clippy::needless_range_loop)]
 

@@ -8,7 +8,7 @@ use crate::simulation::Simulation;
 use crate::timestep::Limit;
 use std::f64::consts::PI;
 
-/// Sine-decay scene on a cubic slab (n_x × 6 × 6), cubic kernel, isothermal c_s = 1, no artificial
+/// Sine-decay scene on a close-packed slab (n_x × 6 × 6), cubic kernel, isothermal c_s = 1, no artificial
 /// dissipation; `eta` is the `[physics.mhd.nonideal]` body.
 pub(crate) fn decay_scene(nx: usize, eta: &str, integrator: &str, t_end: f64, eos: &str) -> Scene {
     let text = format!(

@@ -49,7 +49,7 @@ pub enum Setup {
     /// Resistive decay of a sine mode of B_z at rest (`waves::sine_decay`).
     SineDecay {
         nx: usize,
-        /// Cubic-lattice slab this many cells thick (absent: the close-packed box).
+        /// Close-packed slab this many rows and layers thick, a multiple of 6 (absent: the box).
         #[serde(default)]
         slab: Option<usize>,
         #[serde(default = "amp_small")]

@@ -9,7 +9,9 @@
 //!   ρ = 1, B = (1, a sin kx, a cos kx), v = (0, a sin kx, a cos kx), an exact non-linear solution
 //!   travelling in −x at v_A = 1: B_y(x, t) = a sin(k(x + t)). Cubic lattice, thin periodic y, z.
 //! * `sine_decay`: resistive decay of a sine mode at rest, B = (B_x, 0, A sin kξ), v = 0, ρ = 1,
-//!   k = 2π, in the close-packed box or (with `slab = n_t`) a cubic-lattice slab n_t cells thick.
+//!   k = 2π, in the close-packed box or (with `slab = n_t`) a close-packed slab n_t rows by n_t
+//!   layers thick (n_t a multiple of 6; the cubic lattice, tried first, goes unstable without
+//!   viscosity after t ≈ 1: velocities grew to 0.15 c_s at n_x = 64).
 //!   With B_x = 0 the current J = (0, −Ak cos kξ, 0) is perpendicular to B, so Ohmic and ambipolar
 //!   diffusion both give ∂B_z/∂t = η ∂²B_z/∂x², i.e. A(t) = A e^{−ηk²t} with η = η_O (+ η_A for a
 //!   constant η_A). The magnetic pressure A² sin² kξ/2 drives flows of relative size A²/c_s², kept
@@ -132,7 +134,7 @@ pub(crate) fn set_pressure(p: &mut Particles, physics: &Physics, pressure: impl 
     }
 }
 
-/// Sine-mode decay (module docs); `slab = Some(n_t)` uses a cubic slab n_x × n_t × n_t.
+/// Sine-mode decay (module docs); `slab = Some(n_t)` uses a close-packed slab n_x × n_t × n_t.
 pub fn sine_decay(
     nx: usize,
     slab: Option<usize>,
@@ -158,13 +160,21 @@ pub fn sine_decay(
             (x, dom, vol)
         }
         Some(nt) => {
-            if nt < 4 {
-                return Err(invalid("setup.slab", nt, "must be ≥ 4 cells"));
+            if nt < 6 || nt % 6 != 0 {
+                return Err(invalid(
+                    "setup.slab",
+                    nt,
+                    "must be a multiple of 6 (close-packed rows come in pairs, layers in threes)",
+                ));
             }
-            let side = nt as f64 / nx as f64;
-            let dom = Domain::periodic_box([-0.5, 0.0, 0.0], [0.5, side, side]);
-            let x = lattice(Lattice::Cubic, &dom, nx)?;
-            (x, dom, side * side)
+            let dx = 1.0 / nx as f64;
+            let (ly, lz) = (
+                nt as f64 * dx * 3f64.sqrt() / 2.0,
+                nt as f64 * dx * (2.0f64 / 3.0).sqrt(),
+            );
+            let dom = Domain::periodic_box([-0.5, 0.0, 0.0], [0.5, ly, lz]);
+            let x = lattice(Lattice::ClosePacked, &dom, nx)?;
+            (x, dom, ly * lz)
         }
     };
     let mut p = Particles::new(x.len(), physics);

@@ -1,0 +1,170 @@
+//! `nimhd converge`: error against run time of the Ohmic/ambipolar time integrators on a
+//! diffusion-dominated decay.
+//!
+//! Problem: the `sine_decay` setup on a close-packed slab (n_x × 6 × 6, cubic kernel, isothermal
+//! c_s = 1, constant α = 1 viscosity, no artificial resistivity), B_z = A sin 2πx, Ohmic η_O chosen per ratio R so that
+//! dt_Courant/dt_O = R (dt_O = C_diff h²/η_O), run to ηk²t = `efolds`. For each R:
+//! * `explicit`: dt_O limits the step (R times more steps than the super-step);
+//! * `sts`: AAG96 Chebyshev sub-cycles of the split Ohmic operator over each Courant step (spec §7);
+//! * `rkl2`: RKL2 stages over each Courant step.
+//!
+//! Errors: the projected amplitude against A e^{−ηk²t} (`err_analytic`: spatial + temporal), and
+//! against the explicit run at the same R (`err_vs_explicit`: the integrator's own error, since the
+//! explicit run at dt ≤ dt_O has negligible time error). Wall time covers the stepping only.
+//!
+//! The viscosity and the default 0.5 e-fold keep the runs short of a grid-scale instability of
+//! the inviscid lattice at rest (seen with B = 0 too: v_max from 7e-13 at t = 0.5 to 0.1 c_s at
+//! t = 1.9, n_x = 64, no viscosity), which otherwise lowers the Courant step of the longest
+//! (R = 1) runs.
+use anyhow::{bail, Context};
+use clap::Args;
+use spmhd::scene::Scene;
+use spmhd::setups::waves::sine_amplitude;
+use spmhd::simulation::Simulation;
+use std::io::Write;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Args)]
+pub struct ConvergeArgs {
+    /// Ratios dt_Courant/dt_diff to run (comma separated).
+    #[arg(long, value_delimiter = ',', default_value = "1,2,5,10,20,50,100,200")]
+    pub ratios: Vec<f64>,
+    /// Particles along x of the slab (6 × 6 across).
+    #[arg(long, default_value_t = 64)]
+    pub nx: usize,
+    /// e-folds of decay of the mode to run for.
+    #[arg(long, default_value_t = 0.5)]
+    pub efolds: f64,
+    /// CSV output.
+    #[arg(long, default_value = "out/converge.csv")]
+    pub out: PathBuf,
+    /// Worker threads (default: rayon's choice).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+fn scene(nx: usize, eta: f64, integrator: &str, t_end: f64) -> anyhow::Result<Scene> {
+    let text = format!(
+        r#"
+[setup]
+type = "sine_decay"
+nx = {nx}
+slab = 6
+amplitude = 0.001
+[physics]
+kernel = "cubic"
+eos = {{ type = "isothermal", cs = 1.0 }}
+viscosity = {{ type = "constant", alpha = 1.0 }}
+[physics.mhd]
+resistivity = {{ type = "none" }}
+[physics.mhd.nonideal]
+eta = {{ type = "semi_constant", C_OR = {eta:e} }}
+integrator = "{integrator}"
+[run]
+t_end = {t_end:e}
+"#
+    );
+    Ok(Scene::from_toml(&text)?)
+}
+
+struct Row {
+    steps: u64,
+    devals: usize,
+    wall: f64,
+    amp: f64,
+    exact: f64,
+}
+
+fn run_one(nx: usize, eta: f64, integrator: &str, t_end: f64) -> anyhow::Result<Row> {
+    let mut sim = Simulation::new(scene(nx, eta, integrator, t_end)?)?;
+    let t0 = Instant::now();
+    let mut devals = 0;
+    while !sim.finished() {
+        devals += sim
+            .advance(None)
+            .with_context(|| format!("{integrator} at t = {}", sim.time))?
+            .diffusion_evaluations;
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let k = 2.0 * std::f64::consts::PI;
+    Ok(Row {
+        steps: sim.step,
+        devals,
+        wall,
+        amp: sine_amplitude(&sim.particles, -0.5),
+        exact: 0.001 * (-eta * k * k * sim.time).exp(),
+    })
+}
+
+pub fn run(args: ConvergeArgs) -> anyhow::Result<()> {
+    if args.ratios.iter().any(|r| !(*r >= 1.0 && r.is_finite())) {
+        bail!("--ratios {:?}: every ratio must be ≥ 1", args.ratios);
+    }
+    if !(args.efolds > 0.0 && args.efolds.is_finite()) {
+        bail!("--efolds {}: must be > 0", args.efolds);
+    }
+    if args.nx < 8 {
+        bail!("--nx {}: must be ≥ 8", args.nx);
+    }
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = args.threads {
+        if n == 0 {
+            bail!("--threads 0: need at least one thread");
+        }
+        b = b.num_threads(n);
+    }
+    let pool = b.build()?;
+    if let Some(d) = args.out.parent() {
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+    }
+    let mut csv = std::fs::File::create(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    writeln!(
+        csv,
+        "ratio,integrator,eta,steps,full_evaluations,diffusion_evaluations,wall_s,amplitude,amplitude_exact,err_analytic,err_vs_explicit"
+    )?;
+    pool.install(|| -> anyhow::Result<()> {
+        // Probe dt_C and dt_O at η = 1 (dt_O ∝ 1/η, dt_C independent of η).
+        let probe = Simulation::new(scene(args.nx, 1.0, "explicit", 1.0)?)?;
+        let (dtc, dto1) = (probe.dt_next.courant, probe.dt_next.ohmic);
+        let k2 = 4.0 * std::f64::consts::PI.powi(2);
+        println!(
+            "sine decay, {} particles, dt_Courant = {dtc:.4e}; {} e-fold(s)",
+            probe.particles.len(),
+            args.efolds
+        );
+        println!("ratio integrator    steps  diff.evals  wall[s]   err_analytic  err_vs_explicit");
+        for &r in &args.ratios {
+            let eta = r * dto1 / dtc;
+            let t_end = args.efolds / (eta * k2);
+            let ex = run_one(args.nx, eta, "explicit", t_end)?;
+            for name in ["explicit", "sts", "rkl2"] {
+                let row = if name == "explicit" {
+                    Row { ..ex }
+                } else {
+                    run_one(args.nx, eta, name, t_end)?
+                };
+                let ea = (row.amp / row.exact - 1.0).abs();
+                let ee = (row.amp / ex.amp - 1.0).abs();
+                writeln!(
+                    csv,
+                    "{r},{name},{eta:e},{},{},{},{:.6},{:.9e},{:.9e},{ea:.6e},{ee:.6e}",
+                    row.steps,
+                    row.steps + 1,
+                    row.devals,
+                    row.wall,
+                    row.amp,
+                    row.exact
+                )?;
+                println!(
+                    "{r:>5} {name:<10} {:>7} {:>11} {:>8.3} {ea:>14.4e} {ee:>16.4e}",
+                    row.steps, row.devals, row.wall
+                );
+            }
+        }
+        Ok(())
+    })?;
+    println!("csv {}", args.out.display());
+    Ok(())
+}
