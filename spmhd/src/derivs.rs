@@ -78,6 +78,19 @@ pub fn derivs(
             update_alpha_loc(p, amin, amax);
         }
         let dt = force::<K>(p, &list, domain, physics, ts);
+        if physics
+            .mhd
+            .as_ref()
+            .and_then(|m| m.nonideal.as_ref())
+            .is_some_and(|ni| ni.split())
+        {
+            if let Some(m) = p.mhd.as_mut() {
+                m.split = Some(crate::nonideal::SplitCache {
+                    list: std::sync::Arc::new(list.clone()),
+                    dt_diff: dt.diffusion,
+                });
+            }
+        }
         Ok(DerivInfo { list, density, dt })
     })
 }

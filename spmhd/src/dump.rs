@@ -242,6 +242,7 @@ pub fn read(path: &Path) -> Result<Snapshot> {
             cleaning: None,
             eta: Vec::new(),
             network: None,
+            split: None,
         };
         if flags & 4 != 0 {
             m.cleaning = Some(Cleaning {

@@ -6,11 +6,13 @@
 //!   kick   v^{n+1} = v^{n+½} + ½dt a^{n+1}
 //!   iterate (optional): while max_a |v_a − v*_a| / ⟨v²⟩^{½} ≥ tol_v, set v* = v^{n+1}, redo the
 //!   force loop only and kick again (at most 30 times).
-//!   diffuse (only with `integrator = "sts"` or `"rkl2"`): the Ohmic + ambipolar part, left out of
-//!   the force loop, advances B/ρ (and u) over the same dt at the new positions, operator split
-//!   (Lie), with AAG96 Chebyshev sub-steps or RKL2 stages whose explicit limit is
-//!   dt_diff = min(dt_O, dt_A) of this step's evaluation (spec §7; `nonideal::diffuse`). Hall is
-//!   never split. Unlike Phantom's former STS, each sub-step evaluates only the diffusion operator.
+//!   diffuse (only with `integrator = "sts"` or `"rkl2"`), between the first kick and the drift:
+//!   the Ohmic + ambipolar part, left out of the force loop, advances B/ρ (and u) over dt at x^n
+//!   with the last evaluation's neighbour list and dt_diff = min(dt_O, dt_A), by AAG96 Chebyshev
+//!   sub-steps or RKL2 stages (spec §7; `nonideal::diffuse`). Between the two half kicks the
+//!   splitting is symmetric (a Lie split after the step gave 3–5× the explicit error on the
+//!   ambipolar wave). Hall is never split. Unlike Phantom's former STS, each sub-step evaluates
+//!   only the diffusion operator, not all the physics.
 use crate::derivs::{derivs, force_again, DerivInfo};
 use crate::error::{Result, SpmhdError};
 use crate::neighbours::Domain;
@@ -109,6 +111,33 @@ fn restore(p: &mut Particles, h: &Half) {
     }
 }
 
+/// The split Ohmic/ambipolar update over dt between the first kick and the drift (K/2 D K/2 with
+/// the drift, a symmetric splitting), at x^n with the last evaluation's list, ρ, h, Ω and dt_diff.
+fn diffuse_split(p: &mut Particles, domain: &Domain, physics: &Physics, dt: f64) -> Result<usize> {
+    let Some(ni) = physics
+        .mhd
+        .as_ref()
+        .and_then(|m| m.nonideal.as_ref())
+        .filter(|ni| ni.split())
+    else {
+        return Ok(0);
+    };
+    let Some(cache) = p.mhd.as_ref().and_then(|m| m.split.clone()) else {
+        return Err(SpmhdError::BadTimestep {
+            dt,
+            time: f64::NAN,
+            limit: "split diffusion without a prior evaluation (call derivs first)",
+        });
+    };
+    let n = crate::with_kernel!(
+        physics.kernel,
+        K,
+        crate::nonideal::diffuse::<K>(p, &cache.list, domain, ni, dt, cache.dt_diff)?
+    );
+    crate::density::recover_b(p);
+    Ok(n)
+}
+
 /// Advance by dt. The particles must hold the rates of their current state (call
 /// [`derivs`] once before the first step).
 pub fn step(
@@ -127,6 +156,7 @@ pub fn step(
         });
     }
     kick_all(p, 0.5 * dt);
+    let devals = diffuse_split(p, domain, physics, dt)?;
     let dom = domain.clone();
     p.x.par_iter_mut().zip(p.v.par_iter()).for_each(|(x, v)| {
         axpy(x, dt, *v);
@@ -170,20 +200,6 @@ pub fn step(
         }
     }
     crate::density::recover_b(p);
-    let mut devals = 0;
-    if let Some(ni) = physics
-        .mhd
-        .as_ref()
-        .and_then(|m| m.nonideal.as_ref())
-        .filter(|ni| ni.split())
-    {
-        devals = crate::with_kernel!(
-            physics.kernel,
-            K,
-            crate::nonideal::diffuse::<K>(p, &info.list, domain, ni, dt, dtinfo.diffusion)?
-        );
-        crate::density::recover_b(p);
-    }
     Ok(StepInfo {
         diffusion_evaluations: devals,
         dt: dtinfo,

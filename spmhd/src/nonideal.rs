@@ -305,6 +305,21 @@ impl PartialEq for NetworkState {
     }
 }
 
+/// What the split diffusion of the next step needs from the last evaluation: its neighbour list
+/// (at the particles' current positions) and dt_diff = min(dt_O, dt_A). A derived cache: two caches
+/// always compare equal.
+#[derive(Clone, Debug, Default)]
+pub struct SplitCache {
+    pub list: Arc<NeighbourList>,
+    pub dt_diff: f64,
+}
+
+impl PartialEq for SplitCache {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
 /// Gas temperature from the equation of state for nicil: T = μ m_p (P/ρ)_cgs / k_B.
 pub fn temperature(p_over_rho_code: f64, units: &Units, mu: f64) -> f64 {
     mu * nicil::constants::M_P * p_over_rho_code * units.velocity().powi(2) / nicil::constants::K_B

@@ -40,6 +40,8 @@ pub struct Magnetic {
     pub eta: Vec<[f64; 3]>,
     /// nicil warm-start ionisation per particle (only when the scene asks for the network).
     pub network: Option<crate::nonideal::NetworkState>,
+    /// Neighbour list and dt_diff of the last evaluation, kept only for STS/RKL2 (`integrate.rs`).
+    pub split: Option<crate::nonideal::SplitCache>,
 }
 
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -125,6 +127,7 @@ impl Particles {
                     .as_ref()
                     .filter(|ni| ni.uses_network())
                     .map(|_| crate::nonideal::NetworkState::default()),
+                split: None,
             }),
             fixed: Vec::new(),
         }

@@ -47,7 +47,7 @@ fn ohmic_decay_of_a_sine_mode() {
     // B_z = A sin kx, k = 2π, η_O = 0.01, to ηk²t = 0.5 (amplitude e^{-1/2}) with explicit steps
     // limited by dt_O or Courant. Error of the projected amplitude against A e^{−ηk²t}, at two
     // resolutions: the SPH second derivative's error falls as (kh)², so the error must fall by
-    // ≥ 3× from n_x = 16 to 32 and be ≤ 1 % at n_x = 32 (measured: see the printout).
+    // ≥ 3× from n_x = 16 to 32 and be ≤ 1 % at n_x = 32 (measured 2.43e-2 and 4.68e-3, 5.2×).
     let eta = 0.01;
     let t_end = 0.5 / (eta * 4.0 * PI * PI);
     let mut errs = Vec::new();
@@ -404,8 +404,8 @@ fn super_timestepping_is_stable_where_explicit_steps_blow_up() {
     // (or the run must fail). STS and RKL2 at the same Courant steps (the step log must say
     // "courant") must stay bounded (max|B_z| ≤ A) and follow the explicit run at dt = dt_O (the
     // reference) in the amplitude after 20 steps of λ dt_C ≈ 0.22 each (decay e^{−4.4}): RKL2
-    // (second order) to 2 % (measured 0.99 %); AAG96 (first order in the super-step, unequal
-    // sub-steps) to 25 % (measured 17.7 %, i.e. 4.5 % in the decay rate). This is the accuracy
+    // (second order) to 2 % (measured 0.49 %); AAG96 (first order in the super-step, unequal
+    // sub-steps) to 25 % (measured 11.5 %, i.e. 2.8 % in the decay rate). This is the accuracy
     // cost of a super-step that decays the mode by 20 % per step; `nimhd converge` maps it.
     let a0 = 0.001;
     let (scene, dtc) = stiff_decay(30.0, "explicit", 20.0);
@@ -464,5 +464,59 @@ fn super_timestepping_is_stable_where_explicit_steps_blow_up() {
             bmax / a0
         );
         assert!(bmax <= a0 && rel <= tol, "{name}: rel {rel:.3e} > {tol}");
+    }
+}
+
+#[test]
+fn ambipolar_super_timestepping_in_the_wave_box() {
+    // The wave-damping box at n_x = 16 with C_AD = 0.25 (η_A = 0.25, strongly damped,
+    // k²η_A/2 = 4.9 against k v_A = 6.3) and computed steps to t = 0.3: explicit steps are set by
+    // dt_A (the log must say "ambipolar"), STS and RKL2 take the Courant step (about 5 dt_A).
+    // L2 of B_z,rms against the exact linear solution over the steps: STS and RKL2 must stay within
+    // 1.5× the explicit run's L2 and use ≤ 1/3 of its full derivative evaluations. Measured: explicit
+    // 87 steps, L2 6.25e-5; STS 17 steps + 50 diffusion evaluations, 3.98e-5; RKL2 17 + 84,
+    // 6.67e-5 (with a Lie split after the step STS and RKL2 had 3.07e-4 and 2.11e-4).
+    let text = include_str!("../../examples/scenes/wavedamp.toml")
+        .replace("nx = 32", "nx = 16")
+        .replace("C_AD = 0.01", "C_AD = 0.25")
+        .replace("t_end = 0.5", "t_end = 0.3")
+        .replace("dt_fixed = 4e-3", "");
+    let mut res = Vec::new();
+    for name in ["explicit", "sts", "rkl2"] {
+        let scene = Scene::from_toml(&text.replace(
+            "integrator = \"explicit\"",
+            &format!("integrator = \"{name}\""),
+        ))
+        .unwrap();
+        let (sim, steps, evals, limits) = {
+            let mut sim = Simulation::new(scene).unwrap();
+            let (mut evals, mut steps, mut limits) = (0, 0, std::collections::BTreeSet::new());
+            while !sim.finished() {
+                let r = sim.advance(None).unwrap();
+                evals += r.diffusion_evaluations;
+                steps += 1;
+                limits.insert(r.limit.name());
+            }
+            (sim, steps, evals, limits)
+        };
+        let l2 = err(&sim, "L2_Bz_rms_exact");
+        eprintln!("AD wave, {name}: {steps} steps, {evals} diffusion evaluations, limits {limits:?}, L2_Bz_rms_exact = {l2:.4e}");
+        res.push((steps, l2, limits));
+    }
+    assert!(res[0].2.contains("ambipolar"));
+    assert!(!res[1].2.contains("ambipolar") && !res[2].2.contains("ambipolar"));
+    for r in &res[1..] {
+        assert!(
+            r.1 <= 1.5 * res[0].1,
+            "L2 {:.4e} vs explicit {:.4e}",
+            r.1,
+            res[0].1
+        );
+        assert!(
+            3 * r.0 <= res[0].0,
+            "{} steps vs explicit {}",
+            r.0,
+            res[0].0
+        );
     }
 }
