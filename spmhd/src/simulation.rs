@@ -67,6 +67,23 @@ impl Simulation {
         scene.validate()?;
         let mut snap = dump::read(path)?;
         snap.particles.ensure_nonideal(&scene.physics);
+        if scene
+            .physics
+            .mhd
+            .as_ref()
+            .and_then(|m| m.nonideal.as_ref())
+            .is_some_and(|ni| ni.split())
+        {
+            // The split diffusion needs the last evaluation's neighbour list, which a dump does
+            // not hold: re-evaluate at the dumped state (restarts of STS/RKL2 runs are therefore
+            // not bitwise; the ionisation warm start also restarts cold).
+            derivs(
+                &mut snap.particles,
+                &snap.domain,
+                &scene.physics,
+                &scene.run.timestep,
+            )?;
+        }
         let p = &snap.particles;
         let name = path.display().to_string();
         let want = (

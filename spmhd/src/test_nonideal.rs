@@ -520,3 +520,36 @@ fn ambipolar_super_timestepping_in_the_wave_box() {
         );
     }
 }
+
+#[test]
+fn sts_run_restarts_from_a_dump() {
+    // A split-diffusion run continued from a dump must step (the neighbour list is rebuilt) and
+    // end within 1e-6 relative of the uninterrupted run's amplitude (not bitwise: the restart
+    // re-evaluates the density at the dumped state).
+    let (scene, _) = stiff_decay(10.0, "sts", 6.0);
+    let mut a = Simulation::new(scene.clone()).unwrap();
+    for _ in 0..3 {
+        a.advance(None).unwrap();
+    }
+    let dir = std::env::temp_dir().join(format!("spmhd-sts-restart-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("d.bin");
+    a.write_dump(&path).unwrap();
+    let mut b = Simulation::from_dump(scene, &path).unwrap();
+    while !a.finished() {
+        a.advance(None).unwrap();
+    }
+    while !b.finished() {
+        b.advance(None).unwrap();
+    }
+    let (x, y) = (
+        sine_amplitude(&a.particles, -0.5),
+        sine_amplitude(&b.particles, -0.5),
+    );
+    let rel = (x / y - 1.0).abs();
+    eprintln!(
+        "STS restart: amplitude {x:.9e} uninterrupted, {y:.9e} restarted, rel diff {rel:.2e}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+    assert!(rel <= 1e-6);
+}
