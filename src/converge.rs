@@ -39,6 +39,9 @@ pub struct ConvergeArgs {
     /// CSV output.
     #[arg(long, default_value = "out/converge.csv")]
     pub out: PathBuf,
+    /// Figure (SVG): error against wall time, one line per integrator through the ratios.
+    #[arg(long, default_value = "out/converge.svg")]
+    pub figure: PathBuf,
     /// Worker threads (default: rayon's choice).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -115,8 +118,10 @@ pub fn run(args: ConvergeArgs) -> anyhow::Result<()> {
         b = b.num_threads(n);
     }
     let pool = b.build()?;
-    if let Some(d) = args.out.parent() {
-        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+    for f in [&args.out, &args.figure] {
+        if let Some(d) = f.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+        }
     }
     let mut csv = std::fs::File::create(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -124,6 +129,7 @@ pub fn run(args: ConvergeArgs) -> anyhow::Result<()> {
         csv,
         "ratio,integrator,eta,steps,full_evaluations,diffusion_evaluations,wall_s,amplitude,amplitude_exact,err_analytic,err_vs_explicit"
     )?;
+    let mut points: Vec<(&'static str, f64, f64, f64)> = Vec::new();
     pool.install(|| -> anyhow::Result<()> {
         // Probe dt_C and dt_O at η = 1 (dt_O ∝ 1/η, dt_C independent of η).
         let probe = Simulation::new(scene(args.nx, 1.0, "explicit", 1.0)?)?;
@@ -157,6 +163,7 @@ pub fn run(args: ConvergeArgs) -> anyhow::Result<()> {
                     row.amp,
                     row.exact
                 )?;
+                points.push((name, r, row.wall, ea));
                 println!(
                     "{r:>5} {name:<10} {:>7} {:>11} {:>8.3} {ea:>14.4e} {ee:>16.4e}",
                     row.steps, row.devals, row.wall
@@ -166,5 +173,87 @@ pub fn run(args: ConvergeArgs) -> anyhow::Result<()> {
         Ok(())
     })?;
     println!("csv {}", args.out.display());
+    std::fs::write(&args.figure, svg(&points))
+        .with_context(|| format!("writing {}", args.figure.display()))?;
+    println!("figure {}", args.figure.display());
     Ok(())
+}
+
+/// A log–log SVG of err_analytic against wall time, one polyline per integrator (points labelled
+/// with their ratio R), written by hand so that it needs no font.
+fn svg(points: &[(&'static str, f64, f64, f64)]) -> String {
+    let (w, h, m) = (720.0, 480.0, 70.0);
+    let pos = |v: f64| v > 0.0 && v.is_finite();
+    let xs: Vec<f64> = points.iter().map(|p| p.2).filter(|v| pos(*v)).collect();
+    let ys: Vec<f64> = points.iter().map(|p| p.3).filter(|v| pos(*v)).collect();
+    let span = |v: &[f64]| {
+        let lo = v
+            .iter()
+            .cloned()
+            .fold(f64::INFINITY, f64::min)
+            .log10()
+            .floor();
+        let hi = v
+            .iter()
+            .cloned()
+            .fold(f64::NEG_INFINITY, f64::max)
+            .log10()
+            .ceil();
+        if lo.is_finite() && hi.is_finite() {
+            (lo, hi.max(lo + 1.0))
+        } else {
+            (0.0, 1.0)
+        }
+    };
+    let ((x0, x1), (y0, y1)) = (span(&xs), span(&ys));
+    let px = |v: f64| m + (v.log10() - x0) / (x1 - x0) * (w - 1.5 * m);
+    let py = |v: f64| h - m - (v.log10() - y0) / (y1 - y0) * (h - 1.5 * m);
+    let mut o = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
+    );
+    o += &format!(
+        "<text x=\"{}\" y=\"20\" text-anchor=\"middle\" font-size=\"15\">Sine decay: error against wall time (labels: dt_Courant/dt_diff)</text>\n",
+        w / 2.0
+    );
+    for d in (x0 as i32)..=(x1 as i32) {
+        let x = px(10f64.powi(d));
+        o += &format!("<line x1=\"{x}\" y1=\"{}\" x2=\"{x}\" y2=\"{}\" stroke=\"#ddd\"/><text x=\"{x}\" y=\"{}\" text-anchor=\"middle\">1e{d}</text>\n", m * 0.5, h - m, h - m + 18.0);
+    }
+    for d in (y0 as i32)..=(y1 as i32) {
+        let y = py(10f64.powi(d));
+        o += &format!("<line x1=\"{m}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"#ddd\"/><text x=\"{}\" y=\"{}\" text-anchor=\"end\">1e{d}</text>\n", w - 0.5 * m, m - 6.0, y + 4.0);
+    }
+    o += &format!(
+        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">wall time [s]</text>\n",
+        w / 2.0,
+        h - 20.0
+    );
+    o += &format!("<text x=\"18\" y=\"{}\" transform=\"rotate(-90 18 {})\" text-anchor=\"middle\">relative amplitude error vs e^(-eta k^2 t)</text>\n", h / 2.0, h / 2.0);
+    for (i, (name, color)) in [
+        ("explicit", "#1f77b4"),
+        ("sts", "#d62728"),
+        ("rkl2", "#2ca02c"),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let pts: Vec<_> = points
+            .iter()
+            .filter(|p| p.0 == *name && pos(p.2) && pos(p.3))
+            .collect();
+        let line: Vec<String> = pts
+            .iter()
+            .map(|p| format!("{:.1},{:.1}", px(p.2), py(p.3)))
+            .collect();
+        o += &format!(
+            "<polyline points=\"{}\" fill=\"none\" stroke=\"{color}\" stroke-width=\"2\"/>\n",
+            line.join(" ")
+        );
+        for p in &pts {
+            o += &format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"{color}\"/><text x=\"{:.1}\" y=\"{:.1}\" fill=\"{color}\" font-size=\"10\">{}</text>\n", px(p.2), py(p.3), px(p.2) + 4.0, py(p.3) - 4.0, p.1);
+        }
+        let ly = m + 16.0 * i as f64;
+        o += &format!("<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{color}\" stroke-width=\"2\"/><text x=\"{}\" y=\"{}\">{name}</text>\n", w - 2.6 * m, w - 2.2 * m, w - 2.1 * m, ly + 4.0);
+    }
+    o + "</svg>\n"
 }
