@@ -553,3 +553,38 @@ fn sts_run_restarts_from_a_dump() {
     std::fs::remove_dir_all(&dir).ok();
     assert!(rel <= 1e-6);
 }
+
+#[test]
+fn hall_limits_the_step_and_is_never_super_stepped() {
+    // Constant η_H = 0.05 with η_O = 0.5 and integrator "sts": dt_O (≈ 2.7e-4) leaves the step
+    // (only feeds dt_diff) while dt_H = C_Hall h²/|η_H| (C_Hall = 1/4π) is below Courant and must set
+    // the step, named "hall", equal to C_Hall h_min²/η_H to 1e-12.
+    let scene = decay_scene(
+        32,
+        "{ type = \"constant\", eta_ohm = 0.5, eta_hall = 0.05 }",
+        "sts",
+        0.01,
+        "{ type = \"isothermal\", cs = 1.0 }",
+    );
+    let mut sim = Simulation::new(scene).unwrap();
+    let hmin = sim
+        .particles
+        .h
+        .iter()
+        .cloned()
+        .fold(f64::INFINITY, f64::min);
+    let want = 0.25 / PI * hmin * hmin / 0.05;
+    let d = sim.dt_next;
+    let r = sim.advance(None).unwrap();
+    eprintln!(
+        "dt = {:.6e} ({}), C_Hall h²/η_H = {want:.6e}, Courant {:.3e}, dt_diff {:.3e}, {} diffusion evaluations",
+        r.dt,
+        r.limit.name(),
+        d.courant,
+        d.diffusion,
+        r.diffusion_evaluations
+    );
+    assert_eq!(r.limit, Limit::Hall);
+    assert!((r.dt / want - 1.0).abs() < 1e-12);
+    assert!(d.ohmic.is_infinite() && d.diffusion < r.dt && r.diffusion_evaluations > 1);
+}
