@@ -835,18 +835,29 @@ pub fn run(args: TableArgs) -> anyhow::Result<()> {
             pb.inc(1);
         }
     };
-    let rows = match args.threads {
-        Some(n) if !args.warm => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .context("cannot start worker threads")?
-            .install(|| compute(&models, &points, false, &tick)),
-        _ => compute(&models, &points, args.warm, &tick),
+    // `--threads N` bounds all the parallel work: the solves and the formatting of the rows.
+    let pool = match args.threads {
+        Some(n) => Some(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .context("cannot start worker threads")?,
+        ),
+        None => None,
     };
-    if let Some(pb) = &pb {
-        pb.finish_and_clear();
-    }
-    write_output(&args.output, |w| write_csv(w, &cols, &points, &rows))?;
+    let in_pool = |job: &(dyn Fn() -> anyhow::Result<Vec<Result<Eval, String>>> + Sync)| match &pool
+    {
+        Some(p) => p.install(job),
+        None => job(),
+    };
+    let rows = in_pool(&|| {
+        let rows = compute(&models, &points, args.warm, &tick);
+        if let Some(pb) = &pb {
+            pb.finish_and_clear();
+        }
+        write_output(&args.output, |w| write_csv(w, &cols, &points, &rows))?;
+        Ok(rows)
+    })?;
     if !args.quiet {
         let mut diag = Diagnostics::default();
         let mut rejected = 0;
