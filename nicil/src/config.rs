@@ -314,11 +314,12 @@ impl Config {
                 if self.an_grain <= 0.0 {
                     return bad("an_grain", self.an_grain, "smallest MRN radius must be > 0");
                 }
-                if self.ax_grain < self.an_grain {
+                // NICIL accepts ax = an, but the bins then have zero width and the number weights are 0/0.
+                if self.ax_grain <= self.an_grain {
                     return bad(
                         "ax_grain",
                         self.ax_grain,
-                        "largest MRN radius must be ≥ an_grain",
+                        "largest MRN radius must exceed an_grain (use a_grain for equal radii)",
                     );
                 }
                 if !self.grain_slope.is_finite() || self.grain_slope == -1.0 {

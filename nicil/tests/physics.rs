@@ -429,3 +429,44 @@ fn flat_nden_states_match_ionisation() {
         ));
     }
 }
+
+/// Ten bins of one radius (radii passed in, equal mass shares) are one grain population split in ten:
+/// the grain–grain recombination and charge-transfer terms of the MRN network must then reproduce the
+/// single-size result.
+#[test]
+fn identical_bins_reproduce_a_single_grain_size() {
+    let one = default();
+    let ten = Nicil::new(Config {
+        na: 10,
+        a_grain: Some(vec![1e-5; 10]),
+        ..Config::default()
+    })
+    .unwrap();
+    let mut worst: f64 = 0.0;
+    for &(rho, t, b) in &[
+        (1e-18, 10.0, 1e-5),
+        (1e-14, 15.0, 1e-4),
+        (1e-10, 60.0, 1e-2),
+        (1e-7, 300.0, 0.3),
+        (1e-3, 30.0, 10.0),
+    ] {
+        let a = one.update(rho, t, b, &mut one.new_state()).unwrap();
+        let mut s = ten.new_state();
+        let c = ten.update(rho, t, b, &mut s).unwrap();
+        for (x, y) in [
+            (a.eta.ohm, c.eta.ohm),
+            (a.eta.ambi, c.eta.ambi),
+            (a.sigma_p, c.sigma_p),
+            (a.zbar, c.zbar),
+        ] {
+            worst = worst.max((x - y).abs() / x.abs().max(1e-300));
+        }
+        let gp: Vec<f64> = (0..10).map(|j| s.network[2 * j]).collect();
+        assert!(
+            gp.iter().all(|g| (g - gp[0]).abs() <= 1e-9 * gp[0].abs()),
+            "bins differ: {gp:?}"
+        );
+    }
+    eprintln!("ten identical bins vs one size: worst relative difference {worst:.1e} (tol 1e-8)");
+    assert!(worst < 1e-8);
+}
