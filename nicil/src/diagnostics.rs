@@ -15,6 +15,9 @@ pub struct Diagnostics {
     pub zero_temperature: u64,
     /// B = 0 (η_HE = η_AD = 0; η_OR kept, see [`crate::Nicil::update`]) — `ierr_B`.
     pub zero_field: u64,
+    /// No charged species at all (σ_O = 0, e.g. cosmic rays off below the Saha thresholds): η is returned
+    /// as 0, as NICIL does, although the physical η are unbounded.
+    pub no_charge_carriers: u64,
     /// σ_H below rounding of its positive and negative parts and set to 0 — `ierr_sigH`.
     pub sigma_hall_zeroed: u64,
     /// Strong-coupling check failed: ρ_n outside 0.9–1.1 ρ_gas (only with `warn_approx`) — `ierr_scN`.
@@ -43,6 +46,7 @@ impl AddAssign for Diagnostics {
         self.zero_temperature += o.zero_temperature;
         self.zero_field += o.zero_field;
         self.sigma_hall_zeroed += o.sigma_hall_zeroed;
+        self.no_charge_carriers += o.no_charge_carriers;
         self.strong_coupling_neutral += o.strong_coupling_neutral;
         self.strong_coupling_ion += o.strong_coupling_ion;
         self.eta_ohm_large += o.eta_ohm_large;
@@ -69,6 +73,7 @@ impl Diagnostics {
             ("zero_temperature", self.zero_temperature),
             ("zero_field", self.zero_field),
             ("sigma_hall_zeroed", self.sigma_hall_zeroed),
+            ("no_charge_carriers", self.no_charge_carriers),
             ("strong_coupling_neutral", self.strong_coupling_neutral),
             ("strong_coupling_ion", self.strong_coupling_ion),
             ("eta_ohm_large", self.eta_ohm_large),

@@ -719,6 +719,10 @@ impl Nicil {
             out.diag.sigma_hall_zeroed = 1;
         }
         out.eta = coefficients::from_conductivities(&c, self.terms);
+        if c.sigma_o <= 0.0 {
+            // No charge carriers: the true η are unbounded; NICIL returns 0 (ideal MHD). Counted.
+            out.diag.no_charge_carriers = 1;
+        }
         let th = cfg.eta_thresh_cgs;
         out.diag.eta_ohm_large = (out.eta.ohm > th) as u64;
         out.diag.eta_hall_large = (out.eta.hall.abs() > th) as u64;

@@ -470,3 +470,32 @@ fn identical_bins_reproduce_a_single_grain_size() {
     eprintln!("ten identical bins vs one size: worst relative difference {worst:.1e} (tol 1e-8)");
     assert!(worst < 1e-8);
 }
+
+/// Sources switched off are not computed: without cosmic rays ζ = 0 and the network is empty; below
+/// every Saha threshold there is then no carrier at all, which is counted (η = 0 as in NICIL).
+#[test]
+fn ionisation_sources_switch_off() {
+    let thermal_only = Nicil::new(Config {
+        ion_rays: false,
+        ..Config::default()
+    })
+    .unwrap();
+    let mut s = thermal_only.new_state();
+    let hot = thermal_only.update(1e-10, 1500.0, 0.1, &mut s).unwrap();
+    assert_eq!(hot.zeta, 0.0);
+    assert_eq!(hot.n_e, hot.n_e_thermal);
+    assert!(s.network.iter().all(|&v| v == 0.0));
+    let cold = thermal_only.update(1e-10, 100.0, 0.1, &mut s).unwrap();
+    assert_eq!((cold.n_e, cold.eta.ohm), (0.0, 0.0));
+    assert_eq!(cold.diag.no_charge_carriers, 1);
+    let cr_only = Nicil::new(Config {
+        ion_thermal: false,
+        ..Config::default()
+    })
+    .unwrap();
+    let o = cr_only
+        .update(1e-10, 1500.0, 0.1, &mut cr_only.new_state())
+        .unwrap();
+    assert_eq!(o.n_e_thermal, 0.0);
+    assert!(o.n_e_cr > 0.0 && o.eta.ohm > hot.eta.ohm);
+}
