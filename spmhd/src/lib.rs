@@ -22,7 +22,8 @@
 //! ## Scenes and the command line
 //! A scene (TOML, [`scene::Scene`]) names a `[setup]` (`standing_alfven`, `circular_alfven`,
 //! `orszag_tang`, `current_loop`, `sine_decay`, `shock_tube` with `problem` = `brio_wu`, `ryu_jones1a`,
-//! `ryu_jones2a` or `sod`), `[physics]` (kernel, h_fact, eos, viscosity, conductivity and an
+//! `ryu_jones2a` or `sod`, `hall_shock` — spec §9.1(b), reference in
+//! `setups::hall_shock_reference`), `[physics]` (kernel, h_fact, eos, viscosity, conductivity and an
 //! optional `[physics.mhd]` with `resistivity` = `none` | `price2018` | `tricco_price2013` |
 //! `tricco_price2013_averaged` and optional `cleaning`), `[run]` (t_end, dt_max, dt_fixed,
 //! tol_v, timestep coefficients) and `[output]`. `nimhd run SCENE.toml [--restart DUMP]

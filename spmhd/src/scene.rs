@@ -140,7 +140,8 @@ impl Scene {
             | Setup::OrszagTang { nx, .. }
             | Setup::CurrentLoop { nx, .. }
             | Setup::SineDecay { nx, .. }
-            | Setup::ShockTube { nx, .. } => {
+            | Setup::ShockTube { nx, .. }
+            | Setup::HallShock { nx, .. } => {
                 if *nx < 4 {
                     return Err(invalid("setup.nx", nx, "must be ≥ 4"));
                 }

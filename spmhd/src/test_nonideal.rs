@@ -588,3 +588,62 @@ fn hall_limits_the_step_and_is_never_super_stepped() {
     assert!((r.dt / want - 1.0).abs() < 1e-12);
     assert!(d.ohmic.is_infinite() && d.diffusion < r.dt && r.diffusion_evaluations > 1);
 }
+
+/// The Hall-shock scene of `examples/scenes/hall_shock.toml` at another resolution and end time
+/// (x_right = 0.75 + 1.751 t_end, as the full size).
+fn hall_shock_scene(nx: usize, t_end: f64) -> Scene {
+    let text = include_str!("../../examples/scenes/hall_shock.toml")
+        .replace("nx = 32", &format!("nx = {nx}"))
+        .replace("t_end = 1.0", &format!("t_end = {t_end}"))
+        .replace(
+            "x_right = 2.501",
+            &format!("x_right = {}", 0.75 + 1.751 * t_end),
+        );
+    Scene::from_toml(&text).unwrap()
+}
+
+#[test]
+fn hall_shock_ci_size() {
+    // Spec §9.1(b) at n_x = 16 (half Phantom's 32) and t = 0.5 (250 fixed steps of 2e-3 instead of
+    // 500): the run fails if the computed dt ever drops below 2e-3 (Simulation::advance). Phantom's
+    // full-size tolerances are L2(ρ, v_x, B_y) ≤ 2.1e-2, 3.1e-2, 1.1e-1; at this size the errors
+    // were measured at 3.90e-2, 5.20e-2, 1.58e-1 (the full size is the scene
+    // `examples/scenes/hall_shock.toml`: 2.48e-2, 3.44e-2, 9.56e-2, spmhd/BENCHMARKS.md). The bounds
+    // are those + 15 % for v_x, B_y (6.0e-2, 1.8e-1) and + 8 % for ρ (4.2e-2), because the
+    // unevolved initial step already scores L2(ρ) = 4.42e-2 against the steady profile: ρ is a weak
+    // discriminator here, v_x (1.44e-1 initially) and B_y (2.58e-1) are strong ones, and the run
+    // must beat the initial step in all three.
+    let mut sim = Simulation::new(hall_shock_scene(16, 0.5)).unwrap();
+    let e0 = [err(&sim, "L2_rho"), err(&sim, "L2_vx"), err(&sim, "L2_By")];
+    while !sim.finished() {
+        sim.advance(None).unwrap();
+    }
+    let e = [err(&sim, "L2_rho"), err(&sim, "L2_vx"), err(&sim, "L2_By")];
+    let drho = err(&sim, "boundary_rho_excess_max");
+    let dv = err(&sim, "boundary_dv_max");
+    eprintln!(
+        "Hall shock n_x = 16, {} particles, {} steps, {} compared: L2_rho = {:.4e}, L2_vx = {:.4e}, \
+         L2_By = {:.4e} (initial step: {:.3e}, {:.3e}, {:.3e}); boundary ρ/ρ_state − 1 ≤ {drho:.3e}, \
+         |v − v_state| ≤ {dv:e}",
+        sim.particles.len(),
+        sim.step,
+        err(&sim, "compared_particles"),
+        e[0],
+        e[1],
+        e[2],
+        e0[0],
+        e0[1],
+        e0[2]
+    );
+    assert_eq!(sim.step, 250);
+    assert!(e[0] <= 4.2e-2, "L2_rho {:.4e} > 4.2e-2", e[0]);
+    assert!(e[1] <= 6.0e-2, "L2_vx {:.4e} > 6.0e-2", e[1]);
+    assert!(e[2] <= 1.8e-1, "L2_By {:.4e} > 1.8e-1", e[2]);
+    for k in 0..3 {
+        assert!(e[k] < e0[k], "error {k} not below the initial step's");
+    }
+    // Boundary particles are never kicked: v stays the state's exactly. Phantom bounds their
+    // density by 1.002 ρ_state; here the largest excess was 2.03e-3 (n_x = 16), so 2.5e-3.
+    assert_eq!(dv, 0.0);
+    assert!(drho <= 2.5e-3, "boundary ρ excess {drho:.3e}");
+}

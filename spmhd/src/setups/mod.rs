@@ -1,4 +1,6 @@
 //! Initial conditions, one family per file, and the scene's `[setup]` table.
+pub mod hall_shock;
+pub mod hall_shock_reference;
 pub mod lattice;
 pub mod mhd1d;
 pub mod shock_tube;
@@ -22,6 +24,14 @@ pub enum Setup {
         amplitude: f64,
         #[serde(default = "one")]
         bx: f64,
+    },
+    /// Hall-effect standing shock with boundary particles (spec §9.1(b), `hall_shock`):
+    /// n_x particles on the left state's 0.75, x ∈ [−0.75, x_right].
+    HallShock {
+        #[serde(default = "thirty_two")]
+        nx: usize,
+        #[serde(default = "x_right_hall")]
+        x_right: f64,
     },
     /// Circularly polarised Alfvén wave (Tóth 2000), exact non-linear solution.
     CircularAlfven {
@@ -77,6 +87,12 @@ fn one() -> f64 {
 fn six() -> usize {
     6
 }
+fn thirty_two() -> usize {
+    32
+}
+fn x_right_hall() -> f64 {
+    2.501
+}
 fn eight() -> usize {
     8
 }
@@ -107,6 +123,7 @@ impl Setup {
             Setup::ShockTube { problem, nx, nt } => {
                 shock_tube::shock_tube(problem, nx, nt, physics)
             }
+            Setup::HallShock { nx, x_right } => hall_shock::hall_shock(nx, x_right, physics),
         }
     }
 
@@ -180,6 +197,9 @@ impl Setup {
                 )]
             }
             Setup::OrszagTang { .. } => Vec::new(),
+            Setup::HallShock { .. } => {
+                hall_shock::hall_errors(p, &hall_shock_reference::HallTable::spec())
+            }
             Setup::ShockTube { problem, .. } => match shock_tube::tube_errors(problem, p, t) {
                 Ok(e) => e,
                 Err(e) => vec![(format!("reference failed: {e}"), f64::NAN)],
