@@ -619,6 +619,15 @@ fn hall_shock_ci_size() {
         sim.advance(None).unwrap();
     }
     let e = [err(&sim, "L2_rho"), err(&sim, "L2_vx"), err(&sim, "L2_By")];
+    let ed = [
+        err(&sim, "L2_rho_direct"),
+        err(&sim, "L2_vx_direct"),
+        err(&sim, "L2_By_direct"),
+    ];
+    eprintln!(
+        "against the fine profile directly (textbook interpolation): {:.4e}, {:.4e}, {:.4e}",
+        ed[0], ed[1], ed[2]
+    );
     let drho = err(&sim, "boundary_rho_excess_max");
     let dv = err(&sim, "boundary_dv_max");
     eprintln!(

@@ -9,7 +9,7 @@
 //! end are boundary particles (never kicked, they drift). B/ρ is set from the summed density so B
 //! is the states' piecewise-constant field. Errors: L2 of ρ, v_x, B_y over 0 < x < 0.49 against
 //! the computed steady table with Phantom's reversed-weight interpolation, and the boundary checks.
-use super::hall_shock_reference::{HallTable, HALL_CS2, HALL_LEFT, HALL_RIGHT};
+use super::hall_shock_reference::{HallTable, ShockProfile, HALL_CS2, HALL_LEFT, HALL_RIGHT};
 use super::lattice::{lattice, Lattice};
 use crate::eos::Eos;
 use crate::error::{invalid, Result};
@@ -86,8 +86,12 @@ pub fn hall_shock(nx: usize, x_right: f64, physics: &Physics) -> Result<(Particl
 
 /// `L2_rho`, `L2_vx`, `L2_By` over 0 < x < 0.49 (spec §9.1(b)), the particle count compared, and
 /// the boundary checks: the largest ρ/ρ_state − 1 and |v − v_state| of the boundary particles.
-pub fn hall_errors(p: &Particles, table: &HallTable) -> Vec<(String, f64)> {
+/// `L2_*_direct` compare with the fine profile itself (no table, no reversed weight): Phantom's
+/// reversed-weight interpolation of a Δx = 0.01 table alone differs from the profile by an rms of
+/// ~1.3e-2 (ρ), 1.6e-2 (v_x), 3.2e-2 (B_y) over 0 < x < 0.49 (spmhd/BENCHMARKS.md).
+pub fn hall_errors(p: &Particles, table: &HallTable, prof: &ShockProfile) -> Vec<(String, f64)> {
     let mut e = [0.0; 3];
+    let mut ed = [0.0; 3];
     let mut cnt = 0usize;
     let mut rho_excess = f64::NEG_INFINITY;
     let mut dv: f64 = 0.0;
@@ -107,6 +111,10 @@ pub fn hall_errors(p: &Particles, table: &HallTable) -> Vec<(String, f64)> {
             e[0] += (r - p.rho[i]).powi(2);
             e[1] += (v - p.v[i][0]).powi(2);
             e[2] += (b - m.b[i][1]).powi(2);
+            let (r, v, b) = prof.at(x);
+            ed[0] += (r - p.rho[i]).powi(2);
+            ed[1] += (v - p.v[i][0]).powi(2);
+            ed[2] += (b - m.b[i][1]).powi(2);
             cnt += 1;
         }
     }
@@ -115,6 +123,9 @@ pub fn hall_errors(p: &Particles, table: &HallTable) -> Vec<(String, f64)> {
         ("L2_rho".into(), (e[0] / c).sqrt()),
         ("L2_vx".into(), (e[1] / c).sqrt()),
         ("L2_By".into(), (e[2] / c).sqrt()),
+        ("L2_rho_direct".into(), (ed[0] / c).sqrt()),
+        ("L2_vx_direct".into(), (ed[1] / c).sqrt()),
+        ("L2_By_direct".into(), (ed[2] / c).sqrt()),
         ("compared_particles".into(), cnt as f64),
         ("boundary_rho_excess_max".into(), rho_excess),
         ("boundary_dv_max".into(), dv),

@@ -451,6 +451,44 @@ mod tests {
     }
 
     #[test]
+    fn reversed_weight_interpolation_error_floor() {
+        // What Phantom's reversed-weight interpolation alone costs: its rms difference from the
+        // profile over 0 < x < 0.49 (uniform in x) is an error floor a perfect simulation would
+        // score. Measured 1.26e-2 (ρ), 1.57e-2 (v_x), 3.23e-2 (B_y) — 60 %, 51 % and 29 % of
+        // Phantom's tolerances 2.1e-2, 3.1e-2, 1.1e-1. The textbook weight is ~100× smaller.
+        let p = spec_profile(1e-4);
+        let t = HallTable::from_profile(&p);
+        let n = 4900;
+        let (mut er, mut et) = ([0.0; 3], [0.0; 3]);
+        for k in 0..n {
+            let x = (k as f64 + 0.5) * 0.49 / n as f64;
+            let (r, v, b) = p.at(x);
+            let (rr, vr, br) = t.phantom_interp(x);
+            let i = (x / TABLE_DX).floor() as usize;
+            let w = (x - i as f64 * TABLE_DX) / TABLE_DX;
+            let lin = |q: &[f64]| q[i] + w * (q[i + 1] - q[i]);
+            for (j, (e, f)) in [
+                (rr - r, lin(&t.rho) - r),
+                (vr - v, lin(&t.vx) - v),
+                (br - b, lin(&t.by) - b),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                er[j] += e * e / n as f64;
+                et[j] += f * f / n as f64;
+            }
+        }
+        let (er, et) = (er.map(f64::sqrt), et.map(f64::sqrt));
+        println!("reversed-weight floor (ρ, v_x, B_y) = {er:?}; textbook weight {et:?}");
+        assert!(er[0] > 1.0e-2 && er[0] < 1.5e-2, "{er:?}");
+        assert!(er[2] > 2.5e-2 && er[2] < 4.0e-2, "{er:?}");
+        for j in 0..3 {
+            assert!(et[j] < 0.1 * er[j], "{et:?}");
+        }
+    }
+
+    #[test]
     fn phantom_interp_uses_reversed_weight() {
         let t = HallTable {
             rho: (0..51).map(|i| i as f64).collect(),

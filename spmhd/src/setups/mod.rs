@@ -198,7 +198,9 @@ impl Setup {
             }
             Setup::OrszagTang { .. } => Vec::new(),
             Setup::HallShock { .. } => {
-                hall_shock::hall_errors(p, &hall_shock_reference::HallTable::spec())
+                let prof = hall_shock_reference::spec_profile(1e-4);
+                let table = hall_shock_reference::HallTable::from_profile(&prof);
+                hall_shock::hall_errors(p, &table, &prof)
             }
             Setup::ShockTube { problem, .. } => match shock_tube::tube_errors(problem, p, t) {
                 Ok(e) => e,
