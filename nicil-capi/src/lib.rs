@@ -463,6 +463,27 @@ pub extern "C" fn nicil_suggested_state(
     })
 }
 
+/// The shared body of the calls that return η: check the handle and `eta`, run `call` on the caller's
+/// state, and write η and (if not NULL) the full output.
+fn eta_call(
+    handle: *const NicilHandle,
+    state: *mut f64,
+    state_len: usize,
+    eta: *mut NicilEta,
+    out: *mut NicilOutput,
+    call: impl FnOnce(&Nicil, &mut nicil::Ionisation) -> Result<nicil::Output, nicil::NicilError>,
+) -> Result<(), Failure> {
+    let h = handle_ref(handle)?;
+    if eta.is_null() {
+        return Err(Failure::null("eta"));
+    }
+    let st = state_slice(&h.nicil, state, state_len)?;
+    let o = with_state(st, |s| call(&h.nicil, s))?;
+    write(eta, o.eta.into());
+    write(out, NicilOutput::from(&o));
+    Ok(())
+}
+
 /// Ionisation and coefficients at one point (NICIL's `icall = 0`). `state` (length `state_len`, which must
 /// equal [`nicil_state_size`]) is the warm start and is updated. `eta` receives η; `out`, if not NULL,
 /// everything else. On error the outputs are left unchanged.
@@ -478,15 +499,9 @@ pub extern "C" fn nicil_update(
     out: *mut NicilOutput,
 ) -> c_int {
     guard(|| {
-        let h = handle_ref(handle)?;
-        if eta.is_null() {
-            return Err(Failure::null("eta"));
-        }
-        let st = state_slice(&h.nicil, state, state_len)?;
-        let o = with_state(st, |s| h.nicil.update(rho, temperature, b, s))?;
-        write(eta, o.eta.into());
-        write(out, NicilOutput::from(&o));
-        Ok(())
+        eta_call(handle, state, state_len, eta, out, |n, s| {
+            n.update(rho, temperature, b, s)
+        })
     })
 }
 
@@ -534,15 +549,9 @@ pub extern "C" fn nicil_coefficients(
     out: *mut NicilOutput,
 ) -> c_int {
     guard(|| {
-        let h = handle_ref(handle)?;
-        if eta.is_null() {
-            return Err(Failure::null("eta"));
-        }
-        let st = state_slice(&h.nicil, state, state_len)?;
-        let o = with_state(st, |s| h.nicil.coefficients(rho, temperature, b, s))?;
-        write(eta, o.eta.into());
-        write(out, NicilOutput::from(&o));
-        Ok(())
+        eta_call(handle, state, state_len, eta, out, |n, s| {
+            n.coefficients(rho, temperature, b, s)
+        })
     })
 }
 
@@ -563,7 +572,7 @@ pub extern "C" fn nicil_update_with_dust(
     out: *mut NicilOutput,
 ) -> c_int {
     guard(|| {
-        let h = handle_ref(handle)?;
+        handle_ref(handle)?;
         if eta.is_null() {
             return Err(Failure::null("eta"));
         }
@@ -576,11 +585,9 @@ pub extern "C" fn nicil_update_with_dust(
             // SAFETY: the caller passes n_fdg doubles at `fdg`.
             unsafe { std::slice::from_raw_parts(fdg, n_fdg) }
         };
-        let st = state_slice(&h.nicil, state, state_len)?;
-        let o = with_state(st, |s| h.nicil.update_with_dust(rho, temperature, b, f, s))?;
-        write(eta, o.eta.into());
-        write(out, NicilOutput::from(&o));
-        Ok(())
+        eta_call(handle, state, state_len, eta, out, |n, s| {
+            n.update_with_dust(rho, temperature, b, f, s)
+        })
     })
 }
 
