@@ -30,13 +30,7 @@ pub fn hall_shock(nx: usize, x_right: f64, physics: &Physics) -> Result<(Particl
             ))
         }
     }
-    if physics.mhd.is_none() {
-        return Err(invalid(
-            "physics.mhd",
-            "absent",
-            "the Hall shock needs a magnetic field",
-        ));
-    }
+    super::require_mhd(physics, "the Hall shock needs a magnetic field")?;
     let (l, r) = (HALL_LEFT, HALL_RIGHT);
     let dxl = -X_LEFT / nx as f64;
     let dxr = dxl * (l.rho / r.rho).cbrt();

@@ -7,7 +7,7 @@ pub mod shock_tube;
 pub mod vortices;
 pub mod waves;
 
-use crate::error::Result;
+use crate::error::{invalid, Result};
 use crate::neighbours::Domain;
 use crate::particles::Particles;
 use crate::physics::Physics;
@@ -246,4 +246,12 @@ pub fn decay_eta(physics: &Physics, _amplitude: f64, _bx: f64) -> f64 {
         }) => eta_ohm.unwrap_or(0.0) + eta_ambi.unwrap_or(0.0),
         _ => 0.0,
     }
+}
+
+/// The error every magnetised setup gives when the scene has no `[physics.mhd]`; `why` names the setup.
+pub(crate) fn require_mhd(physics: &Physics, why: &str) -> Result<()> {
+    if physics.mhd.is_none() {
+        return Err(invalid("physics.mhd", "absent", why));
+    }
+    Ok(())
 }

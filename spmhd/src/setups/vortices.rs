@@ -7,7 +7,7 @@
 //!   P = 1, v = (2, 1, 0), A_z = A0 (R − r) for r < R = 0.3, A0 = 10⁻³, B = ∇×(A_z ẑ) =
 //!   A0 (−y/r, x/r, 0) inside the loop. The exact solution is pure advection, so the loop returns
 //!   after t = 1 (box crossing) unchanged; the measured error is the magnetic energy lost.
-use crate::error::{invalid, Result};
+use crate::error::Result;
 use crate::neighbours::Domain;
 use crate::particles::Particles;
 use crate::physics::Physics;
@@ -23,13 +23,7 @@ fn slab(
     rho0: f64,
     physics: &Physics,
 ) -> Result<(Particles, Domain)> {
-    if physics.mhd.is_none() {
-        return Err(invalid(
-            "physics.mhd",
-            "absent",
-            "this setup needs a magnetic field",
-        ));
-    }
+    super::require_mhd(physics, "this setup needs a magnetic field")?;
     let dx = (hi[0] - lo[0]) / nx as f64;
     let dom = Domain::periodic_box([lo[0], lo[1], 0.0], [hi[0], hi[1], nz as f64 * dx]);
     let x = lattice(Lattice::Cubic, &dom, nx)?;

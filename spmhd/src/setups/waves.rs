@@ -53,13 +53,7 @@ pub fn standing_alfven(
     for i in 0..x.len() {
         p.v[i] = [0.0, 0.0, amplitude * (k * (x[i][0] - dom.lo[0])).sin()];
     }
-    if physics.mhd.is_none() {
-        return Err(invalid(
-            "physics.mhd",
-            "absent",
-            "the Alfvén wave needs a magnetic field",
-        ));
-    }
+    super::require_mhd(physics, "the Alfvén wave needs a magnetic field")?;
     p.set_b(physics.hfact(), |_| [bx, 0.0, 0.0]);
     init_u(&mut p, physics, 0.0);
     Ok((p, dom))
@@ -88,13 +82,7 @@ pub fn circular_alfven(
     pressure: f64,
     physics: &Physics,
 ) -> Result<(Particles, Domain)> {
-    if physics.mhd.is_none() {
-        return Err(invalid(
-            "physics.mhd",
-            "absent",
-            "the Alfvén wave needs a magnetic field",
-        ));
-    }
+    super::require_mhd(physics, "the Alfvén wave needs a magnetic field")?;
     let dx = 1.0 / nx as f64;
     let side = ny as f64 * dx;
     let dom = Domain::periodic_box([0.0; 3], [1.0, side, side]);
@@ -142,13 +130,7 @@ pub fn sine_decay(
     bx: f64,
     physics: &Physics,
 ) -> Result<(Particles, Domain)> {
-    if physics.mhd.is_none() {
-        return Err(invalid(
-            "physics.mhd",
-            "absent",
-            "the sine decay needs a magnetic field",
-        ));
-    }
+    super::require_mhd(physics, "the sine decay needs a magnetic field")?;
     let (x, dom, vol) = match slab {
         None => {
             let dom = Domain::periodic_box(
