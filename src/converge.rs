@@ -18,8 +18,11 @@
 //! the inviscid lattice at rest (seen with B = 0 too: v_max from 7e-13 at t = 0.5 to 0.1 c_s at
 //! t = 1.9, n_x = 64, no viscosity), which otherwise lowers the Courant step of the longest
 //! (R = 1) runs.
+use crate::figure::{self, draw_err, log_range, sci, Drawing, PALETTE};
 use anyhow::{bail, Context};
 use clap::Args;
+use plotters::coord::Shift;
+use plotters::prelude::*;
 use spmhd::scene::Scene;
 use spmhd::setups::waves::sine_amplitude;
 use spmhd::simulation::Simulation;
@@ -46,7 +49,7 @@ pub struct ConvergeArgs {
     /// CSV output.
     #[arg(long, default_value = "out/converge.csv")]
     pub out: PathBuf,
-    /// Figure (SVG): error against wall time, one line per integrator through the ratios.
+    /// Figure (.svg or .png): error against wall time, one line per integrator through the ratios.
     #[arg(long, default_value = "out/converge.svg")]
     pub figure: PathBuf,
     /// Worker threads (default: rayon's choice).
@@ -136,6 +139,7 @@ fn run_one(nx: usize, eta: f64, integrator: &str, t_end: f64) -> anyhow::Result<
 }
 
 pub fn run(args: ConvergeArgs) -> anyhow::Result<()> {
+    figure::is_svg(&args.figure)?;
     if args.ratios.iter().any(|r| !(*r >= 1.0 && r.is_finite())) {
         bail!("--ratios {:?}: every ratio must be ≥ 1", args.ratios);
     }
@@ -214,90 +218,93 @@ pub fn run(args: ConvergeArgs) -> anyhow::Result<()> {
         Ok(())
     })?;
     println!("csv {}", args.out.display());
-    std::fs::write(&args.figure, svg(&points))
+    figure::save(&args.figure, (900, 600), &Figure { points: &points })
         .with_context(|| format!("writing {}", args.figure.display()))?;
     println!("figure {}", args.figure.display());
     Ok(())
 }
 
-/// A log–log SVG of err_analytic against wall time, one polyline per integrator (points labelled
-/// with their ratio R), written by hand so that it needs no font.
-fn svg(points: &[(String, f64, f64, f64)]) -> String {
-    let (w, h, m) = (720.0, 480.0, 70.0);
-    let pos = |v: f64| v > 0.0 && v.is_finite();
-    let xs: Vec<f64> = points.iter().map(|p| p.2).filter(|v| pos(*v)).collect();
-    let ys: Vec<f64> = points.iter().map(|p| p.3).filter(|v| pos(*v)).collect();
-    let span = |v: &[f64]| {
-        let lo = v
-            .iter()
-            .cloned()
-            .fold(f64::INFINITY, f64::min)
-            .log10()
-            .floor();
-        let hi = v
-            .iter()
-            .cloned()
-            .fold(f64::NEG_INFINITY, f64::max)
-            .log10()
-            .ceil();
-        if lo.is_finite() && hi.is_finite() {
-            (lo, hi.max(lo + 1.0))
-        } else {
-            (0.0, 1.0)
+/// Error against wall time, log–log: one line per integrator through its ratios, each point labelled
+/// with its dt_Courant/dt_diff.
+struct Figure<'a> {
+    /// (integrator, ratio, wall [s], err_analytic)
+    points: &'a [(String, f64, f64, f64)],
+}
+
+impl Drawing for Figure<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()> {
+        let ok = |p: &&(String, f64, f64, f64)| {
+            p.2 > 0.0 && p.2.is_finite() && p.3 > 0.0 && p.3.is_finite()
+        };
+        let shown: Vec<&(String, f64, f64, f64)> = self.points.iter().filter(ok).collect();
+        let x = log_range(shown.iter().map(|p| p.2), 12.0);
+        let y = log_range(shown.iter().map(|p| p.3), 12.0);
+        let (Some(x), Some(y)) = (x, y) else {
+            anyhow::bail!("nothing to plot: no run has a positive wall time and error");
+        };
+        let mut chart = ChartBuilder::on(root)
+            .caption(
+                "Sine decay: error against wall time (labels: dt_Courant/dt_diff)",
+                ("sans-serif", 20),
+            )
+            .margin(15)
+            .x_label_area_size(50)
+            .y_label_area_size(80)
+            .build_cartesian_2d(x.0.log10()..x.1.log10(), y.0.log10()..y.1.log10())
+            .map_err(draw_err)?;
+        chart
+            .configure_mesh()
+            .x_desc("wall time [s]")
+            .y_desc("relative amplitude error vs exp(-η k² t)")
+            .x_label_formatter(&sci)
+            .y_label_formatter(&sci)
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .draw()
+            .map_err(draw_err)?;
+        let mut names: Vec<&str> = Vec::new();
+        for p in &shown {
+            if !names.contains(&p.0.as_str()) {
+                names.push(&p.0);
+            }
         }
-    };
-    let ((x0, x1), (y0, y1)) = (span(&xs), span(&ys));
-    let px = |v: f64| m + (v.log10() - x0) / (x1 - x0) * (w - 1.5 * m);
-    let py = |v: f64| h - m - (v.log10() - y0) / (y1 - y0) * (h - 1.5 * m);
-    let mut o = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<rect width=\"100%\" height=\"100%\" fill=\"white\"/>\n"
-    );
-    o += &format!(
-        "<text x=\"{}\" y=\"20\" text-anchor=\"middle\" font-size=\"15\">Sine decay: error against wall time (labels: dt_Courant/dt_diff)</text>\n",
-        w / 2.0
-    );
-    for d in (x0 as i32)..=(x1 as i32) {
-        let x = px(10f64.powi(d));
-        o += &format!("<line x1=\"{x}\" y1=\"{}\" x2=\"{x}\" y2=\"{}\" stroke=\"#ddd\"/><text x=\"{x}\" y=\"{}\" text-anchor=\"middle\">1e{d}</text>\n", m * 0.5, h - m, h - m + 18.0);
-    }
-    for d in (y0 as i32)..=(y1 as i32) {
-        let y = py(10f64.powi(d));
-        o += &format!("<line x1=\"{m}\" y1=\"{y}\" x2=\"{}\" y2=\"{y}\" stroke=\"#ddd\"/><text x=\"{}\" y=\"{}\" text-anchor=\"end\">1e{d}</text>\n", w - 0.5 * m, m - 6.0, y + 4.0);
-    }
-    o += &format!(
-        "<text x=\"{}\" y=\"{}\" text-anchor=\"middle\">wall time [s]</text>\n",
-        w / 2.0,
-        h - 20.0
-    );
-    o += &format!("<text x=\"18\" y=\"{}\" transform=\"rotate(-90 18 {})\" text-anchor=\"middle\">relative amplitude error vs e^(-eta k^2 t)</text>\n", h / 2.0, h / 2.0);
-    let mut names: Vec<&str> = Vec::new();
-    for p in points {
-        if !names.contains(&p.0.as_str()) {
-            names.push(&p.0);
+        for (i, name) in names.iter().enumerate() {
+            let color = PALETTE[i % PALETTE.len()];
+            let pts: Vec<(f64, f64, f64)> = shown
+                .iter()
+                .filter(|p| p.0 == *name)
+                .map(|p| (p.2.log10(), p.3.log10(), p.1))
+                .collect();
+            chart
+                .draw_series(LineSeries::new(
+                    pts.iter().map(|p| (p.0, p.1)),
+                    color.stroke_width(2),
+                ))
+                .map_err(draw_err)?
+                .label(*name)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+                });
+            chart
+                .draw_series(pts.iter().map(|p| {
+                    EmptyElement::at((p.0, p.1))
+                        + Circle::new((0, 0), 3, color.filled())
+                        + Text::new(
+                            format!("{}", p.2),
+                            (4, -12),
+                            ("sans-serif", 11).into_font().color(&color),
+                        )
+                }))
+                .map_err(draw_err)?;
         }
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::UpperRight)
+            .label_font(("sans-serif", 14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .draw()
+            .map_err(draw_err)?;
+        Ok(())
     }
-    const PALETTE: [&str; 8] = [
-        "#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf",
-    ];
-    for (i, name) in names.iter().enumerate() {
-        let color = PALETTE[i % PALETTE.len()];
-        let pts: Vec<_> = points
-            .iter()
-            .filter(|p| p.0 == *name && pos(p.2) && pos(p.3))
-            .collect();
-        let line: Vec<String> = pts
-            .iter()
-            .map(|p| format!("{:.1},{:.1}", px(p.2), py(p.3)))
-            .collect();
-        o += &format!(
-            "<polyline points=\"{}\" fill=\"none\" stroke=\"{color}\" stroke-width=\"2\"/>\n",
-            line.join(" ")
-        );
-        for p in &pts {
-            o += &format!("<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"3\" fill=\"{color}\"/><text x=\"{:.1}\" y=\"{:.1}\" fill=\"{color}\" font-size=\"10\">{}</text>\n", px(p.2), py(p.3), px(p.2) + 4.0, py(p.3) - 4.0, p.1);
-        }
-        let ly = m + 16.0 * i as f64;
-        o += &format!("<line x1=\"{}\" y1=\"{ly}\" x2=\"{}\" y2=\"{ly}\" stroke=\"{color}\" stroke-width=\"2\"/><text x=\"{}\" y=\"{}\">{name}</text>\n", w - 2.6 * m, w - 2.2 * m, w - 2.1 * m, ly + 4.0);
-    }
-    o + "</svg>\n"
 }

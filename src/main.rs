@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 mod common;
 mod config_cmd;
 mod converge;
+mod figure;
 mod laws;
 mod plot;
 mod point;

@@ -7,14 +7,14 @@
 //! PNG or SVG by the extension of `-o`. Text needs a TrueType font: `$NIMHD_FONT`, or DejaVu Sans /
 //! Liberation Sans from the usual system paths.
 use crate::common::input_error;
+use crate::figure::{self, draw_err, log_range, sci, Drawing, PALETTE};
 use crate::table::{compute, models, Eval, GridArgs, Point, Scene, TempSpec};
-use anyhow::{anyhow, Context};
+use anyhow::anyhow;
 use clap::{Args, ValueEnum};
 use nicil::constants::ion;
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use plotters::style::FontStyle;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum Figure {
@@ -92,76 +92,6 @@ fn varying_axes(scene: &Scene, zetas: Option<Vec<f64>>) -> Vec<Axis> {
         });
     }
     axes
-}
-
-const FONT_PATHS: &[&str] = &[
-    "/usr/share/fonts/truetype/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/TTF/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu/DejaVuSans.ttf",
-    "/usr/share/fonts/dejavu-sans-fonts/DejaVuSans.ttf",
-    "/usr/share/fonts/truetype/liberation/LiberationSans-Regular.ttf",
-    "/usr/share/fonts/liberation-sans/LiberationSans-Regular.ttf",
-    "/Library/Fonts/Arial.ttf",
-    "C:\\Windows\\Fonts\\arial.ttf",
-];
-
-/// Registers a TrueType font as "sans-serif" for plotters' text.
-fn register_font() -> anyhow::Result<()> {
-    let env = std::env::var_os("NIMHD_FONT").map(PathBuf::from);
-    let candidates: Vec<PathBuf> = env
-        .iter()
-        .cloned()
-        .chain(FONT_PATHS.iter().map(PathBuf::from))
-        .collect();
-    for path in &candidates {
-        if let Ok(bytes) = std::fs::read(path) {
-            let bytes: &'static [u8] = Box::leak(bytes.into_boxed_slice());
-            if plotters::style::register_font("sans-serif", FontStyle::Normal, bytes).is_ok() {
-                return Ok(());
-            }
-            if env.as_deref() == Some(path.as_path()) {
-                return Err(input_error(format!(
-                    "NIMHD_FONT={}: not a TrueType/OpenType font",
-                    path.display()
-                )));
-            }
-        }
-    }
-    Err(anyhow!(
-        "no TrueType font for the figure's text: set NIMHD_FONT=/path/to/font.ttf (looked in {})",
-        FONT_PATHS.join(", ")
-    ))
-}
-
-fn draw_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
-    anyhow!("drawing failed: {e:?}")
-}
-
-/// A log-axis range covering `values` (positive, finite), widened a little; `floor_decades` caps the span.
-fn log_range(values: impl Iterator<Item = f64>, floor_decades: f64) -> Option<(f64, f64)> {
-    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
-    for v in values.filter(|v| v.is_finite() && *v > 0.0) {
-        lo = lo.min(v);
-        hi = hi.max(v);
-    }
-    if hi <= 0.0 {
-        return None;
-    }
-    lo = lo.max(hi * 10f64.powf(-floor_decades));
-    if lo == hi {
-        lo /= 10.0;
-        hi *= 10.0;
-    }
-    Some((lo / 10f64.powf(0.1), hi * 10f64.powf(0.1)))
-}
-
-/// Tick label for a log10 coordinate: `1e-12`, or `3.2e-12` between decades.
-fn sci(v: &f64) -> String {
-    if (v - v.round()).abs() < 1e-9 {
-        format!("1e{}", v.round())
-    } else {
-        format!("{:.1e}", 10f64.powf(*v))
-    }
 }
 
 /// Series for a line plot: name, colour, dashed, points (x, y) of one contiguous run.
@@ -287,19 +217,6 @@ fn line_chart<DB: DrawingBackend>(
         .map_err(draw_err)?;
     Ok(())
 }
-
-const PALETTE: [RGBColor; 10] = [
-    RGBColor(31, 119, 180),
-    RGBColor(214, 39, 40),
-    RGBColor(44, 160, 44),
-    RGBColor(255, 127, 14),
-    RGBColor(148, 103, 189),
-    RGBColor(140, 86, 75),
-    RGBColor(227, 119, 194),
-    RGBColor(127, 127, 127),
-    RGBColor(188, 189, 34),
-    RGBColor(23, 190, 207),
-];
 
 /// A number taken from one row's result.
 type Quantity = Box<dyn Fn(&Eval) -> f64>;
@@ -573,22 +490,23 @@ fn map_figure<DB: DrawingBackend>(
     Ok(())
 }
 
-fn draw<DB: DrawingBackend>(
-    root: DrawingArea<DB, Shift>,
+struct Plot<'a> {
     figure: Figure,
-    axes: &[Axis],
-    points: &[Point],
-    rows: &[Result<Eval, String>],
-    title: &str,
-) -> anyhow::Result<()> {
-    root.fill(&WHITE).map_err(draw_err)?;
-    match figure {
-        Figure::Eta => eta_figure(&root, &axes[0], points, rows, title)?,
-        Figure::Densities => densities_figure(&root, &axes[0], points, rows, title)?,
-        Figure::Map => map_figure(&root, (&axes[0], &axes[1]), points, rows, title)?,
+    axes: &'a [Axis],
+    points: &'a [Point],
+    rows: &'a [Result<Eval, String>],
+    title: &'a str,
+}
+
+impl Drawing for Plot<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()> {
+        let (axes, points, rows, title) = (self.axes, self.points, self.rows, self.title);
+        match self.figure {
+            Figure::Eta => eta_figure(root, &axes[0], points, rows, title),
+            Figure::Densities => densities_figure(root, &axes[0], points, rows, title),
+            Figure::Map => map_figure(root, (&axes[0], &axes[1]), points, rows, title),
+        }
     }
-    root.present().map_err(draw_err)?;
-    Ok(())
 }
 
 /// The scene's name for the figure title.
@@ -624,21 +542,7 @@ fn title(args: &PlotArgs, scene: &Scene) -> String {
 }
 
 pub fn run(args: PlotArgs) -> anyhow::Result<()> {
-    let ext = args
-        .output
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
-    let svg = match ext.as_deref() {
-        Some("png") => false,
-        Some("svg") => true,
-        _ => {
-            return Err(input_error(format!(
-                "-o {}: the file name must end in .png or .svg",
-                args.output.display()
-            )))
-        }
-    };
+    figure::is_svg(&args.output)?;
     let scene = args.grid.scene()?;
     let zetas = scene.zeta_values();
     let axes = varying_axes(&scene, zetas.clone());
@@ -675,45 +579,15 @@ pub fn run(args: PlotArgs) -> anyhow::Result<()> {
     let points = scene.points();
     let rows = compute(&models, &points, false, &|| {});
     let title = title(&args, &scene);
-    register_font()?;
-    if svg {
-        let mut text = String::new();
-        draw(
-            SVGBackend::with_string(&mut text, (w, h)).into_drawing_area(),
+    figure::save(
+        &args.output,
+        (w, h),
+        &Plot {
             figure,
-            &axes,
-            &points,
-            &rows,
-            &title,
-        )?;
-        let out = args.output.to_string_lossy().into_owned();
-        crate::table::write_output(&out, |wr| Ok(wr.write_all(text.as_bytes())?))?;
-    } else {
-        let tmp = temp_path(&args.output);
-        let r = draw(
-            BitMapBackend::new(&tmp, (w, h)).into_drawing_area(),
-            figure,
-            &axes,
-            &points,
-            &rows,
-            &title,
-        )
-        .and_then(|_| {
-            std::fs::rename(&tmp, &args.output)
-                .with_context(|| format!("cannot write {}", args.output.display()))
-        });
-        if r.is_err() {
-            let _ = std::fs::remove_file(&tmp);
-        }
-        r?;
-    }
-    Ok(())
-}
-
-/// A temporary name beside `path`, keeping its extension (the PNG encoder goes by it).
-fn temp_path(path: &Path) -> PathBuf {
-    let name = path
-        .file_name()
-        .map_or("plot".into(), |n| n.to_string_lossy().into_owned());
-    path.with_file_name(format!(".tmp{}.{name}", std::process::id()))
+            axes: &axes,
+            points: &points,
+            rows: &rows,
+            title: &title,
+        },
+    )
 }
