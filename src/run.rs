@@ -2,9 +2,8 @@
 use anyhow::{bail, Context};
 use clap::Args;
 use spmhd::scene::Scene;
-use spmhd::simulation::{Simulation, StepRecord};
-use std::io::Write;
-use std::path::{Path, PathBuf};
+use spmhd::simulation::Simulation;
+use std::path::PathBuf;
 use std::time::Instant;
 
 #[derive(Args)]
@@ -37,56 +36,6 @@ pub struct BenchArgs {
     pub nx: usize,
 }
 
-const LOG_HEADER: &str =
-    "step,t,dt,dt_limit,ekin,etherm,emag,etot,divb_mean,divb_max,velocity_iterations,diffusion_evaluations";
-
-fn log_row(r: &StepRecord) -> String {
-    let e = &r.energies;
-    format!(
-        "{},{:.17e},{:.17e},{},{:.17e},{:.17e},{:.17e},{:.17e},{:.6e},{:.6e},{},{}",
-        r.step,
-        r.time,
-        r.dt,
-        r.limit.name(),
-        e.kinetic,
-        e.thermal,
-        e.magnetic,
-        e.total,
-        e.divb_mean,
-        e.divb_max,
-        r.velocity_iterations,
-        r.diffusion_evaluations
-    )
-}
-
-/// On restart from step `keep`, drop the log rows written after that step by the interrupted run
-/// (and its closing `#` summary), so the continued log has each step once. Rewritten atomically.
-fn truncate_log(path: &Path, keep: u64) -> anyhow::Result<()> {
-    let Ok(text) = std::fs::read_to_string(path) else {
-        return Ok(()); // no log yet: the restarted run starts one
-    };
-    let mut out = String::with_capacity(text.len());
-    for line in text.lines() {
-        let step = line.split(',').next().and_then(|s| s.parse::<u64>().ok());
-        let keep_line = match step {
-            Some(s) => s <= keep,
-            None => line.starts_with("step,") || line.starts_with("# restart"),
-        };
-        if keep_line {
-            out.push_str(line);
-            out.push('\n');
-        }
-    }
-    let tmp = path.with_extension("csv.tmp");
-    std::fs::write(&tmp, out).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("replacing {}", path.display()))?;
-    Ok(())
-}
-
-fn dump_path(dir: &Path, step: u64) -> PathBuf {
-    dir.join(format!("dump_{step:07}.bin"))
-}
-
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let text = std::fs::read_to_string(&args.scene)
         .with_context(|| format!("reading {}", args.scene.display()))?;
@@ -106,36 +55,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
 }
 
 fn run_scene(scene: Scene, args: &RunArgs) -> anyhow::Result<()> {
-    let dir = PathBuf::from(&scene.output.dir);
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
-    let log_path = dir.join("log.csv");
-    let started = Instant::now();
     let mut sim = match &args.restart {
         Some(d) => Simulation::from_dump(scene.clone(), d)
             .with_context(|| format!("restarting from {}", d.display()))?,
         None => Simulation::new(scene.clone())?,
     };
-    if args.restart.is_some() {
-        truncate_log(&log_path, sim.step)?;
-    }
-    let mut log = if args.restart.is_some() {
-        std::fs::OpenOptions::new()
-            .append(true)
-            .create(true)
-            .open(&log_path)
-    } else {
-        std::fs::File::create(&log_path)
-    }
-    .with_context(|| format!("opening {}", log_path.display()))?;
-    if args.restart.is_none() {
-        writeln!(log, "{LOG_HEADER}")?;
-    } else {
-        writeln!(
-            log,
-            "# restart from step {} at t = {:e}",
-            sim.step, sim.time
-        )?;
-    }
     let t_end = scene.run.t_end;
     let bar = if args.quiet {
         indicatif::ProgressBar::hidden()
@@ -147,20 +71,7 @@ fn run_scene(scene: Scene, args: &RunArgs) -> anyhow::Result<()> {
         );
         b
     };
-    let interval = scene.output.dump_interval;
-    let next_dump = |t: f64| interval.map(|d| ((t / d + 1e-9).floor() + 1.0) * d);
-    let mut dump_at = next_dump(sim.time);
-    while !sim.finished() {
-        let rec = sim.advance(dump_at)?;
-        if rec.step % scene.output.log_every == 0 {
-            writeln!(log, "{}", log_row(&rec))?;
-        }
-        if let Some(td) = dump_at {
-            if sim.time >= td * (1.0 - 1e-12) {
-                sim.write_dump(&dump_path(&dir, sim.step))?;
-                dump_at = next_dump(sim.time);
-            }
-        }
+    let summary = sim.run(|sim, rec| {
         bar.set_position((1000.0 * sim.time / t_end) as u64);
         bar.set_message(format!(
             "{:.4} dt = {:.3e} ({})",
@@ -168,26 +79,15 @@ fn run_scene(scene: Scene, args: &RunArgs) -> anyhow::Result<()> {
             rec.dt,
             rec.limit.name()
         ));
-    }
+    })?;
     bar.finish_and_clear();
-    let final_dump = dump_path(&dir, sim.step);
-    sim.write_dump(&final_dump)?;
-    let wall = started.elapsed().as_secs_f64();
-    let mut lines = Vec::new();
-    for (q, v) in sim.errors() {
-        lines.push(format!("error {q} = {v:.6e}"));
-    }
-    lines.push(format!("steps = {}", sim.step));
-    lines.push(format!("particles = {}", sim.particles.len()));
-    lines.push(format!("wall time = {wall:.3} s"));
-    for l in &lines {
+    for l in &summary.lines {
         println!("{l}");
-        writeln!(log, "# {l}")?;
     }
     println!(
         "log {} ; final dump {}",
-        log_path.display(),
-        final_dump.display()
+        summary.log.display(),
+        summary.final_dump.display()
     );
     Ok(())
 }

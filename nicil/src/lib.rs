@@ -50,7 +50,7 @@ pub use coefficients::{Eta, Terms};
 pub use config::{Config, ConstantEta};
 pub use diagnostics::Diagnostics;
 pub use error::{ConfigError, NicilError};
-pub use timestep::Timesteps;
+pub use timestep::{Timesteps, CDT_DIFF, CDT_HALL};
 
 use constants::{ion, neutral, ION_MASS, M_E, M_P};
 use error::finite;

@@ -1,5 +1,5 @@
 //! Global diagnostics: energies and the divergence error h|∇·B|/|B| (Phantom's `.ev` quantities).
-use crate::particles::Particles;
+use crate::state::Particles;
 use crate::vec3::norm2;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

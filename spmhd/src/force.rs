@@ -15,19 +15,20 @@
 //!   d(B/ρ)_a/dt = −Σ_b m_b v_ab (B_a·r̂) F_a/ρ_a² + Σ_b c_ab B_ab
 //!                 − Σ_b m_b [ψ_a F_a/ρ_a² + ψ_b F_b/ρ_b²] r̂,  ψ = c_h ψ̃
 //!                 − Σ_b m_b [D_a × r̂ F_a/ρ_a² + D_b × r̂ F_b/ρ_b²]   (non-ideal, spec §4),
-//!   D = −η_O J − η_H J×B̂ + η_A (J×B̂)×B̂ per particle (`nonideal.rs`), with the heating
+//!   D = −η_O J − η_H J×B̂ + η_A (J×B̂)×B̂ per particle (`nonideal::terms`), with the heating
 //!   du_a/dt += (η_O|J_a|² + η_A|J_a×B̂_a|²)/ρ_a and the timesteps dt_O, dt_H, dt_A.
-//!   With STS/RKL2 the Ohmic and ambipolar parts are left out here (operator split, `integrate.rs`).
+//!   With STS/RKL2 the Ohmic and ambipolar parts are left out here (operator split, `nonideal::split`).
 //! Each pair is evaluated from both sides (a gather loop), so the loop is parallel without
 //! write conflicts and every particle's sum is done in a fixed order (bitwise reproducible).
-use crate::cleaning::{cleaning_speed, dpsi_dt};
-use crate::density::NeighbourList;
+use crate::config::{Physics, Resistivity, TimestepParams, Viscosity};
 use crate::kernel::Kernel;
-use crate::neighbours::Domain;
-use crate::particles::Particles;
-use crate::physics::{Physics, Resistivity, Viscosity};
-use crate::resistivity::{pair_coefficient, tp13_alpha, ResSide};
-use crate::timestep::{TimestepParams, Timesteps};
+use crate::mhd::borve::borve_taper;
+use crate::mhd::cleaning::{cleaning_speed, dpsi_dt};
+use crate::mhd::resistivity::{pair_coefficient, tp13_alpha, ResSide};
+use crate::neighbours::{Domain, NeighbourList};
+use crate::nonideal::terms::{d_vector, heating, pair_induction, timesteps};
+use crate::state::Particles;
+use crate::timestep::Timesteps;
 use crate::vec3::*;
 use rayon::prelude::*;
 
@@ -39,7 +40,8 @@ struct Pre {
     b: Vec3,
     m: f64,
     hinv: f64,
-    omega_inv: f64,
+    /// C_norm/(h⁴ Ω), [`Kernel::grad_norm`].
+    fnorm: f64,
     rho: f64,
     rho2inv: f64,
     p: f64,
@@ -69,22 +71,6 @@ struct Out {
     dtf: f64,
     dtclean: f64,
     dt_ni: [f64; 3],
-}
-
-/// Plasma-β taper of the Børve correction (Phantom `force.F90`, spec §3).
-#[inline]
-pub fn borve_taper(p: f64, b2: f64) -> f64 {
-    if b2 <= 0.0 {
-        return 0.0;
-    }
-    let beta = 2.0 * p / b2;
-    if beta < 2.0 {
-        1.0
-    } else if beta < 10.0 {
-        (10.0 - beta) / 8.0
-    } else {
-        0.0
-    }
 }
 
 /// Evaluate all rates. Uses ρ, Ω, P, c_s, ∇·B, ∇·v from the density loop and equation of state.
@@ -117,13 +103,6 @@ pub fn force<K: Kernel>(
     let energy = p.thermal.is_some();
     let alpha_u = physics.conductivity.unwrap_or(0.0);
     let cond_on = energy && alpha_u > 0.0;
-    let half = [
-        0.5 * domain.side(0),
-        0.5 * domain.side(1),
-        0.5 * domain.side(2),
-    ];
-    let side = [domain.side(0), domain.side(1), domain.side(2)];
-    let per = domain.periodic;
     let nonideal = mhd.and_then(|m| m.nonideal.as_ref());
     let (ni_use, ni_c) = match nonideal {
         Some(ni) => {
@@ -163,11 +142,11 @@ pub fn force<K: Kernel>(
                     let eta = m.eta[i];
                     let j = m.curlb[i];
                     let d = if ni_on {
-                        crate::nonideal::d_vector(eta, j, b, ni_use)
+                        d_vector(eta, j, b, ni_use)
                     } else {
                         [0.0; 3]
                     };
-                    let q = crate::nonideal::heating(eta, j, b, rho, ni_use[0], ni_use[2]);
+                    let q = heating(eta, j, b, rho, ni_use[0], ni_use[2]);
                     // All named terms' limits; the split ones only feed `diffusion`.
                     let mut e = eta;
                     if !all.ohm {
@@ -179,7 +158,7 @@ pub fn force<K: Kernel>(
                     if !all.ambi {
                         e[2] = 0.0;
                     }
-                    (d, q, crate::nonideal::timesteps(e, p.h[i], ni_c.0, ni_c.1))
+                    (d, q, timesteps(e, p.h[i], ni_c.0, ni_c.1))
                 }
                 _ => ([0.0; 3], 0.0, [f64::INFINITY; 3]),
             };
@@ -189,7 +168,7 @@ pub fn force<K: Kernel>(
                 b,
                 m: p.m[i],
                 hinv: 1.0 / p.h[i],
-                omega_inv: 1.0 / p.omega[i],
+                fnorm: K::grad_norm(1.0 / p.h[i], 1.0 / p.omega[i]),
                 rho,
                 rho2inv,
                 p: p.pressure[i],
@@ -212,7 +191,6 @@ pub fn force<K: Kernel>(
         .collect();
 
     let has_mhd = p.mhd.is_some();
-    let r2k = K::RADIUS * K::RADIUS;
     let out: Vec<Out> = (0..n)
         .into_par_iter()
         .map(|a| {
@@ -223,35 +201,15 @@ pub fn force<K: Kernel>(
             let mut db = [0.0; 3];
             let mut divb_sym = 0.0;
             let mut vsigmax: f64 = 0.0;
-            let hia4 = pa.hinv.powi(4) * K::CNORM * pa.omega_inv;
             for &jj in list.of(a) {
                 let pb = &pre[jj as usize];
-                let mut dx = sub(pa.x, pb.x);
-                for d in 0..3 {
-                    if per[d] {
-                        if dx[d] > half[d] {
-                            dx[d] -= side[d];
-                        } else if dx[d] < -half[d] {
-                            dx[d] += side[d];
-                        }
-                    }
-                }
+                let dx = domain.nearest(sub(pa.x, pb.x));
                 let r2 = norm2(dx);
                 let rinv = 1.0 / r2.sqrt();
                 let r = r2 * rinv;
                 let rhat = scale(dx, rinv);
-                let qa2 = r2 * pa.hinv * pa.hinv;
-                let fa = if qa2 < r2k {
-                    K::w_dw(r * pa.hinv).1 * hia4
-                } else {
-                    0.0
-                };
-                let qb2 = r2 * pb.hinv * pb.hinv;
-                let fb = if qb2 < r2k {
-                    K::w_dw(r * pb.hinv).1 * pb.hinv.powi(4) * K::CNORM * pb.omega_inv
-                } else {
-                    0.0
-                };
+                let fa = K::grad(r, pa.hinv, pa.fnorm);
+                let fb = K::grad(r, pb.hinv, pb.fnorm);
                 let vab = sub(pa.v, pb.v);
                 let projv = dot(vab, rhat);
                 vsigmax = vsigmax.max(pa.vw.max(pb.vw) - beta_dt * projv);
@@ -306,11 +264,7 @@ pub fn force<K: Kernel>(
                     }
                     // Non-ideal: −m_b [D_a × r̂ F_a/ρ_a² + D_b × r̂ F_b/ρ_b²] (spec §4).
                     if ni_on {
-                        let t = add(
-                            scale(cross(pa.d, rhat), fa_r2),
-                            scale(cross(pb.d, rhat), fb_r2),
-                        );
-                        axpy(&mut db, -mb, t);
+                        pair_induction(&mut db, mb, (pa.d, fa_r2), (pb.d, fb_r2), rhat);
                     }
                 }
             }
@@ -385,24 +339,4 @@ pub fn force<K: Kernel>(
         t.ambipolar = f64::INFINITY;
     }
     t
-}
-
-#[cfg(test)]
-mod tests {
-    use super::borve_taper;
-
-    #[test]
-    fn borve_taper_follows_phantoms_beta_law() {
-        // f = 1 (β < 2), (10 − β)/8 (2 ≤ β < 10), 0 (β ≥ 10), β = 2P/B²; no field, no correction.
-        for (p, b2, f) in [
-            (0.5, 1.0, 1.0),
-            (1.0, 1.0, 1.0),
-            (3.0, 1.0, 0.5),
-            (5.0, 1.0, 0.0),
-            (1.0, 0.0, 0.0),
-        ] {
-            assert_eq!(borve_taper(p, b2), f, "P = {p}, B² = {b2}");
-        }
-        assert!((borve_taper(1.5, 1.0) - 7.0 / 8.0).abs() < 1e-15);
-    }
 }

@@ -17,10 +17,9 @@
 //! dump_interval = 0.5
 //! ```
 //! Unknown keys are errors; toml's message names the key, line and column.
+use crate::config::{Output, Physics, RunControl};
 use crate::error::{invalid, Result, SpmhdError};
-use crate::physics::Physics;
 use crate::setups::Setup;
-use crate::timestep::TimestepParams;
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -33,57 +32,6 @@ pub struct Scene {
     pub run: RunControl,
     #[serde(default)]
     pub output: Output,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RunControl {
-    pub t_end: f64,
-    /// Upper limit on dt (default: no limit).
-    #[serde(default)]
-    pub dt_max: Option<f64>,
-    /// Fixed dt instead of the computed one (the run stops with an error if the computed step is
-    /// ever smaller, as Phantom's fixed-step tests do).
-    #[serde(default)]
-    pub dt_fixed: Option<f64>,
-    /// Phantom's velocity iteration tolerance tol_v (absent: off).
-    #[serde(default)]
-    pub tol_v: Option<f64>,
-    #[serde(default)]
-    pub max_steps: Option<u64>,
-    #[serde(default)]
-    pub timestep: TimestepParams,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Output {
-    /// Directory for the log and dumps (created).
-    #[serde(default = "default_dir")]
-    pub dir: String,
-    /// Simulated time between dumps (absent: only the final dump).
-    #[serde(default)]
-    pub dump_interval: Option<f64>,
-    /// Log every n-th step (default 1).
-    #[serde(default = "one")]
-    pub log_every: u64,
-}
-
-fn default_dir() -> String {
-    "out".into()
-}
-fn one() -> u64 {
-    1
-}
-
-impl Default for Output {
-    fn default() -> Self {
-        Output {
-            dir: default_dir(),
-            dump_interval: None,
-            log_every: 1,
-        }
-    }
 }
 
 impl Scene {
@@ -134,20 +82,7 @@ impl Scene {
                 "must be in (0, 1]",
             ));
         }
-        match &self.setup {
-            Setup::StandingAlfven { nx, .. }
-            | Setup::CircularAlfven { nx, .. }
-            | Setup::OrszagTang { nx, .. }
-            | Setup::CurrentLoop { nx, .. }
-            | Setup::SineDecay { nx, .. }
-            | Setup::ShockTube { nx, .. }
-            | Setup::HallShock { nx, .. }
-            | Setup::Cshock { nx, .. } => {
-                if *nx < 4 {
-                    return Err(invalid("setup.nx", nx, "must be ≥ 4"));
-                }
-            }
-        }
+        self.setup.validate()?;
         Ok(())
     }
 }
@@ -175,7 +110,7 @@ t_end = 1.0
         let m = s.physics.mhd.as_ref().unwrap();
         assert_eq!(
             m.resistivity,
-            crate::physics::Resistivity::TriccoPrice2013Averaged { alpha_max: 1.0 }
+            crate::config::Resistivity::TriccoPrice2013Averaged { alpha_max: 1.0 }
         );
         assert!(
             m.cleaning.is_none(),

@@ -1,15 +1,19 @@
-//! A scene's run: setup, first derivatives, steps with the chosen dt, dumps and restarts.
-//! The front end (`nimhd run`) adds the progress bar, the CSV log and the error report.
-use crate::derivs::derivs;
+//! A scene's run: setup, first derivatives, steps with the chosen dt, and [`Simulation::run`], the
+//! run loop with the scene's `[output]`: the step log (`io::log`) every `log_every` steps, dumps
+//! every `dump_interval` and at the end (`io::dump`), restarts that continue both. The front end
+//! (`nimhd run`) adds only the progress bar and prints the summary.
 use crate::diagnostics::{energies, Energies};
-use crate::dump::{self, Snapshot};
 use crate::error::{Result, SpmhdError};
+use crate::evaluate::derivs;
 use crate::integrate::step;
+use crate::io::dump::{self, SnapshotRef};
+use crate::io::log::{LogRow, StepLog};
 use crate::neighbours::Domain;
-use crate::particles::Particles;
 use crate::scene::Scene;
+use crate::state::Particles;
 use crate::timestep::{Limit, Timesteps};
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
 
 pub struct Simulation {
     pub scene: Scene,
@@ -25,6 +29,24 @@ pub struct Simulation {
     /// Per-step sums of squared (analytic − numerical) samples and their count (`Setup::samples`);
     /// reported by [`Simulation::errors`] as `L2_<name>`. A restarted run samples from the restart.
     pub tracked: Vec<(&'static str, f64, usize)>,
+    /// True if continued from a dump (the run loop then continues the log).
+    pub restarted: bool,
+    /// When the simulation was built (the summary's wall time includes the setup).
+    pub created: Instant,
+}
+
+/// What [`Simulation::run`] leaves: the summary lines (also at the end of the log), the log and
+/// the final dump.
+#[derive(Clone, Debug)]
+pub struct RunSummary {
+    pub lines: Vec<String>,
+    pub log: PathBuf,
+    pub final_dump: PathBuf,
+}
+
+/// `dir/dump_<step>.bin`.
+pub fn dump_path(dir: &Path, step: u64) -> PathBuf {
+    dir.join(format!("dump_{step:07}.bin"))
 }
 
 /// One step's record for the log.
@@ -40,6 +62,27 @@ pub struct StepRecord {
     pub density_iterations: usize,
     /// Evaluations of the split Ohmic/ambipolar operator (STS, RKL2) in this step.
     pub diffusion_evaluations: usize,
+}
+
+impl StepRecord {
+    /// The log's row for this step.
+    pub fn log_row(&self) -> LogRow {
+        let e = &self.energies;
+        LogRow {
+            step: self.step,
+            t: self.time,
+            dt: self.dt,
+            dt_limit: self.limit.name().to_string(),
+            ekin: e.kinetic,
+            etherm: e.thermal,
+            emag: e.magnetic,
+            etot: e.total,
+            divb_mean: e.divb_mean,
+            divb_max: e.divb_max,
+            velocity_iterations: self.velocity_iterations,
+            diffusion_evaluations: self.diffusion_evaluations,
+        }
+    }
 }
 
 impl Simulation {
@@ -59,11 +102,14 @@ impl Simulation {
             dt_next,
             initial,
             tracked: Vec::new(),
+            restarted: false,
+            created: Instant::now(),
         })
     }
 
     /// Continue from a dump written by [`Simulation::write_dump`] of the same scene.
     pub fn from_dump(scene: Scene, path: &Path) -> Result<Self> {
+        let created = Instant::now();
         scene.validate()?;
         let mut snap = dump::read(path)?;
         snap.particles.ensure_nonideal(&scene.physics);
@@ -125,18 +171,20 @@ impl Simulation {
             dt_next: snap.dt_next,
             initial,
             tracked: Vec::new(),
+            restarted: true,
+            created,
         })
     }
 
     pub fn write_dump(&self, path: &Path) -> Result<()> {
         dump::write(
             path,
-            &Snapshot {
+            &SnapshotRef {
                 time: self.time,
                 dt_next: self.dt_next,
                 step: self.step,
-                domain: self.domain.clone(),
-                particles: self.particles.clone(),
+                domain: &self.domain,
+                particles: &self.particles,
             },
         )
     }
@@ -223,6 +271,65 @@ impl Simulation {
             velocity_iterations: info.velocity_iterations,
             density_iterations: info.density_iterations,
             diffusion_evaluations: info.diffusion_evaluations,
+        })
+    }
+
+    /// Run to t_end (or max_steps) with the scene's `[output]`: the log `dir/log.csv` (a row
+    /// every `log_every` steps; continued after a restart), a dump at every multiple of
+    /// `dump_interval` (the step is shortened to hit it) and a final dump; the summary (errors,
+    /// steps, particles, wall time since [`Simulation::created`]) closes the log. `on_step` sees
+    /// each step (a progress bar).
+    pub fn run(&mut self, mut on_step: impl FnMut(&Simulation, &StepRecord)) -> Result<RunSummary> {
+        let out = self.scene.output.clone();
+        let dir = PathBuf::from(&out.dir);
+        let io_err = |p: &Path, e: std::io::Error| SpmhdError::Io {
+            path: p.display().to_string(),
+            source: e,
+        };
+        std::fs::create_dir_all(&dir).map_err(|e| io_err(&dir, e))?;
+        let log_path = dir.join("log.csv");
+        let mut log = if self.restarted {
+            StepLog::resume(&log_path, self.step, self.time)?
+        } else {
+            StepLog::create(&log_path)?
+        };
+        let next_dump = |t: f64| {
+            out.dump_interval
+                .map(|d| ((t / d + 1e-9).floor() + 1.0) * d)
+        };
+        let mut dump_at = next_dump(self.time);
+        while !self.finished() {
+            let rec = self.advance(dump_at)?;
+            if rec.step % out.log_every == 0 {
+                log.row(&rec.log_row())?;
+            }
+            if let Some(td) = dump_at {
+                if self.time >= td * (1.0 - 1e-12) {
+                    self.write_dump(&dump_path(&dir, self.step))?;
+                    dump_at = next_dump(self.time);
+                }
+            }
+            on_step(self, &rec);
+        }
+        let final_dump = dump_path(&dir, self.step);
+        self.write_dump(&final_dump)?;
+        let wall = self.created.elapsed().as_secs_f64();
+        let mut lines: Vec<String> = self
+            .errors()
+            .into_iter()
+            .map(|(q, v)| format!("error {q} = {v:.6e}"))
+            .collect();
+        lines.push(format!("steps = {}", self.step));
+        lines.push(format!("particles = {}", self.particles.len()));
+        lines.push(format!("wall time = {wall:.3} s"));
+        for l in &lines {
+            log.comment(l)?;
+        }
+        log.flush()?;
+        Ok(RunSummary {
+            lines,
+            log: log_path,
+            final_dump,
         })
     }
 

@@ -3,7 +3,7 @@
 //! x < 0 and −4.45 for x > 0, B = (1, 1, 0)/√2, isothermal (Phantom: c_s² = polyk = 0.01),
 //! ambipolar diffusion only with η_A = C_AD v_A², C_AD = 1/(γ_AD ρ_i) = 1e5. The collision
 //! launches two fast C-shocks that move outwards at s_f = 0.532 and become steady in their
-//! frames; a slow shock and a dense slab stay at the centre (see [`super::cshock_reference`]).
+//! frames; a slow shock and a dense slab stay at the centre (see [`crate::reference::cshock`]).
 //!
 //! Particles: one close-packed lattice (equal masses) of spacing dx = x0/n_x (x0 = 4e6, Phantom's
 //! n_x = 200 gives dx = 2e4) over x ∈ [−x_max, x_max]; Phantom extends its ±4e6 by 4.45 t_max
@@ -22,13 +22,16 @@
 //! |x| > 3e5, away from the central slab and its slow shock. L2 = √(mean (reference − particle)²)
 //! of ρ, v_x, v_y, B_y over both shocks (absolute, as Phantom's shock tests), plus the measured
 //! midpoints.
-use super::cshock_reference::{cshock_profile, CshockProfile, State, CSHOCK_RIGHT};
 use super::lattice::{lattice, Lattice};
-use crate::eos::Eos;
+use super::{check_nx, Problem};
+use crate::config::Physics;
+use crate::diagnostics::Energies;
 use crate::error::{invalid, Result};
 use crate::neighbours::Domain;
-use crate::particles::Particles;
-use crate::physics::Physics;
+use crate::reference::cshock::{cshock_profile, CshockProfile, State, CSHOCK_RIGHT};
+use crate::sph::eos::Eos;
+use crate::state::Particles;
+use serde::{Deserialize, Serialize};
 
 /// Phantom's half-width before the inflow extension: dx = X0/n_x.
 pub const X0: f64 = 4.0e6;
@@ -84,7 +87,12 @@ pub fn cshock(
     let edge = 6.0 * dx;
     p.fixed = p.x.iter().map(|x| x[0].abs() > x_max - edge).collect();
     crate::with_kernel!(physics.kernel, K, {
-        crate::density::density_h::<K>(&mut p, &dom, hfact, physics.tol_h)?;
+        crate::sph::density::density_h::<K, crate::neighbours::CellList>(
+            &mut p,
+            &dom,
+            hfact,
+            physics.tol_h,
+        )?;
     });
     if let Some(mh) = p.mhd.as_mut() {
         for i in 0..n {
@@ -104,7 +112,7 @@ fn side_state(x: f64) -> State {
 
 /// The reference for the scene's c_s and C_AD (RK4 step 200, 1/5000 of the shock width).
 pub fn reference(physics: &Physics) -> Option<CshockProfile> {
-    use crate::nonideal::EtaSource;
+    use crate::config::nonideal::EtaSource;
     let Eos::Isothermal { cs } = physics.eos else {
         return None;
     };
@@ -176,10 +184,41 @@ pub fn cshock_errors(p: &Particles, t: f64, prof: &CshockProfile, dx: f64) -> Ve
     v
 }
 
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+/// Ambipolar C-shock from colliding flows (Phantom `nimhdshock` case 7, spec §9.3):
+/// dx = 4e6/n_x, x ∈ [−x_max, x_max], a `section` × `section` close-packed cross-section.
+pub struct Cshock {
+    #[serde(default = "super::two_hundred")]
+    pub nx: usize,
+    #[serde(default = "super::x_max_cshock")]
+    pub x_max: f64,
+    #[serde(default = "super::twelve")]
+    pub section: usize,
+}
+
+impl Problem for Cshock {
+    fn validate(&self) -> Result<()> {
+        check_nx(self.nx)
+    }
+    fn build(&self, physics: &Physics) -> Result<(Particles, Domain)> {
+        cshock(self.nx, self.x_max, self.section, physics)
+    }
+    fn errors(&self, p: &Particles, t: f64, _: &Energies, physics: &Physics) -> Vec<(String, f64)> {
+        match reference(physics) {
+            Some(prof) => cshock_errors(p, t, &prof, X0 / self.nx as f64),
+            None => vec![(
+                "reference needs isothermal eos and semi-constant C_AD".into(),
+                f64::NAN,
+            )],
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::setups::cshock_reference::{case7_profile, CSHOCK_CS2};
+    use crate::reference::cshock::{case7_profile, CSHOCK_CS2};
 
     #[test]
     fn midpoint_recovers_a_shifted_profile() {

@@ -1,30 +1,33 @@
 //! Hall-effect standing shock with boundary particles (spec §9.1(b); Phantom test_nonidealmhd,
 //! Wurster, Price & Bate 2016 Fig. C2): the steady isothermal shock of Falle (2003) set up as a
 //! step at x = 0 between the downstream (left) and upstream (right) states of
-//! [`super::hall_shock_reference`], x ∈ [−0.75, x_right] with x_right = 0.75 + 1.751 t_end
+//! [`crate::reference::hall_shock`], x ∈ [−0.75, x_right] with x_right = 0.75 + 1.751 t_end
 //! (2.501 for Phantom's t = 1), open in x and periodic in y, z. Geometry, lattices, the one
 //! particle mass and the boundary zones are Phantom's ([`hall_geometry`]): 32 × 14 × 15 left and
 //! 87 × 12 × 12 right for n_x = 32. Particles within 6 dx of either x end are boundary particles
 //! (never kicked, they drift; after the first derivative call their h and ρ stay as they were,
-//! [`crate::particles::Particles::boundary_frozen`]). As in Phantom's test, B/ρ = B_state/ρ_state
+//! [`crate::state::Particles::boundary_frozen`]). As in Phantom's test, B/ρ = B_state/ρ_state
 //! and the Cullen–Dehnen α starts at α_min. Errors: L2 of ρ, v_x, B_y over 0 < x < 0.49 against
 //! the computed steady table with Phantom's reversed-weight interpolation, and the boundary checks.
 //!
 //! The steady equations leave the shock's position free; the reference is anchored by equal mass
-//! ([`super::hall_shock_reference`]), while the run's shock sits where the start-up transient left
+//! ([`crate::reference::hall_shock`]), while the run's shock sits where the start-up transient left
 //! it. A second comparison (`L2_*_run_anchored`) therefore moves the reference so that its
 //! ρ = (ρ_L + ρ_R)/2 crossing falls on the run's own, measured from the particles by
 //! [`density_crossing`] — a criterion on the profile's midpoint, not a fit of the shift to the L2.
-use super::hall_shock_reference::{
-    rho_mid_level, HallTable, ShockProfile, HALL_CS2, HALL_LEFT, HALL_RIGHT,
-};
 use super::lattice::{close_packed_block, close_packed_counts};
-use crate::eos::Eos;
+use super::{check_nx, Problem};
+use crate::config::{Physics, Viscosity};
+use crate::diagnostics::Energies;
 use crate::error::{invalid, Result};
 use crate::kernel::Kernel;
 use crate::neighbours::Domain;
-use crate::particles::Particles;
-use crate::physics::{Physics, Viscosity};
+use crate::reference::hall_shock::{
+    rho_mid_level, HallTable, ShockProfile, HALL_CS2, HALL_LEFT, HALL_RIGHT,
+};
+use crate::sph::eos::Eos;
+use crate::state::Particles;
+use serde::{Deserialize, Serialize};
 
 pub const X_LEFT: f64 = -0.75;
 
@@ -124,7 +127,12 @@ pub fn hall_shock(nx: usize, x_right: f64, physics: &Physics) -> Result<(Particl
             .map(|x| x[0] < g.bound_left || x[0] > g.bound_right)
             .collect();
     crate::with_kernel!(physics.kernel, K, {
-        crate::density::density_h::<K>(&mut p, &dom, hfact, physics.tol_h)?;
+        crate::sph::density::density_h::<K, crate::neighbours::CellList>(
+            &mut p,
+            &dom,
+            hfact,
+            physics.tol_h,
+        )?;
     });
     // As Phantom's test: B/ρ = B_state/ρ_state (so B = B_state ρ/ρ_state follows the summed
     // density across the step), and the Cullen–Dehnen α starts at α_min (`alphaind(1,:) = alpha`).
@@ -257,10 +265,36 @@ pub fn hall_errors(
     ]
 }
 
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+/// Hall-effect standing shock with boundary particles (spec §9.1(b)):
+/// n_x particles on the left state's 0.75, x ∈ [−0.75, x_right].
+pub struct HallShock {
+    #[serde(default = "super::thirty_two")]
+    pub nx: usize,
+    #[serde(default = "super::x_right_hall")]
+    pub x_right: f64,
+}
+
+impl Problem for HallShock {
+    fn validate(&self) -> Result<()> {
+        check_nx(self.nx)
+    }
+    fn build(&self, physics: &Physics) -> Result<(Particles, Domain)> {
+        hall_shock(self.nx, self.x_right, physics)
+    }
+    fn errors(&self, p: &Particles, _: f64, _: &Energies, _: &Physics) -> Vec<(String, f64)> {
+        let prof = crate::reference::hall_shock::spec_profile(1e-4);
+        let table = HallTable::from_profile(&prof);
+        // Density-crossing bins one left-lattice spacing wide (0.75/n_x).
+        hall_errors(p, &table, &prof, -X_LEFT / self.nx as f64)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::setups::hall_shock_reference::spec_profile;
+    use crate::reference::hall_shock::spec_profile;
 
     #[test]
     fn density_crossing_recovers_a_shifted_profile() {

@@ -19,13 +19,15 @@
 //!
 //! * Brio & Wu (1988, JCP 75 400), γ = 2, t = 0.1: left ρ = 1, P = 1, B = (0.75, 1, 0); right
 //!   ρ = 0.125, P = 0.1, B = (0.75, −1, 0); v = 0 (B in code units, μ0 = 1).
-use super::mhd1d::{solve, State};
-use crate::eos::Eos;
+use super::{check_nx, Problem};
+use crate::config::Physics;
+use crate::diagnostics::Energies;
 use crate::error::{invalid, Result};
 use crate::neighbours::Domain;
-use crate::particles::Particles;
-use crate::physics::Physics;
+use crate::reference::mhd1d::{solve, State};
 use crate::setups::lattice::{lattice, Lattice};
+use crate::sph::eos::Eos;
+use crate::state::Particles;
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -228,7 +230,12 @@ pub fn shock_tube(
     // u = P_state/((γ−1)ρ_SPH) with the summed density, so the initial pressure is exactly the
     // piecewise-constant P of the problem (and B/ρ from the same ρ).
     crate::with_kernel!(physics.kernel, K, {
-        crate::density::density_h::<K>(&mut p, &dom, hfact, physics.tol_h)?;
+        crate::sph::density::density_h::<K, crate::neighbours::CellList>(
+            &mut p,
+            &dom,
+            hfact,
+            physics.tol_h,
+        )?;
     });
     for i in 0..n {
         let s = if p.x[i][0] < 0.0 { l } else { r };
@@ -279,4 +286,29 @@ pub fn tube_errors(problem: TubeProblem, p: &Particles, t: f64) -> Result<Vec<(S
     }
     out.push(("p_l1".into(), e[3] / c));
     Ok(out)
+}
+
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+/// MHD shock tube in a doubly periodic tube, with a 1D reference solution (`reference::mhd1d`).
+pub struct ShockTube {
+    pub problem: TubeProblem,
+    pub nx: usize,
+    #[serde(default = "super::eight")]
+    pub nt: usize,
+}
+
+impl Problem for ShockTube {
+    fn validate(&self) -> Result<()> {
+        check_nx(self.nx)
+    }
+    fn build(&self, physics: &Physics) -> Result<(Particles, Domain)> {
+        shock_tube(self.problem, self.nx, self.nt, physics)
+    }
+    fn errors(&self, p: &Particles, t: f64, _: &Energies, _: &Physics) -> Vec<(String, f64)> {
+        match tube_errors(self.problem, p, t) {
+            Ok(e) => e,
+            Err(e) => vec![(format!("reference failed: {e}"), f64::NAN)],
+        }
+    }
 }

@@ -1,0 +1,104 @@
+//! One evaluation of all time derivatives: density loop → B recovery → gradients → equation of
+//! state → non-ideal η (only if the scene names it) → Cullen–Dehnen target → force loop (DESIGN.md
+//! "a step is"), over an [`ActiveSet`]. Self-gravity (`gravity`) will be one more stage here.
+use crate::config::{Physics, TimestepParams, Viscosity};
+use crate::error::Result;
+use crate::force::force;
+use crate::neighbours::{CellList, Domain, NeighbourList};
+use crate::sph::density::{density_h, gradients, recover_b, DensityStats};
+use crate::sph::eos::equation_of_state;
+use crate::sph::viscosity::update_alpha_loc;
+use crate::state::{ActiveSet, Particles, SplitCache};
+use crate::timestep::Timesteps;
+use crate::with_kernel;
+use std::sync::Arc;
+
+/// What one `derivs` call leaves besides the rates stored in the particles.
+#[derive(Clone, Debug)]
+pub struct DerivInfo {
+    /// The force neighbour list (shared with the split-diffusion cache, not copied).
+    pub list: Arc<NeighbourList>,
+    pub density: DensityStats,
+    pub dt: Timesteps,
+}
+
+/// Full derivative evaluation of every particle ([`evaluate`] over [`ActiveSet::all`]).
+pub fn derivs(
+    p: &mut Particles,
+    domain: &Domain,
+    physics: &Physics,
+    ts: &TimestepParams,
+) -> Result<DerivInfo> {
+    evaluate(p, &ActiveSet::all(p.len()), domain, physics, ts)
+}
+
+/// One evaluation of the rates of the particles in `active`, as ordered stages. Only the whole set
+/// is supported until block timesteps land (a partial set is an error naming its size); the stages
+/// already take the set, so the bin scheduler (`timestep`) will only have to pass it.
+pub fn evaluate(
+    p: &mut Particles,
+    active: &ActiveSet,
+    domain: &Domain,
+    physics: &Physics,
+    ts: &TimestepParams,
+) -> Result<DerivInfo> {
+    if !active.is_all() || active.total() != p.len() {
+        return Err(crate::error::invalid(
+            "active set",
+            format!("{} of {}", active.len(), p.len()),
+            "evaluations of part of the particles need block timesteps (not yet implemented)",
+        ));
+    }
+    let hfact = physics.hfact();
+    let cd = match physics.viscosity {
+        Viscosity::CullenDehnen {
+            alpha_min,
+            alpha_max,
+            ..
+        } => Some((alpha_min, alpha_max)),
+        _ => None,
+    };
+    with_kernel!(physics.kernel, K, {
+        let (gather, density) = density_h::<K, CellList>(p, domain, hfact, physics.tol_h)?;
+        recover_b(p);
+        let list = Arc::new(gradients::<K>(p, &gather, domain, cd.is_some()));
+        // Boundary particles were active in this (the first) density call only (spec §9.1(b)).
+        p.boundary_frozen = true;
+        equation_of_state(p, physics)?;
+        if let Some(ni) = physics.mhd.as_ref().and_then(|m| m.nonideal.as_ref()) {
+            crate::nonideal::update_eta(p, ni)?;
+        }
+        if let Some((amin, amax)) = cd {
+            update_alpha_loc(p, amin, amax);
+        }
+        let dt = force::<K>(p, &list, domain, physics, ts);
+        if physics
+            .mhd
+            .as_ref()
+            .and_then(|m| m.nonideal.as_ref())
+            .is_some_and(|ni| ni.split())
+        {
+            if let Some(m) = p.mhd.as_mut() {
+                m.split = Some(SplitCache {
+                    list: Arc::clone(&list),
+                    dt_diff: dt.diffusion,
+                });
+            }
+        }
+        Ok(DerivInfo { list, density, dt })
+    })
+}
+
+/// Force loop only, with the density-loop results kept (the velocity iteration, spec §8).
+pub fn force_again(
+    p: &mut Particles,
+    list: &NeighbourList,
+    domain: &Domain,
+    physics: &Physics,
+    ts: &TimestepParams,
+) -> Result<Timesteps> {
+    recover_b(p);
+    equation_of_state(p, physics)?;
+    let dt = with_kernel!(physics.kernel, K, force::<K>(p, list, domain, physics, ts));
+    Ok(dt)
+}

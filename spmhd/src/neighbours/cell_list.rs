@@ -1,0 +1,334 @@
+//! Neighbour search: a cell list over a periodic or open box.
+//!
+//! Cells have side ≥ `cell_size`; a query of radius r visits exactly the cells that overlap
+//! [p − r, p + r] on each axis, so every particle within r is found and small-h particles in a box
+//! with large-h regions scan only their own neighbourhood. Periodic axes are handled by explicit images: a cell
+//! index that runs off the grid is wrapped and the query point shifted by the box side, so no
+//! minimum-image arithmetic is done per pair. This is exact as long as reach ≤ L/2 on every periodic
+//! axis (checked at build), which also guarantees that no two images of one particle are both found.
+//! Positions are copied in cell order, so a query streams through contiguous memory.
+use super::domain::Domain;
+use crate::error::{Result, SpmhdError};
+use crate::vec3::Vec3;
+
+/// A cell list built for a fixed reach.
+#[derive(Clone, Debug)]
+pub struct CellList {
+    lo: Vec3,
+    cell: Vec3,
+    side: Vec3,
+    n: [i64; 3],
+    periodic: [bool; 3],
+    start: Vec<u32>,
+    pos: Vec<Vec3>,
+    idx: Vec<u32>,
+    reach: f64,
+}
+
+impl CellList {
+    /// Build for queries of radius ≤ `reach` with cells of side ≥ `cell_size` (about half the
+    /// typical query radius is a good choice). The number of cells is capped at 4 per particle.
+    pub fn build(x: &[Vec3], domain: &Domain, reach: f64, cell_size: f64) -> Result<Self> {
+        if !(reach.is_finite() && reach > 0.0) {
+            return Err(crate::error::invalid(
+                "neighbour reach",
+                reach,
+                "must be > 0",
+            ));
+        }
+        if !(cell_size.is_finite() && cell_size > 0.0) {
+            return Err(crate::error::invalid("cell size", cell_size, "must be > 0"));
+        }
+        let mut lo = [0.0; 3];
+        let mut side = [0.0; 3];
+        for d in 0..3 {
+            if domain.periodic[d] {
+                lo[d] = domain.lo[d];
+                side[d] = domain.side(d);
+                if reach > 0.5 * side[d] {
+                    return Err(SpmhdError::BoxTooSmall {
+                        axis: d,
+                        side: side[d],
+                        reach,
+                    });
+                }
+            } else {
+                let (mn, mx) = x
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
+                        (a.min(p[d]), b.max(p[d]))
+                    });
+                let (mn, mx) = if x.is_empty() { (0.0, 1.0) } else { (mn, mx) };
+                lo[d] = mn;
+                side[d] = (mx - mn).max(reach) * (1.0 + 1e-12);
+            }
+        }
+        let mut n = [1i64; 3];
+        let mut cell = [0.0; 3];
+        let mut cs = cell_size;
+        loop {
+            for d in 0..3 {
+                n[d] = ((side[d] / cs).floor() as i64).clamp(1, 1 << 20);
+                cell[d] = side[d] / n[d] as f64;
+            }
+            if (n[0] * n[1] * n[2]) as usize <= 4 * x.len().max(1) {
+                break;
+            }
+            cs *= 1.25;
+        }
+        let ncell = (n[0] * n[1] * n[2]) as usize;
+        let cell_of = |p: &Vec3| -> usize {
+            let mut c = [0i64; 3];
+            for d in 0..3 {
+                c[d] = (((p[d] - lo[d]) / cell[d]).floor() as i64).clamp(0, n[d] - 1);
+            }
+            ((c[2] * n[1] + c[1]) * n[0] + c[0]) as usize
+        };
+        let cells: Vec<usize> = x.iter().map(cell_of).collect();
+        let mut count = vec![0u32; ncell + 1];
+        for &c in &cells {
+            count[c + 1] += 1;
+        }
+        for c in 0..ncell {
+            count[c + 1] += count[c];
+        }
+        let start = count.clone();
+        let mut fill = count;
+        let mut pos = vec![[0.0; 3]; x.len()];
+        let mut idx = vec![0u32; x.len()];
+        for (i, &c) in cells.iter().enumerate() {
+            let k = fill[c] as usize;
+            fill[c] += 1;
+            pos[k] = x[i];
+            idx[k] = i as u32;
+        }
+        Ok(CellList {
+            lo,
+            cell,
+            side,
+            n,
+            periodic: domain.periodic,
+            start,
+            pos,
+            idx,
+            reach,
+        })
+    }
+
+    /// The largest query radius this list answers exactly.
+    pub fn reach(&self) -> f64 {
+        self.reach
+    }
+
+    /// Call `f(j, dx, r²)` for every particle j with |p − x_j| < radius, where dx = p − x_j (the
+    /// nearest image on periodic axes). `radius` must not exceed [`CellList::reach`].
+    #[inline]
+    pub fn for_each_within(&self, p: Vec3, radius: f64, mut f: impl FnMut(usize, Vec3, f64)) {
+        debug_assert!(radius <= self.reach * (1.0 + 1e-12));
+        let r2max = radius * radius;
+        // Exactly the cells that overlap [p − r, p + r] on each axis.
+        let mut lo_c = [0i64; 3];
+        let mut hi_c = [0i64; 3];
+        for d in 0..3 {
+            lo_c[d] = ((p[d] - radius - self.lo[d]) / self.cell[d]).floor() as i64;
+            hi_c[d] = ((p[d] + radius - self.lo[d]) / self.cell[d]).floor() as i64;
+            if !self.periodic[d] {
+                lo_c[d] = lo_c[d].max(0);
+                hi_c[d] = hi_c[d].min(self.n[d] - 1);
+            }
+        }
+        for oz in lo_c[2]..=hi_c[2] {
+            let Some((cz, sz)) = self.axis(2, oz) else {
+                continue;
+            };
+            for oy in lo_c[1]..=hi_c[1] {
+                let Some((cy, sy)) = self.axis(1, oy) else {
+                    continue;
+                };
+                let row = (cz * self.n[1] + cy) * self.n[0];
+                for ox in lo_c[0]..=hi_c[0] {
+                    let Some((cx, sx)) = self.axis(0, ox) else {
+                        continue;
+                    };
+                    let c = (row + cx) as usize;
+                    let q = [p[0] + sx, p[1] + sy, p[2] + sz];
+                    let (s, e) = (self.start[c] as usize, self.start[c + 1] as usize);
+                    for k in s..e {
+                        let xj = self.pos[k];
+                        let dx = [q[0] - xj[0], q[1] - xj[1], q[2] - xj[2]];
+                        let r2 = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2];
+                        if r2 < r2max {
+                            f(self.idx[k] as usize, dx, r2);
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// Wrapped cell index and the shift to add to the query point, or None off an open edge.
+    #[inline(always)]
+    fn axis(&self, d: usize, c: i64) -> Option<(i64, f64)> {
+        let n = self.n[d];
+        if c >= 0 && c < n {
+            Some((c, 0.0))
+        } else if self.periodic[d] {
+            let q = c.div_euclid(n);
+            Some((c - q * n, -(q as f64) * self.side[d]))
+        } else {
+            None
+        }
+    }
+}
+
+impl super::NeighbourSearch for CellList {
+    fn build(x: &[Vec3], domain: &Domain, reach: f64, min_radius: f64) -> Result<Self> {
+        CellList::build(x, domain, reach, min_radius)
+    }
+    fn reach(&self) -> f64 {
+        self.reach
+    }
+    #[inline]
+    fn for_each_within<F: FnMut(usize, Vec3, f64)>(&self, p: Vec3, radius: f64, f: F) {
+        CellList::for_each_within(self, p, radius, f)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Deterministic pseudo-random numbers in [0, 1) (splitmix64), for test inputs.
+    pub(crate) fn uniform(seed: &mut u64) -> f64 {
+        *seed = seed.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = *seed;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Brute-force minimum image by rounding, an independent check of [`Domain::nearest`]'s
+    /// branches (valid for any separation, not only within one box side).
+    fn min_image(domain: &Domain, mut dx: Vec3) -> Vec3 {
+        for d in 0..3 {
+            if domain.periodic[d] {
+                let l = domain.side(d);
+                dx[d] -= l * (dx[d] / l).round();
+            }
+        }
+        dx
+    }
+
+    fn compare(domain: &Domain, nsub: usize) {
+        let reach = 0.23;
+        compare_r(domain, reach, reach / nsub as f64, nsub);
+        // Queries smaller than the build reach, cells much smaller than the query.
+        compare_r(domain, 0.17, 0.03, nsub);
+    }
+
+    fn compare_r(domain: &Domain, reach: f64, cell: f64, nsub: usize) {
+        let mut seed = 7;
+        let x: Vec<Vec3> = (0..2000)
+            .map(|_| {
+                [
+                    domain.lo[0] + uniform(&mut seed) * domain.side(0),
+                    domain.lo[1] + uniform(&mut seed) * domain.side(1),
+                    domain.lo[2] + uniform(&mut seed) * domain.side(2),
+                ]
+            })
+            .collect();
+        let cl = CellList::build(&x, domain, 0.23, cell).unwrap();
+        let mut pairs = 0usize;
+        for (i, &p) in x.iter().enumerate().step_by(7) {
+            let mut got: Vec<(usize, f64)> = Vec::new();
+            cl.for_each_within(p, reach, |j, dx, r2| {
+                assert!((r2 - (dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2])).abs() < 1e-15);
+                got.push((j, r2));
+            });
+            got.sort_by_key(|a| a.0);
+            let mut want: Vec<(usize, f64)> = x
+                .iter()
+                .enumerate()
+                .filter_map(|(j, &q)| {
+                    let d = min_image(domain, crate::vec3::sub(p, q));
+                    let r2 = crate::vec3::norm2(d);
+                    (r2 < reach * reach).then_some((j, r2))
+                })
+                .collect();
+            want.sort_by_key(|a| a.0);
+            assert_eq!(got.len(), want.len(), "particle {i}");
+            for (g, w) in got.iter().zip(&want) {
+                assert_eq!(g.0, w.0);
+                assert!((g.1 - w.1).abs() < 1e-14);
+            }
+            pairs += got.len();
+        }
+        eprintln!(
+            "cell list = brute force for {pairs} pairs (periodic {:?}, nsub {nsub})",
+            domain.periodic
+        );
+    }
+
+    #[test]
+    fn periodic_matches_brute_force() {
+        let d = Domain::periodic_box([-0.5, 0.0, 0.0], [0.5, 0.6, 0.47]);
+        compare(&d, 1);
+        compare(&d, 2);
+        compare(&d, 3);
+    }
+
+    #[test]
+    fn open_and_mixed_match_brute_force() {
+        let mut d = Domain::periodic_box([0.0; 3], [1.0, 0.7, 0.5]);
+        d.periodic = [false; 3];
+        compare(&d, 2);
+        d.periodic = [true, false, true];
+        compare(&d, 2);
+    }
+
+    #[test]
+    fn gather_over_the_active_set_is_the_brute_force_list() {
+        use crate::neighbours::NeighbourSearch;
+        use crate::state::ActiveSet;
+        let d = Domain::periodic_box([0.0; 3], [1.0, 0.8, 0.6]);
+        let mut seed = 11;
+        let x: Vec<Vec3> = (0..500)
+            .map(|_| {
+                [
+                    uniform(&mut seed),
+                    0.8 * uniform(&mut seed),
+                    0.6 * uniform(&mut seed),
+                ]
+            })
+            .collect();
+        let h: Vec<f64> = (0..x.len()).map(|i| 0.05 + 0.05 * (i % 3) as f64).collect();
+        let cl = <CellList as NeighbourSearch>::build(&x, &d, 0.3, 0.05).unwrap();
+        let list = cl.gather(&x, &h, 2.0, &ActiveSet::all(x.len()));
+        let mut pairs = 0;
+        for a in 0..x.len() {
+            let mut got: Vec<u32> = list.of(a).to_vec();
+            got.sort_unstable();
+            let want: Vec<u32> = (0..x.len())
+                .filter(|&j| {
+                    j != a && {
+                        let r2 = crate::vec3::norm2(min_image(&d, crate::vec3::sub(x[a], x[j])));
+                        r2 < 4.0 * h[a] * h[a]
+                    }
+                })
+                .map(|j| j as u32)
+                .collect();
+            assert_eq!(got, want, "particle {a}");
+            pairs += got.len();
+        }
+        eprintln!("gather = brute force for {pairs} pairs");
+        assert!(pairs > 1000, "the test must see neighbours ({pairs} pairs)");
+    }
+
+    #[test]
+    fn box_too_small_is_an_error() {
+        let d = Domain::periodic_box([0.0; 3], [1.0, 0.3, 1.0]);
+        let e = CellList::build(&[[0.5; 3]], &d, 0.2, 0.1).unwrap_err();
+        assert!(e.to_string().contains("axis 1"), "{e}");
+    }
+}

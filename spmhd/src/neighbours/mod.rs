@@ -1,0 +1,49 @@
+//! Neighbours: the box ([`Domain`], whose [`Domain::nearest`] is the one minimum-image rule), the
+//! CSR [`NeighbourList`] the pair loops read, and the search behind one trait,
+//! [`NeighbourSearch`]. [`CellList`] implements it today; a tree (`tree.rs`) is the next
+//! implementation and needs only that trait (the density loop is generic over it).
+mod cell_list;
+mod domain;
+mod list;
+
+pub use cell_list::CellList;
+pub use domain::Domain;
+pub(crate) use list::concat_par;
+pub use list::NeighbourList;
+
+use crate::error::Result;
+use crate::state::ActiveSet;
+use crate::vec3::Vec3;
+
+/// A fixed-radius neighbour search over one set of positions.
+pub trait NeighbourSearch: Sized + Sync {
+    /// Build over `x` for queries of radius ≤ `reach`; `min_radius` is the smallest query radius
+    /// expected (a cell list sizes its cells from it, a tree may ignore it).
+    fn build(x: &[Vec3], domain: &Domain, reach: f64, min_radius: f64) -> Result<Self>;
+
+    /// The largest query radius answered exactly (∞ for a search without a limit).
+    fn reach(&self) -> f64;
+
+    /// Call `f(j, dx, r²)` for every particle j with |p − x_j| < `radius` (≤ [`Self::reach`]),
+    /// dx = p − x_j with the nearest image on periodic axes, in an order fixed by the build (so
+    /// sums over the result are reproducible).
+    fn for_each_within<F: FnMut(usize, Vec3, f64)>(&self, p: Vec3, radius: f64, f: F);
+
+    /// The CSR list {j ≠ a : |x_a − x_j| < `factor` h_a} of every a in `active`, in that order.
+    fn gather(&self, x: &[Vec3], h: &[f64], factor: f64, active: &ActiveSet) -> NeighbourList {
+        let mut list = NeighbourList {
+            start: Vec::with_capacity(active.len() + 1),
+            j: Vec::new(),
+        };
+        list.start.push(0);
+        for a in active.iter() {
+            self.for_each_within(x[a], factor * h[a], |j, _, _| {
+                if j != a {
+                    list.j.push(j as u32);
+                }
+            });
+            list.start.push(list.j.len());
+        }
+        list
+    }
+}

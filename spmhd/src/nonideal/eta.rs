@@ -1,0 +1,96 @@
+//! η per particle: the code-unit laws and the nicil driver (module docs of [`crate::nonideal`]).
+use crate::config::nonideal::{EtaSource, NonIdeal, Units};
+use crate::error::{invalid, Result, SpmhdError};
+use crate::state::{NetworkState, Particles};
+use crate::vec3::*;
+use rayon::prelude::*;
+use std::sync::Arc;
+
+/// Gas temperature from the equation of state for nicil: T = μ m_p (P/ρ)_cgs / k_B.
+pub fn temperature(p_over_rho_code: f64, units: &Units, mu: f64) -> f64 {
+    mu * nicil::constants::M_P * p_over_rho_code * units.velocity().powi(2) / nicil::constants::K_B
+}
+
+/// Semi-constant and constant laws in code units: (η_O, η_H, η_A) at ρ and |B|.
+#[inline]
+pub fn eta_code_law(src: &EtaSource, rho: f64, bmag: f64) -> [f64; 3] {
+    match *src {
+        EtaSource::SemiConstant { c_or, c_he, c_ad } => [
+            c_or.unwrap_or(0.0),
+            c_he.map(|c| c * bmag).unwrap_or(0.0),
+            c_ad.map(|c| c * bmag * bmag / rho).unwrap_or(0.0),
+        ],
+        EtaSource::Constant {
+            eta_ohm,
+            eta_hall,
+            eta_ambi,
+        } => [
+            eta_ohm.unwrap_or(0.0),
+            eta_hall.unwrap_or(0.0),
+            eta_ambi.unwrap_or(0.0),
+        ],
+        EtaSource::Network { .. } => [0.0; 3],
+    }
+}
+
+/// Compute η (code units) for every particle into `p.mhd.eta`, once per derivative evaluation after
+/// the density pass and the equation of state (ρ, B, P are current). Network mode solves the
+/// ionisation with each particle's warm start; an error names the particle and its ρ, T, B.
+pub fn update_eta(p: &mut Particles, ni: &NonIdeal) -> Result<()> {
+    let n = p.len();
+    let rho = &p.rho;
+    let pressure = &p.pressure;
+    let Some(m) = p.mhd.as_mut() else {
+        return Ok(());
+    };
+    let b = &m.b;
+    match &ni.eta {
+        EtaSource::Network { nicil: cfg, mu } => {
+            let net = m.network.get_or_insert_with(NetworkState::default);
+            if net.nicil.is_none() {
+                let obj = nicil::Nicil::new((**cfg).clone()).map_err(|e| {
+                    invalid("physics.mhd.nonideal.eta.nicil", "table", &e.to_string())
+                })?;
+                net.nicil = Some(Arc::new(obj));
+            }
+            let obj = net.nicil.clone().unwrap();
+            if net.states.len() != n {
+                net.states = (0..n).map(|_| obj.new_state()).collect();
+            }
+            let mu = mu.unwrap_or_else(nicil::constants::mu_cold);
+            let u = ni.units;
+            let (ud, ub, ue) = (u.density(), u.b(), u.eta());
+            let res: Vec<std::result::Result<[f64; 3], SpmhdError>> = net
+                .states
+                .par_iter_mut()
+                .enumerate()
+                .map(|(i, st)| {
+                    let rc = rho[i] * ud;
+                    let t = temperature(pressure[i] / rho[i], &u, mu);
+                    let bg = norm2(b[i]).sqrt() * ub;
+                    obj.update(rc, t, bg, st)
+                        .map(|o| [o.eta.ohm / ue, o.eta.hall / ue, o.eta.ambi / ue])
+                        .map_err(|e| {
+                            invalid(
+                                &format!(
+                                    "particle {i} (rho = {rc:e} g/cm3, T = {t:e} K, B = {bg:e} G)"
+                                ),
+                                "nicil",
+                                &e.to_string(),
+                            )
+                        })
+                })
+                .collect();
+            for (i, r) in res.into_iter().enumerate() {
+                m.eta[i] = r?;
+            }
+        }
+        src => {
+            m.eta
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(i, e)| *e = eta_code_law(src, rho[i], norm2(b[i]).sqrt()));
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,197 @@
+//! Particles as a structure of arrays. Optional physics has optional storage: the thermal arrays
+//! exist only with an energy equation, the MHD arrays only with magnetic fields, ψ only with
+//! cleaning, α only with the Cullen–Dehnen switch.
+//!
+//! [`ActiveSet`] names the particles an evaluation updates (`evaluate`); the non-ideal per-particle
+//! state (nicil warm starts, the split-diffusion cache) is in [`nonideal`].
+use crate::config::{Physics, Viscosity};
+use crate::vec3::Vec3;
+
+mod active;
+pub mod nonideal;
+
+pub use active::ActiveSet;
+pub use nonideal::{NetworkState, SplitCache};
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Thermal {
+    /// Specific internal energy u.
+    pub u: Vec<f64>,
+    /// du/dt from the last force evaluation.
+    pub dudt: Vec<f64>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Cleaning {
+    /// ψ̃ = ψ/c_h, the evolved cleaning field (Tricco, Price & Bate 2016).
+    pub psi: Vec<f64>,
+    /// dψ̃/dt from the last force evaluation.
+    pub dpsidt: Vec<f64>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Magnetic {
+    /// Evolved variable B/ρ.
+    pub b_rho: Vec<Vec3>,
+    /// d(B/ρ)/dt from the last force evaluation.
+    pub db_rho_dt: Vec<Vec3>,
+    /// B = ρ (B/ρ) with the current density (derived).
+    pub b: Vec<Vec3>,
+    /// Difference-form ∇·B (spec §2).
+    pub divb: Vec<f64>,
+    /// J = ∇×B (spec §2).
+    pub curlb: Vec<Vec3>,
+    /// |∇B| = (Σ_ij (∂_j B_i)²)^{1/2}, only for the Tricco & Price (2013) switch (else empty).
+    pub gradb: Vec<f64>,
+    pub cleaning: Option<Cleaning>,
+    /// Non-ideal coefficients (η_O, η_H, η_A) in code units from the last evaluation (empty for
+    /// ideal MHD; `nonideal::eta`).
+    pub eta: Vec<[f64; 3]>,
+    /// nicil warm-start ionisation per particle (only when the scene asks for the network).
+    pub network: Option<NetworkState>,
+    /// Neighbour list and dt_diff of the last evaluation, kept only for STS/RKL2 (`nonideal::split`).
+    pub split: Option<SplitCache>,
+}
+
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Particles {
+    pub x: Vec<Vec3>,
+    pub v: Vec<Vec3>,
+    pub m: Vec<f64>,
+    pub h: Vec<f64>,
+    /// Acceleration from the last force evaluation.
+    pub a: Vec<Vec3>,
+    // Derived by the density loop:
+    pub rho: Vec<f64>,
+    /// Ω_a (grad-h term, spec §2).
+    pub omega: Vec<f64>,
+    pub divv: Vec<f64>,
+    pub curlv: Vec<Vec3>,
+    // Derived by the equation of state:
+    pub pressure: Vec<f64>,
+    pub cs: Vec<f64>,
+    /// Cullen–Dehnen: evolved α, d(∇·v)/dt and the target α_loc (empty otherwise).
+    pub alpha: Vec<f64>,
+    pub ddivvdt: Vec<f64>,
+    pub alpha_loc: Vec<f64>,
+    pub thermal: Option<Thermal>,
+    pub mhd: Option<Magnetic>,
+    /// Boundary particles: never kicked (v, u, B/ρ, ψ̃ stay at their set values), they drift and
+    /// take part in every sum as neighbours (Phantom's shock-tube boundaries). Empty: none.
+    pub fixed: Vec<bool>,
+    /// Set by the first [`crate::evaluate::derivs`] call: from then on the density loop leaves the
+    /// boundary particles' own h, ρ, Ω and gradients (∇·v, ∇×v, d(∇·v)/dt, ∇·B, ∇×B, |∇B|) as
+    /// they were — Phantom treats boundary particles as active in the first density call only
+    /// (`set_boundaries_to_active`, spec §9.1(b)), so their ρ = m (h_fact/h)³ stays at its first
+    /// value. A dump is written after that call, so [`crate::io::dump::read`] sets it.
+    pub boundary_frozen: bool,
+}
+
+impl Particles {
+    /// Allocate for `n` particles with the storage that `physics` needs. Positions, velocities,
+    /// masses, h (and u, B/ρ where present) are then filled by a setup.
+    pub fn new(n: usize, physics: &Physics) -> Self {
+        let z3 = vec![[0.0; 3]; n];
+        let z = vec![0.0; n];
+        let cd = matches!(physics.viscosity, Viscosity::CullenDehnen { .. });
+        let alpha0 = match physics.viscosity {
+            Viscosity::CullenDehnen { alpha_max, .. } => alpha_max,
+            _ => 0.0,
+        };
+        Particles {
+            x: z3.clone(),
+            v: z3.clone(),
+            m: z.clone(),
+            h: z.clone(),
+            a: z3.clone(),
+            rho: z.clone(),
+            omega: vec![1.0; n],
+            divv: z.clone(),
+            curlv: z3.clone(),
+            pressure: z.clone(),
+            cs: z.clone(),
+            alpha: if cd { vec![alpha0; n] } else { Vec::new() },
+            ddivvdt: if cd { z.clone() } else { Vec::new() },
+            alpha_loc: if cd { z.clone() } else { Vec::new() },
+            thermal: physics.eos.has_energy().then(|| Thermal {
+                u: z.clone(),
+                dudt: z.clone(),
+            }),
+            mhd: physics.mhd.as_ref().map(|m| Magnetic {
+                b_rho: z3.clone(),
+                db_rho_dt: z3.clone(),
+                b: z3.clone(),
+                divb: z.clone(),
+                curlb: z3.clone(),
+                gradb: if m.needs_gradb() {
+                    z.clone()
+                } else {
+                    Vec::new()
+                },
+                cleaning: m.cleaning.as_ref().map(|_| Cleaning {
+                    psi: z.clone(),
+                    dpsidt: z.clone(),
+                }),
+                eta: if m.nonideal.is_some() {
+                    vec![[0.0; 3]; n]
+                } else {
+                    Vec::new()
+                },
+                network: m
+                    .nonideal
+                    .as_ref()
+                    .filter(|ni| ni.uses_network())
+                    .map(|_| NetworkState::default()),
+                split: None,
+            }),
+            fixed: Vec::new(),
+            boundary_frozen: false,
+        }
+    }
+
+    /// Allocate the non-ideal storage `physics` needs if it is missing (a particle set read from a
+    /// version-2 dump, which holds neither η nor the ionisation warm start: that restarts cold).
+    pub fn ensure_nonideal(&mut self, physics: &Physics) {
+        let n = self.len();
+        if let (Some(m), Some(ni)) = (
+            self.mhd.as_mut(),
+            physics.mhd.as_ref().and_then(|m| m.nonideal.as_ref()),
+        ) {
+            if m.eta.len() != n {
+                m.eta = vec![[0.0; 3]; n];
+            }
+            if ni.uses_network() && m.network.is_none() {
+                m.network = Some(NetworkState::default());
+            }
+        }
+    }
+
+    /// Particle `i` is a boundary particle ([`Particles::fixed`]).
+    pub fn is_boundary(&self, i: usize) -> bool {
+        !self.fixed.is_empty() && self.fixed[i]
+    }
+
+    /// Particle `i` is a boundary particle whose h, ρ, Ω and gradients are frozen
+    /// ([`Particles::boundary_frozen`]).
+    pub fn is_frozen(&self, i: usize) -> bool {
+        self.boundary_frozen && self.is_boundary(i)
+    }
+
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+
+    /// Set B (with ρ from h via ρ = m (h_fact/h)³) as the evolved B/ρ.
+    pub fn set_b(&mut self, hfact: f64, b: impl Fn(Vec3) -> Vec3) {
+        if let Some(mhd) = self.mhd.as_mut() {
+            for i in 0..self.x.len() {
+                let rho = self.m[i] * (hfact / self.h[i]).powi(3);
+                let bi = b(self.x[i]);
+                mhd.b_rho[i] = [bi[0] / rho, bi[1] / rho, bi[2] / rho];
+            }
+        }
+    }
+}
