@@ -64,7 +64,7 @@ pub fn evaluate(
         let list = Arc::new(gradients::<K>(p, &gather, domain, cd.is_some()));
         // Boundary particles were active in this (the first) density call only (spec §9.1(b)).
         p.boundary_frozen = true;
-        equation_of_state(p, physics)?;
+        equation_of_state(p, &physics.eos)?;
         if let Some(ni) = physics.mhd.as_ref().and_then(|m| m.nonideal.as_ref()) {
             crate::nonideal::update_eta(p, ni)?;
         }
@@ -98,7 +98,7 @@ pub fn force_again(
     ts: &TimestepParams,
 ) -> Result<Timesteps> {
     recover_b(p);
-    equation_of_state(p, physics)?;
+    equation_of_state(p, &physics.eos)?;
     let dt = with_kernel!(physics.kernel, K, force::<K>(p, list, domain, physics, ts));
     Ok(dt)
 }

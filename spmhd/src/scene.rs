@@ -119,19 +119,38 @@ t_end = 1.0
         assert_eq!(s.physics.kernel, crate::kernel::KernelKind::Cubic);
     }
 
+    /// `GOOD` with `from` replaced, which must occur (else the test would parse GOOD itself).
+    fn patched(from: &str, to: &str) -> String {
+        assert!(GOOD.contains(from), "`{from}` not in the test scene");
+        GOOD.replace(from, to)
+    }
+
+    /// `GOOD` parsed as a TOML table, edited by `edit`, and parsed as a scene.
+    fn edited(edit: impl FnOnce(&mut toml::Table)) -> Result<Scene> {
+        let mut t: toml::Table = toml::from_str(GOOD).unwrap();
+        edit(&mut t);
+        Scene::from_toml(&toml::to_string(&t).unwrap())
+    }
+
+    fn table<'a>(t: &'a mut toml::Table, key: &str) -> &'a mut toml::Table {
+        t.get_mut(key).and_then(|v| v.as_table_mut()).unwrap()
+    }
+
     #[test]
     fn unknown_key_is_named_with_its_line() {
         // Inside a tagged table (`[setup]`) toml points at the table's line ...
-        let bad = GOOD.replace("nx = 16", "nx = 16\nnz = 3");
-        let e = Scene::from_toml(&bad).unwrap_err().to_string();
+        let e = Scene::from_toml(&patched("nx = 16", "nx = 16\nnz = 3"))
+            .unwrap_err()
+            .to_string();
         eprintln!("{e}");
         assert!(
             e.contains("unknown field `nz`") && e.contains("line 2"),
             "{e}"
         );
         // ... and for a plain table too (toml 0.8 reports the table header line).
-        let bad = GOOD.replace("t_end = 1.0", "t_end = 1.0\nt_stop = 2.0");
-        let e = Scene::from_toml(&bad).unwrap_err().to_string();
+        let e = Scene::from_toml(&patched("t_end = 1.0", "t_end = 1.0\nt_stop = 2.0"))
+            .unwrap_err()
+            .to_string();
         eprintln!("{e}");
         assert!(
             e.contains("unknown field `t_stop`") && e.contains("line 12"),
@@ -141,16 +160,48 @@ t_end = 1.0
 
     #[test]
     fn invalid_value_is_named() {
-        let bad = GOOD.replace("t_end = 1.0", "t_end = -1.0");
-        let e = Scene::from_toml(&bad).unwrap_err().to_string();
+        let e = Scene::from_toml(&patched("t_end = 1.0", "t_end = -1.0"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("run.t_end") && e.contains("-1"), "{e}");
-        let bad = GOOD.replace("gamma = 1.6666666666666667", "gamma = 0.5");
-        let e = Scene::from_toml(&bad).unwrap_err().to_string();
+        let e = Scene::from_toml(&patched("gamma = 1.6666666666666667", "gamma = 0.5"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("eos.gamma") && e.contains("0.5"), "{e}");
-        let bad = GOOD.replace(
-            "viscosity = { type = \"none\" }",
-            "conductivity = 1.0\neos2 = 1",
+    }
+
+    #[test]
+    fn conductivity_needs_an_energy_equation() {
+        // With the adiabatic EOS of GOOD the conductivity is accepted ...
+        let s = edited(|t| {
+            table(t, "physics").insert("conductivity".into(), 1.0.into());
+        })
+        .unwrap();
+        assert_eq!(s.physics.conductivity, Some(1.0));
+        // ... with an isothermal one (no u) it is refused by the rule, which names the key.
+        let e = edited(|t| {
+            let ph = table(t, "physics");
+            ph.insert("conductivity".into(), 1.0.into());
+            let mut eos = toml::Table::new();
+            eos.insert("type".into(), "isothermal".into());
+            eos.insert("cs".into(), 1.0.into());
+            ph.insert("eos".into(), eos.into());
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("physics.conductivity") && e.contains("energy equation"),
+            "{e}"
         );
-        assert!(Scene::from_toml(&bad).is_err());
+        // A negative α_u with an energy equation is refused by the range check.
+        let e = edited(|t| {
+            table(t, "physics").insert("conductivity".into(), (-1.0).into());
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("physics.conductivity") && e.contains("-1"),
+            "{e}"
+        );
     }
 }

@@ -55,13 +55,11 @@ fn run_cshock(nx: usize, t_end: f64, x_max: f64, checkpoints: &[f64]) -> Vec<Vec
     all
 }
 
-#[test]
-fn cshock_ci_size() {
-    // n_x = 20 (dx = 2e5, 1/10 of Phantom's resolution) to t = 1.5e6 with x_max = 9.6e6 (the
-    // inflowing boundary zone is then still 3.4e5 beyond the compared window): 13 824 particles,
-    // 321 steps. Not the ~20 s of a CI test: 385 s on this shared 2-core machine at load ~7 (the
-    // box must hold the gas that flows in at 4.45 while the shock moves out at 0.53).
-    let e = run_cshock(20, 1.5e6, 9.6e6, &[1e6]);
+/// Run n_x to t = 1.5e6 with a checkpoint at 1e6 and check the physics (shock speed, mirror
+/// symmetry, C-shock resolved well below a jump's error, the formation transient leaving) and the
+/// L2 errors at 1.5e6 against `bound` (regression locks, see the call sites).
+fn check_cshock(nx: usize, x_max: f64, bound: [f64; 4]) {
+    let e = run_cshock(nx, 1.5e6, x_max, &[1e6]);
     let (e1, e2) = (&e[0], &e[1]);
     let l2 = |e: &[(String, f64)]| ["L2_rho", "L2_vx", "L2_vy", "L2_By"].map(|k| get(e, k));
     let (a, b) = (l2(e1), l2(e2));
@@ -79,7 +77,7 @@ fn cshock_ci_size() {
     // What an ideal-MHD jump (no ambipolar structure: a step at the midpoint) would score against
     // the profile over the same window, weighted by ρ like the particles: the run must resolve
     // the C-shock well below that.
-    let prof = spmhd::setups::cshock::reference(&cshock_scene(20, 1.5e6, 9.6e6).physics).unwrap();
+    let prof = spmhd::setups::cshock::reference(&cshock_scene(nx, 1.5e6, x_max).physics).unwrap();
     let lo = spmhd::setups::cshock::WINDOW
         .0
         .max(spmhd::setups::cshock::CENTRE_EXCLUDED - xr);
@@ -96,7 +94,7 @@ fn cshock_ci_size() {
     }
     let step = step.map(|x| (x / w).sqrt());
     eprintln!("a step at the midpoint would score {step:.4?}");
-    // Measured (this test, 2 threads, 385 s on the loaded 2-core machine): t = 1e6: 8.798e-1,
+    // Measured (n_x = 20, 2 threads, 385 s on the loaded 2-core machine): t = 1e6: 8.798e-1,
     // 4.822e-1, 2.132e-1, 3.544e-1; t = 1.5e6: 4.498e-1, 3.637e-1, 2.140e-1, 3.866e-1 (ρ, v_x,
     // v_y, B_y; the jumps are 7.0, 4.36, 0.84, 5.9); shock speed 0.5335. At n_x = 30
     // (`cshock_scene_size`): t = 1e6: 4.720e-1, 3.079e-1, 1.289e-1, 2.156e-1; t = 1.5e6:
@@ -110,7 +108,6 @@ fn cshock_ci_size() {
     // downstream v_y still carries the collision's transient, and a step scores only 0.141), so
     // it is only bounded. ρ and v_x must also fall from t = 1e6 to 1.5e6 as the formation
     // transient leaves the window.
-    let bound = [0.56, 0.45, 0.27, 0.48];
     for q in 0..4 {
         assert!(b[q] <= bound[q], "L2 {q}: {:.4e} > {:.2e}", b[q], bound[q]);
     }
@@ -126,7 +123,21 @@ fn cshock_ci_size() {
 }
 
 #[test]
-#[ignore = "the scene's size (n_x = 30, t = 1.5e6): minutes; run with --ignored to re-measure"]
+#[ignore = "slow physics: .ci/run runs these with --ignored"]
+fn cshock_ci_size() {
+    // n_x = 20 (dx = 2e5, 1/10 of Phantom's resolution) to t = 1.5e6 with x_max = 9.6e6 (the
+    // inflowing boundary zone is then still 3.4e5 beyond the compared window): 13 824 particles,
+    // 321 steps. Not the ~20 s of a CI test: 385 s on this shared 2-core machine at load ~7 (the
+    // box must hold the gas that flows in at 4.45 while the shock moves out at 0.53).
+    // Regression lock: the n_x = 20 figures + 25 % (`check_cshock`'s comment); the physical
+    // bounds are the speed, symmetry and half-a-step checks inside.
+    check_cshock(20, 9.6e6, [0.56, 0.45, 0.27, 0.48]);
+}
+
+#[test]
+#[ignore = "the scene's size (n_x = 30, t = 1.5e6): many minutes; run with --ignored to re-measure"]
 fn cshock_scene_size() {
-    run_cshock(30, 1.5e6, 9.3e6, &[1e6]);
+    // The scene's resolution; the same physical checks. Regression lock: the n_x = 30 figures
+    // measured with this checkpoint sequence (4.610e-1, 2.465e-1, 1.533e-1, 2.523e-1) + 25 %.
+    check_cshock(30, 9.3e6, [0.58, 0.31, 0.19, 0.32]);
 }

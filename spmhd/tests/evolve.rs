@@ -112,7 +112,7 @@ fn circular_alfven_wave_after_one_period() {
     // Exact solution: B_y = 0.1 sin(2π(x + t)); after one period the wave is back where it
     // started. Non-dissipative (α = 0, β = 0, α_B = 0, no cleaning): L1(B_y) and total energy
     // conservation |ΔE/E|; dissipative (Cullen–Dehnen, Price 2018 resistivity, cleaning): L1 only.
-    // Tolerances: ~1.3× the figures measured when the test was written (1.47e-2, 6.87e-3,
+    // Tolerances (regression locks, beside the physical check that the error falls with resolution): ~1.3× the figures measured when the test was written (1.47e-2, 6.87e-3,
     // 7.06e-3 dissipative); the error must also fall with resolution.
     let mut l1s = Vec::new();
     for (nx, dissipative, tol_l1) in [(16, false, 1.9e-2), (32, false, 9e-3), (32, true, 9.5e-3)] {
@@ -173,11 +173,12 @@ fn restart_from_dump_reproduces_the_run_bitwise() {
 }
 
 #[test]
+#[ignore = "slow physics: .ci/run runs these with --ignored"]
 fn brio_wu_l1_errors_at_two_resolutions() {
     // Brio & Wu shock tube at t = 0.1 against the 1D reference (`setups/mhd1d.rs`), cubic kernel
     // with h_fact 1.5 (≈113 neighbours, as Phantom's shock builds; see shock_tube.rs for why),
     // Cullen–Dehnen viscosity, conductivity α_u = 1, Price 2018 resistivity, cleaning. L1 over
-    // |x| < ½. Tolerances ~1.3× the figures measured when written (nx 32: ρ 3.55e-2, v_x 5.92e-2,
+    // |x| < ½. Tolerances (regression locks; the physical bound is the order below) ~1.3× the figures measured when written (nx 32: ρ 3.55e-2, v_x 5.92e-2,
     // B_y 8.63e-2; nx 64: ρ 2.25e-2, v_x 3.15e-2, B_y 5.03e-2); ρ must converge with order ≥ 0.5.
     let text = r#"
 [setup]
@@ -227,9 +228,10 @@ t_end = 0.1
 }
 
 #[test]
+#[ignore = "slow physics: .ci/run runs these with --ignored"]
 fn sod_hydro_scene_allocates_no_mhd_and_matches_the_reference() {
     // Hydrodynamic scene: no [physics.mhd] → no MHD arrays. L1(ρ) against the reference at
-    // t = 0.2 at nx = 32 and 64 with h_fact 1.5; tolerances 1.3× the figures measured when
+    // t = 0.2 at nx = 32 and 64 with h_fact 1.5; tolerances (regression locks) 1.3× the figures measured when
     // written (1.58e-2, 1.03e-2), order ≥ 0.4 (measured 0.62). With h_fact 1.2 the plateau is
     // biased and L1 stalls at ~2.4e-2 (see shock_tube.rs).
     let text = r#"
@@ -308,9 +310,10 @@ fn velocity_iteration_converges() {
 }
 
 #[test]
+#[ignore = "slow physics: .ci/run runs these with --ignored"]
 fn ryu_jones_2a_l1_errors_at_two_resolutions() {
     // Ryu & Jones 2a (seven waves) at t = 0.2 against the 1D reference, same physics as Brio–Wu.
-    // h_fact 1.5. Tolerances ~1.3× the figures measured when written (nx 32: ρ 4.59e-2,
+    // h_fact 1.5. Tolerances (regression locks; the physical bound is the order below) ~1.3× the figures measured when written (nx 32: ρ 4.59e-2,
     // v_x 4.30e-2, B_y 4.29e-2; nx 64: ρ 3.10e-2, v_x 2.65e-2, B_y 2.81e-2); ρ order ≥ 0.4
     // (measured 0.57).
     let text = r#"
@@ -363,7 +366,7 @@ fn standing_alfven_wave_in_the_close_packed_box() {
     // The wave-damping box of spec §9.1(a) without any dissipation (Wendland C4, isothermal
     // c_s = 1, B = x̂, v_z = 0.01 sin 2πx, α = 0, α_B = 0, no cleaning), n_x = 16 (3 840
     // particles): B_z,rms(t) against the exact (0.01/√2)|sin 2πt| over a quarter period, as
-    // Phantom's L2 over steps. Tolerance 1.3× the value measured when written (6.03e-5; Phantom's
+    // Phantom's L2 over steps. Tolerance (a regression lock) 1.3× the value measured when written (6.03e-5; Phantom's
     // damped-wave test at n_x 32 allows 7.15e-5).
     let text = r#"
 [setup]
@@ -404,7 +407,7 @@ t_end = 0.25
 fn ryu_jones_1a_with_boundary_particles() {
     // Colliding flows (v = ±10) in an open tube with boundary particles at |x| > 1.5, t = 0.08,
     // nx = 32 (8 192 particles), h_fact 1.5. Boundary particles must keep their velocity exactly;
-    // L1 errors against the reference, tolerances 1.3× the figures measured when written
+    // L1 errors against the reference, tolerances (regression locks) 1.3× the figures measured when written
     // (ρ 1.62e-1, v_x 4.67e-1, B_y 2.68e-1; with h_fact 1.2 they were 3.31e-1, 1.03, 5.08e-1).
     let text = r#"
 [setup]

@@ -600,13 +600,14 @@ fn hall_shock_scene(nx: usize, t_end: f64) -> Scene {
 }
 
 #[test]
+#[ignore = "slow physics: .ci/run runs these with --ignored"]
 fn hall_shock_ci_size() {
     // Spec §9.1(b) with Phantom's setup at n_x = 16 (half Phantom's 32) and t = 0.5 (250 fixed
     // steps of 2e-3 instead of 500): the run fails if the computed dt ever drops below 2e-3
     // (Simulation::advance). Phantom's full-size tolerances are L2(ρ, v_x, B_y) ≤ 2.1e-2, 3.1e-2,
     // 1.1e-1 (the full size is the scene `examples/scenes/hall_shock.toml`, spmhd/BENCHMARKS.md).
     // At this size the errors were measured at 4.61e-2, 6.12e-2, 1.78e-1 against the initial
-    // step's 4.59e-2, 1.44e-1, 2.23e-1; the bounds are those + 10 % (5.1e-2, 6.8e-2, 1.95e-1).
+    // step's 4.59e-2, 1.44e-1, 2.23e-1; the bounds (regression locks) are those + 10 % (5.1e-2, 6.8e-2, 1.95e-1).
     // v_x and B_y must also beat the initial step; ρ does not here (at half the time and half the
     // resolution the run's ρ error equals the unevolved step's), so it is only bounded.
     // Run-anchored (reference moved to the run's ρ midpoint): measured shock_shift = −6.22e-3,
@@ -695,10 +696,11 @@ fn hall_shock_ci_size() {
     // Run-anchored comparison. (1) The shift is the anchoring's ambiguity, not a displaced shock:
     // measured −6.2e-3 here (0.13 dx_L), and Phantom's own table sits +3.7e-3 from our
     // mass-anchored one at full size; half a left spacing (0.023) would mean the run's shock, or
-    // the crossing measurement, is off by more than the resolution. (2) Minkowski: over the same
-    // particles |L2(T_run − q) − L2(T_mass − q)| ≤ L2(T_run − T_mass), with T_run rebuilt here
-    // from the reported shift: it fails if the run-anchored L2 were not scored against the
-    // profile moved by `shock_shift` (or not over the same particles).
+    // the crossing measurement, is off by more than the resolution. (2) The run-anchored L2 is
+    // the particles scored against the profile moved by the reported `shock_shift`: the test scores
+    // them itself (its own loop over the compared particles) and must find the reported figures to
+    // rounding. (A triangle inequality between the two anchorings, checked before, holds for any
+    // table near the mass-anchored one and could not catch a wrong shift.)
     use spmhd::reference::hall_shock::{spec_profile, HallTable};
     let dx_l = 0.75 / 16.0;
     assert!(
@@ -706,35 +708,33 @@ fn hall_shock_ci_size() {
         "shock_shift {shift:.4e} not within half a left spacing {:.4e}",
         0.5 * dx_l
     );
-    let prof = spec_profile(1e-4);
-    let (tm, tr) = (
-        HallTable::from_profile(&prof),
-        HallTable::from_profile(&prof.shifted(shift)),
-    );
-    let (mut dd, mut n) = ([0.0; 3], 0usize);
-    for i in 0..sim.particles.len() {
-        let x = sim.particles.x[i][0];
-        if !sim.particles.fixed[i] && x > 0.0 && x < 0.49 {
-            let (a, b) = (tm.phantom_interp(x), tr.phantom_interp(x));
-            dd[0] += (a.0 - b.0).powi(2);
-            dd[1] += (a.1 - b.1).powi(2);
-            dd[2] += (a.2 - b.2).powi(2);
+    assert_eq!(shift, x_run - x_ref);
+    let tr = HallTable::from_profile(&spec_profile(1e-4).shifted(shift));
+    let p = &sim.particles;
+    let m = p.mhd.as_ref().unwrap();
+    let (mut s2, mut n) = ([0.0; 3], 0usize);
+    for i in 0..p.len() {
+        let x = p.x[i][0];
+        if !p.fixed[i] && x > 0.0 && x < 0.49 {
+            let (r, v, b) = tr.phantom_interp(x);
+            s2[0] += (r - p.rho[i]).powi(2);
+            s2[1] += (v - p.v[i][0]).powi(2);
+            s2[2] += (b - m.b[i][1]).powi(2);
             n += 1;
         }
     }
     assert_eq!(n as f64, err(&sim, "compared_particles"));
-    let dd = dd.map(|d| (d / n as f64).sqrt());
+    let mine = s2.map(|d| (d / n as f64).sqrt());
     eprintln!(
-        "L2 between the two tables over the compared particles: {:.4e}, {:.4e}, {:.4e}",
-        dd[0], dd[1], dd[2]
+        "run-anchored L2 scored by the test: {:.4e}, {:.4e}, {:.4e}",
+        mine[0], mine[1], mine[2]
     );
     for k in 0..3 {
         assert!(
-            (er[k] - e[k]).abs() <= dd[k] * (1.0 + 1e-12),
-            "quantity {k}: |{:.4e} − {:.4e}| > {:.4e}",
+            (er[k] - mine[k]).abs() <= 1e-12 * mine[k],
+            "quantity {k}: reported {:.6e}, scored against the shifted profile {:.6e}",
             er[k],
-            e[k],
-            dd[k]
+            mine[k]
         );
     }
     assert!(

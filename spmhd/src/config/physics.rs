@@ -241,3 +241,22 @@ impl Mhd {
         self.resistivity.needs_gradb()
     }
 }
+
+impl From<&Physics> for crate::state::Storage {
+    /// The arrays a scene's physics needs (and nothing else).
+    fn from(physics: &Physics) -> Self {
+        crate::state::Storage {
+            energy: physics.eos.has_energy(),
+            alpha0: match physics.viscosity {
+                Viscosity::CullenDehnen { alpha_max, .. } => Some(alpha_max),
+                _ => None,
+            },
+            mhd: physics.mhd.as_ref().map(|m| crate::state::MhdStorage {
+                gradb: m.needs_gradb(),
+                cleaning: m.cleaning.is_some(),
+                eta: m.nonideal.is_some(),
+                network: m.nonideal.as_ref().is_some_and(|ni| ni.uses_network()),
+            }),
+        }
+    }
+}

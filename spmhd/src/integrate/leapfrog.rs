@@ -9,7 +9,7 @@
 //!   diffuse (only with `integrator = "sts"` or `"rkl2"`), between the first kick and the drift:
 //!   the Ohmic + ambipolar part, left out of the force loop, advances B/ρ (and u) over dt at x^n
 //!   with the last evaluation's neighbour list and dt_diff = min(dt_O, dt_A), by AAG96 Chebyshev
-//!   sub-steps or RKL2 stages (spec §7; `nonideal::diffuse`). Between the two half kicks the
+//!   sub-steps or RKL2 stages (spec §7; `integrate::split`). Between the two half kicks the
 //!   splitting is symmetric (a Lie split after the step gave 3–5× the explicit error on the
 //!   ambipolar wave). Hall is never split. Unlike Phantom's former STS, each sub-step evaluates
 //!   only the diffusion operator, not all the physics.
@@ -133,7 +133,7 @@ fn diffuse_split(p: &mut Particles, domain: &Domain, physics: &Physics, dt: f64)
     let n = crate::with_kernel!(
         physics.kernel,
         K,
-        crate::nonideal::diffuse::<K>(p, &cache.list, domain, ni, dt, cache.dt_diff)?
+        super::split::diffuse::<K>(p, &cache.list, domain, ni, dt, cache.dt_diff)?
     );
     crate::sph::density::recover_b(p);
     Ok(n)

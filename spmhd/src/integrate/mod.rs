@@ -1,6 +1,8 @@
 //! Time integration: the KDK leapfrog with the velocity iteration ([`leapfrog`]) and the
-//! super-timestepping integrators of the split diffusion ([`sts`]: AAG96, RKL2).
+//! super-timestepping integrators ([`sts`]: AAG96, RKL2) that advance the split
+//! non-ideal diffusion ([`split`]).
 pub mod leapfrog;
+pub mod split;
 pub mod sts;
 
 pub use leapfrog::{step, StepInfo, MAX_VITER};

@@ -304,7 +304,7 @@ mod tests {
             .collect();
         let h: Vec<f64> = (0..x.len()).map(|i| 0.05 + 0.05 * (i % 3) as f64).collect();
         let cl = <CellList as NeighbourSearch>::build(&x, &d, 0.3, 0.05).unwrap();
-        let list = cl.gather(&x, &h, 2.0, &ActiveSet::all(x.len()));
+        let list = cl.gather(&x, &h, 2.0, ActiveSet::all(x.len()).iter());
         let mut pairs = 0;
         for a in 0..x.len() {
             let mut got: Vec<u32> = list.of(a).to_vec();

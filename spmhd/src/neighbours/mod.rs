@@ -12,7 +12,6 @@ pub(crate) use list::concat_par;
 pub use list::NeighbourList;
 
 use crate::error::Result;
-use crate::state::ActiveSet;
 use crate::vec3::Vec3;
 
 /// A fixed-radius neighbour search over one set of positions.
@@ -29,14 +28,20 @@ pub trait NeighbourSearch: Sized + Sync {
     /// sums over the result are reproducible).
     fn for_each_within<F: FnMut(usize, Vec3, f64)>(&self, p: Vec3, radius: f64, f: F);
 
-    /// The CSR list {j ≠ a : |x_a − x_j| < `factor` h_a} of every a in `active`, in that order.
-    fn gather(&self, x: &[Vec3], h: &[f64], factor: f64, active: &ActiveSet) -> NeighbourList {
+    /// The CSR list {j ≠ a : |x_a − x_j| < `factor` h_a} of every a in `active` (an active set's
+    /// `iter()`), row k for the k-th active particle.
+    fn gather(
+        &self,
+        x: &[Vec3],
+        h: &[f64],
+        factor: f64,
+        active: impl IntoIterator<Item = usize>,
+    ) -> NeighbourList {
         let mut list = NeighbourList {
-            start: Vec::with_capacity(active.len() + 1),
+            start: vec![0],
             j: Vec::new(),
         };
-        list.start.push(0);
-        for a in active.iter() {
+        for a in active {
             self.for_each_within(x[a], factor * h[a], |j, _, _| {
                 if j != a {
                     list.j.push(j as u32);

@@ -28,5 +28,5 @@ pub mod split;
 pub mod terms;
 
 pub use eta::{eta_code_law, temperature, update_eta};
-pub use split::{diffuse, super_steps, SplitDiffusion};
+pub use split::SplitDiffusion;
 pub use terms::{d_vector, heating, timesteps};

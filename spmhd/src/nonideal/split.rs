@@ -1,9 +1,7 @@
-//! The operator-split Ohmic + ambipolar update integrated by STS or RKL2 (`integrate::sts`).
+//! The operator-split Ohmic + ambipolar operator L(y) that STS or RKL2 integrate (`integrate::split`).
 use super::eta::eta_code_law;
 use super::terms::{d_vector, heating, pair_induction};
-use crate::config::nonideal::{Integrator, NonIdeal, Terms};
-use crate::error::{invalid, Result};
-use crate::integrate::sts::{self, Diffusion};
+use crate::config::nonideal::{NonIdeal, Terms};
 use crate::kernel::Kernel;
 use crate::neighbours::{Domain, NeighbourList};
 use crate::state::Particles;
@@ -27,6 +25,9 @@ pub struct SplitDiffusion<'a, K: Kernel> {
     /// F_a/(ρ_a²) factor pieces: h⁻¹, C/(h⁴ Ω).
     hinv: Vec<f64>,
     fnorm: Vec<f64>,
+    /// Scratch of `rate`, allocated once: B = ρ y and (J, D, η) per particle.
+    b: Vec<Vec3>,
+    jd: Vec<(Vec3, Vec3, [f64; 3])>,
     pub evaluations: usize,
     _k: std::marker::PhantomData<K>,
 }
@@ -51,6 +52,8 @@ impl<'a, K: Kernel> SplitDiffusion<'a, K> {
             terms: ni.terms(),
             hinv,
             fnorm,
+            b: vec![[0.0; 3]; p.len()],
+            jd: vec![([0.0; 3], [0.0; 3], [0.0; 3]); p.len()],
             evaluations: 0,
             _k: std::marker::PhantomData,
         }
@@ -73,44 +76,46 @@ impl<'a, K: Kernel> SplitDiffusion<'a, K> {
     }
 }
 
-impl<K: Kernel> Diffusion for SplitDiffusion<'_, K> {
-    fn rate(&mut self, y: &[f64], dydt: &mut [f64]) {
+impl<K: Kernel> SplitDiffusion<'_, K> {
+    /// dydt = L(y) (the struct docs); `integrate::sts` drives it through its `Diffusion` trait.
+    pub fn rate(&mut self, y: &[f64], dydt: &mut [f64]) {
         self.evaluations += 1;
         let p = self.p;
         let n = p.len();
         let rho = &p.rho;
-        let b: Vec<Vec3> = (0..n)
-            .into_par_iter()
-            .map(|i| scale([y[3 * i], y[3 * i + 1], y[3 * i + 2]], rho[i]))
-            .collect();
+        // The scratch is moved out for the parallel loops (no allocation) and back at the end.
+        let mut b = std::mem::take(&mut self.b);
+        let mut jd = std::mem::take(&mut self.jd);
+        b.par_iter_mut()
+            .enumerate()
+            .for_each(|(i, bi)| *bi = scale([y[3 * i], y[3 * i + 1], y[3 * i + 2]], rho[i]));
+        let b_ref = &b;
         let held = p.mhd.as_ref().map(|m| &m.eta).expect("MHD");
         let network = self.ni.uses_network();
         let use_ = [self.terms.ohm, false, self.terms.ambi];
         // J and D per particle.
-        let jd: Vec<(Vec3, Vec3, [f64; 3])> = (0..n)
-            .into_par_iter()
-            .map(|a| {
-                let mut j = [0.0; 3];
-                for &jj in self.list.of(a) {
-                    let bb = jj as usize;
-                    let dx = self.domain.nearest(sub(p.x[a], p.x[bb]));
-                    let r = norm2(dx).sqrt();
-                    let fa = self.f(a, r);
-                    if fa != 0.0 {
-                        let rhat = scale(dx, 1.0 / r);
-                        axpy(&mut j, p.m[bb] * fa, cross(sub(b[a], b[bb]), rhat));
-                    }
+        jd.par_iter_mut().enumerate().for_each(|(a, out)| {
+            let b = b_ref;
+            let mut j = [0.0; 3];
+            for &jj in self.list.of(a) {
+                let bb = jj as usize;
+                let dx = self.domain.nearest(sub(p.x[a], p.x[bb]));
+                let r = norm2(dx).sqrt();
+                let fa = self.f(a, r);
+                if fa != 0.0 {
+                    let rhat = scale(dx, 1.0 / r);
+                    axpy(&mut j, p.m[bb] * fa, cross(sub(b[a], b[bb]), rhat));
                 }
-                // J_a = (1/ρ_a) Σ m_b (B_a − B_b) × ∇_aW_ab with ∇_aW = r̂ F_a (Ω in F_a).
-                let j = scale(j, 1.0 / rho[a]);
-                let eta = if network {
-                    held[a]
-                } else {
-                    eta_code_law(&self.ni.eta, rho[a], norm2(b[a]).sqrt())
-                };
-                (j, d_vector(eta, j, b[a], use_), eta)
-            })
-            .collect();
+            }
+            // J_a = (1/ρ_a) Σ m_b (B_a − B_b) × ∇_aW_ab with ∇_aW = r̂ F_a (Ω in F_a).
+            let j = scale(j, 1.0 / rho[a]);
+            let eta = if network {
+                held[a]
+            } else {
+                eta_code_law(&self.ni.eta, rho[a], norm2(b[a]).sqrt())
+            };
+            *out = (j, d_vector(eta, j, b[a], use_), eta);
+        });
         let fixed = &p.fixed;
         let energy = self.energy;
         let terms = self.terms;
@@ -140,120 +145,7 @@ impl<K: Kernel> Diffusion for SplitDiffusion<'_, K> {
                 };
             });
         }
-    }
-}
-
-/// Number of equal super-steps dt is cut into: ⌈dt/(max_ratio dt_diff)⌉ (1 without a cap).
-pub fn super_steps(dt: f64, dt_diff: f64, max_ratio: Option<f64>) -> usize {
-    match max_ratio {
-        Some(r) if dt > r * dt_diff => (dt / (r * dt_diff)).ceil().min(1e6) as usize,
-        _ => 1,
-    }
-}
-
-/// Advance the Ohmic + ambipolar part by dt with STS or RKL2 (operator split, between the first
-/// kick and the drift, `integrate`), in [`super_steps`] equal super-steps under the cap in effect;
-/// `dt_diff` = min(dt_O, dt_A) of the last evaluation. Returns the number of evaluations of L.
-pub fn diffuse<K: Kernel>(
-    p: &mut Particles,
-    list: &NeighbourList,
-    domain: &Domain,
-    ni: &NonIdeal,
-    dt: f64,
-    dt_diff: f64,
-) -> Result<usize> {
-    if !dt_diff.is_finite() {
-        return Ok(0); // η = 0 everywhere: nothing to diffuse
-    }
-    let mut y;
-    let evals;
-    {
-        let mut op = SplitDiffusion::<K>::new(p, list, domain, ni);
-        y = op.pack();
-        let mut scr = sts::Scratch::default();
-        let map = |e: sts::StsError| {
-            invalid(
-                "physics.mhd.nonideal.integrator",
-                ni.integrator.name(),
-                &e.to_string(),
-            )
-        };
-        let pieces = super_steps(dt, dt_diff, ni.super_step_cap());
-        let dt_s = dt / pieces as f64;
-        for _ in 0..pieces {
-            match ni.integrator {
-                Integrator::Explicit => return Ok(0),
-                Integrator::Sts => {
-                    sts::sts_step(&mut op, &mut y, dt_s, dt_diff, &mut scr).map_err(map)?;
-                }
-                Integrator::Rkl2 => {
-                    let s = sts::rkl2_stages(dt_s, dt_diff).map_err(map)?;
-                    sts::rkl2_step(&mut op, &mut y, dt_s, s, &mut scr);
-                }
-            }
-        }
-        evals = op.evaluations;
-    }
-    let n = p.len();
-    if let Some(m) = p.mhd.as_mut() {
-        for i in 0..n {
-            m.b_rho[i] = [y[3 * i], y[3 * i + 1], y[3 * i + 2]];
-        }
-    }
-    if let Some(t) = p.thermal.as_mut() {
-        t.u.copy_from_slice(&y[3 * n..]);
-    }
-    Ok(evals)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::config::nonideal::RKL2_MAX_RATIO;
-
-    #[test]
-    fn super_step_cap_splits_the_step() {
-        assert_eq!(super_steps(10.0, 1.0, None), 1);
-        assert_eq!(super_steps(10.0, 1.0, Some(25.0)), 1);
-        assert_eq!(super_steps(100.0, 1.0, Some(25.0)), 4);
-        assert_eq!(super_steps(100.1, 1.0, Some(25.0)), 5);
-        let scene = |extra: &str| {
-            crate::scene::Scene::from_toml(&format!(
-                r#"
-[setup]
-type = "sine_decay"
-nx = 8
-slab = 6
-[physics]
-eos = {{ type = "isothermal", cs = 1.0 }}
-[physics.mhd.nonideal]
-eta = {{ type = "semi_constant", C_OR = 0.1 }}
-{extra}
-[run]
-t_end = 1.0
-"#
-            ))
-        };
-        let cap = |extra: &str| {
-            scene(extra)
-                .unwrap()
-                .physics
-                .mhd
-                .unwrap()
-                .nonideal
-                .unwrap()
-                .super_step_cap()
-        };
-        assert_eq!(cap("integrator = \"sts\""), None);
-        assert_eq!(cap("integrator = \"rkl2\""), Some(RKL2_MAX_RATIO));
-        assert_eq!(cap("integrator = \"sts\"\nmax_ratio = 5"), Some(5.0));
-        assert_eq!(
-            super_steps(1e9, 1.0, cap("integrator = \"rkl2\"\nmax_ratio = inf")),
-            1
-        );
-        let e = scene("integrator = \"rkl2\"\nmax_ratio = 0.5")
-            .unwrap_err()
-            .to_string();
-        assert!(e.contains("max_ratio") && e.contains("0.5"), "{e}");
+        self.b = b;
+        self.jd = jd;
     }
 }

@@ -1,7 +1,6 @@
 //! Equations of state: pressure P and sound speed c_s per particle (Phantom's cons2prim stage).
 //!
 //! Code units as in Phantom (spec §10): P in units of umass/(udist utime²), μ0 = 1.
-use crate::config::Physics;
 use crate::error::{invalid, Result, SpmhdError};
 use crate::state::Particles;
 use rayon::prelude::*;
@@ -134,8 +133,7 @@ impl Eos {
 }
 
 /// P and c_s per particle from the equation of state (Phantom's cons2prim, spec §2).
-pub fn equation_of_state(p: &mut Particles, physics: &Physics) -> Result<()> {
-    let eos = &physics.eos;
+pub fn equation_of_state(p: &mut Particles, eos: &Eos) -> Result<()> {
     let rho = &p.rho;
     let u = p.thermal.as_ref().map(|t| &t.u);
     p.pressure

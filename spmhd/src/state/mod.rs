@@ -4,7 +4,6 @@
 //!
 //! [`ActiveSet`] names the particles an evaluation updates (`evaluate`); the non-ideal per-particle
 //! state (nicil warm starts, the split-diffusion cache) is in [`nonideal`].
-use crate::config::{Physics, Viscosity};
 use crate::vec3::Vec3;
 
 mod active;
@@ -87,17 +86,38 @@ pub struct Particles {
     pub boundary_frozen: bool,
 }
 
+/// Which optional arrays a particle set holds (from the scene's physics: `config::Physics`
+/// converts into this, so the state does not depend on the configuration types).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Storage {
+    /// Thermal block (an energy equation).
+    pub energy: bool,
+    /// Cullen–Dehnen arrays with this initial α (None: constant or no viscosity).
+    pub alpha0: Option<f64>,
+    pub mhd: Option<MhdStorage>,
+}
+
+/// The optional parts of the MHD block.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MhdStorage {
+    /// |∇B| (Tricco & Price switch).
+    pub gradb: bool,
+    pub cleaning: bool,
+    /// η per particle (non-ideal MHD).
+    pub eta: bool,
+    /// nicil warm starts (network mode).
+    pub network: bool,
+}
+
 impl Particles {
-    /// Allocate for `n` particles with the storage that `physics` needs. Positions, velocities,
-    /// masses, h (and u, B/ρ where present) are then filled by a setup.
-    pub fn new(n: usize, physics: &Physics) -> Self {
+    /// Allocate for `n` particles with the given storage (`&Physics` converts). Positions,
+    /// velocities, masses, h (and u, B/ρ where present) are then filled by a setup.
+    pub fn new(n: usize, storage: impl Into<Storage>) -> Self {
+        let st: Storage = storage.into();
         let z3 = vec![[0.0; 3]; n];
         let z = vec![0.0; n];
-        let cd = matches!(physics.viscosity, Viscosity::CullenDehnen { .. });
-        let alpha0 = match physics.viscosity {
-            Viscosity::CullenDehnen { alpha_max, .. } => alpha_max,
-            _ => 0.0,
-        };
+        let cd = st.alpha0.is_some();
+        let alpha0 = st.alpha0.unwrap_or(0.0);
         Particles {
             x: z3.clone(),
             v: z3.clone(),
@@ -113,35 +133,23 @@ impl Particles {
             alpha: if cd { vec![alpha0; n] } else { Vec::new() },
             ddivvdt: if cd { z.clone() } else { Vec::new() },
             alpha_loc: if cd { z.clone() } else { Vec::new() },
-            thermal: physics.eos.has_energy().then(|| Thermal {
+            thermal: st.energy.then(|| Thermal {
                 u: z.clone(),
                 dudt: z.clone(),
             }),
-            mhd: physics.mhd.as_ref().map(|m| Magnetic {
+            mhd: st.mhd.map(|m| Magnetic {
                 b_rho: z3.clone(),
                 db_rho_dt: z3.clone(),
                 b: z3.clone(),
                 divb: z.clone(),
                 curlb: z3.clone(),
-                gradb: if m.needs_gradb() {
-                    z.clone()
-                } else {
-                    Vec::new()
-                },
-                cleaning: m.cleaning.as_ref().map(|_| Cleaning {
+                gradb: if m.gradb { z.clone() } else { Vec::new() },
+                cleaning: m.cleaning.then(|| Cleaning {
                     psi: z.clone(),
                     dpsidt: z.clone(),
                 }),
-                eta: if m.nonideal.is_some() {
-                    vec![[0.0; 3]; n]
-                } else {
-                    Vec::new()
-                },
-                network: m
-                    .nonideal
-                    .as_ref()
-                    .filter(|ni| ni.uses_network())
-                    .map(|_| NetworkState::default()),
+                eta: if m.eta { vec![[0.0; 3]; n] } else { Vec::new() },
+                network: m.network.then(NetworkState::default),
                 split: None,
             }),
             fixed: Vec::new(),
@@ -149,18 +157,15 @@ impl Particles {
         }
     }
 
-    /// Allocate the non-ideal storage `physics` needs if it is missing (a particle set read from a
-    /// version-2 dump, which holds neither η nor the ionisation warm start: that restarts cold).
-    pub fn ensure_nonideal(&mut self, physics: &Physics) {
+    /// Allocate the non-ideal storage that is missing (a particle set read from a version-2
+    /// dump, which holds neither η nor the ionisation warm start: that restarts cold).
+    pub fn ensure_nonideal(&mut self, storage: impl Into<Storage>) {
         let n = self.len();
-        if let (Some(m), Some(ni)) = (
-            self.mhd.as_mut(),
-            physics.mhd.as_ref().and_then(|m| m.nonideal.as_ref()),
-        ) {
-            if m.eta.len() != n {
+        if let (Some(m), Some(want)) = (self.mhd.as_mut(), storage.into().mhd) {
+            if want.eta && m.eta.len() != n {
                 m.eta = vec![[0.0; 3]; n];
             }
-            if ni.uses_network() && m.network.is_none() {
+            if want.network && m.network.is_none() {
                 m.network = Some(NetworkState::default());
             }
         }
