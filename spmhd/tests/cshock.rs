@@ -1,5 +1,7 @@
 //! The ambipolar C-shock (Mac Low et al. 1995; Phantom `nimhdshock` case 7, spec §9.3) at CI size
 //! against the steady profile of `setups::cshock_reference` (scene `examples/scenes/cshock.toml`).
+// Component and particle loops read like the equations (as in the crate).
+#![allow(clippy::needless_range_loop)]
 mod common;
 use common::*;
 use spmhd::scene::Scene;

@@ -3,6 +3,8 @@
 //! error e = max_a |numerical − exact| / max_a |exact| at two resolutions (n = 16³, 32³) and its
 //! convergence order log2(e16/e32); tolerances are stated per check (the SPH gradient errors are
 //! O((kh)²), kh = 2π·1.2/n).
+// Component and particle loops read like the equations (as in the crate).
+#![allow(clippy::needless_range_loop)]
 use spmhd::config::TimestepParams;
 use spmhd::config::{Cleaning, Mhd, Physics, Resistivity, Viscosity};
 use spmhd::evaluate::derivs;

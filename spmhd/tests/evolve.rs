@@ -1,5 +1,7 @@
 //! Time-integration tests: uniform motion (Phantom `test_step`), the circularly polarised Alfvén
 //! wave after one period (error and energy conservation), and exact restart from a dump.
+// Component and particle loops read like the equations (as in the crate).
+#![allow(clippy::needless_range_loop)]
 mod common;
 use common::*;
 use spmhd::config::TimestepParams;

@@ -9,6 +9,8 @@
 //! The test starts from b = ε e^{ikξ}, u = 0 (both branches excited), samples b_k at a fixed step
 //! Δt and recovers both frequencies by Prony's method: b_{n+2} = c_1 b_{n+1} + c_0 b_n (least
 //! squares over the run), whose characteristic roots are z_± = e^{−iω_± Δt}.
+// Component and particle loops read like the equations (as in the crate).
+#![allow(clippy::needless_range_loop)]
 use spmhd::scene::Scene;
 use spmhd::simulation::Simulation;
 use std::f64::consts::PI;

@@ -1,6 +1,8 @@
 //! Non-ideal MHD tests (spec §9.1 and issue 6): Ohmic decay of a sine mode against e^{−ηk²t},
 //! Phantom's wave damping by ambipolar diffusion in a CI-sized box, nicil's η through the pipeline,
 //! the heating/induction energy balance, and super-timestepping (stability and accuracy).
+// Component and particle loops read like the equations (as in the crate).
+#![allow(clippy::needless_range_loop)]
 mod common;
 use common::*;
 use spmhd::integrate::step;

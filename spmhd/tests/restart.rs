@@ -1,6 +1,8 @@
 //! Restarts of non-ideal runs from a dump continue bitwise (dump version 3): the split (STS,
 //! RKL2) runs need the last evaluation's neighbour list and dt_diff, the network runs each
 //! particle's nicil warm-start state.
+// Component and particle loops read like the equations (as in the crate).
+#![allow(clippy::needless_range_loop)]
 mod common;
 use spmhd::scene::Scene;
 use spmhd::simulation::Simulation;
