@@ -7,7 +7,11 @@
 //!            `nicil.F90`:2270-2284; C_diff = 0.12, C_Hall = 1/4π). With an operator-split
 //!            Ohmic/ambipolar integrator (STS, RKL2) dt_O and dt_A leave the step and only set
 //!            `diffusion` = min(dt_O, dt_A), the explicit limit of the sub-cycle (spec §7).
-//! The global step is the minimum over particles and limits, capped by dt_max.
+//! The global step is the minimum over particles and limits, capped by dt_max. "No limit" is
+//! `f64::INFINITY` everywhere (nicil's `timestep::timesteps` included), the identity of `min`.
+//! The coefficients (`c_cour`, `c_force`) are configuration (`config::TimestepParams`). Slot: the
+//! block-bin scheduler (per-particle dt → power-of-two bins → the `state::ActiveSet` due) will be a
+//! file here; the evaluation already takes the active set.
 
 /// Which limit set the step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
