@@ -17,10 +17,9 @@
 //! dump_interval = 0.5
 //! ```
 //! Unknown keys are errors; toml's message names the key, line and column.
+use crate::config::{Output, Physics, RunControl};
 use crate::error::{invalid, Result, SpmhdError};
-use crate::physics::Physics;
 use crate::setups::Setup;
-use crate::timestep::TimestepParams;
 use serde::{Deserialize, Serialize};
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -33,57 +32,6 @@ pub struct Scene {
     pub run: RunControl,
     #[serde(default)]
     pub output: Output,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RunControl {
-    pub t_end: f64,
-    /// Upper limit on dt (default: no limit).
-    #[serde(default)]
-    pub dt_max: Option<f64>,
-    /// Fixed dt instead of the computed one (the run stops with an error if the computed step is
-    /// ever smaller, as Phantom's fixed-step tests do).
-    #[serde(default)]
-    pub dt_fixed: Option<f64>,
-    /// Phantom's velocity iteration tolerance tol_v (absent: off).
-    #[serde(default)]
-    pub tol_v: Option<f64>,
-    #[serde(default)]
-    pub max_steps: Option<u64>,
-    #[serde(default)]
-    pub timestep: TimestepParams,
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Output {
-    /// Directory for the log and dumps (created).
-    #[serde(default = "default_dir")]
-    pub dir: String,
-    /// Simulated time between dumps (absent: only the final dump).
-    #[serde(default)]
-    pub dump_interval: Option<f64>,
-    /// Log every n-th step (default 1).
-    #[serde(default = "one")]
-    pub log_every: u64,
-}
-
-fn default_dir() -> String {
-    "out".into()
-}
-fn one() -> u64 {
-    1
-}
-
-impl Default for Output {
-    fn default() -> Self {
-        Output {
-            dir: default_dir(),
-            dump_interval: None,
-            log_every: 1,
-        }
-    }
 }
 
 impl Scene {
@@ -134,20 +82,7 @@ impl Scene {
                 "must be in (0, 1]",
             ));
         }
-        match &self.setup {
-            Setup::StandingAlfven { nx, .. }
-            | Setup::CircularAlfven { nx, .. }
-            | Setup::OrszagTang { nx, .. }
-            | Setup::CurrentLoop { nx, .. }
-            | Setup::SineDecay { nx, .. }
-            | Setup::ShockTube { nx, .. }
-            | Setup::HallShock { nx, .. }
-            | Setup::Cshock { nx, .. } => {
-                if *nx < 4 {
-                    return Err(invalid("setup.nx", nx, "must be ≥ 4"));
-                }
-            }
-        }
+        self.setup.validate()?;
         Ok(())
     }
 }
@@ -175,7 +110,7 @@ t_end = 1.0
         let m = s.physics.mhd.as_ref().unwrap();
         assert_eq!(
             m.resistivity,
-            crate::physics::Resistivity::TriccoPrice2013Averaged { alpha_max: 1.0 }
+            crate::config::Resistivity::TriccoPrice2013Averaged { alpha_max: 1.0 }
         );
         assert!(
             m.cleaning.is_none(),
@@ -184,19 +119,38 @@ t_end = 1.0
         assert_eq!(s.physics.kernel, crate::kernel::KernelKind::Cubic);
     }
 
+    /// `GOOD` with `from` replaced, which must occur (else the test would parse GOOD itself).
+    fn patched(from: &str, to: &str) -> String {
+        assert!(GOOD.contains(from), "`{from}` not in the test scene");
+        GOOD.replace(from, to)
+    }
+
+    /// `GOOD` parsed as a TOML table, edited by `edit`, and parsed as a scene.
+    fn edited(edit: impl FnOnce(&mut toml::Table)) -> Result<Scene> {
+        let mut t: toml::Table = toml::from_str(GOOD).unwrap();
+        edit(&mut t);
+        Scene::from_toml(&toml::to_string(&t).unwrap())
+    }
+
+    fn table<'a>(t: &'a mut toml::Table, key: &str) -> &'a mut toml::Table {
+        t.get_mut(key).and_then(|v| v.as_table_mut()).unwrap()
+    }
+
     #[test]
     fn unknown_key_is_named_with_its_line() {
         // Inside a tagged table (`[setup]`) toml points at the table's line ...
-        let bad = GOOD.replace("nx = 16", "nx = 16\nnz = 3");
-        let e = Scene::from_toml(&bad).unwrap_err().to_string();
+        let e = Scene::from_toml(&patched("nx = 16", "nx = 16\nnz = 3"))
+            .unwrap_err()
+            .to_string();
         eprintln!("{e}");
         assert!(
             e.contains("unknown field `nz`") && e.contains("line 2"),
             "{e}"
         );
         // ... and for a plain table too (toml 0.8 reports the table header line).
-        let bad = GOOD.replace("t_end = 1.0", "t_end = 1.0\nt_stop = 2.0");
-        let e = Scene::from_toml(&bad).unwrap_err().to_string();
+        let e = Scene::from_toml(&patched("t_end = 1.0", "t_end = 1.0\nt_stop = 2.0"))
+            .unwrap_err()
+            .to_string();
         eprintln!("{e}");
         assert!(
             e.contains("unknown field `t_stop`") && e.contains("line 12"),
@@ -206,16 +160,48 @@ t_end = 1.0
 
     #[test]
     fn invalid_value_is_named() {
-        let bad = GOOD.replace("t_end = 1.0", "t_end = -1.0");
-        let e = Scene::from_toml(&bad).unwrap_err().to_string();
+        let e = Scene::from_toml(&patched("t_end = 1.0", "t_end = -1.0"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("run.t_end") && e.contains("-1"), "{e}");
-        let bad = GOOD.replace("gamma = 1.6666666666666667", "gamma = 0.5");
-        let e = Scene::from_toml(&bad).unwrap_err().to_string();
+        let e = Scene::from_toml(&patched("gamma = 1.6666666666666667", "gamma = 0.5"))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("eos.gamma") && e.contains("0.5"), "{e}");
-        let bad = GOOD.replace(
-            "viscosity = { type = \"none\" }",
-            "conductivity = 1.0\neos2 = 1",
+    }
+
+    #[test]
+    fn conductivity_needs_an_energy_equation() {
+        // With the adiabatic EOS of GOOD the conductivity is accepted ...
+        let s = edited(|t| {
+            table(t, "physics").insert("conductivity".into(), 1.0.into());
+        })
+        .unwrap();
+        assert_eq!(s.physics.conductivity, Some(1.0));
+        // ... with an isothermal one (no u) it is refused by the rule, which names the key.
+        let e = edited(|t| {
+            let ph = table(t, "physics");
+            ph.insert("conductivity".into(), 1.0.into());
+            let mut eos = toml::Table::new();
+            eos.insert("type".into(), "isothermal".into());
+            eos.insert("cs".into(), 1.0.into());
+            ph.insert("eos".into(), eos.into());
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("physics.conductivity") && e.contains("energy equation"),
+            "{e}"
         );
-        assert!(Scene::from_toml(&bad).is_err());
+        // A negative α_u with an energy equation is refused by the range check.
+        let e = edited(|t| {
+            table(t, "physics").insert("conductivity".into(), (-1.0).into());
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("physics.conductivity") && e.contains("-1"),
+            "{e}"
+        );
     }
 }
