@@ -52,6 +52,7 @@ pub mod derivs;
 pub mod diagnostics;
 pub mod dump;
 pub mod eos;
+pub mod eos_barotropic;
 pub mod error;
 pub mod force;
 pub mod integrate;

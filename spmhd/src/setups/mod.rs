@@ -6,6 +6,7 @@ pub mod hall_shock_reference;
 pub mod lattice;
 pub mod mhd1d;
 pub mod shock_tube;
+pub mod sphere_in_box;
 pub mod vortices;
 pub mod waves;
 
