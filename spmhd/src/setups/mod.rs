@@ -1,6 +1,8 @@
 //! Initial conditions, one family per file, and the scene's `[setup]` table.
+pub mod collapse_ics;
 pub mod cshock;
 pub mod cshock_reference;
+pub mod freefall_reference;
 pub mod hall_shock;
 pub mod hall_shock_reference;
 pub mod lattice;
