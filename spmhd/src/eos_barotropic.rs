@@ -141,10 +141,10 @@ impl Piece {
         match self.law {
             Law::Isothermal { k } if self.lo == 0.0 => k * (rho / self.hi).ln(),
             Law::Isothermal { k } => k * (rho / self.lo).ln(),
-            Law::Transition { k2, s } if s == 0.0 => k2 * (rho / self.lo).ln(),
+            Law::Transition { k2, s: 0.0 } => k2 * (rho / self.lo).ln(),
             // (K₂/s)[1 − (ρ_T/ρ)^s]
             Law::Transition { k2, s } => -(k2 / s) * (-s * (rho / self.lo).ln()).exp_m1(),
-            Law::Polytrope { f, gamma } if gamma == 1.0 => f * (rho / self.lo).ln(),
+            Law::Polytrope { f, gamma: 1.0 } => f * (rho / self.lo).ln(),
             // (P/ρ − f)/(γ − 1)
             Law::Polytrope { f, gamma } => {
                 f * ((gamma - 1.0) * (rho / self.lo).ln()).exp_m1() / (gamma - 1.0)
@@ -406,6 +406,27 @@ impl BarotropicEos {
     }
 }
 
+/// Σ m u_b(ρ), the barotropic term of E_cons = E_kin + E_mag + E_pot + Σ m u_b(ρ) (spec §6.2);
+/// errors name the first particle with a bad density.
+pub fn barotropic_energy(eos: &BarotropicEos, mass: &[f64], rho: &[f64]) -> Result<f64> {
+    if mass.len() != rho.len() {
+        return Err(invalid(
+            "rho",
+            format!("{} values", rho.len()),
+            &format!("needs one per particle ({} masses)", mass.len()),
+        ));
+    }
+    let mut e = 0.0;
+    for (i, (m, r)) in mass.iter().zip(rho).enumerate() {
+        e += m * eos.u_b(*r).map_err(|_| crate::SpmhdError::BadParticle {
+            index: i,
+            what: "density",
+            value: *r,
+        })?;
+    }
+    Ok(e)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -625,6 +646,22 @@ mod tests {
             cgs.sound_speed(1e-11).unwrap()
         );
         assert!(rel(cgs.sound_speed(1e-11).unwrap(), want) < 1e-13);
+    }
+
+    #[test]
+    fn barotropic_energy_of_a_compression() {
+        // Compressing mass m from ρ_a to ρ_b isentropically does work m ∫ P/ρ² dρ: with all
+        // particles in one isothermal piece that is m K ln(ρ_b/ρ_a) exactly.
+        let e = anchor();
+        let m = vec![0.5; 4];
+        let (a, b) = (vec![1e-2; 4], vec![3e-2; 4]);
+        let de = barotropic_energy(&e, &m, &b).unwrap() - barotropic_energy(&e, &m, &a).unwrap();
+        let want = 2.0 * e.polyk() * 3f64.ln();
+        println!("ΔΣ m u_b = {de:.15e}, 2 K ln 3 = {want:.15e}");
+        assert!(rel(de, want) < 1e-14);
+        let err = barotropic_energy(&e, &m, &[1.0, 1.0, -1.0, 1.0]).unwrap_err();
+        assert!(err.to_string().contains("particle 2"), "{err}");
+        assert!(barotropic_energy(&e, &m, &[1.0]).is_err());
     }
 
     #[test]

@@ -19,6 +19,8 @@ use crate::vec3::Vec3;
 use serde::{Deserialize, Serialize};
 
 /// Phantom's π (`physcon.f90:23`), used in every set-up formula to reproduce Phantom's digits.
+// Deliberately not f64::consts::PI: the 1e-11 difference is what makes B_x = −9.11e-14 (§1.4).
+#[allow(clippy::approx_constant)]
 pub const PHANTOM_PI: f64 = 3.1415926536;
 /// Gravitational constant [cm³ g⁻¹ s⁻²] (`physcon.f90:35`).
 pub const G_CGS: f64 = 6.672041e-8;
@@ -176,7 +178,7 @@ impl ClosePacked {
             self.hi[1] - self.lo[1],
             self.hi[2] - self.lo[2],
         ];
-        if side.iter().any(|s| !(*s > 0.0)) {
+        if side.iter().any(|s| s.is_nan() || *s <= 0.0) {
             return Err(invalid(
                 "lattice box",
                 format!("{:?}..{:?}", self.lo, self.hi),
@@ -521,6 +523,22 @@ pub struct SphereInBoxDerived {
     pub com_shift: Vec3,
 }
 
+impl SphereInBoxDerived {
+    /// The run's `ieos = 8` in code units: K = c_s², K₂ = c_s,med², ρ_crit0 as read back from the
+    /// `.in` file (spec §1.6), other options at Phantom's defaults.
+    pub fn barotropic_eos(&self) -> Result<crate::eos_barotropic::BarotropicEos> {
+        crate::eos_barotropic::BarotropicEos::new(
+            &crate::eos_barotropic::BarotropicParams {
+                rho_crit0: self.rho_crit0_cgs_infile,
+                ..Default::default()
+            },
+            self.polyk,
+            self.polyk2,
+            self.units.density(),
+        )
+    }
+}
+
 /// The sphere-in-box particles (sphere first, then the medium) and its derived parameters.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SphereInBox {
@@ -838,19 +856,9 @@ mod tests {
         // Phantom's equilibrium is between the nominal densities: P_sphere = K ρ0 with K = c_s²,
         // P_box = K₂ ρ_med with K₂ = c_s² contrast. Evaluated through ieos = 8 with the set-up's
         // ρ_crit0 (as the run reads it): ρ0 is above ρ_crit0 (branch K), ρ_med below ρ_T (K₂).
-        use crate::eos_barotropic::{BarotropicEos, BarotropicParams};
         let s = sphere_in_box(&SphereInBoxParams::default()).unwrap();
         let d = &s.derived;
-        let eos = BarotropicEos::new(
-            &BarotropicParams {
-                rho_crit0: d.rho_crit0_cgs_infile,
-                ..Default::default()
-            },
-            d.polyk,
-            d.polyk2,
-            d.units.density(),
-        )
-        .unwrap();
+        let eos = d.barotropic_eos().unwrap();
         let (ps, pb) = (
             eos.pressure(d.rho_sphere).unwrap(),
             eos.pressure(d.rho_medium).unwrap(),
@@ -915,6 +923,37 @@ mod tests {
         // |L_xy| = 4.78e-5 and |Σ m v| = 3.633e-5 (spec, verified; 3-4 digits).
         assert!(rel(l[0].hypot(l[1]), 4.78e-5) < 5e-3);
         assert!(rel(mom, 3.633e-5) < 5e-4);
+    }
+
+    #[test]
+    fn order_of_operations_at_23076() {
+        // Spec §1.4 (verified at N = 23 076): after the COM shift 23 sphere particles lie outside
+        // R and do not rotate, 1 box particle lies inside and does; L_z = 9.79607e-2,
+        // |Σ m v| = 6.43e-5. These fix the order lattice → masses → COM reset → rotation.
+        let s = sphere_in_box(&SphereInBoxParams {
+            np: 15_000,
+            ..Default::default()
+        })
+        .unwrap();
+        let d = &s.derived;
+        let p = &s.particles;
+        let still = p.vel[..d.n_sphere]
+            .iter()
+            .filter(|v| norm2(**v) == 0.0)
+            .count();
+        let moving_box = p.vel[d.n_sphere..]
+            .iter()
+            .filter(|v| norm2(**v) > 0.0)
+            .count();
+        let lz = p.angular_momentum()[2];
+        let mom = norm2(p.momentum()).sqrt();
+        println!(
+            "N = {}: still {still}, rotating box {moving_box}, L_z {lz:.6e}, |Σmv| {mom:.3e}",
+            p.len()
+        );
+        assert_eq!((still, moving_box), (23, 1));
+        assert!(rel(lz, 9.79607e-2) < 5e-6);
+        assert!(rel(mom, 6.43e-5) < 1e-3);
     }
 
     #[test]
