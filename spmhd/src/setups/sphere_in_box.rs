@@ -395,6 +395,10 @@ pub struct SphereInBoxParams {
     /// h = h_fact (m/ρ)^{1/3} of the kernel (cubic: 1.2).
     #[serde(default = "default_hfact")]
     pub hfact: f64,
+    /// Ours, not Phantom's: the same cloud without the medium (isolated boundaries), every
+    /// particle rotating, for the angular-momentum check of issue 13. Default false.
+    #[serde(default)]
+    pub isolated: bool,
 }
 
 impl Default for SphereInBoxParams {
@@ -549,7 +553,8 @@ pub struct SphereInBox {
 /// Build Phantom's sphere-in-box in Phantom's order (spec §1.4): sphere lattice, box lattice
 /// outside R, equal masses m = M_s/N_s, centre-of-mass reset over all particles, then
 /// v = Ω ẑ × r for |r|² < R² measured after the shift, and B = B0 (sin θ_B, 0, cos θ_B) for every
-/// particle with B0 = M_s/(πR² μ (M/Φ)_crit). Phantom's π throughout.
+/// particle with B0 = M_s/(πR² μ (M/Φ)_crit). Phantom's π throughout. With `isolated` the medium
+/// is left out and every sphere particle rotates.
 pub fn sphere_in_box(p: &SphereInBoxParams) -> Result<SphereInBox> {
     p.validate()?;
     let units = CodeUnits::new(p.udist, p.umass)?;
@@ -589,15 +594,23 @@ pub fn sphere_in_box(p: &SphereInBoxParams) -> Result<SphereInBox> {
     let sphere = lattice_sphere(p.np, r)?;
     let n_sphere = sphere.points.len();
     let psep_box = sphere.delta_returned * p.density_contrast.powf(1.0 / 3.0);
-    let boxl = ClosePacked {
-        lo: box_lo,
-        hi: box_hi,
-        delta: psep_box,
-        periodic: true,
-        r_min: r,
-        r_max: f64::INFINITY,
-    }
-    .generate()?;
+    let boxl = if p.isolated {
+        LatticePoints {
+            points: Vec::new(),
+            n: [0; 3],
+            spacing: [psep_box; 3],
+        }
+    } else {
+        ClosePacked {
+            lo: box_lo,
+            hi: box_hi,
+            delta: psep_box,
+            periodic: true,
+            r_min: r,
+            r_max: f64::INFINITY,
+        }
+        .generate()?
+    };
     let n_box = boxl.points.len();
     let n = n_sphere + n_box;
     let m = p.totmass_sphere / n_sphere as f64;
@@ -617,7 +630,7 @@ pub fn sphere_in_box(p: &SphereInBoxParams) -> Result<SphereInBox> {
     let com_shift = parts.reset_centre_of_mass();
     let omega = p.angvel * units.utime;
     for (x, v) in parts.pos.iter().zip(parts.vel.iter_mut()) {
-        if crate::vec3::norm2(*x) < r * r {
+        if p.isolated || crate::vec3::norm2(*x) < r * r {
             *v = [-omega * x[1], omega * x[0], 0.0];
         }
     }
@@ -954,6 +967,32 @@ mod tests {
         assert_eq!((still, moving_box), (23, 1));
         assert!(rel(lz, 9.79607e-2) < 5e-6);
         assert!(rel(mom, 6.43e-5) < 1e-3);
+    }
+
+    #[test]
+    fn isolated_variant_rotates_as_a_solid_body() {
+        let s = sphere_in_box(&SphereInBoxParams {
+            isolated: true,
+            ..Default::default()
+        })
+        .unwrap();
+        let (d, p) = (&s.derived, &s.particles);
+        assert_eq!((p.len(), d.n_box), (32_799, 0));
+        assert!(rel(p.total_mass(), 1.0) < p.len() as f64 * f64::EPSILON);
+        assert!(p.vel.iter().all(|v| norm2(*v) > 0.0));
+        // Σ m Ω ẑ × r = Ω M ẑ × x_com = 0 after the COM reset, to round-off.
+        let mom = norm2(p.momentum()).sqrt();
+        let lz = p.angular_momentum()[2];
+        let lz_cont = 0.4 * 16.0 * d.omega;
+        // Bound on L_z as in the periodic test: 5(δ_s/2)/R for the ragged edge.
+        let bound = 2.5 * d.psep_sphere / 4.0;
+        println!(
+            "isolated: |Σmv| = {mom:.2e}, L_z/(2/5 M R² Ω) − 1 = {:.2e} (bound {bound:.2e})",
+            lz / lz_cont - 1.0
+        );
+        // Worst-case round-off: the reset leaves |x_com| ≤ N ε R, the sum adds N ε m Ω R per term.
+        assert!(mom < 2.0 * p.len() as f64 * f64::EPSILON * d.omega * 4.0);
+        assert!((lz / lz_cont - 1.0).abs() < bound);
     }
 
     #[test]
