@@ -168,22 +168,46 @@ pub fn uniform_sphere(p: &UniformSphereParams) -> Result<(IcParticles, IsolatedS
     Ok((parts, derived))
 }
 
-/// The Evrard sphere by the mass-coordinate stretch r = R (r₀/R)^{3/2} (module docs). The h
-/// guess scales the lattice's h_fact δ_n by (ρ_lattice/ρ(r))^{1/3} = (3r/(2R))^{1/3}, floored
-/// at a tenth of it for the innermost points (the density iteration converges it).
-pub fn evrard(p: &EvrardParams) -> Result<(IcParticles, IsolatedSphereDerived)> {
+/// A power-law sphere ρ = (3 − p) M/(4π R^{3−p} r^p) for r < R (p < 3; p = 1 Evrard, p = 2 the
+/// singular isothermal-like profile of issue 11's tree test), isolated, at rest or rotating.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PowerLawSphereParams {
+    #[serde(default = "np_default")]
+    pub np: usize,
+    #[serde(default = "one")]
+    pub mass: f64,
+    #[serde(default = "one")]
+    pub radius: f64,
+    /// p in ρ ∝ r^{−p}.
+    pub exponent: f64,
+    #[serde(default)]
+    pub omega: f64,
+    #[serde(default = "hfact")]
+    pub hfact: f64,
+}
+
+/// The power-law sphere by the mass-coordinate stretch: M(r)/M = (r/R)^{3−p} equated with the
+/// lattice's (r₀/R)³ gives r = R (r₀/R)^{3/(3−p)} (module docs). The h guess scales the lattice's
+/// h_fact δ_n by (ρ_lattice/ρ(r))^{1/3} = ((3/(3−p)) (r/R)^p)^{1/3}, floored at a tenth of it for
+/// the innermost points (the density iteration converges it). No u.
+/// Analytic: E_pot = −(3 − p)/(5 − 2p) M²/R (p < 5/2), I = (2/3)(3 − p)/(5 − p) M R².
+pub fn power_law_sphere(p: &PowerLawSphereParams) -> Result<(IcParticles, IsolatedSphereDerived)> {
     check_sphere(p.np, p.mass, p.radius, p.omega, p.hfact)?;
-    if !(p.u >= 0.0 && p.u.is_finite()) {
-        return Err(invalid("u", p.u, "must be ≥ 0 and finite (units of GM/R)"));
-    }
-    if !(p.gamma > 1.0 && p.gamma.is_finite()) {
-        return Err(invalid("gamma", p.gamma, "must be > 1"));
+    let q = p.exponent;
+    if !(q < 3.0 && q.is_finite()) {
+        return Err(invalid(
+            "exponent",
+            q,
+            "ρ ∝ r^{-p} needs p < 3 (finite mass)",
+        ));
     }
     let big_r = p.radius;
     let s = lattice_sphere(p.np, big_r)?;
     let n = s.points.len();
     let m = p.mass / n as f64;
     let h0 = p.hfact * s.delta_lattice;
+    let stretch = 3.0 / (3.0 - q);
     let mut pos = Vec::with_capacity(n);
     let mut h = Vec::with_capacity(n);
     for x in &s.points {
@@ -193,35 +217,60 @@ pub fn evrard(p: &EvrardParams) -> Result<(IcParticles, IsolatedSphereDerived)> 
             h.push(0.1 * h0);
             continue;
         }
-        let r = big_r * (r0 / big_r).powf(1.5);
+        let r = big_r * (r0 / big_r).powf(stretch);
         pos.push(scale(*x, r / r0));
-        h.push(h0 * (1.5 * r / big_r).cbrt().max(0.1));
+        h.push(h0 * (stretch * (r / big_r).powf(q)).cbrt().max(0.1));
     }
-    let u = p.u * p.mass / big_r;
     let mut parts = IcParticles {
         pos,
         vel: vec![[0.0; 3]; n],
         mass: vec![m; n],
         h,
         b: None,
-        u: Some(vec![u; n]),
+        u: None,
     };
     let com_shift = parts.reset_centre_of_mass();
     rotate(&mut parts, p.omega);
     let rho_mean = p.mass / (4.0 / 3.0 * PI * big_r.powi(3));
-    let inertia = p.mass * big_r * big_r / 3.0;
+    let inertia = 2.0 / 3.0 * (3.0 - q) / (5.0 - q) * p.mass * big_r * big_r;
     let derived = IsolatedSphereDerived {
         n,
         particle_mass: m,
         rho_mean,
         t_ff: (3.0 * PI / (32.0 * rho_mean)).sqrt(),
-        e_pot: -2.0 / 3.0 * p.mass * p.mass / big_r,
-        e_therm: u * p.mass,
+        e_pot: if q < 2.5 {
+            -(3.0 - q) / (5.0 - 2.0 * q) * p.mass * p.mass / big_r
+        } else {
+            f64::NEG_INFINITY
+        },
+        e_therm: 0.0,
         e_rot: 0.5 * inertia * p.omega * p.omega,
         l_z: inertia * p.omega,
         lattice_spacing: s.delta_lattice,
         com_shift,
     };
+    Ok((parts, derived))
+}
+
+/// The Evrard sphere: [`power_law_sphere`] with p = 1 (r = R (r₀/R)^{3/2}), u = `u`·GM/R.
+pub fn evrard(p: &EvrardParams) -> Result<(IcParticles, IsolatedSphereDerived)> {
+    if !(p.u >= 0.0 && p.u.is_finite()) {
+        return Err(invalid("u", p.u, "must be ≥ 0 and finite (units of GM/R)"));
+    }
+    if !(p.gamma > 1.0 && p.gamma.is_finite()) {
+        return Err(invalid("gamma", p.gamma, "must be > 1"));
+    }
+    let (mut parts, mut derived) = power_law_sphere(&PowerLawSphereParams {
+        np: p.np,
+        mass: p.mass,
+        radius: p.radius,
+        exponent: 1.0,
+        omega: p.omega,
+        hfact: p.hfact,
+    })?;
+    let u = p.u * p.mass / p.radius;
+    parts.u = Some(vec![u; parts.len()]);
+    derived.e_therm = u * p.mass;
     Ok((parts, derived))
 }
 
@@ -313,6 +362,71 @@ mod tests {
         assert!(mom < 1e-14 * omega);
     }
 
+    /// Binned density of a power-law sphere (M = R = 1) against ρ = (3 − p)/(4π r^p): equal-mass
+    /// shells r_k = (k/K)^{1/(3−p)}, each expecting N/K particles; the measured density is compared
+    /// with the exact shell average M_shell/V_shell. A lattice's count in a shell fluctuates less
+    /// than Poisson, so 3/√(N/K) bounds the relative error.
+    fn binned_profile_check(p: &IcParticles, d: &IsolatedSphereDerived, q: f64) {
+        let k_bins = 10;
+        let mut counts = vec![0usize; k_bins];
+        for x in &p.pos {
+            let k = (norm2(*x).sqrt().powf(3.0 - q) * k_bins as f64) as usize;
+            if k < k_bins {
+                counts[k] += 1;
+            }
+        }
+        let expect = d.n as f64 / k_bins as f64;
+        let bound = 3.0 / expect.sqrt();
+        let edge = |k: usize| (k as f64 / k_bins as f64).powf(1.0 / (3.0 - q));
+        for (k, c) in counts.iter().enumerate() {
+            let (r1, r2) = (edge(k), edge(k + 1));
+            let vol = 4.0 / 3.0 * PI * (r2.powi(3) - r1.powi(3));
+            let rho_bin = *c as f64 * d.particle_mass / vol;
+            let rho_exact = (r2.powf(3.0 - q) - r1.powf(3.0 - q)) / vol;
+            let err = rho_bin / rho_exact - 1.0;
+            let mid = 0.5 * (r1 + r2);
+            println!(
+                "p = {q}: shell {r1:.3}..{r2:.3}: ρ = {rho_bin:.5} vs {rho_exact:.5} \
+                 ((3−p)/(4πr^p) at mid {:.5}), rel {err:+.2e} (bound {bound:.2e})",
+                (3.0 - q) / (4.0 * PI * mid.powf(q))
+            );
+            assert!(err.abs() < bound, "shell {k}");
+        }
+    }
+
+    #[test]
+    fn power_law_r2_profile_and_inertia() {
+        // ρ ∝ r^{-2} (issue 11's centrally condensed tree test set), rotating.
+        let (p, d) = power_law_sphere(&PowerLawSphereParams {
+            np: 10_000,
+            mass: 1.0,
+            radius: 1.0,
+            exponent: 2.0,
+            omega: 0.2,
+            hfact: 1.2,
+        })
+        .unwrap();
+        binned_profile_check(&p, &d, 2.0);
+        // I = (2/9) M R² for p = 2. Edge raggedness: δ/2 in r₀ becomes (3/(3−p))δ/2 = 1.5δ in r
+        // at the edge, and I ∝ ∫ r² dm, dm ∝ r^{2−p} dr, weights a shell dr by (5 − p) dr/R:
+        // worst case 3·1.5δ/R = 4.5δ/R; 3σ over √N_surf asserted as for the uniform sphere.
+        let lz = p.angular_momentum()[2];
+        let err = lz / d.l_z - 1.0;
+        let sigma = 4.5 * d.lattice_spacing / (4.0 * PI / d.lattice_spacing.powi(2)).sqrt();
+        println!(
+            "p = 2: L_z/(I Ω) − 1 = {err:.2e} (3σ {:.2e}), E_pot analytic {}",
+            3.0 * sigma,
+            d.e_pot
+        );
+        assert!(err.abs() < 3.0 * sigma);
+        assert_eq!(d.e_pot, -1.0);
+        assert!(power_law_sphere(&PowerLawSphereParams {
+            exponent: 3.0,
+            ..toml::from_str("exponent = 1.0").unwrap()
+        })
+        .is_err());
+    }
+
     #[test]
     fn evrard_density_profile_and_energies() {
         let (p, d) = evrard(&EvrardParams::default()).unwrap();
@@ -328,36 +442,7 @@ mod tests {
         );
         // Radii never exceed R by more than the COM shift.
         assert!(rmax <= 1.0 + norm2(d.com_shift).sqrt() + 1e-12);
-        // Binned density against ρ = 1/(2πr): equal-mass bins by construction of M(r) = r²,
-        // i.e. shells r_k = √(k/K), each expecting N/K particles; the measured count is compared
-        // with the shell average of 1/(2πr) (exact: M_shell/V_shell). A lattice's count in a
-        // shell fluctuates less than Poisson, so 3/√(N/K) bounds the relative error.
-        let k_bins = 10;
-        let mut counts = vec![0usize; k_bins];
-        for ri in &r {
-            let k = ((ri * ri) * k_bins as f64) as usize;
-            if k < k_bins {
-                counts[k] += 1;
-            }
-        }
-        let expect = n as f64 / k_bins as f64;
-        let bound = 3.0 / expect.sqrt();
-        for (k, c) in counts.iter().enumerate() {
-            let (r1, r2) = (
-                (k as f64 / k_bins as f64).sqrt(),
-                ((k + 1) as f64 / k_bins as f64).sqrt(),
-            );
-            let rho_bin =
-                *c as f64 * d.particle_mass / (4.0 / 3.0 * PI * (r2.powi(3) - r1.powi(3)));
-            let rho_exact = (r2 * r2 - r1 * r1) / (4.0 / 3.0 * PI * (r2.powi(3) - r1.powi(3)));
-            let err = rho_bin / rho_exact - 1.0;
-            println!(
-                "shell {r1:.3}..{r2:.3}: ρ = {rho_bin:.5} vs {rho_exact:.5} (1/(2πr) at mid \
-                 {:.5}), rel {err:+.2e} (bound {bound:.2e})",
-                evrard_density(1.0, 1.0, 0.5 * (r1 + r2))
-            );
-            assert!(err.abs() < bound, "shell {k}");
-        }
+        binned_profile_check(&p, &d, 1.0);
         // Point-mass potential against −(2/3)GM²/R: the Madelung offset 0.896 m²/a per particle
         // with the local a = (3m/(4πρ))^{1/3} sums to 0.896 M² N^{−2/3}/R × ⟨ρ^{1/3}⟩/ρ̄^{1/3},
         // and ⟨ρ^{1/3}⟩ over dm = 2r dr is 1.2(2π)^{−1/3}, so the ratio is 1.2(2/3)^{1/3} = 1.048:
@@ -382,9 +467,10 @@ mod tests {
         .unwrap();
         let l = p.angular_momentum();
         // L_z = (1/3) M R² Ω for ρ ∝ 1/r (I = (2/3)∫ r² dm, dm = 2Mr dr/R²). The stretch maps the
-        // ragged lattice edge (δ/2) to 1.5 δ/2 in r, weighted by r⁴ dm ∝ r⁵ dr → 6·0.75δ/R bound.
+        // ragged lattice edge (δ/2) to 1.5δ/2 in r, and r² dm ∝ r³ dr weights a shell dr by
+        // 4 dr/R: worst case 3δ/R.
         // Statistical estimate as for the uniform sphere: that over √N_surf, 3σ asserted.
-        let bound = 4.5 * d.lattice_spacing;
+        let bound = 3.0 * d.lattice_spacing;
         let sigma = bound / (4.0 * PI / d.lattice_spacing.powi(2)).sqrt();
         let err = l[2] / d.l_z - 1.0;
         println!(
