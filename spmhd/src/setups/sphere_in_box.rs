@@ -740,6 +740,62 @@ mod tests {
     }
 
     #[test]
+    fn periodic_box_lattice_stacks_across_the_boundaries() {
+        // With n_y even and n_z a multiple of 3 the ABC stacking continues through the periodic
+        // faces: no point has a minimum-image neighbour closer (or farther) than the interior
+        // points' nearest neighbours. A broken stacking would put two rows Δy = 0.87δ or two
+        // layers Δz = 0.82δ apart with equal offsets, below the interior nearest distance.
+        let delta = 0.4 * 30f64.powf(1.0 / 3.0);
+        let lat = ClosePacked {
+            lo: [-8.0; 3],
+            hi: [8.0; 3],
+            delta,
+            periodic: true,
+            r_min: 0.0,
+            r_max: f64::INFINITY,
+        }
+        .generate()
+        .unwrap();
+        assert_eq!(lat.n, [13, 14, 15]);
+        let pts = &lat.points;
+        let nn = |i: usize, image: bool| {
+            let mut best = f64::INFINITY;
+            for (j, q) in pts.iter().enumerate() {
+                if j == i {
+                    continue;
+                }
+                let mut d2 = 0.0;
+                for a in 0..3 {
+                    let mut dx = pts[i][a] - q[a];
+                    if image && dx.abs() > 8.0 {
+                        dx -= 16.0 * dx.signum();
+                    }
+                    d2 += dx * dx;
+                }
+                best = best.min(d2);
+            }
+            best.sqrt()
+        };
+        let (mut lo_in, mut hi_in) = (f64::INFINITY, 0.0f64);
+        let (mut lo_all, mut hi_all) = (f64::INFINITY, 0.0f64);
+        for (i, x) in pts.iter().enumerate() {
+            let d = nn(i, true);
+            lo_all = lo_all.min(d);
+            hi_all = hi_all.max(d);
+            if x.iter().all(|c| c.abs() < 8.0 - 2.0 * delta) {
+                let d0 = nn(i, false);
+                lo_in = lo_in.min(d0);
+                hi_in = hi_in.max(d0);
+            }
+        }
+        println!(
+            "nearest neighbours: interior {lo_in:.6}..{hi_in:.6}, all with images \
+             {lo_all:.6}..{hi_all:.6} (δ = {delta:.6})"
+        );
+        assert!(lo_all >= lo_in - 1e-12 && hi_all <= hi_in + 1e-12);
+    }
+
+    #[test]
     fn particle_counts_match_phantom_table() {
         // Spec §1.3 table: (np, n, N_s, box rows, N_b, N), all reproduced exactly.
         for (np, n, ns, rows, nb, ntot) in [
