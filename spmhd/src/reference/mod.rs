@@ -3,6 +3,7 @@
 //! C-shock ([`cshock`]); the two steady profiles are ODEs in x integrated with the one [`rk4`].
 //! Nothing here depends on the particles.
 pub mod cshock;
+pub mod freefall;
 pub mod hall_shock;
 pub mod mhd1d;
 

@@ -3,6 +3,7 @@
 //! viscosity and artificial conductivity are in the force loop (`force.rs`). A new equation of
 //! state is one variant of [`eos::Eos`] with its `pressure_soundspeed` arm (or, for a separate
 //! law such as a barotropic one, a file here plus that variant).
+pub mod barotropic;
 pub mod density;
 pub mod eos;
 pub mod viscosity;
