@@ -1,5 +1,7 @@
 //! Global diagnostics: energies and the divergence error h|∇·B|/|B| (Phantom's `.ev` quantities).
 use crate::state::Particles;
+
+pub mod thresholds;
 use crate::vec3::norm2;
 
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

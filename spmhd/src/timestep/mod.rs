@@ -9,9 +9,11 @@
 //!            `diffusion` = min(dt_O, dt_A), the explicit limit of the sub-cycle (spec §7).
 //! The global step is the minimum over particles and limits, capped by dt_max. "No limit" is
 //! `f64::INFINITY` everywhere (nicil's `timestep::timesteps` included), the identity of `min`.
-//! The coefficients (`c_cour`, `c_force`) are configuration (`config::TimestepParams`). Slot: the
-//! block-bin scheduler (per-particle dt → power-of-two bins → the `state::ActiveSet` due) will be a
-//! file here; the evaluation already takes the active set.
+//! The coefficients (`c_cour`, `c_force`) are configuration (`config::TimestepParams`). [`bins`] is
+//! the block-step scheduler (per-particle dt → power-of-two bins → the particles due); the
+//! evaluation already takes the active set.
+
+pub mod bins;
 
 /// Which limit set the step.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
