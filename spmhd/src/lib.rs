@@ -54,6 +54,7 @@ pub mod dump;
 pub mod eos;
 pub mod error;
 pub mod force;
+pub mod gravity;
 pub mod integrate;
 pub mod kernel;
 pub mod neighbours;

@@ -11,6 +11,8 @@ use crate::error::{Result, SpmhdError};
 use crate::vec3::Vec3;
 use serde::{Deserialize, Serialize};
 
+pub mod tree;
+
 /// The computational box. Periodic axes use `lo..hi`; open axes ignore them.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Domain {

@@ -1,0 +1,532 @@
+//! Tests of tree gravity against direct summation, analytic fields and the PM07 Lagrangian.
+use super::*;
+use crate::kernel::CubicM4;
+use crate::neighbours::tree::Tree;
+use crate::vec3;
+use std::f64::consts::PI;
+
+use super::problems::{sphere, uniform};
+
+fn open() -> Domain {
+    Domain {
+        lo: [-1.0; 3],
+        hi: [1.0; 3],
+        periodic: [false; 3],
+    }
+}
+
+fn errors(a: &[Vec3], aref: &[Vec3]) -> (f64, f64, f64) {
+    super::problems::relative_errors(a, aref)
+}
+
+fn net(m: &[f64], a: &[Vec3]) -> (f64, f64) {
+    let mut s = [0.0; 3];
+    let mut mag = 0.0;
+    for (m, a) in m.iter().zip(a) {
+        vec3::axpy(&mut s, *m, *a);
+        mag += m * vec3::norm2(*a).sqrt();
+    }
+    (vec3::norm2(s).sqrt(), mag)
+}
+
+fn tree_against_direct(condensed: bool) {
+    let n = 12_000;
+    let (x, m, h) = sphere(n, condensed, 17);
+    let d = open();
+    let all: Vec<usize> = (0..n).collect();
+    let g0 = Gravity::new(GravityParams::default()).unwrap();
+    let direct = g0.direct(&x, &m, &h, &d, None, &all).unwrap();
+    let (dnet, dmag) = net(&m, &direct.accel);
+    eprintln!(
+        "condensed {condensed}: direct |Σ m a|/Σ m|a| = {:.2e} (pairwise antisymmetric: tol 1e-13)",
+        dnet / dmag
+    );
+    assert!(dnet / dmag < 1e-13);
+    let tree = Tree::build(&x, &m, &h, &d).unwrap();
+    for theta in [0.3, 0.5, 0.7] {
+        let g = Gravity::new(GravityParams {
+            theta,
+            ..Default::default()
+        })
+        .unwrap();
+        let f = g.accelerations(&tree, None, &all).unwrap();
+        let (rms, p99, max) = errors(&f.accel, &direct.accel);
+        let (tnet, _) = net(&m, &f.accel);
+        let epot_t = f.potential_energy(&m);
+        let epot_d = direct.potential_energy(&m);
+        let de = (epot_t / epot_d - 1.0).abs();
+        // Bounds. Each accepted node's truncation (octupole and beyond) is ≤ ~θ³ of its monopole
+        // force (criterion s < θ d), so the 99th percentile stays below θ³ wherever the far-field
+        // forces do not cancel; the issue's goal is RMS ≤ 1e-3 at θ = 0.5. The net force is the
+        // sum of per-particle errors, which have no common sign: it is bounded by the mean error
+        // Σ m|δa|/Σ m|a| ≤ rms; near the centre forces cancel, so this is the physical bound we assert.
+        // E_pot: a sum of potentials whose errors are smaller than force errors by a further s/r;
+        // bounded by θ³/10.
+        eprintln!(
+            "condensed {condensed} θ = {theta}: rms {rms:.2e}, p99 {p99:.2e}, max {max:.2e} \
+             (tol p99 < θ³ = {:.3e}); |Σ m a|/Σ m|a| = {:.2e} (tol < rms); E_pot rel {de:.2e} \
+             (tol {:.1e}); {:.0} nodes + {:.0} pairs per particle",
+            theta.powi(3),
+            tnet / dmag,
+            theta.powi(3) / 10.0,
+            f.node_interactions as f64 / n as f64,
+            f.pair_interactions as f64 / n as f64
+        );
+        assert!(p99 < theta.powi(3));
+        assert!(tnet / dmag < rms);
+        assert!(de < theta.powi(3) / 10.0);
+        if theta == 0.5 {
+            assert!(
+                rms <= 1e-3,
+                "issue goal: rms ≤ 1e-3 at θ = 0.5, got {rms:.2e}"
+            );
+        }
+    }
+}
+
+#[test]
+fn tree_matches_direct_uniform_sphere() {
+    tree_against_direct(false);
+}
+
+#[test]
+fn tree_matches_direct_condensed_sphere() {
+    tree_against_direct(true);
+}
+
+/// Simple-cubic lattice sphere of radius `r` with spacing `dx`, total mass 1; zero-mass probes.
+fn lattice_sphere(nside: usize) -> (Vec<Vec3>, f64) {
+    let dx = 2.0 / nside as f64;
+    let mut x = Vec::new();
+    for i in 0..nside {
+        for j in 0..nside {
+            for k in 0..nside {
+                let p = [
+                    -1.0 + (i as f64 + 0.5) * dx,
+                    -1.0 + (j as f64 + 0.5) * dx,
+                    -1.0 + (k as f64 + 0.5) * dx,
+                ];
+                if vec3::norm2(p) < 1.0 {
+                    x.push(p);
+                }
+            }
+        }
+    }
+    (x, dx)
+}
+
+#[test]
+fn uniform_sphere_analytic_potential_and_force() {
+    let (mut x, dx) = lattice_sphere(32);
+    let ns = x.len();
+    // The lattice sphere's mean density is that of a sphere of radius R_eff = dx (3N/4π)^{1/3}.
+    let r_eff = dx * (3.0 * ns as f64 / (4.0 * PI)).cbrt();
+    let m_tot = 1.0;
+    let mut m = vec![m_tot / ns as f64; ns];
+    let mut h = vec![1.2 * dx; ns];
+    // Zero-mass probes outside, along a few directions.
+    let probes: Vec<Vec3> = [1.3, 2.0, 3.5]
+        .iter()
+        .flat_map(|&r| {
+            [
+                [r, 0.0, 0.0],
+                [0.0, -r, 0.0],
+                [0.6 * r, 0.0, 0.8 * r],
+                [0.0, 0.6 * r, -0.8 * r],
+            ]
+        })
+        .collect();
+    for p in &probes {
+        x.push(*p);
+        m.push(0.0);
+        h.push(1.2 * dx);
+    }
+    let d = Domain {
+        lo: [-4.0; 3],
+        hi: [4.0; 3],
+        periodic: [false; 3],
+    };
+    let all: Vec<usize> = (0..x.len()).collect();
+    let g = Gravity::new(GravityParams {
+        theta: 0.3,
+        ..Default::default()
+    })
+    .unwrap();
+    let f = g.solve(&x, &m, &h, &d, None, &all).unwrap();
+    // Interior, farther than 2h + 2dx from the surface: the softening never reaches the edge, so
+    // the continuum answer is exact there: φ = −M(3R² − r²)/(2R³), a = −M r/R³.
+    let (mut wp, mut wa, mut count) = (0.0f64, 0.0f64, 0);
+    for i in 0..ns {
+        let r = vec3::norm2(x[i]).sqrt();
+        if r > r_eff - 2.0 * h[i] - 2.0 * dx || r < 0.2 {
+            continue;
+        }
+        let phi = -m_tot * (3.0 * r_eff * r_eff - r * r) / (2.0 * r_eff.powi(3));
+        let ar = -m_tot * r / r_eff.powi(3);
+        let a = f.accel[i];
+        wp = wp.max((f.phi[i] / phi - 1.0).abs());
+        wa = wa.max(vec3::norm2(vec3::sub(a, vec3::scale(x[i], ar / r))).sqrt() / ar.abs());
+        count += 1;
+    }
+    // Tolerances. The lattice surface is ragged by ~dx: mass displaced by ±dx/2 over the surface
+    // changes the interior potential by ~ (dx/2R)·(dx/R) relative (first order cancels on
+    // average) and the force by the multipoles of the raggedness, which for a cubic lattice are
+    // l = 4 and above and decay as (r/R)^3 inside; the tree adds θ³/10 at θ = 0.3. We allow 1 % on
+    // the force and 0.5 % on the potential; the printed figures are well inside.
+    eprintln!(
+        "uniform sphere ({ns} lattice particles, R_eff {r_eff:.5}): interior ({count}) max |φ/φ_exact − 1| = {wp:.2e} (tol 5e-3), max |a − a_exact|/|a_exact| = {wa:.2e} (tol 1e-2)"
+    );
+    assert!(wp < 5e-3 && wa < 1e-2);
+    // Exterior probes, −M/r and −M r̂/r²: the lattice sphere is not a sphere — its ragged
+    // surface has multipoles (l = 4 first, cubic symmetry) decaying as (R/r)^5 in the force —
+    // so the direct sum over the lattice is printed beside the tree; tol 5e-3 at r = 1.3 R,
+    // 1e-3 beyond 2R (where (R/r)^5 < 3 %), and tree vs direct 1e-3 (θ = 0.3).
+    let probe_idx: Vec<usize> = (ns..x.len()).collect();
+    let dir = g.direct(&x, &m, &h, &d, None, &probe_idx).unwrap();
+    let mut worst_td: f64 = 0.0;
+    for (k, p) in probes.iter().enumerate() {
+        let i = ns + k;
+        let r = vec3::norm2(*p).sqrt();
+        let ep = (f.phi[i] / (-m_tot / r) - 1.0).abs();
+        let want = vec3::scale(*p, -m_tot / (r * r * r));
+        let ea = vec3::norm2(vec3::sub(f.accel[i], want)).sqrt() / (m_tot / (r * r));
+        let ead = vec3::norm2(vec3::sub(dir.accel[k], want)).sqrt() / (m_tot / (r * r));
+        let etd = vec3::norm2(vec3::sub(f.accel[i], dir.accel[k])).sqrt() / (m_tot / (r * r));
+        worst_td = worst_td.max(etd);
+        eprintln!(
+            "uniform sphere: probe r = {r}: |φ/(−M/r) − 1| = {ep:.2e}, |a − a_exact|/|a| = {ea:.2e} (direct sum {ead:.2e}; tree vs direct {etd:.1e})"
+        );
+        let tol = if r < 2.0 { 5e-3 } else { 1e-3 };
+        assert!(ep < tol && ea < tol);
+    }
+    assert!(worst_td < 1e-3);
+}
+
+/// The softened pair is exactly Newtonian beyond R max(h_a, h_b), and continuous at the edge.
+#[test]
+fn softened_pair_is_newtonian_beyond_the_kernel() {
+    let s = Softening::of::<CubicM4>();
+    let (ha, hb, mb) = (0.3, 0.2, 0.7);
+    // Beyond R max(h_a, h_b) the pair takes the Newtonian branch: equal to −m/r³ to rounding
+    // (r² is squared then rooted: tol 4 ulp).
+    for r in [0.6, 0.600001, 0.9, 3.0, 100.0] {
+        let (f, p) = pair::<CubicM4>(&s, r * r, ha, hb, mb, None, None, false);
+        assert!(
+            (f / (-mb / (r * r * r)) - 1.0).abs() < 4.0 * f64::EPSILON,
+            "r = {r}"
+        );
+        assert!((p / (-mb / r) - 1.0).abs() < 4.0 * f64::EPSILON, "r = {r}");
+        // with grad-h terms too: ζ F vanishes outside the kernel
+        let (f2, _) = pair::<CubicM4>(
+            &s,
+            r * r,
+            ha,
+            hb,
+            mb,
+            Some((0.4, 0.9)),
+            Some((0.1, 1.1)),
+            false,
+        );
+        assert_eq!(f2, f);
+    }
+    let r = 2.0 * ha * (1.0 - 1e-12);
+    let (f, p) = pair::<CubicM4>(&s, r * r, ha, hb, mb, None, None, false);
+    let jf = (f / (-mb / (r * r * r)) - 1.0).abs();
+    let jp = (p / (-mb / r) - 1.0).abs();
+    eprintln!(
+        "softened pair at q_a = 2⁻: force jump {jf:.1e}, potential jump {jp:.1e} (tol 1e-10)"
+    );
+    assert!(jf < 1e-10 && jp < 1e-10);
+    // Inside: the softened force is weaker than Newtonian and vanishes at r → 0.
+    let (f, _) = pair::<CubicM4>(&s, 1e-8, ha, hb, mb, None, None, false);
+    assert!(f.abs() * 1e-4 < mb / ha.powi(3) * 10.0);
+}
+
+/// Density loop by brute force: h_a with m (h_fact/h)³ = Σ_b m_b W(r_ab, h_a), Newton to 1e-14.
+fn solve_h<K: SofteningKernel>(
+    x: &[Vec3],
+    m: &[f64],
+    h: &mut [f64],
+    hfact: f64,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let n = x.len();
+    let mut rho = vec![0.0; n];
+    let mut omega = vec![0.0; n];
+    for a in 0..n {
+        for _it in 0..200 {
+            let ha = h[a];
+            let (mut sum, mut dsum) = (0.0, 0.0);
+            for b in 0..n {
+                let q = vec3::norm2(vec3::sub(x[a], x[b])).sqrt() / ha;
+                if q < K::RADIUS {
+                    let (w, dw) = K::w_dw(q);
+                    sum += m[b] * w;
+                    dsum += m[b] * (3.0 * w + q * dw);
+                }
+            }
+            let r = K::CNORM * sum / ha.powi(3);
+            let drdh = -K::CNORM * dsum / ha.powi(4);
+            let rh = m[a] * (hfact / ha).powi(3);
+            let dhdrho = -ha / (3.0 * rh);
+            let om = 1.0 - dhdrho * drdh;
+            // Phantom's Newton step with |Ω| and the [0.8h, 1.2h] clamp (dens.F90:1425-1438).
+            let hn = (ha - (rh - r) * dhdrho / om.abs().max(1e-3)).clamp(0.8 * ha, 1.2 * ha);
+            h[a] = hn;
+            rho[a] = rh;
+            omega[a] = om;
+            if ((hn - ha) / ha).abs() < 1e-14 {
+                break;
+            }
+        }
+    }
+    let s = Softening::of::<K>();
+    let zeta: Vec<f64> = (0..n)
+        .map(|a| {
+            let ps: f64 = (0..n)
+                .map(|b| m[b] * s.psi(vec3::norm2(vec3::sub(x[a], x[b])).sqrt() / h[a]))
+                .sum();
+            super::zeta(h[a], rho[a], ps)
+        })
+        .collect();
+    (rho, omega, zeta)
+}
+
+/// With h from the density loop, the PM07 force including the ζ/Ω terms is −∇E_pot/m of
+/// E_pot = ½ Σ_a Σ_b m_a m_b φ(r_ab, h_a) (self included): checked by finite differences.
+fn gradh_is_the_energy_gradient<K: SofteningKernel>() {
+    let n = 300;
+    let mut s = 99;
+    let mut x = Vec::new();
+    while x.len() < n {
+        let p = [
+            uniform(&mut s) - 0.5,
+            uniform(&mut s) - 0.5,
+            uniform(&mut s) - 0.5,
+        ];
+        // a concentrated blob: density rises to the centre, so h varies
+        let r2 = vec3::norm2(p);
+        if r2 < 0.25 && uniform(&mut s) < 0.3 / (0.3 + r2 * 8.0) {
+            x.push(p);
+        }
+    }
+    let m: Vec<f64> = (0..n)
+        .map(|i| (1.0 + 0.5 * (i % 3) as f64) / n as f64)
+        .collect();
+    let hfact = K::HFACT;
+    let mut h = vec![0.1; n];
+    let (_, omega, zeta) = solve_h::<K>(&x, &m, &mut h, hfact);
+    let d = open();
+    let kind = match K::NAME {
+        "cubic" => KernelKind::Cubic,
+        "wendland_c4" => KernelKind::WendlandC4,
+        _ => KernelKind::Quintic,
+    };
+    let g = Gravity::new(GravityParams {
+        kernel: kind,
+        ..Default::default()
+    })
+    .unwrap();
+    let all: Vec<usize> = (0..n).collect();
+    let gh = GradH {
+        zeta: &zeta,
+        omega: &omega,
+    };
+    let with = g.direct(&x, &m, &h, &d, Some(gh), &all).unwrap();
+    let without = g.direct(&x, &m, &h, &d, None, &all).unwrap();
+    // Tree with θ small must give the same softened near field as direct (only far nodes differ).
+    let tree = g.solve(&x, &m, &h, &d, Some(gh), &all).unwrap();
+    let energy = |x: &[Vec3], h: &mut Vec<f64>| -> f64 {
+        solve_h::<K>(x, &m, h, hfact);
+        let f = g.direct(x, &m, h, &d, None, &all).unwrap();
+        f.potential_energy(&m)
+    };
+    let eps = 1e-5;
+    let (mut worst_with, mut worst_without): (f64, f64) = (0.0, 0.0);
+    for c in [0usize, 7, 50, 123, 299] {
+        for ax in 0..3 {
+            let mut xp = x.clone();
+            xp[c][ax] += eps;
+            let mut hp = h.clone();
+            let ep = energy(&xp, &mut hp);
+            let mut xm = x.clone();
+            xm[c][ax] -= eps;
+            let mut hm = h.clone();
+            let em = energy(&xm, &mut hm);
+            let force = -(ep - em) / (2.0 * eps);
+            let scale = m[c] * vec3::norm2(with.accel[c]).sqrt();
+            worst_with = worst_with.max((m[c] * with.accel[c][ax] - force).abs() / scale);
+            worst_without = worst_without.max((m[c] * without.accel[c][ax] - force).abs() / scale);
+        }
+    }
+    let (rms_tree, _, _) = errors(&tree.accel, &with.accel);
+    eprintln!(
+        "{}: |m a − (−∂E/∂x)|/|m a| with ζ/Ω terms {worst_with:.2e} (tol 1e-6), without {worst_without:.2e}; tree vs direct rms {rms_tree:.1e}",
+        K::NAME
+    );
+    assert!(worst_with < 1e-6);
+    assert!(
+        worst_without > 100.0 * worst_with,
+        "the ζ term must matter here"
+    );
+    assert!(rms_tree < 1e-3);
+}
+
+#[test]
+fn gradh_force_is_energy_gradient_cubic() {
+    gradh_is_the_energy_gradient::<CubicM4>();
+}
+
+#[test]
+fn gradh_force_is_energy_gradient_wendland_c4() {
+    gradh_is_the_energy_gradient::<crate::kernel::WendlandC4>();
+}
+
+#[test]
+fn gradh_force_is_energy_gradient_quintic() {
+    gradh_is_the_energy_gradient::<crate::kernel::Quintic>();
+}
+
+/// Periodic box by minimum image: a clump centred on the box corner is cut into eight pieces by
+/// the wrap; the tree must reassemble it as the minimum-image direct sum does. With no particle
+/// pair farther apart than L/2 per axis, node-level and pair-level images coincide, so the tree
+/// must be as accurate as in isolation: tol rms 1e-3 at θ = 0.5 (the isolated condensed sphere
+/// measures ~5e-4). A uniform background is reported, not asserted: there the minimum-image force
+/// (no Ewald sum) is a residual of large cancelling terms cut at L/2, and a node accepted whole
+/// while it straddles the L/2 cut is not split by it as the pair sum is, an error of O(1) of that
+/// residual — as in Phantom.
+#[test]
+fn periodic_tree_matches_minimum_image_direct() {
+    let n = 8000;
+    let mut s = 4;
+    let d = Domain::periodic_box([0.0; 3], [1.0; 3]);
+    let clump = |s: &mut u64| {
+        let mut p = [0.0; 3];
+        for k in 0..3 {
+            // |p_k| < 0.195: every pair is closer than L/2 per axis.
+            p[k] = 0.13 * (uniform(s) + uniform(s) + uniform(s) - 1.5);
+        }
+        d.wrap(p)
+    };
+    let x: Vec<Vec3> = (0..n).map(|_| clump(&mut s)).collect();
+    let m = vec![1.0 / n as f64; n];
+    let h: Vec<f64> = x
+        .iter()
+        .map(|p| {
+            let r2 = vec3::norm2(d.nearest(*p));
+            0.01 + 0.1 * r2.sqrt()
+        })
+        .collect();
+    let all: Vec<usize> = (0..n).collect();
+    let g = Gravity::new(GravityParams::default()).unwrap();
+    let direct = g.direct(&x, &m, &h, &d, None, &all).unwrap();
+    let tree = g.solve(&x, &m, &h, &d, None, &all).unwrap();
+    let (dnet, dmag) = net(&m, &direct.accel);
+    let (rms, p99, _) = errors(&tree.accel, &direct.accel);
+    // Minimum-image pair forces are antisymmetric, so the direct net force vanishes (tol 1e-13).
+    eprintln!(
+        "periodic corner clump: direct |Σ m a|/Σ m|a| = {:.1e} (tol 1e-13); tree vs direct rms {rms:.2e} (tol 1e-3), p99 {p99:.2e}",
+        dnet / dmag
+    );
+    assert!(dnet / dmag < 1e-13);
+    assert!(rms < 1e-3);
+    // The same clump shifted to the box centre in an open domain gives the same forces.
+    let xc: Vec<Vec3> = x
+        .iter()
+        .map(|p| vec3::add(d.nearest(*p), [0.5; 3]))
+        .collect();
+    let iso = g.direct(&xc, &m, &h, &open(), None, &all).unwrap();
+    let (e_iso, _, _) = errors(&direct.accel, &iso.accel);
+    eprintln!("periodic direct vs the same clump isolated: rms {e_iso:.1e} (tol 1e-12)");
+    assert!(e_iso < 1e-12);
+    // Report only: a uniform background (see the doc comment).
+    let xb: Vec<Vec3> = (0..n)
+        .map(|i| {
+            if i % 2 == 0 {
+                [uniform(&mut s), uniform(&mut s), uniform(&mut s)]
+            } else {
+                x[i]
+            }
+        })
+        .collect();
+    let hb: Vec<f64> = (0..n)
+        .map(|i| if i % 2 == 0 { 0.06 } else { h[i] })
+        .collect();
+    let db = g.direct(&xb, &m, &hb, &d, None, &all).unwrap();
+    let tb = g.solve(&xb, &m, &hb, &d, None, &all).unwrap();
+    let (rb, _, _) = errors(&tb.accel, &db.accel);
+    eprintln!("periodic clump + uniform background: tree vs minimum-image direct rms {rb:.2e} (reported, not asserted)");
+}
+
+/// An active subset gets exactly the accelerations it has in the full evaluation.
+#[test]
+fn active_subset_is_exact() {
+    let (x, m, h) = sphere(5000, true, 3);
+    let d = open();
+    let g = Gravity::new(GravityParams::default()).unwrap();
+    let tree = Tree::build(&x, &m, &h, &d).unwrap();
+    let all: Vec<usize> = (0..x.len()).collect();
+    let full = g.accelerations(&tree, None, &all).unwrap();
+    let sub: Vec<usize> = (0..x.len()).rev().step_by(7).collect();
+    let part = g.accelerations(&tree, None, &sub).unwrap();
+    for (k, &a) in sub.iter().enumerate() {
+        assert_eq!(part.accel[k], full.accel[a]);
+        assert_eq!(part.phi[k], full.phi[a]);
+    }
+    assert!(g.accelerations(&tree, None, &[3, 3]).is_err());
+}
+
+/// Refit after a drift keeps the force accurate (boxes and moments recomputed).
+#[test]
+fn refit_keeps_forces_accurate() {
+    let (mut x, m, h) = sphere(8000, false, 8);
+    let d = open();
+    let g = Gravity::new(GravityParams::default()).unwrap();
+    let mut tree = Tree::build(&x, &m, &h, &d).unwrap();
+    let mut s = 1;
+    for p in x.iter_mut() {
+        for k in 0..3 {
+            p[k] += 0.02 * (uniform(&mut s) - 0.5);
+        }
+    }
+    tree.refit(&x, &m, &h).unwrap();
+    let all: Vec<usize> = (0..x.len()).collect();
+    let refit = g.accelerations(&tree, None, &all).unwrap();
+    let rebuilt = g.solve(&x, &m, &h, &d, None, &all).unwrap();
+    let direct = g.direct(&x, &m, &h, &d, None, &all).unwrap();
+    let (e1, _, _) = errors(&refit.accel, &direct.accel);
+    let (e2, _, _) = errors(&rebuilt.accel, &direct.accel);
+    eprintln!("after a drift of 0.02 (~1/3 of h): rms error refit {e1:.2e}, rebuild {e2:.2e} (tol 1e-3 both)");
+    assert!(e1 < 1e-3 && e2 < 1e-3);
+}
+
+#[test]
+fn bad_parameters_are_named() {
+    let e = Gravity::new(GravityParams {
+        theta: 1.5,
+        ..Default::default()
+    })
+    .unwrap_err();
+    assert!(e.to_string().contains("theta"), "{e}");
+    let g = Gravity::new(GravityParams::default()).unwrap();
+    let x = [[0.0; 3], [0.5, 0.0, 0.0]];
+    let e = g
+        .solve(
+            &x,
+            &[1.0, 1.0],
+            &[0.1, 0.1],
+            &open(),
+            Some(GradH {
+                zeta: &[0.0, 0.0],
+                omega: &[1.0, -1.0],
+            }),
+            &[0, 1],
+        )
+        .unwrap_err();
+    assert!(
+        e.to_string().contains("particle 1") && e.to_string().contains("omega"),
+        "{e}"
+    );
+    let t = force_timestep(0.04, [3.0, 0.0, 4.0], C_FORCE);
+    assert!((t - 0.25 * (0.04f64 / 5.0).sqrt()).abs() < 1e-16);
+    assert_eq!(force_timestep(0.1, [0.0; 3], C_FORCE), f64::INFINITY);
+}
