@@ -3,6 +3,7 @@
 //! One subcommand per job; each lives in its own module so that it can grow on its own.
 use clap::{Parser, Subcommand};
 
+mod bench_gravity;
 mod common;
 mod config_cmd;
 mod converge;

@@ -24,7 +24,8 @@ pub struct RunArgs {
 
 #[derive(Args)]
 pub struct BenchArgs {
-    /// Benchmark problem: `spmhd-wave` (30 720-particle close-packed Alfvén wave, Wendland C4).
+    /// Benchmark problem: `spmhd-wave` (30 720-particle close-packed Alfvén wave, Wendland C4),
+    /// `gravity` (tree gravity on a uniform sphere) or `tree-neighbours` (tree vs cell list).
     pub problem: String,
     /// Threads to time (default: 1 and 2).
     #[arg(long)]
@@ -35,6 +36,15 @@ pub struct BenchArgs {
     /// Particles along x (32 gives 30 720).
     #[arg(long, default_value_t = 32)]
     pub nx: usize,
+    /// Particles for `gravity` and `tree-neighbours` (default 100 000).
+    #[arg(long)]
+    pub n: Option<usize>,
+    /// Opening angle for `gravity` (default 0.5, Phantom's tree_accuracy).
+    #[arg(long)]
+    pub theta: Option<f64>,
+    /// `gravity`: also time N = 1e4 … 1e6 and print the cost exponent.
+    #[arg(long)]
+    pub scaling: bool,
 }
 
 const LOG_HEADER: &str =
@@ -216,9 +226,12 @@ t_end = 1e30
 }
 
 pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
+    if let Some(r) = crate::bench_gravity::dispatch(&args) {
+        return r;
+    }
     if args.problem != "spmhd-wave" {
         bail!(
-            "unknown benchmark problem `{}` (known: spmhd-wave)",
+            "unknown benchmark problem `{}` (known: spmhd-wave, gravity, tree-neighbours)",
             args.problem
         );
     }

@@ -253,12 +253,13 @@ mod tests {
                 .unwrap();
             worst_w = worst_w.max((w_poly - K::w(q)).abs() / K::w(0.0));
         }
-        // Relative to w(0) (66 for the quintic): rounding of the expanded binomials, tol 1e-14.
+        // Relative to w(0) (66 for the quintic): rounding of the monomial expansion, which sums
+        // terms up to Σ|a_n| qⁿ ≈ 1.2e3 w(0) for the Wendland C4 at q = 2: tol 1.2e3 · 1.1e-16 ≈ 2e-13.
         eprintln!(
-            "{}: max |w_pieces − w_kernel.rs|/w(0) = {worst_w:.2e} (tol 1e-14)",
+            "{}: max |w_pieces − w_kernel.rs|/w(0) = {worst_w:.2e} (tol 2e-13)",
             K::NAME
         );
-        assert!(worst_w < 1e-14);
+        assert!(worst_w < 2e-13);
         // Poisson: φ̃″ + 2φ̃′/q = 4πC w, with φ̃″ from a centred difference of the analytic φ̃′
         // (step 1e-5: truncation ~ 1e-10 φ̃‴, rounding ~ 1e-16/1e-5); tol 1e-7 absolute against
         // 4πC w(0) of order 1. Points straddling a break of w″ are skipped (there φ̃‴ jumps).

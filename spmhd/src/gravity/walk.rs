@@ -1,6 +1,7 @@
 //! The tree walk: one walk per target leaf ("group"), per-particle evaluation.
 //!
-//! For a target leaf A (≤ 10 particles) the walk starts at the root. A node S is **accepted** (its
+//! For a target group A (the largest node with ≤ [`GROUP_SIZE`] particles) the walk starts at
+//! the root. A node S is **accepted** (its
 //! multipole used whole) when both
 //!
 //! 1. θ² r² > (s_A + s_S)², r the distance between the centres of mass of A and S — Phantom's
@@ -48,7 +49,7 @@ struct Scratch {
     pm: Vec<f64>,
     pk: Vec<u32>,
     /// Direct particles that may lie within a softening reach of the group (indices into p*).
-    close: Vec<u32>,
+    close: Vec<(u32, u32)>,
     near_leaves: Vec<u32>,
 }
 
@@ -87,15 +88,55 @@ fn wrap1<const P: bool>(d: f64, l: f64) -> f64 {
     }
 }
 
-/// Far field (M2P) of the accepted nodes at the point (x, y, z): (a, φ). With `P`, each
-/// separation is taken at its minimum image (box sides `l`, 0 on open axes).
+/// Interaction lists are padded to a multiple of this with massless entries far away, and the
+/// sums kept in as many independent lanes, so that the loops vectorise (one lane per SIMD slot)
+/// without reassociating any single sum.
+const LANES: usize = 4;
+
+/// Particles sharing one walk: the largest nodes with at most this many particles. Larger groups
+/// walk less per particle but see more direct particles (the near region grows with the group)
+/// and, through s_A in the criterion, open more nodes (more accurate). Measured at N = 10⁵,
+/// θ = 0.5 (`nimhd bench gravity`, CPU time on a loaded machine): groups of ≤ 10 (leaves)
+/// 14.5 µs/particle, RMS error 1.11e-3; ≤ 16: 12.3–13.4 µs, 8.5e-4; ≤ 32: 15.1–18.7 µs, 6.8e-4.
+const GROUP_SIZE: usize = 16;
+
+/// A position so far away that a massless padding entry contributes exactly 0.
+const FAR: f64 = 1e100;
+
+/// Sum of a padded slice in LANES independent partial sums (vectorises; fixed order).
 #[inline(always)]
-fn far_field<const P: bool>(s: &Scratch, x: f64, y: f64, z: f64, l: Vec3) -> (Vec3, f64) {
-    let (mut ax, mut ay, mut az, mut pot) = (0.0, 0.0, 0.0, 0.0);
+fn lane_sum(v: &[f64]) -> f64 {
+    let mut acc = [0.0f64; LANES];
+    for c in v.chunks_exact(LANES) {
+        for k in 0..LANES {
+            acc[k] += c[k];
+        }
+    }
+    acc.iter().sum()
+}
+
+/// Far field (M2P) of the accepted nodes at the point (x, y, z): (a, φ). With `P`, each
+/// separation is taken at its minimum image (box sides `l`, 0 on open axes). The terms are
+/// written to `t` first (a loop without a reduction, which the compiler vectorises) and summed.
+#[inline(always)]
+fn far_field<const P: bool>(
+    s: &Scratch,
+    t: &mut [Vec<f64>; 4],
+    x: f64,
+    y: f64,
+    z: f64,
+    l: Vec3,
+) -> (Vec3, f64) {
     let n = s.fm.len();
+    debug_assert_eq!(n % LANES, 0);
     let (fx, fy, fz, fm) = (&s.fx[..n], &s.fy[..n], &s.fz[..n], &s.fm[..n]);
     let (q0, q1, q2) = (&s.fq[0][..n], &s.fq[1][..n], &s.fq[2][..n]);
     let (q3, q4, q5) = (&s.fq[3][..n], &s.fq[4][..n], &s.fq[5][..n]);
+    for v in t.iter_mut() {
+        v.resize(n, 0.0);
+    }
+    let [tx, ty, tz, tp] = t;
+    let (tx, ty, tz, tp) = (&mut tx[..n], &mut ty[..n], &mut tz[..n], &mut tp[..n]);
     for j in 0..n {
         let dx = wrap1::<P>(x - fx[j], l[0]);
         let dy = wrap1::<P>(y - fy[j], l[1]);
@@ -109,21 +150,33 @@ fn far_field<const P: bool>(s: &Scratch, x: f64, y: f64, z: f64, l: Vec3) -> (Ve
         let qz = q2[j] * dx + q4[j] * dy + q5[j] * dz;
         let dqd = dx * qx + dy * qy + dz * qz;
         let r5 = ri2 * ri2 * ri;
-        let t = mr3 + 2.5 * dqd * r5 * ri2;
-        ax += qx * r5 - t * dx;
-        ay += qy * r5 - t * dy;
-        az += qz * r5 - t * dz;
-        pot -= fm[j] * ri + 0.5 * dqd * r5;
+        let tt = mr3 + 2.5 * dqd * r5 * ri2;
+        tx[j] = qx * r5 - tt * dx;
+        ty[j] = qy * r5 - tt * dy;
+        tz[j] = qz * r5 - tt * dz;
+        tp[j] = -(fm[j] * ri + 0.5 * dqd * r5);
     }
-    ([ax, ay, az], pot)
+    ([lane_sum(tx), lane_sum(ty), lane_sum(tz)], lane_sum(tp))
 }
 
 /// Newtonian field of all direct particles at (x, y, z), skipping r = 0: (a, φ).
 #[inline(always)]
-fn near_newton<const P: bool>(s: &Scratch, x: f64, y: f64, z: f64, l: Vec3) -> (Vec3, f64) {
-    let (mut ax, mut ay, mut az, mut pot) = (0.0, 0.0, 0.0, 0.0);
+fn near_newton<const P: bool>(
+    s: &Scratch,
+    t: &mut [Vec<f64>; 4],
+    x: f64,
+    y: f64,
+    z: f64,
+    l: Vec3,
+) -> (Vec3, f64) {
     let n = s.pm.len();
+    debug_assert_eq!(n % LANES, 0);
     let (px, py, pz, pm) = (&s.px[..n], &s.py[..n], &s.pz[..n], &s.pm[..n]);
+    for v in t.iter_mut() {
+        v.resize(n, 0.0);
+    }
+    let [tx, ty, tz, tp] = t;
+    let (tx, ty, tz, tp) = (&mut tx[..n], &mut ty[..n], &mut tz[..n], &mut tp[..n]);
     for j in 0..n {
         let dx = wrap1::<P>(x - px[j], l[0]);
         let dy = wrap1::<P>(y - py[j], l[1]);
@@ -132,12 +185,51 @@ fn near_newton<const P: bool>(s: &Scratch, x: f64, y: f64, z: f64, l: Vec3) -> (
         let ri = if r2 > 0.0 { 1.0 / r2.sqrt() } else { 0.0 };
         let mri = pm[j] * ri;
         let mr3 = mri * ri * ri;
-        ax -= mr3 * dx;
-        ay -= mr3 * dy;
-        az -= mr3 * dz;
-        pot -= mri;
+        tx[j] = -mr3 * dx;
+        ty[j] = -mr3 * dy;
+        tz[j] = -mr3 * dz;
+        tp[j] = -mri;
     }
-    ([ax, ay, az], pot)
+    ([lane_sum(tx), lane_sum(ty), lane_sum(tz)], lane_sum(tp))
+}
+
+/// Far + near Newtonian field, generic body.
+#[inline(always)]
+fn fields<const P: bool>(s: &Scratch, t: &mut [Vec<f64>; 4], xa: Vec3, l: Vec3) -> (Vec3, f64) {
+    let (af, pf) = far_field::<P>(s, t, xa[0], xa[1], xa[2], l);
+    let (an, pn) = near_newton::<P>(s, t, xa[0], xa[1], xa[2], l);
+    (vec3::add(af, an), pf + pn)
+}
+
+/// The same compiled for AVX2 + FMA (4 doubles per instruction); only called after
+/// `is_x86_feature_detected!` confirmed both.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn fields_avx2<const P: bool>(
+    s: &Scratch,
+    t: &mut [Vec<f64>; 4],
+    xa: Vec3,
+    l: Vec3,
+) -> (Vec3, f64) {
+    fields::<P>(s, t, xa, l)
+}
+
+/// Dispatch to the widest code path this CPU runs.
+#[inline]
+fn fields_dispatch<const P: bool>(
+    s: &Scratch,
+    t: &mut [Vec<f64>; 4],
+    xa: Vec3,
+    l: Vec3,
+    avx2: bool,
+) -> (Vec3, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if avx2 {
+        // SAFETY: `avx2` is true only when the CPU reports AVX2 and FMA (checked in `walk`).
+        return unsafe { fields_avx2::<P>(s, t, xa, l) };
+    }
+    let _ = avx2;
+    fields::<P>(s, t, xa, l)
 }
 
 /// Field at the active particles (original indices) from the tree; see the module docs.
@@ -175,12 +267,22 @@ pub(crate) fn walk<K: Kernel>(
             tree.order.iter().map(|&i| g.omega[i as usize]).collect(),
         )
     });
-    let groups: Vec<u32> = (0..tree.nodes.len() as u32)
-        .filter(|&k| {
-            let nd = &tree.nodes[k as usize];
-            nd.is_leaf() && (nd.start..nd.end).any(|j| slot[j as usize] != u32::MAX)
-        })
-        .collect();
+    // Groups: the largest nodes of at most GROUP_SIZE particles (leaves if the tree is small)
+    // that hold an active particle; each group shares one walk.
+    let group_size = GROUP_SIZE;
+    let mut groups: Vec<u32> = Vec::new();
+    let mut stack = vec![0u32];
+    while let Some(k) = stack.pop() {
+        let nd = &tree.nodes[k as usize];
+        if nd.is_leaf() || nd.len() <= group_size {
+            if (nd.start..nd.end).any(|j| slot[j as usize] != u32::MAX) {
+                groups.push(k);
+            }
+        } else {
+            stack.push(nd.right);
+            stack.push(nd.left);
+        }
+    }
     let rk = soft.radius();
     let periodic = tree.domain.periodic.iter().any(|&p| p);
     let mut sides = [0.0; 3];
@@ -190,122 +292,146 @@ pub(crate) fn walk<K: Kernel>(
         }
     }
     let theta2 = theta * theta;
+    #[cfg(target_arch = "x86_64")]
+    let avx2 = is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
+    #[cfg(not(target_arch = "x86_64"))]
+    let avx2 = false;
     type Out = (u32, Vec3, f64);
     let results: Vec<(Vec<Out>, u64, u64)> = groups
         .par_iter()
-        .map_init(Scratch::default, |s, &g| {
-            s.clear();
-            let gn = tree.nodes[g as usize];
-            let gc = gn.centre();
-            // --- walk ---
-            s.stack.clear();
-            s.stack.push(0);
-            while let Some(k) = s.stack.pop() {
-                let nd = &tree.nodes[k as usize];
-                if nd.is_empty() {
-                    continue;
-                }
-                if k != g {
-                    // Image of S's COM nearest to A's COM (Phantom's criterion, collapse.md §3.2).
-                    let dc = tree.domain.nearest(vec3::sub(nd.com, gn.com));
-                    let d2 = vec3::norm2(dc);
-                    let sizes = gn.size + nd.size;
-                    let reach = rk * gn.hmax.max(nd.hmax);
-                    if sizes * sizes < theta2 * d2
-                        && tree.box_box_distance2(&gn, nd) >= reach * reach
-                    {
-                        let c = vec3::add(gn.com, dc);
-                        s.fx.push(c[0]);
-                        s.fy.push(c[1]);
-                        s.fz.push(c[2]);
-                        s.fm.push(nd.mass);
-                        for q in 0..6 {
-                            s.fq[q].push(nd.quad[q]);
+        .map_init(
+            || (Scratch::default(), <[Vec<f64>; 4]>::default()),
+            |(s, terms), &g| {
+                s.clear();
+                let gn = tree.nodes[g as usize];
+                let gc = gn.centre();
+                // --- walk ---
+                s.stack.clear();
+                s.stack.push(0);
+                while let Some(k) = s.stack.pop() {
+                    let nd = &tree.nodes[k as usize];
+                    if nd.is_empty() {
+                        continue;
+                    }
+                    if k != g {
+                        // Image of S's COM nearest to A's COM (Phantom's criterion, collapse.md §3.2).
+                        let dc = tree.domain.nearest(vec3::sub(nd.com, gn.com));
+                        let d2 = vec3::norm2(dc);
+                        let sizes = gn.size + nd.size;
+                        let reach = rk * gn.hmax.max(nd.hmax);
+                        if sizes * sizes < theta2 * d2
+                            && tree.box_box_distance2(&gn, nd) >= reach * reach
+                        {
+                            let c = vec3::add(gn.com, dc);
+                            s.fx.push(c[0]);
+                            s.fy.push(c[1]);
+                            s.fz.push(c[2]);
+                            s.fm.push(nd.mass);
+                            for q in 0..6 {
+                                s.fq[q].push(nd.quad[q]);
+                            }
+                            continue;
                         }
+                    }
+                    if nd.is_leaf() {
+                        s.near_leaves.push(k);
+                    } else {
+                        s.stack.push(nd.right);
+                        s.stack.push(nd.left);
+                    }
+                }
+                // --- direct particles, at the image nearest to A's centre ---
+                for li in 0..s.near_leaves.len() {
+                    let l = s.near_leaves[li];
+                    let nd = &tree.nodes[l as usize];
+                    let reach = rk * gn.hmax.max(nd.hmax);
+                    if tree.box_box_distance2(&gn, nd) < reach * reach {
+                        // this leaf may hold softened partners: (leaf, first slot in p*)
+                        s.close.push((l, s.pm.len() as u32));
+                    }
+                    for j in nd.start..nd.end {
+                        let d = tree.domain.nearest(vec3::sub(tree.x[j as usize], gc));
+                        s.px.push(gc[0] + d[0]);
+                        s.py.push(gc[1] + d[1]);
+                        s.pz.push(gc[2] + d[2]);
+                        s.pm.push(tree.m[j as usize]);
+                        s.pk.push(j);
+                    }
+                }
+                let (n_far, n_near) = (s.fm.len() as u64, s.pm.len() as u64);
+                while s.fm.len() % LANES != 0 {
+                    s.fx.push(FAR);
+                    s.fy.push(FAR);
+                    s.fz.push(FAR);
+                    s.fm.push(0.0);
+                    for q in 0..6 {
+                        s.fq[q].push(0.0);
+                    }
+                }
+                while s.pm.len() % LANES != 0 {
+                    s.px.push(FAR);
+                    s.py.push(FAR);
+                    s.pz.push(FAR);
+                    s.pm.push(0.0);
+                    s.pk.push(u32::MAX);
+                }
+                // --- per particle ---
+                let mut out = Vec::with_capacity(gn.len());
+                let mut n_pairs = 0u64;
+                let mut n_nodes = 0u64;
+                for ka in gn.start..gn.end {
+                    let sl = slot[ka as usize];
+                    if sl == u32::MAX {
                         continue;
                     }
-                }
-                if nd.is_leaf() {
-                    s.near_leaves.push(k);
-                } else {
-                    s.stack.push(nd.right);
-                    s.stack.push(nd.left);
-                }
-            }
-            // --- direct particles, at the image nearest to A's centre ---
-            for li in 0..s.near_leaves.len() {
-                let l = s.near_leaves[li];
-                let nd = &tree.nodes[l as usize];
-                let reach = rk * gn.hmax.max(nd.hmax);
-                let maybe_close = tree.box_box_distance2(&gn, nd) < reach * reach;
-                for j in nd.start..nd.end {
-                    let d = tree.domain.nearest(vec3::sub(tree.x[j as usize], gc));
-                    if maybe_close {
-                        s.close.push(s.pm.len() as u32);
+                    let ka = ka as usize;
+                    let xa = vec3::add(gc, tree.domain.nearest(vec3::sub(tree.x[ka], gc)));
+                    let ha = tree.h[ka];
+                    let (mut acc, mut phi) = if periodic {
+                        fields_dispatch::<true>(s, terms, xa, sides, avx2)
+                    } else {
+                        fields_dispatch::<false>(s, terms, xa, sides, avx2)
+                    };
+                    let ga = gh.as_ref().map(|(z, o)| (z[ka], o[ka]));
+                    for &(l, off) in &s.close {
+                        let nd = &tree.nodes[l as usize];
+                        let reach = rk * ha.max(nd.hmax);
+                        if tree.box_distance2(xa, nd) >= reach * reach {
+                            continue;
+                        }
+                        for c in off as usize..off as usize + nd.len() {
+                            let kb = s.pk[c] as usize;
+                            let hb = tree.h[kb];
+                            let dx = tree.domain.nearest([
+                                xa[0] - s.px[c],
+                                xa[1] - s.py[c],
+                                xa[2] - s.pz[c],
+                            ]);
+                            let r2 = vec3::norm2(dx);
+                            let reach = rk * ha.max(hb);
+                            if r2 >= reach * reach {
+                                continue;
+                            }
+                            let mb = s.pm[c];
+                            // Replace the Newtonian term added above by the softened pair.
+                            if r2 > 0.0 {
+                                let ri = 1.0 / r2.sqrt();
+                                vec3::axpy(&mut acc, mb * ri * ri * ri, dx);
+                                phi += mb * ri;
+                            }
+                            let gb = gh.as_ref().map(|(z, o)| (z[kb], o[kb]));
+                            let (f, p) = pair::<K>(soft, r2, ha, hb, mb, ga, gb, kb == ka);
+                            vec3::axpy(&mut acc, f, dx);
+                            phi += p;
+                        }
                     }
-                    s.px.push(gc[0] + d[0]);
-                    s.py.push(gc[1] + d[1]);
-                    s.pz.push(gc[2] + d[2]);
-                    s.pm.push(tree.m[j as usize]);
-                    s.pk.push(j);
+                    n_pairs += n_near;
+                    n_nodes += n_far;
+                    out.push((sl, acc, phi));
                 }
-            }
-            // --- per particle ---
-            let mut out = Vec::with_capacity(gn.len());
-            let mut n_pairs = 0u64;
-            let mut n_nodes = 0u64;
-            for ka in gn.start..gn.end {
-                let sl = slot[ka as usize];
-                if sl == u32::MAX {
-                    continue;
-                }
-                let ka = ka as usize;
-                let xa = vec3::add(gc, tree.domain.nearest(vec3::sub(tree.x[ka], gc)));
-                let ha = tree.h[ka];
-                let ((af, pf), (an, pn)) = if periodic {
-                    (
-                        far_field::<true>(s, xa[0], xa[1], xa[2], sides),
-                        near_newton::<true>(s, xa[0], xa[1], xa[2], sides),
-                    )
-                } else {
-                    (
-                        far_field::<false>(s, xa[0], xa[1], xa[2], sides),
-                        near_newton::<false>(s, xa[0], xa[1], xa[2], sides),
-                    )
-                };
-                let mut acc = vec3::add(af, an);
-                let mut phi = pf + pn;
-                let ga = gh.as_ref().map(|(z, o)| (z[ka], o[ka]));
-                for &c in &s.close {
-                    let c = c as usize;
-                    let kb = s.pk[c] as usize;
-                    let hb = tree.h[kb];
-                    let dx =
-                        tree.domain
-                            .nearest([xa[0] - s.px[c], xa[1] - s.py[c], xa[2] - s.pz[c]]);
-                    let r2 = vec3::norm2(dx);
-                    let reach = rk * ha.max(hb);
-                    if r2 >= reach * reach {
-                        continue;
-                    }
-                    let mb = s.pm[c];
-                    // Replace the Newtonian term added above by the softened pair.
-                    if r2 > 0.0 {
-                        let ri = 1.0 / r2.sqrt();
-                        vec3::axpy(&mut acc, mb * ri * ri * ri, dx);
-                        phi += mb * ri;
-                    }
-                    let gb = gh.as_ref().map(|(z, o)| (z[kb], o[kb]));
-                    let (f, p) = pair::<K>(soft, r2, ha, hb, mb, ga, gb, kb == ka);
-                    vec3::axpy(&mut acc, f, dx);
-                    phi += p;
-                }
-                n_pairs += s.pm.len() as u64;
-                n_nodes += s.fm.len() as u64;
-                out.push((sl, acc, phi));
-            }
-            (out, n_nodes, n_pairs)
-        })
+                (out, n_nodes, n_pairs)
+            },
+        )
         .collect();
     let mut field = GravityField {
         accel: vec![[0.0; 3]; active.len()],

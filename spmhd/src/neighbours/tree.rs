@@ -142,7 +142,7 @@ fn count_pair(n: usize) -> (usize, usize) {
     }
     let k = n / 2;
     let (ck, ck1) = count_pair(k);
-    if n % 2 == 0 {
+    if n & 1 == 0 {
         (1 + 2 * ck, 1 + ck + ck1)
     } else {
         (1 + ck + ck1, 1 + 2 * ck1)
