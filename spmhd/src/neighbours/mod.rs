@@ -5,6 +5,7 @@
 mod cell_list;
 mod domain;
 mod list;
+pub mod tree;
 
 pub use cell_list::CellList;
 pub use domain::Domain;
