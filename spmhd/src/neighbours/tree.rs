@@ -679,7 +679,7 @@ mod tests {
     fn brute(x: &[Vec3], h: &[f64], d: &Domain, a: usize, r: f64, s: Search) -> Vec<u32> {
         let mut v: Vec<u32> = (0..x.len())
             .filter(|&b| {
-                let dx = d.min_image(crate::vec3::sub(x[a], x[b]));
+                let dx = d.nearest(crate::vec3::sub(x[a], x[b]));
                 let hh = match s {
                     Search::Gather => h[a],
                     Search::GatherScatter => h[a].max(h[b]),
