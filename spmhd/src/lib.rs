@@ -55,6 +55,7 @@ pub mod eos;
 pub mod error;
 pub mod force;
 pub mod integrate;
+pub mod io;
 pub mod kernel;
 pub mod neighbours;
 pub mod nonideal;
