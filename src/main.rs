@@ -9,6 +9,7 @@ mod converge;
 mod laws;
 mod plot;
 mod point;
+mod render;
 mod run;
 mod table;
 
@@ -41,6 +42,8 @@ enum Command {
     Bench(run::BenchArgs),
     /// Error against run time of the explicit, STS and RKL2 Ohmic integrators (CSV).
     Converge(converge::ConvergeArgs),
+    /// Column density or a slice of a Phantom-format dump, with the field direction, to PNG or SVG.
+    Render(render::RenderArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -53,6 +56,7 @@ fn main() -> std::process::ExitCode {
         Command::Run(args) => run::run(args),
         Command::Bench(args) => run::bench(args),
         Command::Converge(args) => converge::run(args),
+        Command::Render(args) => render::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -106,7 +106,7 @@ const FONT_PATHS: &[&str] = &[
 ];
 
 /// Registers a TrueType font as "sans-serif" for plotters' text.
-fn register_font() -> anyhow::Result<()> {
+pub(crate) fn register_font() -> anyhow::Result<()> {
     let env = std::env::var_os("NIMHD_FONT").map(PathBuf::from);
     let candidates: Vec<PathBuf> = env
         .iter()
@@ -133,7 +133,7 @@ fn register_font() -> anyhow::Result<()> {
     ))
 }
 
-fn draw_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
+pub(crate) fn draw_err<E: std::fmt::Debug>(e: E) -> anyhow::Error {
     anyhow!("drawing failed: {e:?}")
 }
 
@@ -711,7 +711,7 @@ pub fn run(args: PlotArgs) -> anyhow::Result<()> {
 }
 
 /// A temporary name beside `path`, keeping its extension (the PNG encoder goes by it).
-fn temp_path(path: &Path) -> PathBuf {
+pub(crate) fn temp_path(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map_or("plot".into(), |n| n.to_string_lossy().into_owned());
