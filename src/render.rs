@@ -280,25 +280,18 @@ pub fn project(
     let (a, b, _) = axis.frame();
     let n = grid.nx * grid.ny;
     let nk = weights.len();
-    (0..g.pos.len())
-        .into_par_iter()
-        .fold(
-            || vec![vec![0.0; n]; nk],
-            |mut out, p| {
-                let h = g.h[p];
-                let inv_h2 = 1.0 / (h * h);
-                grid.splat(g.pos[p][a], g.pos[p][b], ker.radius() * h, &mut out, |r2| {
-                    let f = ker.column((r2 * inv_h2).sqrt()) * inv_h2;
-                    let mut v = [0.0; 4];
-                    for k in 0..nk {
-                        v[k] = weights[k][p] * f;
-                    }
-                    v
-                });
-                out
-            },
-        )
-        .reduce(|| vec![vec![0.0; n]; nk], add_grids)
+    splat_all(g.pos.len(), n, nk, |out, p| {
+        let h = g.h[p];
+        let inv_h2 = 1.0 / (h * h);
+        grid.splat(g.pos[p][a], g.pos[p][b], ker.radius() * h, out, |r2| {
+            let f = ker.column((r2 * inv_h2).sqrt()) * inv_h2;
+            let mut v = [0.0; 4];
+            for k in 0..nk {
+                v[k] = weights[k][p] * f;
+            }
+            v
+        });
+    })
 }
 
 /// Σ_b weights_k[b] W(r − r_b, h_b) in the plane w = at, for up to 4 weight arrays.
@@ -314,41 +307,57 @@ pub fn cross_section(
     let n = grid.nx * grid.ny;
     let nk = weights.len();
     let r = ker.radius;
-    (0..g.pos.len())
-        .into_par_iter()
-        .fold(
-            || vec![vec![0.0; n]; nk],
-            |mut out, p| {
-                let h = g.h[p];
-                let dw = g.pos[p][c] - at;
-                let reach2 = (r * h) * (r * h) - dw * dw;
-                if reach2 <= 0.0 {
-                    return out;
-                }
-                let inv_h = 1.0 / h;
-                let inv_h3 = inv_h * inv_h * inv_h;
-                grid.splat(g.pos[p][a], g.pos[p][b], reach2.sqrt(), &mut out, |r2| {
-                    let q = ((r2 + dw * dw).sqrt() * inv_h).min(r);
-                    let wq = ker.w3(q) * inv_h3;
-                    let mut v = [0.0; 4];
-                    for k in 0..nk {
-                        v[k] = weights[k][p] * wq;
-                    }
-                    v
-                });
-                out
-            },
-        )
-        .reduce(|| vec![vec![0.0; n]; nk], add_grids)
+    splat_all(g.pos.len(), n, nk, |out, p| {
+        let h = g.h[p];
+        let dw = g.pos[p][c] - at;
+        let reach2 = (r * h) * (r * h) - dw * dw;
+        if reach2 <= 0.0 {
+            return;
+        }
+        let inv_h = 1.0 / h;
+        let inv_h3 = inv_h * inv_h * inv_h;
+        grid.splat(g.pos[p][a], g.pos[p][b], reach2.sqrt(), out, |r2| {
+            let q = ((r2 + dw * dw).sqrt() * inv_h).min(r);
+            let wq = ker.w3(q) * inv_h3;
+            let mut v = [0.0; 4];
+            for k in 0..nk {
+                v[k] = weights[k][p] * wq;
+            }
+            v
+        });
+    })
 }
 
-fn add_grids(mut a: Vec<Vec<f64>>, b: Vec<Vec<f64>>) -> Vec<Vec<f64>> {
-    for (x, y) in a.iter_mut().zip(b) {
-        for (p, q) in x.iter_mut().zip(y) {
-            *p += q;
+/// Runs `add(out, particle)` over all particles in parallel into `nk` grids of `n` pixels. The
+/// particles go in 16 fixed chunks whose grids are summed in order, so that the picture is the
+/// same bit for bit whatever the number of threads.
+fn splat_all(
+    np: usize,
+    n: usize,
+    nk: usize,
+    add: impl Fn(&mut [Vec<f64>], usize) + Sync,
+) -> Vec<Vec<f64>> {
+    const CHUNKS: usize = 16;
+    let size = np.div_ceil(CHUNKS).max(1);
+    let parts: Vec<Vec<Vec<f64>>> = (0..np.div_ceil(size))
+        .into_par_iter()
+        .map(|c| {
+            let mut out = vec![vec![0.0; n]; nk];
+            for p in c * size..((c + 1) * size).min(np) {
+                add(&mut out, p);
+            }
+            out
+        })
+        .collect();
+    let mut total = vec![vec![0.0; n]; nk];
+    for part in parts {
+        for (x, y) in total.iter_mut().zip(part) {
+            for (p, q) in x.iter_mut().zip(y) {
+                *p += q;
+            }
         }
     }
-    a
+    total
 }
 
 /// What the picture shows.
