@@ -199,7 +199,10 @@ pub fn gas(dump: &PhantomDump) -> anyhow::Result<Gas> {
         keep: vec![],
     };
     for i in 0..x.len() {
-        if !(h[i] > 0.0) {
+        if !h[i].is_finite() {
+            return Err(anyhow!("particle {i}: h = {} in the dump", h[i]));
+        }
+        if h[i] <= 0.0 {
             continue;
         }
         let t = itype.as_ref().map_or(1, |t| t[i] as usize);
@@ -371,6 +374,8 @@ struct Picture {
     log: bool,
     /// In-plane field direction per pixel (for the arrows), if the dump has B.
     field: Option<(Vec<f64>, Vec<f64>)>,
+    /// Pixels no particle reaches (a slice's kernel-weight sum is zero there), drawn grey.
+    empty: Vec<bool>,
     title: String,
 }
 
@@ -459,9 +464,11 @@ fn picture(args: &RenderArgs, dump: &PhantomDump) -> anyhow::Result<Picture> {
             let mut out = project(&g, &ker, args.axis, &grid, &w);
             let values = out.remove(0);
             let field = (out.len() == 2).then(|| (out.remove(0), out.remove(0)));
+            let empty = vec![false; values.len()];
             Ok(Picture {
                 grid,
                 values,
+                empty,
                 to_cgs: umass / (udist * udist),
                 label: "log10 Σ [g cm⁻²]".into(),
                 log: true,
@@ -513,6 +520,7 @@ fn picture(args: &RenderArgs, dump: &PhantomDump) -> anyhow::Result<Picture> {
                     .collect()
             };
             let values = divide(out.remove(0));
+            let empty = norm.iter().map(|n| *n <= 0.0).collect();
             let field = (out.len() == 2).then(|| (divide(out.remove(0)), divide(out.remove(0))));
             let (to_cgs, u) = unit_of(tag, udist, umass, utime, umagfd);
             let log = target.iter().all(|v| *v > 0.0);
@@ -525,6 +533,7 @@ fn picture(args: &RenderArgs, dump: &PhantomDump) -> anyhow::Result<Picture> {
             Ok(Picture {
                 grid,
                 values,
+                empty,
                 to_cgs,
                 label,
                 log,
@@ -593,7 +602,9 @@ fn draw<DB: DrawingBackend>(
     } else {
         let (mut lo, mut hi) = shown
             .iter()
-            .filter(|v| v.is_finite())
+            .zip(&pic.empty)
+            .filter(|(v, e)| v.is_finite() && !**e)
+            .map(|(v, _)| v)
             .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
                 (a.min(v), b.max(v))
             });
@@ -613,7 +624,7 @@ fn draw<DB: DrawingBackend>(
     title_area
         .titled(&pic.title, ("sans-serif", 16))
         .map_err(draw_err)?;
-    let (plot_area, bar_area) = body.split_horizontally(w - 110);
+    let (plot_area, bar_area) = body.split_horizontally(w - 130);
     let [u0, u1, v0, v1] = g.lim;
     let mut chart = ChartBuilder::on(&plot_area)
         .margin(10)
@@ -635,7 +646,12 @@ fn draw<DB: DrawingBackend>(
         .draw_series((0..g.ny).flat_map(|j| {
             let shown = &shown;
             (0..g.nx).map(move |i| {
-                let c = ViridisRGB::get_color_normalized(shown[j * g.nx + i], lo, hi);
+                let k = j * g.nx + i;
+                let c = if pic.empty[k] {
+                    RGBColor(200, 200, 200)
+                } else {
+                    ViridisRGB::get_color_normalized(shown[k], lo, hi)
+                };
                 let (x, y) = (u0 + i as f64 * du, v0 + j as f64 * dv);
                 Rectangle::new([(x, y), (x + du, y + dv)], c.filled())
             })
@@ -685,7 +701,7 @@ fn draw<DB: DrawingBackend>(
         .margin_top(10)
         .margin_bottom(55)
         .margin_right(8)
-        .y_label_area_size(70)
+        .y_label_area_size(90)
         .build_cartesian_2d(0.0..1.0, lo..hi)
         .map_err(draw_err)?;
     bar.configure_mesh()
@@ -696,7 +712,7 @@ fn draw<DB: DrawingBackend>(
             if pic.log {
                 format!("{v:.1}")
             } else {
-                format!("{v:.2e}")
+                format!("{v:.1e}")
             }
         })
         .label_style(("sans-serif", 12))
@@ -755,7 +771,7 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let udist = dump.header.first("udist").unwrap_or(1.0);
     // Plot area square-ish to the grid's aspect: width − colour bar, plus title and axis labels.
     let w = args.width;
-    let img_w = (w - 110 - 90) as f64;
+    let img_w = (w - 130 - 90) as f64;
     let h = (img_w * pic.grid.ny as f64 / pic.grid.nx as f64) as u32 + 36 + 65;
     register_font()?;
     let axis_names = (names[a], names[b]);
@@ -837,7 +853,7 @@ mod tests {
             rho: vec![],
             keep: vec![],
         };
-        let half = n_across as i32 / 2;
+        let half = n_across / 2;
         let sub = 8;
         for i in -half..half {
             for j in -half..half {

@@ -24,7 +24,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (rho0, hfact, omega) = (1.0, 1.2, 0.3);
     let dx = 2.0 / n_across as f64;
     let m = rho0 * dx * dx * dx;
-    let h0 = hfact * (m / rho0 as f64).cbrt();
+    let h0 = hfact * (m / rho0).cbrt();
     let half = n_across / 2;
     let mut x = Vec::new();
     for i in -half..half {

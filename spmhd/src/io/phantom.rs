@@ -159,9 +159,9 @@ impl Values {
             Values::Int1(v) => v.iter().for_each(|x| out.extend(x.to_le_bytes())),
             Values::Int2(v) => v.iter().for_each(|x| out.extend(x.to_le_bytes())),
             Values::Int8(v) => v.iter().for_each(|x| out.extend(x.to_le_bytes())),
-            Values::Real(v) if real_bytes == 4 => v
-                .iter()
-                .for_each(|&x| out.extend((x as f32).to_le_bytes())),
+            Values::Real(v) if real_bytes == 4 => {
+                v.iter().for_each(|&x| out.extend((x as f32).to_le_bytes()))
+            }
             Values::Real(v) | Values::Real8(v) => {
                 v.iter().for_each(|x| out.extend(x.to_le_bytes()))
             }
@@ -225,7 +225,7 @@ impl Header {
     pub fn push(&mut self, tag: &str, values: Values) -> Result<()> {
         check_tag(tag)?;
         let s = &mut self.sections[values.kind().index()];
-        s.tags.extend(std::iter::repeat(tag.to_string()).take(values.len()));
+        s.tags.extend(vec![tag.to_string(); values.len()]);
         s.values.extend(&values);
         Ok(())
     }
@@ -287,7 +287,11 @@ impl Block {
             ));
         }
         if self.get(tag).is_some() {
-            return Err(invalid(tag, "a second array", "tag already used in this block"));
+            return Err(invalid(
+                tag,
+                "a second array",
+                "tag already used in this block",
+            ));
         }
         let k = values.kind();
         let at = self.arrays.partition_point(|a| a.values.kind() <= k);
@@ -301,10 +305,7 @@ impl Block {
         Ok(())
     }
     pub fn get(&self, tag: &str) -> Option<&Values> {
-        self.arrays
-            .iter()
-            .find(|a| a.tag == tag)
-            .map(|a| &a.values)
+        self.arrays.iter().find(|a| a.tag == tag).map(|a| &a.values)
     }
     /// Number of arrays of each type (the block header's `nums`).
     pub fn nums(&self) -> [i32; 8] {
@@ -367,7 +368,11 @@ impl PhantomDump {
     pub fn to_bytes(&self) -> Result<Vec<u8>> {
         let rb = self.real_bytes;
         if rb != 4 && rb != 8 {
-            return Err(invalid("real_bytes", rb, "must be 8 (full dump) or 4 (small dump)"));
+            return Err(invalid(
+                "real_bytes",
+                rb,
+                "must be 8 (full dump) or 4 (small dump)",
+            ));
         }
         if self.file_identifier.len() > ID_LEN || !self.file_identifier.is_ascii() {
             return Err(invalid(
@@ -450,12 +455,7 @@ impl PhantomDump {
         };
         let i32_at = |o: usize| i32::from_le_bytes(r1[o..o + 4].try_into().expect("4 bytes"));
         let real1 = Values::decode(Kind::Real, rb, &r1[4..4 + rb]).to_f64()[0];
-        let (i1, i2, iversion, i3) = (
-            i32_at(0),
-            i32_at(4 + rb),
-            i32_at(8 + rb),
-            i32_at(12 + rb),
-        );
+        let (i1, i2, iversion, i3) = (i32_at(0), i32_at(4 + rb), i32_at(8 + rb), i32_at(12 + rb));
         if (i1, i2, i3) != (INT1, INT2, INT3) || real1 != REAL1 {
             return Err(r.err(&format!(
                 "first record holds ({i1}, {real1}, {i2}, {i3}), not Phantom's \
@@ -914,7 +914,13 @@ impl GasDump {
         {
             hd.push(tag, Values::Real(vec![v]))?;
         }
-        for tag in ["get_conserv", "mtot_in", "etot_in", "angtot_in", "totmom_in"] {
+        for tag in [
+            "get_conserv",
+            "mtot_in",
+            "etot_in",
+            "angtot_in",
+            "totmom_in",
+        ] {
             // get_conserv = 1: Phantom recomputes the initial conserved totals on restart.
             let v = if tag == "get_conserv" { 1.0 } else { 0.0 };
             hd.push(tag, Values::Real(vec![v]))?;
@@ -987,7 +993,11 @@ impl GasDump {
                 b4.push(tag, r4(&comp(m.curlb, d)))?;
             }
         }
-        let flags = if p.mhd.is_some() { "mhd+clean" } else { "hydro" };
+        let flags = if p.mhd.is_some() {
+            "mhd+clean"
+        } else {
+            "hydro"
+        };
         let mut version = run.version.clone();
         version.truncate(40);
         let file_identifier = format!("FT:Phantom:{version} ({flags})");
@@ -1018,7 +1028,9 @@ mod tests {
         let ne: Vec<f64> = (0..n).map(|i| 1e-12 * (i + 1) as f64).collect();
         let h8 = h.clone();
         let extra: Vec<(&str, &[f64])> = vec![("h8", &h8)];
-        let itype: Vec<i8> = (0..n).map(|i| if i == 0 { IBOUNDARY } else { IGAS }).collect();
+        let itype: Vec<i8> = (0..n)
+            .map(|i| if i == 0 { IBOUNDARY } else { IGAS })
+            .collect();
         let mass_t: Vec<f64> = itype
             .iter()
             .map(|&t| if t == IGAS { 1e-3 } else { 2e-3 })
@@ -1066,10 +1078,18 @@ mod tests {
             assert_eq!(back, d, "nonideal = {nonideal}");
             assert_eq!(back.to_bytes().unwrap(), bytes);
             let nums4 = d.blocks[3].nums();
-            let want = if nonideal { [0, 0, 0, 0, 0, 8, 4, 0] } else { [0, 0, 0, 0, 0, 4, 4, 0] };
+            let want = if nonideal {
+                [0, 0, 0, 0, 0, 8, 4, 0]
+            } else {
+                [0, 0, 0, 0, 0, 4, 4, 0]
+            };
             assert_eq!(nums4, want, "block 4 nums as Phantom (spec §5.4)");
             // iorig (int*8), x..vz (real), h (real4), h8 (real8); itype (int*1) only with two types.
-            let want1 = if nonideal { [0, 1, 0, 0, 1, 6, 1, 1] } else { [0, 0, 0, 0, 1, 6, 1, 1] };
+            let want1 = if nonideal {
+                [0, 1, 0, 0, 1, 6, 1, 1]
+            } else {
+                [0, 0, 0, 0, 1, 6, 1, 1]
+            };
             assert_eq!(d.blocks[0].nums(), want1);
         }
     }
@@ -1157,7 +1177,10 @@ mod tests {
             utime: (1e48f64 / (g * 1.9891e33)).sqrt(),
         };
         let rel = (u.umagfd() / 1.82133948e-2 - 1.0).abs();
-        println!("umagfd {:.9e} G, relative difference to the spec {rel:.1e}", u.umagfd());
+        println!(
+            "umagfd {:.9e} G, relative difference to the spec {rel:.1e}",
+            u.umagfd()
+        );
         assert!(rel < 1e-6, "{rel}");
     }
 
