@@ -53,6 +53,7 @@ fn write_dump(path: &Path, x: &[[f64; 3]]) {
                 curlb: &b,
                 nonideal: None,
             }),
+            sinks: None,
             extra: &[],
         },
     )

@@ -2,11 +2,14 @@
 //! `tests/sarracen/check.py`: a uniform sphere (R = 1, ρ0 = 1 code units) on a cubic lattice of
 //! spacing dx, equal masses m = ρ0 dx³, h = h_fact (m/ρ0)^{1/3}, v = Ω ẑ × r, and a divergence-free
 //! field B = (0.1, −0.2x, 0.3 + 0.05y) with ∇×B = (0.05, 0, −0.2); η's and n_e/n are known functions
-//! of position. Units: udist = 1e16 cm, umass = 1 M☉, G = 1.
+//! of position; one sink particle at (0, 0, 0.5) with m = 0.01, accretion radius 0.05, v = (0, 0.1, 0).
+//! Units: udist = 1e16 cm, umass = 1 M☉, G = 1.
 //!
 //! Usage: `cargo run --release -p spmhd --example phantom_sphere -- OUT_DIR [N_ACROSS]`
 //! writes `OUT_DIR/sphere_00000` and `OUT_DIR/sphere_truth.csv`.
-use spmhd::io::phantom::{GasDump, GasSlices, MhdSlices, NonIdealSlices, RunValues, Units};
+use spmhd::io::phantom::{
+    GasDump, GasSlices, MhdSlices, NonIdealSlices, RunValues, SinkSlices, Units,
+};
 use std::io::Write;
 use std::path::PathBuf;
 
@@ -103,6 +106,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     eta: &eta,
                     ne_over_n: &ne,
                 }),
+            }),
+            sinks: Some(SinkSlices {
+                x: &[[0.0, 0.0, 0.5]],
+                v: &[[0.0, 0.1, 0.0]],
+                m: &[0.01],
+                h: &[0.05],
+                hsoft: &[0.0],
+                maccreted: &[0.0],
+                spin: &[[0.0; 3]],
             }),
             extra: &extra,
         },

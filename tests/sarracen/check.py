@@ -72,8 +72,14 @@ def main():
     print(f"sarracen {sarracen.__version__}, {len(truth)} particles in {dump}")
 
     # 1. Reading.
-    sdf = sarracen.read_phantom(str(dump))
-    check("one frame (no sinks)", isinstance(sdf, sarracen.SarracenDataFrame), type(sdf).__name__)
+    frames = sarracen.read_phantom(str(dump))
+    check("gas and sink frames", isinstance(frames, list) and len(frames) == 2,
+          f"{type(frames).__name__} of {len(frames) if isinstance(frames, list) else 1}")
+    sdf, sinks = frames
+    sink_want = {"x": 0.0, "y": 0.0, "z": 0.5, "m": 0.01, "h": 0.05, "vx": 0.0, "vy": 0.1, "vz": 0.0}
+    got = {k: (float(sinks[k].iloc[0]) if k in sinks.columns else None) for k in sink_want}
+    check("sink particle", len(sinks) == 1 and got == sink_want, f"{len(sinks)} sink(s): {got}")
+    check("params[nptmass]", sdf.params.get("nptmass") == 1, repr(sdf.params.get("nptmass")))
     want = ["iorig", "x", "y", "z", "vx", "vy", "vz", "h", "h8", "Bx", "By", "Bz", "psi",
             "eta_{OR}", "eta_{HE}", "eta_{AD}", "ne/n", "divB", "curlBx", "curlBy", "curlBz"]
     missing = [c for c in want if c not in sdf.columns]
@@ -154,8 +160,8 @@ def main():
 
     # 4. Our reader on sarracen's writer.
     back = a.dir / "sphere_sarracen_00000"
-    sdf_w = sarracen.read_phantom(str(dump))
-    sarracen.write_phantom(str(back), sdf_w)
+    sdf_w, sinks_w = sarracen.read_phantom(str(dump))
+    sarracen.write_phantom(str(back), sdf_w, sinks_w)
     ours_back = render(a.nimhd, back, a.dir, "column_back", ext + ["--axis", "z"])
     ours = np.loadtxt(a.dir / "column_z.csv", delimiter=",", comments="#", ndmin=2)
     # nimhd's sum is deterministic (fixed particle chunks), so the same particles give the same bits.

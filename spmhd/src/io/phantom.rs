@@ -708,6 +708,9 @@ pub struct RunValues {
     pub units: Units,
     /// Up to 16 characters after `FT:Phantom:` in the file identifier (our version).
     pub version: String,
+    /// Further real*8 header values (tag, value) after Phantom's, e.g. what a restart needs beyond
+    /// them (the step number, the last step's limits); Phantom and sarracen keep unknown tags.
+    pub extra_header: Vec<(String, f64)>,
 }
 
 impl Default for RunValues {
@@ -734,6 +737,7 @@ impl Default for RunValues {
                 utime: 1.0,
             },
             version: "spmhd".into(),
+            extra_header: Vec::new(),
         }
     }
 }
@@ -776,10 +780,33 @@ pub struct GasSlices<'a> {
     pub alpha: Option<&'a [f64]>,
     pub divv: Option<&'a [f64]>,
     pub mhd: Option<MhdSlices<'a>>,
-    /// Extra real*8 arrays appended to block 1 for an exact restart (e.g. `h8` = h in double
-    /// precision, `u`, `ax`… the restart needs beyond what Phantom's own arrays hold exactly).
-    /// Readers that do not know them (sarracen, splash) show them as further columns.
+    /// Sink particles (block 2), if any.
+    pub sinks: Option<SinkSlices<'a>>,
+    /// Extra real*8 arrays appended to block 1 for an exact restart; readers that do not know them
+    /// (sarracen, splash) show them as further columns. x, v, B, ψ, P, η and n_e/n already travel
+    /// in f64; what a restart of the harness's state (`dump.rs`) needs besides, as per-particle
+    /// arrays: `h8` (h; Phantom's h is real*4), the rates of the last force evaluation `ax ay az`,
+    /// `dudt`, `dBx/rho dt`…, `dpsidt`, `u`, `B/rho` components, `divv8`, `curlvx`…, `alpha8`,
+    /// `ddivvdt`, `alphaloc`, `omega`, `rho8`, `cs`, `gradB`, `divB8`, `curlBx8`… (the real*4
+    /// copies round). Not per-particle and so not expressible here: the nicil warm-start network
+    /// state (a vector per particle) and the split integrators' neighbour list.
     pub extra: &'a [(&'a str, &'a [f64])],
+}
+
+/// Sink particles (Phantom's block 2): a subset of Phantom's `xyzmh_ptmass` columns (x, y, z, m,
+/// h = accretion radius, hsoft, maccreted, spinx, spiny, spinz) and vx, vy, vz, all default real.
+#[derive(Clone, Copy, Debug)]
+pub struct SinkSlices<'a> {
+    pub x: &'a [[f64; 3]],
+    pub v: &'a [[f64; 3]],
+    pub m: &'a [f64],
+    /// Accretion radius.
+    pub h: &'a [f64],
+    /// Softening length (0: none).
+    pub hsoft: &'a [f64],
+    pub maccreted: &'a [f64],
+    /// Spin angular momentum.
+    pub spin: &'a [[f64; 3]],
 }
 
 /// Builder of the full dump a gas run writes, in Phantom's layout (spec §5.3–5.4): 4 blocks (gas;
@@ -864,7 +891,7 @@ impl GasDump {
         hd.push("npartoftype", Values::Int(ints[2..].to_vec()))?;
         for (tag, v) in [
             ("nblocks", 1),
-            ("nptmass", 0),
+            ("nptmass", p.sinks.map_or(0, |s| s.x.len() as i32)),
             ("ndustlarge", 0),
             ("ndustsmall", 0),
             ("idust", 7),
@@ -933,6 +960,9 @@ impl GasDump {
             ("umagfd", u.umagfd()),
         ] {
             hd.push(tag, Values::Real8(vec![v]))?;
+        }
+        for (tag, v) in &run.extra_header {
+            hd.push(tag, Values::Real8(vec![*v]))?;
         }
 
         // Block 1: gas.
@@ -1006,9 +1036,39 @@ impl GasDump {
             iversion: 1,
             file_identifier,
             header: hd,
-            blocks: vec![b1, Block::new(0), Block::new(0), b4],
+            blocks: vec![b1, sink_block(p.sinks)?, Block::new(0), b4],
         })
     }
+}
+
+fn sink_block(s: Option<SinkSlices>) -> Result<Block> {
+    let Some(s) = s else {
+        return Ok(Block::new(0));
+    };
+    let n = s.x.len();
+    let mut b = Block::new(n);
+    let comp = |v: &[[f64; 3]], d: usize| v.iter().map(|x| x[d]).collect::<Vec<f64>>();
+    let cols: [(&str, Vec<f64>); 13] = [
+        ("x", comp(s.x, 0)),
+        ("y", comp(s.x, 1)),
+        ("z", comp(s.x, 2)),
+        ("m", s.m.to_vec()),
+        ("h", s.h.to_vec()),
+        ("hsoft", s.hsoft.to_vec()),
+        ("maccreted", s.maccreted.to_vec()),
+        ("spinx", comp(s.spin, 0)),
+        ("spiny", comp(s.spin, 1)),
+        ("spinz", comp(s.spin, 2)),
+        ("vx", comp(s.v, 0)),
+        ("vy", comp(s.v, 1)),
+        ("vz", comp(s.v, 2)),
+    ];
+    for (tag, v) in cols {
+        // Block::push names a column whose length differs from the sinks' x.
+        b.push(tag, Values::Real(v))
+            .map_err(|e| invalid(&format!("sink {tag}"), e, "one value per sink"))?;
+    }
+    Ok(b)
 }
 
 #[cfg(test)]
@@ -1054,6 +1114,7 @@ mod tests {
                     ne_over_n: &ne,
                 }),
             }),
+            sinks: None,
             extra: &extra,
         };
         let run = RunValues {
@@ -1092,6 +1153,62 @@ mod tests {
             };
             assert_eq!(d.blocks[0].nums(), want1);
         }
+    }
+
+    /// Through a file, with a sink block and extra header values.
+    #[test]
+    fn file_round_trip_with_sinks() {
+        let x = [[0.0, 1.0, 2.0], [3.0, 4.0, 5.0]];
+        let h = [0.1, 0.2];
+        let m = [1e-3; 2];
+        let sx = [[0.5, 0.5, 0.5]];
+        let s = GasSlices {
+            x: &x,
+            v: &x,
+            h: &h,
+            mass: &m,
+            itype: None,
+            pressure: Some(&h),
+            alpha: Some(&h),
+            divv: Some(&h),
+            mhd: None,
+            sinks: Some(SinkSlices {
+                x: &sx,
+                v: &sx,
+                m: &[0.1],
+                h: &[0.01],
+                hsoft: &[0.0],
+                maccreted: &[0.0],
+                spin: &sx,
+            }),
+            extra: &[],
+        };
+        let run = RunValues {
+            extra_header: vec![("step".into(), 1234.0)],
+            ..RunValues::default()
+        };
+        let d = GasDump::build(&run, &s).unwrap();
+        assert_eq!(d.header.get(Kind::Int, "nptmass"), vec![1.0]);
+        assert_eq!(d.header.get(Kind::Real8, "step"), vec![1234.0]);
+        assert_eq!(d.blocks[1].nums(), [0, 0, 0, 0, 0, 13, 0, 0]);
+        let dir = std::env::temp_dir().join(format!("phantom_rt_{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("dump_00000");
+        d.write(&path).unwrap();
+        let back = PhantomDump::read(&path).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(back, d);
+        // `array` skips the sinks' block: x is the gas's.
+        assert_eq!(back.array("x").unwrap().to_f64(), vec![0.0, 3.0]);
+        let bad = GasSlices {
+            sinks: Some(SinkSlices {
+                m: &[0.1, 0.2],
+                ..s.sinks.unwrap()
+            }),
+            ..s
+        };
+        let e = GasDump::build(&run, &bad).unwrap_err();
+        assert!(e.to_string().contains("sink m"), "{e}");
     }
 
     #[test]
@@ -1213,6 +1330,7 @@ mod tests {
             alpha: None,
             divv: None,
             mhd: None,
+            sinks: None,
             extra: &[],
         };
         let e = GasDump::build(&RunValues::default(), &s).unwrap_err();
