@@ -73,13 +73,15 @@ pub struct RenderArgs {
     /// Pixels across the horizontal axis (the vertical follows the extent's aspect).
     #[arg(long, default_value_t = 400)]
     pub npix: usize,
-    /// Region shown: umin umax vmin vmax [code units] (default: a square around all particles).
+    /// Region shown: umin umax vmin vmax [code units] (default: a square around all particles'
+    /// kernel supports).
     #[arg(long, num_args = 4, value_names = ["UMIN", "UMAX", "VMIN", "VMAX"], allow_hyphen_values = true)]
     pub extent: Option<Vec<f64>>,
     /// SPH kernel of the interpolation.
     #[arg(long, value_enum, default_value = "cubic")]
     pub kernel: KernelArg,
-    /// Decades of the log colour scale below the maximum.
+    /// Decades of the log colour scale below the maximum, at most (the scale starts at the
+    /// smallest positive pixel if that is nearer).
     #[arg(long, default_value_t = 4.0)]
     pub decades: f64,
     /// Field-direction arrows across the image (0: none).
@@ -408,15 +410,18 @@ fn picture(args: &RenderArgs, dump: &PhantomDump) -> anyhow::Result<Picture> {
             [e[0], e[1], e[2], e[3]]
         }
         None => {
+            // Every particle's kernel support.
             let range = |d: usize| {
-                g.pos
-                    .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
-                        (lo.min(p[d]), hi.max(p[d]))
-                    })
+                g.pos.iter().zip(&g.h).fold(
+                    (f64::INFINITY, f64::NEG_INFINITY),
+                    |(lo, hi), (p, h)| {
+                        let r = ker.radius() * h;
+                        (lo.min(p[d] - r), hi.max(p[d] + r))
+                    },
+                )
             };
             let ((u0, u1), (v0, v1)) = (range(a), range(b));
-            let half = 0.5 * (u1 - u0).max(v1 - v0) * 1.02;
+            let half = 0.5 * (u1 - u0).max(v1 - v0);
             let half = if half > 0.0 { half } else { 1.0 };
             let (uc, vc) = (0.5 * (u0 + u1), 0.5 * (v0 + v1));
             [uc - half, uc + half, vc - half, vc + half]
@@ -592,8 +597,16 @@ fn draw<DB: DrawingBackend>(
                 "nothing to show: every pixel is zero in this extent"
             ));
         }
+        // From the smallest positive pixel shown, at most `decades` below the maximum, and at
+        // least 0.1 dex wide.
+        let min = shown
+            .iter()
+            .zip(&pic.empty)
+            .filter(|(v, e)| **v > 0.0 && !**e)
+            .map(|(v, _)| *v)
+            .fold(max, f64::min);
         let hi = max.log10();
-        let lo = hi - decades;
+        let lo = min.log10().max(hi - decades).min(hi - 0.1);
         let s: Vec<f64> = shown
             .iter()
             .map(|&v| if v > 0.0 { v.log10().max(lo) } else { lo })
