@@ -850,6 +850,51 @@ mod tests {
         assert_eq!(k.column(2.0), 0.0);
     }
 
+    /// Masses per Phantom type (itype, massoftype) and ρ = m (h_fact/h)³ with the dump's real*4 h;
+    /// an h ≤ 0 particle (inactive in Phantom) is left out.
+    #[test]
+    fn gas_takes_masses_by_type() {
+        use spmhd::io::phantom::{GasDump, GasSlices, RunValues};
+        let x = [[0.0; 3], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]];
+        let h = [0.5, 0.25, 0.5];
+        let m = [1.0, 2.0, 1.0];
+        let itype = [1i8, 3, 1];
+        let slices = GasSlices {
+            x: &x,
+            v: &x,
+            h: &h,
+            mass: &m,
+            itype: Some(&itype),
+            pressure: None,
+            alpha: None,
+            divv: None,
+            mhd: None,
+            sinks: None,
+            extra: &[],
+        };
+        let run = RunValues {
+            hfact: 1.2,
+            ..RunValues::default()
+        };
+        let mut dump = GasDump::build(&run, &slices).unwrap();
+        let g = gas(&dump).unwrap();
+        assert_eq!(g.m, vec![1.0, 2.0, 1.0]);
+        assert!((g.rho[1] / (2.0 * (1.2f64 / 0.25).powi(3)) - 1.0).abs() < 1e-15);
+        // Deactivate particle 0 as Phantom does (h < 0).
+        let mut b = spmhd::io::phantom::Block::new(3);
+        for a in dump.blocks[0].arrays() {
+            let v = match (&a.tag[..], &a.values) {
+                ("h", Values::Real4(v)) => Values::Real4(vec![-v[0], v[1], v[2]]),
+                (_, v) => v.clone(),
+            };
+            b.push(&a.tag, v).unwrap();
+        }
+        dump.blocks[0] = b;
+        let g = gas(&dump).unwrap();
+        assert_eq!(g.keep, vec![1, 2]);
+        assert_eq!(g.m, vec![2.0, 1.0]);
+    }
+
     /// A uniform sphere (ρ0 = 1, R = 1) of particles on a cubic lattice (spacing dx, h = h_fact dx)
     /// projected along z: Σ(r) against 2ρ0 √(R² − r²) away from the surface. Each particle carries
     /// ρ0 × the volume of its lattice cell inside the sphere (sub-sampled 8³ per cell), so that the
