@@ -18,6 +18,9 @@
 //!   D = −η_O J − η_H J×B̂ + η_A (J×B̂)×B̂ per particle (`nonideal::terms`), with the heating
 //!   du_a/dt += (η_O|J_a|² + η_A|J_a×B̂_a|²)/ρ_a and the timesteps dt_O, dt_H, dt_A.
 //!   With STS/RKL2 the Ohmic and ambipolar parts are left out here (operator split, `nonideal::split`).
+//! The pair terms come from their modules: `sph::viscosity::pair_q`, `sph::conductivity::pair_du`,
+//! `mhd::resistivity::pair_coefficient`, `nonideal::terms::pair_induction`, the kernel gradient
+//! from `Kernel::grad`.
 //! Each pair is evaluated from both sides (a gather loop), so the loop is parallel without
 //! write conflicts and every particle's sum is done in a fixed order (bitwise reproducible).
 use crate::config::{Physics, Resistivity, TimestepParams, Viscosity};
@@ -27,6 +30,8 @@ use crate::mhd::cleaning::{cleaning_speed, dpsi_dt};
 use crate::mhd::resistivity::{pair_coefficient, tp13_alpha, ResSide};
 use crate::neighbours::{Domain, NeighbourList};
 use crate::nonideal::terms::{d_vector, heating, pair_induction, timesteps};
+use crate::sph::conductivity;
+use crate::sph::viscosity::pair_q;
 use crate::state::Particles;
 use crate::timestep::Timesteps;
 use crate::vec3::*;
@@ -214,9 +219,10 @@ pub fn force<K: Kernel>(
                 let projv = dot(vab, rhat);
                 vsigmax = vsigmax.max(pa.vw.max(pb.vw) - beta_dt * projv);
                 let (qa, qb) = if visc_on && projv < 0.0 {
-                    let vsa = (pa.alpha * pa.vw - beta * projv).max(0.0);
-                    let vsb = (pb.alpha * pb.vw - beta * projv).max(0.0);
-                    (-0.5 * pa.rho * vsa * projv, -0.5 * pb.rho * vsb * projv)
+                    (
+                        pair_q(pa.alpha, pa.vw, beta, projv, pa.rho),
+                        pair_q(pb.alpha, pb.vw, beta, projv, pb.rho),
+                    )
                 } else {
                     (0.0, 0.0)
                 };
@@ -228,9 +234,12 @@ pub fn force<K: Kernel>(
                 if energy {
                     du += mb * (pa.p + qa) * fa_r2 * projv;
                     if cond_on {
-                        let vsu = ((pa.p - pb.p).abs() * 2.0 / (pa.rho + pb.rho)).sqrt();
-                        du +=
-                            0.5 * alpha_u * vsu * (pa.u - pb.u) * mb * (fa / pa.rho + fb / pb.rho);
+                        let side = |q: &Pre| conductivity::Side {
+                            p: q.p,
+                            rho: q.rho,
+                            u: q.u,
+                        };
+                        du += conductivity::pair_du(alpha_u, side(&pa), side(pb), mb, fa, fb);
                     }
                 }
                 if has_mhd {

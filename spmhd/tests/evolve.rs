@@ -70,7 +70,7 @@ fn uniformly_moving_lattice_has_exactly_zero_derivatives() {
 fn alfven_scene(nx: usize, dissipative: bool) -> Scene {
     Scene {
         name: Some("alfven-test".into()),
-        setup: Setup::CircularAlfven(spmhd::setups::waves::CircularAlfven {
+        setup: Setup::CircularAlfven(spmhd::setups::circular_alfven::CircularAlfven {
             nx,
             ny: 8,
             amplitude: 0.1,

@@ -7,15 +7,12 @@
 //!   P = 1, v = (2, 1, 0), A_z = A0 (R − r) for r < R = 0.3, A0 = 10⁻³, B = ∇×(A_z ẑ) =
 //!   A0 (−y/r, x/r, 0) inside the loop. The exact solution is pure advection, so the loop returns
 //!   after t = 1 (box crossing) unchanged; the measured error is the magnetic energy lost.
-use super::{check_nx, Problem};
 use crate::config::Physics;
-use crate::diagnostics::Energies;
 use crate::error::Result;
 use crate::neighbours::Domain;
 use crate::setups::lattice::{lattice, Lattice};
 use crate::setups::waves::set_pressure;
 use crate::state::Particles;
-use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 fn slab(
@@ -78,47 +75,4 @@ pub fn current_loop(nx: usize, nz: usize, physics: &Physics) -> Result<(Particle
     });
     set_pressure(&mut p, physics, |_| 1.0);
     Ok((p, dom))
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-/// Orszag–Tang vortex in a thin periodic slab (no known solution: no errors).
-pub struct OrszagTang {
-    pub nx: usize,
-    #[serde(default = "super::six")]
-    pub nz: usize,
-}
-
-impl Problem for OrszagTang {
-    fn validate(&self) -> Result<()> {
-        check_nx(self.nx)
-    }
-    fn build(&self, physics: &Physics) -> Result<(Particles, Domain)> {
-        orszag_tang(self.nx, self.nz, physics)
-    }
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-/// Current-loop advection (Gardiner & Stone 2005).
-pub struct CurrentLoop {
-    pub nx: usize,
-    #[serde(default = "super::six")]
-    pub nz: usize,
-}
-
-impl Problem for CurrentLoop {
-    fn validate(&self) -> Result<()> {
-        check_nx(self.nx)
-    }
-    fn build(&self, physics: &Physics) -> Result<(Particles, Domain)> {
-        current_loop(self.nx, self.nz, physics)
-    }
-    fn errors(&self, p: &Particles, _: f64, initial: &Energies, _: &Physics) -> Vec<(String, f64)> {
-        let e = crate::diagnostics::energies(p);
-        vec![(
-            "emag_lost_fraction".into(),
-            1.0 - e.magnetic / initial.magnetic,
-        )]
-    }
 }

@@ -16,15 +16,12 @@
 //!   diffusion both give ∂B_z/∂t = η ∂²B_z/∂x², i.e. A(t) = A e^{−ηk²t} with η = η_O (+ η_A for a
 //!   constant η_A). The magnetic pressure A² sin² kξ/2 drives flows of relative size A²/c_s², kept
 //!   negligible by a small A.
-use super::{check_nx, Problem};
 use crate::config::Physics;
-use crate::diagnostics::Energies;
 use crate::error::{invalid, Result};
 use crate::neighbours::Domain;
 use crate::setups::lattice::{lattice, Lattice};
 use crate::state::Particles;
 use crate::vec3::Vec3;
-use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
 fn fill(p: &mut Particles, x: &[Vec3], rho0: f64, volume: f64, hfact: f64) {
@@ -206,112 +203,5 @@ pub fn damped_bz_rms(amplitude: f64, bx: f64, eta: f64, t: f64, phantom_form: bo
         base * kv / g * (g * t).sinh()
     } else {
         base * kv * t
-    }
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-/// Standing Alfvén wave in the close-packed wave-damping box (spec §9.1(a); the benchmark).
-pub struct StandingAlfven {
-    pub nx: usize,
-    #[serde(default = "super::amp_small")]
-    pub amplitude: f64,
-    #[serde(default = "super::one")]
-    pub bx: f64,
-}
-
-impl Problem for StandingAlfven {
-    fn validate(&self) -> Result<()> {
-        check_nx(self.nx)
-    }
-    fn build(&self, physics: &Physics) -> Result<(Particles, Domain)> {
-        standing_alfven(self.nx, self.amplitude, self.bx, physics)
-    }
-    /// B_z,rms against the damped solution with η = η_O + η_A of a (semi-)constant scene (both
-    /// act on B_z here since J ⊥ B): `Bz_rms` with Phantom's test formula, `Bz_rms_exact` with
-    /// the exact linear solution (Phantom's wave-damping L2, spec §9.1(a)).
-    fn samples(&self, p: &Particles, t: f64, physics: &Physics) -> Vec<(&'static str, f64)> {
-        let Some(m) = p.mhd.as_ref() else {
-            return Vec::new();
-        };
-        let (amplitude, bx) = (self.amplitude, self.bx);
-        let eta = super::wave_eta(physics, bx);
-        let rms = (m.b.iter().map(|b| b[2] * b[2]).sum::<f64>() / p.len() as f64).sqrt();
-        vec![
-            ("Bz_rms", damped_bz_rms(amplitude, bx, eta, t, true) - rms),
-            (
-                "Bz_rms_exact",
-                damped_bz_rms(amplitude, bx, eta, t, false) - rms,
-            ),
-        ]
-    }
-    fn errors(&self, p: &Particles, t: f64, _: &Energies, _: &Physics) -> Vec<(String, f64)> {
-        let m = p.mhd.as_ref().expect("MHD");
-        let rms = (m.b.iter().map(|b| b[2] * b[2]).sum::<f64>() / p.len() as f64).sqrt();
-        let exact = standing_alfven_bz_rms(self.amplitude, self.bx, t);
-        vec![
-            ("bz_rms".into(), rms),
-            ("bz_rms_exact_undamped".into(), exact),
-            ("bz_rms_abs".into(), (rms - exact).abs()),
-        ]
-    }
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-/// Circularly polarised Alfvén wave (Tóth 2000), exact non-linear solution.
-pub struct CircularAlfven {
-    pub nx: usize,
-    #[serde(default = "super::six")]
-    pub ny: usize,
-    #[serde(default = "super::amp_big")]
-    pub amplitude: f64,
-    #[serde(default = "super::p_toth")]
-    pub pressure: f64,
-}
-
-impl Problem for CircularAlfven {
-    fn validate(&self) -> Result<()> {
-        check_nx(self.nx)
-    }
-    fn build(&self, physics: &Physics) -> Result<(Particles, Domain)> {
-        circular_alfven(self.nx, self.ny, self.amplitude, self.pressure, physics)
-    }
-    fn errors(&self, p: &Particles, t: f64, _: &Energies, _: &Physics) -> Vec<(String, f64)> {
-        vec![("by_l1".into(), circular_alfven_l1(p, self.amplitude, t))]
-    }
-}
-
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-/// Resistive decay of a sine mode of B_z at rest ([`sine_decay`]).
-pub struct SineDecay {
-    pub nx: usize,
-    /// Close-packed slab this many rows and layers thick, a multiple of 6 (absent: the box).
-    #[serde(default)]
-    pub slab: Option<usize>,
-    #[serde(default = "super::amp_small")]
-    pub amplitude: f64,
-    #[serde(default)]
-    pub bx: f64,
-}
-
-impl Problem for SineDecay {
-    fn validate(&self) -> Result<()> {
-        check_nx(self.nx)
-    }
-    fn build(&self, physics: &Physics) -> Result<(Particles, Domain)> {
-        sine_decay(self.nx, self.slab, self.amplitude, self.bx, physics)
-    }
-    fn errors(&self, p: &Particles, t: f64, _: &Energies, physics: &Physics) -> Vec<(String, f64)> {
-        let amplitude = self.amplitude;
-        let eta = super::decay_eta(physics);
-        let a = sine_amplitude(p, -0.5);
-        let exact = amplitude * (-eta * 4.0 * PI.powi(2) * t).exp();
-        vec![
-            ("bz_amplitude".into(), a),
-            ("bz_amplitude_exact".into(), exact),
-            ("bz_amplitude_rel_err".into(), (a - exact).abs() / exact),
-        ]
     }
 }

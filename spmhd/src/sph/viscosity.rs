@@ -2,8 +2,17 @@
 //!   ξ = max(−∇·v, 0)² / (max(−∇·v, 0)² + |∇×v|²),
 //!   α_loc = clamp(10 h² ξ max(−d(∇·v)/dt, 0) / c_s², α_min, α_max),
 //!   α ← α_loc if α < α_loc, else relax towards α_loc on τ = h/(0.1 c_s) (implicit in time).
+//! The pair term itself, q_a = −½ ρ_a v_sig,a (v_ab·r̂) for approaching pairs, is [`pair_q`].
 use crate::state::Particles;
 use rayon::prelude::*;
+
+/// Artificial viscosity of one side of an approaching pair (v_ab·r̂ = `projv` < 0; spec §3):
+/// q = −½ ρ v_sig (v_ab·r̂) with v_sig = max(α v_w − β v_ab·r̂, 0), v_w = √(c_s² + v_A²).
+#[inline(always)]
+pub fn pair_q(alpha: f64, vw: f64, beta: f64, projv: f64, rho: f64) -> f64 {
+    let vs = (alpha * vw - beta * projv).max(0.0);
+    -0.5 * rho * vs * projv
+}
 
 /// Target α_loc for one particle.
 #[inline]
