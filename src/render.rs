@@ -241,32 +241,47 @@ impl Grid {
     fn dv(&self) -> f64 {
         (self.lim[3] - self.lim[2]) / self.ny as f64
     }
-    /// Adds `f(k, du², dv)` over the pixels whose centres lie within `reach` of (u, v), for each of
-    /// the `nk` output grids.
-    fn splat(&self, u: f64, v: f64, reach: f64, out: &mut [Vec<f64>], f: impl Fn(f64) -> [f64; 4]) {
+    /// Adds `f(r²)` (one value per output grid) to the pixels of rows `rows` whose centres lie
+    /// within `reach` of (u, v). `band` holds those rows, pixel-major with `nk` values per pixel.
+    #[allow(clippy::too_many_arguments)]
+    fn splat(
+        &self,
+        rows: std::ops::Range<usize>,
+        band: &mut [f64],
+        nk: usize,
+        u: f64,
+        v: f64,
+        reach: f64,
+        f: impl Fn(f64) -> [f64; 4],
+    ) {
         let (du, dv) = (self.du(), self.dv());
         let i0 = ((u - reach - self.lim[0]) / du - 0.5).ceil().max(0.0) as usize;
         let i1 = ((u + reach - self.lim[0]) / du - 0.5).floor();
-        let j0 = ((v - reach - self.lim[2]) / dv - 0.5).ceil().max(0.0) as usize;
+        let j0 = ((v - reach - self.lim[2]) / dv - 0.5)
+            .ceil()
+            .max(rows.start as f64) as usize;
         let j1 = ((v + reach - self.lim[2]) / dv - 0.5).floor();
-        if i1 < 0.0 || j1 < 0.0 {
+        if i1 < 0.0 || j1 < rows.start as f64 {
             return;
         }
         let (i1, j1) = (
             (i1 as usize).min(self.nx - 1),
-            (j1 as usize).min(self.ny - 1),
+            (j1 as usize).min(rows.end - 1),
         );
+        let reach2 = reach * reach;
         for j in j0..=j1 {
             let dvv = self.lim[2] + (j as f64 + 0.5) * dv - v;
+            let row =
+                &mut band[(j - rows.start) * self.nx * nk..(j - rows.start + 1) * self.nx * nk];
             for i in i0..=i1 {
                 let duu = self.lim[0] + (i as f64 + 0.5) * du - u;
                 let r2 = duu * duu + dvv * dvv;
-                if r2 >= reach * reach {
+                if r2 >= reach2 {
                     continue;
                 }
                 let vals = f(r2);
-                for (o, val) in out.iter_mut().zip(vals) {
-                    o[j * self.nx + i] += val;
+                for (o, val) in row[i * nk..(i + 1) * nk].iter_mut().zip(vals) {
+                    *o += val;
                 }
             }
         }
@@ -283,12 +298,13 @@ pub fn project(
     weights: &[&[f64]],
 ) -> Vec<Vec<f64>> {
     let (a, b, _) = axis.frame();
-    let n = grid.nx * grid.ny;
     let nk = weights.len();
-    splat_all(g.pos.len(), n, nk, |out, p| {
+    let reach = |p: usize| Some((g.pos[p][b], ker.radius() * g.h[p]));
+    splat_all(grid, g.pos.len(), nk, reach, |rows, band, p| {
         let h = g.h[p];
         let inv_h2 = 1.0 / (h * h);
-        grid.splat(g.pos[p][a], g.pos[p][b], ker.radius() * h, out, |r2| {
+        let (u, v) = (g.pos[p][a], g.pos[p][b]);
+        grid.splat(rows, band, nk, u, v, ker.radius() * h, |r2| {
             let f = ker.column((r2 * inv_h2).sqrt()) * inv_h2;
             let mut v = [0.0; 4];
             for k in 0..nk {
@@ -309,19 +325,23 @@ pub fn cross_section(
     weights: &[&[f64]],
 ) -> Vec<Vec<f64>> {
     let (a, b, c) = axis.frame();
-    let n = grid.nx * grid.ny;
     let nk = weights.len();
     let r = ker.radius;
-    splat_all(g.pos.len(), n, nk, |out, p| {
+    // In-plane reach of particle p: √((R h)² − Δw²), none if the plane misses its support.
+    let reach = |p: usize| {
+        let dw = g.pos[p][c] - at;
+        let reach2 = (r * g.h[p]).powi(2) - dw * dw;
+        (reach2 > 0.0).then(|| (g.pos[p][b], reach2.sqrt()))
+    };
+    splat_all(grid, g.pos.len(), nk, reach, |rows, band, p| {
+        let Some((v, reach_p)) = reach(p) else {
+            return;
+        };
         let h = g.h[p];
         let dw = g.pos[p][c] - at;
-        let reach2 = (r * h) * (r * h) - dw * dw;
-        if reach2 <= 0.0 {
-            return;
-        }
         let inv_h = 1.0 / h;
         let inv_h3 = inv_h * inv_h * inv_h;
-        grid.splat(g.pos[p][a], g.pos[p][b], reach2.sqrt(), out, |r2| {
+        grid.splat(rows, band, nk, g.pos[p][a], v, reach_p, |r2| {
             let q = ((r2 + dw * dw).sqrt() * inv_h).min(r);
             let wq = ker.w3(q) * inv_h3;
             let mut v = [0.0; 4];
@@ -333,36 +353,49 @@ pub fn cross_section(
     })
 }
 
-/// Runs `add(out, particle)` over all particles in parallel into `nk` grids of `n` pixels. The
-/// particles go in 16 fixed chunks whose grids are summed in order, so that the picture is the
-/// same bit for bit whatever the number of threads.
+/// Sums `add` over all particles into `nk` grids. The image is cut into bands of rows computed
+/// in parallel; each band takes the particles that reach it in index order, so every pixel's sum
+/// has the same order as a serial loop, and the picture is the same bit for bit whatever the
+/// number of threads. `reach(p)` is particle p's (v, reach) for the band test.
 fn splat_all(
+    grid: &Grid,
     np: usize,
-    n: usize,
     nk: usize,
-    add: impl Fn(&mut [Vec<f64>], usize) + Sync,
+    reach: impl Fn(usize) -> Option<(f64, f64)> + Sync,
+    add: impl Fn(std::ops::Range<usize>, &mut [f64], usize) + Sync,
 ) -> Vec<Vec<f64>> {
-    const CHUNKS: usize = 16;
-    let size = np.div_ceil(CHUNKS).max(1);
-    let parts: Vec<Vec<Vec<f64>>> = (0..np.div_ceil(size))
+    let rows_per_band = grid.ny.div_ceil(32).max(1);
+    let dv = grid.dv();
+    let bands: Vec<Vec<f64>> = (0..grid.ny.div_ceil(rows_per_band))
         .into_par_iter()
-        .map(|c| {
-            let mut out = vec![vec![0.0; n]; nk];
-            for p in c * size..((c + 1) * size).min(np) {
-                add(&mut out, p);
+        .map(|k| {
+            let rows = k * rows_per_band..((k + 1) * rows_per_band).min(grid.ny);
+            // The band's pixel centres span [vlo, vhi].
+            let vlo = grid.lim[2] + (rows.start as f64 + 0.5) * dv;
+            let vhi = grid.lim[2] + (rows.end as f64 - 0.5) * dv;
+            let mut band = vec![0.0; rows.len() * grid.nx * nk];
+            for p in 0..np {
+                if let Some((v, r)) = reach(p) {
+                    if v + r >= vlo && v - r <= vhi {
+                        add(rows.clone(), &mut band, p);
+                    }
+                }
             }
-            out
+            band
         })
         .collect();
-    let mut total = vec![vec![0.0; n]; nk];
-    for part in parts {
-        for (x, y) in total.iter_mut().zip(part) {
-            for (p, q) in x.iter_mut().zip(y) {
-                *p += q;
+    let n = grid.nx * grid.ny;
+    let mut out = vec![vec![0.0; n]; nk];
+    let mut pix = 0;
+    for band in bands {
+        for px in band.chunks_exact(nk) {
+            for k in 0..nk {
+                out[k][pix] = px[k];
             }
+            pix += 1;
         }
     }
-    total
+    out
 }
 
 /// What the picture shows.

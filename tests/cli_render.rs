@@ -199,3 +199,32 @@ fn errors_name_the_problem_and_leave_no_image() {
     assert!(err.contains("notes.txt"), "{err}");
     assert!(!dir.join("y.png").exists());
 }
+
+/// The picture does not depend on the number of threads (rows are split into bands; each pixel
+/// sums its particles in index order).
+#[test]
+fn pixels_are_the_same_on_one_and_two_threads() {
+    let dir = scratch("threads");
+    let dump = dir.join("cube_00000");
+    write_dump(&dump, &lattice());
+    let csv = |t: &str| {
+        let (png, csv) = (dir.join(format!("t{t}.png")), dir.join(format!("t{t}.csv")));
+        let r = Command::new(env!("CARGO_BIN_EXE_nimhd"))
+            .env("RAYON_NUM_THREADS", t)
+            .args([
+                "render",
+                dump.to_str().unwrap(),
+                "-o",
+                png.to_str().unwrap(),
+                "--data",
+                csv.to_str().unwrap(),
+                "--npix",
+                "64",
+            ])
+            .output()
+            .unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        std::fs::read(csv).unwrap()
+    };
+    assert_eq!(csv("1"), csv("2"));
+}
