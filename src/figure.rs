@@ -64,7 +64,7 @@ pub fn save(path: &Path, size: (u32, u32), fig: &impl Drawing) -> anyhow::Result
 }
 
 /// A temporary name beside `path`, keeping its extension (the PNG encoder goes by it).
-pub fn temp_path(path: &Path) -> PathBuf {
+fn temp_path(path: &Path) -> PathBuf {
     let name = path
         .file_name()
         .map_or("plot".into(), |n| n.to_string_lossy().into_owned());

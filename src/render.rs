@@ -17,7 +17,7 @@
 //! units (rows from the bottom), for checks against other tools (`tests/sarracen/check.py`).
 //! SVG output draws one rectangle per pixel (size grows as npix²).
 use crate::common::input_error;
-use crate::figure::{draw_err, register_font, temp_path};
+use crate::figure::{self, draw_err, Drawing};
 use anyhow::{anyhow, Context};
 use clap::{Args, ValueEnum};
 use plotters::coord::Shift;
@@ -611,15 +611,35 @@ fn write_csv(path: &Path, pic: &Picture, what: &str) -> anyhow::Result<()> {
         .with_context(|| format!("cannot write {}", path.display()))
 }
 
+struct Render<'a> {
+    pic: &'a Picture,
+    axis_names: (&'a str, &'a str),
+    udist: f64,
+    arrows: usize,
+    decades: f64,
+}
+
+impl Drawing for Render<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()> {
+        draw(
+            root,
+            self.pic,
+            self.axis_names,
+            self.udist,
+            self.arrows,
+            self.decades,
+        )
+    }
+}
+
 fn draw<DB: DrawingBackend>(
-    root: DrawingArea<DB, Shift>,
+    root: &DrawingArea<DB, Shift>,
     pic: &Picture,
     axis_names: (&str, &str),
     udist: f64,
     arrows: usize,
     decades: f64,
 ) -> anyhow::Result<()> {
-    root.fill(&WHITE).map_err(draw_err)?;
     let g = &pic.grid;
     // Displayed values: log10 of cgs (floored `decades` below the maximum) or linear cgs.
     let shown: Vec<f64> = pic.values.iter().map(|v| v * pic.to_cgs).collect();
@@ -773,26 +793,11 @@ fn draw<DB: DrawingBackend>(
         Rectangle::new([(0.0, a), (1.0, b)], c.filled())
     }))
     .map_err(draw_err)?;
-    root.present().map_err(draw_err)?;
     Ok(())
 }
 
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
-    let ext = args
-        .output
-        .extension()
-        .and_then(|e| e.to_str())
-        .map(str::to_ascii_lowercase);
-    let svg = match ext.as_deref() {
-        Some("png") => false,
-        Some("svg") => true,
-        _ => {
-            return Err(input_error(format!(
-                "-o {}: the file name must end in .png or .svg",
-                args.output.display()
-            )))
-        }
-    };
+    figure::is_svg(&args.output)?;
     if !(args.decades > 0.0 && args.decades.is_finite()) {
         return Err(input_error(format!(
             "--decades {}: must be positive",
@@ -819,40 +824,14 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let w = args.width;
     let img_w = (w - 130 - 90) as f64;
     let h = (img_w * pic.grid.ny as f64 / pic.grid.nx as f64) as u32 + 36 + 65;
-    register_font()?;
-    let axis_names = (names[a], names[b]);
-    if svg {
-        let mut text = String::new();
-        draw(
-            SVGBackend::with_string(&mut text, (w, h)).into_drawing_area(),
-            &pic,
-            axis_names,
-            udist,
-            args.arrows,
-            args.decades,
-        )?;
-        std::fs::write(&args.output, text)
-            .with_context(|| format!("cannot write {}", args.output.display()))?;
-    } else {
-        let tmp = temp_path(&args.output);
-        let r = draw(
-            BitMapBackend::new(&tmp, (w, h)).into_drawing_area(),
-            &pic,
-            axis_names,
-            udist,
-            args.arrows,
-            args.decades,
-        )
-        .and_then(|_| {
-            std::fs::rename(&tmp, &args.output)
-                .with_context(|| format!("cannot write {}", args.output.display()))
-        });
-        if r.is_err() {
-            let _ = std::fs::remove_file(&tmp);
-        }
-        r?;
-    }
-    Ok(())
+    let fig = Render {
+        pic: &pic,
+        axis_names: (names[a], names[b]),
+        udist,
+        arrows: args.arrows,
+        decades: args.decades,
+    };
+    figure::save(&args.output, (w, h), &fig)
 }
 
 #[cfg(test)]
