@@ -1,6 +1,8 @@
 //! ns per call on the grid: ρ = 1e-20…1 g cm⁻³ (every decade) × T = 10…1e5 K (every 0.25 dex),
 //! B = B_P(ρ) (Wardle & Ng step law of the reference README), warm and cold, na = 1 and na = 10.
 //! Each criterion iteration runs the whole grid (357 points); criterion's throughput line gives calls/s.
+//! `legacy-*` is the port's previous solver (NICIL's fallback walk and growth guard, no built-in first
+//! guess), measured in the same run so that old/new ratios are not skewed by the machine's load.
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nicil::{Config, Ionisation, Nicil};
 use std::hint::black_box;
@@ -32,36 +34,41 @@ fn bench(c: &mut Criterion) {
     group.throughput(Throughput::Elements(points.len() as u64));
     group.sample_size(20);
     for (label, na) in [("na1", 1usize), ("mrn10", 10)] {
-        let nicil = Nicil::new(Config {
-            na,
-            ..Config::default()
-        })
-        .unwrap();
-        // Warm: each point starts from its own converged state, as a particle does between steps.
-        let mut states: Vec<Ionisation> = points
-            .iter()
-            .map(|&(r, t, b)| {
-                let mut s = nicil.new_state();
-                let _ = nicil.update(r, t, b, &mut s);
-                s
+        for legacy in [false, true] {
+            let mut nicil = Nicil::new(Config {
+                na,
+                ..Config::default()
             })
-            .collect();
-        group.bench_function(BenchmarkId::new("warm", label), |bch| {
-            bch.iter(|| {
-                for (p, s) in points.iter().zip(states.iter_mut()) {
-                    black_box(nicil.update(p.0, p.1, p.2, s).ok());
-                }
-            })
-        });
-        let mut s = nicil.new_state();
-        group.bench_function(BenchmarkId::new("cold", label), |bch| {
-            bch.iter(|| {
-                for p in &points {
-                    s.reset();
-                    black_box(nicil.update(p.0, p.1, p.2, &mut s).ok());
-                }
-            })
-        });
+            .unwrap();
+            nicil.set_legacy_solver(legacy);
+            let tag = if legacy { "legacy-" } else { "" };
+            // Warm: each point starts from its own converged state, as a particle does between steps.
+            // (The first call also solves the built-in first guess, outside the timing.)
+            let mut states: Vec<Ionisation> = points
+                .iter()
+                .map(|&(r, t, b)| {
+                    let mut s = nicil.new_state();
+                    let _ = nicil.update(r, t, b, &mut s);
+                    s
+                })
+                .collect();
+            group.bench_function(BenchmarkId::new(format!("{tag}warm"), label), |bch| {
+                bch.iter(|| {
+                    for (p, s) in points.iter().zip(states.iter_mut()) {
+                        black_box(nicil.update(p.0, p.1, p.2, s).ok());
+                    }
+                })
+            });
+            let mut s = nicil.new_state();
+            group.bench_function(BenchmarkId::new(format!("{tag}cold"), label), |bch| {
+                bch.iter(|| {
+                    for p in &points {
+                        s.reset();
+                        black_box(nicil.update(p.0, p.1, p.2, &mut s).ok());
+                    }
+                })
+            });
+        }
     }
     group.finish();
 }

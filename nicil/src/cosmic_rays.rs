@@ -143,6 +143,12 @@ pub struct NetworkPoint {
     pub k_ct: Vec<f64>,
     /// n(H2) + 2n(H) + n(He), the scale of NICIL's floors and guesses.
     pub scale: f64,
+    /// Growth guard: a Newton step that makes any unknown larger than this fails. [`NetworkModel::prepare`]
+    /// sets NICIL's 10 `scale`; the solver may raise it to a physical bound.
+    pub bound: f64,
+    /// Newton floor: a component that a step takes below this in magnitude becomes 0. [`NetworkModel::prepare`]
+    /// sets NICIL's ε² `scale`.
+    pub floor: f64,
 }
 
 impl NetworkModel {
@@ -217,6 +223,8 @@ impl NetworkModel {
             p.recombination[i] = rs.iter().map(|&r| k[r]).sum();
         }
         p.scale = n[neutral::H2] + 2.0 * n[neutral::H] + n[neutral::HE];
+        p.bound = 10.0 * p.scale;
+        p.floor = crate::constants::EPS2 * p.scale;
         p.grain_total.clear();
         p.grain_total.extend_from_slice(grain_total);
         let sqrt_t = t.sqrt();

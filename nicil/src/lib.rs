@@ -23,6 +23,14 @@
 //! * **B = 0**: the ionisation is solved and kept; η_OR (independent of B) is returned and η_HE = η_AD = 0,
 //!   their B → 0 limits; `diag.zero_field` is counted. NICIL instead returns η_OR = 0 and resets the state.
 //! * **ρ ≤ 0, T < 0, B < 0, NaN, ∞**: [`NicilError::InvalidInput`] naming the value.
+//! * **First guess**: a cold start (or a warm start that fails) begins from the network solution
+//!   interpolated in a table over (log ρ, log T) that the object solves on first need ([`Grid::GUESS`],
+//!   `itry = −2`); NICIL's 262 fallback guesses follow only if Newton fails from there.
+//! * **Growth guard and floor**: a Newton step fails if an unknown exceeds 10 × all nuclei, and a
+//!   component below ε² × all nuclei is zero. NICIL's 10 (n_H2 + 2n_H + n_He) rejects the real solution
+//!   where thermal ionisation has removed almost all neutral H and He (ρ ≲ 1e-17, T ≳ 1e4 K), where
+//!   NICIL gives up; the port converges there. Neutral remainders after Saha are kept however small
+//!   (NICIL's n − n⁺ loses them below ε), as the quad-precision solution of NICIL's equations has them.
 //! * **No network solution** (NICIL's `itry = 262`): the network part is zeroed, the thermal ionisation
 //!   kept, `converged = false`, `diag.network_not_converged` counted.
 //! * **ρ_n ≤ 0** (ions outweigh the gas): η = 0, σ = 0, `fully_ionised = true` (NICIL reports σ = −1).
@@ -43,6 +51,7 @@ pub mod error;
 pub mod grains;
 pub mod heating;
 pub mod solve;
+pub mod table;
 pub mod thermal;
 pub mod timestep;
 
@@ -50,6 +59,7 @@ pub use coefficients::{Eta, Terms};
 pub use config::{Config, ConstantEta};
 pub use diagnostics::Diagnostics;
 pub use error::{ConfigError, NicilError};
+pub use table::{Grid, Table, TableData};
 pub use timestep::Timesteps;
 
 use constants::{ion, neutral, ION_MASS, M_E, M_P};
@@ -151,7 +161,8 @@ pub struct Output {
     pub zeta: f64,
     /// Neutral mean mass [m_p].
     pub mu_n: f64,
-    /// NICIL's `itry`: −1 converged from the incoming state, g ≥ 0 from fallback guess g, 262 none.
+    /// NICIL's `itry`: −1 converged from the incoming state, −2 from the built-in first guess (the
+    /// interpolated solution table, [`Grid::GUESS`]), g ≥ 0 from NICIL's fallback guess g, 262 none.
     pub itry: i32,
     /// False if the network found no solution (then only thermal ionisation is included).
     pub converged: bool,
@@ -205,6 +216,8 @@ pub struct Nicil {
     chi_diss_k: f64,
     mu_cold: f64,
     controls: NewtonControls,
+    /// The built-in first guess, solved on first need and shared by clones.
+    guess: std::sync::Arc<std::sync::OnceLock<TableData>>,
 }
 
 impl Nicil {
@@ -238,10 +251,36 @@ impl Nicil {
                 max_iter: cfg.nr_ctr_max as usize,
                 mp_tol: cfg.mp_tol,
                 polish: cfg.polish,
+                legacy: false,
             },
+            guess: Default::default(),
             grains,
             cfg,
         })
+    }
+
+    /// Solve as the port did before its built-in first guess and physical growth guard (NICIL's own
+    /// algorithm: guard 10 (n_H2 + 2n_H + n_He), fallback walk from guess 0, neutral remainders below
+    /// ε zeroed). For measuring old against
+    /// new in one benchmark run; not part of the stable API.
+    #[doc(hidden)]
+    pub fn set_legacy_solver(&mut self, on: bool) {
+        self.controls.legacy = on;
+        self.saha.zero_trace = on;
+    }
+
+    /// The built-in first guess of the network solve ([`Grid::GUESS`]), solved on first need (once per
+    /// `Nicil` and its clones; about 2 200 warm-started solves). `None` in legacy mode, without cosmic
+    /// rays, in a constant-η mode and with caller-given dust fractions.
+    fn guess_table(&self) -> Option<&TableData> {
+        if self.controls.legacy
+            || self.constant.is_some()
+            || !self.cfg.ion_rays
+            || self.cfg.use_fdg_in
+        {
+            return None;
+        }
+        Some(self.guess.get_or_init(|| TableData::build(self, Grid::GUESS)))
     }
 
     /// The configuration this object was built from.
@@ -460,6 +499,26 @@ impl Nicil {
         mode: Mode,
         fdg_in: Option<&[f64]>,
     ) -> Result<Output, NicilError> {
+        WORKSPACE.with(|cell| {
+            let mut ws = cell.borrow_mut();
+            self.evaluate_in(&mut ws, rho, t, b, state, mode, fdg_in, true)
+        })
+    }
+
+    /// [`Nicil::evaluate`] with an explicit workspace; `allow_guess` = false keeps the built-in first
+    /// guess out (the table builder, which makes that guess, solves this way).
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn evaluate_in(
+        &self,
+        ws: &mut Workspace,
+        rho: f64,
+        t: f64,
+        b: f64,
+        state: &mut StateView,
+        mode: Mode,
+        fdg_in: Option<&[f64]>,
+        allow_guess: bool,
+    ) -> Result<Output, NicilError> {
         let rho = finite("rho", rho)?;
         let t = finite("T", t)?;
         let b = finite("B", b)?;
@@ -508,9 +567,8 @@ impl Nicil {
             return Ok(out);
         }
         let mut rho_gas = (1.0 - self.cfg.fdg) * rho;
-        WORKSPACE.with(|cell| {
-            let mut ws = cell.borrow_mut();
-            let ws = &mut *ws;
+        let guess = (allow_guess && fdg_in.is_none()).then(|| self.guess_table()).flatten();
+        {
             let mut totals = std::mem::take(&mut ws.grain_total);
             totals.clear();
             match fdg_in {
@@ -539,16 +597,18 @@ impl Nicil {
                         state.reset();
                         out.diag.dust_fraction_too_high = 1;
                         ws.grain_total = totals;
-                        return Ok(());
+                        return Ok(out);
                     }
                     rho_gas = rho * (1.0 - sum);
                 }
                 None => totals.extend(self.grain_number_densities(rho, t)),
             }
-            let r = self.chemistry(rho, rho_gas, t, b, state, mode, &totals, ws, &mut out);
+            let r = self.chemistry(
+                rho, rho_gas, t, b, state, mode, &totals, ws, guess, &mut out,
+            );
             ws.grain_total = totals;
             r
-        })?;
+        }?;
         for (name, v) in [
             ("eta_ohm", out.eta.ohm),
             ("eta_hall", out.eta.hall),
@@ -582,6 +642,7 @@ impl Nicil {
         mode: Mode,
         totals: &[f64],
         ws: &mut Workspace,
+        guess: Option<&table::TableData>,
         out: &mut Output,
     ) -> Result<(), NicilError> {
         let cfg = &self.cfg;
@@ -629,7 +690,27 @@ impl Nicil {
                     }
                 } else {
                     self.network.prepare(&mut ws.point, &n, out.zeta, t, totals);
-                    solve::solve_network(&self.network, ws, &n, state.network, self.controls)
+                    if !self.controls.legacy {
+                        // Physical guard and floor, on the nuclei rather than on the neutral H and
+                        // He left: no ion can exceed ten times all the nuclei, and one below ε² of
+                        // them is zero. NICIL's 10 (n_H2 + 2n_H + n_He) rejects the real solution
+                        // once thermal ionisation has removed nearly all neutral H and He, and its
+                        // floor ε² (n_H2 + 2n_H + n_He) then lets a vanishing ion halve for ever.
+                        let nuclei = 2.0 * before[neutral::H2]
+                            + before
+                                .iter()
+                                .enumerate()
+                                .filter(|&(k, _)| k != neutral::H2)
+                                .map(|(_, v)| v)
+                                .sum::<f64>();
+                        ws.point.bound = ws.point.bound.max(10.0 * nuclei);
+                        ws.point.floor = ws.point.floor.max(constants::EPS2 * nuclei);
+                    }
+                    let (lr, lt) = (rho.log10(), t.log10());
+                    let interp = |x: &mut [f64]| guess.is_some_and(|g| g.interpolate(lr, lt, x));
+                    let guess_fn: Option<&dyn Fn(&mut [f64]) -> bool> =
+                        if guess.is_some() { Some(&interp) } else { None };
+                    solve::solve_network(&self.network, ws, &n, state.network, guess_fn, self.controls)
                 };
                 state.set_gave_up((sol.itry == GAVE_UP).then_some((rho, t)));
                 out.itry = sol.itry;

@@ -1,6 +1,6 @@
 //! Newton–Raphson solve of the cosmic-ray network with NICIL's acceptance rules and fallback guesses
 //! (spec §6.5), a tight polishing step, and an LU factorisation with partial pivoting.
-use crate::constants::{ion, neutral, EPS, EPS2, ION_PARENT};
+use crate::constants::{ion, neutral, EPS, ION_PARENT};
 use crate::cosmic_rays::{NetworkModel, NetworkPoint};
 
 /// A factorisation or Newton step failed: zero or non-finite pivot, non-finite value, or a runaway component.
@@ -37,6 +37,10 @@ pub struct NewtonControls {
     pub mp_tol: f64,
     /// Polish to a relative step of 1e-13 after convergence at `tol`.
     pub polish: bool,
+    /// Solve as the port did before the built-in first guess and the physical growth guard (NICIL's
+    /// guard 10 (n_H2 + 2n_H + n_He), fallback walk from guess 0): kept to measure old against new in
+    /// one benchmark run.
+    pub legacy: bool,
 }
 
 /// Which guess the network converged from, NICIL's `itry`: −1 the incoming state, g ≥ 0 fallback g,
@@ -44,6 +48,8 @@ pub struct NewtonControls {
 pub type Itry = i32;
 /// `itry` when every guess failed.
 pub const GAVE_UP: Itry = 262;
+/// `itry` when the network converged from the built-in first guess (the interpolated solution table).
+pub const TABLE_GUESS: Itry = -2;
 
 /// Result of [`solve_network`].
 #[derive(Clone, Copy, Debug)]
@@ -224,14 +230,14 @@ fn newton_step(
     model.evaluate(point, x, f, jac);
     lu_factor(jac, n, perm)?;
     lu_solve(jac, n, perm, f, trial);
-    let scale = point.scale;
-    let floor = EPS2 * scale;
+    let floor = point.floor;
+    let bound = point.bound;
     let mut converged = true;
     let mut change: f64 = 0.0;
     for i in 0..n {
         let old = x[i];
         let mut new = old - f[i];
-        if !new.is_finite() || new.abs() > 10.0 * scale {
+        if !new.is_finite() || new.abs() > bound {
             return Err(StepFailed);
         }
         if new != 0.0 && new.abs() < floor {
@@ -390,13 +396,15 @@ fn fallback_guess(
     }
 }
 
-/// Solves the network from the incoming state x (if not all zero), then from each fallback guess.
-/// On total failure x is zeroed and `itry` = [`GAVE_UP`].
+/// Solves the network from the incoming state x (if not all zero), then from `guess` (the built-in
+/// first guess, if any), then from each fallback guess. On total failure x is zeroed and `itry` =
+/// [`GAVE_UP`].
 pub fn solve_network(
     model: &NetworkModel,
     ws: &mut Workspace,
     neutrals: &[f64; neutral::COUNT],
     x: &mut [f64],
+    guess: Option<&dyn Fn(&mut [f64]) -> bool>,
     c: NewtonControls,
 ) -> NetworkSolution {
     let n = model.len();
@@ -406,6 +414,15 @@ pub fn solve_network(
         if let Some(ne) = iterate(model, ws, x, c, &mut used) {
             return NetworkSolution {
                 itry: -1,
+                iterations: used,
+                n_e: ne,
+            };
+        }
+    }
+    if guess.is_some_and(|g| g(x)) {
+        if let Some(ne) = iterate(model, ws, x, c, &mut used) {
+            return NetworkSolution {
+                itry: TABLE_GUESS,
                 iterations: used,
                 n_e: ne,
             };

@@ -7,6 +7,9 @@ pub struct Saha {
     prefactor: [f64; 10],
     chi_k: [f64; 10],
     threshold: f64,
+    /// Zero a neutral remainder below ε of its species, as NICIL's n − n⁺ does (the legacy solver); by
+    /// default the cancellation-free remainder is kept however small, as the quad-precision truth has it.
+    pub zero_trace: bool,
 }
 
 /// Outcome of one Saha solve.
@@ -28,6 +31,7 @@ impl Saha {
             prefactor: SAHA_SPECIES.map(|s: SahaSpecies| 2.0 * s.g_ratio * c),
             chi_k: SAHA_SPECIES.map(|s| crate::constants::ev_to_kelvin(s.chi_ev)),
             threshold,
+            zero_trace: false,
         }
     }
 
@@ -115,7 +119,7 @@ impl Saha {
                 let d = x + kk[k];
                 out.ions[s.ion] = nk[k] * kk[k] / d;
                 let remaining = nk[k] * x / d;
-                n[s.neutral] = if remaining < EPS * nk[k] {
+                n[s.neutral] = if self.zero_trace && remaining < EPS * nk[k] {
                     0.0
                 } else {
                     remaining

@@ -453,13 +453,17 @@ fn identical_bins_reproduce_a_single_grain_size() {
         let a = one.update(rho, t, b, &mut one.new_state()).unwrap();
         let mut s = ten.new_state();
         let c = ten.update(rho, t, b, &mut s).unwrap();
+        // n_e is a sum of charges of both signs: rounding in the grain charges reaches it as ε κ_e,
+        // κ_e = (Σ ions + Σ (n_G+ + n_G−))/n_e (up to 1e8 at ρ = 1e-3, where the grains hold the charge).
+        let charges: f64 = s.network.iter().sum();
+        let tol = 1e-8f64.max(10.0 * f64::EPSILON * charges / c.n_e);
         for (x, y) in [
             (a.eta.ohm, c.eta.ohm),
             (a.eta.ambi, c.eta.ambi),
             (a.sigma_p, c.sigma_p),
             (a.zbar, c.zbar),
         ] {
-            worst = worst.max((x - y).abs() / x.abs().max(1e-300));
+            worst = worst.max((x - y).abs() / x.abs().max(1e-300) / tol);
         }
         let gp: Vec<f64> = (0..10).map(|j| s.network[2 * j]).collect();
         assert!(
@@ -467,8 +471,8 @@ fn identical_bins_reproduce_a_single_grain_size() {
             "bins differ: {gp:?}"
         );
     }
-    eprintln!("ten identical bins vs one size: worst relative difference {worst:.1e} (tol 1e-8)");
-    assert!(worst < 1e-8);
+    eprintln!("ten identical bins vs one size: worst difference {worst:.2} of max(1e-8, 10 ε κ_e)");
+    assert!(worst < 1.0);
 }
 
 /// Sources switched off are not computed: without cosmic rays ζ = 0 and the network is empty; below

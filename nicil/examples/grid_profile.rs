@@ -1,0 +1,66 @@
+//! Runs the bench grid (357 points) warm or cold in a loop, for profilers (perf, callgrind):
+//!     cargo run --release -p nicil --example grid_profile -- warm|cold NA REPS
+use nicil::{Config, Nicil};
+use std::hint::black_box;
+
+fn b_p(rho: f64) -> f64 {
+    let n = rho / (2.38095236 * 1.67262158e-24);
+    if n < 1e6 {
+        1e-3 * (n / 1e6).sqrt()
+    } else {
+        1e-3 * (n / 1e6).powf(0.25)
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let mode = args.get(1).map_or("warm", |s| s.as_str()).to_string();
+    let na: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
+    let reps: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(100);
+    let mut points = vec![];
+    for i in 0..=20 {
+        let rho = 10f64.powi(-20 + i);
+        for k in 0..=16 {
+            points.push((rho, 10f64.powf(1.0 + 0.25 * k as f64), b_p(rho)));
+        }
+    }
+    let nicil = Nicil::new(Config { na, ..Config::default() }).unwrap();
+    let mut states: Vec<_> = points
+        .iter()
+        .map(|&(r, t, b)| {
+            let mut s = nicil.new_state();
+            let _ = nicil.update(r, t, b, &mut s);
+            s
+        })
+        .collect();
+    if mode == "list" {
+        for p in &points {
+            let mut s = nicil.new_state();
+            match nicil.update(p.0, p.1, p.2, &mut s) {
+                Ok(o) => println!("{:.1e} {:.3e} itry {} iters {} conv {}", p.0, p.1, o.itry, o.diag.network_iterations, o.converged),
+                Err(e) => println!("{:.1e} {:.3e} error {e}", p.0, p.1),
+            }
+        }
+        return;
+    }
+    let start = std::time::Instant::now();
+    let (mut iters, mut guesses) = (0u64, 0u64);
+    for _ in 0..reps {
+        for (p, s) in points.iter().zip(states.iter_mut()) {
+            if mode == "cold" {
+                s.reset();
+            }
+            if let Ok(o) = black_box(nicil.update(p.0, p.1, p.2, s)) {
+                iters += o.diag.network_iterations;
+                guesses += o.diag.fallback_guesses;
+            }
+        }
+    }
+    let n = (reps * points.len()) as f64;
+    println!(
+        "{mode} na={na}: {:.0} ns/call, {:.2} Newton iterations/call, {:.2} fallback guesses/call",
+        start.elapsed().as_nanos() as f64 / n,
+        iters as f64 / n,
+        guesses as f64 / n
+    );
+}
