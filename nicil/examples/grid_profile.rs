@@ -1,5 +1,5 @@
 //! Runs the bench grid (357 points) warm or cold in a loop, for profilers (perf, callgrind):
-//!     cargo run --release -p nicil --example grid_profile -- warm|cold NA REPS
+//!     [LEGACY=1] cargo run --release -p nicil --example grid_profile -- warm|cold|list NA REPS
 use nicil::{Config, Nicil};
 use std::hint::black_box;
 
@@ -24,7 +24,13 @@ fn main() {
             points.push((rho, 10f64.powf(1.0 + 0.25 * k as f64), b_p(rho)));
         }
     }
-    let nicil = Nicil::new(Config { na, ..Config::default() }).unwrap();
+    let mut nicil = Nicil::new(Config {
+        na,
+        ..Config::default()
+    })
+    .unwrap();
+    // LEGACY=1: the port's previous solver (for old/new comparisons).
+    nicil.set_legacy_solver(std::env::var_os("LEGACY").is_some());
     let mut states: Vec<_> = points
         .iter()
         .map(|&(r, t, b)| {
@@ -37,7 +43,10 @@ fn main() {
         for p in &points {
             let mut s = nicil.new_state();
             match nicil.update(p.0, p.1, p.2, &mut s) {
-                Ok(o) => println!("{:.1e} {:.3e} itry {} iters {} conv {}", p.0, p.1, o.itry, o.diag.network_iterations, o.converged),
+                Ok(o) => println!(
+                    "{:.1e} {:.3e} itry {} iters {} conv {}",
+                    p.0, p.1, o.itry, o.diag.network_iterations, o.converged
+                ),
                 Err(e) => println!("{:.1e} {:.3e} error {e}", p.0, p.1),
             }
         }

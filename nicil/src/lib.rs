@@ -280,7 +280,10 @@ impl Nicil {
         {
             return None;
         }
-        Some(self.guess.get_or_init(|| TableData::build(self, Grid::GUESS)))
+        Some(
+            self.guess
+                .get_or_init(|| TableData::build(self, Grid::GUESS)),
+        )
     }
 
     /// The configuration this object was built from.
@@ -323,6 +326,16 @@ impl Nicil {
         let mut s = self.new_state();
         let _ = self.update_ionisation(1e-12, 100.0, &mut s);
         s
+    }
+
+    /// The grain density of the bin of network unknown m (< 2na) at (ρ, T) [cm⁻³].
+    pub(crate) fn grains_per_unknown(&self, rho: f64, t: f64) -> impl Fn(usize) -> f64 + '_ {
+        let scale = rho * grains::evaporation_factor(t);
+        move |m| {
+            self.grains
+                .as_ref()
+                .map_or(0.0, |g| g.number_per_rho[m / 2] * scale)
+        }
     }
 
     /// Grain number density of each bin at (ρ, T), after evaporation [cm⁻³].
@@ -567,7 +580,9 @@ impl Nicil {
             return Ok(out);
         }
         let mut rho_gas = (1.0 - self.cfg.fdg) * rho;
-        let guess = (allow_guess && fdg_in.is_none()).then(|| self.guess_table()).flatten();
+        let guess = (allow_guess && fdg_in.is_none())
+            .then(|| self.guess_table())
+            .flatten();
         {
             let mut totals = std::mem::take(&mut ws.grain_total);
             totals.clear();
@@ -707,10 +722,19 @@ impl Nicil {
                         ws.point.floor = ws.point.floor.max(constants::EPS2 * nuclei);
                     }
                     let (lr, lt) = (rho.log10(), t.log10());
-                    let interp = |x: &mut [f64]| guess.is_some_and(|g| g.interpolate(lr, lt, x));
+                    let interp = |x: &mut [f64]| {
+                        guess.is_some_and(|g| g.interpolate(lr, lt, |m| totals[m / 2], x).is_some())
+                    };
                     let guess_fn: Option<&dyn Fn(&mut [f64]) -> bool> =
                         if guess.is_some() { Some(&interp) } else { None };
-                    solve::solve_network(&self.network, ws, &n, state.network, guess_fn, self.controls)
+                    solve::solve_network(
+                        &self.network,
+                        ws,
+                        &n,
+                        state.network,
+                        guess_fn,
+                        self.controls,
+                    )
                 };
                 state.set_gave_up((sol.itry == GAVE_UP).then_some((rho, t)));
                 out.itry = sol.itry;

@@ -18,6 +18,11 @@ use serde::{Deserialize, Serialize};
 /// ln of a density taken as zero: nodes where an unknown is exactly 0 store this.
 const LN_ZERO: f64 = -700.0;
 
+/// Temperatures [K] where NICIL's grain evaporation factor jumps (from 0.1640 to 0.1625, 0.0827 to
+/// 0.0815, 0.0045 to 0.005 and 0.002 to 0; [`crate::grains::evaporation_factor`]): the species jump
+/// with it, so a cell that straddles one takes the node on the point's own side.
+const EVAPORATION_JUMPS: [f64; 4] = [1009.0, 1274.0, 1305.0, 1700.0];
+
 /// A regular grid in (log₁₀ ρ [g cm⁻³], log₁₀ T [K]): `n_rho` × `n_t` nodes from the lower corner.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[non_exhaustive]
@@ -116,7 +121,7 @@ pub struct TableData {
     pub grid: Grid,
     /// Network unknowns per node (10 + 2na).
     pub n_x: usize,
-    /// ln x, node-major: node (i_ρ, k_T) at (i_ρ n_t + k_T) n_x.
+    /// ln x, then ln n_e of the network, node-major: node (i_ρ, k_T) at (i_ρ n_t + k_T)(n_x + 1).
     pub ln_x: Vec<f64>,
 }
 
@@ -133,7 +138,8 @@ impl TableData {
     /// Solves the network at every node of `grid` with `nicil` (without its own first guess).
     pub(crate) fn build(nicil: &Nicil, grid: Grid) -> TableData {
         let n_x = nicil.network.len();
-        let mut ln_x = vec![f64::NAN; grid.nodes() * n_x];
+        let stride = n_x + 1;
+        let mut ln_x = vec![f64::NAN; grid.nodes() * stride];
         let mut ws = Workspace::default();
         let mut state = nicil.new_state();
         for i in 0..grid.n_rho {
@@ -152,10 +158,29 @@ impl TableData {
                         None,
                         false,
                     )
-                    .is_ok_and(|o| o.converged && o.diag.zero_temperature == 0);
-                if ok {
-                    let at = (i * grid.n_t + k) * n_x;
-                    for (v, &x) in ln_x[at..at + n_x].iter_mut().zip(&state.network) {
+                    .ok()
+                    .filter(|o| o.converged && o.diag.zero_temperature == 0);
+                if let Some(o) = ok {
+                    let at = (i * grid.n_t + k) * stride;
+                    let per_grain = nicil.grains_per_unknown(rho, t);
+                    let ne = std::iter::once(&o.n_e_cr);
+                    for (m, (v, &x)) in ln_x[at..at + stride]
+                        .iter_mut()
+                        .zip(state.network.iter().chain(ne))
+                        .enumerate()
+                    {
+                        // Grain charge states as fractions of their bin (the grain density, with its
+                        // kinked evaporation factor, is exact at any point).
+                        let x = if m < 2 * nicil.network.na {
+                            let g = per_grain(m);
+                            if g > 0.0 {
+                                x / g
+                            } else {
+                                0.0
+                            }
+                        } else {
+                            x
+                        };
                         *v = if x > 0.0 { x.ln() } else { LN_ZERO };
                     }
                 }
@@ -169,14 +194,28 @@ impl TableData {
         }
     }
 
-    /// Bilinear interpolation of ln x at (log₁₀ ρ, log₁₀ T) into `x` (length `n_x`); false (x untouched
-    /// or partly written) if a corner of the cell has no solution.
+    /// Bilinear interpolation of ln x at (log₁₀ ρ, log₁₀ T) into `x` (length `n_x`), the grain charge
+    /// states as fractions of their bin times `grain(m)` (the grain density of unknown m's bin there);
+    /// the interpolated network n_e, or `None` (x partly written) if a corner has no solution.
     #[inline]
-    pub fn interpolate(&self, log_rho: f64, log_t: f64, x: &mut [f64]) -> bool {
+    pub fn interpolate(
+        &self,
+        log_rho: f64,
+        log_t: f64,
+        grain: impl Fn(usize) -> f64,
+        x: &mut [f64],
+    ) -> Option<f64> {
         let g = &self.grid;
         let (i, wr) = locate(log_rho, g.log_rho0, g.d_log_rho, g.n_rho);
-        let (k, wt) = locate(log_t, g.log_t0, g.d_log_t, g.n_t);
-        let n = self.n_x;
+        let (k, mut wt) = locate(log_t, g.log_t0, g.d_log_t, g.n_t);
+        let (t_lo, t_hi) = (10f64.powf(g.log_t(k)), 10f64.powf(g.log_t(k + 1)));
+        let t = 10f64.powf(log_t);
+        for jump in EVAPORATION_JUMPS {
+            if t_lo < jump && jump < t_hi {
+                wt = if t <= jump { 0.0 } else { 1.0 };
+            }
+        }
+        let n = self.n_x + 1;
         let a = (i * g.n_t + k) * n;
         let b = a + n;
         let c = a + g.n_t * n;
@@ -193,12 +232,62 @@ impl TableData {
             wr * (1.0 - wt),
             wr * wt,
         );
-        for m in 0..n {
+        let value = |m: usize| {
             let l = w00 * v00[m] + w01 * v01[m] + w10 * v10[m] + w11 * v11[m];
-            if l.is_nan() {
-                return false;
+            if l <= LN_ZERO + 1.0 {
+                0.0
+            } else {
+                l.exp()
             }
-            x[m] = if l <= LN_ZERO + 1.0 { 0.0 } else { l.exp() };
+        };
+        let n_grain = self.n_x - crate::constants::ion::N_CR;
+        for (m, xm) in x[..self.n_x].iter_mut().enumerate() {
+            *xm = value(m);
+            if xm.is_nan() {
+                return None;
+            }
+            if m < n_grain {
+                *xm *= grain(m);
+            }
+        }
+        let ne = value(self.n_x);
+        (!ne.is_nan()).then_some(ne)
+    }
+
+    /// [`TableData::interpolate`], then, where the grains hold more charge than the electrons, the charge
+    /// of the bin holding most shifted so that the state's own n_e (Σ ions + Σ (n_G+ − n_G−)) is the
+    /// interpolated one. Where the grains carry
+    /// the charge, n_e is a small difference of large grain densities (κ_e up to 1e12): interpolating
+    /// them separately would break neutrality by κ_e times the interpolation error.
+    pub(crate) fn interpolate_neutral(
+        &self,
+        nicil: &Nicil,
+        log_rho: f64,
+        log_t: f64,
+        x: &mut [f64],
+    ) -> bool {
+        let (rho, t) = (10f64.powf(log_rho), 10f64.powf(log_t));
+        let Some(ne) = self.interpolate(log_rho, log_t, nicil.grains_per_unknown(rho, t), x) else {
+            return false;
+        };
+        let na = nicil.network.na;
+        if na == 0 {
+            return true;
+        }
+        // Only where the grains hold more charge than the electrons: elsewhere n_e is mostly the sum
+        // of the ions, which interpolates as well as they do, and a shift would swamp the grains.
+        let grain_charge: f64 = x[..2 * na].iter().sum();
+        if grain_charge <= ne {
+            return true;
+        }
+        let excess = nicil.network.electrons(x) - ne;
+        let j = (0..na)
+            .max_by(|&p, &q| (x[2 * p] + x[2 * p + 1]).total_cmp(&(x[2 * q] + x[2 * q + 1])))
+            .unwrap_or(0);
+        if excess > 0.0 {
+            x[2 * j + 1] += excess;
+        } else {
+            x[2 * j] -= excess;
         }
         true
     }
@@ -226,7 +315,7 @@ impl Table {
     pub fn from_data(data: TableData) -> Result<Table, ConfigError> {
         let nicil = Nicil::new(data.config.clone())?;
         if nicil.network.len() != data.n_x
-            || data.ln_x.len() != data.n_x * data.grid.nodes()
+            || data.ln_x.len() != (data.n_x + 1) * data.grid.nodes()
             || data.grid.n_rho < 2
             || data.grid.n_t < 2
         {
@@ -263,7 +352,8 @@ impl Table {
 
     /// A table from [`Table::to_toml`]'s text.
     pub fn from_toml(text: &str) -> Result<Table, ConfigError> {
-        let data: TableData = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let data: TableData =
+            toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
         Table::from_data(data)
     }
 
@@ -289,13 +379,62 @@ impl Table {
         }
         if rho > 0.0
             && t > 0.0
-            && self
-                .data
-                .interpolate(rho.log10(), t.log10(), &mut scratch.network)
+            && self.data.interpolate_neutral(
+                &self.nicil,
+                rho.log10(),
+                t.log10(),
+                &mut scratch.network,
+            )
         {
             self.nicil.coefficients(rho, t, b, scratch)
         } else {
             self.nicil.update(rho, t, b, scratch)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Inside a smooth region (no evaporation jump, no thermal onset) bilinear interpolation of ln x is
+    /// second order: at 0.025 dex the species, and so η (computed exactly from them), are good to ≤ 1e-3
+    /// (measured 4.8e-3 at 0.05 dex, at ρ = 3.3e-14, T = 17 K).
+    /// The table round-trips through TOML unchanged and its η follows B as the exact solve's does.
+    #[test]
+    fn table_matches_the_exact_solve_and_round_trips() {
+        let nicil = Nicil::new(Config::default()).unwrap();
+        let grid = Grid::covering((-15.0, -9.0), 0.025, (1.0, 2.5), 0.025).unwrap();
+        let table = Table::build(&nicil, grid);
+        let mut scratch = nicil.new_state();
+        let mut worst: f64 = 0.0;
+        for &(rho, t) in &[
+            (3.3e-14, 17.0),
+            (1.7e-12, 42.0),
+            (6.1e-11, 150.0),
+            (2.2e-10, 25.0),
+        ] {
+            for b in [1e-5, 1e-3, 1e-1] {
+                let exact = nicil.update(rho, t, b, &mut nicil.new_state()).unwrap();
+                let o = table.update(rho, t, b, &mut scratch).unwrap();
+                for (x, y) in [
+                    (o.eta.ohm, exact.eta.ohm),
+                    (o.eta.hall, exact.eta.hall),
+                    (o.eta.ambi, exact.eta.ambi),
+                ] {
+                    worst = worst.max((x - y).abs() / y.abs());
+                }
+            }
+        }
+        eprintln!("table at 0.025 dex: worst relative error in eta {worst:.2e} (bound 1e-3)");
+        assert!(worst < 1e-3);
+        let back = Table::from_toml(&table.to_toml().unwrap()).unwrap();
+        assert_eq!(back.data(), table.data());
+        let (a, b) = (
+            table.update(1.7e-12, 42.0, 1e-3, &mut scratch).unwrap(),
+            back.update(1.7e-12, 42.0, 1e-3, &mut nicil.new_state())
+                .unwrap(),
+        );
+        assert_eq!(a.eta, b.eta);
     }
 }

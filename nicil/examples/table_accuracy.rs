@@ -1,0 +1,136 @@
+//! Table mode ([`nicil::Table`]) against the truth tables: for each node spacing, the worst and median
+//! relative error in η_OR, η_HE, η_AD over every converged row of `v2_baro`, `v2_vsrho` and `v2_vsT`
+//! (`data/reference/truth/`), the time per call of the table and of the exact cold and warm solve on
+//! the same rows (measured in the same run, so their ratio is meaningful on a loaded machine), and the
+//! table's build time and size. CSV to standard output:
+//!
+//!     cargo run --release -p nicil --example table_accuracy > table_accuracy.csv
+use nicil::{Config, Grid, Nicil, Table};
+use std::hint::black_box;
+use std::time::Instant;
+
+struct Row {
+    rho: f64,
+    t: f64,
+    b: f64,
+    eta: [f64; 3],
+}
+
+fn read(name: &str) -> Vec<Row> {
+    let path = format!(
+        "{}/../data/reference/truth/{name}_truth.csv",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut rdr = csv::Reader::from_path(&path).expect("truth table");
+    let head: Vec<String> = rdr.headers().unwrap().iter().map(str::to_string).collect();
+    let col = |n: &str| head.iter().position(|h| h == n).unwrap();
+    let (ir, it, ib, io, ih, ia, isrc) = (
+        col("rho_cgs"),
+        col("T_K"),
+        col("B_G"),
+        col("eta_ohm"),
+        col("eta_hall"),
+        col("eta_ambi"),
+        col("truth_source"),
+    );
+    rdr.records()
+        .map(|r| r.unwrap())
+        .filter(|r| r[isrc].trim() == "quad")
+        .map(|r| {
+            let v = |i: usize| r[i].trim().parse::<f64>().unwrap();
+            Row {
+                rho: v(ir),
+                t: v(it),
+                b: v(ib),
+                eta: [v(io), v(ih), v(ia)],
+            }
+        })
+        .collect()
+}
+
+fn time_per_call(rows: &[Row], mut f: impl FnMut(&Row)) -> f64 {
+    let reps = 20;
+    let start = Instant::now();
+    for _ in 0..reps {
+        for r in rows {
+            f(r);
+        }
+    }
+    start.elapsed().as_nanos() as f64 / (reps * rows.len()) as f64
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let rows: Vec<Row> = ["v2_baro", "v2_vsrho", "v2_vsT"]
+        .iter()
+        .flat_map(|n| read(n))
+        .collect();
+    let nicil = Nicil::new(Config::default())?;
+    let mut s = nicil.new_state();
+    let _ = nicil.update(1e-12, 20.0, 1e-3, &mut s); // solves the built-in first guess before timing
+    let cold = time_per_call(&rows, |r| {
+        s.reset();
+        black_box(nicil.update(r.rho, r.t, r.b, &mut s).ok());
+    });
+    let mut warm_states: Vec<_> = rows
+        .iter()
+        .map(|r| {
+            let mut s = nicil.new_state();
+            let _ = nicil.update(r.rho, r.t, r.b, &mut s);
+            s
+        })
+        .collect();
+    let mut k = 0;
+    let warm = time_per_call(&rows, |r| {
+        black_box(
+            nicil
+                .update(r.rho, r.t, r.b, &mut warm_states[k % rows.len()])
+                .ok(),
+        );
+        k += 1;
+    });
+    println!("d_log,nodes,build_ms,toml_kB,ns_per_call_table,ns_per_call_exact_cold,ns_per_call_exact_warm,max_rel_eta_ohm,max_rel_eta_hall,max_rel_eta_ambi,median_rel_eta_ambi");
+    for d in [0.5, 0.25, 0.1, 0.05, 0.025] {
+        let grid = Grid::covering((-22.5, 0.5), d, (0.5, 5.5), d)?;
+        let start = Instant::now();
+        let table = Table::build(&nicil, grid);
+        let build_ms = start.elapsed().as_secs_f64() * 1e3;
+        let kb = table.to_toml()?.len() as f64 / 1e3;
+        let mut scratch = nicil.new_state();
+        let mut worst = [0.0f64; 3];
+        let mut ambi = vec![];
+        for r in &rows {
+            let o = table.update(r.rho, r.t, r.b, &mut scratch)?;
+            for (q, (&x, &y)) in [o.eta.ohm, o.eta.hall, o.eta.ambi]
+                .iter()
+                .zip(&r.eta)
+                .enumerate()
+            {
+                let e = (x - y).abs() / y.abs();
+                // TABLE_WORST=1 lists the rows off by more than 1e-2 on standard error.
+                if std::env::var_os("TABLE_WORST").is_some() && e > 1e-2 {
+                    eprintln!(
+                        "d {d} q {q} rho {:e} T {:e} err {e:.2e} table {x:e} truth {y:e}",
+                        r.rho, r.t
+                    );
+                }
+                worst[q] = worst[q].max(e);
+                if q == 2 {
+                    ambi.push(e);
+                }
+            }
+        }
+        ambi.sort_by(f64::total_cmp);
+        let ns = time_per_call(&rows, |r| {
+            black_box(table.update(r.rho, r.t, r.b, &mut scratch).ok());
+        });
+        println!(
+            "{d},{},{build_ms:.1},{kb:.0},{ns:.0},{cold:.0},{warm:.0},{:.3e},{:.3e},{:.3e},{:.3e}",
+            grid.n_rho * grid.n_t,
+            worst[0],
+            worst[1],
+            worst[2],
+            ambi[ambi.len() / 2]
+        );
+    }
+    Ok(())
+}
