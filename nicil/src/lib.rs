@@ -65,7 +65,8 @@ pub use timestep::Timesteps;
 use constants::{ion, neutral, ION_MASS, M_E, M_P};
 use error::finite;
 use rayon::prelude::*;
-use solve::{NewtonControls, Workspace, GAVE_UP};
+pub use solve::Workspace;
+use solve::{NewtonControls, GAVE_UP};
 
 /// The caller-owned ionisation state of one point (NICIL's `nden`): the cosmic-ray network unknowns in
 /// NICIL's order — (n_G+, n_G−) per grain bin, then H3⁺, HCO⁺, O2⁺, H⁺, He⁺, C⁺, O⁺, Si⁺, S⁺, Mg⁺ — and the
@@ -358,6 +359,60 @@ impl Nicil {
         self.evaluate(rho, t, b, &mut StateView::of(state), Mode::Full, None)
     }
 
+    /// As [`Nicil::update`], writing into `out` (no 384-byte result moved per call in a particle loop).
+    pub fn update_into(
+        &self,
+        rho: f64,
+        t: f64,
+        b: f64,
+        state: &mut Ionisation,
+        out: &mut Output,
+    ) -> Result<(), NicilError> {
+        WORKSPACE.with(|cell| {
+            self.evaluate_into(
+                &mut cell.borrow_mut(),
+                rho,
+                t,
+                b,
+                &mut StateView::of(state),
+                Mode::Full,
+                None,
+                true,
+                out,
+            )
+        })
+    }
+
+    /// As [`Nicil::update_into`] with a caller-owned workspace (no thread-local scratch): one
+    /// [`Workspace`] per thread, reused for every call; it grows once to the network's size.
+    pub fn update_with(
+        &self,
+        ws: &mut Workspace,
+        rho: f64,
+        t: f64,
+        b: f64,
+        state: &mut Ionisation,
+        out: &mut Output,
+    ) -> Result<(), NicilError> {
+        self.evaluate_into(
+            ws,
+            rho,
+            t,
+            b,
+            &mut StateView::of(state),
+            Mode::Full,
+            None,
+            true,
+            out,
+        )
+    }
+
+    /// η_OR, η_HE, η_AD only [cm² s⁻¹] (the full [`Output`] is computed and dropped); `state` is the
+    /// warm start and is updated.
+    pub fn eta(&self, rho: f64, t: f64, b: f64, state: &mut Ionisation) -> Result<Eta, NicilError> {
+        self.update(rho, t, b, state).map(|o| o.eta)
+    }
+
     /// Ionisation only (NICIL's `icall = 1`): updates `state`; B is not needed.
     pub fn update_ionisation(
         &self,
@@ -518,8 +573,7 @@ impl Nicil {
         })
     }
 
-    /// [`Nicil::evaluate`] with an explicit workspace; `allow_guess` = false keeps the built-in first
-    /// guess out (the table builder, which makes that guess, solves this way).
+    /// [`Nicil::evaluate_into`], returning the output.
     #[allow(clippy::too_many_arguments)]
     pub(crate) fn evaluate_in(
         &self,
@@ -532,6 +586,26 @@ impl Nicil {
         fdg_in: Option<&[f64]>,
         allow_guess: bool,
     ) -> Result<Output, NicilError> {
+        let mut out = Output::default();
+        self.evaluate_into(ws, rho, t, b, state, mode, fdg_in, allow_guess, &mut out)?;
+        Ok(out)
+    }
+
+    /// One evaluation with an explicit workspace, written into `out`; `allow_guess` = false keeps the
+    /// built-in first guess out (the table builder, which makes that guess, solves this way).
+    #[allow(clippy::too_many_arguments)]
+    fn evaluate_into(
+        &self,
+        ws: &mut Workspace,
+        rho: f64,
+        t: f64,
+        b: f64,
+        state: &mut StateView,
+        mode: Mode,
+        fdg_in: Option<&[f64]>,
+        allow_guess: bool,
+        out: &mut Output,
+    ) -> Result<(), NicilError> {
         let rho = finite("rho", rho)?;
         let t = finite("T", t)?;
         let b = finite("B", b)?;
@@ -556,7 +630,7 @@ impl Nicil {
                 reason: "field strength must be ≥ 0 (pass |B|)",
             });
         }
-        let mut out = Output {
+        *out = Output {
             converged: true,
             itry: -1,
             ..Default::default()
@@ -564,7 +638,7 @@ impl Nicil {
         out.diag.calls = 1;
         if let Some(law) = self.constant {
             out.eta = coefficients::constant(&self.cfg, law, rho, b, self.terms);
-            return Ok(out);
+            return Ok(());
         }
         let nx = self.network.len();
         if state.network.len() != nx {
@@ -577,7 +651,7 @@ impl Nicil {
         if t <= constants::EPS2 {
             state.reset();
             out.diag.zero_temperature = 1;
-            return Ok(out);
+            return Ok(());
         }
         let mut rho_gas = (1.0 - self.cfg.fdg) * rho;
         let guess = (allow_guess && fdg_in.is_none())
@@ -612,14 +686,14 @@ impl Nicil {
                         state.reset();
                         out.diag.dust_fraction_too_high = 1;
                         ws.grain_total = totals;
-                        return Ok(out);
+                        return Ok(());
                     }
                     rho_gas = rho * (1.0 - sum);
                 }
                 None => totals.extend(self.grain_number_densities(rho, t)),
             }
             let r = self.chemistry(
-                rho, rho_gas, t, b, state, mode, &totals, ws, guess, &mut out,
+                rho, rho_gas, t, b, state, mode, &totals, ws, guess, out,
             );
             ws.grain_total = totals;
             r
@@ -643,7 +717,7 @@ impl Nicil {
                 });
             }
         }
-        Ok(out)
+        Ok(())
     }
 
     #[allow(clippy::too_many_arguments)]

@@ -503,3 +503,34 @@ fn ionisation_sources_switch_off() {
     assert_eq!(o.n_e_thermal, 0.0);
     assert!(o.n_e_cr > 0.0 && o.eta.ohm > hot.eta.ohm);
 }
+
+/// The embedding calls give what `update` gives, bit for bit: `update_into` (result written in place),
+/// `update_with` (caller-owned workspace, no thread-local) and the η-only `eta`, warm and cold.
+#[test]
+fn embedding_calls_agree_with_update() {
+    for na in [1usize, 10] {
+        let nicil = Nicil::new(Config {
+            na,
+            ..Config::default()
+        })
+        .unwrap();
+        let mut ws = nicil::Workspace::default();
+        let (mut s1, mut s2, mut s3, mut s4) = (
+            nicil.new_state(),
+            nicil.new_state(),
+            nicil.new_state(),
+            nicil.new_state(),
+        );
+        let mut out = nicil::Output::default();
+        for &(rho, t, b) in &[(1e-18, 10.0, 1e-5), (1e-12, 30.0, 1e-3), (1e-7, 900.0, 0.3)] {
+            let want = nicil.update(rho, t, b, &mut s1).unwrap();
+            nicil.update_into(rho, t, b, &mut s2, &mut out).unwrap();
+            assert_eq!(out, want);
+            nicil.update_with(&mut ws, rho, t, b, &mut s3, &mut out).unwrap();
+            assert_eq!(out, want);
+            assert_eq!(nicil.eta(rho, t, b, &mut s4).unwrap(), want.eta);
+            assert_eq!(s1, s2);
+            assert_eq!(s1, s3);
+        }
+    }
+}
