@@ -187,6 +187,17 @@ pub struct TableArgs {
     /// Worker threads for cold rows (default: all cores).
     #[arg(long, value_name = "N")]
     pub threads: Option<usize>,
+    /// Table mode: interpolate the network species in a `nicil::Table` with nodes every DEX in log ρ
+    /// and log T over the rows' range (η then exact for the interpolated species; error and cost in
+    /// BENCHMARKS.md). Rows are then independent of `--warm`.
+    #[arg(long, value_name = "DEX", conflicts_with = "warm")]
+    pub interp: Option<f64>,
+    /// With `--interp`: also write the table (TOML) to this file.
+    #[arg(long, value_name = "FILE.toml", requires = "interp")]
+    pub interp_save: Option<PathBuf>,
+    /// Table mode from a table saved with `--interp-save` (its own configuration is used).
+    #[arg(long, value_name = "FILE.toml", conflicts_with_all = ["interp", "warm", "config", "zeta"])]
+    pub interp_load: Option<PathBuf>,
     /// No summary line on standard error.
     #[arg(short, long)]
     pub quiet: bool,
@@ -685,6 +696,63 @@ pub fn models(config: Option<&Path>, zetas: Option<&[f64]>) -> anyhow::Result<Ve
     }
 }
 
+/// Evaluates every point from the interpolated species of `tables` (one per model), in parallel.
+pub fn compute_table(
+    tables: &[nicil::Table],
+    points: &[Point],
+    tick: &(dyn Fn() + Sync),
+) -> Vec<Result<Eval, String>> {
+    points
+        .par_iter()
+        .map_init(
+            || tables[0].nicil().new_state(),
+            |state, p| {
+                let table = &tables[p.model];
+                let r = table
+                    .update(p.rho, p.t, p.b, state)
+                    .map(|out| {
+                        let grains = table
+                            .nicil()
+                            .grain_number_densities(p.rho, p.t)
+                            .enumerate()
+                            .map(|(j, total)| {
+                                let (pos, neg) = (state.network[2 * j], state.network[2 * j + 1]);
+                                [pos, total - pos - neg, neg]
+                            })
+                            .collect();
+                        Eval { out, grains }
+                    })
+                    .map_err(|e| e.to_string());
+                tick();
+                r
+            },
+        )
+        .collect()
+}
+
+/// A table over the range of `points` (padded by one step) at spacing `dex`, one per model.
+fn build_tables(models: &[Nicil], points: &[Point], dex: f64) -> anyhow::Result<Vec<nicil::Table>> {
+    anyhow::ensure!(
+        dex > 0.0 && dex.is_finite(),
+        "--interp {dex}: the spacing must be > 0"
+    );
+    let (mut lr, mut lt) = (
+        (f64::INFINITY, f64::NEG_INFINITY),
+        (f64::INFINITY, f64::NEG_INFINITY),
+    );
+    for p in points.iter().filter(|p| p.rho > 0.0 && p.t > 0.0) {
+        let (r, t) = (p.rho.log10(), p.t.log10());
+        lr = (lr.0.min(r), lr.1.max(r));
+        lt = (lt.0.min(t), lt.1.max(t));
+    }
+    anyhow::ensure!(lr.0.is_finite(), "--interp: no row with rho > 0 and T > 0");
+    let grid = nicil::Grid::covering((lr.0 - dex, lr.1 + dex), dex, (lt.0 - dex, lt.1 + dex), dex)?;
+    Ok(models
+        .iter()
+        .map(|m| nicil::Table::build(m, grid))
+        .collect())
+}
+
 /// Evaluates every point: cold and parallel, or warm and sequential in order. `tick` is called per row.
 pub fn compute(
     models: &[Nicil],
@@ -823,7 +891,43 @@ pub fn run(args: TableArgs) -> anyhow::Result<()> {
             (scene.points(), scene.zeta_values())
         }
     };
-    let models = models(args.config.as_deref(), zetas.as_deref())?;
+    let tables = match (&args.interp_load, args.interp) {
+        (Some(path), _) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read table {}", path.display()))?;
+            Some(vec![nicil::Table::from_toml(&text)
+                .with_context(|| format!("table {}", path.display()))?])
+        }
+        _ => None,
+    };
+    let models = match &tables {
+        Some(t) => vec![t[0].nicil().clone()],
+        None => models(args.config.as_deref(), zetas.as_deref())?,
+    };
+    let points: Vec<Point> = if tables.is_some() {
+        points
+            .into_iter()
+            .map(|p| Point { model: 0, ..p })
+            .collect()
+    } else {
+        points
+    };
+    let tables = match (tables, args.interp) {
+        (Some(t), _) => Some(t),
+        (None, Some(dex)) => {
+            let t = build_tables(&models, &points, dex)?;
+            if let Some(path) = &args.interp_save {
+                anyhow::ensure!(
+                    t.len() == 1,
+                    "--interp-save: one table per file (no --zeta axis)"
+                );
+                std::fs::write(path, t[0].to_toml()?)
+                    .with_context(|| format!("cannot write table {}", path.display()))?;
+            }
+            Some(t)
+        }
+        (None, None) => None,
+    };
     let na = models[0].bins();
     let cols = match &args.columns {
         Some(list) => Col::parse_list(list, na)?,
@@ -851,7 +955,10 @@ pub fn run(args: TableArgs) -> anyhow::Result<()> {
         None => job(),
     };
     let rows = in_pool(&|| {
-        let rows = compute(&models, &points, args.warm, &tick);
+        let rows = match &tables {
+            Some(t) => compute_table(t, &points, &tick),
+            None => compute(&models, &points, args.warm, &tick),
+        };
         if let Some(pb) = &pb {
             pb.finish_and_clear();
         }

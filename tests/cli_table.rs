@@ -595,3 +595,47 @@ fn readme_section_documents_every_column() {
         );
     }
 }
+
+/// `--interp DEX` (table mode): the saved table reloads to the same rows (`--interp-load`), and at
+/// 0.025 dex η is within 1e-3 of the exact solve on a smooth cold-cloud block (bilinear interpolation of
+/// ln x is second order there; BENCHMARKS.md has the error against the truth tables).
+#[test]
+fn interp_table_mode_round_trips_and_is_close_to_exact() {
+    let dir = scratch("interp");
+    let (table, a, b) = (dir.join("t.toml"), dir.join("a.csv"), dir.join("b.csv"));
+    let grid = [
+        "--rho",
+        "1e-15:1e-10:6",
+        "--temp",
+        "12:150:5",
+        "--columns",
+        "inputs,eta",
+        "-q",
+    ];
+    let run = |extra: &[&str], out: &PathBuf| {
+        let mut args = vec!["table"];
+        args.extend_from_slice(&grid);
+        args.extend_from_slice(extra);
+        args.extend_from_slice(&["-o", out.to_str().unwrap()]);
+        let o = nimhd(&args);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        Csv::parse(&std::fs::read_to_string(out).unwrap())
+    };
+    let t = table.to_str().unwrap();
+    let interp = run(&["--interp", "0.025", "--interp-save", t], &a);
+    let loaded = run(&["--interp-load", t], &b);
+    assert_eq!(interp.rows, loaded.rows);
+    let exact = run(&[], &dir.join("exact.csv"));
+    let mut worst: f64 = 0.0;
+    for (r, e) in interp.rows.iter().zip(&exact.rows) {
+        for c in ["eta_ohm", "eta_hall", "eta_ambi"] {
+            let (x, y): (f64, f64) = (
+                r[interp.col(c)].parse().unwrap(),
+                e[exact.col(c)].parse().unwrap(),
+            );
+            worst = worst.max((x - y).abs() / y.abs());
+        }
+    }
+    eprintln!("--interp 0.025 against the exact solve: worst relative error in eta {worst:.2e} (bound 1e-3)");
+    assert!(worst < 1e-3);
+}
