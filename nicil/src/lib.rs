@@ -692,9 +692,7 @@ impl Nicil {
                 }
                 None => totals.extend(self.grain_number_densities(rho, t)),
             }
-            let r = self.chemistry(
-                rho, rho_gas, t, b, state, mode, &totals, ws, guess, out,
-            );
+            let r = self.chemistry(rho, rho_gas, t, b, state, mode, &totals, ws, guess, out);
             ws.grain_total = totals;
             r
         }?;
@@ -799,7 +797,7 @@ impl Nicil {
                     let interp = |x: &mut [f64]| {
                         guess.is_some_and(|g| g.interpolate(lr, lt, |m| totals[m / 2], x).is_some())
                     };
-                    let guess_fn: Option<&dyn Fn(&mut [f64]) -> bool> =
+                    let guess_fn: Option<solve::Guess> =
                         if guess.is_some() { Some(&interp) } else { None };
                     solve::solve_network(
                         &self.network,

@@ -48,6 +48,9 @@ pub struct NewtonControls {
 pub type Itry = i32;
 /// `itry` when every guess failed.
 pub const GAVE_UP: Itry = 262;
+/// A first guess: fills x and returns true, or returns false where it has none.
+pub type Guess<'a> = &'a dyn Fn(&mut [f64]) -> bool;
+
 /// `itry` when the network converged from the built-in first guess (the interpolated solution table).
 pub const TABLE_GUESS: Itry = -2;
 
@@ -404,7 +407,7 @@ pub fn solve_network(
     ws: &mut Workspace,
     neutrals: &[f64; neutral::COUNT],
     x: &mut [f64],
-    guess: Option<&dyn Fn(&mut [f64]) -> bool>,
+    guess: Option<Guess>,
     c: NewtonControls,
 ) -> NetworkSolution {
     let n = model.len();

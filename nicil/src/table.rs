@@ -100,7 +100,7 @@ impl Grid {
 #[inline]
 fn locate(x: f64, x0: f64, d: f64, n: usize) -> (usize, f64) {
     let u = (x - x0) / d;
-    if !(u > 0.0) {
+    if u.is_nan() || u <= 0.0 {
         return (0, 0.0);
     }
     let last = (n - 2) as f64;

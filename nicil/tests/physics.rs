@@ -526,7 +526,9 @@ fn embedding_calls_agree_with_update() {
             let want = nicil.update(rho, t, b, &mut s1).unwrap();
             nicil.update_into(rho, t, b, &mut s2, &mut out).unwrap();
             assert_eq!(out, want);
-            nicil.update_with(&mut ws, rho, t, b, &mut s3, &mut out).unwrap();
+            nicil
+                .update_with(&mut ws, rho, t, b, &mut s3, &mut out)
+                .unwrap();
             assert_eq!(out, want);
             assert_eq!(nicil.eta(rho, t, b, &mut s4).unwrap(), want.eta);
             assert_eq!(s1, s2);

@@ -13,7 +13,10 @@ struct Table {
 
 impl Table {
     fn read(name: &str) -> Table {
-        let path = format!("{}/../data/reference/{name}.csv", env!("CARGO_MANIFEST_DIR"));
+        let path = format!(
+            "{}/../data/reference/{name}.csv",
+            env!("CARGO_MANIFEST_DIR")
+        );
         let mut rdr = csv::Reader::from_path(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
         let header = rdr
             .headers()
@@ -62,7 +65,10 @@ fn config_for(name: &str) -> Config {
 
 fn check_table(name: &str) {
     let cfg = config_for(name);
-    assert!(cfg.constant_eta().is_some(), "{name}: not a constant-eta table");
+    assert!(
+        cfg.constant_eta().is_some(),
+        "{name}: not a constant-eta table"
+    );
     let nicil = Nicil::new(cfg).unwrap();
     let twin = Table::read(&format!("{name}_tight"));
     let ix = twin.index();
@@ -72,7 +78,10 @@ fn check_table(name: &str) {
     for row in &twin.rows {
         let (rho, t, b) = (row[0], row[1], row[2]);
         let out = nicil.update(rho, t, b, &mut state).unwrap();
-        for (k, got) in [out.eta.ohm, out.eta.hall, out.eta.ambi].into_iter().enumerate() {
+        for (k, got) in [out.eta.ohm, out.eta.hall, out.eta.ambi]
+            .into_iter()
+            .enumerate()
+        {
             let want = row[ix[cols[k]]];
             let e = rel(got, want);
             worst[k] = worst[k].max(e);

@@ -72,6 +72,11 @@ impl Truth {
     }
 }
 
+/// e ≤ tol, false for a NaN error (as `compare_truth.py`'s `not e <= tol`).
+fn within(e: f64, tol: f64) -> bool {
+    e <= tol
+}
+
 /// Relative error as `compare_truth.py` defines it: |a − b|/|b|, 0 if equal, ∞ against a zero truth.
 fn rel(a: f64, b: f64) -> f64 {
     if a == b {
@@ -151,7 +156,7 @@ impl Report {
         if ratio > w.0 {
             *w = (ratio, err, row);
         }
-        if !(err <= tol) {
+        if !within(err, tol) {
             self.failures
                 .push(format!("row {row}: {q} rel {err:.2e} > {tol:.1e}"));
         }
@@ -160,7 +165,13 @@ impl Report {
 
 /// The rule of `compare_truth.py`, applied to every row. `strict_noguard` compares the `quad-noguard`
 /// rows as solved rows (η, n_e and species at the converged tolerances) when the port converged there.
-fn check(name: &str, nicil: &Nicil, t: &Truth, results: &[RowResult], strict_noguard: bool) -> Report {
+fn check(
+    name: &str,
+    nicil: &Nicil,
+    t: &Truth,
+    results: &[RowResult],
+    strict_noguard: bool,
+) -> Report {
     let cfg = nicil.config();
     let mut rep = Report::default();
     let ions: Vec<String> = ion::COLUMN.iter().map(|c| format!("n_{c}")).collect();
@@ -258,8 +269,9 @@ fn check(name: &str, nicil: &Nicil, t: &Truth, results: &[RowResult], strict_nog
                 let y = t.get(i, c);
                 if y > 1e-30 * n_gas {
                     let e = rel(o.ions[k], y);
-                    if !(e <= tol) {
-                        rep.failures.push(format!("row {i}: {c} port {:e} truth {y:e}", o.ions[k]));
+                    if !within(e, tol) {
+                        rep.failures
+                            .push(format!("row {i}: {c} port {:e} truth {y:e}", o.ions[k]));
                     }
                     rep.see("species", e, tol, i);
                 }
@@ -273,8 +285,9 @@ fn check(name: &str, nicil: &Nicil, t: &Truth, results: &[RowResult], strict_nog
                     let y = t.get(i, &col);
                     if y > 1e-30 * n_gas {
                         let e = rel(g[s], y);
-                        if !(e <= tol) {
-                            rep.failures.push(format!("row {i}: {col} port {:e} truth {y:e}", g[s]));
+                        if !within(e, tol) {
+                            rep.failures
+                                .push(format!("row {i}: {col} port {:e} truth {y:e}", g[s]));
                         }
                         rep.see("species", e, tol, i);
                     }
