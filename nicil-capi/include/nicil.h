@@ -119,7 +119,7 @@ typedef struct NicilOutput {
   double mu_n;
   // Condition number of σ_H (η_HE is good to about 2.2e-16 κ).
   double kappa_hall;
-  // NICIL's `itry`: −1 from the incoming state, k ≥ 0 from fallback guess k, 262 none converged.
+  // NICIL's `itry`: −1 from the incoming state, −2 from the built-in first guess, k ≥ 0 from fallback guess k, 262 none converged.
   int itry;
   // 1 unless the network found no solution (then only thermal ionisation is included).
   int converged;

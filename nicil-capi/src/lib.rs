@@ -145,7 +145,7 @@ pub struct NicilOutput {
     pub mu_n: f64,
     /// Condition number of σ_H (η_HE is good to about 2.2e-16 κ).
     pub kappa_hall: f64,
-    /// NICIL's `itry`: −1 from the incoming state, k ≥ 0 from fallback guess k, 262 none converged.
+    /// NICIL's `itry`: −1 from the incoming state, −2 from the built-in first guess, k ≥ 0 from fallback guess k, 262 none converged.
     pub itry: c_int,
     /// 1 unless the network found no solution (then only thermal ionisation is included).
     pub converged: c_int,
