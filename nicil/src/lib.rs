@@ -23,6 +23,14 @@
 //! * **B = 0**: the ionisation is solved and kept; η_OR (independent of B) is returned and η_HE = η_AD = 0,
 //!   their B → 0 limits; `diag.zero_field` is counted. NICIL instead returns η_OR = 0 and resets the state.
 //! * **ρ ≤ 0, T < 0, B < 0, NaN, ∞**: [`NicilError::InvalidInput`] naming the value.
+//! * **First guess**: a cold start (or a warm start that fails) begins from the network solution
+//!   interpolated in a table over (log ρ, log T) that the object solves on first need ([`Grid::GUESS`],
+//!   `itry = −2`); NICIL's 262 fallback guesses follow only if Newton fails from there.
+//! * **Growth guard and floor**: a Newton step fails if an unknown exceeds 10 × all nuclei, and a
+//!   component below ε² × all nuclei is zero. NICIL's 10 (n_H2 + 2n_H + n_He) rejects the real solution
+//!   where thermal ionisation has removed almost all neutral H and He (ρ ≲ 1e-17, T ≳ 1e4 K), where
+//!   NICIL gives up; the port converges there. Neutral remainders after Saha are kept however small
+//!   (NICIL's n − n⁺ loses them below ε), as the quad-precision solution of NICIL's equations has them.
 //! * **No network solution** (NICIL's `itry = 262`): the network part is zeroed, the thermal ionisation
 //!   kept, `converged = false`, `diag.network_not_converged` counted.
 //! * **ρ_n ≤ 0** (ions outweigh the gas): η = 0, σ = 0, `fully_ionised = true` (NICIL reports σ = −1).
@@ -43,6 +51,7 @@ pub mod error;
 pub mod grains;
 pub mod heating;
 pub mod solve;
+pub mod table;
 pub mod thermal;
 pub mod timestep;
 
@@ -50,12 +59,14 @@ pub use coefficients::{Eta, Terms};
 pub use config::{Config, ConstantEta};
 pub use diagnostics::Diagnostics;
 pub use error::{ConfigError, NicilError};
+pub use table::{Grid, Table, TableData};
 pub use timestep::{Timesteps, CDT_DIFF, CDT_HALL};
 
 use constants::{ion, neutral, ION_MASS, M_E, M_P};
 use error::finite;
 use rayon::prelude::*;
-use solve::{NewtonControls, Workspace, GAVE_UP};
+pub use solve::Workspace;
+use solve::{NewtonControls, GAVE_UP};
 
 /// The caller-owned ionisation state of one point (NICIL's `nden`): the cosmic-ray network unknowns in
 /// NICIL's order — (n_G+, n_G−) per grain bin, then H3⁺, HCO⁺, O2⁺, H⁺, He⁺, C⁺, O⁺, Si⁺, S⁺, Mg⁺ — and the
@@ -151,7 +162,8 @@ pub struct Output {
     pub zeta: f64,
     /// Neutral mean mass [m_p].
     pub mu_n: f64,
-    /// NICIL's `itry`: −1 converged from the incoming state, g ≥ 0 from fallback guess g, 262 none.
+    /// NICIL's `itry`: −1 converged from the incoming state, −2 from the built-in first guess (the
+    /// interpolated solution table, [`Grid::GUESS`]), g ≥ 0 from NICIL's fallback guess g, 262 none.
     pub itry: i32,
     /// False if the network found no solution (then only thermal ionisation is included).
     pub converged: bool,
@@ -205,6 +217,8 @@ pub struct Nicil {
     chi_diss_k: f64,
     mu_cold: f64,
     controls: NewtonControls,
+    /// The built-in first guess, solved on first need and shared by clones.
+    guess: std::sync::Arc<std::sync::OnceLock<TableData>>,
 }
 
 impl Nicil {
@@ -238,10 +252,39 @@ impl Nicil {
                 max_iter: cfg.nr_ctr_max as usize,
                 mp_tol: cfg.mp_tol,
                 polish: cfg.polish,
+                legacy: false,
             },
+            guess: Default::default(),
             grains,
             cfg,
         })
+    }
+
+    /// Solve as the port did before its built-in first guess and physical growth guard (NICIL's own
+    /// algorithm: guard 10 (n_H2 + 2n_H + n_He), fallback walk from guess 0, neutral remainders below
+    /// ε zeroed). For measuring old against
+    /// new in one benchmark run; not part of the stable API.
+    #[doc(hidden)]
+    pub fn set_legacy_solver(&mut self, on: bool) {
+        self.controls.legacy = on;
+        self.saha.zero_trace = on;
+    }
+
+    /// The built-in first guess of the network solve ([`Grid::GUESS`]), solved on first need (once per
+    /// `Nicil` and its clones; about 2 200 warm-started solves). `None` in legacy mode, without cosmic
+    /// rays, in a constant-η mode and with caller-given dust fractions.
+    fn guess_table(&self) -> Option<&TableData> {
+        if self.controls.legacy
+            || self.constant.is_some()
+            || !self.cfg.ion_rays
+            || self.cfg.use_fdg_in
+        {
+            return None;
+        }
+        Some(
+            self.guess
+                .get_or_init(|| TableData::build(self, Grid::GUESS)),
+        )
     }
 
     /// The configuration this object was built from.
@@ -286,6 +329,16 @@ impl Nicil {
         s
     }
 
+    /// The grain density of the bin of network unknown m (< 2na) at (ρ, T) [cm⁻³].
+    pub(crate) fn grains_per_unknown(&self, rho: f64, t: f64) -> impl Fn(usize) -> f64 + '_ {
+        let scale = rho * grains::evaporation_factor(t);
+        move |m| {
+            self.grains
+                .as_ref()
+                .map_or(0.0, |g| g.number_per_rho[m / 2] * scale)
+        }
+    }
+
     /// Grain number density of each bin at (ρ, T), after evaporation [cm⁻³].
     pub fn grain_number_densities(&self, rho: f64, t: f64) -> impl Iterator<Item = f64> + '_ {
         let f = grains::evaporation_factor(t);
@@ -304,6 +357,60 @@ impl Nicil {
         state: &mut Ionisation,
     ) -> Result<Output, NicilError> {
         self.evaluate(rho, t, b, &mut StateView::of(state), Mode::Full, None)
+    }
+
+    /// As [`Nicil::update`], writing into `out` (no 384-byte result moved per call in a particle loop).
+    pub fn update_into(
+        &self,
+        rho: f64,
+        t: f64,
+        b: f64,
+        state: &mut Ionisation,
+        out: &mut Output,
+    ) -> Result<(), NicilError> {
+        WORKSPACE.with(|cell| {
+            self.evaluate_into(
+                &mut cell.borrow_mut(),
+                rho,
+                t,
+                b,
+                &mut StateView::of(state),
+                Mode::Full,
+                None,
+                true,
+                out,
+            )
+        })
+    }
+
+    /// As [`Nicil::update_into`] with a caller-owned workspace (no thread-local scratch): one
+    /// [`Workspace`] per thread, reused for every call; it grows once to the network's size.
+    pub fn update_with(
+        &self,
+        ws: &mut Workspace,
+        rho: f64,
+        t: f64,
+        b: f64,
+        state: &mut Ionisation,
+        out: &mut Output,
+    ) -> Result<(), NicilError> {
+        self.evaluate_into(
+            ws,
+            rho,
+            t,
+            b,
+            &mut StateView::of(state),
+            Mode::Full,
+            None,
+            true,
+            out,
+        )
+    }
+
+    /// η_OR, η_HE, η_AD only [cm² s⁻¹] (the full [`Output`] is computed and dropped); `state` is the
+    /// warm start and is updated.
+    pub fn eta(&self, rho: f64, t: f64, b: f64, state: &mut Ionisation) -> Result<Eta, NicilError> {
+        self.update(rho, t, b, state).map(|o| o.eta)
     }
 
     /// Ionisation only (NICIL's `icall = 1`): updates `state`; B is not needed.
@@ -460,6 +567,45 @@ impl Nicil {
         mode: Mode,
         fdg_in: Option<&[f64]>,
     ) -> Result<Output, NicilError> {
+        WORKSPACE.with(|cell| {
+            let mut ws = cell.borrow_mut();
+            self.evaluate_in(&mut ws, rho, t, b, state, mode, fdg_in, true)
+        })
+    }
+
+    /// [`Nicil::evaluate_into`], returning the output.
+    #[allow(clippy::too_many_arguments)]
+    pub(crate) fn evaluate_in(
+        &self,
+        ws: &mut Workspace,
+        rho: f64,
+        t: f64,
+        b: f64,
+        state: &mut StateView,
+        mode: Mode,
+        fdg_in: Option<&[f64]>,
+        allow_guess: bool,
+    ) -> Result<Output, NicilError> {
+        let mut out = Output::default();
+        self.evaluate_into(ws, rho, t, b, state, mode, fdg_in, allow_guess, &mut out)?;
+        Ok(out)
+    }
+
+    /// One evaluation with an explicit workspace, written into `out`; `allow_guess` = false keeps the
+    /// built-in first guess out (the table builder, which makes that guess, solves this way).
+    #[allow(clippy::too_many_arguments)]
+    fn evaluate_into(
+        &self,
+        ws: &mut Workspace,
+        rho: f64,
+        t: f64,
+        b: f64,
+        state: &mut StateView,
+        mode: Mode,
+        fdg_in: Option<&[f64]>,
+        allow_guess: bool,
+        out: &mut Output,
+    ) -> Result<(), NicilError> {
         let rho = finite("rho", rho)?;
         let t = finite("T", t)?;
         let b = finite("B", b)?;
@@ -484,7 +630,7 @@ impl Nicil {
                 reason: "field strength must be ≥ 0 (pass |B|)",
             });
         }
-        let mut out = Output {
+        *out = Output {
             converged: true,
             itry: -1,
             ..Default::default()
@@ -492,7 +638,7 @@ impl Nicil {
         out.diag.calls = 1;
         if let Some(law) = self.constant {
             out.eta = coefficients::constant(&self.cfg, law, rho, b, self.terms);
-            return Ok(out);
+            return Ok(());
         }
         let nx = self.network.len();
         if state.network.len() != nx {
@@ -505,12 +651,13 @@ impl Nicil {
         if t <= constants::EPS2 {
             state.reset();
             out.diag.zero_temperature = 1;
-            return Ok(out);
+            return Ok(());
         }
         let mut rho_gas = (1.0 - self.cfg.fdg) * rho;
-        WORKSPACE.with(|cell| {
-            let mut ws = cell.borrow_mut();
-            let ws = &mut *ws;
+        let guess = (allow_guess && fdg_in.is_none())
+            .then(|| self.guess_table())
+            .flatten();
+        {
             let mut totals = std::mem::take(&mut ws.grain_total);
             totals.clear();
             match fdg_in {
@@ -545,10 +692,10 @@ impl Nicil {
                 }
                 None => totals.extend(self.grain_number_densities(rho, t)),
             }
-            let r = self.chemistry(rho, rho_gas, t, b, state, mode, &totals, ws, &mut out);
+            let r = self.chemistry(rho, rho_gas, t, b, state, mode, &totals, ws, guess, out);
             ws.grain_total = totals;
             r
-        })?;
+        }?;
         for (name, v) in [
             ("eta_ohm", out.eta.ohm),
             ("eta_hall", out.eta.hall),
@@ -568,7 +715,7 @@ impl Nicil {
                 });
             }
         }
-        Ok(out)
+        Ok(())
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -582,6 +729,7 @@ impl Nicil {
         mode: Mode,
         totals: &[f64],
         ws: &mut Workspace,
+        guess: Option<&table::TableData>,
         out: &mut Output,
     ) -> Result<(), NicilError> {
         let cfg = &self.cfg;
@@ -629,7 +777,36 @@ impl Nicil {
                     }
                 } else {
                     self.network.prepare(&mut ws.point, &n, out.zeta, t, totals);
-                    solve::solve_network(&self.network, ws, &n, state.network, self.controls)
+                    if !self.controls.legacy {
+                        // Physical guard and floor, on the nuclei rather than on the neutral H and
+                        // He left: no ion can exceed ten times all the nuclei, and one below ε² of
+                        // them is zero. NICIL's 10 (n_H2 + 2n_H + n_He) rejects the real solution
+                        // once thermal ionisation has removed nearly all neutral H and He, and its
+                        // floor ε² (n_H2 + 2n_H + n_He) then lets a vanishing ion halve for ever.
+                        let nuclei = 2.0 * before[neutral::H2]
+                            + before
+                                .iter()
+                                .enumerate()
+                                .filter(|&(k, _)| k != neutral::H2)
+                                .map(|(_, v)| v)
+                                .sum::<f64>();
+                        ws.point.bound = ws.point.bound.max(10.0 * nuclei);
+                        ws.point.floor = ws.point.floor.max(constants::EPS2 * nuclei);
+                    }
+                    let (lr, lt) = (rho.log10(), t.log10());
+                    let interp = |x: &mut [f64]| {
+                        guess.is_some_and(|g| g.interpolate(lr, lt, |m| totals[m / 2], x).is_some())
+                    };
+                    let guess_fn: Option<solve::Guess> =
+                        if guess.is_some() { Some(&interp) } else { None };
+                    solve::solve_network(
+                        &self.network,
+                        ws,
+                        &n,
+                        state.network,
+                        guess_fn,
+                        self.controls,
+                    )
                 };
                 state.set_gave_up((sol.itry == GAVE_UP).then_some((rho, t)));
                 out.itry = sol.itry;

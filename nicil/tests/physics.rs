@@ -453,13 +453,17 @@ fn identical_bins_reproduce_a_single_grain_size() {
         let a = one.update(rho, t, b, &mut one.new_state()).unwrap();
         let mut s = ten.new_state();
         let c = ten.update(rho, t, b, &mut s).unwrap();
+        // n_e is a sum of charges of both signs: rounding in the grain charges reaches it as ε κ_e,
+        // κ_e = (Σ ions + Σ (n_G+ + n_G−))/n_e (up to 1e8 at ρ = 1e-3, where the grains hold the charge).
+        let charges: f64 = s.network.iter().sum();
+        let tol = 1e-8f64.max(10.0 * f64::EPSILON * charges / c.n_e);
         for (x, y) in [
             (a.eta.ohm, c.eta.ohm),
             (a.eta.ambi, c.eta.ambi),
             (a.sigma_p, c.sigma_p),
             (a.zbar, c.zbar),
         ] {
-            worst = worst.max((x - y).abs() / x.abs().max(1e-300));
+            worst = worst.max((x - y).abs() / x.abs().max(1e-300) / tol);
         }
         let gp: Vec<f64> = (0..10).map(|j| s.network[2 * j]).collect();
         assert!(
@@ -467,8 +471,8 @@ fn identical_bins_reproduce_a_single_grain_size() {
             "bins differ: {gp:?}"
         );
     }
-    eprintln!("ten identical bins vs one size: worst relative difference {worst:.1e} (tol 1e-8)");
-    assert!(worst < 1e-8);
+    eprintln!("ten identical bins vs one size: worst difference {worst:.2} of max(1e-8, 10 ε κ_e)");
+    assert!(worst < 1.0);
 }
 
 /// Sources switched off are not computed: without cosmic rays ζ = 0 and the network is empty; below
@@ -498,4 +502,37 @@ fn ionisation_sources_switch_off() {
         .unwrap();
     assert_eq!(o.n_e_thermal, 0.0);
     assert!(o.n_e_cr > 0.0 && o.eta.ohm > hot.eta.ohm);
+}
+
+/// The embedding calls give what `update` gives, bit for bit: `update_into` (result written in place),
+/// `update_with` (caller-owned workspace, no thread-local) and the η-only `eta`, warm and cold.
+#[test]
+fn embedding_calls_agree_with_update() {
+    for na in [1usize, 10] {
+        let nicil = Nicil::new(Config {
+            na,
+            ..Config::default()
+        })
+        .unwrap();
+        let mut ws = nicil::Workspace::default();
+        let (mut s1, mut s2, mut s3, mut s4) = (
+            nicil.new_state(),
+            nicil.new_state(),
+            nicil.new_state(),
+            nicil.new_state(),
+        );
+        let mut out = nicil::Output::default();
+        for &(rho, t, b) in &[(1e-18, 10.0, 1e-5), (1e-12, 30.0, 1e-3), (1e-7, 900.0, 0.3)] {
+            let want = nicil.update(rho, t, b, &mut s1).unwrap();
+            nicil.update_into(rho, t, b, &mut s2, &mut out).unwrap();
+            assert_eq!(out, want);
+            nicil
+                .update_with(&mut ws, rho, t, b, &mut s3, &mut out)
+                .unwrap();
+            assert_eq!(out, want);
+            assert_eq!(nicil.eta(rho, t, b, &mut s4).unwrap(), want.eta);
+            assert_eq!(s1, s2);
+            assert_eq!(s1, s3);
+        }
+    }
 }
