@@ -819,8 +819,23 @@ mod tests {
             got.sort_unstable();
             assert_eq!(got, brute(&x, &h2, &d, a, 2.0, Search::GatherScatter));
         }
+        // h alone (after a density iteration): h_max of every node follows.
+        let h3: Vec<f64> = h2
+            .iter()
+            .enumerate()
+            .map(|(i, v)| v * (0.7 + 0.1 * (i % 7) as f64))
+            .collect();
+        tree.refit_h(&h3).unwrap();
+        let lists = tree
+            .neighbours(&active, 2.0, Search::GatherScatter)
+            .unwrap();
+        for (i, &a) in active.iter().enumerate() {
+            let mut got = lists.of(i).to_vec();
+            got.sort_unstable();
+            assert_eq!(got, brute(&x, &h3, &d, a, 2.0, Search::GatherScatter));
+        }
         eprintln!(
-            "refit after drift + h change: lists exact for {} particles",
+            "refit after drift + h change, then refit_h: lists exact for {} particles",
             active.len()
         );
     }
