@@ -1,8 +1,7 @@
-//! The tree walk: one walk per target leaf ("group"), per-particle evaluation.
+//! The tree walk: one walk per group of particles, per-particle evaluation.
 //!
 //! For a target group A (the largest node with ≤ [`GROUP_SIZE`] particles) the walk starts at
-//! the root. A node S is **accepted** (its
-//! multipole used whole) when both
+//! the root. A node S is **accepted** (its multipole used whole) when both
 //!
 //! 1. θ² r² > (s_A + s_S)², r the distance between the centres of mass of A and S — Phantom's
 //!    criterion with θ = `tree_accuracy` (`kdtree.F90:1673-1675`, collapse.md §3.2). Since
@@ -269,12 +268,11 @@ pub(crate) fn walk<K: Kernel>(
     });
     // Groups: the largest nodes of at most GROUP_SIZE particles (leaves if the tree is small)
     // that hold an active particle; each group shares one walk.
-    let group_size = GROUP_SIZE;
     let mut groups: Vec<u32> = Vec::new();
     let mut stack = vec![0u32];
     while let Some(k) = stack.pop() {
         let nd = &tree.nodes[k as usize];
-        if nd.is_leaf() || nd.len() <= group_size {
+        if nd.is_leaf() || nd.len() <= GROUP_SIZE {
             if (nd.start..nd.end).any(|j| slot[j as usize] != u32::MAX) {
                 groups.push(k);
             }
