@@ -32,9 +32,11 @@ pub fn derivs(
     evaluate(p, &ActiveSet::all(p.len()), domain, physics, ts)
 }
 
-/// One evaluation of the rates of the particles in `active`, as ordered stages. Only the whole set
-/// is supported until block timesteps land (a partial set is an error naming its size); the stages
-/// already take the set, so the bin scheduler (`timestep`) will only have to pass it.
+/// One evaluation of the rates of the particles in `active`, as ordered stages. With a partial set
+/// (block timesteps) the inactive particles enter every sum with the values they hold (predicted
+/// by the integrator) and keep their h, ρ, Ω, gradients and rates: the h–ρ iteration, the
+/// gradient sums and the force pair loop run over the active set only (the neighbour gather and
+/// the per-particle EOS, η and B recovery still run over all; `integrate::block`).
 pub fn evaluate(
     p: &mut Particles,
     active: &ActiveSet,
@@ -42,13 +44,32 @@ pub fn evaluate(
     physics: &Physics,
     ts: &TimestepParams,
 ) -> Result<DerivInfo> {
-    if !active.is_all() || active.total() != p.len() {
+    if active.total() != p.len() {
         return Err(crate::error::invalid(
             "active set",
-            format!("{} of {}", active.len(), p.len()),
-            "evaluations of part of the particles need block timesteps (not yet implemented)",
+            format!("{} of {}", active.total(), p.len()),
+            "the set must refer to this particle set",
         ));
     }
+    if active.is_all() {
+        p.inactive.clear();
+    } else {
+        p.inactive = vec![true; p.len()];
+        for a in active.iter() {
+            p.inactive[a] = false;
+        }
+    }
+    let r = stages(p, domain, physics, ts);
+    p.inactive.clear();
+    r
+}
+
+fn stages(
+    p: &mut Particles,
+    domain: &Domain,
+    physics: &Physics,
+    ts: &TimestepParams,
+) -> Result<DerivInfo> {
     let hfact = physics.hfact();
     let cd = match physics.viscosity {
         Viscosity::CullenDehnen {

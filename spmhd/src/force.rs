@@ -191,9 +191,13 @@ pub fn force<K: Kernel>(
         .collect();
 
     let has_mhd = p.mhd.is_some();
-    let out: Vec<Out> = (0..n)
+    // Inactive particles (block timesteps) keep their rates: only the active ones' pairs are summed.
+    let out: Vec<Option<Out>> = (0..n)
         .into_par_iter()
         .map(|a| {
+            if p.is_inactive(a) {
+                return None;
+            }
             let pa = pre[a];
             let mut acc = [0.0; 3];
             let mut du = 0.0;
@@ -300,7 +304,7 @@ pub fn force<K: Kernel>(
             } else {
                 f64::INFINITY
             };
-            Out {
+            Some(Out {
                 a: acc,
                 dudt: du,
                 db,
@@ -309,13 +313,24 @@ pub fn force<K: Kernel>(
                 dtf,
                 dtclean,
                 dt_ni: pa.dt_ni,
-            }
+            })
         })
         .collect();
 
     let mut t = Timesteps::unlimited();
     let split = nonideal.is_some_and(|ni| ni.split());
+    let own = p.dt_own.len() == n;
     for (i, o) in out.into_iter().enumerate() {
+        let Some(o) = o else { continue };
+        if own {
+            // The particle's own step: the bins take it directly (Phantom's individual dt).
+            let ni = if split {
+                o.dt_ni[1]
+            } else {
+                o.dt_ni[0].min(o.dt_ni[1]).min(o.dt_ni[2])
+            };
+            p.dt_own[i] = o.dtc.min(o.dtf).min(o.dtclean).min(ni);
+        }
         p.a[i] = o.a;
         if let Some(th) = p.thermal.as_mut() {
             th.dudt[i] = o.dudt;

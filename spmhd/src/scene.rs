@@ -17,7 +17,7 @@
 //! dump_interval = 0.5
 //! ```
 //! Unknown keys are errors; toml's message names the key, line and column.
-use crate::config::{Output, Physics, RunControl};
+use crate::config::{Output, Physics, RunControl, Timestepping};
 use crate::error::{invalid, Result, SpmhdError};
 use crate::setups::Setup;
 use serde::{Deserialize, Serialize};
@@ -82,7 +82,77 @@ impl Scene {
                 "must be in (0, 1]",
             ));
         }
+        self.validate_block()?;
         self.setup.validate()?;
+        Ok(())
+    }
+
+    /// `[run] timesteps = "block"` needs dt_max (the bins lie below it), with t_end and the dump
+    /// interval whole multiples of it (both fall on interval ends), and refuses what the block
+    /// leapfrog does not do: dt_fixed, the velocity iteration (tol_v; Phantom has none with
+    /// individual steps) and operator-split diffusion (`integrator` = "sts" | "rkl2": its
+    /// sub-cycle spans one global step and is not checked inside bins).
+    fn validate_block(&self) -> Result<()> {
+        let r = &self.run;
+        if r.timesteps != Timestepping::Block {
+            if let Some(d) = r.dtmax_dratio {
+                return Err(invalid(
+                    "run.dtmax_dratio",
+                    d,
+                    "only with run.timesteps = \"block\"",
+                ));
+            }
+            return Ok(());
+        }
+        let Some(dt_max) = r.dt_max else {
+            return Err(invalid(
+                "run.timesteps",
+                "block",
+                "needs run.dt_max (the longest step; the bins are dt_max/2^n)",
+            ));
+        };
+        let whole =
+            |x: f64| ((x / dt_max) - (x / dt_max).round()).abs() < 1e-9 * (x / dt_max).max(1.0);
+        if !whole(r.t_end) {
+            return Err(invalid(
+                "run.t_end",
+                r.t_end,
+                &format!("with run.timesteps = \"block\" must be a whole multiple of run.dt_max = {dt_max:e}"),
+            ));
+        }
+        if let Some(d) = self.output.dump_interval.filter(|&d| !whole(d)) {
+            return Err(invalid(
+                "output.dump_interval",
+                d,
+                &format!("with run.timesteps = \"block\" must be a whole multiple of run.dt_max = {dt_max:e} (dumps at interval ends)"),
+            ));
+        }
+        if let Some(f) = r.dt_fixed {
+            return Err(invalid(
+                "run.dt_fixed",
+                f,
+                "not with run.timesteps = \"block\"",
+            ));
+        }
+        if let Some(tol) = r.tol_v {
+            return Err(invalid(
+                "run.tol_v",
+                tol,
+                "not with run.timesteps = \"block\" (no velocity iteration with individual steps, as in Phantom)",
+            ));
+        }
+        if let Some(d) = r.dtmax_dratio.filter(|&d| !(d > 1.0 && d.is_finite())) {
+            return Err(invalid("run.dtmax_dratio", d, "must be > 1"));
+        }
+        if let Some(ni) = self.physics.mhd.as_ref().and_then(|m| m.nonideal.as_ref()) {
+            if ni.split() {
+                return Err(invalid(
+                    "physics.mhd.nonideal.integrator",
+                    format!("{:?} with run.timesteps = \"block\"", ni.integrator),
+                    "super-timestepping (sts, rkl2) is not supported inside block timesteps: use integrator = \"explicit\" (dt_O, dt_H, dt_A then set each particle's bin) or run.timesteps = \"global\"",
+                ));
+            }
+        }
         Ok(())
     }
 }

@@ -2,10 +2,11 @@
 //! run loop with the scene's `[output]`: the step log (`io::log`) every `log_every` steps, dumps
 //! every `dump_interval` and at the end (`io::dump`), restarts that continue both. The front end
 //! (`nimhd run`) adds only the progress bar and prints the summary.
+use crate::config::Timestepping;
 use crate::diagnostics::{energies, Energies};
 use crate::error::{Result, SpmhdError};
 use crate::evaluate::derivs;
-use crate::integrate::step;
+use crate::integrate::{step, BlockIntegrator};
 use crate::io::dump::{self, SnapshotRef};
 use crate::io::log::{LogRow, StepLog};
 use crate::neighbours::Domain;
@@ -33,6 +34,8 @@ pub struct Simulation {
     pub restarted: bool,
     /// When the simulation was built (the summary's wall time includes the setup).
     pub created: Instant,
+    /// The bin scheduler and mid-step times with `[run] timesteps = "block"` (None: global).
+    pub block: Option<BlockIntegrator>,
 }
 
 /// What [`Simulation::run`] leaves: the summary lines (also at the end of the log), the log and
@@ -62,6 +65,11 @@ pub struct StepRecord {
     pub density_iterations: usize,
     /// Evaluations of the split Ohmic/ambipolar operator (STS, RKL2) in this step.
     pub diffusion_evaluations: usize,
+    /// Particles evaluated in this step (all with global steps).
+    pub active: usize,
+    /// Shallowest and deepest occupied bin after the step (0, 0 with global steps).
+    pub bin_min: u8,
+    pub bin_max: u8,
 }
 
 impl StepRecord {
@@ -81,6 +89,9 @@ impl StepRecord {
             divb_max: e.divb_max,
             velocity_iterations: self.velocity_iterations,
             diffusion_evaluations: self.diffusion_evaluations,
+            active: self.active,
+            bin_min: self.bin_min,
+            bin_max: self.bin_max,
         }
     }
 }
@@ -90,9 +101,22 @@ impl Simulation {
     pub fn new(scene: Scene) -> Result<Self> {
         scene.validate()?;
         let (mut particles, domain) = scene.setup.build(&scene.physics)?;
+        let blocks = scene.run.timesteps == Timestepping::Block;
+        if blocks {
+            particles.dt_own = vec![f64::INFINITY; particles.len()];
+        }
         let info = derivs(&mut particles, &domain, &scene.physics, &scene.run.timestep)?;
         let dt_next = info.dt;
         let initial = energies(&particles);
+        let block = match (blocks, scene.run.dt_max) {
+            (true, Some(dt_max)) => Some(BlockIntegrator::new(
+                &particles,
+                dt_max,
+                0.0,
+                scene.run.dtmax_dratio,
+            )?),
+            _ => None,
+        };
         Ok(Simulation {
             scene,
             particles,
@@ -104,6 +128,7 @@ impl Simulation {
             tracked: Vec::new(),
             restarted: false,
             created: Instant::now(),
+            block,
         })
     }
 
@@ -173,6 +198,7 @@ impl Simulation {
             tracked: Vec::new(),
             restarted: true,
             created,
+            block: None,
         })
     }
 
@@ -191,11 +217,43 @@ impl Simulation {
 
     pub fn finished(&self) -> bool {
         let r = &self.scene.run;
-        self.time >= r.t_end * (1.0 - 1e-12) || r.max_steps.is_some_and(|m| self.step >= m)
+        let synced = self.block.as_ref().is_none_or(|b| b.at_interval_start());
+        (self.time >= r.t_end * (1.0 - 1e-12) && synced)
+            || r.max_steps.is_some_and(|m| self.step >= m)
+    }
+
+    /// True where every particle is synchronised (always with global steps): dumps go here.
+    pub fn synchronised(&self) -> bool {
+        self.block.as_ref().is_none_or(|b| b.at_interval_start())
+    }
+
+    /// One substep of the block leapfrog (`integrate::block`).
+    fn advance_block(&mut self) -> Result<(f64, Limit, crate::integrate::BlockStepInfo)> {
+        let b = self.block.as_mut().expect("block integrator");
+        let info = b.step(
+            &mut self.particles,
+            &self.domain,
+            &self.scene.physics,
+            &self.scene.run.timestep,
+        )?;
+        self.time = b.time();
+        let (_, limit) = info.limits.choose(b.steps.dt_of_bin(info.bin_max));
+        Ok((info.dt, limit, info))
     }
 
     /// Advance one step; `stop_at` caps the step so a dump time is hit exactly.
     pub fn advance(&mut self, stop_at: Option<f64>) -> Result<StepRecord> {
+        if self.block.is_some() {
+            let (dt, limit, info) = self.advance_block()?;
+            self.step += 1;
+            self.dt_next = info.limits;
+            return self.record(
+                dt,
+                limit,
+                (0, info.density_iterations, 0),
+                (info.active, info.bin_min, info.bin_max),
+            );
+        }
         let r = &self.scene.run;
         let (mut dt, mut limit) = self.dt_next.choose(r.dt_max.unwrap_or(f64::INFINITY));
         if let Some(f) = r.dt_fixed {
@@ -232,6 +290,27 @@ impl Simulation {
         self.time += dt;
         self.step += 1;
         self.dt_next = info.dt;
+        let n = self.particles.len();
+        self.record(
+            dt,
+            limit,
+            (
+                info.velocity_iterations,
+                info.density_iterations,
+                info.diffusion_evaluations,
+            ),
+            (n, 0, 0),
+        )
+    }
+
+    /// Samples, ∇·B checks and the step's record after a step.
+    fn record(
+        &mut self,
+        dt: f64,
+        limit: Limit,
+        (velocity_iterations, density_iterations, diffusion_evaluations): (usize, usize, usize),
+        (active, bin_min, bin_max): (usize, u8, u8),
+    ) -> Result<StepRecord> {
         let e = energies(&self.particles);
         for (name, d) in self
             .scene
@@ -268,9 +347,12 @@ impl Simulation {
             dt,
             limit,
             energies: e,
-            velocity_iterations: info.velocity_iterations,
-            density_iterations: info.density_iterations,
-            diffusion_evaluations: info.diffusion_evaluations,
+            velocity_iterations,
+            density_iterations,
+            diffusion_evaluations,
+            active,
+            bin_min,
+            bin_max,
         })
     }
 
@@ -304,7 +386,7 @@ impl Simulation {
                 log.row(&rec.log_row())?;
             }
             if let Some(td) = dump_at {
-                if self.time >= td * (1.0 - 1e-12) {
+                if self.time >= td * (1.0 - 1e-12) && self.synchronised() {
                     self.write_dump(&dump_path(&dir, self.step))?;
                     dump_at = next_dump(self.time);
                 }

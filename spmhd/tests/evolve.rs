@@ -104,6 +104,8 @@ fn alfven_scene(nx: usize, dissipative: bool) -> Scene {
             tol_v: None,
             max_steps: None,
             timestep: TimestepParams::default(),
+            timesteps: Default::default(),
+            dtmax_dratio: None,
         },
         output: Output::default(),
     }

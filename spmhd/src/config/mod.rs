@@ -6,4 +6,4 @@ pub mod run;
 
 pub use nonideal::NonIdeal;
 pub use physics::{Cleaning, Mhd, Physics, Resistivity, Viscosity};
-pub use run::{Output, RunControl, TimestepParams};
+pub use run::{Output, RunControl, TimestepParams, Timestepping};

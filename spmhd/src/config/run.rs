@@ -19,6 +19,22 @@ pub struct RunControl {
     pub max_steps: Option<u64>,
     #[serde(default)]
     pub timestep: TimestepParams,
+    /// `"global"` (default: one step for all, the KDK leapfrog) or `"block"` (individual
+    /// power-of-two steps below dt_max, `integrate::block`; needs `dt_max`).
+    #[serde(default)]
+    pub timesteps: Timestepping,
+    /// Block steps only: Phantom's dynamic dt_max, the density ratio per bin change (absent: off).
+    #[serde(default)]
+    pub dtmax_dratio: Option<f64>,
+}
+
+/// Global or individual (block) timesteps.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Timestepping {
+    #[default]
+    Global,
+    Block,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

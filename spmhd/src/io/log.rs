@@ -21,6 +21,14 @@ pub struct LogRow {
     pub divb_max: f64,
     pub velocity_iterations: usize,
     pub diffusion_evaluations: usize,
+    /// Particles evaluated in the step (all with global steps).
+    #[serde(default)]
+    pub active: usize,
+    /// Shallowest and deepest occupied timestep bin after the step (0, 0 with global steps).
+    #[serde(default)]
+    pub bin_min: u8,
+    #[serde(default)]
+    pub bin_max: u8,
 }
 
 /// An open log.
@@ -160,6 +168,9 @@ mod tests {
             divb_max: 2e-3,
             velocity_iterations: 0,
             diffusion_evaluations: 4,
+            active: 0,
+            bin_min: 0,
+            bin_max: 0,
         }
     }
 

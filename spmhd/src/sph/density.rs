@@ -14,6 +14,9 @@
 //! Pass 2 also records each particle's force neighbours (r < R max(h_a, h_b)).
 //! Boundary particles (`fixed`) once `boundary_frozen` is set keep their h, ρ, Ω and gradients:
 //! they only gather neighbours at their own h (Phantom's `set_boundaries_to_active`, spec §9.1(b)).
+//! So do the particles outside a block-timestep evaluation's active set (`Particles::inactive`):
+//! no Newton iteration and no gradient sums, only the gather that completes the active ones'
+//! lists (pairs only the inactive side reaches).
 use crate::error::{Result, SpmhdError};
 use crate::kernel::Kernel;
 use crate::neighbours::{concat_par, Domain, NeighbourList, NeighbourSearch};
@@ -89,7 +92,7 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                 let mut js = Vec::with_capacity((hi - lo) * 128);
                 let mut counts = Vec::with_capacity(hi - lo);
                 for a in lo..hi {
-                    let o = if p.is_frozen(a) {
+                    let o = if p.skips_density(a) {
                         gather_frozen::<K, S>(a, p.h[a], p.rho[a], p.omega[a], x, &cl, &mut buf)
                     } else {
                         iterate_h::<K, S>(a, p.h[a], x, m, &cl, hfact, tol_h, &mut buf)
@@ -324,6 +327,8 @@ pub fn gradients<K: Kernel>(
                 let mut diva = 0.0;
                 let mut db = [[0.0; 3]; 3];
                 let xa = x[a];
+                // An inactive (or frozen) particle only contributes its list; its sums are kept.
+                let skip = p.skips_density(a);
                 for &jj in gather.of(a) {
                     let j = jj as usize;
                     let dx = domain.nearest(sub(xa, x[j]));
@@ -333,7 +338,7 @@ pub fn gradients<K: Kernel>(
                     if r2 >= K::RADIUS * K::RADIUS * hj * hj {
                         extra.push((j as u32, a as u32));
                     }
-                    {
+                    if !skip {
                         let r = r2.sqrt();
                         let f = K::grad(r, hia, fnorm);
                         let w = m[j] * f / r; // m_b F / r, multiplies dx (= r r̂)
@@ -439,7 +444,7 @@ pub fn gradients<K: Kernel>(
             }
             off += cnt as usize;
             list.start.push(end);
-            if p.is_frozen(a) {
+            if p.skips_density(a) {
                 a += 1;
                 continue;
             }

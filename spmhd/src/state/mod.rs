@@ -84,6 +84,13 @@ pub struct Particles {
     /// (`set_boundaries_to_active`, spec §9.1(b)), so their ρ = m (h_fact/h)³ stays at its first
     /// value. A dump is written after that call, so [`crate::io::dump::read`] sets it.
     pub boundary_frozen: bool,
+    /// Block timesteps: particles outside the current evaluation's active set (set by
+    /// [`crate::evaluate::evaluate`] for the evaluation only; empty: all active). An inactive
+    /// particle keeps its h, ρ, Ω, gradients and rates; it only gathers neighbours.
+    pub inactive: Vec<bool>,
+    /// Block timesteps: each particle's own step min(dt_C, dt_f, dt_ψ, dt_O, dt_H, dt_A) from its
+    /// last force evaluation (empty with global steps: the force loop then only reduces).
+    pub dt_own: Vec<f64>,
 }
 
 /// Which optional arrays a particle set holds (from the scene's physics: `config::Physics`
@@ -154,6 +161,8 @@ impl Particles {
             }),
             fixed: Vec::new(),
             boundary_frozen: false,
+            inactive: Vec::new(),
+            dt_own: Vec::new(),
         }
     }
 
@@ -180,6 +189,17 @@ impl Particles {
     /// ([`Particles::boundary_frozen`]).
     pub fn is_frozen(&self, i: usize) -> bool {
         self.boundary_frozen && self.is_boundary(i)
+    }
+
+    /// Particle `i` is outside the current evaluation's active set ([`Particles::inactive`]).
+    pub fn is_inactive(&self, i: usize) -> bool {
+        !self.inactive.is_empty() && self.inactive[i]
+    }
+
+    /// The density loop leaves particle `i`'s h, ρ, Ω and gradients as they are: a frozen
+    /// boundary particle or an inactive one.
+    pub fn skips_density(&self, i: usize) -> bool {
+        self.is_frozen(i) || self.is_inactive(i)
     }
 
     pub fn len(&self) -> usize {

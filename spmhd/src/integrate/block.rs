@@ -1,0 +1,270 @@
+//! Individual (block) timesteps: Phantom's leapfrog over power-of-two bins (`timestep::bins`,
+//! collapse.md §4.1–4.3; Price et al. 2018 PASA 35 e031 §2.3.4). Between steps every evolved
+//! variable y ∈ {v, u, B/ρ, ψ̃} holds its value predicted to the current time t,
+//! y = y_mid + (t − t_mid) ẏ, with each particle's mid-step time t_mid and its rate ẏ from its last
+//! force evaluation. One substep:
+//! 1. every particle back to its mid-step value, y_mid = y + (t_mid − t) ẏ;
+//! 2. the substep dt = dt_{n_max}; drift x += dt v_mid, h ← h (1 + dt ∇·v/3) (from dρ/dt = −ρ∇·v);
+//! 3. predict every particle to t' = t + dt, y* = y_mid + (t' − t_mid) ẏ; an inactive particle's
+//!    ρ follows its predicted h, ρ = m (h_fact/h)³; it keeps its Ω, ∇·B and J;
+//! 4. evaluate the active set only (h–ρ iteration, gradients and force pairs), with the
+//!    Cullen–Dehnen α of the active ones evolved over their step;
+//! 5. their new bins from their own steps min(dt_C, dt_f, dt_ψ, dt_O, dt_H, dt_A) (the
+//!    non-ideal limits enter the bins directly, as in Phantom) with the neighbour limiter;
+//! 6. kick the active ones, y_mid += (t' − t_mid + ½ dt_new) ẏ_new, t_mid = t' + ½ dt_new;
+//!    then y = y_mid + (t' − t_mid) ẏ for them (inactive ones already hold y* = that);
+//! 7. close the substep (wake neighbours, update n_max, open the next interval).
+//!
+//! No velocity iteration (Phantom has none with individual steps); operator-split diffusion
+//! (STS/RKL2) is refused with block steps by `Scene::validate` (its sub-cycle spans one global step).
+//! With `dtmax_dratio`, dt_max changes at interval ends by Phantom's rule (`bins::DynamicDtMax`),
+//! never above the scene's dt_max.
+use crate::config::{Physics, TimestepParams, Viscosity};
+use crate::error::{invalid, Result};
+use crate::evaluate::evaluate;
+use crate::neighbours::Domain;
+use crate::state::{ActiveSet, Particles};
+use crate::timestep::bins::{BinError, BlockSteps, DynamicDtMax};
+use crate::timestep::Timesteps;
+use crate::vec3::*;
+
+/// The scheduler and the per-particle times the block leapfrog needs between steps.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlockIntegrator {
+    pub steps: BlockSteps,
+    /// Each particle's mid-step time (the time its y_mid refers to).
+    pub t_mid: Vec<f64>,
+    pub dynamic: Option<DynamicDtMax>,
+    active: Vec<usize>,
+}
+
+/// What one substep did.
+#[derive(Clone, Copy, Debug)]
+pub struct BlockStepInfo {
+    /// The substep dt_{n_max}.
+    pub dt: f64,
+    /// The smallest limits over the active particles.
+    pub limits: Timesteps,
+    /// Active particles in this substep.
+    pub active: usize,
+    /// Shallowest and deepest occupied bin after the substep.
+    pub bin_min: u8,
+    pub bin_max: u8,
+    pub density_iterations: usize,
+}
+
+fn bin_err(e: BinError) -> crate::SpmhdError {
+    invalid("block timesteps", "", &e.to_string())
+}
+
+/// y_i += s_i ẏ_i for the given particles, except boundary particles (never kicked).
+fn shift(p: &mut Particles, idx: impl Iterator<Item = usize>, s: impl Fn(usize) -> f64) {
+    for i in idx {
+        if p.is_boundary(i) {
+            continue;
+        }
+        let si = s(i);
+        let a = p.a[i];
+        axpy(&mut p.v[i], si, a);
+        if let Some(t) = p.thermal.as_mut() {
+            t.u[i] += si * t.dudt[i];
+        }
+        if let Some(m) = p.mhd.as_mut() {
+            let d = m.db_rho_dt[i];
+            axpy(&mut m.b_rho[i], si, d);
+            if let Some(c) = m.cleaning.as_mut() {
+                c.psi[i] += si * c.dpsidt[i];
+            }
+        }
+    }
+}
+
+type Saved = (Vec3, f64, Vec3, f64);
+
+fn save(p: &Particles, i: usize) -> Saved {
+    (
+        p.v[i],
+        p.thermal.as_ref().map_or(0.0, |t| t.u[i]),
+        p.mhd.as_ref().map_or([0.0; 3], |m| m.b_rho[i]),
+        p.mhd
+            .as_ref()
+            .and_then(|m| m.cleaning.as_ref())
+            .map_or(0.0, |c| c.psi[i]),
+    )
+}
+
+fn restore(p: &mut Particles, i: usize, s: &Saved) {
+    p.v[i] = s.0;
+    if let Some(t) = p.thermal.as_mut() {
+        t.u[i] = s.1;
+    }
+    if let Some(m) = p.mhd.as_mut() {
+        m.b_rho[i] = s.2;
+        if let Some(c) = m.cleaning.as_mut() {
+            c.psi[i] = s.3;
+        }
+    }
+}
+
+impl BlockIntegrator {
+    /// Start at time t0 from particles holding the rates and own steps of an evaluation of all
+    /// (`Particles::dt_own` filled): every particle in the bin of the shortest step, t_mid in the
+    /// middle of that step.
+    pub fn new(p: &Particles, dt_max: f64, t0: f64, dratio: Option<f64>) -> Result<Self> {
+        if p.dt_own.len() != p.len() {
+            return Err(invalid(
+                "block timesteps",
+                p.dt_own.len(),
+                "per-particle steps missing: evaluate all particles with Particles::dt_own allocated first",
+            ));
+        }
+        let steps = BlockSteps::new(&p.dt_own, dt_max, t0).map_err(bin_err)?;
+        let t_mid = (0..p.len()).map(|a| t0 + 0.5 * steps.step_of(a)).collect();
+        let dynamic = dratio.map(|dratio| DynamicDtMax {
+            dratio,
+            dt_max_max: dt_max,
+            dt_max_min: 0.0,
+            rho_old: p.rho.iter().copied().fold(0.0, f64::max),
+        });
+        Ok(Self {
+            steps,
+            t_mid,
+            dynamic,
+            active: Vec::new(),
+        })
+    }
+
+    /// Rebuild from a dump's parts (see [`BlockSteps::parts`]).
+    pub fn from_parts(
+        steps: BlockSteps,
+        t_mid: Vec<f64>,
+        dynamic: Option<DynamicDtMax>,
+    ) -> Result<Self> {
+        if t_mid.len() != steps.bins().len() {
+            return Err(invalid(
+                "block timesteps",
+                t_mid.len(),
+                "t_mid and bins must have one entry per particle",
+            ));
+        }
+        Ok(Self {
+            steps,
+            t_mid,
+            dynamic,
+            active: Vec::new(),
+        })
+    }
+
+    pub fn time(&self) -> f64 {
+        self.steps.time()
+    }
+
+    /// At the start of a dt_max interval (every particle synchronised): dumps and the end of a
+    /// run fall here.
+    pub fn at_interval_start(&self) -> bool {
+        self.steps.parts().2 == 0
+    }
+
+    /// One substep (module docs). The particles hold their predicted values at [`Self::time`].
+    pub fn step(
+        &mut self,
+        p: &mut Particles,
+        domain: &Domain,
+        physics: &Physics,
+        ts: &TimestepParams,
+    ) -> Result<BlockStepInfo> {
+        let n = p.len();
+        if p.dt_own.len() != n {
+            p.dt_own = vec![f64::INFINITY; n];
+        }
+        let t = self.steps.time();
+        // 1. back to the mid-step values
+        let tm = &self.t_mid;
+        shift(p, 0..n, |i| tm[i] - t);
+        // 2. drift with v_mid
+        let dt = self.steps.begin_step();
+        for i in 0..n {
+            let v = p.v[i];
+            axpy(&mut p.x[i], dt, v);
+            p.x[i] = domain.wrap(p.x[i]);
+            // As the global leapfrog (boundary particles included: their stored ρ is kept).
+            p.h[i] *= (1.0 + dt * p.divv[i] / 3.0).clamp(0.8, 1.2);
+        }
+        let t1 = self.steps.time();
+        self.steps.active(&mut self.active);
+        let saved: Vec<Saved> = self.active.iter().map(|&a| save(p, a)).collect();
+        // 3. predict everyone to t1
+        let tm = &self.t_mid;
+        shift(p, 0..n, |i| t1 - tm[i]);
+        let all = self.active.len() == n;
+        let hfact = physics.hfact();
+        let set = if all {
+            ActiveSet::all(n)
+        } else {
+            let mut is_active = vec![false; n];
+            for &a in &self.active {
+                is_active[a] = true;
+            }
+            for i in 0..n {
+                if !is_active[i] && !p.is_frozen(i) {
+                    p.rho[i] = p.m[i] * (hfact / p.h[i]).powi(3);
+                }
+            }
+            ActiveSet::some(n, self.active.iter().map(|&a| a as u32).collect())?
+        };
+        // 4. Cullen–Dehnen α over each active particle's own step (as the leapfrog's
+        // `evolve_alpha` over its one step), then the evaluation of the active set.
+        if matches!(physics.viscosity, Viscosity::CullenDehnen { .. }) && !p.alpha.is_empty() {
+            for &a in &self.active {
+                let al = p.alpha_loc[a];
+                let step = self.steps.step_of(a);
+                let x = step * 0.1 * p.cs[a] / p.h[a];
+                let alpha = &mut p.alpha[a];
+                if *alpha < al {
+                    *alpha = al;
+                } else if p.cs[a] > 0.0 {
+                    *alpha = (*alpha + al * x) / (1.0 + x);
+                }
+            }
+        }
+        let info = evaluate(p, &set, domain, physics, ts)?;
+        // 5. new bins of the active particles
+        let own: Vec<f64> = self.active.iter().map(|&a| p.dt_own[a]).collect();
+        let list = &info.list;
+        self.steps
+            .assign(&self.active, &own, |a| {
+                list.of(a).iter().map(|&j| j as usize)
+            })
+            .map_err(bin_err)?;
+        if self.steps.interval_done() {
+            if let Some(d) = self.dynamic.as_mut() {
+                let rho_max = p.rho.iter().copied().fold(0.0, f64::max);
+                let f = d.decide(rho_max, t1, self.steps.dt_max());
+                if f != 1.0 {
+                    self.steps.rescale_dt_max(f);
+                }
+            }
+        }
+        // 6. kick the active ones to their new mid-steps and predict them back to t1
+        for (k, &a) in self.active.iter().enumerate() {
+            restore(p, a, &saved[k]);
+            let s = t1 - self.t_mid[a] + 0.5 * self.steps.step_of(a);
+            self.t_mid[a] += s;
+            let back = t1 - self.t_mid[a];
+            shift(p, std::iter::once(a), |_| s);
+            shift(p, std::iter::once(a), |_| back);
+        }
+        // 7. close the substep
+        self.steps.end_step(&mut self.t_mid);
+        crate::sph::density::recover_b(p);
+        let bins = self.steps.bins();
+        Ok(BlockStepInfo {
+            dt,
+            limits: info.dt,
+            active: self.active.len(),
+            bin_min: bins.iter().copied().min().unwrap_or(0),
+            bin_max: bins.iter().copied().max().unwrap_or(0),
+            density_iterations: info.density.max_iterations,
+        })
+    }
+}

@@ -1,0 +1,183 @@
+//! Individual (block) timesteps in whole runs (`integrate::block`): against the global leapfrog on
+//! the same problem, in one bin against the global leapfrog bit for bit up to rounding, restarts
+//! from mid-interval dumps, and the combinations the block scheme refuses.
+// Component and particle loops read like the equations (as in the crate).
+#![allow(clippy::needless_range_loop)]
+use spmhd::scene::Scene;
+use spmhd::simulation::Simulation;
+
+/// The Sod tube of `examples/scenes/sod.toml` at `nx` particles per unit length (ρ_L/ρ_R = 8 with
+/// equal masses: h_R = 2 h_L, so the Courant steps of the two sides differ by ~2 and the shock's
+/// particles step shorter still: the bins differ).
+fn sod(nx: usize, run: &str) -> Scene {
+    Scene::from_toml(&format!(
+        r#"
+[setup]
+type = "shock_tube"
+problem = "sod"
+nx = {nx}
+[physics]
+kernel = "cubic"
+hfact = 1.5
+eos = {{ type = "adiabatic", gamma = 1.4 }}
+viscosity = {{ type = "cullen_dehnen" }}
+conductivity = 1.0
+[run]
+{run}
+"#
+    ))
+    .unwrap()
+}
+
+fn error(sim: &Simulation, name: &str) -> f64 {
+    sim.errors()
+        .into_iter()
+        .find(|(n, _)| n == name)
+        .unwrap_or_else(|| panic!("no error {name}"))
+        .1
+}
+
+/// Runs to t_end; returns the simulation and the particle-steps (Σ over steps of the active count).
+fn run(scene: Scene) -> (Simulation, usize, Vec<(u8, u8)>) {
+    let mut sim = Simulation::new(scene).unwrap();
+    let mut work = 0;
+    let mut bins = Vec::new();
+    while !sim.finished() {
+        let rec = sim.advance(None).unwrap();
+        work += rec.active;
+        bins.push((rec.bin_min, rec.bin_max));
+    }
+    (sim, work, bins)
+}
+
+#[test]
+fn block_sod_matches_global_with_fewer_particle_steps() {
+    let t_end = 0.2;
+    let (g, work_g, _) = run(sod(32, &format!("t_end = {t_end}\ndt_max = 0.025")));
+    let (b, work_b, bins) = run(sod(
+        32,
+        &format!("t_end = {t_end}\ndt_max = 0.025\ntimesteps = \"block\""),
+    ));
+    assert!(
+        (b.time - t_end).abs() < 1e-12,
+        "block run ends at {}",
+        b.time
+    );
+    let spread = bins.iter().map(|&(lo, hi)| hi - lo).max().unwrap();
+    let deepest = bins.iter().map(|&(_, hi)| hi).max().unwrap();
+    println!(
+        "particle-steps: global {work_g} ({} steps), block {work_b} ({} substeps), ratio {:.3}; \
+         bins up to {deepest}, widest spread {spread}",
+        g.step,
+        b.step,
+        work_b as f64 / work_g as f64
+    );
+    assert!(
+        spread >= 1,
+        "the bins must differ for this test to test anything"
+    );
+    assert!(work_b < work_g, "block steps must do fewer particle-steps");
+    for q in ["rho_l1", "vx_l1", "p_l1"] {
+        let (eg, eb) = (error(&g, q), error(&b, q));
+        println!(
+            "{q}: global {eg:.4e}, block {eb:.4e}, block/global {:.4} (tolerance ≤ 1.05)",
+            eb / eg
+        );
+        assert!(eb <= 1.05 * eg, "{q}: block {eb:e} vs global {eg:e}");
+    }
+}
+
+/// With dt_max below every particle's own step, every particle stays in bin 0 and the block
+/// leapfrog is the global KDK leapfrog with dt = dt_max and no velocity iteration: the same
+/// state up to the rounding of the two ways of writing the kicks.
+#[test]
+fn one_bin_reproduces_the_global_leapfrog() {
+    let dt = 2e-4;
+    let steps = 40;
+    let t_end = dt * steps as f64;
+    let (g, _, _) = run(sod(
+        32,
+        &format!("t_end = {t_end:e}\ndt_max = {dt:e}\ndt_fixed = {dt:e}"),
+    ));
+    let (b, work, bins) = run(sod(
+        32,
+        &format!("t_end = {t_end:e}\ndt_max = {dt:e}\ntimesteps = \"block\""),
+    ));
+    assert!(bins.iter().all(|&b| b == (0, 0)), "all in bin 0: {bins:?}");
+    assert_eq!((g.step, b.step), (steps as u64, steps as u64));
+    assert_eq!(work, steps * b.particles.len());
+    let (pg, pb) = (&g.particles, &b.particles);
+    let rel = |a: f64, c: f64, s: f64| (a - c).abs() / s;
+    let vs =
+        pg.v.iter()
+            .map(|v| v[0].abs())
+            .fold(0.0, f64::max)
+            .max(1e-300);
+    let (mut ex, mut ev, mut eu) = (0.0f64, 0.0f64, 0.0f64);
+    let ug = &pg.thermal.as_ref().unwrap().u;
+    let ub = &pb.thermal.as_ref().unwrap().u;
+    for i in 0..pg.len() {
+        for d in 0..3 {
+            ex = ex.max(rel(pg.x[i][d], pb.x[i][d], 1.0));
+            ev = ev.max(rel(pg.v[i][d], pb.v[i][d], vs));
+        }
+        eu = eu.max(rel(ug[i], ub[i], ug[i]));
+    }
+    println!(
+        "one bin vs global after {steps} steps: max |Δx| {ex:.2e} (box 1), max |Δv|/max|v| {ev:.2e}, \
+         max |Δu|/u {eu:.2e} (tolerance 1e-11 each)"
+    );
+    assert!(ex < 1e-11 && ev < 1e-11 && eu < 1e-11);
+}
+
+#[test]
+fn refused_combinations_name_both_keys() {
+    let bad = |run: &str, physics_extra: &str| {
+        let text = format!(
+            r#"
+[setup]
+type = "sine_decay"
+nx = 16
+slab = 6
+amplitude = 0.001
+[physics]
+kernel = "cubic"
+eos = {{ type = "isothermal", cs = 1.0 }}
+viscosity = {{ type = "none" }}
+[physics.mhd]
+resistivity = {{ type = "none" }}
+{physics_extra}
+[run]
+{run}
+"#
+        );
+        Scene::from_toml(&text).unwrap_err().to_string()
+    };
+    let ni = "[physics.mhd.nonideal]\neta = { type = \"semi_constant\", C_OR = 0.05 }";
+    for integ in ["sts", "rkl2"] {
+        let e = bad(
+            "t_end = 1.0\ndt_max = 0.1\ntimesteps = \"block\"",
+            &format!("{ni}\nintegrator = \"{integ}\""),
+        );
+        println!("{integ}: {e}");
+        assert!(e.contains("integrator") && e.contains("timesteps"), "{e}");
+    }
+    let e = bad("t_end = 1.0\ntimesteps = \"block\"", "");
+    assert!(e.contains("dt_max"), "{e}");
+    let e = bad(
+        "t_end = 1.0\ndt_max = 0.1\ntol_v = 1e-2\ntimesteps = \"block\"",
+        "",
+    );
+    assert!(e.contains("tol_v"), "{e}");
+    let e = bad("t_end = 1.05\ndt_max = 0.1\ntimesteps = \"block\"", "");
+    assert!(e.contains("t_end"), "{e}");
+    let e = bad("t_end = 1.0\ndtmax_dratio = 1.258", "");
+    assert!(e.contains("dtmax_dratio"), "{e}");
+    // The explicit non-ideal integrator is accepted: dt_O, dt_H, dt_A set each particle's bin.
+    let ok = format!(
+        "[setup]\ntype = \"sine_decay\"\nnx = 16\nslab = 6\namplitude = 0.001\n[physics]\nkernel = \"cubic\"\n\
+         eos = {{ type = \"isothermal\", cs = 1.0 }}\nviscosity = {{ type = \"none\" }}\n[physics.mhd]\n\
+         resistivity = {{ type = \"none\" }}\n{ni}\n[run]\nt_end = 1.0\ndt_max = 0.1\ntimesteps = \"block\"\n"
+    );
+    Scene::from_toml(&ok).unwrap();
+}
