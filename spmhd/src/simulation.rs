@@ -7,11 +7,12 @@ use crate::diagnostics::{energies, Energies};
 use crate::error::{Result, SpmhdError};
 use crate::evaluate::derivs;
 use crate::integrate::{step, BlockIntegrator};
-use crate::io::dump::{self, SnapshotRef};
+use crate::io::dump::{self, BlockDump, SnapshotRef};
 use crate::io::log::{LogRow, StepLog};
 use crate::neighbours::Domain;
 use crate::scene::Scene;
 use crate::state::Particles;
+use crate::timestep::bins::{BlockSteps, MAX_BIN};
 use crate::timestep::{Limit, Timesteps};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -183,6 +184,39 @@ impl Simulation {
                 ),
             });
         }
+        let block = match (
+            scene.run.timesteps == Timestepping::Block,
+            snap.block.take(),
+        ) {
+            (false, None) => None,
+            (true, Some(b)) => {
+                if let Some(&n) = b.bins.iter().find(|&&n| n > MAX_BIN) {
+                    return Err(SpmhdError::Dump {
+                        path: name,
+                        why: format!("timestep bin {n} beyond {MAX_BIN}"),
+                    });
+                }
+                let steps =
+                    BlockSteps::from_parts(b.dt_max, b.t0, b.frac, b.bins).map_err(|e| {
+                        SpmhdError::Dump {
+                            path: name.clone(),
+                            why: e.to_string(),
+                        }
+                    })?;
+                snap.particles.dt_own = b.dt_own;
+                Some(BlockIntegrator::from_parts(steps, b.t_mid, b.dynamic)?)
+            }
+            (want, _) => {
+                return Err(SpmhdError::Dump {
+                    path: name,
+                    why: format!(
+                        "the scene's run.timesteps is {} but the dump {} block-timestep state",
+                        if want { "\"block\"" } else { "\"global\"" },
+                        if want { "holds no" } else { "holds a" }
+                    ),
+                })
+            }
+        };
         let (p0, _) = scene.setup.build(&scene.physics)?;
         let mut p0 = p0;
         let _ = derivs(&mut p0, &snap.domain, &scene.physics, &scene.run.timestep)?;
@@ -198,11 +232,23 @@ impl Simulation {
             tracked: Vec::new(),
             restarted: true,
             created,
-            block: None,
+            block,
         })
     }
 
     pub fn write_dump(&self, path: &Path) -> Result<()> {
+        let block = self.block.as_ref().map(|b| {
+            let (dt_max, t0, frac, bins) = b.steps.parts();
+            BlockDump {
+                dt_max,
+                t0,
+                frac,
+                bins: bins.to_vec(),
+                t_mid: b.t_mid.clone(),
+                dt_own: self.particles.dt_own.clone(),
+                dynamic: b.dynamic,
+            }
+        });
         dump::write(
             path,
             &SnapshotRef {
@@ -211,6 +257,7 @@ impl Simulation {
                 step: self.step,
                 domain: &self.domain,
                 particles: &self.particles,
+                block: block.as_ref(),
             },
         )
     }

@@ -181,3 +181,49 @@ resistivity = {{ type = "none" }}
     );
     Scene::from_toml(&ok).unwrap();
 }
+
+/// A block run dumped inside a dt_max interval (bins differ, counter ≠ 0) and continued from the
+/// dump ends in the identical state: every particle array, bins, counter, t_mid, time and step.
+#[test]
+fn restart_inside_an_interval_is_bitwise() {
+    let scene = sod(16, "t_end = 0.2\ndt_max = 0.05\ntimesteps = \"block\"");
+    let mut a = Simulation::new(scene.clone()).unwrap();
+    let mut k = 0;
+    // Past the initial climb, stop where the bins differ and the interval is not complete.
+    while k < 12 || a.synchronised() || {
+        let bins = a.block.as_ref().unwrap().steps.bins();
+        bins.iter().min() == bins.iter().max()
+    } {
+        a.advance(None).unwrap();
+        k += 1;
+        assert!(k < 500, "no mid-interval point with differing bins found");
+    }
+    let dir = std::env::temp_dir().join(format!("spmhd-block-restart-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("d.bin");
+    a.write_dump(&path).unwrap();
+    let mut b = Simulation::from_dump(scene, &path).unwrap();
+    std::fs::remove_dir_all(&dir).ok();
+    // What the scheduler carries between substeps (bin_old, the wake marks and the active list are
+    // rebuilt within each substep).
+    let same = |a: &Simulation, b: &Simulation| {
+        let (x, y) = (a.block.as_ref().unwrap(), b.block.as_ref().unwrap());
+        x.steps.parts() == y.steps.parts() && x.t_mid == y.t_mid && x.dynamic == y.dynamic
+    };
+    assert!(same(&a, &b), "the dump restores the scheduler and t_mid");
+    let more = 15;
+    for _ in 0..more {
+        a.advance(None).unwrap();
+        b.advance(None).unwrap();
+    }
+    assert_eq!((a.time, a.step), (b.time, b.step));
+    assert!(same(&a, &b), "scheduler or t_mid differ after the restart");
+    assert!(a.particles == b.particles, "restarted block run differs");
+    let bins = a.block.as_ref().unwrap().steps.bins();
+    println!(
+        "dumped after {k} substeps (mid-interval), {more} more: {} particles identical, bins {}..{}",
+        a.particles.len(),
+        bins.iter().min().unwrap(),
+        bins.iter().max().unwrap()
+    );
+}

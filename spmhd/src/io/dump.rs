@@ -7,18 +7,23 @@
 //! state of each particle (network η), and for split (STS/RKL2) runs the last evaluation's neighbour
 //! list and dt_diff, which the first split update of the continued run uses. Version 2 dumps (no
 //! such sections) are still read; their η and ionisation restart from a re-evaluation / cold.
+//! Version 4 adds, for block-timestep runs, the scheduler (dt_max, the interval start t0, the
+//! substep counter, every particle's bin), each particle's mid-step time t_mid and own step, and
+//! the dynamic-dt_max state: with the stored rates that is all the block leapfrog carries between
+//! substeps, so a restart from a dump inside a dt_max interval continues bitwise.
 //! Written to `<path>.tmp`, synced, then renamed, so an interrupted write never leaves a truncated
 //! dump under the final name.
 use crate::error::{Result, SpmhdError};
 use crate::neighbours::{Domain, NeighbourList};
 use crate::state::{Cleaning, Magnetic, NetworkState, Particles, SplitCache, Thermal};
+use crate::timestep::bins::DynamicDtMax;
 use crate::timestep::Timesteps;
 use crate::vec3::Vec3;
 use std::io::{Read, Write};
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"SPMHDDMP";
-const VERSION: u32 = 3;
+const VERSION: u32 = 4;
 /// Oldest version this build reads.
 const OLDEST: u32 = 2;
 const HAS_ENERGY: u64 = 1;
@@ -27,6 +32,20 @@ const HAS_CLEANING: u64 = 4;
 const HAS_ETA: u64 = 8;
 const HAS_NETWORK: u64 = 16;
 const HAS_SPLIT: u64 = 32;
+const HAS_BLOCK: u64 = 64;
+
+/// The block-timestep state of a run (`integrate::block`): the scheduler's parts
+/// (`BlockSteps::parts`), each particle's mid-step time and own step, the dynamic dt_max.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BlockDump {
+    pub dt_max: f64,
+    pub t0: f64,
+    pub frac: u64,
+    pub bins: Vec<u8>,
+    pub t_mid: Vec<f64>,
+    pub dt_own: Vec<f64>,
+    pub dynamic: Option<DynamicDtMax>,
+}
 
 /// Everything a dump holds.
 #[derive(Clone, Debug, PartialEq)]
@@ -36,6 +55,8 @@ pub struct Snapshot {
     pub step: u64,
     pub domain: Domain,
     pub particles: Particles,
+    /// Block timesteps only.
+    pub block: Option<BlockDump>,
 }
 
 struct W(Vec<u8>);
@@ -115,6 +136,7 @@ pub struct SnapshotRef<'a> {
     pub step: u64,
     pub domain: &'a Domain,
     pub particles: &'a Particles,
+    pub block: Option<&'a BlockDump>,
 }
 
 impl Snapshot {
@@ -126,6 +148,7 @@ impl Snapshot {
             step: self.step,
             domain: &self.domain,
             particles: &self.particles,
+            block: self.block.as_ref(),
         }
     }
 }
@@ -156,7 +179,8 @@ pub fn write(path: &Path, snap: &SnapshotRef) -> Result<()> {
         | bit(mhd.is_some_and(|m| m.cleaning.is_some()), HAS_CLEANING)
         | bit(mhd.is_some_and(|m| !m.eta.is_empty()), HAS_ETA)
         | bit(mhd.is_some_and(|m| m.network.is_some()), HAS_NETWORK)
-        | bit(mhd.is_some_and(|m| m.split.is_some()), HAS_SPLIT);
+        | bit(mhd.is_some_and(|m| m.split.is_some()), HAS_SPLIT)
+        | bit(snap.block.is_some(), HAS_BLOCK);
     w.u(flags);
     for v in [&p.x, &p.v, &p.a, &p.curlv] {
         w.v(v);
@@ -218,6 +242,24 @@ pub fn write(path: &Path, snap: &SnapshotRef) -> Result<()> {
             for &j in &sp.list.j {
                 w.0.extend_from_slice(&j.to_le_bytes());
             }
+        }
+    }
+    if let Some(b) = snap.block {
+        w.f(b.dt_max);
+        w.f(b.t0);
+        w.u(b.frac);
+        let bins: Vec<f64> = b.bins.iter().map(|&n| n as f64).collect();
+        w.s(&bins);
+        w.s(&b.t_mid);
+        w.s(&b.dt_own);
+        match &b.dynamic {
+            Some(d) => {
+                w.u(1);
+                for x in [d.dratio, d.dt_max_max, d.dt_max_min, d.rho_old] {
+                    w.f(x);
+                }
+            }
+            None => w.u(0),
         }
     }
     let io = |e| SpmhdError::Io {
@@ -299,8 +341,11 @@ pub fn read(path: &Path) -> Result<Snapshot> {
     p.fixed = r.s()?.into_iter().map(|f| f != 0.0).collect();
     // Dumps are written by a running simulation, after the first derivs call.
     p.boundary_frozen = true;
-    if flags & !(HAS_ENERGY | HAS_MHD | HAS_CLEANING | HAS_ETA | HAS_NETWORK | HAS_SPLIT) != 0
+    if flags
+        & !(HAS_ENERGY | HAS_MHD | HAS_CLEANING | HAS_ETA | HAS_NETWORK | HAS_SPLIT | HAS_BLOCK)
+        != 0
         || (ver < 3 && flags > HAS_ENERGY | HAS_MHD | HAS_CLEANING)
+        || (ver < 4 && flags & HAS_BLOCK != 0)
     {
         return Err(r.err(&format!("unknown section flags {flags:#x}")));
     }
@@ -379,6 +424,35 @@ pub fn read(path: &Path) -> Result<Snapshot> {
         }
         p.mhd = Some(m);
     }
+    let mut block = None;
+    if flags & HAS_BLOCK != 0 {
+        let (dt_max, t0, frac) = (r.f()?, r.f()?, r.u()?);
+        let bins = r.s()?.into_iter().map(|n| n as u8).collect::<Vec<u8>>();
+        let t_mid = r.s()?;
+        let dt_own = r.s()?;
+        let dynamic = match r.u()? {
+            0 => None,
+            _ => Some(DynamicDtMax {
+                dratio: r.f()?,
+                dt_max_max: r.f()?,
+                dt_max_min: r.f()?,
+                rho_old: r.f()?,
+            }),
+        };
+        let n = p.x.len();
+        if bins.len() != n || t_mid.len() != n || dt_own.len() != n {
+            return Err(r.err("block-timestep section does not match the particle count"));
+        }
+        block = Some(BlockDump {
+            dt_max,
+            t0,
+            frac,
+            bins,
+            t_mid,
+            dt_own,
+            dynamic,
+        });
+    }
     if r.at != bytes.len() {
         return Err(r.err("trailing bytes"));
     }
@@ -402,6 +476,7 @@ pub fn read(path: &Path) -> Result<Snapshot> {
         step,
         domain,
         particles: p,
+        block,
     })
 }
 
@@ -456,6 +531,7 @@ mod tests {
             step: 7,
             domain: Domain::periodic_box([0.0; 3], [1.0; 3]),
             particles: p,
+            block: None,
         };
         let dir = std::env::temp_dir().join(format!("spmhd-dump-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
