@@ -227,3 +227,57 @@ fn restart_inside_an_interval_is_bitwise() {
         bins.iter().max().unwrap()
     );
 }
+
+/// An evaluation over part of the particles does only their work and uses the others as they are:
+/// the inactive particles' rates and gradients are left untouched (a sentinel survives), and each
+/// active particle's rates equal, bit for bit, those of an evaluation of all particles of the same
+/// state (its neighbours' stored ρ, Ω, ∇·v, ∇·B, J are what a full evaluation recomputes here).
+#[test]
+fn partial_evaluation_restricts_the_work() {
+    use spmhd::evaluate::evaluate;
+    use spmhd::state::ActiveSet;
+    let sim = Simulation::new(sod(16, "t_end = 0.2\ndt_max = 0.025")).unwrap();
+    let (ph, ts) = (&sim.scene.physics, &sim.scene.run.timestep);
+    let n = sim.particles.len();
+    let mut full = sim.particles.clone();
+    evaluate(&mut full, &ActiveSet::all(n), &sim.domain, ph, ts).unwrap();
+    let mut part = sim.particles.clone();
+    let active: Vec<u32> = (0..n as u32).filter(|i| i % 3 == 0).collect();
+    const SENTINEL: f64 = 12345.0;
+    for i in (0..n).filter(|i| i % 3 != 0) {
+        part.thermal.as_mut().unwrap().dudt[i] = SENTINEL;
+        part.ddivvdt[i] = SENTINEL;
+    }
+    evaluate(
+        &mut part,
+        &ActiveSet::some(n, active).unwrap(),
+        &sim.domain,
+        ph,
+        ts,
+    )
+    .unwrap();
+    let (du_p, du_f) = (
+        &part.thermal.as_ref().unwrap().dudt,
+        &full.thermal.as_ref().unwrap().dudt,
+    );
+    let mut same = 0;
+    for i in 0..n {
+        if i % 3 == 0 {
+            assert_eq!(part.a[i], full.a[i], "active {i}: a");
+            assert_eq!(du_p[i], du_f[i], "active {i}: du/dt");
+            assert_eq!(part.h[i], full.h[i], "active {i}: h");
+            same += 1;
+        } else {
+            assert_eq!(du_p[i], SENTINEL, "inactive {i}: du/dt was recomputed");
+            assert_eq!(
+                part.ddivvdt[i], SENTINEL,
+                "inactive {i}: gradients were recomputed"
+            );
+        }
+    }
+    println!(
+        "partial evaluation: {same} active particles bitwise equal to the full evaluation, \
+         {} inactive untouched",
+        n - same
+    );
+}
