@@ -9,11 +9,15 @@
 //! neighbours' bins, and inactive neighbours of active particles are woken into shorter bins.
 //!
 //! The scheduler holds integers and times only. The integrator owns the kicks; with each particle's
-//! mid-step time t_mid (the time its velocity is kicked to), one step of Phantom's leapfrog reads:
-//! 1. every particle: v += (t_mid − t) a; 2. [`BlockSteps::begin_step`] gives dt, drift x += dt v;
-//! 3. predict and evaluate the forces of [`BlockSteps::active`]; 4. [`BlockSteps::assign`] their
-//! new bins; 5. active: s = t − t_mid + ½ dt_bin, v += s a, t_mid += s; 6. every particle:
-//! v += (t − t_mid) a; 7. [`BlockSteps::end_step`] (wakes neighbours and resets their t_mid).
+//! mid-step time t_mid (the time its velocity is kicked to), one step of Phantom's leapfrog reads
+//! (wired in `integrate::block`):
+//! 1. every particle: v += (t_mid − t) a;
+//! 2. [`BlockSteps::begin_step`] gives dt, drift x += dt v;
+//! 3. predict and evaluate the forces of [`BlockSteps::active`];
+//! 4. [`BlockSteps::assign`] their new bins;
+//! 5. active: s = t − t_mid + ½ dt_bin, v += s a, t_mid += s;
+//! 6. every particle: v += (t − t_mid) a;
+//! 7. [`BlockSteps::end_step`] (wakes neighbours and resets their t_mid).
 
 /// The deepest bin (Phantom's limit).
 pub const MAX_BIN: u8 = 30;
@@ -139,7 +143,7 @@ impl BlockSteps {
     }
     /// Is bin n at a boundary of its steps now?
     pub fn synchronised(&self, n: u8) -> bool {
-        n <= self.n_max && self.frac % (1u64 << (self.n_max - n)) == 0
+        n <= self.n_max && self.frac.is_multiple_of(1u64 << (self.n_max - n))
     }
     /// Is the whole dt_max interval complete (every particle synchronised)?
     pub fn interval_done(&self) -> bool {
@@ -227,7 +231,7 @@ impl BlockSteps {
             self.t0 += self.dt_max;
             self.frac = 0;
             self.n_max = deepest;
-        } else if deepest < self.n_max && self.frac % (1u64 << (self.n_max - deepest)) == 0 {
+        } else if deepest < self.n_max && self.frac.is_multiple_of(1u64 << (self.n_max - deepest)) {
             self.frac >>= self.n_max - deepest;
             self.n_max = deepest;
         }
@@ -261,7 +265,7 @@ impl BlockSteps {
 }
 
 fn checked_bin(particle: usize, dt: f64, dt_max: f64) -> Result<u8, BinError> {
-    if !(dt > 0.0) || dt.is_nan() {
+    if dt.is_nan() || dt <= 0.0 {
         return Err(BinError::BadStep { particle, dt });
     }
     bin_for(dt, dt_max).ok_or(BinError::TooShort {
