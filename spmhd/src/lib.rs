@@ -26,7 +26,7 @@
 //! | [`force`] | the pair loop composing the modules' pair terms |
 //! | [`evaluate`] | one evaluation over an active set, as ordered stages |
 //! | [`timestep`] | the limits keyed by what sets them |
-//! | [`integrate`] | leapfrog, STS/RKL2 |
+//! | [`integrate`] | leapfrog, block (individual) timesteps, STS/RKL2 |
 //! | [`simulation`] | the run loop with dumps and log (the CLI only calls it) |
 //! | [`io`] | dumps (restartable), the CSV step log |
 //! | [`diagnostics`] | energies, ∇·B |
@@ -54,7 +54,8 @@
 //! `cshock` — spec §9.3, reference in `reference::cshock`), `[physics]` (kernel, h_fact, eos,
 //! viscosity, conductivity and an optional `[physics.mhd]` with `resistivity` = `none` |
 //! `price2018` | `tricco_price2013` | `tricco_price2013_averaged` and optional `cleaning`), `[run]`
-//! (t_end, dt_max, dt_fixed, tol_v, timestep coefficients) and `[output]` (dir, dump_interval,
+//! (t_end, dt_max, dt_fixed, tol_v, timestep coefficients, `timesteps` = `global` | `block`,
+//! `dtmax_dratio`) and `[output]` (dir, dump_interval,
 //! log_every; honoured by [`simulation::Simulation::run`]). `nimhd run SCENE.toml [--restart
 //! DUMP] [--threads N]` runs it (ready scenes in `examples/scenes/`); `nimhd bench spmhd-wave`
 //! times the issue-5 benchmark (figures in `spmhd/BENCHMARKS.md`).
@@ -74,6 +75,15 @@
 //! ambipolar parts are operator split and sub-cycled over each Courant/force/Hall step
 //! (`integrate`). `nimhd converge` maps error against wall time of the three integrators
 //! (figures in `spmhd/BENCHMARKS.md`).
+//!
+//! ## Individual timesteps (`integrate::block`, `timestep::bins`)
+//! `[run] timesteps = "block"` (with `dt_max`; t_end and `dump_interval` whole multiples of it)
+//! puts each particle in a power-of-two bin dt_max/2ⁿ from its own Courant, force, cleaning and
+//! explicit non-ideal limits, and evaluates only the particles whose steps end (Phantom's
+//! scheme, `shared/spec/collapse.md` §4); the others are predicted. `dtmax_dratio` turns on
+//! Phantom's dynamic dt_max. Not with `dt_fixed`, `tol_v` (no velocity iteration with individual
+//! steps) nor STS/RKL2 (their sub-cycle spans one global step; refused by `Scene::validate`).
+//! Dumps fall at interval ends and hold the scheduler, so restarts are exact.
 // Component loops over the three axes read like the equations; keep them.
 #![allow(clippy::needless_range_loop)]
 
