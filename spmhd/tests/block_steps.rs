@@ -3,8 +3,11 @@
 //! from mid-interval dumps, and the combinations the block scheme refuses.
 // Component and particle loops read like the equations (as in the crate).
 #![allow(clippy::needless_range_loop)]
+mod common;
+use spmhd::config::Timestepping;
 use spmhd::scene::Scene;
 use spmhd::simulation::Simulation;
+use spmhd::timestep::bins::bin_for;
 
 /// The Sod tube of `examples/scenes/sod.toml` at `nx` particles per unit length (ρ_L/ρ_R = 8 with
 /// equal masses: h_R = 2 h_L, so the Courant steps of the two sides differ by ~2 and the shock's
@@ -280,4 +283,47 @@ fn partial_evaluation_restricts_the_work() {
          {} inactive untouched",
         n - same
     );
+}
+
+/// The explicit non-ideal limits enter the bins directly (Phantom): a resistive sine decay whose
+/// Ohmic step dt_O = C_diff h²/η_O is shorter than its Courant step sits in bin_for(dt_O, dt_max),
+/// and its decay matches the global run's (which steps by the same limit).
+#[test]
+fn ohmic_limit_sets_the_bins() {
+    let decay = |block: bool| {
+        let mut scene = common::decay_scene(
+            16,
+            "{ type = \"semi_constant\", C_OR = 0.05 }",
+            "explicit",
+            0.2,
+            "{ type = \"isothermal\", cs = 1.0 }",
+        );
+        scene.run.dt_max = Some(0.05);
+        if block {
+            scene.run.timesteps = Timestepping::Block;
+        }
+        scene.validate().unwrap();
+        let (sim, work, _) = run(scene);
+        (sim, work)
+    };
+    let (g, work_g) = decay(false);
+    let (b, work_b) = decay(true);
+    let dt_o = g.dt_next.ohmic;
+    assert!(dt_o < g.dt_next.courant, "the Ohmic limit must bind here");
+    let want = bin_for(dt_o, 0.05).unwrap();
+    let bins = b.block.as_ref().unwrap().steps.bins();
+    println!(
+        "dt_O {dt_o:.4e} (Courant {:.4e}): bin {want} expected, bins {}..{}; particle-steps \
+         global {work_g}, block {work_b}",
+        g.dt_next.courant,
+        bins.iter().min().unwrap(),
+        bins.iter().max().unwrap()
+    );
+    assert!(bins.iter().all(|&n| n == want));
+    let (eg, eb) = (
+        error(&g, "bz_amplitude_rel_err"),
+        error(&b, "bz_amplitude_rel_err"),
+    );
+    println!("decay amplitude rel. error: global {eg:.4e}, block {eb:.4e} (tolerance: block ≤ 1.1 × global + 1e-4)");
+    assert!(eb <= 1.1 * eg + 1e-4, "block {eb:e} vs global {eg:e}");
 }
