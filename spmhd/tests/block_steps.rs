@@ -327,3 +327,50 @@ fn ohmic_limit_sets_the_bins() {
     println!("decay amplitude rel. error: global {eg:.4e}, block {eb:.4e} (tolerance: block ≤ 1.1 × global + 1e-4)");
     assert!(eb <= 1.1 * eg + 1e-4, "block {eb:e} vs global {eg:e}");
 }
+
+/// The step log of a block run names each substep's active count and bin range, and the run
+/// ends (and dumps) at an interval end.
+#[test]
+fn step_log_has_active_count_and_bins() {
+    let dir = std::env::temp_dir().join(format!("spmhd-block-log-{}", std::process::id()));
+    let mut scene = sod(16, "t_end = 0.1\ndt_max = 0.05\ntimesteps = \"block\"");
+    scene.output.dir = dir.display().to_string();
+    scene.output.dump_interval = Some(0.05);
+    let mut sim = Simulation::new(scene).unwrap();
+    let n = sim.particles.len();
+    let summary = sim.run(|_, _| {}).unwrap();
+    let text = std::fs::read_to_string(&summary.log).unwrap();
+    let header = text.lines().find(|l| !l.starts_with('#')).unwrap();
+    assert!(header.ends_with("active,bin_min,bin_max"), "{header}");
+    let cols: Vec<&str> = header.split(',').collect();
+    let ia = cols.iter().position(|&c| c == "active").unwrap();
+    let rows: Vec<Vec<String>> = text
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .skip(1)
+        .map(|l| l.split(',').map(String::from).collect())
+        .collect();
+    let partial = rows
+        .iter()
+        .filter(|r| r[ia].parse::<usize>().unwrap() < n)
+        .count();
+    let dumps = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .path()
+                .extension()
+                .is_some_and(|x| x == "bin")
+        })
+        .count();
+    std::fs::remove_dir_all(&dir).ok();
+    println!(
+        "log: {} substeps, {partial} with part of the {n} particles active; {dumps} dumps; t = {}",
+        rows.len(),
+        sim.time
+    );
+    assert!(partial > 0);
+    assert!((sim.time - 0.1).abs() < 1e-12 && sim.synchronised());
+    assert_eq!(dumps, 2, "dumps at t = 0.05 and the final one at 0.1");
+}
