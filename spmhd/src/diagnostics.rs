@@ -12,6 +12,9 @@ pub struct Energies {
     pub thermal: f64,
     /// Σ ½ m B²/ρ (μ0 = 1)
     pub magnetic: f64,
+    /// E_pot = ½ Σ m φ of the last evaluation (zero without self-gravity)
+    pub potential: f64,
+    /// kinetic + thermal + magnetic + potential
     pub total: f64,
     /// mean and max of h|∇·B|/|B| over particles with |B| > 1e-6 max|B| (zero in hydro)
     pub divb_mean: f64,
@@ -47,6 +50,9 @@ pub fn energies(p: &Particles) -> Energies {
             e.divb_mean /= cnt as f64;
         }
     }
-    e.total = e.kinetic + e.thermal + e.magnetic;
+    if let Some(g) = p.gravity.as_ref() {
+        e.potential = g.e_pot;
+    }
+    e.total = e.kinetic + e.thermal + e.magnetic + e.potential;
     e
 }

@@ -1,6 +1,7 @@
 //! One evaluation of all time derivatives: density loop → B recovery → gradients → equation of
 //! state → non-ideal η (only if the scene names it) → Cullen–Dehnen target → force loop (DESIGN.md
-//! "a step is"), over an [`ActiveSet`]. Self-gravity (`gravity`) will be one more stage here.
+//! "a step is"), over an [`ActiveSet`]. With `[physics.gravity]`: ζ right after the h–ρ
+//! iteration and the tree gravity after the force loop (`gravity::stage`).
 use crate::config::{Physics, TimestepParams, Viscosity};
 use crate::error::Result;
 use crate::force::force;
@@ -60,6 +61,10 @@ pub fn evaluate(
     };
     with_kernel!(physics.kernel, K, {
         let (gather, density) = density_h::<K, CellList>(p, domain, hfact, physics.tol_h)?;
+        if physics.gravity.is_some() {
+            let soft = crate::gravity::Softening::for_kind(physics.kernel);
+            crate::gravity::stage::update_zeta(p, &gather, domain, &soft);
+        }
         recover_b(p);
         let list = Arc::new(gradients::<K>(p, &gather, domain, cd.is_some()));
         // Boundary particles were active in this (the first) density call only (spec §9.1(b)).
@@ -71,7 +76,11 @@ pub fn evaluate(
         if let Some((amin, amax)) = cd {
             update_alpha_loc(p, amin, amax);
         }
-        let dt = force::<K>(p, &list, domain, physics, ts);
+        let mut dt = force::<K>(p, &list, domain, physics, ts);
+        if let Some(g) = &physics.gravity {
+            let params = g.params(physics.kernel);
+            dt.force = crate::gravity::stage::add_gravity(p, params, domain, ts.c_force)?;
+        }
         if physics
             .mhd
             .as_ref()
@@ -99,6 +108,9 @@ pub fn force_again(
 ) -> Result<Timesteps> {
     recover_b(p);
     equation_of_state(p, &physics.eos)?;
-    let dt = with_kernel!(physics.kernel, K, force::<K>(p, list, domain, physics, ts));
+    let mut dt = with_kernel!(physics.kernel, K, force::<K>(p, list, domain, physics, ts));
+    if physics.gravity.is_some() {
+        dt.force = crate::gravity::stage::readd_gravity(p, ts.c_force)?;
+    }
     Ok(dt)
 }

@@ -29,6 +29,9 @@ pub struct Simulation {
     /// Per-step sums of squared (analytic − numerical) samples and their count (`Setup::samples`);
     /// reported by [`Simulation::errors`] as `L2_<name>`. A restarted run samples from the restart.
     pub tracked: Vec<(&'static str, f64, usize)>,
+    /// Largest per-step values of `Setup::worst` (reported as `error <name>`); a restarted run
+    /// tracks from the restart.
+    pub worst: Vec<(&'static str, f64)>,
     /// True if continued from a dump (the run loop then continues the log).
     pub restarted: bool,
     /// When the simulation was built (the summary's wall time includes the setup).
@@ -76,6 +79,7 @@ impl StepRecord {
             ekin: e.kinetic,
             etherm: e.thermal,
             emag: e.magnetic,
+            epot: e.potential,
             etot: e.total,
             divb_mean: e.divb_mean,
             divb_max: e.divb_max,
@@ -102,6 +106,7 @@ impl Simulation {
             dt_next,
             initial,
             tracked: Vec::new(),
+            worst: Vec::new(),
             restarted: false,
             created: Instant::now(),
         })
@@ -113,7 +118,17 @@ impl Simulation {
         scene.validate()?;
         let mut snap = dump::read(path)?;
         snap.particles.ensure_nonideal(&scene.physics);
-        if scene
+        snap.particles.ensure_gravity(&scene.physics);
+        // Self-gravity's φ, ζ and its part of a are not in the dump (derived): re-evaluate at the
+        // dumped state, as for the split cache below (not asserted bitwise).
+        if scene.physics.gravity.is_some() {
+            derivs(
+                &mut snap.particles,
+                &snap.domain,
+                &scene.physics,
+                &scene.run.timestep,
+            )?;
+        } else if scene
             .physics
             .mhd
             .as_ref()
@@ -171,6 +186,7 @@ impl Simulation {
             dt_next: snap.dt_next,
             initial,
             tracked: Vec::new(),
+            worst: Vec::new(),
             restarted: true,
             created,
         })
@@ -244,6 +260,12 @@ impl Simulation {
                     t.2 += 1;
                 }
                 None => self.tracked.push((name, d * d, 1)),
+            }
+        }
+        for (name, v) in self.scene.setup.worst(&self.particles, &self.initial) {
+            match self.worst.iter_mut().find(|w| w.0 == name) {
+                Some(w) => w.1 = w.1.max(v),
+                None => self.worst.push((name, v)),
             }
         }
         if let Some(m) = &self.scene.physics.mhd {
@@ -343,6 +365,9 @@ impl Simulation {
         );
         for (name, s, n) in &self.tracked {
             e.push((format!("L2_{name}"), (s / *n as f64).sqrt()));
+        }
+        for (name, v) in &self.worst {
+            e.push((name.to_string(), *v));
         }
         e
     }

@@ -81,6 +81,7 @@ fn physics(mhd: Option<Mhd>, eos: Eos) -> Physics {
         viscosity: Viscosity::None,
         conductivity: None,
         mhd,
+        gravity: None,
     }
 }
 

@@ -36,6 +36,7 @@ fn uniformly_moving_lattice_has_exactly_zero_derivatives() {
             cleaning: Some(Cleaning::default()),
             ..Mhd::default()
         }),
+        gravity: None,
     };
     let dom = Domain::periodic_box([0.0; 3], [1.0; 3]);
     let x = lattice(Lattice::Cubic, &dom, 16).unwrap();
@@ -96,6 +97,7 @@ fn alfven_scene(nx: usize, dissipative: bool) -> Scene {
                 cleaning: dissipative.then(Cleaning::default),
                 ..Mhd::default()
             }),
+            gravity: None,
         },
         run: RunControl {
             t_end: 1.0,

@@ -25,6 +25,55 @@ pub struct Physics {
     /// Magnetic fields. Absent: pure hydrodynamics, no MHD arrays are allocated.
     #[serde(default)]
     pub mhd: Option<Mhd>,
+    /// Self-gravity (`gravity`). Absent: no gravity storage, no tree walk, no ζ.
+    #[serde(default)]
+    pub gravity: Option<GravityConfig>,
+}
+
+/// `[physics.gravity]`: tree self-gravity with the PM07 softening of the scene's kernel
+/// (`gravity` module docs). Open axes of the box are isolated boundaries, periodic ones use the
+/// minimum image (no Ewald sum).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GravityConfig {
+    /// Opening angle θ (Phantom's `tree_accuracy`, default 0.5), in (0, 1).
+    #[serde(default = "default_theta")]
+    pub theta: f64,
+    /// Gravitational constant in code units (default 1).
+    #[serde(rename = "G", default = "one")]
+    pub g: f64,
+}
+
+fn default_theta() -> f64 {
+    crate::gravity::DEFAULT_THETA
+}
+
+impl GravityConfig {
+    fn validate(&self) -> Result<()> {
+        if !(self.theta > 0.0 && self.theta < 1.0) {
+            return Err(invalid(
+                "physics.gravity.theta",
+                self.theta,
+                "the opening angle must be in (0, 1)",
+            ));
+        }
+        if !(self.g > 0.0 && self.g.is_finite()) {
+            return Err(invalid(
+                "physics.gravity.G",
+                self.g,
+                "must be > 0 and finite",
+            ));
+        }
+        Ok(())
+    }
+    /// The tree-gravity parameters for the scene's kernel.
+    pub fn params(&self, kernel: KernelKind) -> crate::gravity::GravityParams {
+        crate::gravity::GravityParams {
+            theta: self.theta,
+            kernel,
+            g: self.g,
+        }
+    }
 }
 
 fn default_tol_h() -> f64 {
@@ -59,6 +108,9 @@ impl Physics {
         }
         if let Some(m) = &self.mhd {
             m.validate()?;
+        }
+        if let Some(g) = &self.gravity {
+            g.validate()?;
         }
         Ok(())
     }
@@ -257,6 +309,7 @@ impl From<&Physics> for crate::state::Storage {
                 eta: m.nonideal.is_some(),
                 network: m.nonideal.as_ref().is_some_and(|ni| ni.uses_network()),
             }),
+            gravity: physics.gravity.is_some(),
         }
     }
 }

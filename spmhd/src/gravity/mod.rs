@@ -30,6 +30,7 @@
 //! serves the neighbour search) and [`Gravity::solve`] (builds it), both for an active set.
 pub mod problems;
 pub mod softening;
+pub mod stage;
 pub mod walk;
 
 use crate::error::{invalid, Result, SpmhdError};

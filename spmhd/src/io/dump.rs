@@ -420,6 +420,7 @@ mod tests {
             viscosity: crate::config::Viscosity::default(),
             conductivity: None,
             mhd: Some(Mhd::default()),
+            gravity: None,
         };
         let mut p = Particles::new(5, &ph);
         for i in 0..5 {

@@ -16,6 +16,9 @@ pub struct LogRow {
     pub ekin: f64,
     pub etherm: f64,
     pub emag: f64,
+    /// E_pot (self-gravity; 0 without). Absent in logs written before it: read as 0.
+    #[serde(default)]
+    pub epot: f64,
     pub etot: f64,
     pub divb_mean: f64,
     pub divb_max: f64,
@@ -155,6 +158,7 @@ mod tests {
             ekin: 1.0 / 3.0,
             etherm: 0.0,
             emag: 1e-300,
+            epot: 0.0,
             etot: 1.0 / 3.0,
             divb_mean: 1e-3,
             divb_max: 2e-3,

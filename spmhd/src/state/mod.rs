@@ -52,6 +52,20 @@ pub struct Magnetic {
     pub split: Option<SplitCache>,
 }
 
+/// Self-gravity's per-particle state (only when the scene has `[physics.gravity]`).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SelfGravity {
+    /// The gravitational part of `Particles::a` from the last evaluation (kept so the velocity
+    /// iteration, which redoes only the hydrodynamic force at fixed positions, can add it back).
+    pub accel: Vec<Vec3>,
+    /// Potential per unit mass φ_a (`gravity` module docs).
+    pub phi: Vec<f64>,
+    /// ζ_a of PM07 (gradient-of-h term of the softened force), from the density stage.
+    pub zeta: Vec<f64>,
+    /// E_pot = ½ Σ m_a φ_a of the last evaluation.
+    pub e_pot: f64,
+}
+
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Particles {
     pub x: Vec<Vec3>,
@@ -75,6 +89,8 @@ pub struct Particles {
     pub alpha_loc: Vec<f64>,
     pub thermal: Option<Thermal>,
     pub mhd: Option<Magnetic>,
+    /// Self-gravity (None: the scene has no `[physics.gravity]`; nothing of it is computed).
+    pub gravity: Option<SelfGravity>,
     /// Boundary particles: never kicked (v, u, B/ρ, ψ̃ stay at their set values), they drift and
     /// take part in every sum as neighbours (Phantom's shock-tube boundaries). Empty: none.
     pub fixed: Vec<bool>,
@@ -95,6 +111,8 @@ pub struct Storage {
     /// Cullen–Dehnen arrays with this initial α (None: constant or no viscosity).
     pub alpha0: Option<f64>,
     pub mhd: Option<MhdStorage>,
+    /// Self-gravity arrays (a scene with `[physics.gravity]`).
+    pub gravity: bool,
 }
 
 /// The optional parts of the MHD block.
@@ -152,6 +170,12 @@ impl Particles {
                 network: m.network.then(NetworkState::default),
                 split: None,
             }),
+            gravity: st.gravity.then(|| SelfGravity {
+                accel: z3.clone(),
+                phi: z.clone(),
+                zeta: z.clone(),
+                e_pot: 0.0,
+            }),
             fixed: Vec::new(),
             boundary_frozen: false,
         }
@@ -168,6 +192,20 @@ impl Particles {
             if want.network && m.network.is_none() {
                 m.network = Some(NetworkState::default());
             }
+        }
+    }
+
+    /// Allocate the self-gravity storage a scene needs and a dump does not hold (it is derived:
+    /// the next evaluation fills it).
+    pub fn ensure_gravity(&mut self, storage: impl Into<Storage>) {
+        let n = self.len();
+        if storage.into().gravity && self.gravity.is_none() {
+            self.gravity = Some(SelfGravity {
+                accel: vec![[0.0; 3]; n],
+                phi: vec![0.0; n],
+                zeta: vec![0.0; n],
+                e_pot: 0.0,
+            });
         }
     }
 
