@@ -7,7 +7,7 @@
 //!   Errors against `reference::freefall` at the current time: `rho_c_rel` = |ρ_c/ρ(t) − 1| with
 //!   ρ_c the mean SPH density of the innermost [`central_count`] particles about the centre of
 //!   mass (a mean over ≥ 32 particles, so no single particle's lattice noise decides it), and
-//!   `r_shell_rel`, the worst over ten shells of equal initial mass of |⟨r_i(t)/r_i(0)⟩ − r(t)/r₀|
+//!   `r_shell_rel`, the worst over ten shells of equal initial mass of |Σr_i(t)/Σr_i(0) − r(t)/r₀|
 //!   / (r(t)/r₀) (Lagrangian: each particle keeps its index, its r_i(0) from the rebuilt ICs).
 //! * `evrard` — Evrard (1988): ρ = M/(2πR² r), u = 0.05 GM/R, adiabatic (the scene's γ = 5/3).
 //!   `E_tot_rel` = max over the steps of |E(t) − E(0)|/|E(0)| with E = E_kin + E_th + E_pot
@@ -109,9 +109,13 @@ impl Freefall {
             g,
         )
     }
-    /// Worst relative error of the ten equal-mass Lagrangian shells' mean r(t)/r(0) against the
-    /// analytic r(t)/r₀ (module docs).
+    /// Worst relative error of the ten equal-mass Lagrangian shells (module docs).
     pub fn shell_error(&self, p: &Particles, t: f64, g: f64) -> Result<f64> {
+        Ok(self.shell_errors(p, t, g)?.into_iter().fold(0.0, f64::max))
+    }
+    /// Relative error of each of the ten equal-mass Lagrangian shells' Σr_i(t)/Σr_i(0) against
+    /// the analytic r(t)/r₀, innermost first.
+    pub fn shell_errors(&self, p: &Particles, t: f64, g: f64) -> Result<Vec<f64>> {
         let ic = self.ics()?;
         let want = self.reference(g)?.shell_radius(1.0, t)?;
         let c = centre_of_mass(p);
@@ -123,17 +127,19 @@ impl Freefall {
             .collect();
         r0.sort_by(|a, b| a.0.total_cmp(&b.0));
         let n = r0.len();
-        let mut worst: f64 = 0.0;
+        let mut errs = Vec::with_capacity(10);
         for s in 0..10 {
             let band = &r0[s * n / 10..(s + 1) * n / 10];
-            let mean = band
+            // Σ r_i(t)/Σ r_i(0): a particle near the centre (r_i(0) → 0) cannot dominate.
+            let now: f64 = band
                 .iter()
-                .map(|&(r, i)| norm2(sub(p.x[i], c)).sqrt() / r.max(1e-300))
-                .sum::<f64>()
-                / band.len() as f64;
-            worst = worst.max((mean / want - 1.0).abs());
+                .map(|&(_, i)| norm2(sub(p.x[i], c)).sqrt())
+                .sum();
+            let then: f64 = band.iter().map(|&(r, _)| r).sum();
+            let mean = now / then;
+            errs.push((mean / want - 1.0).abs());
         }
-        Ok(worst)
+        Ok(errs)
     }
 }
 
