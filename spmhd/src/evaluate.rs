@@ -2,9 +2,10 @@
 //! state → non-ideal η (only if the scene names it) → Cullen–Dehnen target → force loop (DESIGN.md
 //! "a step is"), over an [`ActiveSet`]. With `[physics.gravity]`: ζ right after the h–ρ
 //! iteration and the tree gravity after the force loop (`gravity::stage`).
-use crate::config::{Physics, TimestepParams, Viscosity};
+use crate::config::{NeighbourSearchKind, Physics, TimestepParams, Viscosity};
 use crate::error::Result;
 use crate::force::force;
+use crate::neighbours::tree::TreeSearch;
 use crate::neighbours::{CellList, Domain, NeighbourList};
 use crate::sph::density::{density_h, gradients, recover_b, DensityStats};
 use crate::sph::eos::equation_of_state;
@@ -60,7 +61,14 @@ pub fn evaluate(
         _ => None,
     };
     with_kernel!(physics.kernel, K, {
-        let (gather, density) = density_h::<K, CellList>(p, domain, hfact, physics.tol_h)?;
+        let (gather, density) = match physics.neighbours {
+            NeighbourSearchKind::CellList => {
+                density_h::<K, CellList>(p, domain, hfact, physics.tol_h)?
+            }
+            NeighbourSearchKind::Tree => {
+                density_h::<K, TreeSearch>(p, domain, hfact, physics.tol_h)?
+            }
+        };
         if physics.gravity.is_some() {
             let soft = crate::gravity::Softening::for_kind(physics.kernel);
             crate::gravity::stage::update_zeta(p, &gather, domain, &soft);

@@ -82,6 +82,7 @@ fn physics(mhd: Option<Mhd>, eos: Eos) -> Physics {
         conductivity: None,
         mhd,
         gravity: None,
+        neighbours: Default::default(),
     }
 }
 

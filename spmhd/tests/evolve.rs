@@ -37,6 +37,7 @@ fn uniformly_moving_lattice_has_exactly_zero_derivatives() {
             ..Mhd::default()
         }),
         gravity: None,
+        neighbours: Default::default(),
     };
     let dom = Domain::periodic_box([0.0; 3], [1.0; 3]);
     let x = lattice(Lattice::Cubic, &dom, 16).unwrap();
@@ -98,6 +99,7 @@ fn alfven_scene(nx: usize, dissipative: bool) -> Scene {
                 ..Mhd::default()
             }),
             gravity: None,
+            neighbours: Default::default(),
         },
         run: RunControl {
             t_end: 1.0,

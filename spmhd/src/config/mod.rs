@@ -5,5 +5,7 @@ pub mod physics;
 pub mod run;
 
 pub use nonideal::NonIdeal;
-pub use physics::{Cleaning, Mhd, Physics, Resistivity, Viscosity};
+pub use physics::{
+    Cleaning, GravityConfig, Mhd, NeighbourSearchKind, Physics, Resistivity, Viscosity,
+};
 pub use run::{Output, RunControl, TimestepParams};

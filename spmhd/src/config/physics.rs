@@ -25,9 +25,24 @@ pub struct Physics {
     /// Magnetic fields. Absent: pure hydrodynamics, no MHD arrays are allocated.
     #[serde(default)]
     pub mhd: Option<Mhd>,
+    /// The neighbour search of the density loop (default: the cell list).
+    #[serde(default)]
+    pub neighbours: NeighbourSearchKind,
     /// Self-gravity (`gravity`). Absent: no gravity storage, no tree walk, no ζ.
     #[serde(default)]
     pub gravity: Option<GravityConfig>,
+}
+
+/// `[physics] neighbours`: which [`crate::neighbours::NeighbourSearch`] the density loop uses.
+/// Both give the same neighbour sets; the order of the candidates differs, so results agree to
+/// rounding (tests/gravity_collapse.rs). The default stays the cell list until a benchmark
+/// shows where the tree wins.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NeighbourSearchKind {
+    #[default]
+    CellList,
+    Tree,
 }
 
 /// `[physics.gravity]`: tree self-gravity with the PM07 softening of the scene's kernel

@@ -421,6 +421,7 @@ mod tests {
             conductivity: None,
             mhd: Some(Mhd::default()),
             gravity: None,
+            neighbours: Default::default(),
         };
         let mut p = Particles::new(5, &ph);
         for i in 0..5 {

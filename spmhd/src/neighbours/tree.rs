@@ -607,6 +607,52 @@ impl Tree {
     }
 }
 
+/// The kd-tree as a fixed-radius [`crate::neighbours::NeighbourSearch`] (`[physics] neighbours =
+/// "tree"`): built over positions only (unit masses and h, which a radius query does not read),
+/// queried by the same pruned walk as [`Tree::neighbours`]. Candidates come in tree order (fixed
+/// by the build), not the cell list's order, so sums over them agree with the cell list's to
+/// rounding, not bitwise.
+#[derive(Clone, Debug)]
+pub struct TreeSearch {
+    tree: Tree,
+    reach: f64,
+}
+
+impl crate::neighbours::NeighbourSearch for TreeSearch {
+    fn build(x: &[Vec3], domain: &Domain, reach: f64, _min_radius: f64) -> Result<Self> {
+        if !(reach.is_finite() && reach > 0.0) {
+            return Err(invalid("neighbour reach", reach, "must be > 0"));
+        }
+        for d in 0..3 {
+            if domain.periodic[d] && reach > 0.5 * domain.side(d) {
+                return Err(SpmhdError::BoxTooSmall {
+                    axis: d,
+                    side: domain.side(d),
+                    reach,
+                });
+            }
+        }
+        let n = x.len();
+        let tree = Tree::build(x, &vec![1.0; n], &vec![1.0; n], domain)?;
+        Ok(TreeSearch { tree, reach })
+    }
+    fn reach(&self) -> f64 {
+        self.reach
+    }
+    fn for_each_within<F: FnMut(usize, Vec3, f64)>(&self, p: Vec3, radius: f64, mut f: F) {
+        let mut stack = Vec::with_capacity(64);
+        let p = self.tree.domain.wrap(p);
+        let order = &self.tree.order;
+        self.tree.visit(
+            p,
+            |_| radius,
+            |_| radius * radius,
+            &mut stack,
+            |j, dx, r2| f(order[j] as usize, dx, r2),
+        );
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
