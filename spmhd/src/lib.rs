@@ -18,11 +18,11 @@
 //! | [`scene`] | a scene = setup + config, parsed from TOML |
 //! | [`state`] | particles as a structure of arrays, optional blocks (thermal, MHD, non-ideal), the active set |
 //! | [`kernel`] | the kernel trait and its gradient factor, one file per kernel |
-//! | [`neighbours`] | the box (`Domain::nearest`), the CSR neighbour list, the search trait (cell list) |
+//! | [`neighbours`] | the box (`Domain::nearest`), the CSR neighbour list, the search trait (cell list, kd-tree) |
 //! | [`sph`] | density and gradients, equation of state, viscosity switch |
 //! | [`mhd`] | cleaning, Børve, `resistivity/` one file per artificial-resistivity variant |
 //! | [`nonideal`] | η (laws, nicil driver), D/heating/timesteps and their pair sum, split diffusion |
-//! | [`gravity`] | empty slot for self-gravity |
+//! | [`gravity`] | tree self-gravity (PM07 softening, quadrupole walk) and its evaluation stage |
 //! | [`force`] | the pair loop composing the modules' pair terms |
 //! | [`evaluate`] | one evaluation over an active set, as ordered stages |
 //! | [`timestep`] | the limits keyed by what sets them |
@@ -51,9 +51,12 @@
 //! A scene (TOML, [`scene::Scene`]) names a `[setup]` (`standing_alfven`, `circular_alfven`,
 //! `orszag_tang`, `current_loop`, `sine_decay`, `shock_tube` with `problem` = `brio_wu`, `ryu_jones1a`,
 //! `ryu_jones2a` or `sod`, `hall_shock` — spec §9.1(b), reference in `reference::hall_shock`;
-//! `cshock` — spec §9.3, reference in `reference::cshock`), `[physics]` (kernel, h_fact, eos,
+//! `cshock` — spec §9.3, reference in `reference::cshock`; `freefall` and `evrard`, isolated
+//! self-gravitating spheres, `setups::collapse`), `[physics]` (kernel, h_fact, eos,
 //! viscosity, conductivity and an optional `[physics.mhd]` with `resistivity` = `none` |
-//! `price2018` | `tricco_price2013` | `tricco_price2013_averaged` and optional `cleaning`), `[run]`
+//! `price2018` | `tricco_price2013` | `tricco_price2013_averaged` and optional `cleaning`;
+//! `neighbours` = `cell_list` (default) | `tree`; an optional `[physics.gravity]` with `theta`
+//! (0.5) and `G` (1) turns self-gravity on), `[run]`
 //! (t_end, dt_max, dt_fixed, tol_v, timestep coefficients) and `[output]` (dir, dump_interval,
 //! log_every; honoured by [`simulation::Simulation::run`]). `nimhd run SCENE.toml [--restart
 //! DUMP] [--threads N]` runs it (ready scenes in `examples/scenes/`); `nimhd bench spmhd-wave`
