@@ -495,6 +495,8 @@ mod tests {
             viscosity: crate::config::Viscosity::default(),
             conductivity: None,
             mhd: Some(Mhd::default()),
+            gravity: None,
+            neighbours: Default::default(),
         };
         let mut p = Particles::new(5, &ph);
         for i in 0..5 {
