@@ -64,103 +64,41 @@ pub struct NetworkSolution {
     pub n_e: f64,
 }
 
-/// In-place LU factorisation P A = L U with partial pivoting (Golub & Van Loan, Alg. 3.4.1), row-major.
-/// Fails if a pivot is zero or not finite.
+/// In-place LU factorisation P A = L U with partial pivoting (Golub & Van Loan, Alg. 3.4.1), row-major
+/// n × n in `a[..n*n]`. Fails if a pivot is zero or not finite.
+///
+/// One implementation ([`lu_factor_n`]) serves every size; the single-grain (12 unknowns) and MRN
+/// (na = 10, 30 unknowns) networks call it with a literal size so the compiler can unroll it.
 pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {
-    macro_rules! fixed {
-        ($($n:literal),*) => {
-            match n {
-                $($n => lu_factor_fixed::<$n>(a, perm),)*
-                _ => lu_factor_dyn(a, n, perm),
-            }
-        };
+    match n {
+        12 => lu_factor_n(a, 12, perm),
+        30 => lu_factor_n(a, 30, perm),
+        _ => lu_factor_n(a, n, perm),
     }
-    // The network has 10 + 2na unknowns: sizes up to na = 20 get a compile-time-sized factorisation.
-    fixed!(10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30, 32, 34, 36, 38, 40, 42, 44, 46, 48, 50)
 }
 
-/// Solves L U x = P b in place (b is overwritten by x); `tmp` has length n.
+/// Solves L U x = P b in place (b is overwritten by x) with the factors of [`lu_factor`]; `tmp` has
+/// length n.
 pub fn lu_solve(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
-    macro_rules! fixed {
-        ($($n:literal),*) => {
-            match n {
-                $($n => lu_solve_fixed::<$n>(a, perm, b, tmp),)*
-                _ => lu_solve_dyn(a, n, perm, b, tmp),
-            }
-        };
+    match n {
+        12 => lu_solve_n(a, 12, perm, b, tmp),
+        30 => lu_solve_n(a, 30, perm, b, tmp),
+        _ => lu_solve_n(a, n, perm, b, tmp),
     }
-    fixed!(10, 12, 14, 16, 18, 20, 22, 24, 26, 28, 30, 32, 34, 36, 38, 40, 42, 44, 46, 48, 50)
 }
 
-fn lu_factor_fixed<const N: usize>(a: &mut [f64], perm: &mut [usize]) -> Result<(), StepFailed> {
-    let (m, _) = a[..N * N].as_chunks_mut::<N>();
-    let perm = &mut perm[..N];
-    for (i, p) in perm.iter_mut().enumerate() {
-        *p = i;
-    }
-    for k in 0..N {
-        let (mut piv, mut big) = (k, 0.0f64);
-        for (r, row) in m.iter().enumerate().skip(k) {
-            if row[k].abs() > big {
-                big = row[k].abs();
-                piv = r;
-            }
-        }
-        if big == 0.0 || !big.is_finite() {
-            return Err(StepFailed);
-        }
-        if piv != k {
-            m.swap(k, piv);
-            perm.swap(k, piv);
-        }
-        let (top, bottom) = m.split_at_mut(k + 1);
-        let urow = &top[k];
-        let inv = 1.0 / urow[k];
-        for row in bottom.iter_mut() {
-            let l = row[k] * inv;
-            row[k] = l;
-            if l != 0.0 {
-                for c in k + 1..N {
-                    row[c] -= l * urow[c];
-                }
-            }
-        }
-    }
-    Ok(())
-}
-
-fn lu_solve_fixed<const N: usize>(a: &[f64], perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
-    let (m, _) = a[..N * N].as_chunks::<N>();
-    let mut y = [0.0; N];
-    for i in 0..N {
-        let mut s = b[perm[i]];
-        for k in 0..i {
-            s -= m[i][k] * y[k];
-        }
-        y[i] = s;
-    }
-    for i in (0..N).rev() {
-        let mut s = y[i];
-        for k in i + 1..N {
-            s -= m[i][k] * y[k];
-        }
-        y[i] = s / m[i][i];
-    }
-    b[..N].copy_from_slice(&y);
-    tmp[..N].copy_from_slice(&y);
-}
-
-fn lu_factor_dyn(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {
+#[inline(always)]
+fn lu_factor_n(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {
     let a = &mut a[..n * n];
-    for (i, p) in perm.iter_mut().enumerate().take(n) {
+    let perm = &mut perm[..n];
+    for (i, p) in perm.iter_mut().enumerate() {
         *p = i;
     }
     for k in 0..n {
         let (mut piv, mut big) = (k, 0.0f64);
         for (r, row) in a.chunks_exact(n).enumerate().skip(k) {
-            let v = row[k].abs();
-            if v > big {
-                big = v;
+            if row[k].abs() > big {
+                big = row[k].abs();
                 piv = r;
             }
         }
@@ -173,14 +111,13 @@ fn lu_factor_dyn(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), Step
             perm.swap(k, piv);
         }
         let (top, bottom) = a.split_at_mut((k + 1) * n);
-        let urow = &top[k * n + k..k * n + n];
-        let inv = 1.0 / urow[0];
+        let urow = &top[k * n..k * n + n];
+        let inv = 1.0 / urow[k];
         for row in bottom.chunks_exact_mut(n) {
-            let tail = &mut row[k..];
-            let l = tail[0] * inv;
-            tail[0] = l;
+            let l = row[k] * inv;
+            row[k] = l;
             if l != 0.0 {
-                for (x, u) in tail[1..].iter_mut().zip(&urow[1..]) {
+                for (x, u) in row[k + 1..].iter_mut().zip(&urow[k + 1..]) {
                     *x -= l * u;
                 }
             }
@@ -189,28 +126,26 @@ fn lu_factor_dyn(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), Step
     Ok(())
 }
 
-fn lu_solve_dyn(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
-    let (b, tmp) = (&mut b[..n], &mut tmp[..n]);
-    for (t, &p) in tmp.iter_mut().zip(perm) {
-        *t = b[p];
-    }
+#[inline(always)]
+fn lu_solve_n(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
+    let (a, b, y) = (&a[..n * n], &mut b[..n], &mut tmp[..n]);
+    // Forward substitution L y = P b (unit diagonal), then back substitution U x = y, both
+    // accumulated left to right from the right-hand side.
     for (i, row) in a.chunks_exact(n).enumerate() {
-        let s: f64 = row[..i]
-            .iter()
-            .zip(tmp[..i].iter())
-            .map(|(l, y)| l * y)
-            .sum();
-        tmp[i] -= s;
+        let mut s = b[perm[i]];
+        for (l, v) in row[..i].iter().zip(&y[..i]) {
+            s -= l * v;
+        }
+        y[i] = s;
     }
     for (i, row) in a.chunks_exact(n).enumerate().rev() {
-        let s: f64 = row[i + 1..]
-            .iter()
-            .zip(tmp[i + 1..].iter())
-            .map(|(u, x)| u * x)
-            .sum();
-        tmp[i] = (tmp[i] - s) / row[i];
+        let mut s = y[i];
+        for (u, v) in row[i + 1..].iter().zip(&y[i + 1..]) {
+            s -= u * v;
+        }
+        y[i] = s / row[i];
     }
-    b.copy_from_slice(tmp);
+    b.copy_from_slice(y);
 }
 
 /// One Newton iteration x ← x − J⁻¹f with NICIL's floors. Returns (all components converged at `tol`,
@@ -502,6 +437,106 @@ mod tests {
             }
         }
         let mut singular = vec![1.0, 2.0, 2.0, 4.0];
+        let mut perm = vec![0; 2];
         assert!(lu_factor(&mut singular, 2, &mut perm).is_err());
+    }
+
+    /// Textbook Doolittle LU with partial pivoting on nested rows, in the operation order of the
+    /// former const-generic copy (the one every network size 10..=50 used): the single slice-based
+    /// implementation must reproduce it bit for bit at every size, not just agree to round-off.
+    fn reference_solve(a0: &[f64], n: usize, b0: &[f64]) -> Option<Vec<f64>> {
+        let mut m: Vec<Vec<f64>> = a0.chunks(n).map(|r| r.to_vec()).collect();
+        let mut perm: Vec<usize> = (0..n).collect();
+        for k in 0..n {
+            let mut piv = k;
+            let mut big = 0.0f64;
+            for r in k..n {
+                if m[r][k].abs() > big {
+                    big = m[r][k].abs();
+                    piv = r;
+                }
+            }
+            if big == 0.0 || !big.is_finite() {
+                return None;
+            }
+            m.swap(k, piv);
+            perm.swap(k, piv);
+            let inv = 1.0 / m[k][k];
+            for r in k + 1..n {
+                let l = m[r][k] * inv;
+                m[r][k] = l;
+                if l != 0.0 {
+                    for c in k + 1..n {
+                        m[r][c] -= l * m[k][c];
+                    }
+                }
+            }
+        }
+        let mut y = vec![0.0; n];
+        for i in 0..n {
+            let mut s = b0[perm[i]];
+            for k in 0..i {
+                s -= m[i][k] * y[k];
+            }
+            y[i] = s;
+        }
+        for i in (0..n).rev() {
+            let mut s = y[i];
+            for k in i + 1..n {
+                s -= m[i][k] * y[k];
+            }
+            y[i] = s / m[i][i];
+        }
+        Some(y)
+    }
+
+    #[test]
+    fn lu_is_bit_identical_to_the_reference_at_every_size() {
+        let mut seed = 987654321u64;
+        let mut rnd = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        // Sizes: the two literal-size paths (12, 30), other network sizes and non-network sizes.
+        for n in [1usize, 3, 10, 12, 13, 14, 22, 30, 31, 50, 52] {
+            for trial in 0..20 {
+                // Entries spanning 30 decades, as the network Jacobian's do, with some exact zeros.
+                let a0: Vec<f64> = (0..n * n)
+                    .map(|_| {
+                        let v = rnd();
+                        if v.abs() < 0.05 {
+                            0.0
+                        } else {
+                            v * 10f64.powf(30.0 * rnd())
+                        }
+                    })
+                    .collect();
+                let b0: Vec<f64> = (0..n).map(|_| rnd()).collect();
+                let (mut a, mut perm, mut b, mut tmp) =
+                    (a0.clone(), vec![0; n], b0.clone(), vec![0.0; n]);
+                let got = lu_factor(&mut a, n, &mut perm).map(|()| {
+                    lu_solve(&a, n, &perm, &mut b, &mut tmp);
+                    b
+                });
+                let want = reference_solve(&a0, n, &b0);
+                match (got, want) {
+                    (Ok(g), Some(w)) => {
+                        for i in 0..n {
+                            assert_eq!(
+                                g[i].to_bits(),
+                                w[i].to_bits(),
+                                "n = {n}, trial {trial}, x[{i}]: {} vs {}",
+                                g[i],
+                                w[i]
+                            );
+                        }
+                    }
+                    (Err(_), None) => {}
+                    (g, w) => panic!("n = {n}, trial {trial}: {g:?} vs {w:?}"),
+                }
+            }
+        }
     }
 }
