@@ -11,15 +11,38 @@
 use crate::error::ConfigError;
 use serde::{Deserialize, Serialize};
 
-/// Which constant-coefficient law `eta_constant` selects (spec §9).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which constant-coefficient law `eta_constant` selects (spec §9): NICIL's `eta_const_type`.
+///
+/// In TOML (and so in the C, Fortran and Python layers, which pass TOML) it stays NICIL's integer
+/// 1, 2 or 3; any other integer is an error naming the key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(try_from = "i64", into = "i64")]
 pub enum ConstantEta {
     /// Type 1: η from fixed n_e, ρ_i, ρ_n ("physical").
-    Physical,
-    /// Type 2: η_OR = C_OR, η_HE = C_HE B/√4π, η_AD = C_AD B²/(4πρ).
-    SemiConstant,
+    Physical = 1,
+    /// Type 2: η_OR = C_OR, η_HE = C_HE B/√4π, η_AD = C_AD B²/(4πρ) (NICIL's default).
+    #[default]
+    SemiConstant = 2,
     /// Type 3: η = (C_OR, C_HE, C_AD).
-    Constant,
+    Constant = 3,
+}
+
+impl TryFrom<i64> for ConstantEta {
+    type Error = String;
+    fn try_from(v: i64) -> Result<Self, String> {
+        match v {
+            1 => Ok(Self::Physical),
+            2 => Ok(Self::SemiConstant),
+            3 => Ok(Self::Constant),
+            _ => Err(format!("invalid value {v} for `eta_const_type`: must be 1, 2 or 3")),
+        }
+    }
+}
+
+impl From<ConstantEta> for i64 {
+    fn from(e: ConstantEta) -> i64 {
+        e as i64
+    }
 }
 
 /// Every NICIL parameter, flat, with NICIL's names. `Config::default()` is NICIL's default.
@@ -81,8 +104,8 @@ pub struct Config {
     /// Sticking probability of electrons on grains.
     #[serde(rename = "ProbE")]
     pub prob_e: f64,
-    /// 1 physical, 2 semi-constant, 3 constant.
-    pub eta_const_type: i64,
+    /// The constant law (NICIL's integer in TOML: 1 physical, 2 semi-constant, 3 constant).
+    pub eta_const_type: ConstantEta,
     /// Constant Ohmic coefficient (types 2, 3).
     #[serde(rename = "C_OR")]
     pub c_or: f64,
@@ -164,7 +187,7 @@ impl Default for Config {
             pn_h2: 0.804,
             prob_i: 1.0,
             prob_e: 0.6,
-            eta_const_type: 2,
+            eta_const_type: ConstantEta::SemiConstant,
             c_or: 0.1,
             c_he: -0.5,
             c_ad: 0.01,
@@ -226,11 +249,7 @@ impl Config {
         if !self.eta_constant {
             return None;
         }
-        Some(match self.eta_const_type {
-            1 => ConstantEta::Physical,
-            3 => ConstantEta::Constant,
-            _ => ConstantEta::SemiConstant,
-        })
+        Some(self.eta_const_type)
     }
 
     /// NICIL's initialisation checks [V2:665-688], plus the ranges the port needs.
@@ -341,9 +360,6 @@ impl Config {
         if self.nr_ctr_max <= 10 {
             return bad("NRctrmax", self.nr_ctr_max, "must exceed 10 iterations");
         }
-        if !(1..=3).contains(&self.eta_const_type) {
-            return bad("eta_const_type", self.eta_const_type, "must be 1, 2 or 3");
-        }
         if !(self.texp_thresh0.is_finite() && self.texp_thresh0 >= 0.0) {
             return bad("Texp_thresh0", self.texp_thresh0, "must be finite and ≥ 0");
         }
@@ -414,7 +430,21 @@ mod tests {
         let e = Config::from_toml_str("eta_const_type = 4")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("eta_const_type"), "{e}");
+        assert!(e.contains("eta_const_type") && e.contains("line 1"), "{e}");
+        for (i, law) in [
+            ConstantEta::Physical,
+            ConstantEta::SemiConstant,
+            ConstantEta::Constant,
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let text = format!("eta_const_type = {}", i + 1);
+            let c = Config::from_toml_str(&text).unwrap();
+            assert_eq!(c.eta_const_type, law);
+            // Written back as NICIL's integer, not a variant name.
+            assert!(toml::to_string(&c).unwrap().contains(&text));
+        }
         let e = Config::from_toml_str("na = 3\ngrain_slope = -1.0")
             .unwrap_err()
             .to_string();

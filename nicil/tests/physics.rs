@@ -235,7 +235,7 @@ fn switches_and_constant_modes() {
     assert!(o.eta.ohm > 0.0 && o.eta.hall == 0.0 && o.eta.ambi == 0.0);
     let c = Nicil::new(Config {
         eta_constant: true,
-        eta_const_type: 3,
+        eta_const_type: nicil::ConstantEta::Constant,
         ..Config::default()
     })
     .unwrap();

@@ -54,7 +54,11 @@ fn rel(a: f64, b: f64) -> f64 {
 
 fn config_for(name: &str) -> Config {
     let mut c = Config::default();
-    for (tag, ty) in [("semi", 2), ("const_", 3), ("phys", 1)] {
+    for (tag, ty) in [
+        ("semi", ConstantEta::SemiConstant),
+        ("const_", ConstantEta::Constant),
+        ("phys", ConstantEta::Physical),
+    ] {
         if name.contains("etacnst") && name.contains(tag) {
             c.eta_constant = true;
             c.eta_const_type = ty;
