@@ -5,7 +5,8 @@ use crate::config::{Config, ConstantEta};
 use crate::constants::{C2_OVER_4PI, C_LIGHT, FOUR_PI, M_E, Q_E};
 
 /// η_OR, η_HE, η_AD [cm² s⁻¹]. η_HE carries the sign of σ_H.
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Eta {
     pub ohm: f64,
     pub hall: f64,

@@ -9,14 +9,14 @@
 //! ```
 //! Unknown keys and values that fail NICIL's initialisation checks are errors naming key, value and line.
 use crate::error::ConfigError;
-use serde::{Deserialize, Serialize};
 
 /// Which constant-coefficient law `eta_constant` selects (spec §9): NICIL's `eta_const_type`.
 ///
 /// In TOML (and so in the C, Fortran and Python layers, which pass TOML) it stays NICIL's integer
 /// 1, 2 or 3; any other integer is an error naming the key.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, Serialize, Deserialize)]
-#[serde(try_from = "i64", into = "i64")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(try_from = "i64", into = "i64"))]
 pub enum ConstantEta {
     /// Type 1: η from fixed n_e, ρ_i, ρ_n ("physical").
     Physical = 1,
@@ -34,7 +34,9 @@ impl TryFrom<i64> for ConstantEta {
             1 => Ok(Self::Physical),
             2 => Ok(Self::SemiConstant),
             3 => Ok(Self::Constant),
-            _ => Err(format!("invalid value {v} for `eta_const_type`: must be 1, 2 or 3")),
+            _ => Err(format!(
+                "invalid value {v} for `eta_const_type`: must be 1, 2 or 3"
+            )),
         }
     }
 }
@@ -46,8 +48,9 @@ impl From<ConstantEta> for i64 {
 }
 
 /// Every NICIL parameter, flat, with NICIL's names. `Config::default()` is NICIL's default.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct Config {
     /// Number of grain-size bins: 1 = single size `a0_grain`; > 1 = MRN between `an_grain` and
     /// `ax_grain`; 0 = no grains at all (the network then has only the ten ions).
@@ -91,68 +94,68 @@ pub struct Config {
     /// Floor added to ζ(Σ) [s⁻¹].
     pub zeta_cgs_min: f64,
     /// Cosmic-ray attenuation column [g cm⁻²].
-    #[serde(rename = "SigmaCR")]
+    #[cfg_attr(feature = "serde", serde(rename = "SigmaCR"))]
     pub sigma_cr: f64,
     /// Enhancement of the grain–neutral drag rate.
     pub delta_gn: f64,
     /// H2 polarisability [Å³].
-    #[serde(rename = "pnH2")]
+    #[cfg_attr(feature = "serde", serde(rename = "pnH2"))]
     pub pn_h2: f64,
     /// Sticking probability of ions on grains.
-    #[serde(rename = "ProbI")]
+    #[cfg_attr(feature = "serde", serde(rename = "ProbI"))]
     pub prob_i: f64,
     /// Sticking probability of electrons on grains.
-    #[serde(rename = "ProbE")]
+    #[cfg_attr(feature = "serde", serde(rename = "ProbE"))]
     pub prob_e: f64,
     /// The constant law (NICIL's integer in TOML: 1 physical, 2 semi-constant, 3 constant).
     pub eta_const_type: ConstantEta,
     /// Constant Ohmic coefficient (types 2, 3).
-    #[serde(rename = "C_OR")]
+    #[cfg_attr(feature = "serde", serde(rename = "C_OR"))]
     pub c_or: f64,
     /// Constant Hall coefficient (types 2, 3).
-    #[serde(rename = "C_HE")]
+    #[cfg_attr(feature = "serde", serde(rename = "C_HE"))]
     pub c_he: f64,
     /// Constant ambipolar coefficient (types 2, 3).
-    #[serde(rename = "C_AD")]
+    #[cfg_attr(feature = "serde", serde(rename = "C_AD"))]
     pub c_ad: f64,
     /// Electron density for type 1 [cm⁻³].
     pub n_e_cnst: f64,
     /// Ion density for type 1 [g cm⁻³].
-    #[serde(rename = "rho_i_cnst")]
+    #[cfg_attr(feature = "serde", serde(rename = "rho_i_cnst"))]
     pub rho_i_cnst: f64,
     /// Neutral density for type 1 [g cm⁻³].
-    #[serde(rename = "rho_n_cnst")]
+    #[cfg_attr(feature = "serde", serde(rename = "rho_n_cnst"))]
     pub rho_n_cnst: f64,
     /// Type 1 exponent.
-    #[serde(rename = "alpha_AD")]
+    #[cfg_attr(feature = "serde", serde(rename = "alpha_AD"))]
     pub alpha_ad: f64,
     /// Type 1 ion–neutral drag coefficient [cm³ s⁻¹ g⁻¹].
-    #[serde(rename = "gamma_AD")]
+    #[cfg_attr(feature = "serde", serde(rename = "gamma_AD"))]
     pub gamma_ad: f64,
     /// Type 1: η_HE < 0.
     pub hall_lt_zero: bool,
     /// exp(−χ/T) is taken as 0 when T ≤ Texp_thresh0 χ.
-    #[serde(rename = "Texp_thresh0")]
+    #[cfg_attr(feature = "serde", serde(rename = "Texp_thresh0"))]
     pub texp_thresh0: f64,
     /// Warn when an η exceeds this [cm² s⁻¹].
     pub eta_thresh_cgs: f64,
     /// Newton iterations per initial guess.
-    #[serde(rename = "NRctrmax")]
+    #[cfg_attr(feature = "serde", serde(rename = "NRctrmax"))]
     pub nr_ctr_max: i64,
     /// Relative Newton tolerance.
-    #[serde(rename = "NRtol")]
+    #[cfg_attr(feature = "serde", serde(rename = "NRtol"))]
     pub nr_tol: f64,
     /// Negative results smaller than MPtol·max are round-off.
-    #[serde(rename = "MPtol")]
+    #[cfg_attr(feature = "serde", serde(rename = "MPtol"))]
     pub mp_tol: f64,
     /// Dust fractions below this are zeroed.
-    #[serde(rename = "MPval")]
+    #[cfg_attr(feature = "serde", serde(rename = "MPval"))]
     pub mp_val: f64,
     /// Coefficient of the Ohmic and ambipolar timesteps.
-    #[serde(rename = "Cdt_diff")]
+    #[cfg_attr(feature = "serde", serde(rename = "Cdt_diff"))]
     pub cdt_diff: f64,
     /// Coefficient of the Hall timestep.
-    #[serde(rename = "Cdt_hall")]
+    #[cfg_attr(feature = "serde", serde(rename = "Cdt_hall"))]
     pub cdt_hall: f64,
     /// Port extension: after converging at `NRtol`, polish the network solution to a relative step of
     /// 1e-13 (one extra Newton step from a cold start). `false` reproduces NICIL's own stopping rule.
@@ -215,6 +218,7 @@ pub const MAX_BINS: usize = 200;
 
 impl Config {
     /// Parses a flat TOML table of NICIL names over the defaults, then validates it.
+    #[cfg(feature = "toml")]
     pub fn from_toml_str(text: &str) -> Result<Config, ConfigError> {
         let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
         cfg.validate().map_err(|e| match e {
@@ -232,6 +236,7 @@ impl Config {
     }
 
     /// Reads and validates a TOML file.
+    #[cfg(feature = "toml")]
     pub fn from_toml_file(path: impl AsRef<std::path::Path>) -> Result<Config, ConfigError> {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
@@ -378,6 +383,7 @@ impl Config {
     }
 }
 
+#[cfg(feature = "toml")]
 /// Line (1-based) where `key = …` appears in a flat TOML text.
 fn key_line(text: &str, key: &str) -> Option<usize> {
     text.lines()
@@ -389,7 +395,7 @@ fn key_line(text: &str, key: &str) -> Option<usize> {
         .map(|i| i + 1)
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "toml"))]
 mod tests {
     use super::*;
 

@@ -64,6 +64,7 @@ pub use timestep::{Timesteps, CDT_DIFF, CDT_HALL};
 
 use constants::{ion, neutral, ION_MASS, M_E, M_P};
 use error::finite;
+#[cfg(feature = "rayon")]
 use rayon::prelude::*;
 pub use solve::Workspace;
 use solve::{NewtonControls, GAVE_UP};
@@ -71,14 +72,15 @@ use solve::{NewtonControls, GAVE_UP};
 /// The caller-owned ionisation state of one point (NICIL's `nden`): the cosmic-ray network unknowns in
 /// NICIL's order — (n_G+, n_G−) per grain bin, then H3⁺, HCO⁺, O2⁺, H⁺, He⁺, C⁺, O⁺, Si⁺, S⁺, Mg⁺ — and the
 /// thermal electron density [cm⁻³]. It is both the initial guess and the result.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Ionisation {
     pub network: Vec<f64>,
     pub n_e_thermal: f64,
     /// (ρ, T) at which the network last found no solution from any guess. From a zero state the network
     /// solve depends on (ρ, T) alone, so a repeat call there returns the same flagged result without
     /// re-running all 262 guesses.
-    #[serde(default)]
+    #[cfg_attr(feature = "serde", serde(default))]
     pub gave_up_at: Option<(f64, f64)>,
 }
 
@@ -135,7 +137,8 @@ impl<'a> StateView<'a> {
 }
 
 /// Everything one call computes (NICIL's η's and `data_out`, plus solver information).
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct Output {
     /// η_OR, η_HE, η_AD [cm² s⁻¹].
     pub eta: Eta,
@@ -182,7 +185,8 @@ pub struct Output {
 }
 
 /// Summary of an ionisation-only call ([`Nicil::update_ionisation`]).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
 pub struct IonisationSummary {
     pub n_e: f64,
     pub n_e_thermal: f64,
@@ -470,7 +474,7 @@ impl Nicil {
         self.evaluate(rho, t, b, &mut StateView::of(state), Mode::Full, Some(fdg))
     }
 
-    /// [`Nicil::update`] over slices, in parallel (rayon). Each point keeps its own state; one result per
+    /// [`Nicil::update`] over slices, in parallel with the `rayon` feature (sequentially without). Each point keeps its own state; one result per
     /// point. Panics only if the slices differ in length.
     pub fn update_batch(
         &self,
@@ -483,10 +487,15 @@ impl Nicil {
             rho.len() == t.len() && t.len() == b.len() && b.len() == states.len(),
             "slice lengths differ"
         );
-        states
+        #[cfg(feature = "rayon")]
+        let it = states
             .par_iter_mut()
-            .zip(rho.par_iter().zip(t.par_iter().zip(b.par_iter())))
-            .map(|(s, (&r, (&t, &b)))| self.update(r, t, b, s))
+            .zip(rho.par_iter().zip(t.par_iter().zip(b.par_iter())));
+        #[cfg(not(feature = "rayon"))]
+        let it = states
+            .iter_mut()
+            .zip(rho.iter().zip(t.iter().zip(b.iter())));
+        it.map(|(s, (&r, (&t, &b)))| self.update(r, t, b, s))
             .collect()
     }
 
@@ -524,7 +533,7 @@ impl Nicil {
         self.evaluate(rho, t, b, &mut StateView::flat(nden), Mode::Full, None)
     }
 
-    /// [`Nicil::update_nden`] over arrays in parallel: `nden` holds one state of length
+    /// [`Nicil::update_nden`] over arrays, in parallel with the `rayon` feature: `nden` holds one state of length
     /// [`Nicil::nden_len`] per point, back to back. Panics only if the lengths disagree.
     pub fn update_batch_nden(
         &self,
@@ -547,9 +556,15 @@ impl Nicil {
                 .map(|((&r, &t), &b)| self.update(r, t, b, &mut self.new_state()))
                 .collect();
         }
-        nden.par_chunks_mut(stride)
-            .zip(rho.par_iter().zip(t.par_iter().zip(b.par_iter())))
-            .map(|(s, (&r, (&t, &b)))| self.update_nden(r, t, b, s))
+        #[cfg(feature = "rayon")]
+        let it = nden
+            .par_chunks_mut(stride)
+            .zip(rho.par_iter().zip(t.par_iter().zip(b.par_iter())));
+        #[cfg(not(feature = "rayon"))]
+        let it = nden
+            .chunks_mut(stride)
+            .zip(rho.iter().zip(t.iter().zip(b.iter())));
+        it.map(|(s, (&r, (&t, &b)))| self.update_nden(r, t, b, s))
             .collect()
     }
 

@@ -13,7 +13,6 @@
 use crate::error::NicilError;
 use crate::solve::Workspace;
 use crate::{Config, ConfigError, Ionisation, Mode, Nicil, Output, StateView};
-use serde::{Deserialize, Serialize};
 
 /// ln of a density taken as zero: nodes where an unknown is exactly 0 store this.
 const LN_ZERO: f64 = -700.0;
@@ -24,7 +23,8 @@ const LN_ZERO: f64 = -700.0;
 const EVAPORATION_JUMPS: [f64; 4] = [1009.0, 1274.0, 1305.0, 1700.0];
 
 /// A regular grid in (log₁₀ ρ [g cm⁻³], log₁₀ T [K]): `n_rho` × `n_t` nodes from the lower corner.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
 pub struct Grid {
     /// log₁₀ ρ of the first node.
@@ -113,7 +113,8 @@ fn locate(x: f64, x0: f64, d: f64, n: usize) -> (usize, f64) {
 
 /// The node values of a table: ln x of every network unknown at every node (NaN where the network has
 /// no solution), with the configuration and grid they were solved for.
-#[derive(Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct TableData {
     /// The configuration the nodes were solved with.
     pub config: Config,
@@ -346,11 +347,13 @@ impl Table {
     }
 
     /// The table as TOML text.
+    #[cfg(feature = "toml")]
     pub fn to_toml(&self) -> Result<String, ConfigError> {
         toml::to_string(&self.data).map_err(|e| ConfigError::Parse(e.to_string()))
     }
 
     /// A table from [`Table::to_toml`]'s text.
+    #[cfg(feature = "toml")]
     pub fn from_toml(text: &str) -> Result<Table, ConfigError> {
         let data: TableData =
             toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
@@ -428,13 +431,16 @@ mod tests {
         }
         eprintln!("table at 0.025 dex: worst relative error in eta {worst:.2e} (bound 1e-3)");
         assert!(worst < 1e-3);
-        let back = Table::from_toml(&table.to_toml().unwrap()).unwrap();
-        assert_eq!(back.data(), table.data());
-        let (a, b) = (
-            table.update(1.7e-12, 42.0, 1e-3, &mut scratch).unwrap(),
-            back.update(1.7e-12, 42.0, 1e-3, &mut nicil.new_state())
-                .unwrap(),
-        );
-        assert_eq!(a.eta, b.eta);
+        #[cfg(feature = "toml")]
+        {
+            let back = Table::from_toml(&table.to_toml().unwrap()).unwrap();
+            assert_eq!(back.data(), table.data());
+            let (a, b) = (
+                table.update(1.7e-12, 42.0, 1e-3, &mut scratch).unwrap(),
+                back.update(1.7e-12, 42.0, 1e-3, &mut nicil.new_state())
+                    .unwrap(),
+            );
+            assert_eq!(a.eta, b.eta);
+        }
     }
 }
