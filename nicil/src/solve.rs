@@ -444,6 +444,8 @@ mod tests {
     /// Textbook Doolittle LU with partial pivoting on nested rows, in the operation order of the
     /// former const-generic copy (the one every network size 10..=50 used): the single slice-based
     /// implementation must reproduce it bit for bit at every size, not just agree to round-off.
+    // Index loops on purpose: written independently of the iterator form under test.
+    #[allow(clippy::needless_range_loop)]
     fn reference_solve(a0: &[f64], n: usize, b0: &[f64]) -> Option<Vec<f64>> {
         let mut m: Vec<Vec<f64>> = a0.chunks(n).map(|r| r.to_vec()).collect();
         let mut perm: Vec<usize> = (0..n).collect();
