@@ -5,6 +5,7 @@ use std::ops::AddAssign;
 /// Counts of each condition NICIL reports, for one call or summed over many (`+=`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[non_exhaustive]
 pub struct Diagnostics {
     /// The cosmic-ray network found no solution from any guess (state zeroed, thermal only) — `ierr_nRconv`.
     pub network_not_converged: u64,

@@ -3,6 +3,7 @@ use thiserror::Error;
 
 /// A rejected configuration: the key (NICIL's own parameter name), its value and why.
 #[derive(Debug, Error, Clone, PartialEq)]
+#[non_exhaustive]
 pub enum ConfigError {
     /// A parameter fails one of NICIL's initialisation checks [V2:665-688].
     #[error("invalid value {value} for `{key}`{}: {reason}", line.map(|l| format!(" (line {l})")).unwrap_or_default())]

@@ -139,6 +139,7 @@ impl<'a> StateView<'a> {
 /// Everything one call computes (NICIL's η's and `data_out`, plus solver information).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[non_exhaustive]
 pub struct Output {
     /// η_OR, η_HE, η_AD [cm² s⁻¹].
     pub eta: Eta,
@@ -187,6 +188,7 @@ pub struct Output {
 /// Summary of an ionisation-only call ([`Nicil::update_ionisation`]).
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[non_exhaustive]
 pub struct IonisationSummary {
     pub n_e: f64,
     pub n_e_thermal: f64,

@@ -16,6 +16,7 @@ pub const CDT_HALL: f64 = 0.25 / std::f64::consts::PI;
 
 /// dt_OR, dt_HE, dt_AD [s] for smoothing length h [cm].
 #[derive(Clone, Copy, Debug, PartialEq)]
+#[non_exhaustive]
 pub struct Timesteps {
     pub ohm: f64,
     pub hall: f64,
