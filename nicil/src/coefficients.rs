@@ -8,16 +8,22 @@ use crate::constants::{C2_OVER_4PI, C_LIGHT, FOUR_PI, M_E, Q_E};
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Eta {
+    /// Ohmic resistivity η_OR [cm² s⁻¹].
     pub ohm: f64,
+    /// Hall coefficient η_HE [cm² s⁻¹] (signed).
     pub hall: f64,
+    /// Ambipolar diffusion coefficient η_AD [cm² s⁻¹].
     pub ambi: f64,
 }
 
 /// Which coefficients are wanted; a switched-off one is exactly 0 and is not computed.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Terms {
+    /// Compute η_OR.
     pub ohm: bool,
+    /// Compute η_HE.
     pub hall: bool,
+    /// Compute η_AD.
     pub ambi: bool,
 }
 

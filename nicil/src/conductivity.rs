@@ -24,8 +24,11 @@ struct Carrier {
 /// σ_O, σ_H, σ_P [s⁻¹] and the ambipolar combination S = σ_Oσ_P − σ_P² − σ_H² [s⁻²].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Conductivities {
+    /// Ohmic conductivity σ_O [s⁻¹].
     pub sigma_o: f64,
+    /// Hall conductivity σ_H [s⁻¹].
     pub sigma_h: f64,
+    /// Pedersen conductivity σ_P [s⁻¹].
     pub sigma_p: f64,
     /// S/(σ_O (σ_P² + σ_H²)) · σ_O … kept as the two stable factors η_AD is built from, see [`Conductivities::ambi_ratio`].
     ambi_ratio: f64,

@@ -75,7 +75,9 @@ use solve::{NewtonControls, GAVE_UP};
 #[derive(Clone, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Ionisation {
+    /// The network unknowns in the order above [cm⁻³].
     pub network: Vec<f64>,
+    /// Thermal electron density of the last call, the next call's starting value [cm⁻³].
     pub n_e_thermal: f64,
     /// (ρ, T) at which the network last found no solution from any guess. From a zero state the network
     /// solve depends on (ρ, T) alone, so a repeat call there returns the same flagged result without
@@ -143,9 +145,11 @@ impl<'a> StateView<'a> {
 pub struct Output {
     /// η_OR, η_HE, η_AD [cm² s⁻¹].
     pub eta: Eta,
-    /// Ohmic, Hall and Pedersen conductivities [s⁻¹].
+    /// Ohmic conductivity [s⁻¹].
     pub sigma_o: f64,
+    /// Hall conductivity [s⁻¹].
     pub sigma_h: f64,
+    /// Pedersen conductivity [s⁻¹].
     pub sigma_p: f64,
     /// Neutral mass density ρ_gas − Σ(ion + electron mass densities) [g cm⁻³].
     pub rho_n: f64,
@@ -153,10 +157,13 @@ pub struct Output {
     pub n_gas: f64,
     /// Neutral H2 and H after dissociation and thermal ionisation [cm⁻³].
     pub n_h2: f64,
+    /// Neutral atomic H [cm⁻³].
     pub n_h: f64,
     /// Electron density: total, thermal, and from the cosmic-ray network [cm⁻³].
     pub n_e: f64,
+    /// Thermal electron density [cm⁻³].
     pub n_e_thermal: f64,
+    /// Cosmic-ray network electron density [cm⁻³].
     pub n_e_cr: f64,
     /// Ion densities (network + thermal) in [`constants::ion`] order [cm⁻³].
     pub ions: [f64; ion::COUNT],
@@ -190,12 +197,19 @@ pub struct Output {
 #[cfg_attr(feature = "serde", derive(serde::Serialize))]
 #[non_exhaustive]
 pub struct IonisationSummary {
+    /// Total electron density [cm⁻³].
     pub n_e: f64,
+    /// Thermal electron density [cm⁻³].
     pub n_e_thermal: f64,
+    /// Cosmic-ray network electron density [cm⁻³].
     pub n_e_cr: f64,
+    /// Cosmic-ray ionisation rate used [s⁻¹].
     pub zeta: f64,
+    /// NICIL's `itry`, as [`Output::itry`].
     pub itry: i32,
+    /// False if the network found no solution.
     pub converged: bool,
+    /// What this call counted.
     pub diag: Diagnostics,
 }
 

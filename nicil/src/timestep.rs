@@ -18,8 +18,11 @@ pub const CDT_HALL: f64 = 0.25 / std::f64::consts::PI;
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
 pub struct Timesteps {
+    /// dt_OR [s].
     pub ohm: f64,
+    /// dt_HE [s].
     pub hall: f64,
+    /// dt_AD [s].
     pub ambi: f64,
 }
 
