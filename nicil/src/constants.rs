@@ -33,19 +33,33 @@ pub const ME_MP: f64 = M_E / M_P;
 
 /// Neutral species, indexing [`ABUNDANCE`] and [`NEUTRAL_MASS`].
 pub mod neutral {
+    /// Index of H2.
     pub const H2: usize = 0;
+    /// Index of H.
     pub const H: usize = 1;
+    /// Index of He.
     pub const HE: usize = 2;
+    /// Index of C.
     pub const C: usize = 3;
+    /// Index of O.
     pub const O: usize = 4;
+    /// Index of O2.
     pub const O2: usize = 5;
+    /// Index of CO.
     pub const CO: usize = 6;
+    /// Index of Si.
     pub const SI: usize = 7;
+    /// Index of S.
     pub const S: usize = 8;
+    /// Index of Mg.
     pub const MG: usize = 9;
+    /// Index of K.
     pub const K: usize = 10;
+    /// Index of Na.
     pub const NA: usize = 11;
+    /// Number of neutral species.
     pub const COUNT: usize = 12;
+    /// Printable names in index order.
     pub const NAMES: [&str; COUNT] = [
         "H2", "H", "He", "C", "O", "O2", "CO", "Si", "S", "Mg", "K", "Na",
     ];
@@ -53,23 +67,37 @@ pub mod neutral {
 
 /// Ions in NICIL's output order: the ten of the cosmic-ray network, then the three thermal-only ions.
 pub mod ion {
+    /// Index of H3⁺.
     pub const H3P: usize = 0;
+    /// Index of HCO⁺.
     pub const HCOP: usize = 1;
+    /// Index of O2⁺.
     pub const O2P: usize = 2;
+    /// Index of H⁺.
     pub const HP: usize = 3;
+    /// Index of He⁺.
     pub const HEP: usize = 4;
+    /// Index of C⁺.
     pub const CP: usize = 5;
+    /// Index of O⁺.
     pub const OP: usize = 6;
+    /// Index of Si⁺.
     pub const SIP: usize = 7;
+    /// Index of S⁺.
     pub const SP: usize = 8;
+    /// Index of Mg⁺.
     pub const MGP: usize = 9;
+    /// Index of H2⁺.
     pub const H2P: usize = 10;
+    /// Index of K⁺.
     pub const KP: usize = 11;
+    /// Index of Na⁺.
     pub const NAP: usize = 12;
     /// Ions of the cosmic-ray network.
     pub const N_CR: usize = 10;
     /// All ions (network + thermal-only).
     pub const COUNT: usize = 13;
+    /// Printable names in index order.
     pub const NAMES: [&str; COUNT] = [
         "H3+", "HCO+", "O2+", "H+", "He+", "C+", "O+", "Si+", "S+", "Mg+", "H2+", "K+", "Na+",
     ];
@@ -156,9 +184,13 @@ pub const ION_PARENT: [Option<usize>; ion::N_CR] = [
 /// One thermally ionisable species: its neutral, its ion, χ [eV] and g(ion)/g(neutral) [V2:501-524].
 #[derive(Clone, Copy, Debug)]
 pub struct SahaSpecies {
+    /// Index in [`neutral`].
     pub neutral: usize,
+    /// Index in [`ion`].
     pub ion: usize,
+    /// Ionisation potential χ [eV].
     pub chi_ev: f64,
+    /// Statistical-weight ratio g(ion)/g(neutral).
     pub g_ratio: f64,
 }
 

@@ -123,9 +123,13 @@ pub struct NetworkModel {
 /// Coefficients of one (ρ, T) point: sources, linear losses and grain rates, fixed during the Newton solve.
 #[derive(Clone, Debug, Default)]
 pub struct NetworkPoint {
+    /// Cosmic-ray production rate of each network ion, ζ-weighted parent densities [cm⁻³ s⁻¹].
     pub source: [f64; ion::N_CR],
+    /// Sum of the ion–neutral reaction rates destroying each network ion (loss linear in it) [s⁻¹].
     pub linear_loss: [f64; ion::N_CR],
+    /// Rate k n_partner of each of the network's 19 ion–neutral reactions [s⁻¹].
     pub transfer: [f64; 19],
+    /// Electron-recombination coefficient of each network ion.
     pub recombination: [f64; ion::N_CR],
     /// Grain number density per bin (after evaporation) [cm⁻³].
     pub grain_total: Vec<f64>,
@@ -152,6 +156,8 @@ pub struct NetworkPoint {
 }
 
 impl NetworkModel {
+    /// The network for these grain bins (none: ions only) and sticking probabilities of ions and
+    /// electrons on grains (NICIL's `ProbI`, `ProbE`).
     pub fn new(grains: Option<&GrainBins>, prob_i: f64, prob_e: f64) -> NetworkModel {
         let (radius, mass): (Vec<f64>, Vec<f64>) = match grains {
             Some(g) => (g.radius.clone(), g.mass.clone()),

@@ -37,6 +37,7 @@
 //! * **Thermal n_e**: a bracketed Newton solve that gives the cold-start answer from any warm start.
 //! * **Tolerance**: Newton stops at `NRtol` as NICIL, then polishes to a relative step ≤ 1e-13, and n_e is
 //!   taken from the final state; η_AD uses the non-cancelling pairwise form of S throughout.
+#![warn(missing_docs)]
 use std::cell::RefCell;
 
 pub mod coefficients;

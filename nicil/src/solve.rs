@@ -10,12 +10,14 @@ pub struct StepFailed;
 /// Scratch space for one solve, reused between calls on the same thread (no allocation per point).
 #[derive(Default)]
 pub struct Workspace {
+    /// The coefficients of the point being solved.
     pub point: NetworkPoint,
     f: Vec<f64>,
     jac: Vec<f64>,
     perm: Vec<usize>,
     trial: Vec<f64>,
     saved: Vec<f64>,
+    /// Grain number density per bin of the point being solved [cm⁻³].
     pub grain_total: Vec<f64>,
 }
 
@@ -32,8 +34,11 @@ impl Workspace {
 /// Solver controls (NICIL's `NRtol`, `NRctrmax`, `MPtol`).
 #[derive(Clone, Copy, Debug)]
 pub struct NewtonControls {
+    /// Relative change at which every component has converged (`NRtol`).
     pub tol: f64,
+    /// Newton iterations per guess (`NRctrmax`).
     pub max_iter: usize,
+    /// Relative size below which a negative component is round-off (`MPtol`).
     pub mp_tol: f64,
     /// Polish to a relative step of 1e-13 after convergence at `tol`.
     pub polish: bool,
@@ -57,6 +62,7 @@ pub const TABLE_GUESS: Itry = -2;
 /// Result of [`solve_network`].
 #[derive(Clone, Copy, Debug)]
 pub struct NetworkSolution {
+    /// The guess it converged from.
     pub itry: Itry,
     /// Newton iterations over all guesses.
     pub iterations: usize,
