@@ -9,22 +9,48 @@
 //! ```
 //! Unknown keys and values that fail NICIL's initialisation checks are errors naming key, value and line.
 use crate::error::ConfigError;
-use serde::{Deserialize, Serialize};
 
-/// Which constant-coefficient law `eta_constant` selects (spec §9).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which constant-coefficient law `eta_constant` selects (spec §9): NICIL's `eta_const_type`.
+///
+/// In TOML (and so in the C, Fortran and Python layers, which pass TOML) it stays NICIL's integer
+/// 1, 2 or 3; any other integer is an error naming the key.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(try_from = "i64", into = "i64"))]
 pub enum ConstantEta {
     /// Type 1: η from fixed n_e, ρ_i, ρ_n ("physical").
-    Physical,
-    /// Type 2: η_OR = C_OR, η_HE = C_HE B/√4π, η_AD = C_AD B²/(4πρ).
-    SemiConstant,
+    Physical = 1,
+    /// Type 2: η_OR = C_OR, η_HE = C_HE B/√4π, η_AD = C_AD B²/(4πρ) (NICIL's default).
+    #[default]
+    SemiConstant = 2,
     /// Type 3: η = (C_OR, C_HE, C_AD).
-    Constant,
+    Constant = 3,
+}
+
+impl TryFrom<i64> for ConstantEta {
+    type Error = String;
+    fn try_from(v: i64) -> Result<Self, String> {
+        match v {
+            1 => Ok(Self::Physical),
+            2 => Ok(Self::SemiConstant),
+            3 => Ok(Self::Constant),
+            _ => Err(format!(
+                "invalid value {v} for `eta_const_type`: must be 1, 2 or 3"
+            )),
+        }
+    }
+}
+
+impl From<ConstantEta> for i64 {
+    fn from(e: ConstantEta) -> i64 {
+        e as i64
+    }
 }
 
 /// Every NICIL parameter, flat, with NICIL's names. `Config::default()` is NICIL's default.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+#[cfg_attr(feature = "serde", serde(deny_unknown_fields, default))]
 pub struct Config {
     /// Number of grain-size bins: 1 = single size `a0_grain`; > 1 = MRN between `an_grain` and
     /// `ax_grain`; 0 = no grains at all (the network then has only the ten ions).
@@ -68,68 +94,68 @@ pub struct Config {
     /// Floor added to ζ(Σ) [s⁻¹].
     pub zeta_cgs_min: f64,
     /// Cosmic-ray attenuation column [g cm⁻²].
-    #[serde(rename = "SigmaCR")]
+    #[cfg_attr(feature = "serde", serde(rename = "SigmaCR"))]
     pub sigma_cr: f64,
     /// Enhancement of the grain–neutral drag rate.
     pub delta_gn: f64,
     /// H2 polarisability [Å³].
-    #[serde(rename = "pnH2")]
+    #[cfg_attr(feature = "serde", serde(rename = "pnH2"))]
     pub pn_h2: f64,
     /// Sticking probability of ions on grains.
-    #[serde(rename = "ProbI")]
+    #[cfg_attr(feature = "serde", serde(rename = "ProbI"))]
     pub prob_i: f64,
     /// Sticking probability of electrons on grains.
-    #[serde(rename = "ProbE")]
+    #[cfg_attr(feature = "serde", serde(rename = "ProbE"))]
     pub prob_e: f64,
-    /// 1 physical, 2 semi-constant, 3 constant.
-    pub eta_const_type: i64,
+    /// The constant law (NICIL's integer in TOML: 1 physical, 2 semi-constant, 3 constant).
+    pub eta_const_type: ConstantEta,
     /// Constant Ohmic coefficient (types 2, 3).
-    #[serde(rename = "C_OR")]
+    #[cfg_attr(feature = "serde", serde(rename = "C_OR"))]
     pub c_or: f64,
     /// Constant Hall coefficient (types 2, 3).
-    #[serde(rename = "C_HE")]
+    #[cfg_attr(feature = "serde", serde(rename = "C_HE"))]
     pub c_he: f64,
     /// Constant ambipolar coefficient (types 2, 3).
-    #[serde(rename = "C_AD")]
+    #[cfg_attr(feature = "serde", serde(rename = "C_AD"))]
     pub c_ad: f64,
     /// Electron density for type 1 [cm⁻³].
     pub n_e_cnst: f64,
     /// Ion density for type 1 [g cm⁻³].
-    #[serde(rename = "rho_i_cnst")]
+    #[cfg_attr(feature = "serde", serde(rename = "rho_i_cnst"))]
     pub rho_i_cnst: f64,
     /// Neutral density for type 1 [g cm⁻³].
-    #[serde(rename = "rho_n_cnst")]
+    #[cfg_attr(feature = "serde", serde(rename = "rho_n_cnst"))]
     pub rho_n_cnst: f64,
     /// Type 1 exponent.
-    #[serde(rename = "alpha_AD")]
+    #[cfg_attr(feature = "serde", serde(rename = "alpha_AD"))]
     pub alpha_ad: f64,
     /// Type 1 ion–neutral drag coefficient [cm³ s⁻¹ g⁻¹].
-    #[serde(rename = "gamma_AD")]
+    #[cfg_attr(feature = "serde", serde(rename = "gamma_AD"))]
     pub gamma_ad: f64,
     /// Type 1: η_HE < 0.
     pub hall_lt_zero: bool,
     /// exp(−χ/T) is taken as 0 when T ≤ Texp_thresh0 χ.
-    #[serde(rename = "Texp_thresh0")]
+    #[cfg_attr(feature = "serde", serde(rename = "Texp_thresh0"))]
     pub texp_thresh0: f64,
     /// Warn when an η exceeds this [cm² s⁻¹].
     pub eta_thresh_cgs: f64,
     /// Newton iterations per initial guess.
-    #[serde(rename = "NRctrmax")]
+    #[cfg_attr(feature = "serde", serde(rename = "NRctrmax"))]
     pub nr_ctr_max: i64,
     /// Relative Newton tolerance.
-    #[serde(rename = "NRtol")]
+    #[cfg_attr(feature = "serde", serde(rename = "NRtol"))]
     pub nr_tol: f64,
     /// Negative results smaller than MPtol·max are round-off.
-    #[serde(rename = "MPtol")]
+    #[cfg_attr(feature = "serde", serde(rename = "MPtol"))]
     pub mp_tol: f64,
     /// Dust fractions below this are zeroed.
-    #[serde(rename = "MPval")]
+    #[cfg_attr(feature = "serde", serde(rename = "MPval"))]
     pub mp_val: f64,
     /// Coefficient of the Ohmic and ambipolar timesteps.
-    #[serde(rename = "Cdt_diff")]
+    #[cfg_attr(feature = "serde", serde(rename = "Cdt_diff"))]
     pub cdt_diff: f64,
     /// Coefficient of the Hall timestep.
-    #[serde(rename = "Cdt_hall")]
+    #[cfg_attr(feature = "serde", serde(rename = "Cdt_hall"))]
     pub cdt_hall: f64,
     /// Port extension: after converging at `NRtol`, polish the network solution to a relative step of
     /// 1e-13 (one extra Newton step from a cold start). `false` reproduces NICIL's own stopping rule.
@@ -164,7 +190,7 @@ impl Default for Config {
             pn_h2: 0.804,
             prob_i: 1.0,
             prob_e: 0.6,
-            eta_const_type: 2,
+            eta_const_type: ConstantEta::SemiConstant,
             c_or: 0.1,
             c_he: -0.5,
             c_ad: 0.01,
@@ -192,6 +218,7 @@ pub const MAX_BINS: usize = 200;
 
 impl Config {
     /// Parses a flat TOML table of NICIL names over the defaults, then validates it.
+    #[cfg(feature = "toml")]
     pub fn from_toml_str(text: &str) -> Result<Config, ConfigError> {
         let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
         cfg.validate().map_err(|e| match e {
@@ -209,6 +236,7 @@ impl Config {
     }
 
     /// Reads and validates a TOML file.
+    #[cfg(feature = "toml")]
     pub fn from_toml_file(path: impl AsRef<std::path::Path>) -> Result<Config, ConfigError> {
         let path = path.as_ref();
         let text = std::fs::read_to_string(path).map_err(|e| ConfigError::Io {
@@ -226,11 +254,7 @@ impl Config {
         if !self.eta_constant {
             return None;
         }
-        Some(match self.eta_const_type {
-            1 => ConstantEta::Physical,
-            3 => ConstantEta::Constant,
-            _ => ConstantEta::SemiConstant,
-        })
+        Some(self.eta_const_type)
     }
 
     /// NICIL's initialisation checks [V2:665-688], plus the ranges the port needs.
@@ -341,9 +365,6 @@ impl Config {
         if self.nr_ctr_max <= 10 {
             return bad("NRctrmax", self.nr_ctr_max, "must exceed 10 iterations");
         }
-        if !(1..=3).contains(&self.eta_const_type) {
-            return bad("eta_const_type", self.eta_const_type, "must be 1, 2 or 3");
-        }
         if !(self.texp_thresh0.is_finite() && self.texp_thresh0 >= 0.0) {
             return bad("Texp_thresh0", self.texp_thresh0, "must be finite and ≥ 0");
         }
@@ -362,6 +383,7 @@ impl Config {
     }
 }
 
+#[cfg(feature = "toml")]
 /// Line (1-based) where `key = …` appears in a flat TOML text.
 fn key_line(text: &str, key: &str) -> Option<usize> {
     text.lines()
@@ -373,7 +395,7 @@ fn key_line(text: &str, key: &str) -> Option<usize> {
         .map(|i| i + 1)
 }
 
-#[cfg(test)]
+#[cfg(all(test, feature = "toml"))]
 mod tests {
     use super::*;
 
@@ -414,7 +436,21 @@ mod tests {
         let e = Config::from_toml_str("eta_const_type = 4")
             .unwrap_err()
             .to_string();
-        assert!(e.contains("eta_const_type"), "{e}");
+        assert!(e.contains("eta_const_type") && e.contains("line 1"), "{e}");
+        for (i, law) in [
+            ConstantEta::Physical,
+            ConstantEta::SemiConstant,
+            ConstantEta::Constant,
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let text = format!("eta_const_type = {}", i + 1);
+            let c = Config::from_toml_str(&text).unwrap();
+            assert_eq!(c.eta_const_type, law);
+            // Written back as NICIL's integer, not a variant name.
+            assert!(toml::to_string(&c).unwrap().contains(&text));
+        }
         let e = Config::from_toml_str("na = 3\ngrain_slope = -1.0")
             .unwrap_err()
             .to_string();

@@ -37,6 +37,7 @@
 //! * **Thermal n_e**: a bracketed Newton solve that gives the cold-start answer from any warm start.
 //! * **Tolerance**: Newton stops at `NRtol` as NICIL, then polishes to a relative step ≤ 1e-13, and n_e is
 //!   taken from the final state; η_AD uses the non-cancelling pairwise form of S throughout.
+#![warn(missing_docs)]
 use std::cell::RefCell;
 
 pub mod coefficients;
@@ -64,6 +65,7 @@ pub use timestep::{Timesteps, CDT_DIFF, CDT_HALL};
 
 use constants::{ion, neutral, ION_MASS, M_E, M_P};
 use error::finite;
+#[cfg(feature = "rayon")]
 use rayon::prelude::*;
 pub use solve::Workspace;
 use solve::{NewtonControls, GAVE_UP};
@@ -71,14 +73,17 @@ use solve::{NewtonControls, GAVE_UP};
 /// The caller-owned ionisation state of one point (NICIL's `nden`): the cosmic-ray network unknowns in
 /// NICIL's order — (n_G+, n_G−) per grain bin, then H3⁺, HCO⁺, O2⁺, H⁺, He⁺, C⁺, O⁺, Si⁺, S⁺, Mg⁺ — and the
 /// thermal electron density [cm⁻³]. It is both the initial guess and the result.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+#[derive(Clone, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 pub struct Ionisation {
+    /// The network unknowns in the order above [cm⁻³].
     pub network: Vec<f64>,
+    /// Thermal electron density of the last call, the next call's starting value [cm⁻³].
     pub n_e_thermal: f64,
     /// (ρ, T) at which the network last found no solution from any guess. From a zero state the network
     /// solve depends on (ρ, T) alone, so a repeat call there returns the same flagged result without
     /// re-running all 262 guesses.
-    #[serde(default)]
+    #[cfg_attr(feature = "serde", serde(default))]
     pub gave_up_at: Option<(f64, f64)>,
 }
 
@@ -135,13 +140,17 @@ impl<'a> StateView<'a> {
 }
 
 /// Everything one call computes (NICIL's η's and `data_out`, plus solver information).
-#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[non_exhaustive]
 pub struct Output {
     /// η_OR, η_HE, η_AD [cm² s⁻¹].
     pub eta: Eta,
-    /// Ohmic, Hall and Pedersen conductivities [s⁻¹].
+    /// Ohmic conductivity [s⁻¹].
     pub sigma_o: f64,
+    /// Hall conductivity [s⁻¹].
     pub sigma_h: f64,
+    /// Pedersen conductivity [s⁻¹].
     pub sigma_p: f64,
     /// Neutral mass density ρ_gas − Σ(ion + electron mass densities) [g cm⁻³].
     pub rho_n: f64,
@@ -149,10 +158,13 @@ pub struct Output {
     pub n_gas: f64,
     /// Neutral H2 and H after dissociation and thermal ionisation [cm⁻³].
     pub n_h2: f64,
+    /// Neutral atomic H [cm⁻³].
     pub n_h: f64,
     /// Electron density: total, thermal, and from the cosmic-ray network [cm⁻³].
     pub n_e: f64,
+    /// Thermal electron density [cm⁻³].
     pub n_e_thermal: f64,
+    /// Cosmic-ray network electron density [cm⁻³].
     pub n_e_cr: f64,
     /// Ion densities (network + thermal) in [`constants::ion`] order [cm⁻³].
     pub ions: [f64; ion::COUNT],
@@ -182,14 +194,23 @@ pub struct Output {
 }
 
 /// Summary of an ionisation-only call ([`Nicil::update_ionisation`]).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize))]
+#[non_exhaustive]
 pub struct IonisationSummary {
+    /// Total electron density [cm⁻³].
     pub n_e: f64,
+    /// Thermal electron density [cm⁻³].
     pub n_e_thermal: f64,
+    /// Cosmic-ray network electron density [cm⁻³].
     pub n_e_cr: f64,
+    /// Cosmic-ray ionisation rate used [s⁻¹].
     pub zeta: f64,
+    /// NICIL's `itry`, as [`Output::itry`].
     pub itry: i32,
+    /// False if the network found no solution.
     pub converged: bool,
+    /// What this call counted.
     pub diag: Diagnostics,
 }
 
@@ -470,7 +491,7 @@ impl Nicil {
         self.evaluate(rho, t, b, &mut StateView::of(state), Mode::Full, Some(fdg))
     }
 
-    /// [`Nicil::update`] over slices, in parallel (rayon). Each point keeps its own state; one result per
+    /// [`Nicil::update`] over slices, in parallel with the `rayon` feature (sequentially without). Each point keeps its own state; one result per
     /// point. Panics only if the slices differ in length.
     pub fn update_batch(
         &self,
@@ -483,10 +504,15 @@ impl Nicil {
             rho.len() == t.len() && t.len() == b.len() && b.len() == states.len(),
             "slice lengths differ"
         );
-        states
+        #[cfg(feature = "rayon")]
+        let it = states
             .par_iter_mut()
-            .zip(rho.par_iter().zip(t.par_iter().zip(b.par_iter())))
-            .map(|(s, (&r, (&t, &b)))| self.update(r, t, b, s))
+            .zip(rho.par_iter().zip(t.par_iter().zip(b.par_iter())));
+        #[cfg(not(feature = "rayon"))]
+        let it = states
+            .iter_mut()
+            .zip(rho.iter().zip(t.iter().zip(b.iter())));
+        it.map(|(s, (&r, (&t, &b)))| self.update(r, t, b, s))
             .collect()
     }
 
@@ -524,7 +550,7 @@ impl Nicil {
         self.evaluate(rho, t, b, &mut StateView::flat(nden), Mode::Full, None)
     }
 
-    /// [`Nicil::update_nden`] over arrays in parallel: `nden` holds one state of length
+    /// [`Nicil::update_nden`] over arrays, in parallel with the `rayon` feature: `nden` holds one state of length
     /// [`Nicil::nden_len`] per point, back to back. Panics only if the lengths disagree.
     pub fn update_batch_nden(
         &self,
@@ -547,9 +573,15 @@ impl Nicil {
                 .map(|((&r, &t), &b)| self.update(r, t, b, &mut self.new_state()))
                 .collect();
         }
-        nden.par_chunks_mut(stride)
-            .zip(rho.par_iter().zip(t.par_iter().zip(b.par_iter())))
-            .map(|(s, (&r, (&t, &b)))| self.update_nden(r, t, b, s))
+        #[cfg(feature = "rayon")]
+        let it = nden
+            .par_chunks_mut(stride)
+            .zip(rho.par_iter().zip(t.par_iter().zip(b.par_iter())));
+        #[cfg(not(feature = "rayon"))]
+        let it = nden
+            .chunks_mut(stride)
+            .zip(rho.iter().zip(t.iter().zip(b.iter())));
+        it.map(|(s, (&r, (&t, &b)))| self.update_nden(r, t, b, s))
             .collect()
     }
 
