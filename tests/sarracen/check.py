@@ -26,12 +26,12 @@ import pandas as pd
 import sarracen
 
 FAILED = []
+PASSED = []
 
 
 def check(name, ok, detail):
     print(f"{'ok  ' if ok else 'FAIL'} {name}: {detail}")
-    if not ok:
-        FAILED.append(name)
+    (PASSED if ok else FAILED).append(name)
 
 
 def render(nimhd, dump, out_dir, tag, extra):
@@ -172,9 +172,9 @@ def main():
 
     if FAILED:
         print(f"{len(FAILED)} check(s) failed: {', '.join(FAILED)}")
-        return 1
-    print("all sarracen checks passed")
-    return 0
+    # The plain closing line CI reads, counting every check above.
+    print(f"sarracen: {len(PASSED)} passed, {len(FAILED)} failed")
+    return 1 if FAILED else 0
 
 
 if __name__ == "__main__":
