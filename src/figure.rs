@@ -2,6 +2,7 @@
 //! log-axis ranges and labels, a palette, and one `save` that writes PNG or SVG by the file's extension.
 use crate::common::input_error;
 use anyhow::{anyhow, Context};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::FontStyle;
@@ -153,3 +154,20 @@ pub const PALETTE: [RGBColor; 10] = [
     RGBColor(188, 189, 34),
     RGBColor(23, 190, 207),
 ];
+
+/// Fills a colour bar whose y axis spans [lo, hi] with `steps` viridis bands (x runs over 0..1).
+pub fn viridis_bar<DB: DrawingBackend>(
+    bar: &mut ChartContext<'_, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    lo: f64,
+    hi: f64,
+    steps: usize,
+) -> anyhow::Result<()> {
+    bar.draw_series((0..steps).map(|k| {
+        let a = lo + (hi - lo) * k as f64 / steps as f64;
+        let b = lo + (hi - lo) * (k + 1) as f64 / steps as f64;
+        let c = ViridisRGB::get_color_normalized((a + b) / 2.0, lo, hi);
+        Rectangle::new([(0.0, a), (1.0, b)], c.filled())
+    }))
+    .map_err(draw_err)?;
+    Ok(())
+}

@@ -785,14 +785,7 @@ fn draw<DB: DrawingBackend>(
         .axis_desc_style(("sans-serif", 14))
         .draw()
         .map_err(draw_err)?;
-    let steps = 120;
-    bar.draw_series((0..steps).map(|k| {
-        let a = lo + (hi - lo) * k as f64 / steps as f64;
-        let b = lo + (hi - lo) * (k + 1) as f64 / steps as f64;
-        let c = ViridisRGB::get_color_normalized((a + b) / 2.0, lo, hi);
-        Rectangle::new([(0.0, a), (1.0, b)], c.filled())
-    }))
-    .map_err(draw_err)?;
+    figure::viridis_bar(&mut bar, lo, hi, 120)?;
     Ok(())
 }
 
