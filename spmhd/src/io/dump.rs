@@ -19,7 +19,6 @@ use crate::state::{Cleaning, Magnetic, NetworkState, Particles, SplitCache, Ther
 use crate::timestep::bins::DynamicDtMax;
 use crate::timestep::Timesteps;
 use crate::vec3::Vec3;
-use std::io::{Read, Write};
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"SPMHDDMP";
@@ -262,29 +261,11 @@ pub fn write(path: &Path, snap: &SnapshotRef) -> Result<()> {
             None => w.u(0),
         }
     }
-    let io = |e| SpmhdError::Io {
-        path: path.display().to_string(),
-        source: e,
-    };
-    let tmp = path.with_extension("tmp");
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(io)?;
-        f.write_all(&w.0).map_err(io)?;
-        f.sync_all().map_err(io)?;
-    }
-    std::fs::rename(&tmp, path).map_err(io)?;
-    Ok(())
+    super::write_atomically(path, &w.0)
 }
 
 pub fn read(path: &Path) -> Result<Snapshot> {
-    let name = path.display().to_string();
-    let mut bytes = Vec::new();
-    std::fs::File::open(path)
-        .and_then(|mut f| f.read_to_end(&mut bytes))
-        .map_err(|e| SpmhdError::Io {
-            path: name.clone(),
-            source: e,
-        })?;
+    let (bytes, name) = super::read_all(path)?;
     let mut r = R {
         b: &bytes,
         at: 0,

@@ -17,7 +17,6 @@
 //! [`PhantomDump`] holds all of this; [`GasDump`] builds the dump a gas (+MHD, + non-ideal) run
 //! writes from plain slices, with Phantom's tags and header values.
 use crate::error::{invalid, Result, SpmhdError};
-use std::io::{Read, Write};
 use std::path::Path;
 
 /// Magic numbers of record 1 (`utils_dumpfiles.f90`).
@@ -552,29 +551,11 @@ impl PhantomDump {
 
     /// Writes the dump to `<path>.tmp`, syncs, then renames it to `path`.
     pub fn write(&self, path: &Path) -> Result<()> {
-        let bytes = self.to_bytes()?;
-        let io = |e| SpmhdError::Io {
-            path: path.display().to_string(),
-            source: e,
-        };
-        let tmp = path.with_extension("tmp");
-        {
-            let mut f = std::fs::File::create(&tmp).map_err(io)?;
-            f.write_all(&bytes).map_err(io)?;
-            f.sync_all().map_err(io)?;
-        }
-        std::fs::rename(&tmp, path).map_err(io)
+        super::write_atomically(path, &self.to_bytes()?)
     }
 
     pub fn read(path: &Path) -> Result<PhantomDump> {
-        let name = path.display().to_string();
-        let mut bytes = Vec::new();
-        std::fs::File::open(path)
-            .and_then(|mut f| f.read_to_end(&mut bytes))
-            .map_err(|e| SpmhdError::Io {
-                path: name.clone(),
-                source: e,
-            })?;
+        let (bytes, name) = super::read_all(path)?;
         PhantomDump::from_bytes(&bytes, &name)
     }
 
