@@ -1,7 +1,7 @@
 //! One evaluation of all time derivatives: density loop → B recovery → gradients → equation of
 //! state → non-ideal η (only if the scene names it) → Cullen–Dehnen target → force loop (DESIGN.md
 //! "a step is"), over an [`ActiveSet`]. With `[physics.gravity]`: ζ right after the h–ρ
-//! iteration and the tree gravity after the force loop (`gravity::stage`).
+//! iteration and the tree gravity before the force loop, which adds it (`gravity::stage`).
 use crate::config::{NeighbourSearchKind, Physics, TimestepParams, Viscosity};
 use crate::error::Result;
 use crate::force::force;
@@ -105,11 +105,10 @@ fn stages(
         if let Some((amin, amax)) = cd {
             update_alpha_loc(p, amin, amax);
         }
-        let mut dt = force::<K>(p, &list, domain, physics, ts);
         if let Some(g) = &physics.gravity {
-            let params = g.params(physics.kernel);
-            dt.force = crate::gravity::stage::add_gravity(p, params, domain, ts.c_force)?;
+            crate::gravity::stage::update_gravity(p, g.params(physics.kernel), domain)?;
         }
+        let dt = force::<K>(p, &list, domain, physics, ts);
         if physics
             .mhd
             .as_ref()
@@ -137,9 +136,9 @@ pub fn force_again(
 ) -> Result<Timesteps> {
     recover_b(p);
     equation_of_state(p, &physics.eos)?;
-    let mut dt = with_kernel!(physics.kernel, K, force::<K>(p, list, domain, physics, ts));
-    if physics.gravity.is_some() {
-        dt.force = crate::gravity::stage::readd_gravity(p, ts.c_force)?;
-    }
-    Ok(dt)
+    Ok(with_kernel!(
+        physics.kernel,
+        K,
+        force::<K>(p, list, domain, physics, ts)
+    ))
 }

@@ -196,6 +196,7 @@ pub fn force<K: Kernel>(
         .collect();
 
     let has_mhd = p.mhd.is_some();
+    let grav = p.gravity.as_ref().map(|g| &g.accel[..]);
     // Inactive particles (block timesteps) keep their rates: only the active ones' pairs are summed.
     let out: Vec<Option<Out>> = (0..n)
         .into_par_iter()
@@ -307,11 +308,18 @@ pub fn force<K: Kernel>(
             } else {
                 f64::INFINITY
             };
-            let amag = norm2(acc).sqrt();
-            let dtf = if amag > 0.0 {
-                ts.c_force * (h / amag).sqrt()
+            // Self-gravity (stored by `gravity::stage` for this evaluation's active set): dt_f of
+            // the total acceleration, the bins and the global step alike.
+            let dtf = if let Some(g) = grav {
+                acc = add(acc, g[a]);
+                crate::gravity::force_timestep(p.h[a], acc, ts.c_force)
             } else {
-                f64::INFINITY
+                let amag = norm2(acc).sqrt();
+                if amag > 0.0 {
+                    ts.c_force * (h / amag).sqrt()
+                } else {
+                    f64::INFINITY
+                }
             };
             Some(Out {
                 a: acc,

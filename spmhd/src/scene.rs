@@ -153,15 +153,6 @@ impl Scene {
                 ));
             }
         }
-        // The gravity stage solves for every particle and re-adds its acceleration to all of them,
-        // which would double-count an inactive particle's stored acceleration.
-        if self.physics.gravity.is_some() {
-            return Err(invalid(
-                "physics.gravity",
-                "present with run.timesteps = \"block\"",
-                "self-gravity is not yet wired into block timesteps: use run.timesteps = \"global\"",
-            ));
-        }
         Ok(())
     }
 }

@@ -144,10 +144,10 @@ impl Simulation {
         scene.validate()?;
         let mut snap = dump::read(path)?;
         snap.particles.ensure_nonideal(&scene.physics);
-        snap.particles.ensure_gravity(&scene.physics);
-        // Self-gravity's φ, ζ and its part of a are not in the dump (derived): re-evaluate at the
-        // dumped state, as for the split cache below (not asserted bitwise).
-        if scene.physics.gravity.is_some() {
+        // Self-gravity's field, φ and ζ are in a version-5 dump (bitwise restart); an older dump
+        // lacks them: re-evaluate at the dumped state, as for the split cache below (not bitwise).
+        if scene.physics.gravity.is_some() && snap.particles.gravity.is_none() {
+            snap.particles.ensure_gravity(&scene.physics);
             derivs(
                 &mut snap.particles,
                 &snap.domain,
@@ -191,6 +191,12 @@ impl Simulation {
             p.mhd.is_some(),
             p.mhd.as_ref().is_some_and(|m| m.cleaning.is_some()),
         );
+        if scene.physics.gravity.is_none() && p.gravity.is_some() {
+            return Err(SpmhdError::Dump {
+                path: name,
+                why: "holds a self-gravity section but the scene has no [physics.gravity]".into(),
+            });
+        }
         if want != have {
             return Err(SpmhdError::Dump {
                 path: name,
@@ -366,15 +372,8 @@ impl Simulation {
         )
     }
 
-    /// Samples, ∇·B checks and the step's record after a step.
-    fn record(
-        &mut self,
-        dt: f64,
-        limit: Limit,
-        (velocity_iterations, density_iterations, diffusion_evaluations): (usize, usize, usize),
-        (active, bin_min, bin_max): (usize, u8, u8),
-    ) -> Result<StepRecord> {
-        let e = energies(&self.particles);
+    /// Accumulate the setup's sampled and worst-case errors at the current state.
+    fn sample(&mut self) {
         for (name, d) in self
             .scene
             .setup
@@ -393,6 +392,23 @@ impl Simulation {
                 Some(w) => w.1 = w.1.max(v),
                 None => self.worst.push((name, v)),
             }
+        }
+    }
+
+    /// Samples, ∇·B checks and the step's record after a step.
+    fn record(
+        &mut self,
+        dt: f64,
+        limit: Limit,
+        (velocity_iterations, density_iterations, diffusion_evaluations): (usize, usize, usize),
+        (active, bin_min, bin_max): (usize, u8, u8),
+    ) -> Result<StepRecord> {
+        let e = energies(&self.particles);
+        // With block timesteps, only a synchronised state is a state of the system: between
+        // interval ends the inactive particles hold predictions and their stored φ is from their
+        // last active step (`gravity::stage`), so errors are sampled at interval ends only.
+        if self.synchronised() {
+            self.sample();
         }
         if let Some(m) = &self.scene.physics.mhd {
             if e.divb_mean > m.divb_stop_mean {

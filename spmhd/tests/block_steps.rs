@@ -176,15 +176,6 @@ resistivity = {{ type = "none" }}
     assert!(e.contains("t_end"), "{e}");
     let e = bad("t_end = 1.0\ndtmax_dratio = 1.258", "");
     assert!(e.contains("dtmax_dratio"), "{e}");
-    let e = bad(
-        "t_end = 1.0\ndt_max = 0.1\ntimesteps = \"block\"",
-        "[physics.gravity]\ntheta = 0.5",
-    );
-    println!("gravity: {e}");
-    assert!(
-        e.contains("physics.gravity") && e.contains("timesteps"),
-        "{e}"
-    );
     // The explicit non-ideal integrator is accepted: dt_O, dt_H, dt_A set each particle's bin.
     let ok = format!(
         "[setup]\ntype = \"sine_decay\"\nnx = 16\nslab = 6\namplitude = 0.001\n[physics]\nkernel = \"cubic\"\n\

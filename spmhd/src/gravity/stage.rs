@@ -5,29 +5,38 @@
 //!    (PM07 eq. 26, [`super::zeta`]) over the density loop's own gather neighbours (r < R h_a at
 //!    the converged h) plus a itself — the same neighbours, h and ρ as Ω, so ζ and Ω belong to one
 //!    iteration;
-//! 2. after the hydrodynamic force loop, [`add_gravity`]: a tree over (x, m, h) is built anew
+//! 2. before the hydrodynamic force loop, [`update_gravity`]: a tree over (x, m, h) is built anew
 //!    (positions move every step and h with them; a rebuild costs a small fraction of the walk,
-//!    `nimhd bench gravity`), the field of [`super::Gravity::accelerations`] is added to `a`,
-//!    E_pot = ½ Σ m φ kept, and dt_f = C_force √(h/|a|) taken again with the total acceleration
-//!    (Phantom has no separate gravity limit, collapse.md §3.7).
+//!    `nimhd bench gravity`) and the field of [`super::Gravity::accelerations`] is stored for the
+//!    active particles. The force loop adds the stored field to each active particle's
+//!    acceleration before it takes dt_f = C_force √(h/|a|) of the total (Phantom has no separate
+//!    gravity limit, collapse.md §3.7), so the bins of block timesteps see the total too.
 //!
-//! The velocity iteration (`force_again`) redoes only the hydrodynamic force at fixed positions
-//! and h: [`readd_gravity`] adds the stored gravitational part back.
-use super::{min_force_timestep, GradH, Gravity, GravityParams, Softening};
+//! With block timesteps (a partial active set) only the active particles get a new ζ, field and φ;
+//! the inactive ones keep those of their last active step (collapse.md §3.3, as Phantom's stored ζ).
+//! E_pot = ½ Σ m φ is summed over every particle's stored φ, so it is the total potential energy
+//! whenever all particles were active (at every dt_max interval end, where dumps and diagnostics
+//! fall). The velocity iteration (`force_again`) redoes the force loop at fixed positions and h,
+//! which adds the same stored field again.
+use super::{GradH, Gravity, GravityParams, Softening};
 use crate::error::Result;
 use crate::neighbours::{Domain, NeighbourList};
 use crate::state::Particles;
-use crate::vec3::{add, norm2, sub};
+use crate::vec3::{norm2, sub};
 use rayon::prelude::*;
 
-/// ζ of every particle from the density loop's gather list (row a = particle a).
+/// ζ of every active particle from the density loop's gather list (row a = particle a).
 pub fn update_zeta(p: &mut Particles, gather: &NeighbourList, domain: &Domain, soft: &Softening) {
     let (x, m, h, rho) = (&p.x, &p.m, &p.h, &p.rho);
+    let inactive = &p.inactive;
     let Some(g) = p.gravity.as_mut() else {
         return;
     };
     let psi0 = soft.psi(0.0);
     g.zeta.par_iter_mut().enumerate().for_each(|(a, z)| {
+        if !inactive.is_empty() && inactive[a] {
+            return;
+        }
         let hi = 1.0 / h[a];
         let mut s = m[a] * psi0;
         for &j in gather.of(a) {
@@ -39,17 +48,12 @@ pub fn update_zeta(p: &mut Particles, gather: &NeighbourList, domain: &Domain, s
     });
 }
 
-/// Add the self-gravity of all particles to `a` (module docs); returns dt_f of the total
-/// acceleration with coefficient `c_force`.
-pub fn add_gravity(
-    p: &mut Particles,
-    params: GravityParams,
-    domain: &Domain,
-    c_force: f64,
-) -> Result<f64> {
+/// Solve the self-gravity of all particles at the active ones and store their field and φ
+/// (module docs); E_pot from every particle's stored φ.
+pub fn update_gravity(p: &mut Particles, params: GravityParams, domain: &Domain) -> Result<()> {
     let grav = Gravity::new(params)?;
     let n = p.len();
-    let all: Vec<usize> = (0..n).collect();
+    let active: Vec<usize> = (0..n).filter(|&a| !p.is_inactive(a)).collect();
     let Some(g) = p.gravity.as_mut() else {
         return Err(crate::error::invalid(
             "particles.gravity",
@@ -66,21 +70,17 @@ pub fn add_gravity(
             zeta: &g.zeta,
             omega: &p.omega,
         }),
-        &all,
+        &active,
     )?;
-    g.e_pot = field.potential_energy(&p.m);
-    g.accel = field.accel;
-    g.phi = field.phi;
-    readd_gravity(p, c_force)
-}
-
-/// a += the stored gravitational acceleration; dt_f of the total. (For a whose hydrodynamic part
-/// was just recomputed.)
-pub fn readd_gravity(p: &mut Particles, c_force: f64) -> Result<f64> {
-    if let Some(g) = p.gravity.as_ref() {
-        p.a.par_iter_mut()
-            .zip(g.accel.par_iter())
-            .for_each(|(a, ga)| *a = add(*a, *ga));
+    if active.len() == n {
+        g.accel = field.accel;
+        g.phi = field.phi;
+    } else {
+        for (k, &a) in active.iter().enumerate() {
+            g.accel[a] = field.accel[k];
+            g.phi[a] = field.phi[k];
+        }
     }
-    Ok(min_force_timestep(&p.h, &p.a, c_force))
+    g.e_pot = 0.5 * g.phi.iter().zip(&p.m).map(|(f, m)| f * m).sum::<f64>();
+    Ok(())
 }

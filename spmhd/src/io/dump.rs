@@ -11,18 +11,22 @@
 //! substep counter, every particle's bin), each particle's mid-step time t_mid and own step, and
 //! the dynamic-dt_max state: with the stored rates that is all the block leapfrog carries between
 //! substeps, so a restart from a dump inside a dt_max interval continues bitwise.
+//! Version 5 adds, for self-gravity runs, each particle's stored field, φ and ζ and E_pot: with
+//! block timesteps an inactive particle's values are from its last active step and cannot be
+//! re-derived, and with global steps the velocity iteration re-adds the stored field; both
+//! continue bitwise from them.
 //! Written to `<path>.tmp`, synced, then renamed, so an interrupted write never leaves a truncated
 //! dump under the final name.
 use crate::error::{Result, SpmhdError};
 use crate::neighbours::{Domain, NeighbourList};
-use crate::state::{Cleaning, Magnetic, NetworkState, Particles, SplitCache, Thermal};
+use crate::state::{Cleaning, Magnetic, NetworkState, Particles, SelfGravity, SplitCache, Thermal};
 use crate::timestep::bins::DynamicDtMax;
 use crate::timestep::Timesteps;
 use crate::vec3::Vec3;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"SPMHDDMP";
-const VERSION: u32 = 4;
+const VERSION: u32 = 5;
 /// Oldest version this build reads.
 const OLDEST: u32 = 2;
 const HAS_ENERGY: u64 = 1;
@@ -32,6 +36,7 @@ const HAS_ETA: u64 = 8;
 const HAS_NETWORK: u64 = 16;
 const HAS_SPLIT: u64 = 32;
 const HAS_BLOCK: u64 = 64;
+const HAS_GRAVITY: u64 = 128;
 
 /// The block-timestep state of a run (`integrate::block`): the scheduler's parts
 /// (`BlockSteps::parts`), each particle's mid-step time and own step, the dynamic dt_max.
@@ -179,7 +184,8 @@ pub fn write(path: &Path, snap: &SnapshotRef) -> Result<()> {
         | bit(mhd.is_some_and(|m| !m.eta.is_empty()), HAS_ETA)
         | bit(mhd.is_some_and(|m| m.network.is_some()), HAS_NETWORK)
         | bit(mhd.is_some_and(|m| m.split.is_some()), HAS_SPLIT)
-        | bit(snap.block.is_some(), HAS_BLOCK);
+        | bit(snap.block.is_some(), HAS_BLOCK)
+        | bit(p.gravity.is_some(), HAS_GRAVITY);
     w.u(flags);
     for v in [&p.x, &p.v, &p.a, &p.curlv] {
         w.v(v);
@@ -242,6 +248,12 @@ pub fn write(path: &Path, snap: &SnapshotRef) -> Result<()> {
                 w.0.extend_from_slice(&j.to_le_bytes());
             }
         }
+    }
+    if let Some(g) = &p.gravity {
+        w.v(&g.accel);
+        w.s(&g.phi);
+        w.s(&g.zeta);
+        w.f(g.e_pot);
     }
     if let Some(b) = snap.block {
         w.f(b.dt_max);
@@ -323,10 +335,18 @@ pub fn read(path: &Path) -> Result<Snapshot> {
     // Dumps are written by a running simulation, after the first derivs call.
     p.boundary_frozen = true;
     if flags
-        & !(HAS_ENERGY | HAS_MHD | HAS_CLEANING | HAS_ETA | HAS_NETWORK | HAS_SPLIT | HAS_BLOCK)
+        & !(HAS_ENERGY
+            | HAS_MHD
+            | HAS_CLEANING
+            | HAS_ETA
+            | HAS_NETWORK
+            | HAS_SPLIT
+            | HAS_BLOCK
+            | HAS_GRAVITY)
         != 0
         || (ver < 3 && flags > HAS_ENERGY | HAS_MHD | HAS_CLEANING)
         || (ver < 4 && flags & HAS_BLOCK != 0)
+        || (ver < 5 && flags & HAS_GRAVITY != 0)
     {
         return Err(r.err(&format!("unknown section flags {flags:#x}")));
     }
@@ -405,6 +425,14 @@ pub fn read(path: &Path) -> Result<Snapshot> {
         }
         p.mhd = Some(m);
     }
+    if flags & HAS_GRAVITY != 0 {
+        p.gravity = Some(SelfGravity {
+            accel: r.v()?,
+            phi: r.s()?,
+            zeta: r.s()?,
+            e_pot: r.f()?,
+        });
+    }
     let mut block = None;
     if flags & HAS_BLOCK != 0 {
         let (dt_max, t0, frac) = (r.f()?, r.f()?, r.u()?);
@@ -449,6 +477,11 @@ pub fn read(path: &Path) -> Result<Snapshot> {
         });
         if bad_eta || bad_net || bad_list {
             return Err(r.err("non-ideal sections do not match the particle count"));
+        }
+    }
+    if let Some(g) = &p.gravity {
+        if g.accel.len() != n || g.phi.len() != n || g.zeta.len() != n {
+            return Err(r.err("self-gravity section does not match the particle count"));
         }
     }
     Ok(Snapshot {
@@ -499,6 +532,12 @@ mod tests {
                     gave_up_at: (i == 2).then_some((1e-12, 30.0)),
                 })
                 .collect(),
+        });
+        p.gravity = Some(SelfGravity {
+            accel: (0..5).map(|i| [-(i as f64), 1e-300, 3.5]).collect(),
+            phi: (0..5).map(|i| -1.0 / (i as f64 + 0.3)).collect(),
+            zeta: (0..5).map(|i| 1e-5 * i as f64).collect(),
+            e_pot: -0.73,
         });
         let snap = Snapshot {
             time: 0.125,
