@@ -37,8 +37,9 @@ pub fn derivs(
 /// One evaluation of the rates of the particles in `active`, as ordered stages. With a partial set
 /// (block timesteps) the inactive particles enter every sum with the values they hold (predicted
 /// by the integrator) and keep their h, ρ, Ω, gradients and rates: the h–ρ iteration, the
-/// gradient sums and the force pair loop run over the active set only (the neighbour gather and
-/// the per-particle EOS, η and B recovery still run over all; `integrate::block`).
+/// gradient sums and the force pair loop run over the active set only; η is renewed for the
+/// active particles and those their force lists read; the neighbour gather and the per-particle
+/// EOS and B recovery still run over all (`integrate::block`).
 pub fn evaluate(
     p: &mut Particles,
     active: &ActiveSet,
@@ -100,7 +101,8 @@ fn stages(
         p.boundary_frozen = true;
         equation_of_state(p, &physics.eos)?;
         if let Some(ni) = physics.mhd.as_ref().and_then(|m| m.nonideal.as_ref()) {
-            crate::nonideal::update_eta(p, ni)?;
+            let needed = (!p.inactive.is_empty()).then(|| read_by_force(p, &list));
+            crate::nonideal::update_eta(p, ni, needed.as_deref())?;
         }
         if let Some((amin, amax)) = cd {
             update_alpha_loc(p, amin, amax);
@@ -124,6 +126,19 @@ fn stages(
         }
         Ok(DerivInfo { list, density, dt })
     })
+}
+
+/// The particles the force loop of a partial evaluation reads: the active ones and every
+/// particle in an active one's force list.
+fn read_by_force(p: &Particles, list: &NeighbourList) -> Vec<bool> {
+    let mut needed = vec![false; p.len()];
+    for a in (0..p.len()).filter(|&a| !p.is_inactive(a)) {
+        needed[a] = true;
+        for &j in list.of(a) {
+            needed[j as usize] = true;
+        }
+    }
+    needed
 }
 
 /// Force loop only, with the density-loop results kept (the velocity iteration, spec §8).

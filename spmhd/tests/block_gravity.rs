@@ -170,3 +170,130 @@ fn gravity_dump_into_a_scene_without_gravity_is_refused() {
     println!("{e}");
     assert!(e.contains("physics.gravity") && e.contains("d.bin"), "{e}");
 }
+
+/// A partial evaluation (the particles of the lowest sixth in x active) gives each active particle
+/// the rates of a full evaluation of the same state, with self-gravity (ζ, the tree field at the
+/// active set) and with nicil's network η (renewed only where the force loop reads it); an
+/// inactive particle that no active one reads keeps its η (a sentinel survives), and an inactive
+/// one keeps its stored field.
+#[test]
+fn partial_evaluation_with_gravity_and_network_eta_matches_full() {
+    use spmhd::evaluate::evaluate;
+    use spmhd::state::ActiveSet;
+    let network = Scene::from_toml(
+        r#"
+[setup]
+type = "sine_decay"
+nx = 32
+slab = 6
+amplitude = 0.001
+[physics]
+kernel = "cubic"
+eos = { type = "isothermal", cs = 1.0 }
+viscosity = { type = "none" }
+[physics.mhd]
+resistivity = { type = "none" }
+[physics.mhd.nonideal]
+eta = { type = "network" }
+units = { udist = 1e14, umass = 1e30, utime = 5e9 }
+[run]
+t_end = 1.0
+dt_max = 0.1
+timesteps = "block"
+"#,
+    )
+    .unwrap();
+    let gravity = evrard(600, "t_end = 1.0\ndt_max = 0.1\ntimesteps = \"block\"");
+    for (tag, scene) in [("network eta", network), ("gravity", gravity)] {
+        let sim = Simulation::new(scene).unwrap();
+        let (ph, ts) = (&sim.scene.physics, &sim.scene.run.timestep);
+        let n = sim.particles.len();
+        let mut full = sim.particles.clone();
+        evaluate(&mut full, &ActiveSet::all(n), &sim.domain, ph, ts).unwrap();
+        let mut part = sim.particles.clone();
+        // The particles in the lowest sixth of the x range, so that most inactive particles are
+        // far from every active one.
+        let (lo, hi) = part
+            .x
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), x| {
+                (l.min(x[0]), h.max(x[0]))
+            });
+        let is_active: Vec<bool> = part.x.iter().map(|x| x[0] < lo + (hi - lo) / 6.0).collect();
+        let active: Vec<u32> = (0..n as u32).filter(|&i| is_active[i as usize]).collect();
+        let n_active = active.len();
+        const SENTINEL: f64 = 12345.0;
+        if let Some(m) = part.mhd.as_mut() {
+            for i in (0..n).filter(|&i| !is_active[i]) {
+                m.eta[i] = [SENTINEL; 3];
+            }
+        }
+        if let Some(g) = part.gravity.as_mut() {
+            for i in (0..n).filter(|&i| !is_active[i]) {
+                g.accel[i] = [SENTINEL; 3];
+            }
+        }
+        evaluate(
+            &mut part,
+            &ActiveSet::some(n, active).unwrap(),
+            &sim.domain,
+            ph,
+            ts,
+        )
+        .unwrap();
+        let (mut kept, mut renewed, mut worst_a) = (0, 0, 0.0f64);
+        for i in 0..n {
+            if is_active[i] {
+                if let (Some(gp), Some(gf)) = (&part.gravity, &full.gravity) {
+                    assert_eq!(gp.zeta[i], gf.zeta[i], "{tag}: active {i}: zeta");
+                    let dg = (0..3)
+                        .map(|c| (gp.accel[i][c] - gf.accel[i][c]).abs())
+                        .fold(0.0, f64::max);
+                    worst_a = worst_a.max(dg / spmhd::vec3::norm2(gf.accel[i]).sqrt());
+                }
+                // The full evaluation re-sums the inactive neighbours' Ω over a candidate buffer
+                // gathered at another radius than their stored Ω was (another order): ~1 ulp in Ω,
+                // which enters the pair forces (hydro and the softened gravity's ζ/Ω term).
+                let da = (0..3)
+                    .map(|c| (part.a[i][c] - full.a[i][c]).abs())
+                    .fold(0.0, f64::max);
+                worst_a = worst_a.max(da / spmhd::vec3::norm2(full.a[i]).sqrt());
+                if let (Some(mp), Some(mf)) = (&part.mhd, &full.mhd) {
+                    assert_eq!(mp.db_rho_dt[i], mf.db_rho_dt[i], "{tag}: active {i}: dB/dt");
+                    assert_eq!(mp.eta[i], mf.eta[i], "{tag}: active {i}: eta");
+                }
+            } else {
+                if let Some(m) = &part.mhd {
+                    if m.eta[i] == [SENTINEL; 3] {
+                        kept += 1;
+                    } else {
+                        renewed += 1;
+                        assert_eq!(
+                            m.eta[i],
+                            full.mhd.as_ref().unwrap().eta[i],
+                            "{tag}: read {i}"
+                        );
+                    }
+                }
+                if let Some(g) = &part.gravity {
+                    assert_eq!(
+                        g.accel[i], [SENTINEL; 3],
+                        "{tag}: inactive {i}: field renewed"
+                    );
+                }
+            }
+        }
+        println!(
+            "{tag}: {n_active} active particles: ζ, η, dB/dt bitwise equal to the full \
+             evaluation, a and the gravity field to {worst_a:.1e} relative (tol 1e-13); inactive: η renewed for {renewed} \
+             read by the force loop, kept for {kept}"
+        );
+        assert!(worst_a < 1e-13, "{tag}: a differs by {worst_a:e}");
+        if part.mhd.is_some() {
+            assert!(
+                kept > 0 && renewed > 0,
+                "{tag}: kept {kept}, renewed {renewed}"
+            );
+        }
+    }
+}

@@ -36,7 +36,13 @@ pub fn eta_code_law(src: &EtaSource, rho: f64, bmag: f64) -> [f64; 3] {
 /// Compute η (code units) for every particle into `p.mhd.eta`, once per derivative evaluation after
 /// the density pass and the equation of state (ρ, B, P are current). Network mode solves the
 /// ionisation with each particle's warm start; an error names the particle and its ρ, T, B.
-pub fn update_eta(p: &mut Particles, ni: &NonIdeal) -> Result<()> {
+///
+/// With `needed` (block timesteps), only the particles marked there get a new η: the active ones
+/// and every particle in an active one's force list, which is all the force loop reads. Phantom
+/// evaluates η for all particles every substep (collapse.md §4.2 step 4); the others' η is never
+/// read before they are active or neighbours of an active particle again, where it is renewed.
+pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> Result<()> {
+    let skip = |i: usize| needed.is_some_and(|nd| !nd[i]);
     let n = p.len();
     let rho = &p.rho;
     let pressure = &p.pressure;
@@ -60,16 +66,19 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal) -> Result<()> {
             let mu = mu.unwrap_or_else(nicil::constants::mu_cold);
             let u = ni.units;
             let (ud, ub, ue) = (u.density(), u.b(), u.eta());
-            let res: Vec<std::result::Result<[f64; 3], SpmhdError>> = net
+            let res: Vec<std::result::Result<Option<[f64; 3]>, SpmhdError>> = net
                 .states
                 .par_iter_mut()
                 .enumerate()
                 .map(|(i, st)| {
+                    if skip(i) {
+                        return Ok(None);
+                    }
                     let rc = rho[i] * ud;
                     let t = temperature(pressure[i] / rho[i], &u, mu);
                     let bg = norm2(b[i]).sqrt() * ub;
                     obj.update(rc, t, bg, st)
-                        .map(|o| [o.eta.ohm / ue, o.eta.hall / ue, o.eta.ambi / ue])
+                        .map(|o| Some([o.eta.ohm / ue, o.eta.hall / ue, o.eta.ambi / ue]))
                         .map_err(|e| {
                             invalid(
                                 &format!(
@@ -82,13 +91,16 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal) -> Result<()> {
                 })
                 .collect();
             for (i, r) in res.into_iter().enumerate() {
-                m.eta[i] = r?;
+                if let Some(e) = r? {
+                    m.eta[i] = e;
+                }
             }
         }
         src => {
             m.eta
                 .par_iter_mut()
                 .enumerate()
+                .filter(|(i, _)| !skip(*i))
                 .for_each(|(i, e)| *e = eta_code_law(src, rho[i], norm2(b[i]).sqrt()));
         }
     }
