@@ -1,6 +1,8 @@
 //! Self-gravity with individual (block) timesteps (`gravity::stage` over an active set,
 //! `integrate::block`): the Evrard collapse against the same run with global steps, and exact
 //! restarts of gravity runs from mid-interval dumps.
+// Particle loops index several arrays (as in the crate).
+#![allow(clippy::needless_range_loop)]
 use spmhd::scene::Scene;
 use spmhd::simulation::Simulation;
 
