@@ -299,3 +299,90 @@ timesteps = "block"
         }
     }
 }
+
+/// Phantom's dynamic dt_max (`dtmax_dratio`, collapse.md §4.3) in a whole run: the pressure-free
+/// collapse of a uniform sphere with block steps. While ρ_max grows slowly, dt_max stays at (or
+/// returns to) the scene's value; as the collapse accelerates it halves, so that ρ_max grows by
+/// about one factor dratio per dt_max interval. The run still follows the parametric solution
+/// (`rho_c_rel` as with global steps).
+#[test]
+fn dynamic_dt_max_follows_the_density_growth() {
+    let scene = |run: &str| {
+        Scene::from_toml(&format!(
+            r#"
+name = "freefall-dynamic"
+[setup]
+type = "freefall"
+np = 1000
+[physics]
+kernel = "cubic"
+eos = {{ type = "isothermal", cs = 1e-3 }}
+viscosity = {{ type = "none" }}
+[physics.gravity]
+theta = 0.5
+[run]
+t_end = 1.0
+{run}
+"#
+        ))
+        .unwrap()
+    };
+    let err = |sim: &Simulation| {
+        sim.errors()
+            .into_iter()
+            .find(|(n, _)| n == "rho_c_rel")
+            .expect("rho_c_rel")
+            .1
+    };
+    let mut g = Simulation::new(scene("")).unwrap();
+    while !g.finished() {
+        g.advance(None).unwrap();
+    }
+    let dratio = 1.258f64;
+    let mut b = Simulation::new(scene(&format!(
+        "dt_max = 0.125\ntimesteps = \"block\"\ndtmax_dratio = {dratio}"
+    )))
+    .unwrap();
+    let rho_max = |s: &Simulation| s.particles.rho.iter().copied().fold(0.0, f64::max);
+    // (t, dt_max, ρ_max) at every interval end
+    let mut ends = vec![(0.0, 0.125, rho_max(&b))];
+    while !b.finished() {
+        b.advance(None).unwrap();
+        if b.synchronised() {
+            ends.push((
+                b.time,
+                b.block.as_ref().unwrap().steps.dt_max(),
+                rho_max(&b),
+            ));
+        }
+    }
+    let mut worst_growth: f64 = 0.0;
+    for w in ends.windows(2) {
+        let growth = (w[1].2 / w[0].2).log10() / dratio.log10();
+        println!(
+            "t = {:.4}: dt_max {:.5}, rho_max {:.4}, growth over the interval {growth:.2} dratio",
+            w[1].0, w[1].1, w[1].2
+        );
+        if w[0].1 < 0.125 {
+            worst_growth = worst_growth.max(growth);
+        }
+    }
+    let smallest = ends.iter().map(|e| e.1).fold(f64::INFINITY, f64::min);
+    let (eg, eb) = (err(&g), err(&b));
+    println!(
+        "dt_max from 0.125 down to {smallest}; worst growth per interval once shrunk {worst_growth:.2} \
+         dratio (bound 2: a growth ≥ 1 dratio halves dt_max, so the next interval, half as long, \
+         grows by ≲ 2 in a smooth collapse; measured 1.12); rho_c_rel block {eb:.3e}, \
+         global {eg:.3e} (bound 2 × global + 1e-3)"
+    );
+    assert!(
+        ends.iter().all(|e| e.1 <= 0.125),
+        "dt_max above the scene's value"
+    );
+    assert!(
+        smallest < 0.125 / 2.0,
+        "dt_max never shrank during the collapse"
+    );
+    assert!(worst_growth < 2.0);
+    assert!(eb < 2.0 * eg + 1e-3, "block {eb:e} vs global {eg:e}");
+}
