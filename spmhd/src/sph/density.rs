@@ -80,8 +80,22 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
     let m = &p.m;
     let n = x.len();
     const CHUNK: usize = 256;
+    // A partial (block-timestep) evaluation: an inactive particle b's row needs only the active
+    // particles within R h_b (the pairs that only b reaches, added to the active rows by
+    // `gradients`; inactive rows are never read), found in a search over the active ones alone.
+    let active: Vec<usize> = if p.inactive.is_empty() {
+        Vec::new()
+    } else {
+        (0..n).filter(|&a| !p.is_inactive(a)).collect()
+    };
+    let x_active: Vec<Vec3> = active.iter().map(|&a| x[a]).collect();
     loop {
         let cl = S::build(x, domain, reach, cell)?;
+        let near = if active.is_empty() {
+            None
+        } else {
+            Some(S::build(&x_active, domain, reach, cell)?)
+        };
         #[allow(clippy::type_complexity)]
         let res: Vec<(Vec<HOutcome>, Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
@@ -92,7 +106,15 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                 let mut js = Vec::with_capacity((hi - lo) * 128);
                 let mut counts = Vec::with_capacity(hi - lo);
                 for a in lo..hi {
-                    let o = if p.skips_density(a) {
+                    let o = if let (Some(near), true) = (near.as_ref(), p.is_inactive(a)) {
+                        let o = gather_frozen::<K, S>(
+                            a, p.h[a], p.rho[a], p.omega[a], x, near, &mut buf,
+                        );
+                        for e in buf.iter_mut() {
+                            e.0 = active[e.0 as usize] as u32;
+                        }
+                        o
+                    } else if p.skips_density(a) {
                         gather_frozen::<K, S>(a, p.h[a], p.rho[a], p.omega[a], x, &cl, &mut buf)
                     } else {
                         iterate_h::<K, S>(a, p.h[a], x, m, &cl, hfact, tol_h, &mut buf)
