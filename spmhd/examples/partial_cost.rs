@@ -68,10 +68,16 @@ fn main() {
     let sim = Simulation::new(scene(kind, np)).expect("simulation");
     let n = sim.particles.len();
     let (ph, ts) = (&sim.scene.physics, &sim.scene.run.timestep);
-    println!("# {kind}: {n} particles, {repeats} evaluations per row, rayon threads {}", rayon::current_num_threads());
+    println!(
+        "# {kind}: {n} particles, {repeats} evaluations per row, rayon threads {}",
+        rayon::current_num_threads()
+    );
     println!("active_fraction,active,ms_per_evaluation,us_per_active_particle");
     let fracs: Vec<f64> = match args.get(4) {
-        Some(list) => list.split(',').map(|f| f.parse().expect("fraction")).collect(),
+        Some(list) => list
+            .split(',')
+            .map(|f| f.parse().expect("fraction"))
+            .collect(),
         None => vec![1.0, 0.1, 0.01, 0.001],
     };
     for frac in fracs {

@@ -386,3 +386,85 @@ t_end = 1.0
     assert!(worst_growth < 2.0);
     assert!(eb < 2.0 * eg + 1e-3, "block {eb:e} vs global {eg:e}");
 }
+
+/// The tree kept between the substeps of a dt_max interval and refitted is as accurate as a tree
+/// built anew from the same particles: both against direct summation with the same pair rule,
+/// after the particles have drifted through most of an interval of the Evrard collapse.
+/// Measured (N ≈ 2 000, θ = 0.5, t = 0.63, 5 substeps into an interval, particles moved up to
+/// 0.22 h since the build): RMS relative error 2.39e-4 refit, 2.15e-4 rebuilt (ratio 1.11), with
+/// the same number of interactions to 1 %. Bounds: refit ≤ 1.25 × rebuild
+/// (a looser node structure costs interactions, not accuracy: the opening criterion uses the
+/// refitted sizes) and ≤ 2e-3 (the θ = 0.5 error of `nimhd bench gravity`, 8.5e-4, with margin
+/// for the condensed sphere).
+#[test]
+fn refitted_tree_is_as_accurate_as_a_rebuilt_one() {
+    use spmhd::gravity::{GradH, Gravity};
+    use spmhd::neighbours::tree::Tree;
+    let mut sim = Simulation::new(evrard(
+        2000,
+        "t_end = 1.0\ndt_max = 0.2\ntimesteps = \"block\"",
+    ))
+    .unwrap();
+    // Into the collapse (bins spread), then to a substep well inside an interval.
+    while sim.time < 0.6 {
+        sim.advance(None).unwrap();
+    }
+    let mut k = 0;
+    while k < 5 || sim.synchronised() {
+        sim.advance(None).unwrap();
+        k += 1;
+    }
+    let p = &sim.particles;
+    let g = p.gravity.as_ref().unwrap();
+    let built = g.built_at.clone();
+    let moved = built
+        .iter()
+        .zip(&p.x)
+        .zip(&p.h)
+        .map(|((a, b), h)| spmhd::vec3::norm2(spmhd::vec3::sub(*a, *b)).sqrt() / h)
+        .fold(0.0, f64::max);
+    let params = sim
+        .scene
+        .physics
+        .gravity
+        .as_ref()
+        .unwrap()
+        .params(sim.scene.physics.kernel);
+    let grav = Gravity::new(params).unwrap();
+    let gradh = Some(GradH {
+        zeta: &g.zeta,
+        omega: &p.omega,
+    });
+    let all: Vec<usize> = (0..p.len()).collect();
+    let mut refit = Tree::build(&built, &p.m, &p.h, &sim.domain).unwrap();
+    refit.refit(&p.x, &p.m, &p.h).unwrap();
+    let f_refit = grav.accelerations(&refit, gradh, &all).unwrap();
+    let f_new = grav
+        .solve(&p.x, &p.m, &p.h, &sim.domain, gradh, &all)
+        .unwrap();
+    let f_direct = grav
+        .direct(&p.x, &p.m, &p.h, &sim.domain, gradh, &all)
+        .unwrap();
+    let rms = |f: &spmhd::gravity::GravityField| {
+        let s: f64 = (0..p.len())
+            .map(|i| {
+                let d = spmhd::vec3::sub(f.accel[i], f_direct.accel[i]);
+                spmhd::vec3::norm2(d) / spmhd::vec3::norm2(f_direct.accel[i])
+            })
+            .sum();
+        (s / p.len() as f64).sqrt()
+    };
+    let (e_refit, e_new) = (rms(&f_refit), rms(&f_new));
+    println!(
+        "t = {:.3}, {k} substeps into the interval, particles moved up to {moved:.2} h since the \
+         build: RMS rel. error refit {e_refit:.3e} ({} node, {} pair interactions), rebuild \
+         {e_new:.3e} ({} node, {} pair)",
+        sim.time,
+        f_refit.node_interactions,
+        f_refit.pair_interactions,
+        f_new.node_interactions,
+        f_new.pair_interactions
+    );
+    assert!(moved > 0.0, "the particles did not move since the build");
+    assert!(e_refit <= 1.25 * e_new && e_refit < 2e-3);
+}

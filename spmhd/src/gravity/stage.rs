@@ -6,8 +6,9 @@
 //!    the converged h) plus a itself — the same neighbours, h and ρ as Ω, so ζ and Ω belong to one
 //!    iteration;
 //! 2. before the hydrodynamic force loop, [`update_gravity`]: a tree over (x, m, h) is built anew
-//!    (positions move every step and h with them; a rebuild costs a small fraction of the walk,
-//!    `nimhd bench gravity`) and the field of [`super::Gravity::accelerations`] is stored for the
+//!    at every evaluation of all particles (positions move every step and h with them; a rebuild
+//!    costs a small fraction of the walk, `nimhd bench gravity`) and refitted at the partial ones
+//!    of block timesteps, and the field of [`super::Gravity::accelerations`] is stored for the
 //!    active particles. The force loop adds the stored field to each active particle's
 //!    acceleration before it takes dt_f = C_force √(h/|a|) of the total (Phantom has no separate
 //!    gravity limit, collapse.md §3.7), so the bins of block timesteps see the total too.
@@ -20,8 +21,9 @@
 //! which adds the same stored field again.
 use super::{GradH, Gravity, GravityParams, Softening};
 use crate::error::Result;
+use crate::neighbours::tree::Tree;
 use crate::neighbours::{Domain, NeighbourList};
-use crate::state::Particles;
+use crate::state::{Particles, TreeCache};
 use crate::vec3::{norm2, sub};
 use rayon::prelude::*;
 
@@ -50,10 +52,25 @@ pub fn update_zeta(p: &mut Particles, gather: &NeighbourList, domain: &Domain, s
 
 /// Solve the self-gravity of all particles at the active ones and store their field and φ
 /// (module docs); E_pot from every particle's stored φ.
+///
+/// The tree: an evaluation of all particles builds it anew (global steps always; block steps at
+/// every dt_max interval end and at the start); with block timesteps (`Particles::dt_own`
+/// allocated) it is kept, with the positions it was built from, and each partial evaluation
+/// refits it — the same node structure with every node's box, mass, centre of mass, quadrupole
+/// and h_max recomputed from the current particles, O(N) instead of the build's O(N log N)
+/// (`spmhd/BENCHMARKS.md`, block-timestep section). The opening criterion uses the refitted
+/// sizes, so the accuracy holds; nodes only grow looser as the particles drift within one
+/// interval (test `refitted_tree_is_as_accurate_as_a_rebuilt_one`).
 pub fn update_gravity(p: &mut Particles, params: GravityParams, domain: &Domain) -> Result<()> {
     let grav = Gravity::new(params)?;
     let n = p.len();
-    let active: Vec<usize> = (0..n).filter(|&a| !p.is_inactive(a)).collect();
+    let all = p.inactive.is_empty();
+    let keep = p.dt_own.len() == n;
+    let active: Vec<usize> = if all {
+        (0..n).collect()
+    } else {
+        (0..n).filter(|&a| !p.is_inactive(a)).collect()
+    };
     let Some(g) = p.gravity.as_mut() else {
         return Err(crate::error::invalid(
             "particles.gravity",
@@ -61,18 +78,36 @@ pub fn update_gravity(p: &mut Particles, params: GravityParams, domain: &Domain)
             "the scene has [physics.gravity] but the particles hold no gravity storage",
         ));
     };
-    let field = grav.solve(
-        &p.x,
-        &p.m,
-        &p.h,
-        domain,
-        Some(GradH {
-            zeta: &g.zeta,
-            omega: &p.omega,
-        }),
-        &active,
-    )?;
-    if active.len() == n {
+    let gradh = Some(GradH {
+        zeta: &g.zeta,
+        omega: &p.omega,
+    });
+    let field = if all || !keep {
+        let tree = Tree::build(&p.x, &p.m, &p.h, domain)?;
+        let f = grav.accelerations(&tree, gradh, &active)?;
+        if keep {
+            g.built_at.clone_from(&p.x);
+            g.tree = TreeCache(Some(Box::new(tree)));
+        } else {
+            g.built_at.clear();
+            g.tree = TreeCache(None);
+        }
+        f
+    } else {
+        let mut tree = match g.tree.0.take() {
+            Some(t) => t,
+            // After a restart: the structure of the last build, from its positions.
+            None if g.built_at.len() == n => {
+                Box::new(Tree::build(&g.built_at, &p.m, &p.h, domain)?)
+            }
+            None => Box::new(Tree::build(&p.x, &p.m, &p.h, domain)?),
+        };
+        tree.refit(&p.x, &p.m, &p.h)?;
+        let f = grav.accelerations(&tree, gradh, &active)?;
+        g.tree = TreeCache(Some(tree));
+        f
+    };
+    if all {
         g.accel = field.accel;
         g.phi = field.phi;
     } else {

@@ -13,8 +13,9 @@
 //! substeps, so a restart from a dump inside a dt_max interval continues bitwise.
 //! Version 5 adds, for self-gravity runs, each particle's stored field, φ and ζ and E_pot: with
 //! block timesteps an inactive particle's values are from its last active step and cannot be
-//! re-derived, and with global steps the velocity iteration re-adds the stored field; both
-//! continue bitwise from them.
+//! re-derived, and with global steps the velocity iteration re-adds the stored field; and, with
+//! block timesteps, the positions the gravity tree was built from (its substeps refit that tree):
+//! both continue bitwise from them.
 //! Written to `<path>.tmp`, synced, then renamed, so an interrupted write never leaves a truncated
 //! dump under the final name.
 use crate::error::{Result, SpmhdError};
@@ -254,6 +255,7 @@ pub fn write(path: &Path, snap: &SnapshotRef) -> Result<()> {
         w.s(&g.phi);
         w.s(&g.zeta);
         w.f(g.e_pot);
+        w.v(&g.built_at);
     }
     if let Some(b) = snap.block {
         w.f(b.dt_max);
@@ -431,6 +433,8 @@ pub fn read(path: &Path) -> Result<Snapshot> {
             phi: r.s()?,
             zeta: r.s()?,
             e_pot: r.f()?,
+            built_at: r.v()?,
+            tree: Default::default(),
         });
     }
     let mut block = None;
@@ -480,7 +484,8 @@ pub fn read(path: &Path) -> Result<Snapshot> {
         }
     }
     if let Some(g) = &p.gravity {
-        if g.accel.len() != n || g.phi.len() != n || g.zeta.len() != n {
+        let bad_built = !g.built_at.is_empty() && g.built_at.len() != n;
+        if g.accel.len() != n || g.phi.len() != n || g.zeta.len() != n || bad_built {
             return Err(r.err("self-gravity section does not match the particle count"));
         }
     }
@@ -538,6 +543,8 @@ mod tests {
             phi: (0..5).map(|i| -1.0 / (i as f64 + 0.3)).collect(),
             zeta: (0..5).map(|i| 1e-5 * i as f64).collect(),
             e_pot: -0.73,
+            built_at: (0..5).map(|i| [0.1 * i as f64, -0.2, 1e-9]).collect(),
+            tree: Default::default(),
         });
         let snap = Snapshot {
             time: 0.125,

@@ -64,6 +64,23 @@ pub struct SelfGravity {
     pub zeta: Vec<f64>,
     /// E_pot = ½ Σ m_a φ_a of the last evaluation.
     pub e_pot: f64,
+    /// Block timesteps only: the positions the gravity tree was last built from (at the last
+    /// evaluation of all particles; empty: none). Substeps in between refit that tree, whose
+    /// structure depends on these positions alone, so a restart rebuilds the same tree from them.
+    pub built_at: Vec<Vec3>,
+    /// The tree of `built_at`, refitted at each partial evaluation (derived: not compared, not
+    /// dumped; rebuilt from `built_at` when absent).
+    pub tree: TreeCache,
+}
+
+/// A cache derived from other stored data: equal whatever it holds.
+#[derive(Clone, Debug, Default)]
+pub struct TreeCache(pub Option<Box<crate::neighbours::tree::Tree>>);
+
+impl PartialEq for TreeCache {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -182,6 +199,8 @@ impl Particles {
                 phi: z.clone(),
                 zeta: z.clone(),
                 e_pot: 0.0,
+                built_at: Vec::new(),
+                tree: TreeCache::default(),
             }),
             fixed: Vec::new(),
             boundary_frozen: false,
@@ -214,6 +233,8 @@ impl Particles {
                 phi: vec![0.0; n],
                 zeta: vec![0.0; n],
                 e_pot: 0.0,
+                built_at: Vec::new(),
+                tree: TreeCache::default(),
             });
         }
     }
