@@ -18,7 +18,8 @@
 //!   D = −η_O J − η_H J×B̂ + η_A (J×B̂)×B̂ per particle (`nonideal::terms`), with the heating
 //!   du_a/dt += (η_O|J_a|² + η_A|J_a×B̂_a|²)/ρ_a and the timesteps dt_O, dt_H, dt_A.
 //!   With STS/RKL2 the Ohmic and ambipolar parts are left out here (operator split, `nonideal::split`).
-//! The pair terms come from their modules: `sph::viscosity::pair_q`, `sph::conductivity::pair_du`,
+//! The pair terms come from their modules: `mhd::induction` (tension and ideal induction),
+//! `sph::viscosity::pair_q`, `sph::conductivity::pair_du`,
 //! `mhd::resistivity::pair_coefficient`, `nonideal::terms::pair_induction`, the kernel gradient
 //! from `Kernel::grad`.
 //! Each pair is evaluated from both sides (a gather loop), so the loop is parallel without
@@ -27,6 +28,7 @@ use crate::config::{Physics, Resistivity, TimestepParams, Viscosity};
 use crate::kernel::Kernel;
 use crate::mhd::borve::borve_taper;
 use crate::mhd::cleaning::{cleaning_speed, dpsi_dt};
+use crate::mhd::induction;
 use crate::mhd::resistivity::{pair_coefficient, tp13_alpha, ResSide};
 use crate::neighbours::{Domain, NeighbourList};
 use crate::nonideal::terms::{d_vector, heating, pair_induction, timesteps};
@@ -248,13 +250,10 @@ pub fn force<K: Kernel>(
                     }
                 }
                 if has_mhd {
-                    let ta = dot(pa.b, rhat) * fa_r2;
-                    let tb = dot(pb.b, rhat) * fb_r2;
-                    axpy(&mut acc, mb * ta, pa.b);
-                    axpy(&mut acc, mb * tb, pb.b);
+                    let (ta, tb) =
+                        induction::pair_tension(&mut acc, mb, (pa.b, fa_r2), (pb.b, fb_r2), rhat);
                     divb_sym += mb * (ta + tb);
-                    // Ideal induction term, a-kernel only.
-                    axpy(&mut db, -mb * ta, vab);
+                    induction::pair_induction(&mut db, mb, ta, vab);
                     // Artificial resistivity.
                     if !matches!(resist, Resistivity::None) {
                         let sa = ResSide {
