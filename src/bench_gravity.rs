@@ -20,6 +20,9 @@ pub struct Options {
     pub threads: Option<usize>,
     pub scaling: bool,
     pub reps: u64,
+    /// Condensed ρ ∝ r⁻² sphere instead of the uniform one.
+    pub r2: bool,
+    pub tune: bool,
 }
 
 fn pool(n: usize) -> anyhow::Result<rayon::ThreadPool> {
@@ -74,7 +77,9 @@ struct Timing {
     build: (f64, f64),
     grav: (f64, f64),
     nodes: f64,
+    local: f64,
     pairs: f64,
+    softened: f64,
 }
 
 fn time_gravity(
@@ -93,7 +98,9 @@ fn time_gravity(
         build: (tb.0 * 1e6 / n, tb.1 * 1e6 / n),
         grav: (tg.0 * 1e6 / n, tg.1 * 1e6 / n),
         nodes: f.node_interactions as f64 / n,
+        local: f.local_interactions as f64 / n,
         pairs: f.pair_interactions as f64 / n,
+        softened: f.softened_pairs as f64 / n,
     })
 }
 
@@ -113,9 +120,15 @@ pub fn gravity(o: Options) -> anyhow::Result<()> {
         ..Default::default()
     })
     .context("gravity parameters")?;
-    let (x, m, h) = sphere(n, false, 2026);
+    let (x, m, h) = sphere(n, o.r2, 2026);
+    let name = if o.r2 {
+        "condensed ρ ∝ r⁻² sphere (central contrast 1e6: r floored at 1e-3 for h)"
+    } else {
+        "uniform sphere"
+    };
     println!(
-        "gravity: uniform sphere, {n} particles, θ = {theta}, cubic softening, best of {} runs; load {}",
+        "gravity: {name}, {n} particles, θ = {theta}, cubic softening, walk {:?}, best of {} runs; load {}",
+        g.tuning(),
         o.reps,
         load()
     );
@@ -134,8 +147,8 @@ pub fn gravity(o: Options) -> anyhow::Result<()> {
         println!("bench tree_build_us_per_particle = {:.4}", t.build.0);
         println!("bench gravity_us_per_particle = {:.4}", t.grav.0);
         println!(
-            "cpu time per particle (all threads): build {:.4} µs, gravity {:.4} µs; interactions per particle: {:.0} nodes, {:.0} particles",
-            t.build.1, t.grav.1, t.nodes, t.pairs
+            "cpu time per particle (all threads): build {:.4} µs, gravity {:.4} µs; interactions per particle: {:.0} nodes (M2P) + {:.0} in the group expansion, {:.0} particles ({:.0} softened)",
+            t.build.1, t.grav.1, t.nodes, t.local, t.pairs, t.softened
         );
     }
     // Error on a fixed sample (every n/2000-th particle) against direct summation.
@@ -151,6 +164,12 @@ pub fn gravity(o: Options) -> anyhow::Result<()> {
         "relative force error on {} particles: 99th percentile {p99:.3e}, max {max:.3e}",
         sample.len()
     );
+    if o.tune {
+        tune(&x, &m, &h, &g, &sample, &dir.accel, threads[0], o.reps)?;
+    }
+    if o.r2 {
+        refit_vs_rebuild(&x, &m, &h, &g, &sample, threads[0], o.reps)?;
+    }
     if o.scaling {
         let k = threads[0];
         let ns = [10_000usize, 31_623, 100_000, 316_228, 1_000_000];
@@ -168,6 +187,122 @@ pub fn gravity(o: Options) -> anyhow::Result<()> {
         let e = slope(&pts);
         println!("bench gravity_cost_exponent = {e:.3}  (least-squares slope of ln T_gravity (cpu) vs ln N, N = 1e4…1e6)");
     }
+    Ok(())
+}
+
+/// Walk time (CPU, one pool of `k` threads) and error of each group size × expansion ratio λ.
+#[allow(clippy::too_many_arguments)]
+fn tune(
+    x: &[Vec3],
+    m: &[f64],
+    h: &[f64],
+    g: &Gravity,
+    sample: &[usize],
+    aref: &[Vec3],
+    k: usize,
+    reps: u64,
+) -> anyhow::Result<()> {
+    let tree = Tree::build(x, m, h, &open_domain())?;
+    let all: Vec<usize> = (0..x.len()).collect();
+    let n = x.len() as f64;
+    for group_size in [16, 32, 64] {
+        for taylor_ratio in [0.0, 0.5, 1.0, 2.0] {
+            let gt = g.clone().with_tuning(spmhd::gravity::WalkTuning {
+                group_size,
+                taylor_ratio,
+            })?;
+            let (t, f) =
+                pool(k)?.install(|| best(reps, || Ok(gt.accelerations(&tree, None, &all)?)))?;
+            let fs = gt.accelerations(&tree, None, sample)?;
+            let (rms, p99, _) = relative_errors(&fs.accel, aref);
+            println!(
+                "tune: group ≤ {group_size:2}, λ = {taylor_ratio:.1}: gravity {:.3} µs/particle cpu ({:.3} wall), rms {rms:.3e}, p99 {p99:.3e}; {:.0} M2P + {:.0} expansion nodes, {:.0} particles per particle",
+                t.1 * 1e6 / n,
+                t.0 * 1e6 / n,
+                f.node_interactions as f64 / n,
+                f.local_interactions as f64 / n,
+                f.pair_interactions as f64 / n
+            );
+        }
+    }
+    Ok(())
+}
+
+/// After a drift of 0.2 h per particle (random directions): refit the old tree or rebuild, time
+/// both and the walks on them, and the force error of each against direct summation.
+#[allow(clippy::too_many_arguments)]
+fn refit_vs_rebuild(
+    x: &[Vec3],
+    m: &[f64],
+    h: &[f64],
+    g: &Gravity,
+    sample: &[usize],
+    k: usize,
+    reps: u64,
+) -> anyhow::Result<()> {
+    let d = open_domain();
+    let n = x.len() as f64;
+    let mut s = 99;
+    let x2: Vec<Vec3> = x
+        .iter()
+        .zip(h)
+        .map(|(p, &hi)| {
+            let ct = 2.0 * uniform(&mut s) - 1.0;
+            let st = (1.0 - ct * ct).sqrt();
+            let ph = 2.0 * std::f64::consts::PI * uniform(&mut s);
+            let e = 0.2 * hi;
+            [
+                p[0] + e * st * ph.cos(),
+                p[1] + e * st * ph.sin(),
+                p[2] + e * ct,
+            ]
+        })
+        .collect();
+    let all: Vec<usize> = (0..x.len()).collect();
+    let p = pool(k)?;
+    let (t_build, rebuilt) = p.install(|| best(reps, || Ok(Tree::build(&x2, m, h, &d)?)))?;
+    let old = Tree::build(x, m, h, &d)?;
+    let (t_refit, refitted) = p.install(|| {
+        best(reps, || {
+            let mut t = old.clone();
+            t.refit(&x2, m, h)?;
+            Ok(t)
+        })
+    })?;
+    let (w_build, f_build) =
+        p.install(|| best(reps, || Ok(g.accelerations(&rebuilt, None, &all)?)))?;
+    let (w_refit, f_refit) =
+        p.install(|| best(reps, || Ok(g.accelerations(&refitted, None, &all)?)))?;
+    let dir = g.direct(&x2, m, h, &d, None, sample)?;
+    let pick = |f: &spmhd::gravity::GravityField| -> Vec<Vec3> {
+        sample.iter().map(|&i| f.accel[i]).collect()
+    };
+    let (rms_b, p99_b, _) = relative_errors(&pick(&f_build), &dir.accel);
+    let (rms_r, p99_r, _) = relative_errors(&pick(&f_refit), &dir.accel);
+    println!("after a drift of 0.2 h per particle, {k} thread(s) (refit time includes the clone of the tree it refits):");
+    println!(
+        "  rebuild: build {:.4} µs/particle cpu ({:.4} wall), walk {:.3} µs/particle cpu, rms {rms_b:.3e}, p99 {p99_b:.3e}, {:.0} M2P + {:.0} expansion nodes, {:.0} particles",
+        t_build.1 * 1e6 / n,
+        t_build.0 * 1e6 / n,
+        w_build.1 * 1e6 / n,
+        f_build.node_interactions as f64 / n,
+        f_build.local_interactions as f64 / n,
+        f_build.pair_interactions as f64 / n
+    );
+    println!(
+        "  refit:   refit {:.4} µs/particle cpu ({:.4} wall), walk {:.3} µs/particle cpu, rms {rms_r:.3e}, p99 {p99_r:.3e}, {:.0} M2P + {:.0} expansion nodes, {:.0} particles",
+        t_refit.1 * 1e6 / n,
+        t_refit.0 * 1e6 / n,
+        w_refit.1 * 1e6 / n,
+        f_refit.node_interactions as f64 / n,
+        f_refit.local_interactions as f64 / n,
+        f_refit.pair_interactions as f64 / n
+    );
+    println!(
+        "bench refit_over_build_time = {:.3}  (refit + walk over build + walk, cpu: {:.3})",
+        (t_refit.1 + w_refit.1) / (t_build.1 + w_build.1),
+        t_refit.1 / t_build.1
+    );
     Ok(())
 }
 
@@ -297,6 +432,16 @@ pub fn dispatch(args: &crate::run::BenchArgs) -> Option<anyhow::Result<()>> {
         threads: args.threads,
         scaling: args.scaling,
         reps: args.steps.clamp(1, 3),
+        r2: match args.profile.as_deref() {
+            None | Some("uniform") => false,
+            Some("r2") => true,
+            Some(p) => {
+                return Some(Err(anyhow::anyhow!(
+                    "--profile {p}: known profiles are uniform and r2"
+                )))
+            }
+        },
+        tune: args.tune,
     };
     match args.problem.as_str() {
         "gravity" => Some(gravity(o)),

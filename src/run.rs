@@ -44,6 +44,13 @@ pub struct BenchArgs {
     /// `gravity`: also time N = 1e4 … 1e6 and print the cost exponent.
     #[arg(long)]
     pub scaling: bool,
+    /// `gravity`: the density profile, `uniform` (default) or `r2` (ρ ∝ r⁻², 10⁶ central
+    /// contrast), the latter with the refit-versus-rebuild comparison after a drift.
+    #[arg(long)]
+    pub profile: Option<String>,
+    /// `gravity`: time and measure the error of the walk's group sizes and expansion ratios.
+    #[arg(long)]
+    pub tune: bool,
 }
 
 pub fn run(args: RunArgs) -> anyhow::Result<()> {

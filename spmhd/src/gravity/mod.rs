@@ -13,7 +13,8 @@
 //!   m_a with the b-side term, which is the same for equal masses;
 //! * **other pairs in opened leaves** — Newtonian, −m_b r_ab/|r_ab|³;
 //! * **far field** — monopole + traceless quadrupole of every node accepted by the opening
-//!   criterion (module [`walk`]), evaluated at each particle (no local Taylor expansion).
+//!   criterion (module [`walk`]): nodes much larger than the target group through one Taylor
+//!   expansion per group, the others evaluated at each particle.
 //!
 //! The potential per unit mass φ_a = Σ_{b near} m_b φ(r, h_a) + m_a φ̃(0)/h_a + far + Newtonian
 //! pairs uses h_a only (PM07: no need to symmetrise), and E_pot = ½ Σ_a m_a φ_a (collapse.md §3.6).
@@ -40,6 +41,7 @@ use crate::neighbours::Domain;
 use crate::vec3::Vec3;
 use rayon::prelude::*;
 pub use softening::{zeta, Softening, SofteningKernel};
+pub use walk::{WalkTuning, DEFAULT_TUNING};
 
 /// Phantom's default opening angle (`tree_accuracy`, `kdtree.F90:46`).
 pub const DEFAULT_THETA: f64 = 0.5;
@@ -82,10 +84,15 @@ pub struct GravityField {
     pub accel: Vec<Vec3>,
     /// Potential per unit mass φ_a (see the module docs).
     pub phi: Vec<f64>,
-    /// Node (multipole) interactions summed over the active particles.
+    /// Node (multipole) interactions evaluated at each particle, summed over the active particles.
     pub node_interactions: u64,
+    /// Nodes that entered a group's Taylor expansion, summed over the active particles of the
+    /// group (each is one M2L per group, not per particle).
+    pub local_interactions: u64,
     /// Particle-particle interactions (Newtonian and softened) summed over the active particles.
     pub pair_interactions: u64,
+    /// Of those, the pairs within the softening reach (the PM07 softened pairs).
+    pub softened_pairs: u64,
 }
 
 impl GravityField {
@@ -106,6 +113,7 @@ impl GravityField {
 pub struct Gravity {
     pub params: GravityParams,
     softening: Softening,
+    tuning: WalkTuning,
 }
 
 impl Gravity {
@@ -123,7 +131,29 @@ impl Gravity {
         Ok(Gravity {
             params,
             softening: Softening::for_kind(params.kernel),
+            tuning: DEFAULT_TUNING,
         })
+    }
+
+    /// The same solver with another walk tuning (group size, expansion ratio λ): for the
+    /// benchmark's tuning table and the tests that compare the choices.
+    pub fn with_tuning(mut self, tuning: WalkTuning) -> Result<Self> {
+        if tuning.group_size == 0 {
+            return Err(invalid("walk group size", 0, "must be ≥ 1"));
+        }
+        if !(tuning.taylor_ratio.is_finite() && tuning.taylor_ratio >= 0.0) {
+            return Err(invalid(
+                "walk taylor_ratio",
+                tuning.taylor_ratio,
+                "must be finite and ≥ 0",
+            ));
+        }
+        self.tuning = tuning;
+        Ok(self)
+    }
+
+    pub fn tuning(&self) -> WalkTuning {
+        self.tuning
     }
 
     pub fn softening(&self) -> &Softening {
@@ -154,7 +184,14 @@ impl Gravity {
         check_gradh(tree.len(), gradh)?;
         check_box(tree, self.softening.radius())?;
         let mut f = crate::with_kernel!(self.params.kernel, K, {
-            walk::walk::<K>(tree, &self.softening, self.params.theta, gradh, active)?
+            walk::walk::<K>(
+                tree,
+                &self.softening,
+                self.params.theta,
+                self.tuning,
+                gradh,
+                active,
+            )?
         });
         if self.params.g != 1.0 {
             let g = self.params.g;
@@ -206,7 +243,9 @@ impl Gravity {
             accel: out.iter().map(|o| o.0).collect(),
             phi: out.iter().map(|o| o.1).collect(),
             node_interactions: 0,
+            local_interactions: 0,
             pair_interactions: (targets.len() * x.len()) as u64,
+            softened_pairs: 0,
         })
     }
 }
@@ -281,21 +320,28 @@ pub fn pair<K: Kernel>(
         let ri = 1.0 / r;
         return (-mb * ri * ri * ri, -mb * ri);
     }
-    let side = |q: f64, h: f64, g: Option<(f64, f64)>| -> (f64, f64) {
-        if q < rk {
-            let (p, dp) = s.phi_dphi(q);
-            let mut f = dp / (h * h);
-            if let Some((z, om)) = g {
+    // ζ F term of one side (PM07 eq. 29), zero without the gradient-of-h terms.
+    let gradh_term = |q: f64, h: f64, g: Option<(f64, f64)>| -> f64 {
+        match g {
+            Some((z, om)) => {
                 let h2 = h * h;
-                f += z * K::CNORM / (h2 * h2) * K::dw(q) / om;
+                z * K::CNORM / (h2 * h2) * K::dw(q) / om
             }
-            (f, p / h)
-        } else {
-            (1.0 / r2, -1.0 / r)
+            None => 0.0,
         }
     };
-    let (fa, pa) = side(qa, ha, ga);
-    let (fb, _) = side(qb, hb, gb);
+    // Side a needs φ′ and φ; side b only φ′.
+    let (fa, pa) = if qa < rk {
+        let (p, dp) = s.phi_dphi(qa);
+        (dp / (ha * ha) + gradh_term(qa, ha, ga), p / ha)
+    } else {
+        (1.0 / r2, -1.0 / r)
+    };
+    let fb = if qb < rk {
+        s.dphi(qb) / (hb * hb) + gradh_term(qb, hb, gb)
+    } else {
+        1.0 / r2
+    };
     (-mb * 0.5 * (fa + fb) / r, mb * pa)
 }
 

@@ -82,14 +82,31 @@ impl SofteningKernel for Quintic {
     }
 }
 
+/// Most coefficients of a piece of φ̃ (the Wendland C4's degree-8 w gives degree 10, 11 terms).
+const MAX_COEF: usize = 12;
+
 /// One polynomial piece of the softened potential on [lo, hi):
-/// φ̃ = −c/q + Σ a_n qⁿ, φ̃′ = c/q² + Σ b_n qⁿ.
+/// φ̃ = −c/q + Σ a_n qⁿ, φ̃′ = c/q² + Σ b_n qⁿ. Coefficients in fixed arrays (no indirection in the
+/// pair loop), `np`/`nd` of them used.
 #[derive(Clone, Debug)]
 struct Piece {
     hi: f64,
     c: f64,
-    phi: Vec<f64>,
-    dphi: Vec<f64>,
+    np: usize,
+    nd: usize,
+    phi: [f64; MAX_COEF],
+    dphi: [f64; MAX_COEF],
+}
+
+impl Piece {
+    #[inline(always)]
+    fn phi(&self) -> &[f64] {
+        &self.phi[..self.np]
+    }
+    #[inline(always)]
+    fn dphi(&self) -> &[f64] {
+        &self.dphi[..self.nd]
+    }
 }
 
 /// The softened potential φ̃(q) and its derivatives for one kernel (PM07 §2), h = 1 units.
@@ -111,7 +128,7 @@ impl Softening {
         let pieces = K::pieces();
         let four_pi_c = 4.0 * PI * K::CNORM;
         // Enclosed mass m(q) = 4π C A_k(q) + c_k on piece k, A_k = ∫ s² w_k ds (no constant term).
-        let mut out: Vec<Piece> = Vec::with_capacity(pieces.len());
+        let mut out: Vec<(f64, f64, Vec<f64>, Vec<f64>)> = Vec::with_capacity(pieces.len());
         let mut m_lo = 0.0;
         for (lo, hi, w) in &pieces {
             // A_k coefficients: power n+3 gets a_n/(n+3).
@@ -130,27 +147,41 @@ impl Softening {
                 phi[n + 2] = four_pi_c * an / ((nf + 3.0) * (nf + 2.0));
             }
             m_lo = four_pi_c * horner(&a, *hi) + c;
-            out.push(Piece {
-                hi: *hi,
-                c,
-                phi,
-                dphi,
-            });
+            out.push((*hi, c, phi, dphi));
         }
         // Potential constants from the outside in: φ̃(R) = −1/R, then continuity at each break.
         let mut target = -1.0 / K::RADIUS;
-        for p in out.iter_mut().rev() {
-            let at = horner(&p.phi, p.hi) - p.c / p.hi;
-            p.phi[0] += target - at;
+        for (hi, c, phi, _) in out.iter_mut().rev() {
+            let at = horner(phi, *hi) - *c / *hi;
+            phi[0] += target - at;
             let lo_of_piece = pieces
                 .iter()
-                .find(|(_, hi, _)| *hi == p.hi)
+                .find(|(_, h, _)| h == hi)
                 .map(|(lo, _, _)| *lo)
                 .unwrap_or(0.0);
             if lo_of_piece > 0.0 {
-                target = horner(&p.phi, lo_of_piece) - p.c / lo_of_piece;
+                target = horner(phi, lo_of_piece) - *c / lo_of_piece;
             }
         }
+        let out: Vec<Piece> = out
+            .into_iter()
+            .map(|(hi, c, phi, dphi)| {
+                // Invariant of the three kernels (each is integrated by the Poisson tests).
+                assert!(phi.len() <= MAX_COEF && dphi.len() <= MAX_COEF);
+                let mut p = [0.0; MAX_COEF];
+                let mut d = [0.0; MAX_COEF];
+                p[..phi.len()].copy_from_slice(&phi);
+                d[..dphi.len()].copy_from_slice(&dphi);
+                Piece {
+                    hi,
+                    c,
+                    np: phi.len(),
+                    nd: dphi.len(),
+                    phi: p,
+                    dphi: d,
+                }
+            })
+            .collect();
         let phi0 = out[0].phi[0];
         Softening {
             radius: K::RADIUS,
@@ -197,13 +228,27 @@ impl Softening {
         }
         let p = self.piece(q);
         if p.c == 0.0 {
-            (horner(&p.phi, q), horner(&p.dphi, q))
+            (horner(p.phi(), q), horner(p.dphi(), q))
         } else {
             let qi = 1.0 / q;
             (
-                horner(&p.phi, q) - p.c * qi,
-                horner(&p.dphi, q) + p.c * qi * qi,
+                horner(p.phi(), q) - p.c * qi,
+                horner(p.dphi(), q) + p.c * qi * qi,
             )
+        }
+    }
+
+    /// φ̃′(q) alone (the far side of a pair needs no potential); 1/q² for q ≥ R.
+    #[inline]
+    pub fn dphi(&self, q: f64) -> f64 {
+        if q >= self.radius {
+            return 1.0 / (q * q);
+        }
+        let p = self.piece(q);
+        if p.c == 0.0 {
+            horner(p.dphi(), q)
+        } else {
+            horner(p.dphi(), q) + p.c / (q * q)
         }
     }
 
@@ -221,7 +266,7 @@ impl Softening {
     /// for tests and documentation.
     pub fn phi_coefficients(&self, q: f64) -> (f64, Vec<f64>) {
         let p = self.piece(q);
-        (-p.c, p.phi.clone())
+        (-p.c, p.phi().to_vec())
     }
 }
 

@@ -530,3 +530,74 @@ fn bad_parameters_are_named() {
     assert!((t - 0.25 * (0.04f64 / 5.0).sqrt()).abs() < 1e-16);
     assert_eq!(force_timestep(0.1, [0.0; 3], C_FORCE), f64::INFINITY);
 }
+
+/// The group expansion (walk::Local) against the exact monopole + quadrupole field it expands:
+/// a cluster of 50 point masses (radius 0.1) seen from a centre at distance 1, evaluated at
+/// offsets δ = 0.1 and 0.05. The monopole is expanded to second order in δ and the quadrupole to
+/// first, so the error falls as δ³ (monopole) and δ² (quadrupole, smaller by (s/r)²); the measured
+/// order between the two offsets must be ≥ 2.5, and the error at δ = 0.1 below (δ/r)³ = 1e-3 of
+/// |a|. The potential is expanded one order further (tol 1e-4 relative, order ≥ 2.5 as well: its
+/// quadrupole part stops at δ³).
+#[test]
+fn group_expansion_converges_at_third_order() {
+    let mut s = 21;
+    let n = 50;
+    let xs: Vec<Vec3> = (0..n)
+        .map(|_| {
+            [
+                0.1 * (2.0 * uniform(&mut s) - 1.0),
+                0.1 * (2.0 * uniform(&mut s) - 1.0),
+                0.1 * (2.0 * uniform(&mut s) - 1.0),
+            ]
+        })
+        .collect();
+    let ms: Vec<f64> = (0..n).map(|_| 0.5 + uniform(&mut s)).collect();
+    let d = open();
+    let tree = Tree::build(&xs, &ms, &vec![0.01; n], &d).unwrap();
+    let root = tree.nodes[0];
+    // Exact M2P of the node's monopole + quadrupole at a point.
+    let m2p = |p: Vec3| -> (Vec3, f64) {
+        let dd = vec3::sub(p, root.com);
+        let r2 = vec3::norm2(dd);
+        let r = r2.sqrt();
+        let q = root.quad;
+        let qd = [
+            q[0] * dd[0] + q[1] * dd[1] + q[2] * dd[2],
+            q[1] * dd[0] + q[3] * dd[1] + q[4] * dd[2],
+            q[2] * dd[0] + q[4] * dd[1] + q[5] * dd[2],
+        ];
+        let p = vec3::dot(dd, qd);
+        let r5 = r.powi(5);
+        let mut a = vec3::scale(dd, -root.mass / (r * r2) - 2.5 * p / (r5 * r2));
+        vec3::axpy(&mut a, 1.0 / r5, qd);
+        (a, -root.mass / r - 0.5 * p / r5)
+    };
+    let c = vec3::add(root.com, [0.6, -0.48, 0.64]); // |c − x_S| = 1
+    let mut local = walk::Local::default();
+    local.add(vec3::sub(c, root.com), root.mass, &root.quad);
+    let (a0, _) = m2p(c);
+    let mut worst = [0.0f64; 2];
+    let mut worst_phi = [0.0f64; 2];
+    for (i, eps) in [0.1, 0.05].into_iter().enumerate() {
+        for k in 0..20 {
+            let ct = 2.0 * uniform(&mut s) - 1.0;
+            let st = (1.0 - ct * ct).sqrt();
+            let ph = 2.0 * PI * k as f64 / 20.0;
+            let dl = [eps * st * ph.cos(), eps * st * ph.sin(), eps * ct];
+            let (ae, pe) = m2p(vec3::add(c, dl));
+            let (al, pl) = local.eval(dl);
+            let e = (vec3::norm2(vec3::sub(al, ae)) / vec3::norm2(a0)).sqrt();
+            worst[i] = worst[i].max(e);
+            worst_phi[i] = worst_phi[i].max((pl - pe).abs() / pe.abs());
+        }
+    }
+    let order = (worst[0] / worst[1]).log2();
+    let order_phi = (worst_phi[0] / worst_phi[1]).log2();
+    eprintln!(
+        "group expansion: max |δa|/|a| = {:.2e} (δ = 0.1, tol 1e-3), {:.2e} (δ = 0.05); order {order:.2} \
+         (tol ≥ 2.5); potential {:.2e} (tol 1e-4), {:.2e}, order {order_phi:.2} (tol ≥ 2.5)",
+        worst[0], worst[1], worst_phi[0], worst_phi[1]
+    );
+    assert!(worst[0] < 1e-3 && order >= 2.5);
+    assert!(worst_phi[0] < 1e-4 && order_phi >= 2.5);
+}

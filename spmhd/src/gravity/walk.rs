@@ -1,7 +1,8 @@
-//! The tree walk: one walk per group of particles, per-particle evaluation.
+//! The tree walk: one walk per group of particles; far nodes through a group expansion or per
+//! particle, near particles exactly.
 //!
-//! For a target group A (the largest node with ≤ [`GROUP_SIZE`] particles) the walk starts at
-//! the root. A node S is **accepted** (its multipole used whole) when both
+//! For a target group A (the largest node with ≤ [`WalkTuning::group_size`] particles) the walk
+//! starts at the root. A node S is **accepted** (its multipole used whole) when both
 //!
 //! 1. θ² r² > (s_A + s_S)², r the distance between the centres of mass of A and S — Phantom's
 //!    criterion with θ = `tree_accuracy` (`kdtree.F90:1673-1675`, collapse.md §3.2). Since
@@ -11,64 +12,260 @@
 //!    softening reach is ever approximated, so every softened pair (every SPH neighbour) is
 //!    computed directly (the purpose of Phantom's second condition).
 //!
-//! Otherwise a leaf S goes to A's direct list and an internal S is opened. The accepted nodes are
-//! evaluated at each particle of A with the monopole and traceless quadrupole (M2P):
-//! φ = −M/r − (d·Q·d)/(2r⁵), a = −M d/r³ + Q·d/r⁵ − (5/2)(d·Q·d) d/r⁷, d = x_a − x_c,S, so the
-//! truncation error per node is the octupole term, O((s_S/|d|)³) relative to M/|d|². Phantom instead
-//! sums the nodes into a second-order Taylor expansion about A's centre (dual walk), which adds an
-//! O((s_A/r)³) error (RMS 2.2e-3 at θ = 0.5 in the spec's re-implementation, collapse.md §3.7);
-//! evaluating per particle costs one multipole evaluation per particle instead of per leaf and
-//! removes that term.
+//! Otherwise a leaf S goes to A's direct list and an internal S is opened.
+//!
+//! **Accepted nodes much larger than A** (s_A ≤ λ s_S, λ = [`WalkTuning::taylor_ratio`]) are
+//! summed once per group into a local Taylor expansion of the field about A's centre of mass c
+//! (the idea of Phantom's `compute_fnode`, collapse.md §3.2; own derivation): with D = c − x_c,S,
+//! r = |D| and the node's monopole M and traceless quadrupole Q,
+//!
+//! * a(D) = −M D/r³ + Q·D/r⁵ − (5/2)(D·Q·D) D/r⁷ and φ(D) = −M/r − (D·Q·D)/(2r⁵);
+//! * J_ij = ∂a_i/∂D_j = −M(δ_ij/r³ − 3D_iD_j/r⁵) + Q_ij/r⁵ − 5[(QD)_iD_j + (QD)_jD_i]/r⁷
+//!   − (5/2)(D·Q·D)δ_ij/r⁷ + (35/2)(D·Q·D)D_iD_j/r⁹;
+//! * H_ijk = ∂²a_i/∂D_j∂D_k = 3M(δ_ijD_k + δ_ikD_j + δ_jkD_i)/r⁵ − 15M D_iD_jD_k/r⁷ (monopole
+//!   only);
+//!
+//! and each particle at x_a = c + δ gets a = a₀ + J δ + ½ H:δδ, φ = φ₀ − a₀·δ − ½ δ·J·δ
+//! − ⅙ H⋮δδδ. The truncation is O((s_A/r)³) of the node's monopole force for the monopole and
+//! O((s_S/r)²(s_A/r)²) for the quadrupole's missing second derivatives; restricting the expansion
+//! to nodes with s_A ≤ λ s_S keeps it at most λ³ of the node's own octupole error (s_S/r)³.
+//! Phantom expands *every* accepted node this way (RMS 2.2e-3 at θ = 0.5 in the spec's
+//! re-implementation, collapse.md §3.7); the nodes near A — of a size comparable to A's — are
+//! instead evaluated at each particle with the monopole and quadrupole (M2P) as above, at d =
+//! x_a − x_c,S.
+//!
+//! **Direct particles** are split by the box test of condition 2: leaves whose box is farther
+//! from A's box than R max(h_max,A, h_max,S) hold only Newtonian partners (−m_b r_ab/|r_ab|³, a
+//! vectorised loop); the others' particles are tested pair by pair and the ones within R max(h_a,
+//! h_b) get the softened PM07 pair of [`super::pair`].
 //!
 //! Periodic boxes: every separation — particle–node and particle–particle — is taken at its
 //! per-axis minimum image (Phantom images a node once relative to A's centre of mass; per particle
 //! is the same except for groups that straddle the box edge, which a median split can produce when
-//! a clump is cut by the wrap). No Ewald sum.
+//! a clump is cut by the wrap). The group expansion is not used in periodic boxes (one image per
+//! group would differ from the per-particle image near L/2). No Ewald sum.
 use super::{pair, GradH, GravityField, Softening};
 use crate::error::{invalid, Result};
 use crate::kernel::Kernel;
-use crate::neighbours::tree::Tree;
+use crate::neighbours::tree::{Node, Tree};
 use crate::vec3::{self, Vec3};
 use rayon::prelude::*;
 
-/// Per-thread scratch: the walk stack, the accepted nodes and the direct particles of one group.
+/// The walk's tuning: group size and which accepted nodes go to the group expansion.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WalkTuning {
+    /// Particles sharing one walk: the largest nodes with at most this many particles.
+    pub group_size: usize,
+    /// λ: an accepted node S enters the group's Taylor expansion when s_A ≤ λ s_S (0: never,
+    /// every node is evaluated per particle, as before issue 11's speed work).
+    pub taylor_ratio: f64,
+}
+
+/// Measured at N = 10⁵, θ = 0.5 (`nimhd bench gravity --tune`, BENCHMARKS.md): see there for the
+/// error and time of each choice.
+pub const DEFAULT_TUNING: WalkTuning = WalkTuning {
+    group_size: 32,
+    taylor_ratio: 1.0,
+};
+
+impl Default for WalkTuning {
+    fn default() -> Self {
+        DEFAULT_TUNING
+    }
+}
+
+/// Interaction lists are padded to a multiple of this with massless entries, and the sums kept in
+/// as many independent lanes, so that the loops vectorise (one lane per SIMD slot) without
+/// reassociating any single sum.
+const LANES: usize = 4;
+
+/// Offset of a padding entry from every target (massless, so it contributes exactly 0; finite so
+/// that no lane computes inf·0).
+const FAR: f64 = 1e30;
+
+/// Accepted nodes evaluated per particle (structure of arrays, images already applied).
+#[derive(Default)]
+struct NodeList {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    m: Vec<f64>,
+    q: [Vec<f64>; 6],
+}
+
+impl NodeList {
+    fn clear(&mut self) {
+        for v in [&mut self.x, &mut self.y, &mut self.z, &mut self.m] {
+            v.clear();
+        }
+        for v in self.q.iter_mut() {
+            v.clear();
+        }
+    }
+    #[inline]
+    fn push(&mut self, c: Vec3, m: f64, q: &[f64; 6]) {
+        self.x.push(c[0]);
+        self.y.push(c[1]);
+        self.z.push(c[2]);
+        self.m.push(m);
+        for k in 0..6 {
+            self.q[k].push(q[k]);
+        }
+    }
+    fn pad(&mut self) {
+        while self.m.len() % LANES != 0 {
+            self.push([FAR; 3], 0.0, &[0.0; 6]);
+        }
+    }
+}
+
+/// Direct particles (structure of arrays, images relative to the group's centre applied).
+#[derive(Default)]
+struct PartList {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    z: Vec<f64>,
+    m: Vec<f64>,
+    h: Vec<f64>,
+    /// Tree position (u32::MAX for padding).
+    k: Vec<u32>,
+}
+
+impl PartList {
+    fn clear(&mut self) {
+        for v in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.z,
+            &mut self.m,
+            &mut self.h,
+        ] {
+            v.clear();
+        }
+        self.k.clear();
+    }
+    #[inline]
+    fn push(&mut self, p: Vec3, m: f64, h: f64, k: u32) {
+        self.x.push(p[0]);
+        self.y.push(p[1]);
+        self.z.push(p[2]);
+        self.m.push(m);
+        self.h.push(h);
+        self.k.push(k);
+    }
+    fn pad(&mut self) {
+        while self.m.len() % LANES != 0 {
+            self.push([FAR; 3], 0.0, f64::MIN_POSITIVE, u32::MAX);
+        }
+    }
+}
+
+/// The local (Taylor) expansion of the far field about a group's centre (module docs).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Local {
+    pub phi: f64,
+    pub a: Vec3,
+    /// ∂a_i/∂x_j: xx, xy, xz, yy, yz, zz.
+    pub j: [f64; 6],
+    /// ∂²a_i/∂x_j∂x_k: xxx, xxy, xxz, xyy, xyz, xzz, yyy, yyz, yzz, zzz.
+    pub h: [f64; 10],
+}
+
+impl Local {
+    /// Add a node of mass `m` and traceless quadrupole `q` at D = c − x_S from the centre.
+    #[inline]
+    pub fn add(&mut self, d: Vec3, m: f64, q: &[f64; 6]) {
+        let r2 = vec3::norm2(d);
+        let ri = 1.0 / r2.sqrt();
+        let ri2 = ri * ri;
+        let r3 = ri * ri2;
+        let r5 = r3 * ri2;
+        let r7 = r5 * ri2;
+        let r9 = r7 * ri2;
+        let [x, y, z] = d;
+        // Monopole.
+        self.phi -= m * ri;
+        let mr3 = m * r3;
+        self.a[0] -= mr3 * x;
+        self.a[1] -= mr3 * y;
+        self.a[2] -= mr3 * z;
+        let t = 3.0 * m * r5;
+        self.j[0] += t * x * x - mr3;
+        self.j[1] += t * x * y;
+        self.j[2] += t * x * z;
+        self.j[3] += t * y * y - mr3;
+        self.j[4] += t * y * z;
+        self.j[5] += t * z * z - mr3;
+        let (v, u) = (t, 15.0 * m * r7);
+        self.h[0] += 3.0 * v * x - u * x * x * x;
+        self.h[1] += v * y - u * x * x * y;
+        self.h[2] += v * z - u * x * x * z;
+        self.h[3] += v * x - u * x * y * y;
+        self.h[4] += -u * x * y * z;
+        self.h[5] += v * x - u * x * z * z;
+        self.h[6] += 3.0 * v * y - u * y * y * y;
+        self.h[7] += v * z - u * y * y * z;
+        self.h[8] += v * y - u * y * z * z;
+        self.h[9] += 3.0 * v * z - u * z * z * z;
+        // Quadrupole.
+        let qx = q[0] * x + q[1] * y + q[2] * z;
+        let qy = q[1] * x + q[3] * y + q[4] * z;
+        let qz = q[2] * x + q[4] * y + q[5] * z;
+        let p = x * qx + y * qy + z * qz;
+        self.phi -= 0.5 * p * r5;
+        let c = 2.5 * p * r7;
+        self.a[0] += qx * r5 - c * x;
+        self.a[1] += qy * r5 - c * y;
+        self.a[2] += qz * r5 - c * z;
+        let (f, e) = (5.0 * r7, 17.5 * p * r9);
+        self.j[0] += q[0] * r5 - f * 2.0 * qx * x - c + e * x * x;
+        self.j[1] += q[1] * r5 - f * (qx * y + qy * x) + e * x * y;
+        self.j[2] += q[2] * r5 - f * (qx * z + qz * x) + e * x * z;
+        self.j[3] += q[3] * r5 - f * 2.0 * qy * y - c + e * y * y;
+        self.j[4] += q[4] * r5 - f * (qy * z + qz * y) + e * y * z;
+        self.j[5] += q[5] * r5 - f * 2.0 * qz * z - c + e * z * z;
+    }
+
+    /// Field and potential at c + δ.
+    #[inline]
+    pub fn eval(&self, dl: Vec3) -> (Vec3, f64) {
+        let [x, y, z] = dl;
+        let (j, h) = (&self.j, &self.h);
+        let jd = [
+            j[0] * x + j[1] * y + j[2] * z,
+            j[1] * x + j[3] * y + j[4] * z,
+            j[2] * x + j[4] * y + j[5] * z,
+        ];
+        let (xx, yy, zz, xy, xz, yz) = (x * x, y * y, z * z, x * y, x * z, y * z);
+        let t = [
+            0.5 * (h[0] * xx + h[3] * yy + h[5] * zz) + h[1] * xy + h[2] * xz + h[4] * yz,
+            0.5 * (h[1] * xx + h[6] * yy + h[8] * zz) + h[3] * xy + h[4] * xz + h[7] * yz,
+            0.5 * (h[2] * xx + h[7] * yy + h[9] * zz) + h[4] * xy + h[5] * xz + h[8] * yz,
+        ];
+        let a = [
+            self.a[0] + jd[0] + t[0],
+            self.a[1] + jd[1] + t[1],
+            self.a[2] + jd[2] + t[2],
+        ];
+        let phi =
+            self.phi - vec3::dot(self.a, dl) - 0.5 * vec3::dot(jd, dl) - vec3::dot(t, dl) / 3.0;
+        (a, phi)
+    }
+}
+
+/// Per-thread scratch of one group's walk (reused: no allocation per group once warm).
 #[derive(Default)]
 struct Scratch {
     stack: Vec<u32>,
-    // Accepted nodes (structure of arrays, images already applied).
-    fx: Vec<f64>,
-    fy: Vec<f64>,
-    fz: Vec<f64>,
-    fm: Vec<f64>,
-    fq: [Vec<f64>; 6],
-    // Direct particles.
-    px: Vec<f64>,
-    py: Vec<f64>,
-    pz: Vec<f64>,
-    pm: Vec<f64>,
-    pk: Vec<u32>,
-    /// Direct particles that may lie within a softening reach of the group (indices into p*).
-    close: Vec<(u32, u32)>,
-    near_leaves: Vec<u32>,
-}
-
-impl Scratch {
-    fn clear(&mut self) {
-        self.fx.clear();
-        self.fy.clear();
-        self.fz.clear();
-        self.fm.clear();
-        for q in self.fq.iter_mut() {
-            q.clear();
-        }
-        self.px.clear();
-        self.py.clear();
-        self.pz.clear();
-        self.pm.clear();
-        self.pk.clear();
-        self.close.clear();
-        self.near_leaves.clear();
-    }
+    far: NodeList,
+    leaves: Vec<u32>,
+    /// Particles of leaves within the softening reach of the group's box.
+    close: PartList,
+    /// Particles that are Newtonian for every target of the group.
+    newton: PartList,
+    /// Per target: r² to each close particle, and the close particles within reach.
+    r2: Vec<f64>,
+    inside: Vec<u32>,
 }
 
 /// Per-axis minimum image of one separation component (periodic axes have `l` > 0).
@@ -87,148 +284,541 @@ fn wrap1<const P: bool>(d: f64, l: f64) -> f64 {
     }
 }
 
-/// Interaction lists are padded to a multiple of this with massless entries far away, and the
-/// sums kept in as many independent lanes, so that the loops vectorise (one lane per SIMD slot)
-/// without reassociating any single sum.
-const LANES: usize = 4;
-
-/// Particles sharing one walk: the largest nodes with at most this many particles. Larger groups
-/// walk less per particle but see more direct particles (the near region grows with the group)
-/// and, through s_A in the criterion, open more nodes (more accurate). Measured at N = 10⁵,
-/// θ = 0.5 (`nimhd bench gravity`, CPU time on a loaded machine): groups of ≤ 10 (leaves)
-/// 14.5 µs/particle, RMS error 1.11e-3; ≤ 16: 12.3–13.4 µs, 8.5e-4; ≤ 32: 15.1–18.7 µs, 6.8e-4.
-const GROUP_SIZE: usize = 16;
-
-/// A position so far away that a massless padding entry contributes exactly 0.
-const FAR: f64 = 1e100;
-
-/// Sum of a padded slice in LANES independent partial sums (vectorises; fixed order).
 #[inline(always)]
-fn lane_sum(v: &[f64]) -> f64 {
-    let mut acc = [0.0f64; LANES];
-    for c in v.chunks_exact(LANES) {
+fn nearest<const P: bool>(d: Vec3, l: Vec3) -> Vec3 {
+    [
+        wrap1::<P>(d[0], l[0]),
+        wrap1::<P>(d[1], l[1]),
+        wrap1::<P>(d[2], l[2]),
+    ]
+}
+
+/// Squared distance between two node boxes (per-axis minimum image when P).
+#[inline(always)]
+fn box_box2<const P: bool>(a: &Node, b: &Node, l: Vec3) -> f64 {
+    let mut s = 0.0;
+    for k in 0..3 {
+        let d = wrap1::<P>(0.5 * (a.lo[k] + a.hi[k]) - 0.5 * (b.lo[k] + b.hi[k]), l[k]);
+        let e = (d.abs() - 0.5 * (a.hi[k] - a.lo[k]) - 0.5 * (b.hi[k] - b.lo[k])).max(0.0);
+        s += e * e;
+    }
+    s
+}
+
+/// Sum of LANES partial sums.
+#[inline(always)]
+fn hsum(v: [f64; LANES]) -> f64 {
+    (v[0] + v[1]) + (v[2] + v[3])
+}
+
+/// Far field (M2P) of the per-particle node list at the point x: (a, φ).
+#[inline(always)]
+fn far_field<const P: bool>(f: &NodeList, x: Vec3, l: Vec3) -> (Vec3, f64) {
+    let n = f.m.len();
+    debug_assert_eq!(n % LANES, 0);
+    let (fx, fy, fz, fm) = (&f.x[..n], &f.y[..n], &f.z[..n], &f.m[..n]);
+    let (q0, q1, q2) = (&f.q[0][..n], &f.q[1][..n], &f.q[2][..n]);
+    let (q3, q4, q5) = (&f.q[3][..n], &f.q[4][..n], &f.q[5][..n]);
+    let mut ax = [0.0; LANES];
+    let mut ay = [0.0; LANES];
+    let mut az = [0.0; LANES];
+    let mut ap = [0.0; LANES];
+    for c in (0..n).step_by(LANES) {
         for k in 0..LANES {
-            acc[k] += c[k];
+            let j = c + k;
+            let dx = wrap1::<P>(x[0] - fx[j], l[0]);
+            let dy = wrap1::<P>(x[1] - fy[j], l[1]);
+            let dz = wrap1::<P>(x[2] - fz[j], l[2]);
+            let r2 = dx * dx + dy * dy + dz * dz;
+            let ri = 1.0 / r2.sqrt();
+            let ri2 = ri * ri;
+            let mr3 = fm[j] * ri * ri2;
+            let qx = q0[j] * dx + q1[j] * dy + q2[j] * dz;
+            let qy = q1[j] * dx + q3[j] * dy + q4[j] * dz;
+            let qz = q2[j] * dx + q4[j] * dy + q5[j] * dz;
+            let dqd = dx * qx + dy * qy + dz * qz;
+            let r5 = ri2 * ri2 * ri;
+            let tt = mr3 + 2.5 * dqd * r5 * ri2;
+            ax[k] += qx * r5 - tt * dx;
+            ay[k] += qy * r5 - tt * dy;
+            az[k] += qz * r5 - tt * dz;
+            ap[k] -= fm[j] * ri + 0.5 * dqd * r5;
         }
     }
-    acc.iter().sum()
+    ([hsum(ax), hsum(ay), hsum(az)], hsum(ap))
 }
 
-/// Far field (M2P) of the accepted nodes at the point (x, y, z): (a, φ). With `P`, each
-/// separation is taken at its minimum image (box sides `l`, 0 on open axes). The terms are
-/// written to `t` first (a loop without a reduction, which the compiler vectorises) and summed.
+/// Newtonian field of particles none of which is within a softening reach of x: (a, φ).
 #[inline(always)]
-fn far_field<const P: bool>(
-    s: &Scratch,
-    t: &mut [Vec<f64>; 4],
-    x: f64,
-    y: f64,
-    z: f64,
+fn newton<const P: bool>(p: &PartList, x: Vec3, l: Vec3) -> (Vec3, f64) {
+    let n = p.m.len();
+    debug_assert_eq!(n % LANES, 0);
+    let (px, py, pz, pm) = (&p.x[..n], &p.y[..n], &p.z[..n], &p.m[..n]);
+    let mut ax = [0.0; LANES];
+    let mut ay = [0.0; LANES];
+    let mut az = [0.0; LANES];
+    let mut ap = [0.0; LANES];
+    for c in (0..n).step_by(LANES) {
+        for k in 0..LANES {
+            let j = c + k;
+            let dx = wrap1::<P>(x[0] - px[j], l[0]);
+            let dy = wrap1::<P>(x[1] - py[j], l[1]);
+            let dz = wrap1::<P>(x[2] - pz[j], l[2]);
+            let r2 = dx * dx + dy * dy + dz * dz;
+            let ri = 1.0 / r2.sqrt();
+            let mri = pm[j] * ri;
+            let mr3 = mri * ri * ri;
+            ax[k] -= mr3 * dx;
+            ay[k] -= mr3 * dy;
+            az[k] -= mr3 * dz;
+            ap[k] -= mri;
+        }
+    }
+    ([hsum(ax), hsum(ay), hsum(az)], hsum(ap))
+}
+
+/// Newtonian field of the close particles outside the softening reach of the target (x, h_a),
+/// r² of every close particle into `r2` (the softened ones are done afterwards).
+#[inline(always)]
+fn close_newton<const P: bool>(
+    p: &PartList,
+    r2o: &mut [f64],
+    x: Vec3,
+    ha: f64,
+    rk: f64,
     l: Vec3,
 ) -> (Vec3, f64) {
-    let n = s.fm.len();
+    let n = p.m.len();
     debug_assert_eq!(n % LANES, 0);
-    let (fx, fy, fz, fm) = (&s.fx[..n], &s.fy[..n], &s.fz[..n], &s.fm[..n]);
-    let (q0, q1, q2) = (&s.fq[0][..n], &s.fq[1][..n], &s.fq[2][..n]);
-    let (q3, q4, q5) = (&s.fq[3][..n], &s.fq[4][..n], &s.fq[5][..n]);
-    for v in t.iter_mut() {
-        v.resize(n, 0.0);
+    let (px, py, pz, pm, ph) = (&p.x[..n], &p.y[..n], &p.z[..n], &p.m[..n], &p.h[..n]);
+    let r2o = &mut r2o[..n];
+    let rk2 = rk * rk;
+    let mut ax = [0.0; LANES];
+    let mut ay = [0.0; LANES];
+    let mut az = [0.0; LANES];
+    let mut ap = [0.0; LANES];
+    for c in (0..n).step_by(LANES) {
+        for k in 0..LANES {
+            let j = c + k;
+            let dx = wrap1::<P>(x[0] - px[j], l[0]);
+            let dy = wrap1::<P>(x[1] - py[j], l[1]);
+            let dz = wrap1::<P>(x[2] - pz[j], l[2]);
+            let r2 = dx * dx + dy * dy + dz * dz;
+            r2o[j] = r2;
+            let hm = ha.max(ph[j]);
+            let outside = r2 >= rk2 * hm * hm;
+            // Lanes within reach (r = 0 among them) are masked, not multiplied, so no inf·0.
+            let ri = if outside { 1.0 / r2.sqrt() } else { 0.0 };
+            let mri = pm[j] * ri;
+            let mr3 = mri * ri * ri;
+            ax[k] -= mr3 * dx;
+            ay[k] -= mr3 * dy;
+            az[k] -= mr3 * dz;
+            ap[k] -= mri;
+        }
     }
-    let [tx, ty, tz, tp] = t;
-    let (tx, ty, tz, tp) = (&mut tx[..n], &mut ty[..n], &mut tz[..n], &mut tp[..n]);
-    for j in 0..n {
-        let dx = wrap1::<P>(x - fx[j], l[0]);
-        let dy = wrap1::<P>(y - fy[j], l[1]);
-        let dz = wrap1::<P>(z - fz[j], l[2]);
-        let r2 = dx * dx + dy * dy + dz * dz;
-        let ri = 1.0 / r2.sqrt();
-        let ri2 = ri * ri;
-        let mr3 = fm[j] * ri * ri2;
-        let qx = q0[j] * dx + q1[j] * dy + q2[j] * dz;
-        let qy = q1[j] * dx + q3[j] * dy + q4[j] * dz;
-        let qz = q2[j] * dx + q4[j] * dy + q5[j] * dz;
-        let dqd = dx * qx + dy * qy + dz * qz;
-        let r5 = ri2 * ri2 * ri;
-        let tt = mr3 + 2.5 * dqd * r5 * ri2;
-        tx[j] = qx * r5 - tt * dx;
-        ty[j] = qy * r5 - tt * dy;
-        tz[j] = qz * r5 - tt * dz;
-        tp[j] = -(fm[j] * ri + 0.5 * dqd * r5);
-    }
-    ([lane_sum(tx), lane_sum(ty), lane_sum(tz)], lane_sum(tp))
+    ([hsum(ax), hsum(ay), hsum(az)], hsum(ap))
 }
 
-/// Newtonian field of all direct particles at (x, y, z), skipping r = 0: (a, φ).
+/// The three vectorised sums for one target, generic body.
+#[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn near_newton<const P: bool>(
-    s: &Scratch,
-    t: &mut [Vec<f64>; 4],
-    x: f64,
-    y: f64,
-    z: f64,
+fn fields<const P: bool>(
+    far: &NodeList,
+    nw: &PartList,
+    close: &PartList,
+    r2: &mut [f64],
+    inside: &mut Vec<u32>,
+    x: Vec3,
+    ha: f64,
+    rk: f64,
     l: Vec3,
 ) -> (Vec3, f64) {
-    let n = s.pm.len();
-    debug_assert_eq!(n % LANES, 0);
-    let (px, py, pz, pm) = (&s.px[..n], &s.py[..n], &s.pz[..n], &s.pm[..n]);
-    for v in t.iter_mut() {
-        v.resize(n, 0.0);
+    let (a1, p1) = far_field::<P>(far, x, l);
+    let (a2, p2) = newton::<P>(nw, x, l);
+    let (a3, p3) = close_newton::<P>(close, r2, x, ha, rk, l);
+    let rk2 = rk * rk;
+    for (j, (&r2j, &hb)) in r2.iter().zip(&close.h).enumerate() {
+        let hm = ha.max(hb);
+        if r2j < rk2 * hm * hm {
+            inside.push(j as u32);
+        }
     }
-    let [tx, ty, tz, tp] = t;
-    let (tx, ty, tz, tp) = (&mut tx[..n], &mut ty[..n], &mut tz[..n], &mut tp[..n]);
-    for j in 0..n {
-        let dx = wrap1::<P>(x - px[j], l[0]);
-        let dy = wrap1::<P>(y - py[j], l[1]);
-        let dz = wrap1::<P>(z - pz[j], l[2]);
-        let r2 = dx * dx + dy * dy + dz * dz;
-        let ri = if r2 > 0.0 { 1.0 / r2.sqrt() } else { 0.0 };
-        let mri = pm[j] * ri;
-        let mr3 = mri * ri * ri;
-        tx[j] = -mr3 * dx;
-        ty[j] = -mr3 * dy;
-        tz[j] = -mr3 * dz;
-        tp[j] = -mri;
-    }
-    ([lane_sum(tx), lane_sum(ty), lane_sum(tz)], lane_sum(tp))
+    (vec3::add(vec3::add(a1, a2), a3), p1 + p2 + p3)
 }
 
-/// Far + near Newtonian field, generic body.
-#[inline(always)]
-fn fields<const P: bool>(s: &Scratch, t: &mut [Vec<f64>; 4], xa: Vec3, l: Vec3) -> (Vec3, f64) {
-    let (af, pf) = far_field::<P>(s, t, xa[0], xa[1], xa[2], l);
-    let (an, pn) = near_newton::<P>(s, t, xa[0], xa[1], xa[2], l);
-    (vec3::add(af, an), pf + pn)
-}
-
-/// The same compiled for AVX2 + FMA (4 doubles per instruction); only called after
-/// `is_x86_feature_detected!` confirmed both.
+/// The three sums written with AVX2 + FMA intrinsics (4 doubles per instruction; the compiler
+/// did not vectorise the lane loops above by itself, measured in `perf annotate`). Same
+/// arithmetic as the portable loops, with fused multiply-adds.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn fields_avx2<const P: bool>(
-    s: &Scratch,
-    t: &mut [Vec<f64>; 4],
-    xa: Vec3,
-    l: Vec3,
-) -> (Vec3, f64) {
-    fields::<P>(s, t, xa, l)
+mod avx2 {
+    use super::{NodeList, PartList, LANES};
+    use crate::vec3::Vec3;
+    use std::arch::x86_64::*;
+
+    /// Per-axis minimum image of 4 separations (l = 0 on open axes leaves them alone).
+    #[inline(always)]
+    unsafe fn wrap<const P: bool>(d: __m256d, l: __m256d, hl: __m256d) -> __m256d {
+        if !P {
+            return d;
+        }
+        let nhl = _mm256_sub_pd(_mm256_setzero_pd(), hl);
+        let up = _mm256_and_pd(_mm256_cmp_pd::<_CMP_GT_OQ>(d, hl), l);
+        let dn = _mm256_and_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(d, nhl), l);
+        _mm256_add_pd(_mm256_sub_pd(d, up), dn)
+    }
+
+    #[inline(always)]
+    unsafe fn hsum(v: __m256d) -> f64 {
+        let mut a = [0.0; LANES];
+        _mm256_storeu_pd(a.as_mut_ptr(), v);
+        (a[0] + a[1]) + (a[2] + a[3])
+    }
+
+    struct Sep {
+        x: [__m256d; 3],
+        l: [__m256d; 3],
+        hl: [__m256d; 3],
+    }
+
+    #[inline(always)]
+    unsafe fn sep(x: Vec3, l: Vec3) -> Sep {
+        Sep {
+            x: [
+                _mm256_set1_pd(x[0]),
+                _mm256_set1_pd(x[1]),
+                _mm256_set1_pd(x[2]),
+            ],
+            l: [
+                _mm256_set1_pd(l[0]),
+                _mm256_set1_pd(l[1]),
+                _mm256_set1_pd(l[2]),
+            ],
+            hl: [
+                _mm256_set1_pd(0.5 * l[0]),
+                _mm256_set1_pd(0.5 * l[1]),
+                _mm256_set1_pd(0.5 * l[2]),
+            ],
+        }
+    }
+
+    #[inline(always)]
+    unsafe fn d3<const P: bool>(
+        s: &Sep,
+        px: &[f64],
+        py: &[f64],
+        pz: &[f64],
+        j: usize,
+    ) -> [__m256d; 3] {
+        let dx = _mm256_sub_pd(s.x[0], _mm256_loadu_pd(px.as_ptr().add(j)));
+        let dy = _mm256_sub_pd(s.x[1], _mm256_loadu_pd(py.as_ptr().add(j)));
+        let dz = _mm256_sub_pd(s.x[2], _mm256_loadu_pd(pz.as_ptr().add(j)));
+        [
+            wrap::<P>(dx, s.l[0], s.hl[0]),
+            wrap::<P>(dy, s.l[1], s.hl[1]),
+            wrap::<P>(dz, s.l[2], s.hl[2]),
+        ]
+    }
+
+    /// See [`super::far_field`].
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn far_field<const P: bool>(f: &NodeList, x: Vec3, l: Vec3) -> (Vec3, f64) {
+        let n = f.m.len();
+        assert!(n % LANES == 0 && f.x.len() == n && f.y.len() == n && f.z.len() == n);
+        assert!(f.q.iter().all(|q| q.len() == n));
+        let s = sep(x, l);
+        let one = _mm256_set1_pd(1.0);
+        let half = _mm256_set1_pd(0.5);
+        let c25 = _mm256_set1_pd(2.5);
+        let (mut ax, mut ay, mut az, mut ap) = (
+            _mm256_setzero_pd(),
+            _mm256_setzero_pd(),
+            _mm256_setzero_pd(),
+            _mm256_setzero_pd(),
+        );
+        let q = &f.q;
+        for j in (0..n).step_by(LANES) {
+            let [dx, dy, dz] = d3::<P>(&s, &f.x, &f.y, &f.z, j);
+            let r2 = _mm256_fmadd_pd(dx, dx, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dz, dz)));
+            let ri = _mm256_div_pd(one, _mm256_sqrt_pd(r2));
+            let ri2 = _mm256_mul_pd(ri, ri);
+            let m = _mm256_loadu_pd(f.m.as_ptr().add(j));
+            let mr3 = _mm256_mul_pd(m, _mm256_mul_pd(ri, ri2));
+            let q0 = _mm256_loadu_pd(q[0].as_ptr().add(j));
+            let q1 = _mm256_loadu_pd(q[1].as_ptr().add(j));
+            let q2 = _mm256_loadu_pd(q[2].as_ptr().add(j));
+            let q3 = _mm256_loadu_pd(q[3].as_ptr().add(j));
+            let q4 = _mm256_loadu_pd(q[4].as_ptr().add(j));
+            let q5 = _mm256_loadu_pd(q[5].as_ptr().add(j));
+            let qx = _mm256_fmadd_pd(q0, dx, _mm256_fmadd_pd(q1, dy, _mm256_mul_pd(q2, dz)));
+            let qy = _mm256_fmadd_pd(q1, dx, _mm256_fmadd_pd(q3, dy, _mm256_mul_pd(q4, dz)));
+            let qz = _mm256_fmadd_pd(q2, dx, _mm256_fmadd_pd(q4, dy, _mm256_mul_pd(q5, dz)));
+            let dqd = _mm256_fmadd_pd(dx, qx, _mm256_fmadd_pd(dy, qy, _mm256_mul_pd(dz, qz)));
+            let r5 = _mm256_mul_pd(_mm256_mul_pd(ri2, ri2), ri);
+            let tt = _mm256_fmadd_pd(_mm256_mul_pd(c25, dqd), _mm256_mul_pd(r5, ri2), mr3);
+            ax = _mm256_add_pd(ax, _mm256_fnmadd_pd(tt, dx, _mm256_mul_pd(qx, r5)));
+            ay = _mm256_add_pd(ay, _mm256_fnmadd_pd(tt, dy, _mm256_mul_pd(qy, r5)));
+            az = _mm256_add_pd(az, _mm256_fnmadd_pd(tt, dz, _mm256_mul_pd(qz, r5)));
+            let p = _mm256_fmadd_pd(m, ri, _mm256_mul_pd(half, _mm256_mul_pd(dqd, r5)));
+            ap = _mm256_sub_pd(ap, p);
+        }
+        ([hsum(ax), hsum(ay), hsum(az)], hsum(ap))
+    }
+
+    /// See [`super::newton`] and [`super::close_newton`]: with CLOSE, the r² of every
+    /// particle goes to `r2o`, the ones within R max(h_a, h_b) are masked out and their indices
+    /// pushed to `inside`.
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn newton<const P: bool, const CLOSE: bool>(
+        p: &PartList,
+        r2o: &mut [f64],
+        inside: &mut Vec<u32>,
+        x: Vec3,
+        ha: f64,
+        rk: f64,
+        l: Vec3,
+    ) -> (Vec3, f64) {
+        let n = p.m.len();
+        assert!(n % LANES == 0 && p.x.len() == n && p.y.len() == n && p.z.len() == n);
+        assert!(!CLOSE || (p.h.len() == n && r2o.len() >= n));
+        let s = sep(x, l);
+        let one = _mm256_set1_pd(1.0);
+        let hav = _mm256_set1_pd(ha);
+        let rk2 = _mm256_set1_pd(rk * rk);
+        let (mut ax, mut ay, mut az, mut ap) = (
+            _mm256_setzero_pd(),
+            _mm256_setzero_pd(),
+            _mm256_setzero_pd(),
+            _mm256_setzero_pd(),
+        );
+        for j in (0..n).step_by(LANES) {
+            let [dx, dy, dz] = d3::<P>(&s, &p.x, &p.y, &p.z, j);
+            let r2 = _mm256_fmadd_pd(dx, dx, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dz, dz)));
+            let mut ri = _mm256_div_pd(one, _mm256_sqrt_pd(r2));
+            if CLOSE {
+                _mm256_storeu_pd(r2o.as_mut_ptr().add(j), r2);
+                let hm = _mm256_max_pd(hav, _mm256_loadu_pd(p.h.as_ptr().add(j)));
+                let reach2 = _mm256_mul_pd(rk2, _mm256_mul_pd(hm, hm));
+                // Lanes within reach (r = 0 among them, ri = inf) are masked, not multiplied.
+                let within = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, reach2);
+                ri = _mm256_andnot_pd(within, ri);
+                let mut bits = _mm256_movemask_pd(within) as u32;
+                while bits != 0 {
+                    inside.push(j as u32 + bits.trailing_zeros());
+                    bits &= bits - 1;
+                }
+            }
+            let mri = _mm256_mul_pd(_mm256_loadu_pd(p.m.as_ptr().add(j)), ri);
+            let mr3 = _mm256_mul_pd(mri, _mm256_mul_pd(ri, ri));
+            ax = _mm256_fnmadd_pd(mr3, dx, ax);
+            ay = _mm256_fnmadd_pd(mr3, dy, ay);
+            az = _mm256_fnmadd_pd(mr3, dz, az);
+            ap = _mm256_sub_pd(ap, mri);
+        }
+        ([hsum(ax), hsum(ay), hsum(az)], hsum(ap))
+    }
 }
 
-/// Dispatch to the widest code path this CPU runs.
-#[inline]
-fn fields_dispatch<const P: bool>(
-    s: &Scratch,
-    t: &mut [Vec<f64>; 4],
-    xa: Vec3,
+/// The three vectorised sums with the AVX2 kernels; only called after `is_x86_feature_detected!`
+/// confirmed AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn fields_avx2<const P: bool>(
+    far: &NodeList,
+    nw: &PartList,
+    close: &PartList,
+    r2: &mut [f64],
+    inside: &mut Vec<u32>,
+    x: Vec3,
+    ha: f64,
+    rk: f64,
     l: Vec3,
-    avx2: bool,
 ) -> (Vec3, f64) {
-    #[cfg(target_arch = "x86_64")]
-    if avx2 {
-        // SAFETY: `avx2` is true only when the CPU reports AVX2 and FMA (checked in `walk`).
-        return unsafe { fields_avx2::<P>(s, t, xa, l) };
+    let (a1, p1) = avx2::far_field::<P>(far, x, l);
+    let (a2, p2) = avx2::newton::<P, false>(nw, r2, inside, x, ha, rk, l);
+    let (a3, p3) = avx2::newton::<P, true>(close, r2, inside, x, ha, rk, l);
+    (vec3::add(vec3::add(a1, a2), a3), p1 + p2 + p3)
+}
+
+/// Everything one group's walk reads.
+struct Ctx<'a> {
+    tree: &'a Tree,
+    soft: &'a Softening,
+    theta2: f64,
+    rk: f64,
+    /// λ, or a negative value when the group expansion is off.
+    lambda: f64,
+    gh: Option<(Vec<f64>, Vec<f64>)>,
+    slot: Vec<u32>,
+    sides: Vec3,
+    avx2: bool,
+}
+
+/// Interaction counts of one group: (per-particle nodes, expansion nodes, pairs, softened pairs),
+/// each summed over the group's active particles.
+type Counts = [u64; 4];
+
+/// Walk for group `g` and evaluate its active particles into `out` (tree order from the group's
+/// first particle; entries of inactive particles are left alone).
+fn group<K: Kernel, const P: bool>(
+    c: &Ctx,
+    s: &mut Scratch,
+    g: u32,
+    out: &mut [(Vec3, f64)],
+) -> Counts {
+    let tree = c.tree;
+    let l = c.sides;
+    let gn = &tree.nodes[g as usize];
+    let gc = gn.com;
+    let mut local = Local::default();
+    let mut n_local = 0u64;
+    s.far.clear();
+    s.leaves.clear();
+    s.close.clear();
+    s.newton.clear();
+    s.stack.clear();
+    s.stack.push(0);
+    while let Some(k) = s.stack.pop() {
+        let nd = &tree.nodes[k as usize];
+        if nd.is_empty() {
+            continue;
+        }
+        if k != g {
+            // Image of S's COM nearest to A's COM (Phantom's criterion, collapse.md §3.2).
+            let dc = nearest::<P>(vec3::sub(nd.com, gc), l);
+            let sizes = gn.size + nd.size;
+            if sizes * sizes < c.theta2 * vec3::norm2(dc) {
+                let reach = c.rk * gn.hmax.max(nd.hmax);
+                if box_box2::<P>(gn, nd, l) >= reach * reach {
+                    if gn.size <= c.lambda * nd.size {
+                        local.add(vec3::scale(dc, -1.0), nd.mass, &nd.quad);
+                        n_local += 1;
+                    } else {
+                        s.far.push(vec3::add(gc, dc), nd.mass, &nd.quad);
+                    }
+                    continue;
+                }
+            }
+        }
+        if nd.is_leaf() {
+            s.leaves.push(k);
+        } else {
+            s.stack.push(nd.right);
+            s.stack.push(nd.left);
+        }
     }
-    let _ = avx2;
-    fields::<P>(s, t, xa, l)
+    // Direct particles at the image nearest to A's centre, split by the leaf-box test.
+    for &lf in &s.leaves {
+        let nd = &tree.nodes[lf as usize];
+        let reach = c.rk * gn.hmax.max(nd.hmax);
+        let list = if box_box2::<P>(gn, nd, l) < reach * reach {
+            &mut s.close
+        } else {
+            &mut s.newton
+        };
+        for j in nd.start..nd.end {
+            let ju = j as usize;
+            let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
+            list.push(vec3::add(gc, d), tree.m[ju], tree.h[ju], j);
+        }
+    }
+    let n_far = s.far.m.len() as u64;
+    let n_pairs = (s.close.m.len() + s.newton.m.len()) as u64;
+    s.far.pad();
+    s.close.pad();
+    s.newton.pad();
+    s.r2.resize(s.close.m.len(), 0.0);
+    let mut counts = [0u64; 4];
+    for ka in gn.start..gn.end {
+        if c.slot[ka as usize] == u32::MAX {
+            continue;
+        }
+        let ka = ka as usize;
+        let xa = vec3::add(gc, nearest::<P>(vec3::sub(tree.x[ka], gc), l));
+        let ha = tree.h[ka];
+        s.inside.clear();
+        #[cfg(target_arch = "x86_64")]
+        let (mut acc, mut phi) = if c.avx2 {
+            // SAFETY: `avx2` is true only when the CPU reports AVX2 and FMA (checked in `walk`).
+            unsafe {
+                fields_avx2::<P>(
+                    &s.far,
+                    &s.newton,
+                    &s.close,
+                    &mut s.r2,
+                    &mut s.inside,
+                    xa,
+                    ha,
+                    c.rk,
+                    l,
+                )
+            }
+        } else {
+            fields::<P>(
+                &s.far,
+                &s.newton,
+                &s.close,
+                &mut s.r2,
+                &mut s.inside,
+                xa,
+                ha,
+                c.rk,
+                l,
+            )
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let (mut acc, mut phi) = fields::<P>(
+            &s.far,
+            &s.newton,
+            &s.close,
+            &mut s.r2,
+            &mut s.inside,
+            xa,
+            ha,
+            c.rk,
+            l,
+        );
+        if n_local > 0 {
+            let (a, p) = local.eval(vec3::sub(xa, gc));
+            acc = vec3::add(acc, a);
+            phi += p;
+        }
+        let ni = s.inside.len();
+        let ga = c.gh.as_ref().map(|(z, o)| (z[ka], o[ka]));
+        for &j in &s.inside {
+            let j = j as usize;
+            let kb = s.close.k[j] as usize;
+            let dx = nearest::<P>(
+                [
+                    xa[0] - s.close.x[j],
+                    xa[1] - s.close.y[j],
+                    xa[2] - s.close.z[j],
+                ],
+                l,
+            );
+            let gb = c.gh.as_ref().map(|(z, o)| (z[kb], o[kb]));
+            let (f, p) = pair::<K>(
+                c.soft,
+                s.r2[j],
+                ha,
+                s.close.h[j],
+                s.close.m[j],
+                ga,
+                gb,
+                kb == ka,
+            );
+            vec3::axpy(&mut acc, f, dx);
+            phi += p;
+        }
+        counts[0] += n_far;
+        counts[1] += n_local;
+        counts[2] += n_pairs;
+        counts[3] += ni as u64;
+        out[ka - gn.start as usize] = (acc, phi);
+    }
+    counts
 }
 
 /// Field at the active particles (original indices) from the tree; see the module docs.
@@ -236,10 +826,21 @@ pub(crate) fn walk<K: Kernel>(
     tree: &Tree,
     soft: &Softening,
     theta: f64,
+    tuning: WalkTuning,
     gradh: Option<GradH>,
     active: &[usize],
 ) -> Result<GravityField> {
     let n = tree.len();
+    if tuning.group_size == 0 {
+        return Err(invalid("walk group size", 0, "must be ≥ 1"));
+    }
+    if !(tuning.taylor_ratio.is_finite() && tuning.taylor_ratio >= 0.0) {
+        return Err(invalid(
+            "walk taylor_ratio",
+            tuning.taylor_ratio,
+            "must be finite and ≥ 0",
+        ));
+    }
     let mut slot = vec![u32::MAX; n]; // tree position → index in `active`
     let mut rank = vec![0u32; n];
     for (k, &i) in tree.order.iter().enumerate() {
@@ -266,13 +867,13 @@ pub(crate) fn walk<K: Kernel>(
             tree.order.iter().map(|&i| g.omega[i as usize]).collect(),
         )
     });
-    // Groups: the largest nodes of at most GROUP_SIZE particles (leaves if the tree is small)
-    // that hold an active particle; each group shares one walk.
+    // Groups: the largest nodes of at most group_size particles (leaves if the tree is small)
+    // that hold an active particle, in tree order (disjoint, increasing particle ranges).
     let mut groups: Vec<u32> = Vec::new();
     let mut stack = vec![0u32];
     while let Some(k) = stack.pop() {
         let nd = &tree.nodes[k as usize];
-        if nd.is_leaf() || nd.len() <= GROUP_SIZE {
+        if nd.is_leaf() || nd.len() <= tuning.group_size {
             if (nd.start..nd.end).any(|j| slot[j as usize] != u32::MAX) {
                 groups.push(k);
             }
@@ -281,7 +882,6 @@ pub(crate) fn walk<K: Kernel>(
             stack.push(nd.left);
         }
     }
-    let rk = soft.radius();
     let periodic = tree.domain.periodic.iter().any(|&p| p);
     let mut sides = [0.0; 3];
     for d in 0..3 {
@@ -289,160 +889,65 @@ pub(crate) fn walk<K: Kernel>(
             sides[d] = tree.domain.side(d);
         }
     }
-    let theta2 = theta * theta;
     #[cfg(target_arch = "x86_64")]
     let avx2 = is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
     #[cfg(not(target_arch = "x86_64"))]
     let avx2 = false;
-    type Out = (u32, Vec3, f64);
-    let results: Vec<(Vec<Out>, u64, u64)> = groups
-        .par_iter()
-        .map_init(
-            || (Scratch::default(), <[Vec<f64>; 4]>::default()),
-            |(s, terms), &g| {
-                s.clear();
-                let gn = tree.nodes[g as usize];
-                let gc = gn.centre();
-                // --- walk ---
-                s.stack.clear();
-                s.stack.push(0);
-                while let Some(k) = s.stack.pop() {
-                    let nd = &tree.nodes[k as usize];
-                    if nd.is_empty() {
-                        continue;
-                    }
-                    if k != g {
-                        // Image of S's COM nearest to A's COM (Phantom's criterion, collapse.md §3.2).
-                        let dc = tree.domain.nearest(vec3::sub(nd.com, gn.com));
-                        let d2 = vec3::norm2(dc);
-                        let sizes = gn.size + nd.size;
-                        let reach = rk * gn.hmax.max(nd.hmax);
-                        if sizes * sizes < theta2 * d2
-                            && tree.box_box_distance2(&gn, nd) >= reach * reach
-                        {
-                            let c = vec3::add(gn.com, dc);
-                            s.fx.push(c[0]);
-                            s.fy.push(c[1]);
-                            s.fz.push(c[2]);
-                            s.fm.push(nd.mass);
-                            for q in 0..6 {
-                                s.fq[q].push(nd.quad[q]);
-                            }
-                            continue;
-                        }
-                    }
-                    if nd.is_leaf() {
-                        s.near_leaves.push(k);
-                    } else {
-                        s.stack.push(nd.right);
-                        s.stack.push(nd.left);
-                    }
-                }
-                // --- direct particles, at the image nearest to A's centre ---
-                for li in 0..s.near_leaves.len() {
-                    let l = s.near_leaves[li];
-                    let nd = &tree.nodes[l as usize];
-                    let reach = rk * gn.hmax.max(nd.hmax);
-                    if tree.box_box_distance2(&gn, nd) < reach * reach {
-                        // this leaf may hold softened partners: (leaf, first slot in p*)
-                        s.close.push((l, s.pm.len() as u32));
-                    }
-                    for j in nd.start..nd.end {
-                        let d = tree.domain.nearest(vec3::sub(tree.x[j as usize], gc));
-                        s.px.push(gc[0] + d[0]);
-                        s.py.push(gc[1] + d[1]);
-                        s.pz.push(gc[2] + d[2]);
-                        s.pm.push(tree.m[j as usize]);
-                        s.pk.push(j);
-                    }
-                }
-                let (n_far, n_near) = (s.fm.len() as u64, s.pm.len() as u64);
-                while s.fm.len() % LANES != 0 {
-                    s.fx.push(FAR);
-                    s.fy.push(FAR);
-                    s.fz.push(FAR);
-                    s.fm.push(0.0);
-                    for q in 0..6 {
-                        s.fq[q].push(0.0);
-                    }
-                }
-                while s.pm.len() % LANES != 0 {
-                    s.px.push(FAR);
-                    s.py.push(FAR);
-                    s.pz.push(FAR);
-                    s.pm.push(0.0);
-                    s.pk.push(u32::MAX);
-                }
-                // --- per particle ---
-                let mut out = Vec::with_capacity(gn.len());
-                let mut n_pairs = 0u64;
-                let mut n_nodes = 0u64;
-                for ka in gn.start..gn.end {
-                    let sl = slot[ka as usize];
-                    if sl == u32::MAX {
-                        continue;
-                    }
-                    let ka = ka as usize;
-                    let xa = vec3::add(gc, tree.domain.nearest(vec3::sub(tree.x[ka], gc)));
-                    let ha = tree.h[ka];
-                    let (mut acc, mut phi) = if periodic {
-                        fields_dispatch::<true>(s, terms, xa, sides, avx2)
-                    } else {
-                        fields_dispatch::<false>(s, terms, xa, sides, avx2)
-                    };
-                    let ga = gh.as_ref().map(|(z, o)| (z[ka], o[ka]));
-                    for &(l, off) in &s.close {
-                        let nd = &tree.nodes[l as usize];
-                        let reach = rk * ha.max(nd.hmax);
-                        if tree.box_distance2(xa, nd) >= reach * reach {
-                            continue;
-                        }
-                        for c in off as usize..off as usize + nd.len() {
-                            let kb = s.pk[c] as usize;
-                            let hb = tree.h[kb];
-                            let dx = tree.domain.nearest([
-                                xa[0] - s.px[c],
-                                xa[1] - s.py[c],
-                                xa[2] - s.pz[c],
-                            ]);
-                            let r2 = vec3::norm2(dx);
-                            let reach = rk * ha.max(hb);
-                            if r2 >= reach * reach {
-                                continue;
-                            }
-                            let mb = s.pm[c];
-                            // Replace the Newtonian term added above by the softened pair.
-                            if r2 > 0.0 {
-                                let ri = 1.0 / r2.sqrt();
-                                vec3::axpy(&mut acc, mb * ri * ri * ri, dx);
-                                phi += mb * ri;
-                            }
-                            let gb = gh.as_ref().map(|(z, o)| (z[kb], o[kb]));
-                            let (f, p) = pair::<K>(soft, r2, ha, hb, mb, ga, gb, kb == ka);
-                            vec3::axpy(&mut acc, f, dx);
-                            phi += p;
-                        }
-                    }
-                    n_pairs += n_near;
-                    n_nodes += n_far;
-                    out.push((sl, acc, phi));
-                }
-                (out, n_nodes, n_pairs)
-            },
-        )
-        .collect();
+    let ctx = Ctx {
+        tree,
+        soft,
+        theta2: theta * theta,
+        rk: soft.radius(),
+        lambda: if periodic || tuning.taylor_ratio == 0.0 {
+            -1.0
+        } else {
+            tuning.taylor_ratio
+        },
+        gh,
+        slot,
+        sides,
+        avx2,
+    };
+    // Results in tree order; each group owns the disjoint slice of its particle range.
+    let mut res: Vec<(Vec3, f64)> = vec![([0.0; 3], 0.0); n];
+    let mut jobs: Vec<(u32, &mut [(Vec3, f64)])> = Vec::with_capacity(groups.len());
+    {
+        let mut rest: &mut [(Vec3, f64)] = &mut res;
+        let mut at = 0usize;
+        for &g in &groups {
+            let nd = &tree.nodes[g as usize];
+            let (_, tail) = std::mem::take(&mut rest).split_at_mut(nd.start as usize - at);
+            let (mine, tail) = tail.split_at_mut(nd.len());
+            jobs.push((g, mine));
+            rest = tail;
+            at = nd.end as usize;
+        }
+    }
+    let counts: Counts = jobs
+        .into_par_iter()
+        .map_init(Scratch::default, |s, (g, out)| {
+            if periodic {
+                group::<K, true>(&ctx, s, g, out)
+            } else {
+                group::<K, false>(&ctx, s, g, out)
+            }
+        })
+        .reduce(
+            || [0; 4],
+            |a, b| [a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]],
+        );
     let mut field = GravityField {
         accel: vec![[0.0; 3]; active.len()],
         phi: vec![0.0; active.len()],
-        node_interactions: 0,
-        pair_interactions: 0,
+        node_interactions: counts[0],
+        local_interactions: counts[1],
+        pair_interactions: counts[2],
+        softened_pairs: counts[3],
     };
-    for (out, nn, np) in results {
-        field.node_interactions += nn;
-        field.pair_interactions += np;
-        for (sl, a, p) in out {
-            field.accel[sl as usize] = a;
-            field.phi[sl as usize] = p;
+    for (k, &sl) in ctx.slot.iter().enumerate() {
+        if sl != u32::MAX {
+            field.accel[sl as usize] = res[k].0;
+            field.phi[sl as usize] = res[k].1;
         }
     }
     Ok(field)
