@@ -132,9 +132,15 @@ pub fn gravity(o: Options) -> anyhow::Result<()> {
         o.reps,
         load()
     );
+    // All pools live for the whole run: a dropped pool's exiting thread would take its CPU time
+    // out of the /proc/self/task sum in the middle of a later measurement.
+    let pools: Vec<rayon::ThreadPool> = threads
+        .iter()
+        .map(|&k| pool(k))
+        .collect::<anyhow::Result<_>>()?;
     let mut base = None;
-    for &k in &threads {
-        let t = pool(k)?.install(|| time_gravity(&x, &m, &h, &g, o.reps))?;
+    for (&k, p) in threads.iter().zip(&pools) {
+        let t = p.install(|| time_gravity(&x, &m, &h, &g, o.reps))?;
         let speedup = base.map(|b: f64| {
             format!(
                 " (wall speed-up {:.2}x over {} thread)",
@@ -165,10 +171,10 @@ pub fn gravity(o: Options) -> anyhow::Result<()> {
         sample.len()
     );
     if o.tune {
-        tune(&x, &m, &h, &g, &sample, &dir.accel, threads[0], o.reps)?;
+        tune(&x, &m, &h, &g, &sample, &dir.accel, &pools[0], o.reps)?;
     }
     if o.r2 {
-        refit_vs_rebuild(&x, &m, &h, &g, &sample, threads[0], o.reps)?;
+        refit_vs_rebuild(&x, &m, &h, &g, &sample, &pools[0], o.reps)?;
     }
     if o.scaling {
         let k = threads[0];
@@ -176,7 +182,7 @@ pub fn gravity(o: Options) -> anyhow::Result<()> {
         let mut pts = Vec::new();
         for &ni in &ns {
             let (x, m, h) = sphere(ni, false, 2026);
-            let t = pool(k)?.install(|| time_gravity(&x, &m, &h, &g, o.reps))?;
+            let t = pools[0].install(|| time_gravity(&x, &m, &h, &g, o.reps))?;
             println!(
                 "scaling: N = {ni}: build {:.3} µs/particle, gravity {:.3} µs/particle wall ({:.3} cpu; {:.0} nodes + {:.0} particles per particle), {k} thread(s)",
                 t.build.0, t.grav.0, t.grav.1, t.nodes, t.pairs
@@ -199,7 +205,7 @@ fn tune(
     g: &Gravity,
     sample: &[usize],
     aref: &[Vec3],
-    k: usize,
+    pool: &rayon::ThreadPool,
     reps: u64,
 ) -> anyhow::Result<()> {
     let tree = Tree::build(x, m, h, &open_domain())?;
@@ -237,10 +243,11 @@ fn refit_vs_rebuild(
     h: &[f64],
     g: &Gravity,
     sample: &[usize],
-    k: usize,
+    p: &rayon::ThreadPool,
     reps: u64,
 ) -> anyhow::Result<()> {
     let d = open_domain();
+    let k = p.current_num_threads();
     let n = x.len() as f64;
     let mut s = 99;
     let x2: Vec<Vec3> = x
@@ -259,7 +266,6 @@ fn refit_vs_rebuild(
         })
         .collect();
     let all: Vec<usize> = (0..x.len()).collect();
-    let p = pool(k)?;
     let (t_build, rebuilt) = p.install(|| best(reps, || Ok(Tree::build(&x2, m, h, &d)?)))?;
     let old = Tree::build(x, m, h, &d)?;
     let (t_refit, refitted) = p.install(|| {
@@ -299,9 +305,9 @@ fn refit_vs_rebuild(
         f_refit.pair_interactions as f64 / n
     );
     println!(
-        "bench refit_over_build_time = {:.3}  (refit + walk over build + walk, cpu: {:.3})",
-        (t_refit.1 + w_refit.1) / (t_build.1 + w_build.1),
-        t_refit.1 / t_build.1
+        "bench refit_over_build_time = {:.3}  (refit alone over build alone, cpu; refit + walk over build + walk: {:.3})",
+        t_refit.1 / t_build.1,
+        (t_refit.1 + w_refit.1) / (t_build.1 + w_build.1)
     );
     Ok(())
 }

@@ -36,6 +36,11 @@ pub const LEAF_SIZE: usize = 10;
 const PAR_BUILD: usize = 8192;
 
 /// One kd-tree node. `left == 0` marks a leaf (the root is node 0, so no child is ever 0).
+///
+/// Laid out (`repr(C)`, 64-byte aligned) so that the gravity walk's opening test reads one cache
+/// line (range, children, centre of mass, size, h_max), the box test the next, and only an
+/// accepted node the mass and quadrupole (the walk's time went to node loads, issue 11).
+#[repr(C, align(64))]
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Node {
     /// First particle (tree order).
@@ -46,17 +51,17 @@ pub struct Node {
     pub left: u32,
     /// Right child index, or 0 for a leaf.
     pub right: u32,
-    pub mass: f64,
     /// Centre of mass (the box centre if the node has no mass).
     pub com: Vec3,
-    /// Traceless quadrupole about `com`: xx, xy, xz, yy, yz, zz.
-    pub quad: [f64; 6],
     /// Upper bound on the distance of any particle from `com`.
     pub size: f64,
-    pub lo: Vec3,
-    pub hi: Vec3,
     /// Largest h of the node's particles.
     pub hmax: f64,
+    pub lo: Vec3,
+    pub hi: Vec3,
+    pub mass: f64,
+    /// Traceless quadrupole about `com`: xx, xy, xz, yy, yz, zz.
+    pub quad: [f64; 6],
 }
 
 impl Node {
