@@ -184,8 +184,8 @@ pub fn gravity(o: Options) -> anyhow::Result<()> {
             let (x, m, h) = sphere(ni, false, 2026);
             let t = pools[0].install(|| time_gravity(&x, &m, &h, &g, o.reps))?;
             println!(
-                "scaling: N = {ni}: build {:.3} µs/particle, gravity {:.3} µs/particle wall ({:.3} cpu; {:.0} nodes + {:.0} particles per particle), {k} thread(s)",
-                t.build.0, t.grav.0, t.grav.1, t.nodes, t.pairs
+                "scaling: N = {ni}: build {:.3} µs/particle, gravity {:.3} µs/particle wall ({:.3} cpu; {:.0} M2P + {:.0} expansion nodes + {:.0} particles per particle), {k} thread(s)",
+                t.build.0, t.grav.0, t.grav.1, t.nodes, t.local, t.pairs
             );
             // CPU time: on a shared machine the wall time of the larger runs collects more waits.
             pts.push(((ni as f64).ln(), (t.grav.1 * ni as f64).ln()));
@@ -218,7 +218,7 @@ fn tune(
                 taylor_ratio,
             })?;
             let (t, f) =
-                pool(k)?.install(|| best(reps, || Ok(gt.accelerations(&tree, None, &all)?)))?;
+                pool.install(|| best(reps, || Ok(gt.accelerations(&tree, None, &all)?)))?;
             let fs = gt.accelerations(&tree, None, sample)?;
             let (rms, p99, _) = relative_errors(&fs.accel, aref);
             println!(

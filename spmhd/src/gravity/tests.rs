@@ -535,7 +535,8 @@ fn bad_parameters_are_named() {
 /// a cluster of 50 point masses (radius 0.1) seen from a centre at distance 1, evaluated at
 /// offsets δ = 0.1 and 0.05. The monopole is expanded to second order in δ and the quadrupole to
 /// first, so the error falls as δ³ (monopole) and δ² (quadrupole, smaller by (s/r)²); the measured
-/// order between the two offsets must be ≥ 2.5, and the error at δ = 0.1 below (δ/r)³ = 1e-3 of
+/// order between the two offsets must be ≥ 2.5, and the error at δ = 0.1 below the remainder of the
+/// point-mass series along the axis, Σ_{n≥3} (n+1) εⁿ ≤ 4ε³/(1 − ε)² = 4.9e-3 (ε = δ/r) of
 /// |a|. The potential is expanded one order further (tol 1e-4 relative, order ≥ 2.5 as well: its
 /// quadrupole part stops at δ³).
 #[test]
@@ -594,10 +595,10 @@ fn group_expansion_converges_at_third_order() {
     let order = (worst[0] / worst[1]).log2();
     let order_phi = (worst_phi[0] / worst_phi[1]).log2();
     eprintln!(
-        "group expansion: max |δa|/|a| = {:.2e} (δ = 0.1, tol 1e-3), {:.2e} (δ = 0.05); order {order:.2} \
+        "group expansion: max |δa|/|a| = {:.2e} (δ = 0.1, tol 4.9e-3), {:.2e} (δ = 0.05); order {order:.2} \
          (tol ≥ 2.5); potential {:.2e} (tol 1e-4), {:.2e}, order {order_phi:.2} (tol ≥ 2.5)",
         worst[0], worst[1], worst_phi[0], worst_phi[1]
     );
-    assert!(worst[0] < 1e-3 && order >= 2.5);
+    assert!(worst[0] < 4.0 * 0.1f64.powi(3) / 0.81 && order >= 2.5);
     assert!(worst_phi[0] < 1e-4 && order_phi >= 2.5);
 }

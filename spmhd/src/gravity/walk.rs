@@ -113,7 +113,7 @@ impl NodeList {
         }
     }
     fn pad(&mut self) {
-        while self.m.len() % LANES != 0 {
+        while !self.m.len().is_multiple_of(LANES) {
             self.push([FAR; 3], 0.0, &[0.0; 6]);
         }
     }
@@ -154,7 +154,7 @@ impl PartList {
         self.k.push(k);
     }
     fn pad(&mut self) {
-        while self.m.len() % LANES != 0 {
+        while !self.m.len().is_multiple_of(LANES) {
             self.push([FAR; 3], 0.0, f64::MIN_POSITIVE, u32::MAX);
         }
     }
@@ -524,7 +524,7 @@ mod avx2 {
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn far_field<const P: bool>(f: &NodeList, x: Vec3, l: Vec3) -> (Vec3, f64) {
         let n = f.m.len();
-        assert!(n % LANES == 0 && f.x.len() == n && f.y.len() == n && f.z.len() == n);
+        assert!(n.is_multiple_of(LANES) && f.x.len() == n && f.y.len() == n && f.z.len() == n);
         assert!(f.q.iter().all(|q| q.len() == n));
         let s = sep(x, l);
         let one = _mm256_set1_pd(1.0);
@@ -580,7 +580,7 @@ mod avx2 {
         l: Vec3,
     ) -> (Vec3, f64) {
         let n = p.m.len();
-        assert!(n % LANES == 0 && p.x.len() == n && p.y.len() == n && p.z.len() == n);
+        assert!(n.is_multiple_of(LANES) && p.x.len() == n && p.y.len() == n && p.z.len() == n);
         assert!(!CLOSE || (p.h.len() == n && r2o.len() >= n));
         let s = sep(x, l);
         let one = _mm256_set1_pd(1.0);
@@ -640,6 +640,20 @@ unsafe fn fields_avx2<const P: bool>(
     let (a2, p2) = avx2::newton::<P, false>(nw, r2, inside, x, ha, rk, l);
     let (a3, p3) = avx2::newton::<P, true>(close, r2, inside, x, ha, rk, l);
     (vec3::add(vec3::add(a1, a2), a3), p1 + p2 + p3)
+}
+
+/// Ask for a node's first cache line ahead of its visit (the walk's time goes to node loads).
+#[inline(always)]
+fn prefetch(nd: &Node) {
+    // SAFETY: SSE is part of the x86_64 baseline, and a prefetch never faults or writes.
+    #[cfg(target_arch = "x86_64")]
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
+            (nd as *const Node).cast::<i8>(),
+        )
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = nd;
 }
 
 /// Everything one group's walk reads.
@@ -707,6 +721,8 @@ fn group<K: Kernel, const P: bool>(
         } else {
             s.stack.push(nd.right);
             s.stack.push(nd.left);
+            prefetch(&tree.nodes[nd.right as usize]);
+            prefetch(&tree.nodes[nd.left as usize]);
         }
     }
     // Direct particles at the image nearest to A's centre, split by the leaf-box test.
