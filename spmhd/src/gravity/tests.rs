@@ -602,3 +602,37 @@ fn group_expansion_converges_at_third_order() {
     assert!(worst[0] < 4.0 * 0.1f64.powi(3) / 0.81 && order >= 2.5);
     assert!(worst_phi[0] < 1e-4 && order_phi >= 2.5);
 }
+
+/// The portable loops (the fallback without AVX2/FMA) and the AVX2 kernels compute the same sums
+/// in the same lane order; they differ only by the rounding of fused multiply-adds, so the fields
+/// agree to a few ulps of the largest term: tol 1e-12 relative per particle, open and periodic.
+#[test]
+fn portable_and_avx2_walks_agree() {
+    let (x, m, h) = sphere(6000, true, 5);
+    let g = Gravity::new(GravityParams::default()).unwrap();
+    let all: Vec<usize> = (0..x.len()).collect();
+    let per = Domain::periodic_box([-1.1; 3], [1.1; 3]);
+    for d in [open(), per] {
+        let tree = Tree::build(&x, &m, &h, &d).unwrap();
+        let run = |portable| {
+            walk::walk_with::<CubicM4>(&tree, g.softening(), 0.5, g.tuning(), None, &all, portable)
+                .unwrap()
+        };
+        let (a, b) = (run(false), run(true));
+        let mut worst: f64 = 0.0;
+        for k in 0..all.len() {
+            let e =
+                (vec3::norm2(vec3::sub(a.accel[k], b.accel[k])) / vec3::norm2(b.accel[k])).sqrt();
+            worst = worst
+                .max(e)
+                .max((a.phi[k] - b.phi[k]).abs() / b.phi[k].abs());
+        }
+        eprintln!(
+            "periodic {:?}: AVX2 vs portable walk, worst relative difference {worst:.2e} (tol 1e-12)",
+            d.periodic
+        );
+        assert!(worst < 1e-12);
+        assert_eq!(a.pair_interactions, b.pair_interactions);
+        assert_eq!(a.softened_pairs, b.softened_pairs);
+    }
+}

@@ -846,6 +846,19 @@ pub(crate) fn walk<K: Kernel>(
     gradh: Option<GradH>,
     active: &[usize],
 ) -> Result<GravityField> {
+    walk_with::<K>(tree, soft, theta, tuning, gradh, active, false)
+}
+
+/// [`walk`], with `portable` forcing the portable loops instead of the AVX2 kernels (tests).
+pub(crate) fn walk_with<K: Kernel>(
+    tree: &Tree,
+    soft: &Softening,
+    theta: f64,
+    tuning: WalkTuning,
+    gradh: Option<GradH>,
+    active: &[usize],
+    portable: bool,
+) -> Result<GravityField> {
     let n = tree.len();
     if tuning.group_size == 0 {
         return Err(invalid("walk group size", 0, "must be ≥ 1"));
@@ -906,9 +919,12 @@ pub(crate) fn walk<K: Kernel>(
         }
     }
     #[cfg(target_arch = "x86_64")]
-    let avx2 = is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
+    let avx2 = !portable && is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
     #[cfg(not(target_arch = "x86_64"))]
-    let avx2 = false;
+    let avx2 = {
+        let _ = portable;
+        false
+    };
     let ctx = Ctx {
         tree,
         soft,
