@@ -75,8 +75,8 @@ impl Default for WalkTuning {
 }
 
 /// Interaction lists are padded to a multiple of this with massless entries, and the sums kept in
-/// as many independent lanes, so that the loops vectorise (one lane per SIMD slot) without
-/// reassociating any single sum.
+/// as many independent lanes: the AVX2 kernels need no remainder loop, and the portable loops add
+/// in the same lane order (so both give the same sums up to FMA rounding).
 const LANES: usize = 4;
 
 /// Offset of a padding entry from every target (massless, so it contributes exactly 0; finite so
