@@ -391,8 +391,8 @@ t_end = 1.0
 /// built anew from the same particles: both against direct summation with the same pair rule,
 /// after the particles have drifted through most of an interval of the Evrard collapse.
 /// Measured (N ≈ 2 000, θ = 0.5, t = 0.63, 5 substeps into an interval, particles moved up to
-/// 0.22 h since the build): RMS relative error 2.39e-4 refit, 2.15e-4 rebuilt (ratio 1.11), with
-/// the same number of interactions to 1 %. Bounds: refit ≤ 1.25 × rebuild
+/// 0.22 h since the build): RMS relative error 1.13e-4 refit, 9.9e-5 rebuilt (ratio 1.15), with
+/// the same number of interactions to 1.3 %. Bounds: refit ≤ 1.25 × rebuild
 /// (a looser node structure costs interactions, not accuracy: the opening criterion uses the
 /// refitted sizes) and ≤ 2e-3 (the θ = 0.5 error of `nimhd bench gravity`, 8.5e-4, with margin
 /// for the condensed sphere).
