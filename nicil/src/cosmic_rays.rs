@@ -6,6 +6,7 @@
 //! n_e = Σ ions + Σ_j (n_G+,j − n_G−,j), and neutral grains from n_G0,j = n_G,j − n_G+,j − n_G−,j.
 use crate::constants::{ion, neutral, G_NEWTON, ION_MASS, K_B, M_E, M_P, PI, Q_E};
 use crate::grains::{focus_neutral, focus_opposite, GrainBins};
+use crate::structured::NetworkJacobian;
 
 /// (α [cm³ s⁻¹], β, γ [K]) of k = α (T/300)^β exp(−γ/T) for NICIL's 30 reactions (UMIST, McElroy et al.
 /// 2013; spec §6.3 table, numbered from 0 here).
@@ -43,7 +44,7 @@ pub const REACTIONS: [(f64, f64, f64); 30] = [
 ];
 
 /// Ion–neutral reactions: (reaction, reactant ion, neutral partner, product ion).
-const TRANSFERS: [(usize, usize, usize, usize); 19] = [
+pub(crate) const TRANSFERS: [(usize, usize, usize, usize); 19] = [
     (0, ion::H3P, neutral::CO, ion::HCOP),
     (1, ion::H3P, neutral::MG, ion::MGP),
     (4, ion::HCOP, neutral::MG, ion::MGP),
@@ -375,6 +376,114 @@ impl NetworkModel {
                     jac[sj * n + gml] -= d_other;
                     jac[sl * n + gpl] += d_other;
                     jac[sl * n + gml] += d_other;
+                }
+            }
+        }
+        ne
+    }
+
+    /// The residual f(x) of [`NetworkModel::evaluate`] (the same operations, so the same bits) and its
+    /// Jacobian in the block form of [`crate::structured`]: J = J₀ + u wᵀ with wᵀx = n_e, the ion–ion
+    /// block of J₀ triangular. `jac` must be sized for this network ([`NetworkJacobian::ensure`]).
+    /// Returns n_e.
+    pub fn evaluate_structured(
+        &self,
+        p: &NetworkPoint,
+        x: &[f64],
+        f: &mut [f64],
+        jac: &mut NetworkJacobian,
+    ) -> f64 {
+        let na = self.na;
+        let n = self.len();
+        let g = 2 * na;
+        let ne = self.electrons(x);
+        f[..n].fill(0.0);
+        jac.g0[..g * g].fill(0.0);
+        jac.transfer = p.transfer;
+        for i in 0..ion::N_CR {
+            let r = g + i;
+            let rec = p.recombination[i];
+            f[r] += p.source[i] - (p.linear_loss[i] + rec * ne) * x[r];
+            jac.u[r] = -rec * x[r];
+            jac.ion_diag[i] = -(p.linear_loss[i] + rec * ne);
+            jac.margin[i] = rec * ne;
+        }
+        for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
+            f[g + to] += p.transfer[m] * x[g + from];
+        }
+        for j in 0..na {
+            let (gp, gm) = (2 * j, 2 * j + 1);
+            let g0 = p.grain_total[j] - x[gp] - x[gm];
+            let (mut dgp_gp, mut dgp_gm, mut dgm_gm) = (0.0, 0.0, 0.0);
+            for i in 0..ion::N_CR {
+                let r = g + i;
+                let xi = x[r];
+                // Ion + G0 → G+.
+                let k0 = p.k_ion_g0[i * na + j];
+                f[r] -= k0 * xi * g0;
+                f[gp] += k0 * xi * g0;
+                // Ion + G− → G0.
+                let km = p.k_ion_gneg[i * na + j];
+                f[r] -= km * xi * x[gm];
+                f[gm] -= km * xi * x[gm];
+                let capture = k0 * g0 + km * x[gm];
+                jac.ion_diag[i] -= capture;
+                jac.margin[i] += capture;
+                jac.c0[i * g + gp] = k0 * xi;
+                jac.c0[i * g + gm] = (k0 - km) * xi;
+                jac.b0[gp * ion::N_CR + i] = k0 * g0;
+                jac.b0[gm * ion::N_CR + i] = -km * x[gm];
+                dgp_gp -= k0 * xi;
+                dgp_gm -= k0 * xi;
+                dgm_gm -= km * xi;
+            }
+            // e + G0 → G−.
+            let ke0 = p.k_e_g0[j];
+            f[gm] += ke0 * ne * g0;
+            jac.u[gm] = ke0 * g0;
+            // e + G+ → G0.
+            let kep = p.k_e_gpos[j];
+            f[gp] -= kep * ne * x[gp];
+            jac.u[gp] = -kep * x[gp];
+            jac.g0[gp * g + gp] += dgp_gp - kep * ne;
+            jac.g0[gp * g + gm] += dgp_gm;
+            jac.g0[gm * g + gp] -= ke0 * ne;
+            jac.g0[gm * g + gm] += dgm_gm - ke0 * ne;
+        }
+        let jg = &mut jac.g0;
+        for j in 0..na {
+            let gpj = 2 * j;
+            let gmj = 2 * j + 1;
+            for l in 0..na {
+                let gpl = 2 * l;
+                let gml = 2 * l + 1;
+                // G+_j + G−_l → G0 + G0.
+                let k = p.k_gg[j * na + l];
+                let r = k * x[gpj] * x[gml];
+                f[gpj] -= r;
+                f[gml] -= r;
+                jg[gpj * g + gpj] -= k * x[gml];
+                jg[gpj * g + gml] -= k * x[gpj];
+                jg[gml * g + gpj] -= k * x[gml];
+                jg[gml * g + gml] -= k * x[gpj];
+                if j == l {
+                    continue;
+                }
+                // Charge transfer G±_j + G0_l → G0_j + G±_l.
+                let kc = p.k_ct[j * na + l];
+                let g0l = p.grain_total[l] - x[gpl] - x[gml];
+                for (sj, sl) in [(gpj, gpl), (gmj, gml)] {
+                    let r = kc * x[sj] * g0l;
+                    f[sj] -= r;
+                    f[sl] += r;
+                    let d_own = kc * g0l;
+                    let d_other = -kc * x[sj];
+                    jg[sj * g + sj] -= d_own;
+                    jg[sl * g + sj] += d_own;
+                    jg[sj * g + gpl] -= d_other;
+                    jg[sj * g + gml] -= d_other;
+                    jg[sl * g + gpl] += d_other;
+                    jg[sl * g + gml] += d_other;
                 }
             }
         }

@@ -52,6 +52,7 @@ pub mod error;
 pub mod grains;
 pub mod heating;
 pub mod solve;
+pub mod structured;
 pub mod table;
 pub mod thermal;
 pub mod timestep;
@@ -274,6 +275,7 @@ impl Nicil {
                 mp_tol: cfg.mp_tol,
                 polish: cfg.polish,
                 legacy: false,
+                dense: false,
             },
             guess: Default::default(),
             grains,
@@ -289,6 +291,14 @@ impl Nicil {
     pub fn set_legacy_solver(&mut self, on: bool) {
         self.controls.legacy = on;
         self.saha.zero_trace = on;
+    }
+
+    /// Take every Newton step with the dense LU of the whole Jacobian, as the port did before the
+    /// structured solve ([`structured`]). For measuring old against new in one benchmark run; not part
+    /// of the stable API.
+    #[doc(hidden)]
+    pub fn set_dense_solver(&mut self, on: bool) {
+        self.controls.dense = on;
     }
 
     /// The built-in first guess of the network solve ([`Grid::GUESS`]), solved on first need (once per
@@ -941,6 +951,32 @@ impl Nicil {
 }
 
 impl Nicil {
+    /// The network coefficients at (ρ, T) as a cold call prepares them (the thermal solve from a cold
+    /// start); `None` in a constant-η mode or for ρ, T ≤ 0.
+    pub(crate) fn network_point(&self, rho: f64, t: f64) -> Option<cosmic_rays::NetworkPoint> {
+        if self.constant.is_some() || !(rho > 0.0 && t > 0.0) {
+            return None;
+        }
+        let rho_gas = (1.0 - self.cfg.fdg) * rho;
+        let mut n = composition::neutral_densities(rho_gas / (self.mu_cold * M_P));
+        composition::dissociate_h2(&mut n, t, self.chi_diss_k, self.cfg.texp_thresh0);
+        let mu_n = composition::neutral_mean_mass(&n);
+        if self.cfg.ion_thermal && !self.saha.inactive(t) {
+            self.saha.solve(&mut n, t, 0.0)?;
+        }
+        let zeta = self.ionisation_rate(t, rho_gas, mu_n);
+        let totals: Vec<f64> = self.grain_number_densities(rho, t).collect();
+        let mut p = cosmic_rays::NetworkPoint::default();
+        self.network.prepare(&mut p, &n, zeta, t, &totals);
+        Some(p)
+    }
+
+    /// The network model (grain geometry and rate prefactors), for the crate's solver tests.
+    #[cfg(test)]
+    pub(crate) fn network_model(&self) -> &cosmic_rays::NetworkModel {
+        &self.network
+    }
+
     /// ζ [s⁻¹]: 0 without cosmic rays, `zeta_cgs`, or the attenuated ζ(Σ) of spec §6.7.
     fn ionisation_rate(&self, t: f64, rho_gas: f64, mu_n: f64) -> f64 {
         let cfg = &self.cfg;
@@ -964,20 +1000,10 @@ impl Nicil {
     /// term of that equation: a scale-free check that a state solves the rate equations.
     pub fn network_residual(&self, rho: f64, t: f64, state: &Ionisation) -> Option<Vec<f64>> {
         let n_x = self.network.len();
-        if self.constant.is_some() || state.network.len() != n_x || !(rho > 0.0 && t > 0.0) {
+        if state.network.len() != n_x {
             return None;
         }
-        let rho_gas = (1.0 - self.cfg.fdg) * rho;
-        let mut n = composition::neutral_densities(rho_gas / (self.mu_cold * M_P));
-        composition::dissociate_h2(&mut n, t, self.chi_diss_k, self.cfg.texp_thresh0);
-        let mu_n = composition::neutral_mean_mass(&n);
-        if self.cfg.ion_thermal && !self.saha.inactive(t) {
-            self.saha.solve(&mut n, t, 0.0)?;
-        }
-        let zeta = self.ionisation_rate(t, rho_gas, mu_n);
-        let totals: Vec<f64> = self.grain_number_densities(rho, t).collect();
-        let mut p = cosmic_rays::NetworkPoint::default();
-        self.network.prepare(&mut p, &n, zeta, t, &totals);
+        let p = self.network_point(rho, t)?;
         let (mut f, mut jac) = (vec![0.0; n_x], vec![0.0; n_x * n_x]);
         self.network.evaluate(&p, &state.network, &mut f, &mut jac);
         // Largest term of row r: max_m |J_rm x_m| bounds the size of the production and loss terms.

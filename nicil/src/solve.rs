@@ -2,6 +2,7 @@
 //! (spec §6.5), a tight polishing step, and an LU factorisation with partial pivoting.
 use crate::constants::{ion, neutral, EPS, ION_PARENT};
 use crate::cosmic_rays::{NetworkModel, NetworkPoint};
+use crate::structured::NetworkJacobian;
 
 /// A factorisation or Newton step failed: zero or non-finite pivot, non-finite value, or a runaway component.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -17,6 +18,7 @@ pub struct Workspace {
     perm: Vec<usize>,
     trial: Vec<f64>,
     saved: Vec<f64>,
+    structured: NetworkJacobian,
     /// Grain number density per bin of the point being solved [cm⁻³].
     pub grain_total: Vec<f64>,
 }
@@ -28,6 +30,7 @@ impl Workspace {
         self.perm.resize(n, 0);
         self.trial.resize(n, 0.0);
         self.saved.resize(n, 0.0);
+        self.structured.ensure((n - ion::N_CR) / 2);
     }
 }
 
@@ -46,6 +49,9 @@ pub struct NewtonControls {
     /// guard 10 (n_H2 + 2n_H + n_He), fallback walk from guess 0): kept to measure old against new in
     /// one benchmark run.
     pub legacy: bool,
+    /// Take every Newton step with the dense LU of the whole Jacobian, as the port did before the
+    /// structured solve ([`crate::structured`]): kept to measure old against new in one run.
+    pub dense: bool,
 }
 
 /// Which guess the network converged from, NICIL's `itry`: −1 the incoming state, g ≥ 0 fallback g,
@@ -161,6 +167,7 @@ fn newton_step(
     ws: &mut Workspace,
     x: &mut [f64],
     tol: f64,
+    dense: bool,
 ) -> Result<(bool, f64), StepFailed> {
     let n = model.len();
     let Workspace {
@@ -169,11 +176,19 @@ fn newton_step(
         jac,
         perm,
         trial,
+        structured,
         ..
     } = ws;
-    model.evaluate(point, x, f, jac);
-    lu_factor(jac, n, perm)?;
-    lu_solve(jac, n, perm, f, trial);
+    // The structured step where it is safe; the dense LU where it refuses (see `structured`).
+    let done = !dense && {
+        model.evaluate_structured(point, x, f, structured);
+        structured.solve(f).is_ok()
+    };
+    if !done {
+        model.evaluate(point, x, f, jac);
+        lu_factor(jac, n, perm)?;
+        lu_solve(jac, n, perm, f, trial);
+    }
     let floor = point.floor;
     let bound = point.bound;
     let mut converged = true;
@@ -242,7 +257,7 @@ fn iterate(
 ) -> Option<f64> {
     for _ in 0..c.max_iter {
         *used += 1;
-        match newton_step(model, ws, x, c.tol) {
+        match newton_step(model, ws, x, c.tol, c.dense) {
             Err(StepFailed) => return None,
             Ok((false, _)) => continue,
             Ok((true, change)) => {
@@ -275,10 +290,12 @@ fn polish(
         }
         saved[..n].copy_from_slice(&x[..n]);
         *used += 1;
-        let ok = newton_step(model, ws, x, 1e-13).ok().and_then(|(_, ch)| {
-            change = ch;
-            accept(model, &ws.point, x, c.mp_tol)
-        });
+        let ok = newton_step(model, ws, x, 1e-13, c.dense)
+            .ok()
+            .and_then(|(_, ch)| {
+                change = ch;
+                accept(model, &ws.point, x, c.mp_tol)
+            });
         match ok {
             Some(e) => ne = e,
             None => {

@@ -1,0 +1,720 @@
+//! The Newton step of the cosmic-ray network solved through its structure instead of a dense LU.
+//!
+//! With the unknowns ordered as in [`crate::cosmic_rays`] (grain charge states G, then the ten ions I),
+//! the Jacobian is
+//!
+//! J = J₀ + u wᵀ,   J₀ = [[G₀, B₀], [C₀, L]],
+//!
+//! where wᵀx = n_e (w = +1 for ions and G⁺, −1 for G⁻) carries every dependence on the electron density
+//! (recombination and electron capture), u is the per-row coefficient of n_e, and L, the ion–ion block
+//! without it, is the diagonal (losses) plus the ion–neutral transfers. The transfers form a directed
+//! acyclic graph (He⁺ → H⁺ → … → Mg⁺), so L is triangular in the order [`TOPOLOGICAL`]. Writing ν = wᵀΔ as
+//! an extra unknown (a bordered system) and eliminating the ions by forward substitution leaves the
+//! Schur complement in the 2na + 1 unknowns (Δ_G, ν) (Golub & Van Loan, Matrix Computations, 4th ed.,
+//! §3.2.10 block LU and §4.1 Schur complement):
+//!
+//! Y = L⁻¹ [C₀ | u_I | f_I],
+//! [[G₀ − B₀Y_C, u_G − B₀Y_u], [w_Gᵀ − 1ᵀY_C, −1 − 1ᵀY_u]] (Δ_G, ν) = (f_G − B₀Y_f, −1ᵀY_f),
+//! Δ_I = Y_f − Y_C Δ_G − Y_u ν,
+//!
+//! solved with the partial-pivoting LU of [`crate::solve`]: a 3 × 3 system for one grain size and 21 × 21
+//! for MRN (na = 10), in place of the dense 12 × 12 and 30 × 30.
+//!
+//! Elimination without pivoting in L is safe where L is column diagonally dominant: each ion's loss rate
+//! (the diagonal) is the sum of its transfers to other ions (the column's off-diagonals) plus its
+//! recombination and grain capture. That holds at every physical state (n_e, grain densities ≥ 0); where a
+//! Newton iterate breaks it (the margin is negative) [`NetworkJacobian::solve`] refuses, and the caller
+//! takes the dense LU, so the iteration is the dense one wherever the structured step is not safe.
+use crate::constants::ion;
+use crate::cosmic_rays::TRANSFERS;
+use crate::solve::{lu_factor, lu_solve, StepFailed};
+
+/// The ions in an order in which every ion–neutral transfer goes from an earlier ion to a later one:
+/// He⁺, H⁺, H3⁺, HCO⁺, O2⁺, C⁺, O⁺, S⁺, Si⁺, Mg⁺.
+pub const TOPOLOGICAL: [usize; ion::N_CR] = [
+    ion::HEP,
+    ion::HP,
+    ion::H3P,
+    ion::HCOP,
+    ion::O2P,
+    ion::CP,
+    ion::OP,
+    ion::SP,
+    ion::SIP,
+    ion::MGP,
+];
+
+/// The transfers of [`TRANSFERS`] ordered by the position of their product in [`TOPOLOGICAL`] (stable),
+/// so that the forward substitution visits each ion's incoming transfers just before the ion.
+const INCOMING: [usize; 19] = incoming();
+
+const fn incoming() -> [usize; 19] {
+    let mut out = [0usize; 19];
+    let mut n = 0;
+    let mut p = 0;
+    while p < ion::N_CR {
+        let mut m = 0;
+        while m < 19 {
+            if TRANSFERS[m].3 == TOPOLOGICAL[p] {
+                out[n] = m;
+                n += 1;
+            }
+            m += 1;
+        }
+        p += 1;
+    }
+    assert!(n == 19, "every transfer's product is in TOPOLOGICAL");
+    out
+}
+
+/// The structured Jacobian of one Newton step (the blocks of the module documentation) and the scratch
+/// space of its solve. Filled by [`crate::cosmic_rays::NetworkModel::evaluate_structured`].
+#[derive(Clone, Debug, Default)]
+pub struct NetworkJacobian {
+    /// Number of grain bins.
+    pub(crate) na: usize,
+    /// Diagonal of L, ∂f_i/∂x_i without the n_e term.
+    pub(crate) ion_diag: [f64; ion::N_CR],
+    /// Dominance margin of each ion column: recombination plus grain capture, −L_ii − Σ transfers out.
+    pub(crate) margin: [f64; ion::N_CR],
+    /// Off-diagonals of L: the rate of each transfer of [`TRANSFERS`], at (product, reactant).
+    pub(crate) transfer: [f64; 19],
+    /// Coefficient of n_e in each row (length 2na + 10).
+    pub(crate) u: Vec<f64>,
+    /// C₀: ion rows × grain columns, row-major 10 × 2na.
+    pub(crate) c0: Vec<f64>,
+    /// B₀: grain rows × ion columns, row-major 2na × 10.
+    pub(crate) b0: Vec<f64>,
+    /// G₀: grain rows × grain columns without the n_e term, row-major 2na × 2na.
+    pub(crate) g0: Vec<f64>,
+    y: Vec<f64>,
+    s: Vec<f64>,
+    perm: Vec<usize>,
+    tmp: Vec<f64>,
+    z: Vec<f64>,
+    scale: Vec<f64>,
+    inv_diag: [f64; ion::N_CR],
+    dx: Vec<f64>,
+    r: Vec<f64>,
+    yr: Vec<f64>,
+}
+
+impl NetworkJacobian {
+    /// Sizes the blocks for `na` grain bins (no allocation once sized).
+    pub(crate) fn ensure(&mut self, na: usize) {
+        let g = 2 * na;
+        let m = g + 1;
+        self.na = na;
+        self.u.resize(g + ion::N_CR, 0.0);
+        self.c0.resize(ion::N_CR * g, 0.0);
+        self.b0.resize(g * ion::N_CR, 0.0);
+        self.g0.resize(g * g, 0.0);
+        self.y.resize(ion::N_CR * (g + 2), 0.0);
+        self.s.resize(m * (m + 1), 0.0);
+        self.perm.resize(m, 0);
+        self.tmp.resize(m, 0.0);
+        self.z.resize(m, 0.0);
+        self.scale.resize(m, 1.0);
+        self.dx.resize(g + ion::N_CR, 0.0);
+        self.r.resize(g + ion::N_CR, 0.0);
+        self.yr.resize(ion::N_CR, 0.0);
+    }
+
+    /// Overwrites f (length 2na + 10) with J⁻¹f. Fails (and leaves f unchanged) if an ion column is not
+    /// diagonally dominant, or if the Schur complement is singular or not finite; the caller then takes
+    /// the dense LU.
+    ///
+    /// One step of fixed-precision iterative refinement with the same factors follows the solve: the
+    /// Schur complement cancels where grain charging balances ion capture, and refinement restores a
+    /// componentwise backward error at the rounding level (Skeel 1980, Math. Comp. 35:817; Higham,
+    /// Accuracy and Stability of Numerical Algorithms, 2nd ed., §12.2) for one extra residual and
+    /// triangular solve.
+    pub fn solve(&mut self, f: &mut [f64]) -> Result<(), StepFailed> {
+        match self.na {
+            1 => self.solve_n(f, 1),
+            10 => self.solve_n(f, 10),
+            na => self.solve_n(f, na),
+        }
+    }
+
+    #[inline(always)]
+    fn solve_n(&mut self, f: &mut [f64], na: usize) -> Result<(), StepFailed> {
+        let g = 2 * na;
+        let n = g + ion::N_CR;
+        let ncol = g + 2;
+        let m = g + 1;
+        for i in 0..ion::N_CR {
+            let d = self.ion_diag[i];
+            if !(self.margin[i] >= 0.0 && d < 0.0 && d.is_finite()) {
+                return Err(StepFailed);
+            }
+            self.inv_diag[i] = 1.0 / d;
+        }
+        // Y = L⁻¹ [C₀ | u_I | f_I], one row per ion.
+        let y = &mut self.y[..ion::N_CR * ncol];
+        for (i, row) in y.chunks_exact_mut(ncol).enumerate() {
+            row[..g].copy_from_slice(&self.c0[i * g..(i + 1) * g]);
+            row[g] = self.u[g + i];
+            row[g + 1] = f[g + i];
+        }
+        forward(y, ncol, &self.transfer, &self.inv_diag);
+        // Augmented Schur system [S | r], m rows of m + 1.
+        let s = &mut self.s[..m * (m + 1)];
+        for (r, row) in s.chunks_exact_mut(m + 1).take(g).enumerate() {
+            row[..g].copy_from_slice(&self.g0[r * g..(r + 1) * g]);
+            row[g] = self.u[r];
+            row[g + 1] = f[r];
+            for (&bri, yrow) in self.b0[r * ion::N_CR..(r + 1) * ion::N_CR]
+                .iter()
+                .zip(y.chunks_exact(ncol))
+            {
+                if bri != 0.0 {
+                    for (t, v) in row.iter_mut().zip(yrow) {
+                        *t -= bri * v;
+                    }
+                }
+            }
+        }
+        {
+            let row = &mut s[g * (m + 1)..];
+            for (h, t) in row[..g].iter_mut().enumerate() {
+                *t = if h % 2 == 0 { 1.0 } else { -1.0 };
+            }
+            row[g] = -1.0;
+            row[g + 1] = 0.0;
+            for yrow in y.chunks_exact(ncol) {
+                for (t, v) in row.iter_mut().zip(yrow) {
+                    *t -= v;
+                }
+            }
+        }
+        // Equilibrate the rows (the ν row is O(1), the grain rows carry rate × density units), so that
+        // partial pivoting compares relative sizes; then move the right-hand side out and factorise S in
+        // place (row stride m + 1 → compact m × m).
+        let z = &mut self.z[..m];
+        for ((row, sc), zr) in s
+            .chunks_exact_mut(m + 1)
+            .zip(&mut self.scale)
+            .zip(z.iter_mut())
+        {
+            let big = row[..m].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            *sc = if big > 0.0 && big.is_finite() {
+                1.0 / big
+            } else {
+                1.0
+            };
+            for v in row.iter_mut() {
+                *v *= *sc;
+            }
+            *zr = row[m];
+        }
+        for r in 1..m {
+            s.copy_within(r * (m + 1)..r * (m + 1) + m, r * m);
+        }
+        let sq = &mut s[..m * m];
+        let perm = &mut self.perm[..m];
+        match m {
+            3 => lu_factor(sq, 3, perm)?,
+            21 => lu_factor(sq, 21, perm)?,
+            _ => lu_factor(sq, m, perm)?,
+        }
+        let tmp = &mut self.tmp[..m];
+        lu_solve(sq, m, perm, z, tmp);
+        let dx = &mut self.dx[..n];
+        back(y, ncol, g, z, |k| y_f(y, ncol, g, k), dx)?;
+        // Refinement: r = f − J Δ, then Δ += J⁻¹ r with the factors above.
+        let r = &mut self.r[..n];
+        let blocks = Blocks {
+            u: &self.u,
+            c0: &self.c0,
+            b0: &self.b0,
+            g0: &self.g0,
+            ion_diag: &self.ion_diag,
+            transfer: &self.transfer,
+        };
+        residual_of(blocks, f, na, dx, r);
+        let yr = &mut self.yr[..ion::N_CR];
+        yr.copy_from_slice(&r[g..]);
+        forward(yr, 1, &self.transfer, &self.inv_diag);
+        let y = &self.y[..ion::N_CR * ncol];
+        for (q, zq) in z.iter_mut().enumerate() {
+            let mut v = if q < g { r[q] } else { 0.0 };
+            if q < g {
+                for (b, w) in self.b0[q * ion::N_CR..(q + 1) * ion::N_CR]
+                    .iter()
+                    .zip(yr.iter())
+                {
+                    v -= b * w;
+                }
+            } else {
+                v -= yr.iter().sum::<f64>();
+            }
+            *zq = v * self.scale[q];
+        }
+        lu_solve(&self.s[..m * m], m, &self.perm[..m], z, &mut self.tmp[..m]);
+        let corr = &mut self.r[..n];
+        back(y, ncol, g, z, |k| yr[k], corr)?;
+        for (d, c) in dx.iter_mut().zip(corr.iter()) {
+            *d += c;
+        }
+        if !dx.iter().all(|v| v.is_finite()) {
+            return Err(StepFailed);
+        }
+        f[..n].copy_from_slice(dx);
+        Ok(())
+    }
+}
+
+/// The blocks of J borrowed apart from the scratch space.
+struct Blocks<'a> {
+    u: &'a [f64],
+    c0: &'a [f64],
+    b0: &'a [f64],
+    g0: &'a [f64],
+    ion_diag: &'a [f64; ion::N_CR],
+    transfer: &'a [f64; 19],
+}
+
+/// r = f − (J₀ + u wᵀ) Δ.
+#[inline(always)]
+fn residual_of(blocks: Blocks, f: &[f64], na: usize, dx: &[f64], r: &mut [f64]) {
+    let this = blocks;
+    {
+        let g = 2 * na;
+        let (dg, di) = dx[..g + ion::N_CR].split_at(g);
+        let nu: f64 = dg.chunks_exact(2).map(|p| p[0] - p[1]).sum::<f64>() + di.iter().sum::<f64>();
+        for q in 0..g {
+            let mut v = f[q] - this.u[q] * nu;
+            for (a, b) in this.g0[q * g..(q + 1) * g].iter().zip(dg) {
+                v -= a * b;
+            }
+            for (a, b) in this.b0[q * ion::N_CR..(q + 1) * ion::N_CR].iter().zip(di) {
+                v -= a * b;
+            }
+            r[q] = v;
+        }
+        for i in 0..ion::N_CR {
+            let mut v = f[g + i] - this.u[g + i] * nu - this.ion_diag[i] * di[i];
+            for (a, b) in this.c0[i * g..(i + 1) * g].iter().zip(dg) {
+                v -= a * b;
+            }
+            r[g + i] = v;
+        }
+        for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
+            r[g + to] -= this.transfer[m] * di[from];
+        }
+    }
+}
+
+/// The f column of Y.
+#[inline(always)]
+fn y_f(y: &[f64], ncol: usize, g: usize, k: usize) -> f64 {
+    y[k * ncol + g + 1]
+}
+
+/// Y ← L⁻¹ Y for the ion rows of Y (`ncol` columns, row-major): forward substitution in topological
+/// order, each ion's incoming transfers subtracted before it is divided by its diagonal.
+#[inline(always)]
+fn forward(y: &mut [f64], ncol: usize, transfer: &[f64; 19], inv_diag: &[f64; ion::N_CR]) {
+    let mut next = 0;
+    for &k in &TOPOLOGICAL {
+        while next < INCOMING.len() && TRANSFERS[INCOMING[next]].3 == k {
+            let m = INCOMING[next];
+            next += 1;
+            let from = TRANSFERS[m].1;
+            let c = transfer[m];
+            let (a, b) = if from < k {
+                let (lo, hi) = y.split_at_mut(k * ncol);
+                (&mut hi[..ncol], &lo[from * ncol..(from + 1) * ncol])
+            } else {
+                let (lo, hi) = y.split_at_mut(from * ncol);
+                (&mut lo[k * ncol..(k + 1) * ncol], &hi[..ncol])
+            };
+            for (t, s) in a.iter_mut().zip(b) {
+                *t -= c * s;
+            }
+        }
+        let inv = inv_diag[k];
+        for v in &mut y[k * ncol..(k + 1) * ncol] {
+            *v *= inv;
+        }
+    }
+}
+
+/// Δ_I = y_rhs − Y_C Δ_G − Y_u ν and Δ_G from z into `out`; fails on a non-finite component.
+#[inline(always)]
+fn back(
+    y: &[f64],
+    ncol: usize,
+    g: usize,
+    z: &[f64],
+    rhs: impl Fn(usize) -> f64,
+    out: &mut [f64],
+) -> Result<(), StepFailed> {
+    if !z.iter().all(|v| v.is_finite()) {
+        return Err(StepFailed);
+    }
+    out[..g].copy_from_slice(&z[..g]);
+    for (k, yrow) in y.chunks_exact(ncol).enumerate() {
+        let mut v = rhs(k);
+        for (a, b) in yrow[..g + 1].iter().zip(z) {
+            v -= a * b;
+        }
+        out[g + k] = v;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cosmic_rays::{NetworkModel, NetworkPoint};
+    use crate::grains::GrainBins;
+    use crate::{Config, Nicil};
+
+    struct Rng(u64);
+    impl Rng {
+        fn unit(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+        /// Log-uniform in [lo, hi].
+        fn log(&mut self, lo: f64, hi: f64) -> f64 {
+            (lo.ln() + self.unit() * (hi / lo).ln()).exp()
+        }
+    }
+
+    fn model(na: usize) -> NetworkModel {
+        let g = GrainBins::from_config(&Config {
+            na: na.max(1),
+            ..Config::default()
+        })
+        .unwrap();
+        NetworkModel::new((na > 0).then_some(&g), 1.0, 0.6)
+    }
+
+    /// J₀ + u wᵀ as a dense row-major matrix.
+    fn expand(jac: &NetworkJacobian, n: usize) -> Vec<f64> {
+        let g = 2 * jac.na;
+        let mut d = vec![0.0; n * n];
+        for r in 0..g {
+            d[r * n..r * n + g].copy_from_slice(&jac.g0[r * g..(r + 1) * g]);
+            d[r * n + g..(r + 1) * n].copy_from_slice(&jac.b0[r * 10..(r + 1) * 10]);
+        }
+        for i in 0..10 {
+            let r = g + i;
+            d[r * n..r * n + g].copy_from_slice(&jac.c0[i * g..(i + 1) * g]);
+            d[r * n + r] += jac.ion_diag[i];
+        }
+        for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
+            d[(g + to) * n + g + from] += jac.transfer[m];
+        }
+        for r in 0..n {
+            for c in 0..n {
+                let w = if c >= g || c % 2 == 0 { 1.0 } else { -1.0 };
+                d[r * n + c] += jac.u[r] * w;
+            }
+        }
+        d
+    }
+
+    /// A random point of the network's shape: every rate log-uniform over many decades, the linear
+    /// losses the sums of the transfers (as `prepare` makes them), grain densities, and a physical state
+    /// (ions, charged grains ≥ 0, neutral grains > 0) so that the system is well posed.
+    fn random_system(na: usize, rng: &mut Rng) -> (NetworkPoint, Vec<f64>) {
+        let mut p = NetworkPoint::default();
+        for v in p.source.iter_mut() {
+            *v = rng.log(1e-30, 1e-10);
+        }
+        for v in p.transfer.iter_mut() {
+            *v = rng.log(1e-12, 1e2);
+        }
+        p.linear_loss = [0.0; 10];
+        for (m, &(_, from, _, _)) in TRANSFERS.iter().enumerate() {
+            p.linear_loss[from] += p.transfer[m];
+        }
+        for v in p.recombination.iter_mut() {
+            *v = rng.log(1e-13, 1e-6);
+        }
+        p.grain_total = (0..na).map(|_| rng.log(1e-12, 1e-2)).collect();
+        p.k_ion_g0 = (0..10 * na).map(|_| rng.log(1e-8, 1e-3)).collect();
+        p.k_ion_gneg = (0..10 * na).map(|_| rng.log(1e-8, 1e-2)).collect();
+        p.k_e_g0 = (0..na).map(|_| rng.log(1e-6, 1e-1)).collect();
+        p.k_e_gpos = (0..na).map(|_| rng.log(1e-6, 1e0)).collect();
+        p.k_gg = vec![0.0; na * na];
+        p.k_ct = vec![0.0; na * na];
+        for j in 0..na {
+            for l in j..na {
+                let k = rng.log(1e-10, 1e-4);
+                p.k_gg[j * na + l] = k;
+                p.k_gg[l * na + j] = k;
+                if j != l {
+                    p.k_ct[j * na + l] = rng.log(1e-10, 1e-4);
+                    p.k_ct[l * na + j] = rng.log(1e-10, 1e-4);
+                }
+            }
+        }
+        let mut x = vec![0.0; 2 * na + 10];
+        for j in 0..na {
+            // Charged fractions of the bin up to 0.45 each, so G0 stays positive.
+            x[2 * j] = 0.45 * rng.unit() * p.grain_total[j];
+            x[2 * j + 1] = 0.45 * rng.unit() * p.grain_total[j];
+        }
+        for v in x[2 * na..].iter_mut() {
+            *v = rng.log(1e-14, 1e2);
+        }
+        (p, x)
+    }
+
+    /// Oettli–Prager componentwise backward error of v: max_r |f − Jv|_r / (|J||v| + |f|)_r, over the
+    /// rows not in `skip`.
+    fn backward_error(jac: &[f64], n: usize, f: &[f64], v: &[f64], skip: &[usize]) -> f64 {
+        (0..n)
+            .filter(|r| !skip.contains(r))
+            .map(|r| {
+                let row = &jac[r * n..(r + 1) * n];
+                let res: f64 = f[r] - row.iter().zip(v).map(|(a, b)| a * b).sum::<f64>();
+                let scale: f64 =
+                    row.iter().zip(v).map(|(a, b)| (a * b).abs()).sum::<f64>() + f[r].abs();
+                if scale > 0.0 {
+                    res.abs() / scale
+                } else {
+                    0.0
+                }
+            })
+            .fold(0.0, f64::max)
+    }
+
+    /// Compares the structured step with the dense LU at one system; returns (worst difference over
+    /// its bound, structured backward error, unrefined dense backward error).
+    ///
+    /// The dense LU with partial pivoting is normwise backward stable only, and the network's Jacobian
+    /// spans tens of decades, so on its own it can miss small components by O(1) (the unrefined dense
+    /// backward error printed). Two steps of fixed-precision iterative refinement make it componentwise
+    /// backward stable (Skeel 1980, Math. Comp. 35:817; Higham, Accuracy and Stability of Numerical
+    /// Algorithms, 2nd ed., §12.2). Two solutions with componentwise (Oettli–Prager) backward errors
+    /// ω_s, ω_d then differ by at most (ω_s + ω_d) |J⁻¹|(|J||Δ| + |f|) to first order (Higham eq. 7.11);
+    /// the bound used is twice that (first order, and |J⁻¹| itself computed), with ω_s + ω_d no less
+    /// than nε. The rows of an empty grain bin (evaporated: no grains, no charge states) are skipped
+    /// here: there J⁻¹ has no path from any nonzero term, so the bound is 0, and the structured step
+    /// has ε-level noise in them instead of exact zeros; the callers check that noise separately.
+    fn compare(jac: &[f64], n: usize, f: &[f64], got: &[f64], skip: &[usize]) -> (f64, f64, f64) {
+        let (mut a, mut perm, mut tmp) = (jac.to_vec(), vec![0; n], vec![0.0; n]);
+        lu_factor(&mut a, n, &mut perm).unwrap();
+        let mut want = f.to_vec();
+        lu_solve(&a, n, &perm, &mut want, &mut tmp);
+        let raw = backward_error(jac, n, f, &want, skip);
+        for _ in 0..2 {
+            let mut r: Vec<f64> = (0..n)
+                .map(|q| f[q] - (0..n).map(|c| jac[q * n + c] * want[c]).sum::<f64>())
+                .collect();
+            lu_solve(&a, n, &perm, &mut r, &mut tmp);
+            for (w, d) in want.iter_mut().zip(&r) {
+                *w += d;
+            }
+        }
+        let mut inv = vec![0.0; n * n];
+        for c in 0..n {
+            let mut e: Vec<f64> = (0..n).map(|r| (r == c) as u8 as f64).collect();
+            lu_solve(&a, n, &perm, &mut e, &mut tmp);
+            for r in 0..n {
+                inv[r * n + c] = e[r].abs();
+            }
+        }
+        let jd: Vec<f64> = (0..n)
+            .map(|r| {
+                (0..n)
+                    .map(|c| (jac[r * n + c] * want[c]).abs())
+                    .sum::<f64>()
+                    + f[r].abs()
+            })
+            .collect();
+        let be_s = backward_error(jac, n, f, got, skip);
+        let be_d = backward_error(jac, n, f, &want, skip);
+        let omega = (be_s + be_d).max(n as f64 * f64::EPSILON);
+        let mut worst: f64 = 0.0;
+        for r in (0..n).filter(|r| !skip.contains(r)) {
+            let bound = 2.0 * omega * (0..n).map(|c| inv[r * n + c] * jd[c]).sum::<f64>();
+            let diff = (got[r] - want[r]).abs();
+            if diff > 0.0 {
+                worst = worst.max(diff / bound);
+            }
+        }
+        (worst, be_s, raw)
+    }
+
+    #[test]
+    fn topological_order_puts_every_reactant_before_its_product() {
+        let pos = |k: usize| TOPOLOGICAL.iter().position(|&i| i == k).unwrap();
+        let mut seen = [false; 10];
+        for &k in &TOPOLOGICAL {
+            seen[k] = true;
+        }
+        assert!(seen.iter().all(|&s| s), "a permutation of the ten ions");
+        for &(_, from, _, to) in &TRANSFERS {
+            assert!(pos(from) < pos(to), "transfer {from} → {to}");
+        }
+        for w in INCOMING.windows(2) {
+            assert!(pos(TRANSFERS[w[0]].3) <= pos(TRANSFERS[w[1]].3));
+        }
+    }
+
+    /// The block form's residual is the dense evaluation's bit for bit, and J₀ + u wᵀ is its Jacobian
+    /// to rounding: entries are sums of at most ~2na + 10 terms of one sign pattern, so they may differ
+    /// by a few ulps of the largest term of the row; 1e-13 of the row's largest entry allows for that
+    /// and would catch any misplaced or missing term (those are O(1) of an entry).
+    #[test]
+    fn structured_jacobian_expands_to_the_dense_one() {
+        let mut rng = Rng(2024);
+        for na in [0usize, 1, 3, 10] {
+            let m = model(na);
+            let n = m.len();
+            let mut worst: f64 = 0.0;
+            for _ in 0..50 {
+                let (p, x) = random_system(na, &mut rng);
+                let (mut f, mut jac) = (vec![0.0; n], vec![0.0; n * n]);
+                let ne = m.evaluate(&p, &x, &mut f, &mut jac);
+                let mut sj = NetworkJacobian::default();
+                sj.ensure(na);
+                let mut fs = vec![0.0; n];
+                let ne_s = m.evaluate_structured(&p, &x, &mut fs, &mut sj);
+                assert_eq!(ne.to_bits(), ne_s.to_bits());
+                for (a, b) in f.iter().zip(&fs) {
+                    assert_eq!(a.to_bits(), b.to_bits(), "residual differs: {a} vs {b}");
+                }
+                let d = expand(&sj, n);
+                for r in 0..n {
+                    let scale = (0..n).map(|c| jac[r * n + c].abs()).fold(0.0, f64::max);
+                    for c in 0..n {
+                        let e = (d[r * n + c] - jac[r * n + c]).abs() / scale;
+                        worst = worst.max(e);
+                    }
+                }
+            }
+            eprintln!("na = {na}: worst |J_structured − J_dense| / row max = {worst:.1e} (tolerance 1e-13)");
+            assert!(worst < 1e-13);
+        }
+    }
+
+    /// The structured step against the (refined) dense LU on random well-posed systems of the network's
+    /// shape, to the conditioning bound of [`compare`]; the structured step's own componentwise
+    /// backward error must also be at the rounding level: ≤ 10nε, against O(1) for a wrong step (each
+    /// component passes through fewer than 3n roundings: forward substitution, Schur update, the m × m
+    /// LU and back substitution; the measured figure is printed).
+    #[test]
+    fn structured_step_equals_the_dense_lu() {
+        let mut rng = Rng(77);
+        for na in [0usize, 1, 2, 10] {
+            let m = model(na);
+            let n = m.len();
+            let (mut worst, mut be_s, mut be_d) = (0.0f64, 0.0f64, 0.0f64);
+            for _ in 0..200 {
+                let (p, x) = random_system(na, &mut rng);
+                let (mut f, mut jac) = (vec![0.0; n], vec![0.0; n * n]);
+                m.evaluate(&p, &x, &mut f, &mut jac);
+                let mut sj = NetworkJacobian::default();
+                sj.ensure(na);
+                let mut got = vec![0.0; n];
+                m.evaluate_structured(&p, &x, &mut got, &mut sj);
+                sj.solve(&mut got).expect("a physical state is dominant");
+                let (w, bs, bd) = compare(&jac, n, &f, &got, &[]);
+                worst = worst.max(w);
+                be_s = be_s.max(bs);
+                be_d = be_d.max(bd);
+            }
+            eprintln!(
+                "na = {na}: 200 systems, worst |structured − refined dense| / bound = {worst:.2e} (≤ 1); \
+                 backward error structured {be_s:.1e} (≤ 10nε = {:.1e}), dense unrefined {be_d:.1e}",
+                10.0 * n as f64 * f64::EPSILON
+            );
+            assert!(worst <= 1.0);
+            assert!(be_s <= 10.0 * n as f64 * f64::EPSILON);
+        }
+    }
+
+    /// The same comparison on the real network at perturbed converged states (one grain size and MRN,
+    /// across the phase grid), where the structured solve must be taken, not refused.
+    #[test]
+    fn structured_step_at_real_network_states() {
+        for na in [1usize, 10] {
+            let nicil = Nicil::new(Config {
+                na,
+                ..Config::default()
+            })
+            .unwrap();
+            let m = nicil.network_model();
+            let n = m.len();
+            let (mut worst, mut be_s, mut be_d, mut noise) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+            let mut points = 0;
+            for lr in [-19.0, -15.0, -11.0, -7.0, -3.0] {
+                for lt in [1.0, 2.0, 3.0, 3.5, 4.25] {
+                    let (rho, t) = (10f64.powf(lr), 10f64.powf(lt));
+                    let mut s = nicil.new_state();
+                    if !nicil.update(rho, t, 1e-3, &mut s).unwrap().converged {
+                        continue;
+                    }
+                    let p = nicil.network_point(rho, t).unwrap();
+                    // Perturb the solution by 1 % so that f is not round-off.
+                    let x: Vec<f64> = s
+                        .network
+                        .iter()
+                        .enumerate()
+                        .map(|(k, v)| v * (1.0 + 0.01 * ((k % 3) as f64 - 1.0)))
+                        .collect();
+                    let (mut f, mut jac) = (vec![0.0; n], vec![0.0; n * n]);
+                    m.evaluate(&p, &x, &mut f, &mut jac);
+                    let mut sj = NetworkJacobian::default();
+                    sj.ensure(na);
+                    let mut got = vec![0.0; n];
+                    m.evaluate_structured(&p, &x, &mut got, &mut sj);
+                    sj.solve(&mut got).expect("dominant at a physical state");
+                    let empty: Vec<usize> = (0..2 * na)
+                        .filter(|&r| p.grain_total[r / 2] == 0.0)
+                        .collect();
+                    // An empty bin's step components are noise that the Newton floor removes.
+                    for &r in &empty {
+                        noise = noise.max(got[r].abs() / p.floor);
+                    }
+                    let (w, bs, bd) = compare(&jac, n, &f, &got, &empty);
+                    worst = worst.max(w);
+                    be_s = be_s.max(bs);
+                    be_d = be_d.max(bd);
+                    points += 1;
+                }
+            }
+            eprintln!(
+                "na = {na}: {points} states, worst |structured − refined dense| / bound = {worst:.2e}; \
+                 backward error structured {be_s:.1e} (≤ 10nε = {:.1e}), dense unrefined {be_d:.1e}; \
+                 empty bins' step / Newton floor {noise:.1e} (< 1)",
+                10.0 * n as f64 * f64::EPSILON
+            );
+            assert!(points >= 20);
+            assert!(worst <= 1.0);
+            assert!(be_s <= 10.0 * n as f64 * f64::EPSILON);
+            assert!(noise < 1.0);
+        }
+    }
+
+    /// A state that breaks the ions' diagonal dominance (negative n_e) is refused, f untouched.
+    #[test]
+    fn non_dominant_state_is_refused() {
+        let m = model(1);
+        let mut rng = Rng(5);
+        let (p, mut x) = random_system(1, &mut rng);
+        for v in x[2..].iter_mut() {
+            *v = -*v;
+        }
+        let n = m.len();
+        let mut sj = NetworkJacobian::default();
+        sj.ensure(1);
+        let mut f = vec![0.0; n];
+        let ne = m.evaluate_structured(&p, &x, &mut f, &mut sj);
+        assert!(ne < 0.0);
+        let before = f.clone();
+        assert!(sj.solve(&mut f).is_err());
+        assert_eq!(f, before);
+    }
+}
