@@ -1,8 +1,10 @@
 //! ns per call on the grid: ρ = 1e-20…1 g cm⁻³ (every decade) × T = 10…1e5 K (every 0.25 dex),
 //! B = B_P(ρ) (Wardle & Ng step law of the reference README), warm and cold, na = 1 and na = 10.
 //! Each criterion iteration runs the whole grid (357 points); criterion's throughput line gives calls/s.
-//! `legacy-*` is the port's previous solver (NICIL's fallback walk and growth guard, no built-in first
-//! guess), measured in the same run so that old/new ratios are not skewed by the machine's load.
+//! `dense-*` takes every Newton step with the dense LU of the whole Jacobian (the port before the
+//! structured solve), measured in the same run so that old/new ratios are not skewed by the machine's
+//! load. With `NICIL_BENCH_LEGACY` set, `legacy-*` adds the solver before the built-in first guess
+//! (NICIL's fallback walk and growth guard, dense LU).
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nicil::{Config, Ionisation, Nicil};
 use std::hint::black_box;
@@ -33,15 +35,19 @@ fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("nicil_update");
     group.throughput(Throughput::Elements(points.len() as u64));
     group.sample_size(20);
+    let mut solvers = vec![("", false, false), ("dense-", true, false)];
+    if std::env::var_os("NICIL_BENCH_LEGACY").is_some() {
+        solvers.push(("legacy-", true, true));
+    }
     for (label, na) in [("na1", 1usize), ("mrn10", 10)] {
-        for legacy in [false, true] {
+        for &(tag, dense, legacy) in &solvers {
             let mut nicil = Nicil::new(Config {
                 na,
                 ..Config::default()
             })
             .unwrap();
             nicil.set_legacy_solver(legacy);
-            let tag = if legacy { "legacy-" } else { "" };
+            nicil.set_dense_solver(dense);
             // Warm: each point starts from its own converged state, as a particle does between steps.
             // (The first call also solves the built-in first guess, outside the timing.)
             let mut states: Vec<Ionisation> = points

@@ -1,5 +1,5 @@
 //! Runs the bench grid (357 points) warm or cold in a loop, for profilers (perf, callgrind):
-//!     [LEGACY=1] cargo run --release -p nicil --example grid_profile -- warm|cold|list NA REPS
+//!     [LEGACY=1] [DENSE=1] cargo run --release -p nicil --example grid_profile -- warm|cold|list NA REPS
 use nicil::{Config, Nicil};
 use std::hint::black_box;
 
@@ -31,6 +31,8 @@ fn main() {
     .unwrap();
     // LEGACY=1: the port's previous solver (for old/new comparisons).
     nicil.set_legacy_solver(std::env::var_os("LEGACY").is_some());
+    // DENSE=1: every Newton step by the dense LU (the port before the structured solve).
+    nicil.set_dense_solver(std::env::var_os("DENSE").is_some());
     let mut states: Vec<_> = points
         .iter()
         .map(|&(r, t, b)| {

@@ -80,10 +80,13 @@ pub struct NetworkSolution {
 /// n × n in `a[..n*n]`. Fails if a pivot is zero or not finite.
 ///
 /// One implementation ([`lu_factor_n`]) serves every size; the single-grain (12 unknowns) and MRN
-/// (na = 10, 30 unknowns) networks call it with a literal size so the compiler can unroll it.
+/// (na = 10, 30 unknowns) networks, and their structured Schur systems (3 and 21), call it with a
+/// literal size so the compiler can unroll it.
 pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {
     match n {
+        3 => lu_factor_n(a, 3, perm),
         12 => lu_factor_n(a, 12, perm),
+        21 => lu_factor_n(a, 21, perm),
         30 => lu_factor_n(a, 30, perm),
         _ => lu_factor_n(a, n, perm),
     }
@@ -93,7 +96,9 @@ pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), Step
 /// length n.
 pub fn lu_solve(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
     match n {
+        3 => lu_solve_n(a, 3, perm, b, tmp),
         12 => lu_solve_n(a, 12, perm, b, tmp),
+        21 => lu_solve_n(a, 21, perm, b, tmp),
         30 => lu_solve_n(a, 30, perm, b, tmp),
         _ => lu_solve_n(a, n, perm, b, tmp),
     }

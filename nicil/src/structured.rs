@@ -44,26 +44,31 @@ pub const TOPOLOGICAL: [usize; ion::N_CR] = [
     ion::MGP,
 ];
 
-/// The transfers of [`TRANSFERS`] ordered by the position of their product in [`TOPOLOGICAL`] (stable),
-/// so that the forward substitution visits each ion's incoming transfers just before the ion.
-const INCOMING: [usize; 19] = incoming();
+/// The forward substitution as a fixed schedule: for each ion in [`TOPOLOGICAL`] order, its incoming
+/// transfers (product, reactant, transfer index), then (ion, ion, [`SCALE`]) to divide by its diagonal.
+const SCHEDULE: [(usize, usize, usize); 29] = schedule();
+/// Marks a scaling step of [`SCHEDULE`].
+const SCALE: usize = usize::MAX;
 
-const fn incoming() -> [usize; 19] {
-    let mut out = [0usize; 19];
+const fn schedule() -> [(usize, usize, usize); 29] {
+    let mut out = [(0usize, 0usize, 0usize); 29];
     let mut n = 0;
     let mut p = 0;
     while p < ion::N_CR {
+        let k = TOPOLOGICAL[p];
         let mut m = 0;
         while m < 19 {
-            if TRANSFERS[m].3 == TOPOLOGICAL[p] {
-                out[n] = m;
+            if TRANSFERS[m].3 == k {
+                out[n] = (k, TRANSFERS[m].1, m);
                 n += 1;
             }
             m += 1;
         }
+        out[n] = (k, k, SCALE);
+        n += 1;
         p += 1;
     }
-    assert!(n == 19, "every transfer's product is in TOPOLOGICAL");
+    assert!(n == 29, "every transfer's product is in TOPOLOGICAL");
     out
 }
 
@@ -312,31 +317,22 @@ fn y_f(y: &[f64], ncol: usize, g: usize, k: usize) -> f64 {
     y[k * ncol + g + 1]
 }
 
-/// Y ← L⁻¹ Y for the ion rows of Y (`ncol` columns, row-major): forward substitution in topological
-/// order, each ion's incoming transfers subtracted before it is divided by its diagonal.
+/// Y ← L⁻¹ Y for the ion rows of Y (`ncol` columns, row-major): forward substitution along
+/// [`SCHEDULE`], each ion's incoming transfers subtracted before it is divided by its diagonal.
 #[inline(always)]
 fn forward(y: &mut [f64], ncol: usize, transfer: &[f64; 19], inv_diag: &[f64; ion::N_CR]) {
-    let mut next = 0;
-    for &k in &TOPOLOGICAL {
-        while next < INCOMING.len() && TRANSFERS[INCOMING[next]].3 == k {
-            let m = INCOMING[next];
-            next += 1;
-            let from = TRANSFERS[m].1;
-            let c = transfer[m];
-            let (a, b) = if from < k {
-                let (lo, hi) = y.split_at_mut(k * ncol);
-                (&mut hi[..ncol], &lo[from * ncol..(from + 1) * ncol])
-            } else {
-                let (lo, hi) = y.split_at_mut(from * ncol);
-                (&mut lo[k * ncol..(k + 1) * ncol], &hi[..ncol])
-            };
-            for (t, s) in a.iter_mut().zip(b) {
-                *t -= c * s;
+    let y = &mut y[..ion::N_CR * ncol];
+    for &(k, from, m) in &SCHEDULE {
+        if m == SCALE {
+            let inv = inv_diag[k];
+            for c in 0..ncol {
+                y[k * ncol + c] *= inv;
             }
-        }
-        let inv = inv_diag[k];
-        for v in &mut y[k * ncol..(k + 1) * ncol] {
-            *v *= inv;
+        } else {
+            let coef = transfer[m];
+            for c in 0..ncol {
+                y[k * ncol + c] -= coef * y[from * ncol + c];
+            }
         }
     }
 }
@@ -557,9 +553,21 @@ mod tests {
         for &(_, from, _, to) in &TRANSFERS {
             assert!(pos(from) < pos(to), "transfer {from} → {to}");
         }
-        for w in INCOMING.windows(2) {
-            assert!(pos(TRANSFERS[w[0]].3) <= pos(TRANSFERS[w[1]].3));
+        // The schedule: every transfer once, each ion scaled once and after all its incoming transfers,
+        // every reactant scaled (final) before it is used.
+        let mut done = [false; 10];
+        let mut used = [false; 19];
+        for &(k, from, m) in &SCHEDULE {
+            if m == SCALE {
+                assert!(!done[k]);
+                done[k] = true;
+            } else {
+                assert!(done[from] && !done[k] && !used[m]);
+                assert_eq!((TRANSFERS[m].1, TRANSFERS[m].3), (from, k));
+                used[m] = true;
+            }
         }
+        assert!(done.iter().all(|&d| d) && used.iter().all(|&u| u));
     }
 
     /// The block form's residual is the dense evaluation's bit for bit, and J₀ + u wᵀ is its Jacobian
