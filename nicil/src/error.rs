@@ -2,11 +2,10 @@
 use thiserror::Error;
 
 /// A rejected configuration: the key (NICIL's own parameter name), its value and why.
-#[derive(Debug, Error, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 #[non_exhaustive]
 pub enum ConfigError {
     /// A parameter fails one of NICIL's initialisation checks [V2:665-688].
-    #[error("invalid value {value} for `{key}`{}: {reason}", line.map(|l| format!(" (line {l})")).unwrap_or_default())]
     Invalid {
         /// NICIL's name of the parameter.
         key: &'static str,
@@ -18,16 +17,87 @@ pub enum ConfigError {
         line: Option<usize>,
     },
     /// The TOML text could not be read (syntax, unknown key, wrong type); the message carries line and key.
-    #[error("configuration: {0}")]
+    /// (A message, not the parser's error: the variant's shape is matched by callers.)
     Parse(String),
-    /// The configuration file could not be read.
-    #[error("cannot read configuration file {path}: {message}")]
+    /// The configuration file could not be read; [`std::error::Error::source`] is the `std::io::Error`.
     Io {
         /// The file's path.
         path: String,
         /// The operating system's message.
         message: String,
+        /// The error the read returned (shared, so that the error stays `Clone`).
+        source: std::sync::Arc<std::io::Error>,
     },
+}
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            ConfigError::Invalid {
+                key,
+                value,
+                reason,
+                line,
+            } => {
+                write!(f, "invalid value {value} for `{key}`")?;
+                if let Some(l) = line {
+                    write!(f, " (line {l})")?;
+                }
+                write!(f, ": {reason}")
+            }
+            ConfigError::Parse(m) => write!(f, "configuration: {m}"),
+            ConfigError::Io { path, message, .. } => {
+                write!(f, "cannot read configuration file {path}: {message}")
+            }
+        }
+    }
+}
+
+impl std::error::Error for ConfigError {
+    /// The `std::io::Error` of [`ConfigError::Io`] (downcastable to it); none for the others.
+    fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
+        match self {
+            ConfigError::Io { source, .. } => Some(source.as_ref()),
+            _ => None,
+        }
+    }
+}
+
+/// Equal if the variant and its fields are; two I/O errors compare by path, message and error kind.
+impl PartialEq for ConfigError {
+    fn eq(&self, other: &Self) -> bool {
+        use ConfigError::*;
+        match (self, other) {
+            (
+                Invalid {
+                    key: a,
+                    value: b,
+                    reason: c,
+                    line: d,
+                },
+                Invalid {
+                    key: e,
+                    value: g,
+                    reason: h,
+                    line: i,
+                },
+            ) => (a, b, c, d) == (e, g, h, i),
+            (Parse(a), Parse(b)) => a == b,
+            (
+                Io {
+                    path: a,
+                    message: b,
+                    source: c,
+                },
+                Io {
+                    path: d,
+                    message: e,
+                    source: g,
+                },
+            ) => (a, b, c.kind()) == (d, e, g.kind()),
+            _ => false,
+        }
+    }
 }
 
 /// An input or a solve the library refuses to turn into a number.
@@ -99,5 +169,37 @@ pub(crate) fn finite(name: &'static str, value: f64) -> Result<f64, NicilError> 
             value,
             reason: "must be finite",
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::error::Error;
+
+    /// An unreadable file's error keeps the `std::io::Error` as its source (kind intact); the
+    /// errors that wrap nothing have none.
+    #[test]
+    #[cfg(feature = "toml")]
+    fn config_errors_keep_their_source() {
+        let missing = std::env::temp_dir().join("nicil-no-such-dir/none.toml");
+        let e = crate::Config::from_toml_file(&missing).unwrap_err();
+        let io = e
+            .source()
+            .and_then(|s| s.downcast_ref::<std::io::Error>())
+            .expect("the io::Error as source");
+        assert_eq!(io.kind(), std::io::ErrorKind::NotFound);
+        assert!(e.to_string().contains("none.toml"), "{e}");
+        assert_eq!(e.clone(), e);
+        let bad = crate::Config::from_toml_str("na = -3").unwrap_err();
+        assert!(bad.source().is_none(), "{bad}");
+        let invalid = ConfigError::Invalid {
+            key: "na",
+            value: "-3".into(),
+            reason: "r",
+            line: Some(2),
+        };
+        assert_eq!(invalid.to_string(), "invalid value -3 for `na` (line 2): r");
+        assert!(invalid.source().is_none());
     }
 }
