@@ -129,21 +129,27 @@ impl NetworkJacobian {
     /// diagonally dominant, or if the Schur complement is singular or not finite; the caller then takes
     /// the dense LU.
     ///
-    /// One step of fixed-precision iterative refinement with the same factors follows the solve: the
+    /// With `refine`, one step of fixed-precision iterative refinement with the same factors follows: the
     /// Schur complement cancels where grain charging balances ion capture, and refinement restores a
     /// componentwise backward error at the rounding level (Skeel 1980, Math. Comp. 35:817; Higham,
     /// Accuracy and Stability of Numerical Algorithms, 2nd ed., §12.2) for one extra residual and
     /// triangular solve.
-    pub fn solve(&mut self, f: &mut [f64]) -> Result<(), StepFailed> {
+    ///
+    /// `refine` = false skips the refinement: the Newton iteration does, as its fixed point does not
+    /// depend on the step's accuracy (f → 0 there, and with it the step and its error), and a step
+    /// whose componentwise backward error is ω is the exact step of a Jacobian within ω|J|, which
+    /// changes the convergence rate by O(ω) only (Dembo, Eisenstat & Steihaug 1982, SIAM J. Numer.
+    /// Anal. 19:400); `structured_step_equals_the_dense_lu` measures ω both ways.
+    pub fn solve(&mut self, f: &mut [f64], refine: bool) -> Result<(), StepFailed> {
         match self.na {
-            1 => self.solve_n(f, 1),
-            10 => self.solve_n(f, 10),
-            na => self.solve_n(f, na),
+            1 => self.solve_n(f, 1, refine),
+            10 => self.solve_n(f, 10, refine),
+            na => self.solve_n(f, na, refine),
         }
     }
 
     #[inline(always)]
-    fn solve_n(&mut self, f: &mut [f64], na: usize) -> Result<(), StepFailed> {
+    fn solve_n(&mut self, f: &mut [f64], na: usize, refine: bool) -> Result<(), StepFailed> {
         let g = 2 * na;
         let n = g + ion::N_CR;
         let ncol = g + 2;
@@ -227,6 +233,13 @@ impl NetworkJacobian {
         lu_solve(sq, m, perm, z, tmp);
         let dx = &mut self.dx[..n];
         back(y, ncol, g, z, |k| y_f(y, ncol, g, k), dx)?;
+        if !refine {
+            if !dx.iter().all(|v| v.is_finite()) {
+                return Err(StepFailed);
+            }
+            f[..n].copy_from_slice(dx);
+            return Ok(());
+        }
         // Refinement: r = f − J Δ, then Δ += J⁻¹ r with the factors above.
         let r = &mut self.r[..n];
         let blocks = Blocks {
@@ -609,42 +622,55 @@ mod tests {
 
     /// The structured step against the (refined) dense LU on random well-posed systems of the network's
     /// shape, to the conditioning bound of [`compare`]; the structured step's own componentwise
-    /// backward error must also be at the rounding level: ≤ 10nε, against O(1) for a wrong step (each
-    /// component passes through fewer than 3n roundings: forward substitution, Schur update, the m × m
-    /// LU and back substitution; the measured figure is printed).
+    /// backward error must also be at the rounding level with refinement: ≤ 10nε, against O(1) for a
+    /// wrong step (each component passes through fewer than 3n roundings: forward substitution, Schur
+    /// update, the m × m LU and back substitution; the measured figure is printed). Without refinement
+    /// (the Newton iteration's choice) it must stay ≤ 1e-5: an inexact step adds a linear term ω·e to
+    /// Newton's quadratic error recursion, and from NICIL's NRtol = 1e-8 the polishing step reaches its
+    /// 1e-13 in one step only if ω·1e-8 ≤ 1e-13 (see [`NetworkJacobian::solve`]).
     #[test]
     fn structured_step_equals_the_dense_lu() {
         let mut rng = Rng(77);
         for na in [0usize, 1, 2, 10] {
             let m = model(na);
             let n = m.len();
-            let (mut worst, mut be_s, mut be_d) = (0.0f64, 0.0f64, 0.0f64);
+            let (mut worst, mut be_s, mut be_d) = ([0.0f64; 2], [0.0f64; 2], 0.0f64);
             for _ in 0..200 {
                 let (p, x) = random_system(na, &mut rng);
                 let (mut f, mut jac) = (vec![0.0; n], vec![0.0; n * n]);
                 m.evaluate(&p, &x, &mut f, &mut jac);
-                let mut sj = NetworkJacobian::default();
-                sj.ensure(na);
-                let mut got = vec![0.0; n];
-                m.evaluate_structured(&p, &x, &mut got, &mut sj);
-                sj.solve(&mut got).expect("a physical state is dominant");
-                let (w, bs, bd) = compare(&jac, n, &f, &got, &[]);
-                worst = worst.max(w);
-                be_s = be_s.max(bs);
-                be_d = be_d.max(bd);
+                for (k, refine) in [true, false].into_iter().enumerate() {
+                    let mut sj = NetworkJacobian::default();
+                    sj.ensure(na);
+                    let mut got = vec![0.0; n];
+                    m.evaluate_structured(&p, &x, &mut got, &mut sj);
+                    sj.solve(&mut got, refine)
+                        .expect("a physical state is dominant");
+                    let (w, bs, bd) = compare(&jac, n, &f, &got, &[]);
+                    worst[k] = worst[k].max(w);
+                    be_s[k] = be_s[k].max(bs);
+                    be_d = be_d.max(bd);
+                }
             }
             eprintln!(
-                "na = {na}: 200 systems, worst |structured − refined dense| / bound = {worst:.2e} (≤ 1); \
-                 backward error structured {be_s:.1e} (≤ 10nε = {:.1e}), dense unrefined {be_d:.1e}",
-                10.0 * n as f64 * f64::EPSILON
+                "na = {na}: 200 systems, worst |structured − refined dense| / bound = {:.2e} refined, \
+                 {:.2e} unrefined (≤ 1); backward error structured {:.1e} refined (≤ 10nε = {:.1e}), \
+                 {:.1e} unrefined (≤ 1e-5), dense unrefined {be_d:.1e}",
+                worst[0],
+                worst[1],
+                be_s[0],
+                10.0 * n as f64 * f64::EPSILON,
+                be_s[1]
             );
-            assert!(worst <= 1.0);
-            assert!(be_s <= 10.0 * n as f64 * f64::EPSILON);
+            assert!(worst[0] <= 1.0 && worst[1] <= 1.0);
+            assert!(be_s[0] <= 10.0 * n as f64 * f64::EPSILON);
+            assert!(be_s[1] <= 1e-5);
         }
     }
 
     /// The same comparison on the real network at perturbed converged states (one grain size and MRN,
-    /// across the phase grid), where the structured solve must be taken, not refused.
+    /// across the phase grid), with the unrefined solve the Newton iteration uses; the structured solve
+    /// must be taken, not refused.
     #[test]
     fn structured_step_at_real_network_states() {
         for na in [1usize, 10] {
@@ -678,13 +704,16 @@ mod tests {
                     sj.ensure(na);
                     let mut got = vec![0.0; n];
                     m.evaluate_structured(&p, &x, &mut got, &mut sj);
-                    sj.solve(&mut got).expect("dominant at a physical state");
+                    // Without refinement, as the Newton iteration solves.
+                    sj.solve(&mut got, false)
+                        .expect("dominant at a physical state");
                     let empty: Vec<usize> = (0..2 * na)
                         .filter(|&r| p.grain_total[r / 2] == 0.0)
                         .collect();
-                    // An empty bin's step components are noise that the Newton floor removes.
+                    // An empty bin's step components: noise below the rounding of the state.
+                    let xmax = x.iter().fold(0.0f64, |a, v| a.max(v.abs()));
                     for &r in &empty {
-                        noise = noise.max(got[r].abs() / p.floor);
+                        noise = noise.max(got[r].abs() / xmax);
                     }
                     let (w, bs, bd) = compare(&jac, n, &f, &got, &empty);
                     worst = worst.max(w);
@@ -695,14 +724,13 @@ mod tests {
             }
             eprintln!(
                 "na = {na}: {points} states, worst |structured − refined dense| / bound = {worst:.2e}; \
-                 backward error structured {be_s:.1e} (≤ 10nε = {:.1e}), dense unrefined {be_d:.1e}; \
-                 empty bins' step / Newton floor {noise:.1e} (< 1)",
-                10.0 * n as f64 * f64::EPSILON
+                 backward error structured (unrefined) {be_s:.1e} (≤ 1e-5), dense unrefined {be_d:.1e}; \
+                 empty bins' step / largest unknown {noise:.1e} (≤ ε)"
             );
             assert!(points >= 20);
             assert!(worst <= 1.0);
-            assert!(be_s <= 10.0 * n as f64 * f64::EPSILON);
-            assert!(noise < 1.0);
+            assert!(be_s <= 1e-5);
+            assert!(noise <= f64::EPSILON);
         }
     }
 
@@ -722,7 +750,7 @@ mod tests {
         let ne = m.evaluate_structured(&p, &x, &mut f, &mut sj);
         assert!(ne < 0.0);
         let before = f.clone();
-        assert!(sj.solve(&mut f).is_err());
+        assert!(sj.solve(&mut f, true).is_err());
         assert_eq!(f, before);
     }
 }
