@@ -2,6 +2,7 @@
 //! (spec §6.5), a tight polishing step, and an LU factorisation with partial pivoting.
 use crate::constants::{ion, neutral, EPS, ION_PARENT};
 use crate::cosmic_rays::{NetworkModel, NetworkPoint};
+use crate::structured::NetworkJacobian;
 
 /// A factorisation or Newton step failed: zero or non-finite pivot, non-finite value, or a runaway component.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -17,6 +18,7 @@ pub struct Workspace {
     perm: Vec<usize>,
     trial: Vec<f64>,
     saved: Vec<f64>,
+    structured: NetworkJacobian,
     /// Grain number density per bin of the point being solved [cm⁻³].
     pub grain_total: Vec<f64>,
 }
@@ -28,6 +30,7 @@ impl Workspace {
         self.perm.resize(n, 0);
         self.trial.resize(n, 0.0);
         self.saved.resize(n, 0.0);
+        self.structured.ensure((n - ion::N_CR) / 2);
     }
 }
 
@@ -46,6 +49,9 @@ pub struct NewtonControls {
     /// guard 10 (n_H2 + 2n_H + n_He), fallback walk from guess 0): kept to measure old against new in
     /// one benchmark run.
     pub legacy: bool,
+    /// Take every Newton step with the dense LU of the whole Jacobian, as the port did before the
+    /// structured solve ([`crate::structured`]): kept to measure old against new in one run.
+    pub dense: bool,
 }
 
 /// Which guess the network converged from, NICIL's `itry`: −1 the incoming state, g ≥ 0 fallback g,
@@ -74,10 +80,13 @@ pub struct NetworkSolution {
 /// n × n in `a[..n*n]`. Fails if a pivot is zero or not finite.
 ///
 /// One implementation ([`lu_factor_n`]) serves every size; the single-grain (12 unknowns) and MRN
-/// (na = 10, 30 unknowns) networks call it with a literal size so the compiler can unroll it.
+/// (na = 10, 30 unknowns) networks, and their structured Schur systems (3 and 21), call it with a
+/// literal size so the compiler can unroll it.
 pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {
     match n {
+        3 => lu_factor_n(a, 3, perm),
         12 => lu_factor_n(a, 12, perm),
+        21 => lu_factor_n(a, 21, perm),
         30 => lu_factor_n(a, 30, perm),
         _ => lu_factor_n(a, n, perm),
     }
@@ -87,7 +96,9 @@ pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), Step
 /// length n.
 pub fn lu_solve(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
     match n {
+        3 => lu_solve_n(a, 3, perm, b, tmp),
         12 => lu_solve_n(a, 12, perm, b, tmp),
+        21 => lu_solve_n(a, 21, perm, b, tmp),
         30 => lu_solve_n(a, 30, perm, b, tmp),
         _ => lu_solve_n(a, n, perm, b, tmp),
     }
@@ -161,6 +172,7 @@ fn newton_step(
     ws: &mut Workspace,
     x: &mut [f64],
     tol: f64,
+    dense: bool,
 ) -> Result<(bool, f64), StepFailed> {
     let n = model.len();
     let Workspace {
@@ -169,11 +181,19 @@ fn newton_step(
         jac,
         perm,
         trial,
+        structured,
         ..
     } = ws;
-    model.evaluate(point, x, f, jac);
-    lu_factor(jac, n, perm)?;
-    lu_solve(jac, n, perm, f, trial);
+    // The structured step where it is safe; the dense LU where it refuses (see `structured`).
+    let done = !dense && {
+        model.evaluate_structured(point, x, f, structured);
+        structured.solve(f, false).is_ok()
+    };
+    if !done {
+        model.evaluate(point, x, f, jac);
+        lu_factor(jac, n, perm)?;
+        lu_solve(jac, n, perm, f, trial);
+    }
     let floor = point.floor;
     let bound = point.bound;
     let mut converged = true;
@@ -242,7 +262,7 @@ fn iterate(
 ) -> Option<f64> {
     for _ in 0..c.max_iter {
         *used += 1;
-        match newton_step(model, ws, x, c.tol) {
+        match newton_step(model, ws, x, c.tol, c.dense) {
             Err(StepFailed) => return None,
             Ok((false, _)) => continue,
             Ok((true, change)) => {
@@ -275,10 +295,12 @@ fn polish(
         }
         saved[..n].copy_from_slice(&x[..n]);
         *used += 1;
-        let ok = newton_step(model, ws, x, 1e-13).ok().and_then(|(_, ch)| {
-            change = ch;
-            accept(model, &ws.point, x, c.mp_tol)
-        });
+        let ok = newton_step(model, ws, x, 1e-13, c.dense)
+            .ok()
+            .and_then(|(_, ch)| {
+                change = ch;
+                accept(model, &ws.point, x, c.mp_tol)
+            });
         match ok {
             Some(e) => ne = e,
             None => {
