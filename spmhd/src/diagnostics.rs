@@ -1,6 +1,7 @@
 //! Global diagnostics: energies and the divergence error h|∇·B|/|B| (Phantom's `.ev` quantities).
 use crate::state::Particles;
 
+pub mod collapse;
 pub mod thresholds;
 use crate::vec3::norm2;
 

@@ -37,7 +37,9 @@ pub struct Scene {
 impl Scene {
     /// Parse and validate a scene.
     pub fn from_toml(text: &str) -> Result<Scene> {
-        let scene: Scene = toml::from_str(text).map_err(|e| SpmhdError::Scene(e.to_string()))?;
+        let mut scene: Scene =
+            toml::from_str(text).map_err(|e| SpmhdError::Scene(e.to_string()))?;
+        scene.setup.resolve(&mut scene.physics)?;
         scene.validate()?;
         Ok(scene)
     }
@@ -52,6 +54,7 @@ impl Scene {
             ("run.dt_max", r.dt_max),
             ("run.dt_fixed", r.dt_fixed),
             ("run.tol_v", r.tol_v),
+            ("run.rho_max", r.rho_max),
         ] {
             if let Some(v) = v {
                 if !(v > 0.0 && v.is_finite()) {
@@ -84,6 +87,22 @@ impl Scene {
         }
         self.validate_block()?;
         self.setup.validate()?;
+        if self.setup.units().is_none() {
+            if let Some(rho) = r.rho_max {
+                return Err(invalid(
+                    "run.rho_max",
+                    rho,
+                    "is in g/cm^3 and needs a setup with code units (sphere_in_box)",
+                ));
+            }
+            if self.output.phantom {
+                return Err(invalid(
+                    "output.phantom",
+                    true,
+                    "Phantom dumps carry cgs units: needs a setup with code units (sphere_in_box)",
+                ));
+            }
+        }
         Ok(())
     }
 

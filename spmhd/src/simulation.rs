@@ -3,6 +3,7 @@
 //! every `dump_interval` and at the end (`io::dump`), restarts that continue both. The front end
 //! (`nimhd run`) adds only the progress bar and prints the summary.
 use crate::config::Timestepping;
+use crate::diagnostics::collapse::{monitors, process_cpu_seconds, CollapseMonitor, Monitors};
 use crate::diagnostics::{energies, Energies};
 use crate::error::{Result, SpmhdError};
 use crate::evaluate::derivs;
@@ -40,6 +41,15 @@ pub struct Simulation {
     pub created: Instant,
     /// The bin scheduler and mid-step times with `[run] timesteps = "block"` (None: global).
     pub block: Option<BlockIntegrator>,
+    /// Threshold times, E_cons, L_z and particle-steps of a collapse setup (`Setup::t_ff`);
+    /// a restarted run records from the restart.
+    pub collapse: Option<CollapseMonitor>,
+    /// Particles evaluated over all steps of this process.
+    pub particle_steps: u64,
+    /// Process CPU seconds when the simulation was built (`result cpu_s` counts from here).
+    pub cpu0: f64,
+    /// Set when a step ends with ρ_max ≥ `[run] rho_max` (the run stops there).
+    pub reached_rho_max: bool,
 }
 
 /// What [`Simulation::run`] leaves: the summary lines (also at the end of the log), the log and
@@ -54,6 +64,11 @@ pub struct RunSummary {
 /// `dir/dump_<step>.bin`.
 pub fn dump_path(dir: &Path, step: u64) -> PathBuf {
     dir.join(format!("dump_{step:07}.bin"))
+}
+
+/// `dir/phantom_<step>`: the Phantom-format copy of a dump (`[output] phantom = true`).
+pub fn phantom_path(dir: &Path, step: u64) -> PathBuf {
+    dir.join(format!("phantom_{step:07}"))
 }
 
 /// One step's record for the log.
@@ -74,6 +89,8 @@ pub struct StepRecord {
     /// Shallowest and deepest occupied bin after the step (0, 0 with global steps).
     pub bin_min: u8,
     pub bin_max: u8,
+    /// ρ_max, |B| and η there, E_cons, L, momentum after the step.
+    pub monitors: Monitors,
 }
 
 impl StepRecord {
@@ -97,13 +114,34 @@ impl StepRecord {
             active: self.active,
             bin_min: self.bin_min,
             bin_max: self.bin_max,
+            rho_max: self.monitors.rho_max,
+            b_at_rho_max: self.monitors.b_at_rho_max,
+            eta_o_at_rho_max: self.monitors.eta_at_rho_max[0],
+            eta_h_at_rho_max: self.monitors.eta_at_rho_max[1],
+            eta_a_at_rho_max: self.monitors.eta_at_rho_max[2],
+            econs: self.monitors.e_cons,
+            lx: self.monitors.l[0],
+            ly: self.monitors.l[1],
+            lz: self.monitors.l[2],
+            momentum: self.monitors.momentum,
         }
     }
 }
 
+/// The collapse monitor of a scene whose setup is a collapse (`Setup::t_ff` and units).
+fn collapse_monitor(scene: &Scene, p: &Particles, t: f64) -> Result<Option<CollapseMonitor>> {
+    let (Some(t_ff), Some(units)) = (scene.setup.t_ff(), scene.setup.units()) else {
+        return Ok(None);
+    };
+    let m = monitors(p, &energies(p), &scene.physics.eos)?;
+    Ok(Some(CollapseMonitor::new(t_ff, units, t, &m)))
+}
+
 impl Simulation {
     /// Build the setup and evaluate the first derivatives.
-    pub fn new(scene: Scene) -> Result<Self> {
+    pub fn new(mut scene: Scene) -> Result<Self> {
+        let cpu0 = process_cpu_seconds().unwrap_or(0.0);
+        scene.setup.resolve(&mut scene.physics)?;
         scene.validate()?;
         let (mut particles, domain) = scene.setup.build(&scene.physics)?;
         let blocks = scene.run.timesteps == Timestepping::Block;
@@ -122,6 +160,7 @@ impl Simulation {
             )?),
             _ => None,
         };
+        let collapse = collapse_monitor(&scene, &particles, 0.0)?;
         Ok(Simulation {
             scene,
             particles,
@@ -135,12 +174,18 @@ impl Simulation {
             restarted: false,
             created: Instant::now(),
             block,
+            collapse,
+            particle_steps: 0,
+            cpu0,
+            reached_rho_max: false,
         })
     }
 
     /// Continue from a dump written by [`Simulation::write_dump`] of the same scene.
-    pub fn from_dump(scene: Scene, path: &Path) -> Result<Self> {
+    pub fn from_dump(mut scene: Scene, path: &Path) -> Result<Self> {
         let created = Instant::now();
+        let cpu0 = process_cpu_seconds().unwrap_or(0.0);
+        scene.setup.resolve(&mut scene.physics)?;
         scene.validate()?;
         let mut snap = dump::read(path)?;
         snap.particles.ensure_nonideal(&scene.physics);
@@ -236,6 +281,7 @@ impl Simulation {
         let mut p0 = p0;
         let _ = derivs(&mut p0, &snap.domain, &scene.physics, &scene.run.timestep)?;
         let initial = energies(&p0);
+        let collapse = collapse_monitor(&scene, &snap.particles, snap.time)?;
         Ok(Simulation {
             scene,
             particles: snap.particles,
@@ -249,6 +295,10 @@ impl Simulation {
             restarted: true,
             created,
             block,
+            collapse,
+            particle_steps: 0,
+            cpu0,
+            reached_rho_max: false,
         })
     }
 
@@ -278,7 +328,38 @@ impl Simulation {
         )
     }
 
+    /// Also written in Phantom's format (`io::phantom_state`) beside a restart dump.
+    pub fn write_phantom_dump(&self, path: &Path) -> Result<()> {
+        let units = self.scene.setup.units().ok_or_else(|| {
+            crate::error::invalid("output.phantom", true, "the setup defines no code units")
+        })?;
+        let dtmax = match &self.block {
+            Some(b) => b.steps.parts().0,
+            None => self.scene.run.dt_max.unwrap_or(0.0),
+        };
+        // ρ0 from t_ff = √(3π/(32 ρ0)) (G = 1), Phantom's `rhozero` for this set-up.
+        let rhozero = self.scene.setup.t_ff().map_or(0.0, |t| {
+            3.0 * crate::setups::sphere_in_box::PHANTOM_PI / (32.0 * t * t)
+        });
+        let d = crate::io::phantom_state::phantom_dump(
+            &self.particles,
+            &self.domain,
+            &self.scene.physics,
+            &crate::io::phantom_state::DumpInfo {
+                time: self.time,
+                dtmax,
+                rhozero,
+                bext: self.scene.setup.bext(),
+                units,
+            },
+        )?;
+        d.write(path)
+    }
+
     pub fn finished(&self) -> bool {
+        if self.reached_rho_max {
+            return true;
+        }
         let r = &self.scene.run;
         let synced = self.block.as_ref().is_none_or(|b| b.at_interval_start());
         (self.time >= r.t_end * (1.0 - 1e-12) && synced)
@@ -375,6 +456,14 @@ impl Simulation {
         (active, bin_min, bin_max): (usize, u8, u8),
     ) -> Result<StepRecord> {
         let e = energies(&self.particles);
+        let mon = monitors(&self.particles, &e, &self.scene.physics.eos)?;
+        self.particle_steps += active as u64;
+        if let Some(c) = self.collapse.as_mut() {
+            c.record(self.time, &mon, active);
+            if let Some(stop) = self.scene.run.rho_max {
+                self.reached_rho_max |= c.rho_max_cgs() >= stop;
+            }
+        }
         for (name, d) in self
             .scene
             .setup
@@ -422,6 +511,7 @@ impl Simulation {
             active,
             bin_min,
             bin_max,
+            monitors: mon,
         })
     }
 
@@ -449,14 +539,20 @@ impl Simulation {
                 .map(|d| ((t / d + 1e-9).floor() + 1.0) * d)
         };
         let mut dump_at = next_dump(self.time);
+        if out.phantom && !self.restarted {
+            self.write_phantom_dump(&phantom_path(&dir, self.step))?;
+        }
         while !self.finished() {
             let rec = self.advance(dump_at)?;
-            if rec.step % out.log_every == 0 {
+            if rec.step % out.log_every == 0 || self.finished() {
                 log.row(&rec.log_row())?;
             }
             if let Some(td) = dump_at {
                 if self.time >= td * (1.0 - 1e-12) && self.synchronised() {
                     self.write_dump(&dump_path(&dir, self.step))?;
+                    if out.phantom {
+                        self.write_phantom_dump(&phantom_path(&dir, self.step))?;
+                    }
                     dump_at = next_dump(self.time);
                 }
             }
@@ -464,12 +560,19 @@ impl Simulation {
         }
         let final_dump = dump_path(&dir, self.step);
         self.write_dump(&final_dump)?;
+        if out.phantom {
+            self.write_phantom_dump(&phantom_path(&dir, self.step))?;
+        }
         let wall = self.created.elapsed().as_secs_f64();
         let mut lines: Vec<String> = self
             .errors()
             .into_iter()
             .map(|(q, v)| format!("error {q} = {v:.6e}"))
             .collect();
+        if let Some(c) = &self.collapse {
+            let cpu = process_cpu_seconds().map(|t| t - self.cpu0);
+            lines.extend(c.result_lines(cpu));
+        }
         lines.push(format!("steps = {}", self.step));
         lines.push(format!("particles = {}", self.particles.len()));
         lines.push(format!("wall time = {wall:.3} s"));

@@ -110,6 +110,7 @@ fn alfven_scene(nx: usize, dissipative: bool) -> Scene {
             timestep: TimestepParams::default(),
             timesteps: Default::default(),
             dtmax_dratio: None,
+            rho_max: None,
         },
         output: Output::default(),
     }

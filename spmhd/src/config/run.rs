@@ -26,6 +26,10 @@ pub struct RunControl {
     /// Block steps only: Phantom's dynamic dt_max, the density ratio per bin change (absent: off).
     #[serde(default)]
     pub dtmax_dratio: Option<f64>,
+    /// Stop at the end of the first step whose ρ_max ≥ this [g cm⁻³] (Phantom's `rhofinal_cgs`;
+    /// needs a setup with code units, e.g. `sphere_in_box`). Absent: off.
+    #[serde(default)]
+    pub rho_max: Option<f64>,
 }
 
 /// Global or individual (block) timesteps.
@@ -49,6 +53,10 @@ pub struct Output {
     /// Log every n-th step (default 1).
     #[serde(default = "one")]
     pub log_every: u64,
+    /// Also write each dump in Phantom's format (`phantom_<step>`, read by sarracen and splash;
+    /// needs a setup with code units). Default false.
+    #[serde(default)]
+    pub phantom: bool,
 }
 
 fn default_dir() -> String {
@@ -64,6 +72,7 @@ impl Default for Output {
             dir: default_dir(),
             dump_interval: None,
             log_every: 1,
+            phantom: false,
         }
     }
 }

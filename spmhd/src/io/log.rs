@@ -6,7 +6,7 @@ use std::fs::File;
 use std::path::{Path, PathBuf};
 
 /// One logged step. Floats are written in the shortest form that reads back exactly.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct LogRow {
     pub step: u64,
     pub t: f64,
@@ -32,6 +32,30 @@ pub struct LogRow {
     pub bin_min: u8,
     #[serde(default)]
     pub bin_max: u8,
+    /// Largest density (code units) and, at that particle, |B| and η_O, η_H, η_A (code units;
+    /// `diagnostics::collapse::Monitors`). Absent in older logs: read as 0.
+    #[serde(default)]
+    pub rho_max: f64,
+    #[serde(default)]
+    pub b_at_rho_max: f64,
+    #[serde(default)]
+    pub eta_o_at_rho_max: f64,
+    #[serde(default)]
+    pub eta_h_at_rho_max: f64,
+    #[serde(default)]
+    pub eta_a_at_rho_max: f64,
+    /// E_cons = E_kin + E_mag + E_pot + Σ m u + Σ m u_b(ρ) (code units).
+    #[serde(default)]
+    pub econs: f64,
+    /// Σ m r × v about the origin and |Σ m v|.
+    #[serde(default)]
+    pub lx: f64,
+    #[serde(default)]
+    pub ly: f64,
+    #[serde(default)]
+    pub lz: f64,
+    #[serde(default)]
+    pub momentum: f64,
 }
 
 /// An open log.
@@ -175,6 +199,9 @@ mod tests {
             active: 0,
             bin_min: 0,
             bin_max: 0,
+            rho_max: 2.5,
+            econs: -1.0 / 7.0,
+            ..LogRow::default()
         }
     }
 

@@ -3,6 +3,7 @@
 pub mod dump;
 pub mod log;
 pub mod phantom;
+pub mod phantom_state;
 
 use crate::error::{Result, SpmhdError};
 use std::io::{Read, Write};

@@ -686,6 +686,8 @@ pub struct RunValues {
     pub ieos: i32,
     /// (xmin, xmax, ymin, ymax, zmin, zmax).
     pub bounds: [f64; 6],
+    /// Header `Bextx`, `Bexty`, `Bextz` (the sphere-in-box writes +B0 in z; no force uses it).
+    pub bext: [f64; 3],
     pub units: Units,
     /// Up to 16 characters after `FT:Phantom:` in the file identifier (our version).
     pub version: String,
@@ -712,6 +714,7 @@ impl Default for RunValues {
             alphab: 1.0,
             ieos: 1,
             bounds: [0.0; 6],
+            bext: [0.0; 3],
             units: Units {
                 udist: 1.0,
                 umass: 1.0,
@@ -913,8 +916,13 @@ impl GasDump {
             hd.push(tag, Values::Real(vec![v]))?;
         }
         hd.push("massoftype", Values::Real(massoftype.to_vec()))?;
-        for tag in ["Bextx", "Bexty", "Bextz", "dum"] {
-            hd.push(tag, Values::Real(vec![0.0]))?;
+        for (tag, v) in [
+            ("Bextx", run.bext[0]),
+            ("Bexty", run.bext[1]),
+            ("Bextz", run.bext[2]),
+            ("dum", 0.0),
+        ] {
+            hd.push(tag, Values::Real(vec![v]))?;
         }
         for (tag, v) in ["xmin", "xmax", "ymin", "ymax", "zmin", "zmax"]
             .iter()

@@ -50,7 +50,7 @@ fn require_gravity(physics: &Physics, setup: &str) -> Result<f64> {
 }
 
 /// IcParticles → Particles with the scene's storage; u where the EOS evolves it.
-fn to_particles(ic: &IcParticles, physics: &Physics) -> Particles {
+pub(crate) fn to_particles(ic: &IcParticles, physics: &Physics) -> Particles {
     let n = ic.len();
     let mut p = Particles::new(n, physics);
     p.x.clone_from(&ic.pos);

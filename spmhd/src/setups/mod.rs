@@ -15,6 +15,7 @@ pub mod orszag_tang;
 pub mod shock_tube;
 pub mod sine_decay;
 pub mod sphere_in_box;
+pub mod sphere_in_box_problem;
 pub mod standing_alfven;
 pub mod vortices;
 pub mod waves;
@@ -30,6 +31,25 @@ use serde::{Deserialize, Serialize};
 pub trait Problem {
     /// Check the table's values (called once by `Scene::validate`).
     fn validate(&self) -> Result<()>;
+    /// Fill in the physics values the setup defines (its EOS constants, code units) where the
+    /// scene left them open; called by `Scene::from_toml` before validation. Default: nothing.
+    fn resolve(&self, _physics: &mut Physics) -> Result<()> {
+        Ok(())
+    }
+    /// The code units in cgs if the setup defines them (needed by `[run] rho_max`, the
+    /// collapse result lines and Phantom dumps). Default: none.
+    fn units(&self) -> Option<crate::setups::sphere_in_box::CodeUnits> {
+        None
+    }
+    /// The free-fall time t_ff (code units) of a collapse setup: its run reports the collapse
+    /// result lines in t/t_ff (`diagnostics::collapse`). Default: not a collapse.
+    fn t_ff(&self) -> Option<f64> {
+        None
+    }
+    /// Phantom's header `Bextx, Bexty, Bextz` for this setup's dumps. Default: zero.
+    fn bext(&self) -> [f64; 3] {
+        [0.0; 3]
+    }
     /// Particles (with the storage `physics` needs) and the box.
     fn build(&self, physics: &Physics) -> Result<(Particles, Domain)>;
     /// Per-step samples (name, analytic − numerical) whose root mean square over the steps is
@@ -95,6 +115,7 @@ setups! {
     CurrentLoop(current_loop::CurrentLoop),
     Freefall(collapse::Freefall),
     Evrard(collapse::Evrard),
+    SphereInBox(sphere_in_box::SphereInBoxParams),
 }
 
 impl Setup {
@@ -103,6 +124,22 @@ impl Setup {
     }
     pub fn validate(&self) -> Result<()> {
         self.problem().validate()
+    }
+    /// [`Problem::resolve`].
+    pub fn resolve(&self, physics: &mut Physics) -> Result<()> {
+        self.problem().resolve(physics)
+    }
+    /// [`Problem::units`].
+    pub fn units(&self) -> Option<sphere_in_box::CodeUnits> {
+        self.problem().units()
+    }
+    /// [`Problem::t_ff`].
+    pub fn t_ff(&self) -> Option<f64> {
+        self.problem().t_ff()
+    }
+    /// [`Problem::bext`].
+    pub fn bext(&self) -> [f64; 3] {
+        self.problem().bext()
     }
     /// [`Problem::samples`].
     pub fn samples(&self, p: &Particles, t: f64, physics: &Physics) -> Vec<(&'static str, f64)> {

@@ -408,7 +408,7 @@ impl Default for SphereInBoxParams {
 }
 
 impl SphereInBoxParams {
-    fn validate(&self) -> Result<()> {
+    pub(crate) fn validate(&self) -> Result<()> {
         let pos = |k: &str, v: f64| {
             if v > 0.0 && v.is_finite() {
                 Ok(())

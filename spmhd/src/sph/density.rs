@@ -243,16 +243,20 @@ fn iterate_h<K: Kernel, S: NeighbourSearch>(
         let rho_sum = c * sum_w;
         let drhodh = -c * hi * sum_dwdh;
         let rho_h = ma * (hfact * hi).powi(3);
-        let omega = 1.0 + h / (3.0 * rho_h) * drhodh;
-        let f = rho_sum - rho_h;
-        let mut hnew = if omega > 0.0 {
-            h - f * h / (3.0 * rho_h * omega)
+        let omega_raw = 1.0 + h / (3.0 * rho_h) * drhodh;
+        // Ω ≤ 0 (ρ_sum rising faster than ρ(h) with h, e.g. a medium particle just outside the
+        // dense sphere of the sphere-in-box): Phantom takes |Ω + ε| in the Newton step
+        // (`dens.F90:1425-1431`, spec collapse.md §1.4); growing h instead ran away there.
+        let omega = if omega_raw > 0.0 {
+            omega_raw
         } else {
-            h * 1.2
+            (omega_raw + f64::EPSILON).abs().max(f64::EPSILON)
         };
+        let f = rho_sum - rho_h;
+        let mut hnew = h - f * h / (3.0 * rho_h * omega);
         hnew = hnew.clamp(0.8 * h, 1.2 * h);
         change = (hnew - h).abs() / h;
-        if change < tol_h && omega > 0.0 {
+        if change < tol_h {
             // Report ρ and Ω at the converged h (one more sum would change them at O(tol_h)).
             return HOutcome::Done {
                 h,

@@ -4,6 +4,7 @@
 use crate::error::{invalid, Result, SpmhdError};
 use crate::state::Particles;
 use rayon::prelude::*;
+use crate::sph::barotropic::{BarotropicEos, BarotropicParams};
 use serde::{Deserialize, Serialize};
 
 /// Equation of state chosen by a scene.
@@ -32,6 +33,57 @@ pub enum Eos {
         #[serde(default = "g3")]
         gamma3: f64,
     },
+    /// Phantom's `ieos = 8` with the warm-medium transition ([`crate::sph::barotropic`], spec
+    /// `collapse.md` §2): `eos = { type = "phantom_barotropic" }`. K = c_s², K₂ = c_s,med² (code
+    /// units), the unit density and the thresholds are filled in by a setup that knows them
+    /// (`sphere_in_box`, [`crate::setups::Problem::resolve`]); any given here are kept.
+    PhantomBarotropic(PhantomBarotropic),
+}
+
+/// The `phantom_barotropic` table: what `BarotropicEos::new` needs, each optional until a setup
+/// fills it in (a scene without such a setup must give all of them).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhantomBarotropic {
+    /// Sound speed of the cold gas, code units (K = cs²).
+    #[serde(default)]
+    pub cs: Option<f64>,
+    /// Sound speed of the warm medium, code units (K₂ = cs_medium²; 0: no medium branch).
+    #[serde(default)]
+    pub cs_medium: Option<f64>,
+    /// Unit density [g cm⁻³] converting the cgs thresholds.
+    #[serde(default)]
+    pub unit_density: Option<f64>,
+    /// Thresholds [g cm⁻³] and exponents (Phantom's `.in` options); absent: Phantom's defaults
+    /// with the setup's ρ_crit0.
+    #[serde(default)]
+    pub params: Option<BarotropicParams>,
+}
+
+impl PhantomBarotropic {
+    /// The EOS in code units; the error names the first value still missing or out of range.
+    pub fn build(&self) -> Result<BarotropicEos> {
+        let need = |k: &str, v: Option<f64>| {
+            v.ok_or_else(|| {
+                invalid(
+                    &format!("physics.eos.{k}"),
+                    "absent",
+                    "needed by phantom_barotropic (the sphere_in_box setup fills it in)",
+                )
+            })
+        };
+        let cs = need("cs", self.cs)?;
+        let csm = need("cs_medium", self.cs_medium)?;
+        let ud = need("unit_density", self.unit_density)?;
+        let params = self.params.clone().ok_or_else(|| {
+            invalid(
+                "physics.eos.params",
+                "absent",
+                "needed by phantom_barotropic (the sphere_in_box setup fills it in)",
+            )
+        })?;
+        BarotropicEos::new(&params, cs * cs, csm * csm, ud)
+    }
 }
 
 fn g1() -> f64 {
@@ -91,11 +143,16 @@ impl Eos {
                     }
                 }
             }
+            Eos::PhantomBarotropic(ref b) => {
+                b.build()?;
+            }
         }
         Ok(())
     }
 
-    /// (P, c_s) from ρ and (for the adiabatic law) u.
+    /// (P, c_s) from ρ and (for the adiabatic law) u. `phantom_barotropic` builds its EOS on every
+    /// call here (and gives NaN for a bad density or an unfilled table): [`equation_of_state`]
+    /// builds it once per pass instead and returns errors.
     #[inline]
     pub fn pressure_soundspeed(&self, rho: f64, u: f64) -> (f64, f64) {
         match *self {
@@ -128,12 +185,19 @@ impl Eos {
                 };
                 (p, (g * p / rho).sqrt())
             }
+            Eos::PhantomBarotropic(ref b) => match b.build().and_then(|e| e.state(rho)) {
+                Ok(st) => (st.pressure, st.sound_speed),
+                Err(_) => (f64::NAN, f64::NAN),
+            },
         }
     }
 }
 
 /// P and c_s per particle from the equation of state (Phantom's cons2prim, spec §2).
 pub fn equation_of_state(p: &mut Particles, eos: &Eos) -> Result<()> {
+    if let Eos::PhantomBarotropic(b) = eos {
+        return barotropic_pass(p, &b.build()?);
+    }
     let rho = &p.rho;
     let u = p.thermal.as_ref().map(|t| &t.u);
     p.pressure
@@ -160,6 +224,33 @@ pub fn equation_of_state(p: &mut Particles, eos: &Eos) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// P and c_s of every particle from Phantom's ieos 8; the error names the first bad density.
+fn barotropic_pass(p: &mut Particles, eos: &BarotropicEos) -> Result<()> {
+    let rho = &p.rho;
+    let bad = p
+        .pressure
+        .par_iter_mut()
+        .zip(p.cs.par_iter_mut())
+        .enumerate()
+        .filter_map(|(i, (pr, cs))| match eos.state(rho[i]) {
+            Ok(st) => {
+                *pr = st.pressure;
+                *cs = st.sound_speed;
+                None
+            }
+            Err(_) => Some(i),
+        })
+        .min();
+    match bad {
+        Some(i) => Err(SpmhdError::BadParticle {
+            index: i,
+            what: "rho (barotropic EOS)",
+            value: p.rho[i],
+        }),
+        None => Ok(()),
+    }
 }
 
 #[cfg(test)]

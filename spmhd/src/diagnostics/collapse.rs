@@ -1,0 +1,175 @@
+//! What a collapse run watches (issue 13; spec `collapse.md` §6): per step ρ_max with |B| and η of
+//! the densest particle, the conserved energy E_cons, the angular momentum and the momentum
+//! ([`Monitors`], the step log's columns), and over the run the threshold-crossing times, the
+//! change of E_cons and L_z and the particle-step count ([`CollapseMonitor`], the `result` lines).
+use super::thresholds::Thresholds;
+use super::{energies, Energies};
+use crate::error::Result;
+use crate::setups::sphere_in_box::CodeUnits;
+use crate::sph::barotropic::barotropic_energy;
+use crate::sph::eos::Eos;
+use crate::state::Particles;
+use crate::vec3::{axpy, cross, norm2, Vec3};
+
+/// One state's global quantities (code units).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Monitors {
+    /// The largest ρ over the particles (the stored summation density; with block steps the
+    /// densest particle sits in the deepest bin and is active every substep).
+    pub rho_max: f64,
+    /// Its index, |B| and (η_O, η_H, η_A) there (zeros without MHD / non-ideal terms).
+    pub i_rho_max: usize,
+    pub b_at_rho_max: f64,
+    pub eta_at_rho_max: [f64; 3],
+    /// E_cons = E_kin + E_mag + E_pot + Σ m u + Σ m u_b(ρ): with Phantom's barotropic EOS the last
+    /// term is its energy (spec §6.2), which makes E_cons conserved without dissipation; with an
+    /// adiabatic EOS Σ m u is E_therm; isothermal laws add nothing (E_cons is then not conserved).
+    pub e_cons: f64,
+    /// Σ m r × v about the origin (Phantom's `angtot` is its norm).
+    pub l: Vec3,
+    /// |Σ m v|.
+    pub momentum: f64,
+}
+
+/// [`Monitors`] of `p` with its energies `e`; the error names a particle whose density the
+/// barotropic EOS refuses.
+pub fn monitors(p: &Particles, e: &Energies, eos: &Eos) -> Result<Monitors> {
+    let mut m = Monitors::default();
+    for (i, &r) in p.rho.iter().enumerate() {
+        if r > m.rho_max {
+            m.rho_max = r;
+            m.i_rho_max = i;
+        }
+    }
+    if let Some(mhd) = p.mhd.as_ref() {
+        m.b_at_rho_max = norm2(mhd.b[m.i_rho_max]).sqrt();
+        if let Some(eta) = mhd.eta.get(m.i_rho_max) {
+            m.eta_at_rho_max = *eta;
+        }
+    }
+    let mut mom = [0.0; 3];
+    for i in 0..p.len() {
+        axpy(&mut m.l, p.m[i], cross(p.x[i], p.v[i]));
+        axpy(&mut mom, p.m[i], p.v[i]);
+    }
+    m.momentum = norm2(mom).sqrt();
+    let ub = match eos {
+        Eos::PhantomBarotropic(b) => barotropic_energy(&b.build()?, &p.m, &p.rho)?,
+        _ => 0.0,
+    };
+    m.e_cons = e.kinetic + e.magnetic + e.potential + e.thermal + ub;
+    Ok(m)
+}
+
+/// [`monitors`] with the energies computed here.
+pub fn monitors_of(p: &Particles, eos: &Eos) -> Result<Monitors> {
+    monitors(p, &energies(p), eos)
+}
+
+/// Exponents N of the `t_rho_max_1e-N` lines (17 … 11) and of the `B_at_rho_max_1e-N` lines.
+pub const T_EXPONENTS: std::ops::RangeInclusive<i32> = 11..=17;
+pub const B_EXPONENTS: std::ops::RangeInclusive<i32> = 11..=14;
+
+/// The run-long record of a collapse: threshold crossings in t/t_ff (ρ in g cm⁻³, |B| in gauss),
+/// E_cons and L_z at the start, particle-steps.
+#[derive(Clone, Debug)]
+pub struct CollapseMonitor {
+    pub t_ff: f64,
+    pub units: CodeUnits,
+    pub thresholds: Thresholds,
+    pub e_cons0: f64,
+    pub lz0: f64,
+    pub particle_steps: u64,
+    /// The latest state's monitors.
+    pub last: Monitors,
+}
+
+impl CollapseMonitor {
+    /// Starts at state `m0` (time `t0`, code units).
+    pub fn new(t_ff: f64, units: CodeUnits, t0: f64, m0: &Monitors) -> Self {
+        let mut c = CollapseMonitor {
+            t_ff,
+            units,
+            thresholds: Thresholds::new(T_EXPONENTS.rev()),
+            e_cons0: m0.e_cons,
+            lz0: m0.l[2],
+            particle_steps: 0,
+            last: *m0,
+        };
+        c.record(t0, m0, 0);
+        c
+    }
+
+    /// One step that evaluated `active` particles and ended at time t with monitors m.
+    pub fn record(&mut self, t: f64, m: &Monitors, active: usize) {
+        self.thresholds.record(
+            t / self.t_ff,
+            m.rho_max * self.units.density(),
+            m.b_at_rho_max * self.units.umagfd,
+        );
+        self.particle_steps += active as u64;
+        self.last = *m;
+    }
+
+    /// ρ_max in g cm⁻³ of the latest state.
+    pub fn rho_max_cgs(&self) -> f64 {
+        self.last.rho_max * self.units.density()
+    }
+
+    /// The `result …` lines (issue 13); a threshold not reached prints `not reached`, a CPU time
+    /// the platform does not give `unavailable`.
+    pub fn result_lines(&self, cpu_s: Option<f64>) -> Vec<String> {
+        let th = &self.thresholds;
+        let at = |n: i32| th.exponents.iter().position(|&k| k == n);
+        let mut out = Vec::new();
+        for n in T_EXPONENTS.rev() {
+            out.push(match at(n).and_then(|k| th.t[k]) {
+                Some(t) => format!("result t_rho_max_1e-{n} = {t:.6}"),
+                None => format!("result t_rho_max_1e-{n} = not reached"),
+            });
+        }
+        for n in B_EXPONENTS.rev() {
+            out.push(match at(n).and_then(|k| th.b[k]) {
+                Some(b) => format!("result B_at_rho_max_1e-{n} = {b:.6e}"),
+                None => format!("result B_at_rho_max_1e-{n} = not reached"),
+            });
+        }
+        let lz_rel = if self.lz0 != 0.0 {
+            (self.last.l[2] - self.lz0) / self.lz0
+        } else {
+            self.last.l[2]
+        };
+        out.push(format!(
+            "result E_cons_change = {:.6e}",
+            self.last.e_cons - self.e_cons0
+        ));
+        out.push(format!("result Lz_change_rel = {lz_rel:.6e}"));
+        out.push(format!("result particle_steps = {}", self.particle_steps));
+        out.push(match cpu_s {
+            Some(c) => format!("result cpu_s = {c:.3}"),
+            None => "result cpu_s = unavailable".to_string(),
+        });
+        out
+    }
+}
+
+/// CPU time of this process (user + system, all threads) [s]; None where not available.
+pub fn process_cpu_seconds() -> Option<f64> {
+    #[cfg(unix)]
+    {
+        let mut ru = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+        // SAFETY: getrusage writes a full rusage into the pointer it is given.
+        let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, ru.as_mut_ptr()) };
+        if rc != 0 {
+            return None;
+        }
+        // SAFETY: rc == 0, so the struct was filled.
+        let ru = unsafe { ru.assume_init() };
+        let s = |t: libc::timeval| t.tv_sec as f64 + 1e-6 * t.tv_usec as f64;
+        Some(s(ru.ru_utime) + s(ru.ru_stime))
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
+}
