@@ -189,10 +189,11 @@ impl Simulation {
         scene.validate()?;
         let mut snap = dump::read(path)?;
         snap.particles.ensure_nonideal(&scene.physics);
+        // Self-gravity's φ, ζ and its part of a are in version-5 dumps; older ones are
+        // re-evaluated at the dumped state, as for the split cache below (not bitwise).
+        let had_gravity = snap.particles.gravity.is_some();
         snap.particles.ensure_gravity(&scene.physics);
-        // Self-gravity's φ, ζ and its part of a are not in the dump (derived): re-evaluate at the
-        // dumped state, as for the split cache below (not asserted bitwise).
-        if scene.physics.gravity.is_some() {
+        if scene.physics.gravity.is_some() && !had_gravity {
             derivs(
                 &mut snap.particles,
                 &snap.domain,

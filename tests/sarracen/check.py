@@ -14,7 +14,13 @@ sarracen's own interpolation of the same dump. Run by tests/sarracen/run.sh, whi
    samples, ours: 4000) and summation order, so agreement is expected at ~1e-4 dex.
 4. The same dump written back by `sarracen.write_phantom` is read by `nimhd render` (our reader on
    a third-party writer's file) and gives the same column density as our original.
-Exits non-zero on the first failed check.
+5. A dump the run loop writes for the sphere-in-box collapse (`[output] phantom = true`; spmhd
+   example `collapse_dump`, non-ideal, 1 539 particles after two steps): sarracen reads the columns
+   and header values a collapse needs (x..vz, h, Bx..Bz, psi, eta_{OR/HE/AD}, ne/n, divB, curlB,
+   pressure, alpha, poten; udist, umass, utime, umagfd, hfact, massoftype, time, ieos = 8,
+   Bextz = +B0); positions, v, B, psi and the eta's equal the run's f64 state bit for bit, h its f32
+   rounding, and calc_density() the run's m (hfact/h)^3 to the bound of check 2.
+Exits non-zero on any failed check.
 """
 import argparse
 import subprocess
@@ -60,6 +66,57 @@ def compare_linear(name, ours, theirs, bound):
     d = np.abs(ours[sig] - theirs[sig]) / scale
     check(name, float(d.max()) <= bound,
           f"{sig.sum()} pixels, max |difference| / max |value| = {d.max():.2e} (bound {bound:g})")
+
+
+def check_collapse(d):
+    truth = pd.read_csv(d / "collapse_truth.csv")
+    dump = d / "phantom_0000002"
+    sdf = sarracen.read_phantom(str(dump))
+    if isinstance(sdf, list):
+        sdf = sdf[0]
+    print(f"collapse dump {dump}: {len(sdf)} particles, {len(sdf.columns)} columns")
+    want = ["x", "y", "z", "vx", "vy", "vz", "pressure", "h", "alpha", "divv", "poten", "Bx", "By",
+            "Bz", "psi", "eta_{OR}", "eta_{HE}", "eta_{AD}", "ne/n", "divB", "curlBx", "curlBy",
+            "curlBz"]
+    missing = [c for c in want if c not in sdf.columns]
+    check("collapse: columns", not missing, f"missing {missing}" if missing else "all present")
+    check("collapse: rows", len(sdf) == len(truth), f"{len(sdf)} read, {len(truth)} written")
+    exact = {c: c for c in ["x", "y", "z", "vx", "vy", "vz", "Bx", "By", "Bz", "psi"]}
+    exact.update({"eta_{OR}": "eta_OR", "eta_{HE}": "eta_HE", "eta_{AD}": "eta_AD"})
+    for col, t in exact.items():
+        same = col in sdf.columns and np.array_equal(sdf[col].to_numpy(), truth[t].to_numpy())
+        check(f"collapse: {col} bit for bit", same, "identical" if same else "differs")
+    h32 = truth["h"].to_numpy().astype(np.float32)
+    check("collapse: h = f32(h)", np.array_equal(sdf["h"].to_numpy(), h32), "identical")
+    ne = sdf["ne/n"].to_numpy()
+    check("collapse: ne/n in (0, 1)", bool(np.all((ne > 0) & (ne < 1))),
+          f"range {ne.min():.3e} .. {ne.max():.3e}")
+    p = sdf.params
+    udist, umass = 1e16, 1.9891e33
+    utime = np.sqrt(udist**3 / (6.672041e-8 * umass))
+    umagfd = umass / (utime * np.sqrt(umass * udist / (4 * 3.1415926536)))
+    m, hfact, t = truth["m"][0], truth["hfact"][0], truth["time"][0]
+    for k, v in {"massoftype": m, "hfact": hfact, "time": t, "udist": udist, "umass": umass,
+                 "ieos": 8, "npartoftype": len(truth)}.items():
+        check(f"collapse: params[{k}]", k in p and p[k] == v, f"{p.get(k)!r} (want {v!r})")
+    # utime: the same formula, f64 rounding only. umagfd: the writer (io::phantom::Units) takes the
+    # f64 pi, the set-up and Phantom 3.1415926536: 1.6e-12 relative apart, hence 1e-11. Bextz = +B0
+    # of spec collapse.md section 1.2 (8.92617638e-3, given to 9 digits).
+    tols = {"utime": 1e-14, "umagfd": 1e-11, "Bextz": 1e-8}
+    for k, v in {"utime": utime, "umagfd": umagfd, "Bextz": 8.92617638e-3}.items():
+        tol = tols[k]
+        check(f"collapse: params[{k}]", k in p and abs(p[k] / v - 1) < tol,
+              f"{p.get(k)!r} (want {v!r}, rel. tol {tol:g})")
+    fid = p.get("file_identifier", "")
+    check("collapse: file_identifier", fid.startswith("FT:Phantom:"), repr(fid))
+    sdf.calc_density()
+    rho = sdf["rho"].to_numpy()
+    rho_true = m * (hfact / truth["h"].to_numpy()) ** 3
+    eps32 = 2.0**-24
+    b_true = (10 if rho.dtype == np.float32 else 3 + 1e-8) * eps32
+    dr = np.abs(rho / rho_true - 1).max()
+    check("collapse: calc_density vs the run's m (hfact/h)^3", dr <= b_true,
+          f"max rel. diff {dr:.2e} (bound {b_true:.2e})")
 
 
 def main():
@@ -169,6 +226,10 @@ def main():
     check("nimhd render reads sarracen.write_phantom's file", same,
           "identical column density" if same else
           f"max |diff| / max {np.abs(ours_back - ours).max() / ours.max():.2e}")
+
+    # 5. A collapse dump written by the run loop.
+    if (a.dir / "collapse" / "collapse_truth.csv").exists():
+        check_collapse(a.dir / "collapse")
 
     if FAILED:
         print(f"{len(FAILED)} check(s) failed: {', '.join(FAILED)}")

@@ -15,12 +15,13 @@ if ! "$venv/bin/python" -c 'import sarracen, sklearn; assert sarracen.__version_
     "$py" -m venv "$venv"
     "$venv/bin/python" -m pip install --quiet --disable-pip-version-check sarracen==1.4.1 scikit-learn
 fi
-cargo build --release --quiet -p spmhd --example phantom_sphere
+cargo build --release --quiet -p spmhd --example phantom_sphere --example collapse_dump
 cargo build --release --quiet --bin nimhd
 work="$target/sarracen-check"
 rm -rf "$work"
 mkdir -p "$work"
 "$target/release/examples/phantom_sphere" "$work" 24
+"$target/release/examples/collapse_dump" "$work/collapse"
 # numba (sarracen's backend) caches compiled kernels beside the package; keep them in the venv.
 export NUMBA_CACHE_DIR="$venv/numba-cache"
 exec "$venv/bin/python" "$root/tests/sarracen/check.py" --dir "$work" --nimhd "$target/release/nimhd"

@@ -11,6 +11,8 @@
 //! substep counter, every particle's bin), each particle's mid-step time t_mid and own step, and
 //! the dynamic-dt_max state: with the stored rates that is all the block leapfrog carries between
 //! substeps, so a restart from a dump inside a dt_max interval continues bitwise.
+//! Version 5 adds self-gravity's per-particle state (its acceleration, φ, ζ) and E_pot, so that a
+//! gravity run continues bitwise without re-evaluating at the dumped state.
 //! Written to `<path>.tmp`, synced, then renamed, so an interrupted write never leaves a truncated
 //! dump under the final name.
 use crate::error::{Result, SpmhdError};
@@ -22,7 +24,7 @@ use crate::vec3::Vec3;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"SPMHDDMP";
-const VERSION: u32 = 4;
+const VERSION: u32 = 5;
 /// Oldest version this build reads.
 const OLDEST: u32 = 2;
 const HAS_ENERGY: u64 = 1;
@@ -32,6 +34,7 @@ const HAS_ETA: u64 = 8;
 const HAS_NETWORK: u64 = 16;
 const HAS_SPLIT: u64 = 32;
 const HAS_BLOCK: u64 = 64;
+const HAS_GRAVITY: u64 = 128;
 
 /// The block-timestep state of a run (`integrate::block`): the scheduler's parts
 /// (`BlockSteps::parts`), each particle's mid-step time and own step, the dynamic dt_max.
@@ -179,7 +182,8 @@ pub fn write(path: &Path, snap: &SnapshotRef) -> Result<()> {
         | bit(mhd.is_some_and(|m| !m.eta.is_empty()), HAS_ETA)
         | bit(mhd.is_some_and(|m| m.network.is_some()), HAS_NETWORK)
         | bit(mhd.is_some_and(|m| m.split.is_some()), HAS_SPLIT)
-        | bit(snap.block.is_some(), HAS_BLOCK);
+        | bit(snap.block.is_some(), HAS_BLOCK)
+        | bit(p.gravity.is_some(), HAS_GRAVITY);
     w.u(flags);
     for v in [&p.x, &p.v, &p.a, &p.curlv] {
         w.v(v);
@@ -242,6 +246,12 @@ pub fn write(path: &Path, snap: &SnapshotRef) -> Result<()> {
                 w.0.extend_from_slice(&j.to_le_bytes());
             }
         }
+    }
+    if let Some(g) = &p.gravity {
+        w.v(&g.accel);
+        w.s(&g.phi);
+        w.s(&g.zeta);
+        w.f(g.e_pot);
     }
     if let Some(b) = snap.block {
         w.f(b.dt_max);
@@ -323,10 +333,18 @@ pub fn read(path: &Path) -> Result<Snapshot> {
     // Dumps are written by a running simulation, after the first derivs call.
     p.boundary_frozen = true;
     if flags
-        & !(HAS_ENERGY | HAS_MHD | HAS_CLEANING | HAS_ETA | HAS_NETWORK | HAS_SPLIT | HAS_BLOCK)
+        & !(HAS_ENERGY
+            | HAS_MHD
+            | HAS_CLEANING
+            | HAS_ETA
+            | HAS_NETWORK
+            | HAS_SPLIT
+            | HAS_BLOCK
+            | HAS_GRAVITY)
         != 0
         || (ver < 3 && flags > HAS_ENERGY | HAS_MHD | HAS_CLEANING)
         || (ver < 4 && flags & HAS_BLOCK != 0)
+        || (ver < 5 && flags & HAS_GRAVITY != 0)
     {
         return Err(r.err(&format!("unknown section flags {flags:#x}")));
     }
@@ -404,6 +422,19 @@ pub fn read(path: &Path) -> Result<Snapshot> {
             });
         }
         p.mhd = Some(m);
+    }
+    if flags & HAS_GRAVITY != 0 {
+        let g = crate::state::SelfGravity {
+            accel: r.v()?,
+            phi: r.s()?,
+            zeta: r.s()?,
+            e_pot: r.f()?,
+        };
+        let n = p.x.len();
+        if g.accel.len() != n || g.phi.len() != n || g.zeta.len() != n {
+            return Err(r.err("gravity section does not match the particle count"));
+        }
+        p.gravity = Some(g);
     }
     let mut block = None;
     if flags & HAS_BLOCK != 0 {

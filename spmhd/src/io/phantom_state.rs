@@ -8,7 +8,9 @@
 //!
 //! `ne/n` is n_e/n_gas of nicil at the particle's stored (ρ, T, B) and warm-start state
 //! (`Nicil::coefficients`, NICIL's `icall = 2`), with n_gas = ρ/(μ_cold m_p); 0 without the network.
-use super::phantom::{GasDump, GasSlices, MhdSlices, NonIdealSlices, PhantomDump, RunValues, Units};
+use super::phantom::{
+    GasDump, GasSlices, MhdSlices, NonIdealSlices, PhantomDump, RunValues, Units,
+};
 use crate::config::nonideal::EtaSource;
 use crate::config::{Physics, Viscosity};
 use crate::error::{invalid, Result};

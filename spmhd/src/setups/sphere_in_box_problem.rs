@@ -98,8 +98,7 @@ impl Problem for SphereInBoxParams {
 
     /// Phantom writes `Bextz` = +B0 (`setup_sphereinbox.f90:337-339`, spec §1.2).
     fn bext(&self) -> [f64; 3] {
-        sphere_in_box(&self.light())
-        .map_or([0.0; 3], |s| [0.0, 0.0, s.derived.bextz])
+        sphere_in_box(&self.light()).map_or([0.0; 3], |s| [0.0, 0.0, s.derived.bextz])
     }
 
     fn build(&self, physics: &Physics) -> Result<(Particles, Domain)> {
@@ -204,10 +203,9 @@ t_end = 1.0
     fn build_converges_h_and_sets_the_field_exactly() {
         let s = scene(5000, "");
         let (p, _) = s.setup.build(&s.physics).unwrap();
-        let (hmin, hmax) = p
-            .h
-            .iter()
-            .fold((f64::INFINITY, 0.0f64), |(a, b), &h| (a.min(h), b.max(h)));
+        let (hmin, hmax) =
+            p.h.iter()
+                .fold((f64::INFINITY, 0.0f64), |(a, b), &h| (a.min(h), b.max(h)));
         let imax = p.h.iter().position(|&h| h == hmax).unwrap();
         eprintln!(
             "N = {}, h in [{hmin:.4}, {hmax:.4}] (particle {imax} at {:?}, rho {:e})",

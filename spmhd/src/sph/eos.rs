@@ -2,9 +2,9 @@
 //!
 //! Code units as in Phantom (spec §10): P in units of umass/(udist utime²), μ0 = 1.
 use crate::error::{invalid, Result, SpmhdError};
+use crate::sph::barotropic::{BarotropicEos, BarotropicParams};
 use crate::state::Particles;
 use rayon::prelude::*;
-use crate::sph::barotropic::{BarotropicEos, BarotropicParams};
 use serde::{Deserialize, Serialize};
 
 /// Equation of state chosen by a scene.
