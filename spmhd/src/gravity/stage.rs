@@ -5,29 +5,40 @@
 //!    (PM07 eq. 26, [`super::zeta`]) over the density loop's own gather neighbours (r < R h_a at
 //!    the converged h) plus a itself — the same neighbours, h and ρ as Ω, so ζ and Ω belong to one
 //!    iteration;
-//! 2. after the hydrodynamic force loop, [`add_gravity`]: a tree over (x, m, h) is built anew
-//!    (positions move every step and h with them; a rebuild costs a small fraction of the walk,
-//!    `nimhd bench gravity`), the field of [`super::Gravity::accelerations`] is added to `a`,
-//!    E_pot = ½ Σ m φ kept, and dt_f = C_force √(h/|a|) taken again with the total acceleration
-//!    (Phantom has no separate gravity limit, collapse.md §3.7).
+//! 2. before the hydrodynamic force loop, [`update_gravity`]: a tree over (x, m, h) is built anew
+//!    at every evaluation of all particles (positions move every step and h with them; a rebuild
+//!    costs a small fraction of the walk, `nimhd bench gravity`) and refitted at the partial ones
+//!    of block timesteps, and the field of [`super::Gravity::accelerations`] is stored for the
+//!    active particles. The force loop adds the stored field to each active particle's
+//!    acceleration before it takes dt_f = C_force √(h/|a|) of the total (Phantom has no separate
+//!    gravity limit, collapse.md §3.7), so the bins of block timesteps see the total too.
 //!
-//! The velocity iteration (`force_again`) redoes only the hydrodynamic force at fixed positions
-//! and h: [`readd_gravity`] adds the stored gravitational part back.
-use super::{min_force_timestep, GradH, Gravity, GravityParams, Softening};
+//! With block timesteps (a partial active set) only the active particles get a new ζ, field and φ;
+//! the inactive ones keep those of their last active step (collapse.md §3.3, as Phantom's stored ζ).
+//! E_pot = ½ Σ m φ is summed over every particle's stored φ, so it is the total potential energy
+//! whenever all particles were active (at every dt_max interval end, where dumps and diagnostics
+//! fall). The velocity iteration (`force_again`) redoes the force loop at fixed positions and h,
+//! which adds the same stored field again.
+use super::{GradH, Gravity, GravityParams, Softening};
 use crate::error::Result;
+use crate::neighbours::tree::Tree;
 use crate::neighbours::{Domain, NeighbourList};
-use crate::state::Particles;
-use crate::vec3::{add, norm2, sub};
+use crate::state::{Particles, TreeCache};
+use crate::vec3::{norm2, sub};
 use rayon::prelude::*;
 
-/// ζ of every particle from the density loop's gather list (row a = particle a).
+/// ζ of every active particle from the density loop's gather list (row a = particle a).
 pub fn update_zeta(p: &mut Particles, gather: &NeighbourList, domain: &Domain, soft: &Softening) {
     let (x, m, h, rho) = (&p.x, &p.m, &p.h, &p.rho);
+    let inactive = &p.inactive;
     let Some(g) = p.gravity.as_mut() else {
         return;
     };
     let psi0 = soft.psi(0.0);
     g.zeta.par_iter_mut().enumerate().for_each(|(a, z)| {
+        if !inactive.is_empty() && inactive[a] {
+            return;
+        }
         let hi = 1.0 / h[a];
         let mut s = m[a] * psi0;
         for &j in gather.of(a) {
@@ -39,17 +50,27 @@ pub fn update_zeta(p: &mut Particles, gather: &NeighbourList, domain: &Domain, s
     });
 }
 
-/// Add the self-gravity of all particles to `a` (module docs); returns dt_f of the total
-/// acceleration with coefficient `c_force`.
-pub fn add_gravity(
-    p: &mut Particles,
-    params: GravityParams,
-    domain: &Domain,
-    c_force: f64,
-) -> Result<f64> {
+/// Solve the self-gravity of all particles at the active ones and store their field and φ
+/// (module docs); E_pot from every particle's stored φ.
+///
+/// The tree: an evaluation of all particles builds it anew (global steps always; block steps at
+/// every dt_max interval end and at the start); with block timesteps (`Particles::dt_own`
+/// allocated) it is kept, with the positions it was built from, and each partial evaluation
+/// refits it — the same node structure with every node's box, mass, centre of mass, quadrupole
+/// and h_max recomputed from the current particles, O(N) instead of the build's O(N log N)
+/// (`spmhd/BENCHMARKS.md`, block-timestep section). The opening criterion uses the refitted
+/// sizes, so the accuracy holds; nodes only grow looser as the particles drift within one
+/// interval (test `refitted_tree_is_as_accurate_as_a_rebuilt_one`).
+pub fn update_gravity(p: &mut Particles, params: GravityParams, domain: &Domain) -> Result<()> {
     let grav = Gravity::new(params)?;
     let n = p.len();
-    let all: Vec<usize> = (0..n).collect();
+    let all = p.inactive.is_empty();
+    let keep = p.dt_own.len() == n;
+    let active: Vec<usize> = if all {
+        (0..n).collect()
+    } else {
+        (0..n).filter(|&a| !p.is_inactive(a)).collect()
+    };
     let Some(g) = p.gravity.as_mut() else {
         return Err(crate::error::invalid(
             "particles.gravity",
@@ -57,30 +78,44 @@ pub fn add_gravity(
             "the scene has [physics.gravity] but the particles hold no gravity storage",
         ));
     };
-    let field = grav.solve(
-        &p.x,
-        &p.m,
-        &p.h,
-        domain,
-        Some(GradH {
-            zeta: &g.zeta,
-            omega: &p.omega,
-        }),
-        &all,
-    )?;
-    g.e_pot = field.potential_energy(&p.m);
-    g.accel = field.accel;
-    g.phi = field.phi;
-    readd_gravity(p, c_force)
-}
-
-/// a += the stored gravitational acceleration; dt_f of the total. (For a whose hydrodynamic part
-/// was just recomputed.)
-pub fn readd_gravity(p: &mut Particles, c_force: f64) -> Result<f64> {
-    if let Some(g) = p.gravity.as_ref() {
-        p.a.par_iter_mut()
-            .zip(g.accel.par_iter())
-            .for_each(|(a, ga)| *a = add(*a, *ga));
+    let gradh = Some(GradH {
+        zeta: &g.zeta,
+        omega: &p.omega,
+    });
+    let field = if all || !keep {
+        let tree = Tree::build(&p.x, &p.m, &p.h, domain)?;
+        let f = grav.accelerations(&tree, gradh, &active)?;
+        if keep {
+            g.built_at.clone_from(&p.x);
+            g.tree = TreeCache(Some(Box::new(tree)));
+        } else {
+            g.built_at.clear();
+            g.tree = TreeCache(None);
+        }
+        f
+    } else {
+        let mut tree = match g.tree.0.take() {
+            Some(t) => t,
+            // After a restart: the structure of the last build, from its positions.
+            None if g.built_at.len() == n => {
+                Box::new(Tree::build(&g.built_at, &p.m, &p.h, domain)?)
+            }
+            None => Box::new(Tree::build(&p.x, &p.m, &p.h, domain)?),
+        };
+        tree.refit(&p.x, &p.m, &p.h)?;
+        let f = grav.accelerations(&tree, gradh, &active)?;
+        g.tree = TreeCache(Some(tree));
+        f
+    };
+    if all {
+        g.accel = field.accel;
+        g.phi = field.phi;
+    } else {
+        for (k, &a) in active.iter().enumerate() {
+            g.accel[a] = field.accel[k];
+            g.phi[a] = field.phi[k];
+        }
     }
-    Ok(min_force_timestep(&p.h, &p.a, c_force))
+    g.e_pot = 0.5 * g.phi.iter().zip(&p.m).map(|(f, m)| f * m).sum::<f64>();
+    Ok(())
 }

@@ -11,13 +11,16 @@
 //! substep counter, every particle's bin), each particle's mid-step time t_mid and own step, and
 //! the dynamic-dt_max state: with the stored rates that is all the block leapfrog carries between
 //! substeps, so a restart from a dump inside a dt_max interval continues bitwise.
-//! Version 5 adds self-gravity's per-particle state (its acceleration, φ, ζ) and E_pot, so that a
-//! gravity run continues bitwise without re-evaluating at the dumped state.
+//! Version 5 adds, for self-gravity runs, each particle's stored field, φ and ζ and E_pot: with
+//! block timesteps an inactive particle's values are from its last active step and cannot be
+//! re-derived, and with global steps the velocity iteration re-adds the stored field; and, with
+//! block timesteps, the positions the gravity tree was built from (its substeps refit that tree):
+//! both continue bitwise from them.
 //! Written to `<path>.tmp`, synced, then renamed, so an interrupted write never leaves a truncated
 //! dump under the final name.
 use crate::error::{Result, SpmhdError};
 use crate::neighbours::{Domain, NeighbourList};
-use crate::state::{Cleaning, Magnetic, NetworkState, Particles, SplitCache, Thermal};
+use crate::state::{Cleaning, Magnetic, NetworkState, Particles, SelfGravity, SplitCache, Thermal};
 use crate::timestep::bins::DynamicDtMax;
 use crate::timestep::Timesteps;
 use crate::vec3::Vec3;
@@ -252,6 +255,7 @@ pub fn write(path: &Path, snap: &SnapshotRef) -> Result<()> {
         w.s(&g.phi);
         w.s(&g.zeta);
         w.f(g.e_pot);
+        w.v(&g.built_at);
     }
     if let Some(b) = snap.block {
         w.f(b.dt_max);
@@ -424,17 +428,14 @@ pub fn read(path: &Path) -> Result<Snapshot> {
         p.mhd = Some(m);
     }
     if flags & HAS_GRAVITY != 0 {
-        let g = crate::state::SelfGravity {
+        p.gravity = Some(SelfGravity {
             accel: r.v()?,
             phi: r.s()?,
             zeta: r.s()?,
             e_pot: r.f()?,
-        };
-        let n = p.x.len();
-        if g.accel.len() != n || g.phi.len() != n || g.zeta.len() != n {
-            return Err(r.err("gravity section does not match the particle count"));
-        }
-        p.gravity = Some(g);
+            built_at: r.v()?,
+            tree: Default::default(),
+        });
     }
     let mut block = None;
     if flags & HAS_BLOCK != 0 {
@@ -480,6 +481,12 @@ pub fn read(path: &Path) -> Result<Snapshot> {
         });
         if bad_eta || bad_net || bad_list {
             return Err(r.err("non-ideal sections do not match the particle count"));
+        }
+    }
+    if let Some(g) = &p.gravity {
+        let bad_built = !g.built_at.is_empty() && g.built_at.len() != n;
+        if g.accel.len() != n || g.phi.len() != n || g.zeta.len() != n || bad_built {
+            return Err(r.err("self-gravity section does not match the particle count"));
         }
     }
     Ok(Snapshot {
@@ -530,6 +537,14 @@ mod tests {
                     gave_up_at: (i == 2).then_some((1e-12, 30.0)),
                 })
                 .collect(),
+        });
+        p.gravity = Some(SelfGravity {
+            accel: (0..5).map(|i| [-(i as f64), 1e-300, 3.5]).collect(),
+            phi: (0..5).map(|i| -1.0 / (i as f64 + 0.3)).collect(),
+            zeta: (0..5).map(|i| 1e-5 * i as f64).collect(),
+            e_pot: -0.73,
+            built_at: (0..5).map(|i| [0.1 * i as f64, -0.2, 1e-9]).collect(),
+            tree: Default::default(),
         });
         let snap = Snapshot {
             time: 0.125,
