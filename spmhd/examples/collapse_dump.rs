@@ -54,7 +54,7 @@ phantom = true
         f,
         "x,y,z,vx,vy,vz,h,Bx,By,Bz,psi,eta_OR,eta_HE,eta_AD,m,hfact,time"
     )?;
-    for i in 0..p.len() {
+    for (i, psi_i) in psi.iter().enumerate() {
         let (x, v, b, e) = (p.x[i], p.v[i], m.b[i], m.eta[i]);
         writeln!(
             f,
@@ -69,7 +69,7 @@ phantom = true
             b[0],
             b[1],
             b[2],
-            psi[i],
+            psi_i,
             e[0],
             e[1],
             e[2],

@@ -177,16 +177,14 @@ pub fn phantom_eos() -> Eos {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use crate::scene::Scene;
 
-    pub(crate) fn scene(np: usize, extra: &str) -> Scene {
+    fn scene(np: usize) -> Scene {
         Scene::from_toml(&format!(
             r#"
 [setup]
 type = "sphere_in_box"
 np = {np}
-{extra}
 [physics]
 eos = {{ type = "phantom_barotropic" }}
 [physics.mhd]
@@ -199,19 +197,65 @@ t_end = 1.0
         .unwrap()
     }
 
+    /// The scene's EOS is filled with the set-up's K, K₂ (spec §1.2: polyk = 0.0360991384,
+    /// polyk2 = 1.08297415) and ρ_crit0 as the `.in` file reads it back (9.893e-19 g cm⁻³).
+    #[test]
+    fn resolve_fills_the_barotropic_eos() {
+        let s = scene(5000);
+        let crate::sph::eos::Eos::PhantomBarotropic(b) = &s.physics.eos else {
+            panic!("eos changed type")
+        };
+        let e = b.build().unwrap();
+        eprintln!(
+            "polyk = {:.10}, polyk2 = {:.9}, rho_crit0 = {:e} g/cm^3",
+            e.polyk(),
+            e.polyk2(),
+            b.params.as_ref().unwrap().rho_crit0
+        );
+        assert!((e.polyk() / 0.0360991384 - 1.0).abs() < 1e-8);
+        assert!((e.polyk2() / 1.08297415 - 1.0).abs() < 1e-8);
+        assert_eq!(b.params.as_ref().unwrap().rho_crit0, 9.893e-19);
+    }
+
+    /// Phantom's start-up (spec §1.5): h–ρ converged on the lattice guesses (h within a factor
+    /// 1.5 of h_fact (m/ρ_nominal)^{1/3} of its region: no runaway at the sphere's edge), and
+    /// B/ρ · ρ_SPH = the set-up field to round-off (2 ulp).
     #[test]
     fn build_converges_h_and_sets_the_field_exactly() {
-        let s = scene(5000, "");
+        let s = scene(5000);
         let (p, _) = s.setup.build(&s.physics).unwrap();
         let (hmin, hmax) =
             p.h.iter()
                 .fold((f64::INFINITY, 0.0f64), |(a, b), &h| (a.min(h), b.max(h)));
-        let imax = p.h.iter().position(|&h| h == hmax).unwrap();
+        let m = p.m[0];
+        let rho0 = 3.73019398e-3;
+        let (h_in, h_out) = (1.2 * (m / rho0).cbrt(), 1.2 * (m * 30.0 / rho0).cbrt());
         eprintln!(
-            "N = {}, h in [{hmin:.4}, {hmax:.4}] (particle {imax} at {:?}, rho {:e})",
-            p.len(),
-            p.x[imax],
-            p.rho[imax]
+            "N = {}, h in [{hmin:.4}, {hmax:.4}]; nominal sphere {h_in:.4}, medium {h_out:.4}",
+            p.len()
         );
+        assert_eq!(p.len(), 8387);
+        assert!(hmin > h_in / 1.5 && hmax < 1.5 * h_out);
+        let b0 = 8.92617638e-3;
+        let mhd = p.mhd.as_ref().unwrap();
+        let worst = mhd
+            .b_rho
+            .iter()
+            .zip(&p.rho)
+            .map(|(br, r)| ((br[2] * r) / -b0 - 1.0).abs())
+            .fold(0.0, f64::max);
+        eprintln!("max |B_z rho / (-B0) - 1| = {worst:.2e} (B0 to 9 digits: bound 1e-8)");
+        assert!(worst < 1e-8);
+        let spread = mhd
+            .b_rho
+            .iter()
+            .zip(&p.rho)
+            .map(|(br, r)| br[2] * r)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+                (a.min(x), b.max(x))
+            });
+        let ulps = (spread.1 - spread.0) / (f64::EPSILON * b0);
+        eprintln!("B_z spread over particles = {ulps:.1} ulp (bound 2)");
+        assert!(ulps <= 2.0);
     }
 }
