@@ -89,15 +89,15 @@ fn mass_is_conserved_exactly() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-/// A dump written mid-run and continued gives bitwise the state of the uninterrupted run (global
-/// steps; gravity, Cullen–Dehnen, cleaning, the barotropic EOS all carried by the dump).
-#[test]
-fn dump_restart_round_trip_is_exact() {
-    let dir = out_dir("restart");
+/// A dump written mid-run and continued gives bitwise the state of the uninterrupted run
+/// (gravity, Cullen–Dehnen, cleaning, the barotropic EOS and, with block steps, the scheduler all
+/// carried by the dump).
+fn round_trip(name: &str, run: &str, steps_before: usize) {
+    let dir = out_dir(name);
     std::fs::create_dir_all(&dir).unwrap();
-    let s = cloud(1000, 1.0, "max_steps = 6", &dir);
+    let s = cloud(1000, 10.7517767103835, run, &dir);
     let mut a = Simulation::new(s.clone()).unwrap();
-    for _ in 0..3 {
+    for _ in 0..steps_before {
         a.advance(None).unwrap();
     }
     let path = std::path::Path::new(&dir).join("mid.bin");
@@ -110,7 +110,7 @@ fn dump_restart_round_trip_is_exact() {
         b.advance(None).unwrap();
     }
     eprintln!(
-        "uninterrupted and restarted runs at step {} / {}, t = {} / {}",
+        "{name}: uninterrupted and restarted runs at step {} / {}, t = {} / {}",
         a.step, b.step, a.time, b.time
     );
     assert_eq!(a.step, b.step);
@@ -137,6 +137,21 @@ fn dump_restart_round_trip_is_exact() {
         "h"
     );
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn dump_restart_round_trip_is_exact() {
+    round_trip("restart-global", "max_steps = 6", 3);
+}
+
+/// The same with block steps and dynamic dt_max, the dump written inside a dt_max interval.
+#[test]
+fn dump_restart_round_trip_is_exact_with_block_steps() {
+    round_trip(
+        "restart-block",
+        "max_steps = 12\ntimesteps = \"block\"\ndtmax_dratio = 1.258",
+        5,
+    );
 }
 
 /// Before pressure matters the cloud falls in on the free-fall time scale: the mean density of
@@ -181,12 +196,18 @@ fn early_central_density_follows_free_fall_time_scale() {
 }
 
 /// The run to a density threshold prints every `result` line, the reached ones finite, and stops
-/// at the first step with ρ_max ≥ `rho_max`. CI stops at 1e-13 g cm⁻³ (see the attribute).
+/// at the first step with ρ_max ≥ `rho_max`: `collapse_ideal_8k.toml` to 1e-11 g cm⁻³ with block
+/// steps (133 s wall, 72 s CPU on two shared threads, spmhd/BENCHMARKS.md).
 #[test]
-#[ignore = "slow physics: 8 387 particles to rho_max = 1e-13 g/cm^3 with global steps"]
+#[ignore = "slow physics: 8 387 particles to rho_max = 1e-11 g/cm^3 with block steps (~2-3 min on 2 threads)"]
 fn result_lines_of_a_run_to_a_density_threshold() {
     let dir = out_dir("results");
-    let s = cloud(5000, 10.7517767103835, "rho_max = 1e-13", &dir);
+    let s = cloud(
+        5000,
+        10.7517767103835,
+        "rho_max = 1e-11\ntimesteps = \"block\"\ndtmax_dratio = 1.258",
+        &dir,
+    );
     let mut sim = Simulation::new(s).unwrap();
     let summary = sim.run(|_, _| {}).unwrap();
     for l in &summary.lines {
@@ -200,23 +221,30 @@ fn result_lines_of_a_run_to_a_density_threshold() {
             .unwrap_or_else(|| panic!("no result line {k}"))
             .to_string()
     };
-    for n in 13..=17 {
+    let mut last = 0.0;
+    for n in (11..=17).rev() {
         let t: f64 = get(&format!("t_rho_max_1e-{n}")).parse().unwrap();
-        assert!(t.is_finite() && t > 0.0, "t_rho_max_1e-{n} = {t}");
+        // Each threshold after the one below it, all near the free-fall time.
+        assert!(
+            t.is_finite() && t > last && t < 1.21,
+            "t_rho_max_1e-{n} = {t}"
+        );
+        last = t;
     }
-    for n in [11, 12] {
-        assert_eq!(get(&format!("t_rho_max_1e-{n}")), "not reached");
+    let mut b_last = 1.626e-4;
+    for n in (11..=14).rev() {
+        let b: f64 = get(&format!("B_at_rho_max_1e-{n}")).parse().unwrap();
+        // |B| grows from the set-up's 162.6 μG as the field is compressed (ideal MHD).
+        assert!(b.is_finite() && b > b_last, "B_at_rho_max_1e-{n} = {b}");
+        b_last = b;
     }
-    let b13: f64 = get("B_at_rho_max_1e-13").parse().unwrap();
-    // |B| grows from the set-up's 162.6 μG under flux freezing (B ∝ ρ^κ, κ ≤ 2/3).
-    assert!(b13 > 1.626e-4 && b13.is_finite(), "B = {b13}");
     for k in ["E_cons_change", "Lz_change_rel", "particle_steps", "cpu_s"] {
         let v: f64 = get(k).parse().unwrap();
         assert!(v.is_finite(), "{k} = {v}");
     }
     let m = monitors_of(&sim.particles, &sim.scene.physics.eos).unwrap();
     let rho_cgs = m.rho_max * sim.scene.setup.units().unwrap().density();
-    eprintln!("stopped at rho_max = {rho_cgs:e} g/cm^3 (≥ 1e-13)");
-    assert!(rho_cgs >= 1e-13);
+    eprintln!("stopped at rho_max = {rho_cgs:e} g/cm^3 (≥ 1e-11)");
+    assert!(rho_cgs >= 1e-11);
     let _ = std::fs::remove_dir_all(&dir);
 }
