@@ -22,16 +22,6 @@ pub struct LogRow {
     pub etot: f64,
     pub divb_mean: f64,
     pub divb_max: f64,
-    pub velocity_iterations: usize,
-    pub diffusion_evaluations: usize,
-    /// Particles evaluated in the step (all with global steps).
-    #[serde(default)]
-    pub active: usize,
-    /// Shallowest and deepest occupied timestep bin after the step (0, 0 with global steps).
-    #[serde(default)]
-    pub bin_min: u8,
-    #[serde(default)]
-    pub bin_max: u8,
     /// Largest density (code units) and, at that particle, |B| and η_O, η_H, η_A (code units;
     /// `diagnostics::collapse::Monitors`). Absent in older logs: read as 0.
     #[serde(default)]
@@ -56,6 +46,16 @@ pub struct LogRow {
     pub lz: f64,
     #[serde(default)]
     pub momentum: f64,
+    pub velocity_iterations: usize,
+    pub diffusion_evaluations: usize,
+    /// Particles evaluated in the step (all with global steps).
+    #[serde(default)]
+    pub active: usize,
+    /// Shallowest and deepest occupied timestep bin after the step (0, 0 with global steps).
+    #[serde(default)]
+    pub bin_min: u8,
+    #[serde(default)]
+    pub bin_max: u8,
 }
 
 /// An open log.
