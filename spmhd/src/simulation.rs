@@ -490,7 +490,8 @@ impl Simulation {
         if let Some(c) = self.collapse.as_mut() {
             // ρ_max and |B| of the densest particle (always in the deepest, active bin) every
             // step; E_cons and L are those of the last step (synchronised only at interval ends).
-            c.record(self.time, &mon, active);
+            let synced = self.block.as_ref().is_none_or(|b| b.at_interval_start());
+            c.record(self.time, &mon, active, synced);
             if let Some(stop) = self.scene.run.rho_max {
                 self.reached_rho_max |= c.rho_max_cgs() >= stop;
             }

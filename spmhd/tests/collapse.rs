@@ -242,6 +242,13 @@ fn result_lines_of_a_run_to_a_density_threshold() {
         let v: f64 = get(k).parse().unwrap();
         assert!(v.is_finite(), "{k} = {v}");
     }
+    // E_cons and L_z come from the last dt_max interval end (synchronised), which with Phantom's
+    // dynamic dt_max (halving as ρ_max grows) lies just before the stop.
+    let t_sync: f64 = get("E_cons_Lz_at_t_over_tff").parse().unwrap();
+    assert!(
+        t_sync > 0.9 && t_sync <= 1.01 * last,
+        "E_cons at t/t_ff = {t_sync}, 1e-11 reached at {last}"
+    );
     let m = monitors_of(&sim.particles, &sim.scene.physics.eos).unwrap();
     let rho_cgs = m.rho_max * sim.scene.setup.units().unwrap().density();
     eprintln!("stopped at rho_max = {rho_cgs:e} g/cm^3 (≥ 1e-11)");

@@ -82,6 +82,10 @@ pub struct CollapseMonitor {
     pub particle_steps: u64,
     /// The latest state's monitors.
     pub last: Monitors,
+    /// Time and monitors of the latest synchronised state (every step with global timesteps; a
+    /// dt_max interval end with block timesteps, where no particle holds a prediction and every
+    /// stored φ is current): E_cons and L_z are taken there.
+    pub synced: (f64, Monitors),
 }
 
 impl CollapseMonitor {
@@ -95,13 +99,18 @@ impl CollapseMonitor {
             lz0: m0.l[2],
             particle_steps: 0,
             last: *m0,
+            synced: (t0, *m0),
         };
-        c.record(t0, m0, 0);
+        c.record(t0, m0, 0, true);
         c
     }
 
-    /// One step that evaluated `active` particles and ended at time t with monitors m.
-    pub fn record(&mut self, t: f64, m: &Monitors, active: usize) {
+    /// One step that evaluated `active` particles and ended at time t with monitors m
+    /// (`synchronised`: every particle at t, see [`CollapseMonitor::synced`]).
+    pub fn record(&mut self, t: f64, m: &Monitors, active: usize, synchronised: bool) {
+        if synchronised {
+            self.synced = (t, *m);
+        }
         self.thresholds.record(
             t / self.t_ff,
             m.rho_max * self.units.density(),
@@ -134,16 +143,21 @@ impl CollapseMonitor {
                 None => format!("result B_at_rho_max_1e-{n} = not reached"),
             });
         }
+        let (t_sync, s) = &self.synced;
         let lz_rel = if self.lz0 != 0.0 {
-            (self.last.l[2] - self.lz0) / self.lz0
+            (s.l[2] - self.lz0) / self.lz0
         } else {
-            self.last.l[2]
+            s.l[2]
         };
         out.push(format!(
             "result E_cons_change = {:.6e}",
-            self.last.e_cons - self.e_cons0
+            s.e_cons - self.e_cons0
         ));
         out.push(format!("result Lz_change_rel = {lz_rel:.6e}"));
+        out.push(format!(
+            "result E_cons_Lz_at_t_over_tff = {:.6}",
+            t_sync / self.t_ff
+        ));
         out.push(format!("result particle_steps = {}", self.particle_steps));
         out.push(match cpu_s {
             Some(c) => format!("result cpu_s = {c:.3}"),
