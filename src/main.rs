@@ -4,6 +4,7 @@
 use clap::{Parser, Subcommand};
 
 mod bench_gravity;
+mod collapse_plot;
 mod common;
 mod config_cmd;
 mod converge;
@@ -46,6 +47,8 @@ enum Command {
     Converge(converge::ConvergeArgs),
     /// Column density or a slice of a Phantom-format dump, with the field direction, to PNG or SVG.
     Render(render::RenderArgs),
+    /// ρ_max(t), |B|(ρ_max) and CPU time(t) of finished collapse runs, from their logs, to PNG or SVG.
+    CollapsePlot(collapse_plot::CollapsePlotArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -59,6 +62,7 @@ fn main() -> std::process::ExitCode {
         Command::Bench(args) => run::bench(args),
         Command::Converge(args) => converge::run(args),
         Command::Render(args) => render::run(args),
+        Command::CollapsePlot(args) => collapse_plot::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -91,6 +91,8 @@ pub struct StepRecord {
     pub bin_max: u8,
     /// ρ_max, |B| and η there, E_cons, L, momentum after the step.
     pub monitors: Monitors,
+    /// Process CPU time when the step ended [s] (0 where unavailable).
+    pub cpu_s: f64,
 }
 
 impl StepRecord {
@@ -124,6 +126,7 @@ impl StepRecord {
             ly: self.monitors.l[1],
             lz: self.monitors.l[2],
             momentum: self.monitors.momentum,
+            cpu_s: self.cpu_s,
         }
     }
 }
@@ -531,6 +534,7 @@ impl Simulation {
             bin_min,
             bin_max,
             monitors: mon,
+            cpu_s: process_cpu_seconds().unwrap_or(0.0),
         })
     }
 
