@@ -20,6 +20,9 @@ pub struct CollapsePlotArgs {
     /// Output image, FILE.png or FILE.svg.
     #[arg(short, long, value_name = "FILE.png|FILE.svg")]
     pub output: PathBuf,
+    /// Legend labels, one per scene, comma-separated (default: each scene's `name`).
+    #[arg(long, value_delimiter = ',')]
+    pub labels: Option<Vec<String>>,
 }
 
 /// One run's curves in cgs: (t/t_ff, ρ_max [g cm⁻³], |B| at ρ_max [G], CPU [s]).
@@ -217,11 +220,23 @@ impl Drawing for Figure {
 
 pub fn run(args: CollapsePlotArgs) -> anyhow::Result<()> {
     crate::figure::is_svg(&args.output)?;
-    let runs = args
+    let mut runs = args
         .scenes
         .iter()
         .map(|p| load(p))
         .collect::<anyhow::Result<Vec<_>>>()?;
+    if let Some(labels) = args.labels {
+        if labels.len() != runs.len() {
+            return Err(input_error(format!(
+                "--labels: {} labels for {} scenes",
+                labels.len(),
+                runs.len()
+            )));
+        }
+        for (r, l) in runs.iter_mut().zip(labels) {
+            r.name = l;
+        }
+    }
     save(&args.output, (1500, 470), &Figure { runs })?;
     eprintln!("wrote {}", args.output.display());
     Ok(())

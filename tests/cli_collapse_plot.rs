@@ -91,6 +91,9 @@ fn panels_from_a_collapse_log() {
     ] {
         assert!(text.contains(label), "no {label} in the figure");
     }
+    let r = nimhd(&["collapse-plot", s, s, "--labels", "only-one", "-o", "y.svg"]);
+    assert_eq!(r.status.code(), Some(2), "labels must match the scenes");
+    assert!(String::from_utf8_lossy(&r.stderr).contains("--labels"));
     let png = dir.join("c.png");
     let r = nimhd(&["collapse-plot", s, "-o", png.to_str().unwrap()]);
     assert!(r.status.success() && std::fs::metadata(&png).unwrap().len() > 10_000);
