@@ -132,7 +132,7 @@ fn stages(
 /// particle in an active one's force list.
 fn read_by_force(p: &Particles, list: &NeighbourList) -> Vec<bool> {
     let mut needed = vec![false; p.len()];
-    for a in (0..p.len()).filter(|&a| !p.is_inactive(a)) {
+    for a in p.active_indices() {
         needed[a] = true;
         for &j in list.of(a) {
             needed[j as usize] = true;

@@ -192,17 +192,11 @@ impl Simulation {
         scene.validate()?;
         let mut snap = dump::read(path)?;
         snap.particles.ensure_nonideal(&scene.physics);
-        // Self-gravity's field, φ and ζ are in a version-5 dump (bitwise restart); an older dump
-        // lacks them: re-evaluate at the dumped state, as for the split cache below (not bitwise).
-        if scene.physics.gravity.is_some() && snap.particles.gravity.is_none() {
-            snap.particles.ensure_gravity(&scene.physics);
-            derivs(
-                &mut snap.particles,
-                &snap.domain,
-                &scene.physics,
-                &scene.run.timestep,
-            )?;
-        } else if scene
+        // Self-gravity's field, φ and ζ are in a version-5 dump and the split diffusion's last
+        // neighbour list in a version-3 one; an older dump lacks them: re-evaluate at the dumped
+        // state (such a restart is not bitwise).
+        let gravity_missing = scene.physics.gravity.is_some() && snap.particles.gravity.is_none();
+        let split_missing = scene
             .physics
             .mhd
             .as_ref()
@@ -212,10 +206,11 @@ impl Simulation {
                 .particles
                 .mhd
                 .as_ref()
-                .is_some_and(|m| m.split.is_none())
-        {
-            // The split diffusion needs the last evaluation's neighbour list, which a version-2
-            // dump does not hold: re-evaluate at the dumped state (such a restart is not bitwise).
+                .is_some_and(|m| m.split.is_none());
+        if gravity_missing {
+            snap.particles.ensure_gravity(&scene.physics);
+        }
+        if gravity_missing || split_missing {
             derivs(
                 &mut snap.particles,
                 &snap.domain,

@@ -356,13 +356,5 @@ pub fn force_timestep(h: f64, accel: Vec3, c_force: f64) -> f64 {
     }
 }
 
-/// The smallest dt_f over the given particles (h and total accelerations in the same order).
-pub fn min_force_timestep(h: &[f64], accel: &[Vec3], c_force: f64) -> f64 {
-    h.par_iter()
-        .zip(accel.par_iter())
-        .map(|(&h, &a)| force_timestep(h, a, c_force))
-        .reduce(|| f64::INFINITY, f64::min)
-}
-
 #[cfg(test)]
 mod tests;

@@ -66,11 +66,7 @@ pub fn update_gravity(p: &mut Particles, params: GravityParams, domain: &Domain)
     let n = p.len();
     let all = p.inactive.is_empty();
     let keep = p.dt_own.len() == n;
-    let active: Vec<usize> = if all {
-        (0..n).collect()
-    } else {
-        (0..n).filter(|&a| !p.is_inactive(a)).collect()
-    };
+    let active: Vec<usize> = p.active_indices().collect();
     let Some(g) = p.gravity.as_mut() else {
         return Err(crate::error::invalid(
             "particles.gravity",

@@ -86,7 +86,7 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
     let active: Vec<usize> = if p.inactive.is_empty() {
         Vec::new()
     } else {
-        (0..n).filter(|&a| !p.is_inactive(a)).collect()
+        p.active_indices().collect()
     };
     let x_active: Vec<Vec3> = active.iter().map(|&a| x[a]).collect();
     loop {

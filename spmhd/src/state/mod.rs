@@ -255,6 +255,11 @@ impl Particles {
         !self.inactive.is_empty() && self.inactive[i]
     }
 
+    /// The particles of the current evaluation's active set (all outside a partial evaluation).
+    pub fn active_indices(&self) -> impl Iterator<Item = usize> + '_ {
+        (0..self.len()).filter(|&a| !self.is_inactive(a))
+    }
+
     /// The density loop leaves particle `i`'s h, ρ, Ω and gradients as they are: a frozen
     /// boundary particle or an inactive one.
     pub fn skips_density(&self, i: usize) -> bool {
