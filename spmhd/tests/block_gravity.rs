@@ -3,6 +3,8 @@
 //! restarts of gravity runs from mid-interval dumps.
 // Particle loops index several arrays (as in the crate).
 #![allow(clippy::needless_range_loop)]
+mod common;
+use common::{advance_to_mid_interval, restart_via_dump};
 use spmhd::scene::Scene;
 use spmhd::simulation::Simulation;
 
@@ -93,21 +95,8 @@ fn evrard_with_block_steps_matches_global_with_fewer_particle_steps() {
 fn gravity_block_restart_inside_an_interval_is_bitwise() {
     let scene = evrard(300, "t_end = 1.0\ndt_max = 0.1\ntimesteps = \"block\"");
     let mut a = Simulation::new(scene.clone()).unwrap();
-    let mut k = 0;
-    while k < 12 || a.synchronised() || {
-        let bins = a.block.as_ref().unwrap().steps.bins();
-        bins.iter().min() == bins.iter().max()
-    } {
-        a.advance(None).unwrap();
-        k += 1;
-        assert!(k < 2000, "no mid-interval point with differing bins found");
-    }
-    let dir = std::env::temp_dir().join(format!("spmhd-gblock-restart-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("d.bin");
-    a.write_dump(&path).unwrap();
-    let mut b = Simulation::from_dump(scene, &path).unwrap();
-    std::fs::remove_dir_all(&dir).ok();
+    let k = advance_to_mid_interval(&mut a, 12, 2000);
+    let mut b = restart_via_dump(&a, scene, "gblock-restart").unwrap();
     assert!(
         a.particles == b.particles,
         "the dump does not restore the particles"
@@ -138,12 +127,7 @@ fn gravity_global_restart_is_bitwise() {
     for _ in 0..10 {
         a.advance(None).unwrap();
     }
-    let dir = std::env::temp_dir().join(format!("spmhd-grav-restart-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("d.bin");
-    a.write_dump(&path).unwrap();
-    let mut b = Simulation::from_dump(scene, &path).unwrap();
-    std::fs::remove_dir_all(&dir).ok();
+    let mut b = restart_via_dump(&a, scene, "grav-restart").unwrap();
     for _ in 0..10 {
         a.advance(None).unwrap();
         b.advance(None).unwrap();
@@ -160,14 +144,11 @@ fn gravity_global_restart_is_bitwise() {
 fn gravity_dump_into_a_scene_without_gravity_is_refused() {
     let scene = evrard(300, "t_end = 1.0");
     let a = Simulation::new(scene.clone()).unwrap();
-    let dir = std::env::temp_dir().join(format!("spmhd-grav-refuse-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("d.bin");
-    a.write_dump(&path).unwrap();
     let mut plain = scene;
     plain.physics.gravity = None;
-    let e = Simulation::from_dump(plain, &path).err().expect("refused");
-    std::fs::remove_dir_all(&dir).ok();
+    let e = restart_via_dump(&a, plain, "grav-refuse")
+        .err()
+        .expect("refused");
     let e = e.to_string();
     println!("{e}");
     assert!(e.contains("physics.gravity") && e.contains("d.bin"), "{e}");

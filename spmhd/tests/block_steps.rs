@@ -191,22 +191,9 @@ resistivity = {{ type = "none" }}
 fn restart_inside_an_interval_is_bitwise() {
     let scene = sod(16, "t_end = 0.2\ndt_max = 0.05\ntimesteps = \"block\"");
     let mut a = Simulation::new(scene.clone()).unwrap();
-    let mut k = 0;
     // Past the initial climb, stop where the bins differ and the interval is not complete.
-    while k < 12 || a.synchronised() || {
-        let bins = a.block.as_ref().unwrap().steps.bins();
-        bins.iter().min() == bins.iter().max()
-    } {
-        a.advance(None).unwrap();
-        k += 1;
-        assert!(k < 500, "no mid-interval point with differing bins found");
-    }
-    let dir = std::env::temp_dir().join(format!("spmhd-block-restart-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("d.bin");
-    a.write_dump(&path).unwrap();
-    let mut b = Simulation::from_dump(scene, &path).unwrap();
-    std::fs::remove_dir_all(&dir).ok();
+    let k = common::advance_to_mid_interval(&mut a, 12, 500);
+    let mut b = common::restart_via_dump(&a, scene, "block-restart").unwrap();
     // What the scheduler carries between substeps (bin_old, the wake marks and the active list are
     // rebuilt within each substep).
     let same = |a: &Simulation, b: &Simulation| {

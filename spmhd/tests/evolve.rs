@@ -152,9 +152,6 @@ fn circular_alfven_wave_after_one_period() {
 
 #[test]
 fn restart_from_dump_reproduces_the_run_bitwise() {
-    let dir = std::env::temp_dir().join(format!("spmhd-restart-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("dump_00005.bin");
     let mut scene = alfven_scene(16, true);
     scene.run.tol_v = Some(1e-2);
     let mut a = Simulation::new(scene.clone()).unwrap();
@@ -165,9 +162,8 @@ fn restart_from_dump_reproduces_the_run_bitwise() {
     for _ in 0..5 {
         b.advance(None).unwrap();
     }
-    b.write_dump(&path).unwrap();
+    let mut c = restart_via_dump(&b, scene, "restart").unwrap();
     drop(b);
-    let mut c = Simulation::from_dump(scene, &path).unwrap();
     assert_eq!(c.step, 5);
     for _ in 0..5 {
         c.advance(None).unwrap();
@@ -178,7 +174,6 @@ fn restart_from_dump_reproduces_the_run_bitwise() {
         "restart: 10 steps straight = 5 + dump + 5, bitwise (t = {})",
         c.time
     );
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 #[test]

@@ -510,11 +510,7 @@ fn sts_run_restarts_from_a_dump() {
     for _ in 0..3 {
         a.advance(None).unwrap();
     }
-    let dir = std::env::temp_dir().join(format!("spmhd-sts-restart-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("d.bin");
-    a.write_dump(&path).unwrap();
-    let mut b = Simulation::from_dump(scene, &path).unwrap();
+    let mut b = restart_via_dump(&a, scene, "sts-restart").unwrap();
     while !a.finished() {
         a.advance(None).unwrap();
     }
@@ -529,7 +525,6 @@ fn sts_run_restarts_from_a_dump() {
     eprintln!(
         "STS restart: amplitude {x:.9e} uninterrupted, {y:.9e} restarted, rel diff {rel:.2e}"
     );
-    std::fs::remove_dir_all(&dir).ok();
     assert!(rel <= 1e-6);
 }
 

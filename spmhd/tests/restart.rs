@@ -14,12 +14,7 @@ fn restart_is_bitwise(scene: Scene, steps: usize, more: usize, tag: &str) {
     for _ in 0..steps {
         a.advance(None).unwrap();
     }
-    let dir = std::env::temp_dir().join(format!("spmhd-restart-{tag}-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let path = dir.join("d.bin");
-    a.write_dump(&path).unwrap();
-    let mut b = Simulation::from_dump(scene, &path).unwrap();
-    std::fs::remove_dir_all(&dir).ok();
+    let mut b = common::restart_via_dump(&a, scene, &format!("restart-{tag}")).unwrap();
     for _ in 0..more {
         a.advance(None).unwrap();
         b.advance(None).unwrap();

@@ -43,3 +43,40 @@ t_end = {t_end}
     );
     Scene::from_toml(&text).unwrap()
 }
+
+/// Write `sim`'s dump to a scratch file `d.bin` (a directory named after `tag` and the process)
+/// and continue `scene` from it: the restarted run, or `Simulation::from_dump`'s error (whose
+/// message names the file). The scratch directory is removed either way.
+pub fn restart_via_dump(
+    sim: &spmhd::simulation::Simulation,
+    scene: Scene,
+    tag: &str,
+) -> spmhd::error::Result<spmhd::simulation::Simulation> {
+    let dir = std::env::temp_dir().join(format!("spmhd-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("d.bin");
+    sim.write_dump(&path).unwrap();
+    let restarted = spmhd::simulation::Simulation::from_dump(scene, &path);
+    std::fs::remove_dir_all(&dir).ok();
+    restarted
+}
+
+/// Advance a block-timestep run past its first `min` substeps to a point inside a dt_max interval
+/// where the bins differ (a restart there must carry the scheduler); returns the substeps taken.
+/// Panics after `limit` substeps without such a point.
+pub fn advance_to_mid_interval(
+    sim: &mut spmhd::simulation::Simulation,
+    min: usize,
+    limit: usize,
+) -> usize {
+    let mut k = 0;
+    while k < min || sim.synchronised() || {
+        let bins = sim.block.as_ref().unwrap().steps.bins();
+        bins.iter().min() == bins.iter().max()
+    } {
+        sim.advance(None).unwrap();
+        k += 1;
+        assert!(k < limit, "no mid-interval point with differing bins found");
+    }
+    k
+}
