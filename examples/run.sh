@@ -75,6 +75,7 @@ rm -rf "$OUT/wheels"
 "$VENV/bin/pip" install -q --disable-pip-version-check --force-reinstall --no-deps "$OUT"/wheels/nicil-*.whl
 step "Python example"
 "$VENV/bin/python" examples/python/baro.py "$OUT/python.csv"
+"$VENV/bin/python" examples/python/warm.py 2000
 step "pytest nicil-py/tests"
 NICIL_RUST_BARO_CSV=$OUT/rust.csv NICIL_CAPI_LIB=$LIB/libnicil_capi.so \
     "$VENV/bin/python" -m pytest -q -p no:cacheprovider nicil-py/tests

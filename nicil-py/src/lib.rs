@@ -2,7 +2,7 @@
 //! `python/nicil/__init__.py`, which broadcasts the inputs and calls these on flat float64 arrays.
 use nicil::constants::ion;
 use nicil::{Config, Ionisation, Nicil, NicilError as RsNicilError, Output};
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyReadonlyArray1, PyReadwriteArray2};
 use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
@@ -147,6 +147,20 @@ fn ionisation<'py>(
     let nicil = library(config)?;
     let (rho, t) = (rho.as_slice()?, temperature.as_slice()?);
     let (states, out) = run(py, &nicil, rho, t, b.as_slice()?)?;
+    let network: Vec<&[f64]> = states.iter().map(|s| &s.network[..]).collect();
+    breakdown(py, &nicil, rho, t, &network, &out)
+}
+
+/// The dict of [`ionisation`]: one column per output field, ions and grain charge states per bin
+/// (`network` is each point's network unknowns: grain bins (+, −) first, as NICIL's `nden`).
+fn breakdown<'py>(
+    py: Python<'py>,
+    nicil: &Nicil,
+    rho: &[f64],
+    t: &[f64],
+    network: &[&[f64]],
+    out: &[Output],
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let col = |f: &dyn Fn(&Output) -> f64| out.iter().map(f).collect::<Vec<f64>>().into_pyarray(py);
     d.set_item("eta_ohm", col(&|o| o.eta.ohm))?;
@@ -165,17 +179,22 @@ fn ionisation<'py>(
     for k in 0..ion::COUNT {
         d.set_item(format!("n_{}", ion::COLUMN[k]), col(&|o| o.ions[k]))?;
     }
-    let na = nicil.bins();
+    // Grain charge states exist only with the network (none with constant η).
+    let na = if network.iter().all(|s| s.len() >= 2 * nicil.bins()) {
+        nicil.bins()
+    } else {
+        0
+    };
     for j in 0..na {
         let mut pos = Vec::with_capacity(out.len());
         let mut neu = Vec::with_capacity(out.len());
         let mut neg = Vec::with_capacity(out.len());
-        for (i, s) in states.iter().enumerate() {
+        for (i, s) in network.iter().enumerate() {
             let total = nicil
                 .grain_number_densities(rho[i], t[i])
                 .nth(j)
                 .unwrap_or(0.0);
-            let (p, m) = (s.network[2 * j], s.network[2 * j + 1]);
+            let (p, m) = (s[2 * j], s[2 * j + 1]);
             pos.push(p);
             neu.push(total - p - m);
             neg.push(m);
@@ -204,6 +223,135 @@ fn ionisation<'py>(
     Ok(d)
 }
 
+/// A configured library kept between calls, with warm per-point states held by the caller as a
+/// float64 array of shape (N, nden_len) in NICIL's `nden` layout and updated in place: a particle
+/// code calls `eta(rho, T, B, state)` every step and each point starts from its last solution.
+#[pyclass(name = "Library", module = "nicil._native", frozen)]
+struct Library {
+    inner: Nicil,
+}
+
+impl Library {
+    /// Runs every point on its own row of `state` (in place), or cold without one.
+    fn solve(
+        &self,
+        py: Python<'_>,
+        rho: &[f64],
+        t: &[f64],
+        b: &[f64],
+        state: Option<&mut PyReadwriteArray2<'_, f64>>,
+    ) -> PyResult<(Option<Vec<Vec<f64>>>, Vec<Output>)> {
+        if rho.len() != t.len() || t.len() != b.len() {
+            return Err(PyValueError::new_err(
+                "rho, T and B must have the same length",
+            ));
+        }
+        let Some(state) = state else {
+            let (states, out) = run(py, &self.inner, rho, t, b)?;
+            return Ok((Some(states.into_iter().map(|s| s.network).collect()), out));
+        };
+        let stride = self.inner.nden_len();
+        let shape = state.as_array().shape().to_vec();
+        if shape != [rho.len(), stride] {
+            return Err(PyValueError::new_err(format!(
+                "state has shape {shape:?}; expected ({}, {stride}) = (points, nden_len) from new_state",
+                rho.len()
+            )));
+        }
+        // as_slice_mut accepts Fortran order too, whose rows are not a point's state.
+        let c_order = state.as_array().is_standard_layout();
+        let flat = state
+            .as_slice_mut()
+            .ok()
+            .filter(|_| c_order)
+            .ok_or_else(|| {
+                PyValueError::new_err("state must be a C-contiguous float64 array (use new_state)")
+            })?;
+        let inner = &self.inner;
+        let results = py.allow_threads(|| inner.update_batch_nden(rho, t, b, flat));
+        let mut out = Vec::with_capacity(results.len());
+        for (i, r) in results.into_iter().enumerate() {
+            out.push(r.map_err(|e| point_error(i, &e))?);
+        }
+        Ok((None, out))
+    }
+}
+
+#[pymethods]
+impl Library {
+    #[new]
+    #[pyo3(signature = (config=None))]
+    fn new(config: Option<&Bound<'_, PyDict>>) -> PyResult<Self> {
+        Ok(Library {
+            inner: library(config)?,
+        })
+    }
+
+    /// Length of one point's state (11 + 2na; 0 with constant η).
+    #[getter]
+    fn nden_len(&self) -> usize {
+        self.inner.nden_len()
+    }
+
+    /// Number of grain bins.
+    #[getter]
+    fn bins(&self) -> usize {
+        self.inner.bins()
+    }
+
+    /// A cold state for n points: zeros of shape (n, nden_len).
+    fn new_state<'py>(&self, py: Python<'py>, n: usize) -> Bound<'py, PyArray2<f64>> {
+        PyArray2::zeros(py, [n, self.inner.nden_len()], false)
+    }
+
+    /// (eta_ohm, eta_hall, eta_ambi) [cm² s⁻¹] on flat arrays; `state` (from `new_state`) is read as
+    /// each point's start and overwritten with its solution.
+    #[pyo3(signature = (rho, temperature, b, state=None))]
+    fn eta<'py>(
+        &self,
+        py: Python<'py>,
+        rho: PyReadonlyArray1<'py, f64>,
+        temperature: PyReadonlyArray1<'py, f64>,
+        b: PyReadonlyArray1<'py, f64>,
+        mut state: Option<PyReadwriteArray2<'py, f64>>,
+    ) -> PyResult<(Arr<'py>, Arr<'py>, Arr<'py>)> {
+        let (_, out) = self.solve(
+            py,
+            rho.as_slice()?,
+            temperature.as_slice()?,
+            b.as_slice()?,
+            state.as_mut(),
+        )?;
+        let col = |f: fn(&Output) -> f64| out.iter().map(f).collect::<Vec<f64>>().into_pyarray(py);
+        Ok((col(|o| o.eta.ohm), col(|o| o.eta.hall), col(|o| o.eta.ambi)))
+    }
+
+    /// The dict of the module function `ionisation`, warm from `state` when given.
+    #[pyo3(signature = (rho, temperature, b, state=None))]
+    fn ionisation<'py>(
+        &self,
+        py: Python<'py>,
+        rho: PyReadonlyArray1<'py, f64>,
+        temperature: PyReadonlyArray1<'py, f64>,
+        b: PyReadonlyArray1<'py, f64>,
+        mut state: Option<PyReadwriteArray2<'py, f64>>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let (rho, t) = (rho.as_slice()?, temperature.as_slice()?);
+        let (cold, out) = self.solve(py, rho, t, b.as_slice()?, state.as_mut())?;
+        let stride = self.inner.nden_len();
+        let flat: &[f64] = match &state {
+            Some(s) if cold.is_none() => s.as_slice()?,
+            _ => &[],
+        };
+        let network: Vec<&[f64]> = match &cold {
+            Some(states) => states.iter().map(|s| &s[..]).collect(),
+            None if stride > 0 => flat.chunks(stride).collect(),
+            None => vec![&[][..]; rho.len()],
+        };
+        breakdown(py, &self.inner, rho, t, &network, &out)
+    }
+}
+
 /// Validates keyword configuration without computing anything; returns the number of grain bins.
 #[pyfunction]
 #[pyo3(signature = (config=None))]
@@ -216,6 +364,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(eta, m)?)?;
     m.add_function(wrap_pyfunction!(ionisation, m)?)?;
     m.add_function(wrap_pyfunction!(check_config, m)?)?;
+    m.add_class::<Library>()?;
     m.add("NicilError", m.py().get_type::<NicilError>())?;
     m.add("ConfigError", m.py().get_type::<ConfigError>())?;
     Ok(())

@@ -171,3 +171,50 @@ def test_bad_configuration_raises_config_error_naming_the_key():
         nicil.eta(1e-12, 20.0, 1e-3, na="ten")
     with pytest.raises(TypeError, match="zeta_cgs"):
         nicil.eta(1e-12, 20.0, 1e-3, zeta_cgs=object())
+
+
+def test_library_cold_calls_equal_the_module_functions():
+    rho, T, B = baro()
+    lib = nicil.Nicil(na=10)
+    assert lib.bins == 10 and lib.nden_len == 11 + 2 * 10
+    for got, want in zip(lib.eta(rho, T, B), nicil.eta(rho, T, B, na=10)):
+        assert np.array_equal(got, want)
+    d, want = lib.ionisation(rho, T, B), nicil.ionisation(rho, T, B, na=10)
+    assert d.keys() == want.keys()
+    for k in d:
+        assert np.array_equal(d[k], want[k]), k
+
+
+def test_warm_state_is_the_solution_and_restarts_from_it():
+    rho, T, B = baro()
+    lib = nicil.Nicil()
+    state = lib.new_state(rho.size)
+    assert state.shape == (rho.size, lib.nden_len) and (state == 0).all()
+    cold = lib.ionisation(rho, T, B, state)
+    # the state now holds each point's solution: grains (+, -) first, thermal n_e last
+    assert np.array_equal(state[:, 0], cold["n_gpos_1"]) and np.array_equal(state[:, 1], cold["n_gneg_1"])
+    assert np.array_equal(state[:, -1], cold["n_e_thermal"])
+    # a step later: rho and T moved by ~1 %; warm from the old solution = cold at the new point, to the
+    # solver's tolerance (NRtol = 1e-8 on the unknowns; eta is a smooth function of them: allow 1e-6)
+    rho2, T2 = rho * 1.01, T * (1 - 0.007)
+    warm = lib.eta(rho2, T2, B, state)
+    ref = nicil.eta(rho2, T2, B)
+    for w, c in zip(warm, ref):
+        assert rel(w, c).max() < 1e-6
+    assert not np.array_equal(state[:, 0], cold["n_gpos_1"])  # the rows were overwritten
+
+
+def test_warm_state_broadcast_shape_and_bad_states():
+    lib = nicil.Nicil()
+    rho = np.logspace(-18, -8, 6).reshape(2, 3)
+    state = lib.new_state(6)
+    eo, _, _ = lib.eta(rho, 30.0, 1e-3, state)
+    assert eo.shape == (2, 3)
+    with pytest.raises(ValueError, match=r"state has shape \[5, 13\]; expected \(6, 13\)"):
+        lib.eta(rho, 30.0, 1e-3, lib.new_state(5))
+    with pytest.raises(ValueError, match="C-contiguous"):
+        lib.eta(rho.ravel()[:3], 30.0, 1e-3, np.zeros((13, 3)).T)
+    with pytest.raises(TypeError):
+        lib.eta(rho, 30.0, 1e-3, np.zeros((6, 13), dtype=np.float32))
+    with pytest.raises(nicil.ConfigError, match="`na`"):
+        nicil.Nicil(na="ten")
