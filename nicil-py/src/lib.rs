@@ -112,6 +112,10 @@ fn point_error(i: usize, e: &RsNicilError) -> PyErr {
 
 type Arr<'py> = Bound<'py, PyArray1<f64>>;
 
+/// Each point's network unknowns when the call ran cold (None when it ran on a caller's state), and
+/// the outputs.
+type Solved = (Option<Vec<Vec<f64>>>, Vec<Output>);
+
 /// (eta_ohm, eta_hall, eta_ambi) [cm² s⁻¹] for flat float64 arrays; every point starts cold.
 #[pyfunction]
 #[pyo3(signature = (rho, temperature, b, config=None))]
@@ -240,7 +244,7 @@ impl Library {
         t: &[f64],
         b: &[f64],
         state: Option<&mut PyReadwriteArray2<'_, f64>>,
-    ) -> PyResult<(Option<Vec<Vec<f64>>>, Vec<Output>)> {
+    ) -> PyResult<Solved> {
         if rho.len() != t.len() || t.len() != b.len() {
             return Err(PyValueError::new_err(
                 "rho, T and B must have the same length",
