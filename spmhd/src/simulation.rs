@@ -8,7 +8,7 @@ use crate::diagnostics::{energies, Energies};
 use crate::error::{Result, SpmhdError};
 use crate::evaluate::derivs;
 use crate::integrate::{step, BlockIntegrator};
-use crate::io::dump::{self, BlockDump, SnapshotRef};
+use crate::io::dump::{self, BlockDump, RunRecord, SnapshotRef};
 use crate::io::log::{LogRow, StepLog};
 use crate::neighbours::Domain;
 use crate::scene::Scene;
@@ -30,11 +30,10 @@ pub struct Simulation {
     /// recomputed from the setup.
     pub initial: Energies,
     /// Per-step sums of squared (analytic − numerical) samples and their count (`Setup::samples`);
-    /// reported by [`Simulation::errors`] as `L2_<name>`. A restarted run samples from the restart.
-    pub tracked: Vec<(&'static str, f64, usize)>,
-    /// Largest per-step values of `Setup::worst` (reported as `error <name>`); a restarted run
-    /// tracks from the restart.
-    pub worst: Vec<(&'static str, f64)>,
+    /// reported by [`Simulation::errors`] as `L2_<name>`. Carried by dumps (their run record).
+    pub tracked: Vec<(String, f64, usize)>,
+    /// Largest per-step values of `Setup::worst` (reported as `error <name>`); carried by dumps.
+    pub worst: Vec<(String, f64)>,
     /// True if continued from a dump (the run loop then continues the log).
     pub restarted: bool,
     /// When the simulation was built (the summary's wall time includes the setup).
@@ -42,11 +41,12 @@ pub struct Simulation {
     /// The bin scheduler and mid-step times with `[run] timesteps = "block"` (None: global).
     pub block: Option<BlockIntegrator>,
     /// Threshold times, E_cons, L_z and particle-steps of a collapse setup (`Setup::t_ff`);
-    /// a restarted run records from the restart.
+    /// carried by dumps, so a restarted run reports from the run's start.
     pub collapse: Option<CollapseMonitor>,
-    /// Particles evaluated over all steps of this process.
+    /// Particles evaluated over all steps of the run (carried by dumps).
     pub particle_steps: u64,
-    /// Process CPU seconds when the simulation was built (`result cpu_s` counts from here).
+    /// Process CPU seconds when the simulation was built, less the CPU seconds of the run before
+    /// a restart (`result cpu_s` counts from here).
     pub cpu0: f64,
     /// Set when a step ends with ρ_max ≥ `[run] rho_max` (the run stops there).
     pub reached_rho_max: bool,
@@ -285,7 +285,16 @@ impl Simulation {
         let mut p0 = p0;
         let _ = derivs(&mut p0, &snap.domain, &scene.physics, &scene.run.timestep)?;
         let initial = energies(&p0);
-        let collapse = collapse_monitor(&scene, &snap.particles, snap.time)?;
+        let mut collapse = collapse_monitor(&scene, &snap.particles, snap.time)?;
+        let record = snap.record.take().unwrap_or_default();
+        if let (Some(c), Some(r)) = (collapse.as_mut(), &record.collapse) {
+            c.restore(r);
+        }
+        let tracked = record
+            .tracked
+            .into_iter()
+            .map(|(name, s2, n)| (name, s2, n as usize))
+            .collect();
         Ok(Simulation {
             scene,
             particles: snap.particles,
@@ -294,14 +303,14 @@ impl Simulation {
             step: snap.step,
             dt_next: snap.dt_next,
             initial,
-            tracked: Vec::new(),
-            worst: Vec::new(),
+            tracked,
+            worst: record.worst,
             restarted: true,
             created,
             block,
             collapse,
-            particle_steps: 0,
-            cpu0,
+            particle_steps: record.particle_steps,
+            cpu0: cpu0 - record.cpu_s,
             reached_rho_max: false,
         })
     }
@@ -319,6 +328,17 @@ impl Simulation {
                 dynamic: b.dynamic,
             }
         });
+        let record = RunRecord {
+            tracked: self
+                .tracked
+                .iter()
+                .map(|(name, s2, n)| (name.clone(), *s2, *n as u64))
+                .collect(),
+            worst: self.worst.clone(),
+            particle_steps: self.particle_steps,
+            cpu_s: process_cpu_seconds().map_or(0.0, |t| t - self.cpu0),
+            collapse: self.collapse.as_ref().map(CollapseMonitor::run_record),
+        };
         dump::write(
             path,
             &SnapshotRef {
@@ -328,6 +348,7 @@ impl Simulation {
                 domain: &self.domain,
                 particles: &self.particles,
                 block: block.as_ref(),
+                record: Some(&record),
             },
         )
     }
@@ -463,13 +484,13 @@ impl Simulation {
                     t.1 += d * d;
                     t.2 += 1;
                 }
-                None => self.tracked.push((name, d * d, 1)),
+                None => self.tracked.push((name.to_string(), d * d, 1)),
             }
         }
         for (name, v) in self.scene.setup.worst(&self.particles, &self.initial) {
             match self.worst.iter_mut().find(|w| w.0 == name) {
                 Some(w) => w.1 = w.1.max(v),
-                None => self.worst.push((name, v)),
+                None => self.worst.push((name.to_string(), v)),
             }
         }
     }

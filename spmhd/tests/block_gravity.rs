@@ -133,9 +133,19 @@ fn gravity_global_restart_is_bitwise() {
         b.advance(None).unwrap();
     }
     assert!(a.particles == b.particles, "restarted gravity run differs");
+    // The run record travels with the dump: the restarted run's worst energy error and
+    // particle-steps cover the steps before the dump too.
+    let (ea, eb) = (a.errors(), b.errors());
+    assert!(ea.iter().any(|(q, _)| q == "E_tot_rel"), "{ea:?}");
+    assert_eq!(
+        ea, eb,
+        "error lines of the uninterrupted and restarted runs"
+    );
+    assert_eq!(a.particle_steps, b.particle_steps);
     println!(
-        "global gravity restart: {} particles identical after 10 more steps",
-        a.particles.len()
+        "global gravity restart: {} particles identical after 10 more steps; errors {eb:?}, {} particle-steps in both",
+        a.particles.len(),
+        b.particle_steps
     );
 }
 

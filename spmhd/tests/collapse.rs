@@ -136,6 +136,14 @@ fn round_trip(name: &str, run: &str, steps_before: usize) {
             .collect::<Vec<_>>(),
         "h"
     );
+    // The result lines (threshold crossings, E_cons and L_z against the run's start,
+    // particle-steps) of the restarted run cover the whole run, as the uninterrupted one's.
+    let (ra, rb) = (
+        a.collapse.as_ref().unwrap().result_lines(None),
+        b.collapse.as_ref().unwrap().result_lines(None),
+    );
+    eprintln!("{name}: restarted run's result lines {rb:?}");
+    assert_eq!(ra, rb);
     let _ = std::fs::remove_dir_all(&dir);
 }
 

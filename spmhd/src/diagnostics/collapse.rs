@@ -120,6 +120,25 @@ impl CollapseMonitor {
         self.last = *m;
     }
 
+    /// The run-long part for a dump's run record.
+    pub fn run_record(&self) -> crate::io::dump::CollapseRecord {
+        crate::io::dump::CollapseRecord {
+            e_cons0: self.e_cons0,
+            lz0: self.lz0,
+            particle_steps: self.particle_steps,
+            thresholds: self.thresholds.clone(),
+        }
+    }
+
+    /// Continue the record of a run restarted from a dump: its start values, crossings and
+    /// particle-steps replace those of the restart state.
+    pub fn restore(&mut self, r: &crate::io::dump::CollapseRecord) {
+        self.e_cons0 = r.e_cons0;
+        self.lz0 = r.lz0;
+        self.particle_steps = r.particle_steps;
+        self.thresholds = r.thresholds.clone();
+    }
+
     /// ρ_max in g cm⁻³ of the latest state.
     pub fn rho_max_cgs(&self) -> f64 {
         self.last.rho_max * self.units.density()

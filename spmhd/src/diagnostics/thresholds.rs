@@ -11,7 +11,9 @@ pub struct Thresholds {
     pub t: Vec<Option<f64>>,
     /// |B| [G] of the densest particle at that crossing.
     pub b: Vec<Option<f64>>,
-    last: Option<(f64, f64, f64)>,
+    /// The latest evaluation (t, log₁₀ ρ_max, log₁₀ |B|), from which the next crossing is
+    /// interpolated.
+    pub last: Option<(f64, f64, f64)>,
 }
 
 impl Thresholds {

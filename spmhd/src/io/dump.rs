@@ -16,6 +16,9 @@
 //! re-derived, and with global steps the velocity iteration re-adds the stored field; and, with
 //! block timesteps, the positions the gravity tree was built from (its substeps refit that tree):
 //! both continue bitwise from them.
+//! Version 6 adds the run record ([`RunRecord`]): the accumulated error samples and worst values,
+//! particle-steps, CPU seconds so far and a collapse's threshold crossings, E_cons and L_z at the
+//! start, so that the `error` and `result` lines of a restarted run cover the whole run.
 //! Written to `<path>.tmp`, synced, then renamed, so an interrupted write never leaves a truncated
 //! dump under the final name.
 use crate::error::{Result, SpmhdError};
@@ -27,7 +30,7 @@ use crate::vec3::Vec3;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"SPMHDDMP";
-const VERSION: u32 = 5;
+const VERSION: u32 = 6;
 /// Oldest version this build reads.
 const OLDEST: u32 = 2;
 const HAS_ENERGY: u64 = 1;
@@ -38,6 +41,7 @@ const HAS_NETWORK: u64 = 16;
 const HAS_SPLIT: u64 = 32;
 const HAS_BLOCK: u64 = 64;
 const HAS_GRAVITY: u64 = 128;
+const HAS_RECORD: u64 = 256;
 
 /// The block-timestep state of a run (`integrate::block`): the scheduler's parts
 /// (`BlockSteps::parts`), each particle's mid-step time and own step, the dynamic dt_max.
@@ -52,6 +56,27 @@ pub struct BlockDump {
     pub dynamic: Option<DynamicDtMax>,
 }
 
+/// What a run has accumulated since its start (not derivable from the state): the setup's error
+/// samples (name, Σ d², count) and worst values, particle-steps, CPU seconds, and a collapse's
+/// record.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunRecord {
+    pub tracked: Vec<(String, f64, u64)>,
+    pub worst: Vec<(String, f64)>,
+    pub particle_steps: u64,
+    pub cpu_s: f64,
+    pub collapse: Option<CollapseRecord>,
+}
+
+/// The part of a collapse monitor that spans the run (`diagnostics::collapse::CollapseMonitor`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct CollapseRecord {
+    pub e_cons0: f64,
+    pub lz0: f64,
+    pub particle_steps: u64,
+    pub thresholds: crate::diagnostics::thresholds::Thresholds,
+}
+
 /// Everything a dump holds.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Snapshot {
@@ -62,6 +87,7 @@ pub struct Snapshot {
     pub particles: Particles,
     /// Block timesteps only.
     pub block: Option<BlockDump>,
+    pub record: Option<RunRecord>,
 }
 
 struct W(Vec<u8>);
@@ -77,6 +103,10 @@ impl W {
         for &x in v {
             self.f(x);
         }
+    }
+    fn str(&mut self, s: &str) {
+        self.u(s.len() as u64);
+        self.0.extend_from_slice(s.as_bytes());
     }
     fn v(&mut self, v: &[Vec3]) {
         self.u(v.len() as u64);
@@ -125,6 +155,11 @@ impl R<'_> {
         let n = self.len()?;
         (0..n).map(|_| self.f()).collect()
     }
+    fn str(&mut self) -> Result<String> {
+        let n = self.u()? as usize;
+        let bytes = self.take(n)?.to_vec();
+        String::from_utf8(bytes).map_err(|_| self.err("a name in the run record is not UTF-8"))
+    }
     fn v(&mut self) -> Result<Vec<Vec3>> {
         let n = self.len()?;
         (0..n)
@@ -142,6 +177,7 @@ pub struct SnapshotRef<'a> {
     pub domain: &'a Domain,
     pub particles: &'a Particles,
     pub block: Option<&'a BlockDump>,
+    pub record: Option<&'a RunRecord>,
 }
 
 impl Snapshot {
@@ -154,6 +190,7 @@ impl Snapshot {
             domain: &self.domain,
             particles: &self.particles,
             block: self.block.as_ref(),
+            record: self.record.as_ref(),
         }
     }
 }
@@ -186,7 +223,8 @@ pub fn write(path: &Path, snap: &SnapshotRef) -> Result<()> {
         | bit(mhd.is_some_and(|m| m.network.is_some()), HAS_NETWORK)
         | bit(mhd.is_some_and(|m| m.split.is_some()), HAS_SPLIT)
         | bit(snap.block.is_some(), HAS_BLOCK)
-        | bit(p.gravity.is_some(), HAS_GRAVITY);
+        | bit(p.gravity.is_some(), HAS_GRAVITY)
+        | bit(snap.record.is_some(), HAS_RECORD);
     w.u(flags);
     for v in [&p.x, &p.v, &p.a, &p.curlv] {
         w.v(v);
@@ -275,7 +313,99 @@ pub fn write(path: &Path, snap: &SnapshotRef) -> Result<()> {
             None => w.u(0),
         }
     }
+    if let Some(rec) = snap.record {
+        write_record(&mut w, rec);
+    }
     super::write_atomically(path, &w.0)
+}
+
+fn write_record(w: &mut W, rec: &RunRecord) {
+    w.u(rec.tracked.len() as u64);
+    for (name, s2, n) in &rec.tracked {
+        w.str(name);
+        w.f(*s2);
+        w.u(*n);
+    }
+    w.u(rec.worst.len() as u64);
+    for (name, v) in &rec.worst {
+        w.str(name);
+        w.f(*v);
+    }
+    w.u(rec.particle_steps);
+    w.f(rec.cpu_s);
+    match &rec.collapse {
+        None => w.u(0),
+        Some(c) => {
+            w.u(1);
+            w.f(c.e_cons0);
+            w.f(c.lz0);
+            w.u(c.particle_steps);
+            let th = &c.thresholds;
+            w.u(th.exponents.len() as u64);
+            for k in 0..th.exponents.len() {
+                w.f(th.exponents[k] as f64);
+                for x in [th.t[k], th.b[k]] {
+                    w.u(x.is_some() as u64);
+                    w.f(x.unwrap_or(0.0));
+                }
+            }
+            w.u(th.last.is_some() as u64);
+            let (a, b, c) = th.last.unwrap_or_default();
+            for x in [a, b, c] {
+                w.f(x);
+            }
+        }
+    }
+}
+
+fn read_record(r: &mut R) -> Result<RunRecord> {
+    let n = r.len()?;
+    let mut tracked = Vec::with_capacity(n);
+    for _ in 0..n {
+        tracked.push((r.str()?, r.f()?, r.u()?));
+    }
+    let n = r.len()?;
+    let mut worst = Vec::with_capacity(n);
+    for _ in 0..n {
+        worst.push((r.str()?, r.f()?));
+    }
+    let particle_steps = r.u()?;
+    let cpu_s = r.f()?;
+    let collapse = match r.u()? {
+        0 => None,
+        _ => {
+            let (e_cons0, lz0, steps) = (r.f()?, r.f()?, r.u()?);
+            let n = r.len()?;
+            let mut th = crate::diagnostics::thresholds::Thresholds::new(std::iter::empty());
+            for _ in 0..n {
+                th.exponents.push(r.f()? as i32);
+                let mut opt = || -> Result<Option<f64>> {
+                    let on = r.u()? != 0;
+                    let x = r.f()?;
+                    Ok(on.then_some(x))
+                };
+                let (t, b) = (opt()?, opt()?);
+                th.t.push(t);
+                th.b.push(b);
+            }
+            let on = r.u()? != 0;
+            let last = (r.f()?, r.f()?, r.f()?);
+            th.last = on.then_some(last);
+            Some(CollapseRecord {
+                e_cons0,
+                lz0,
+                particle_steps: steps,
+                thresholds: th,
+            })
+        }
+    };
+    Ok(RunRecord {
+        tracked,
+        worst,
+        particle_steps,
+        cpu_s,
+        collapse,
+    })
 }
 
 pub fn read(path: &Path) -> Result<Snapshot> {
@@ -344,11 +474,13 @@ pub fn read(path: &Path) -> Result<Snapshot> {
             | HAS_NETWORK
             | HAS_SPLIT
             | HAS_BLOCK
-            | HAS_GRAVITY)
+            | HAS_GRAVITY
+            | HAS_RECORD)
         != 0
         || (ver < 3 && flags > HAS_ENERGY | HAS_MHD | HAS_CLEANING)
         || (ver < 4 && flags & HAS_BLOCK != 0)
         || (ver < 5 && flags & HAS_GRAVITY != 0)
+        || (ver < 6 && flags & HAS_RECORD != 0)
     {
         return Err(r.err(&format!("unknown section flags {flags:#x}")));
     }
@@ -466,6 +598,11 @@ pub fn read(path: &Path) -> Result<Snapshot> {
             dynamic,
         });
     }
+    let record = if flags & HAS_RECORD != 0 {
+        Some(read_record(&mut r)?)
+    } else {
+        None
+    };
     if r.at != bytes.len() {
         return Err(r.err("trailing bytes"));
     }
@@ -496,6 +633,7 @@ pub fn read(path: &Path) -> Result<Snapshot> {
         domain,
         particles: p,
         block,
+        record,
     })
 }
 
@@ -561,6 +699,24 @@ mod tests {
             domain: Domain::periodic_box([0.0; 3], [1.0; 3]),
             particles: p,
             block: None,
+            record: Some(RunRecord {
+                tracked: vec![("rho".into(), 2.5e-7, 11)],
+                worst: vec![("E_tot_rel".into(), 3e-4), ("Lz_rel".into(), 0.0)],
+                particle_steps: 123_456,
+                cpu_s: 17.25,
+                collapse: Some(CollapseRecord {
+                    e_cons0: -0.113,
+                    lz0: 2.5e-3,
+                    particle_steps: 99,
+                    thresholds: {
+                        let mut th =
+                            crate::diagnostics::thresholds::Thresholds::new((11..=17).rev());
+                        th.record(0.1, 2e-18, 1e-5);
+                        th.record(0.3, 3e-17, 2e-5);
+                        th
+                    },
+                }),
+            }),
         };
         let dir = std::env::temp_dir().join(format!("spmhd-dump-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
