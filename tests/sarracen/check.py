@@ -117,13 +117,46 @@ def check_collapse(d):
     dr = np.abs(rho / rho_true - 1).max()
     check("collapse: calc_density vs the run's m (hfact/h)^3", dr <= b_true,
           f"max rel. diff {dr:.2e} (bound {b_true:.2e})")
+    return sdf, dump
+
+
+def check_collapse_pictures(sdf, dump, nimhd, out_dir, half=5.0, tag="collapse"):
+    """nimhd render of the collapse dump (the sphere of radius 4 and its medium, 30x less dense,
+    in a periodic box of half-width ~7.5) against sarracen's interpolation of the same dump, over a
+    square inside the box (neither tool adds periodic images there: no support crosses its edges
+    from outside the box). Same bounds as for the sphere dump (kernel tables, f32 rho)."""
+    npix = 96
+    lim = (-half, half)
+    ext = ["--extent", str(-half), str(half), str(-half), str(half), "--npix", str(npix)]
+    kw = dict(x_pixels=npix, y_pixels=npix, xlim=lim, ylim=lim)
+    for axis, (xc, yc) in {"z": ("x", "y"), "x": ("y", "z")}.items():
+        ours = render(nimhd, dump, out_dir, f"{tag}_column_{axis}", ext + ["--axis", axis])
+        theirs = sarracen.interpolate_3d_proj(sdf, "rho", x=xc, y=yc, normalize=False,
+                                              dens_weight=False, **kw)
+        compare(f"{tag}: column density along {axis} vs interpolate_3d_proj", ours, theirs,
+                1e-5, 1e-4)
+    ours = render(nimhd, dump, out_dir, f"{tag}_slice_rho", ext + ["--slice", "rho", "--at", "0.0"])
+    theirs = sarracen.interpolate_3d_cross(sdf, "rho", x="x", y="y", z="z", z_slice=0.0,
+                                           normalize=True, dens_weight=False, **kw)
+    compare(f"{tag}: slice of rho vs interpolate_3d_cross", ours, theirs, 2.6e-7, 2.6e-7)
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--dir", type=Path, required=True)
     ap.add_argument("--nimhd", type=Path, required=True)
+    ap.add_argument("--collapsed", type=Path, help="also compare the pictures of this Phantom dump "
+                    "of a collapsed cloud (e.g. an 8k scene's last phantom_* at rho_max = 1e-11), "
+                    "over +-0.2 code units about the origin, and nothing else")
     a = ap.parse_args()
+    if a.collapsed:
+        sdf = sarracen.read_phantom(str(a.collapsed))
+        sdf = sdf[0] if isinstance(sdf, list) else sdf
+        sdf.calc_density()
+        print(f"{a.collapsed}: {len(sdf)} particles, rho max {sdf['rho'].max():.3e} (code units)")
+        check_collapse_pictures(sdf, a.collapsed, a.nimhd, a.dir, half=0.2, tag="collapsed")
+        print(f"sarracen: {len(PASSED)} passed, {len(FAILED)} failed")
+        return 1 if FAILED else 0
     dump = a.dir / "sphere_00000"
     truth = pd.read_csv(a.dir / "sphere_truth.csv")
     print(f"sarracen {sarracen.__version__}, {len(truth)} particles in {dump}")
@@ -229,7 +262,8 @@ def main():
 
     # 5. A collapse dump written by the run loop.
     if (a.dir / "collapse" / "collapse_truth.csv").exists():
-        check_collapse(a.dir / "collapse")
+        csdf, cdump = check_collapse(a.dir / "collapse")
+        check_collapse_pictures(csdf, cdump, a.nimhd, a.dir)
 
     if FAILED:
         print(f"{len(FAILED)} check(s) failed: {', '.join(FAILED)}")
