@@ -196,7 +196,8 @@ pub fn gravity(o: Options) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Walk time (CPU, one pool of `k` threads) and error of each group size × expansion ratio λ.
+/// Walk time (CPU, one pool of `k` threads) and error of each group size × expansion ratio λ ×
+/// per-particle leaf ratio μ.
 #[allow(clippy::too_many_arguments)]
 fn tune(
     x: &[Vec3],
@@ -212,17 +213,25 @@ fn tune(
     let all: Vec<usize> = (0..x.len()).collect();
     let n = x.len() as f64;
     for group_size in [16, 32, 64] {
-        for taylor_ratio in [0.0, 0.5, 1.0, 2.0] {
+        for (taylor_ratio, leaf_ratio) in [
+            (0.0, 0.0),
+            (1.0, 0.0),
+            (1.0, 0.5),
+            (1.0, 0.7),
+            (1.0, 1.0),
+            (2.0, 0.7),
+        ] {
             let gt = g.clone().with_tuning(spmhd::gravity::WalkTuning {
                 group_size,
                 taylor_ratio,
+                leaf_ratio,
             })?;
             let (t, f) =
                 pool.install(|| best(reps, || Ok(gt.accelerations(&tree, None, &all)?)))?;
             let fs = gt.accelerations(&tree, None, sample)?;
             let (rms, p99, _) = relative_errors(&fs.accel, aref);
             println!(
-                "tune: group ≤ {group_size:2}, λ = {taylor_ratio:.1}: gravity {:.3} µs/particle cpu ({:.3} wall), rms {rms:.3e}, p99 {p99:.3e}; {:.0} M2P + {:.0} expansion nodes, {:.0} particles per particle",
+                "tune: group ≤ {group_size:2}, λ = {taylor_ratio:.1}, μ = {leaf_ratio:.1}: gravity {:.3} µs/particle cpu ({:.3} wall), rms {rms:.3e}, p99 {p99:.3e}; {:.0} M2P + {:.0} expansion nodes, {:.0} particles per particle",
                 t.1 * 1e6 / n,
                 t.0 * 1e6 / n,
                 f.node_interactions as f64 / n,

@@ -135,7 +135,8 @@ impl Gravity {
         })
     }
 
-    /// The same solver with another walk tuning (group size, expansion ratio λ): for the
+    /// The same solver with another walk tuning (group size, expansion ratio λ, per-particle leaf
+    /// ratio μ): for the
     /// benchmark's tuning table and the tests that compare the choices.
     pub fn with_tuning(mut self, tuning: WalkTuning) -> Result<Self> {
         if tuning.group_size == 0 {
@@ -145,6 +146,13 @@ impl Gravity {
             return Err(invalid(
                 "walk taylor_ratio",
                 tuning.taylor_ratio,
+                "must be finite and ≥ 0",
+            ));
+        }
+        if !(tuning.leaf_ratio.is_finite() && tuning.leaf_ratio >= 0.0) {
+            return Err(invalid(
+                "walk leaf_ratio",
+                tuning.leaf_ratio,
                 "must be finite and ≥ 0",
             ));
         }
@@ -310,39 +318,56 @@ pub fn pair<K: Kernel>(
     gb: Option<(f64, f64)>,
     same: bool,
 ) -> (f64, f64) {
+    pair_inv::<K>(s, r2, [ha, 1.0 / ha], [hb, 1.0 / hb], mb, ga, gb, same)
+}
+
+/// [`pair`] with each smoothing length given as [h, 1/h]: one division (1/r) per pair instead of
+/// seven (the tree walk keeps 1/h per particle).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(crate) fn pair_inv<K: Kernel>(
+    s: &Softening,
+    r2: f64,
+    [ha, hai]: [f64; 2],
+    [hb, hbi]: [f64; 2],
+    mb: f64,
+    ga: Option<(f64, f64)>,
+    gb: Option<(f64, f64)>,
+    same: bool,
+) -> (f64, f64) {
     let rk = s.radius();
     if same || r2 == 0.0 {
-        return (0.0, mb * s.phi0() / ha);
+        return (0.0, mb * s.phi0() * hai);
     }
-    let r = r2.sqrt();
-    let (qa, qb) = (r / ha, r / hb);
+    let ri = 1.0 / r2.sqrt();
+    let r = r2 * ri;
+    let (qa, qb) = (r * hai, r * hbi);
     if qa >= rk && qb >= rk {
-        let ri = 1.0 / r;
         return (-mb * ri * ri * ri, -mb * ri);
     }
     // ζ F term of one side (PM07 eq. 29), zero without the gradient-of-h terms.
-    let gradh_term = |q: f64, h: f64, g: Option<(f64, f64)>| -> f64 {
+    let gradh_term = |q: f64, hi: f64, g: Option<(f64, f64)>| -> f64 {
         match g {
             Some((z, om)) => {
-                let h2 = h * h;
-                z * K::CNORM / (h2 * h2) * K::dw(q) / om
+                let hi2 = hi * hi;
+                z * K::CNORM * (hi2 * hi2) * K::dw(q) / om
             }
             None => 0.0,
         }
     };
-    // Side a needs φ′ and φ; side b only φ′.
+    // Side a needs φ′ and φ; side b only φ′ (1/q = h/r).
     let (fa, pa) = if qa < rk {
-        let (p, dp) = s.phi_dphi(qa);
-        (dp / (ha * ha) + gradh_term(qa, ha, ga), p / ha)
+        let (p, dp) = s.phi_dphi_qi(qa, ha * ri);
+        (dp * (hai * hai) + gradh_term(qa, hai, ga), p * hai)
     } else {
-        (1.0 / r2, -1.0 / r)
+        (ri * ri, -ri)
     };
     let fb = if qb < rk {
-        s.dphi(qb) / (hb * hb) + gradh_term(qb, hb, gb)
+        s.dphi_qi(qb, hb * ri) * (hbi * hbi) + gradh_term(qb, hbi, gb)
     } else {
-        1.0 / r2
+        ri * ri
     };
-    (-mb * 0.5 * (fa + fb) / r, mb * pa)
+    (-mb * 0.5 * (fa + fb) * ri, mb * pa)
 }
 
 /// dt_f = C_force √(h/|a|) (Phantom `force.F90:2967`, collapse.md §3.7), with a the *total*

@@ -222,15 +222,19 @@ impl Softening {
     /// (φ̃(q), φ̃′(q)) for q ≥ 0; (−1/q, 1/q²) for q ≥ R.
     #[inline]
     pub fn phi_dphi(&self, q: f64) -> (f64, f64) {
+        self.phi_dphi_qi(q, 1.0 / q)
+    }
+
+    /// [`Self::phi_dphi`] with 1/q given (the tree walk has it without a division).
+    #[inline(always)]
+    pub fn phi_dphi_qi(&self, q: f64, qi: f64) -> (f64, f64) {
         if q >= self.radius {
-            let qi = 1.0 / q;
             return (-qi, qi * qi);
         }
         let p = self.piece(q);
         if p.c == 0.0 {
             (horner(p.phi(), q), horner(p.dphi(), q))
         } else {
-            let qi = 1.0 / q;
             (
                 horner(p.phi(), q) - p.c * qi,
                 horner(p.dphi(), q) + p.c * qi * qi,
@@ -241,14 +245,20 @@ impl Softening {
     /// φ̃′(q) alone (the far side of a pair needs no potential); 1/q² for q ≥ R.
     #[inline]
     pub fn dphi(&self, q: f64) -> f64 {
+        self.dphi_qi(q, 1.0 / q)
+    }
+
+    /// [`Self::dphi`] with 1/q given.
+    #[inline(always)]
+    pub fn dphi_qi(&self, q: f64, qi: f64) -> f64 {
         if q >= self.radius {
-            return 1.0 / (q * q);
+            return qi * qi;
         }
         let p = self.piece(q);
         if p.c == 0.0 {
             horner(p.dphi(), q)
         } else {
-            horner(p.dphi(), q) + p.c / (q * q)
+            horner(p.dphi(), q) + p.c * qi * qi
         }
     }
 

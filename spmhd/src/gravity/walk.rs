@@ -44,7 +44,7 @@
 //! is the same except for groups that straddle the box edge, which a median split can produce when
 //! a clump is cut by the wrap). The group expansion is not used in periodic boxes (one image per
 //! group would differ from the per-particle image near L/2). No Ewald sum.
-use super::{pair, GradH, GravityField, Softening};
+use super::{pair_inv, GradH, GravityField, Softening};
 use crate::error::{invalid, Result};
 use crate::kernel::Kernel;
 use crate::neighbours::tree::{Node, Tree};
@@ -59,6 +59,10 @@ pub struct WalkTuning {
     /// λ: an accepted node S enters the group's Taylor expansion when s_A ≤ λ s_S (0: never,
     /// every node is evaluated per particle, as before issue 11's speed work).
     pub taylor_ratio: f64,
+    /// μ: a leaf that the group criterion rejects (and that is outside the softening reach) is
+    /// tested again at each particle a and used whole (M2P) when s_S < μ θ |x_a − x_c,S|;
+    /// otherwise its particles are summed directly (0: never, every rejected leaf is direct).
+    pub leaf_ratio: f64,
 }
 
 /// Measured at N = 10⁵, θ = 0.5 (`nimhd bench gravity --tune`, BENCHMARKS.md): see there for the
@@ -66,6 +70,7 @@ pub struct WalkTuning {
 pub const DEFAULT_TUNING: WalkTuning = WalkTuning {
     group_size: 32,
     taylor_ratio: 1.0,
+    leaf_ratio: 0.7,
 };
 
 impl Default for WalkTuning {
@@ -266,6 +271,18 @@ struct Scratch {
     /// Per target: r² to each close particle, and the close particles within reach.
     r2: Vec<f64>,
     inside: Vec<u32>,
+    /// Leaves tested per particle: multipoles, the squared distance beyond which each is
+    /// accepted ((s_S/(μθ))², 0 for padding), and each one's particles in `candp` (segments
+    /// `seg[j]..seg[j] + len[j]`, padded to LANES).
+    cand: NodeList,
+    open2: Vec<f64>,
+    seg: Vec<u32>,
+    len: Vec<u32>,
+    candp: PartList,
+    /// Candidates before padding.
+    ncand: usize,
+    /// Per target: the candidate leaves it rejects.
+    rej: Vec<u32>,
 }
 
 /// Per-axis minimum image of one separation component (periodic axes have `l` > 0).
@@ -351,14 +368,25 @@ fn far_field<const P: bool>(f: &NodeList, x: Vec3, l: Vec3) -> (Vec3, f64) {
 /// Newtonian field of particles none of which is within a softening reach of x: (a, φ).
 #[inline(always)]
 fn newton<const P: bool>(p: &PartList, x: Vec3, l: Vec3) -> (Vec3, f64) {
-    let n = p.m.len();
-    debug_assert_eq!(n % LANES, 0);
-    let (px, py, pz, pm) = (&p.x[..n], &p.y[..n], &p.z[..n], &p.m[..n]);
-    let mut ax = [0.0; LANES];
-    let mut ay = [0.0; LANES];
-    let mut az = [0.0; LANES];
-    let mut ap = [0.0; LANES];
-    for c in (0..n).step_by(LANES) {
+    let mut acc = [[0.0; LANES]; 4];
+    newton_lanes::<P>(p, 0, p.m.len(), x, l, &mut acc);
+    ([hsum(acc[0]), hsum(acc[1]), hsum(acc[2])], hsum(acc[3]))
+}
+
+/// The Newtonian sum over particles `lo..hi` of `p` (a multiple of LANES long) into the lane
+/// accumulators (a_x, a_y, a_z, φ).
+#[inline(always)]
+fn newton_lanes<const P: bool>(
+    p: &PartList,
+    lo: usize,
+    hi: usize,
+    x: Vec3,
+    l: Vec3,
+    acc: &mut [[f64; LANES]; 4],
+) {
+    debug_assert_eq!((hi - lo) % LANES, 0);
+    let (px, py, pz, pm) = (&p.x[..hi], &p.y[..hi], &p.z[..hi], &p.m[..hi]);
+    for c in (lo..hi).step_by(LANES) {
         for k in 0..LANES {
             let j = c + k;
             let dx = wrap1::<P>(x[0] - px[j], l[0]);
@@ -368,13 +396,79 @@ fn newton<const P: bool>(p: &PartList, x: Vec3, l: Vec3) -> (Vec3, f64) {
             let ri = 1.0 / r2.sqrt();
             let mri = pm[j] * ri;
             let mr3 = mri * ri * ri;
-            ax[k] -= mr3 * dx;
-            ay[k] -= mr3 * dy;
-            az[k] -= mr3 * dz;
-            ap[k] -= mri;
+            acc[0][k] -= mr3 * dx;
+            acc[1][k] -= mr3 * dy;
+            acc[2][k] -= mr3 * dz;
+            acc[3][k] -= mri;
         }
     }
-    ([hsum(ax), hsum(ay), hsum(az)], hsum(ap))
+}
+
+/// The leaves tested per particle at the point x: M2P of the ones with r² > `open2` (accepted
+/// at x), the Newtonian sum over the particles of the others (their indices into `rej`).
+/// Returns (a, φ, accepted leaves, direct pairs).
+#[inline(always)]
+fn candidates<const P: bool>(
+    s: &Scratch,
+    rej: &mut Vec<u32>,
+    x: Vec3,
+    l: Vec3,
+) -> (Vec3, f64, u64, u64) {
+    let f = &s.cand;
+    let n = f.m.len();
+    debug_assert_eq!(n % LANES, 0);
+    let (fx, fy, fz, fm, o2) = (&f.x[..n], &f.y[..n], &f.z[..n], &f.m[..n], &s.open2[..n]);
+    let (q0, q1, q2) = (&f.q[0][..n], &f.q[1][..n], &f.q[2][..n]);
+    let (q3, q4, q5) = (&f.q[3][..n], &f.q[4][..n], &f.q[5][..n]);
+    let mut acc = [[0.0; LANES]; 4];
+    rej.clear();
+    for c in (0..n).step_by(LANES) {
+        for k in 0..LANES {
+            let j = c + k;
+            let dx = wrap1::<P>(x[0] - fx[j], l[0]);
+            let dy = wrap1::<P>(x[1] - fy[j], l[1]);
+            let dz = wrap1::<P>(x[2] - fz[j], l[2]);
+            let r2 = dx * dx + dy * dy + dz * dz;
+            if r2 <= o2[j] {
+                rej.push(j as u32);
+                continue;
+            }
+            let ri = 1.0 / r2.sqrt();
+            let ri2 = ri * ri;
+            let mr3 = fm[j] * ri * ri2;
+            let qx = q0[j] * dx + q1[j] * dy + q2[j] * dz;
+            let qy = q1[j] * dx + q3[j] * dy + q4[j] * dz;
+            let qz = q2[j] * dx + q4[j] * dy + q5[j] * dz;
+            let dqd = dx * qx + dy * qy + dz * qz;
+            let r5 = ri2 * ri2 * ri;
+            let tt = mr3 + 2.5 * dqd * r5 * ri2;
+            acc[0][k] += qx * r5 - tt * dx;
+            acc[1][k] += qy * r5 - tt * dy;
+            acc[2][k] += qz * r5 - tt * dz;
+            acc[3][k] -= fm[j] * ri + 0.5 * dqd * r5;
+        }
+    }
+    let mut pairs = 0u64;
+    for &j in rej.iter() {
+        let lo = s.seg[j as usize] as usize;
+        let len = s.len[j as usize] as usize;
+        newton_lanes::<P>(
+            &s.candp,
+            lo,
+            lo + len.next_multiple_of(LANES),
+            x,
+            l,
+            &mut acc,
+        );
+        pairs += len as u64;
+    }
+    let accepted = (s.ncand - rej.len()) as u64;
+    (
+        [hsum(acc[0]), hsum(acc[1]), hsum(acc[2])],
+        hsum(acc[3]),
+        accepted,
+        pairs,
+    )
 }
 
 /// Newtonian field of the close particles outside the softening reach of the target (x, h_a),
@@ -452,7 +546,7 @@ fn fields<const P: bool>(
 /// arithmetic as the portable loops, with fused multiply-adds.
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{NodeList, PartList, LANES};
+    use super::{NodeList, PartList, Scratch, LANES};
     use crate::vec3::Vec3;
     use std::arch::x86_64::*;
 
@@ -603,11 +697,7 @@ mod avx2 {
                 // Lanes within reach (r = 0 among them, ri = inf) are masked, not multiplied.
                 let within = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, reach2);
                 ri = _mm256_andnot_pd(within, ri);
-                let mut bits = _mm256_movemask_pd(within) as u32;
-                while bits != 0 {
-                    inside.push(j as u32 + bits.trailing_zeros());
-                    bits &= bits - 1;
-                }
+                compact(inside, j as u32, _mm256_movemask_pd(within) as u32);
             }
             let mri = _mm256_mul_pd(_mm256_loadu_pd(p.m.as_ptr().add(j)), ri);
             let mr3 = _mm256_mul_pd(mri, _mm256_mul_pd(ri, ri));
@@ -617,6 +707,116 @@ mod avx2 {
             ap = _mm256_sub_pd(ap, mri);
         }
         ([hsum(ax), hsum(ay), hsum(az)], hsum(ap))
+    }
+
+    /// Append j + k for each set bit k of the 4-bit `bits`, without a branch per bit (the bit
+    /// loop's mispredictions took half the close-pair kernel's time in `perf annotate`).
+    #[inline(always)]
+    fn compact(v: &mut Vec<u32>, j: u32, bits: u32) {
+        let n = v.len();
+        v.reserve(LANES);
+        // SAFETY: capacity ≥ n + 4 after `reserve`; the length only grows over written slots.
+        unsafe {
+            let p = v.as_mut_ptr().add(n);
+            let mut w = 0usize;
+            for k in 0..LANES as u32 {
+                *p.add(w) = j + k;
+                w += ((bits >> k) & 1) as usize;
+            }
+            v.set_len(n + w);
+        }
+    }
+
+    /// Newtonian sum over `lo..hi` of `p` into the accumulators (a_x, a_y, a_z, φ).
+    #[inline(always)]
+    unsafe fn newton_acc<const P: bool>(
+        p: &PartList,
+        lo: usize,
+        hi: usize,
+        s: &Sep,
+        acc: &mut [__m256d; 4],
+    ) {
+        let one = _mm256_set1_pd(1.0);
+        for j in (lo..hi).step_by(LANES) {
+            let [dx, dy, dz] = d3::<P>(s, &p.x, &p.y, &p.z, j);
+            let r2 = _mm256_fmadd_pd(dx, dx, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dz, dz)));
+            let ri = _mm256_div_pd(one, _mm256_sqrt_pd(r2));
+            let mri = _mm256_mul_pd(_mm256_loadu_pd(p.m.as_ptr().add(j)), ri);
+            let mr3 = _mm256_mul_pd(mri, _mm256_mul_pd(ri, ri));
+            acc[0] = _mm256_fnmadd_pd(mr3, dx, acc[0]);
+            acc[1] = _mm256_fnmadd_pd(mr3, dy, acc[1]);
+            acc[2] = _mm256_fnmadd_pd(mr3, dz, acc[2]);
+            acc[3] = _mm256_sub_pd(acc[3], mri);
+        }
+    }
+
+    /// See [`super::candidates`]: the M2P lanes of leaves rejected at x are masked to 0.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn candidates<const P: bool>(
+        sc: &Scratch,
+        rej: &mut Vec<u32>,
+        x: Vec3,
+        l: Vec3,
+    ) -> (Vec3, f64, u64, u64) {
+        let f = &sc.cand;
+        let n = f.m.len();
+        assert!(n.is_multiple_of(LANES) && f.x.len() == n && f.y.len() == n && f.z.len() == n);
+        assert!(f.q.iter().all(|q| q.len() == n) && sc.open2.len() == n);
+        assert!(sc.seg.len() >= sc.ncand && sc.len.len() >= sc.ncand);
+        let p = &sc.candp;
+        let np = p.m.len();
+        assert!(p.x.len() == np && p.y.len() == np && p.z.len() == np);
+        let s = sep(x, l);
+        let one = _mm256_set1_pd(1.0);
+        let half = _mm256_set1_pd(0.5);
+        let c25 = _mm256_set1_pd(2.5);
+        let mut acc = [_mm256_setzero_pd(); 4];
+        let q = &f.q;
+        rej.clear();
+        for j in (0..n).step_by(LANES) {
+            let [dx, dy, dz] = d3::<P>(&s, &f.x, &f.y, &f.z, j);
+            let r2 = _mm256_fmadd_pd(dx, dx, _mm256_fmadd_pd(dy, dy, _mm256_mul_pd(dz, dz)));
+            let open = _mm256_cmp_pd::<_CMP_LE_OQ>(r2, _mm256_loadu_pd(sc.open2.as_ptr().add(j)));
+            compact(rej, j as u32, _mm256_movemask_pd(open) as u32);
+            // Rejected lanes: ri = 0 zeroes every term (r² > 0 there: the leaf is beyond reach).
+            let ri = _mm256_andnot_pd(open, _mm256_div_pd(one, _mm256_sqrt_pd(r2)));
+            let ri2 = _mm256_mul_pd(ri, ri);
+            let m = _mm256_loadu_pd(f.m.as_ptr().add(j));
+            let mr3 = _mm256_mul_pd(m, _mm256_mul_pd(ri, ri2));
+            let q0 = _mm256_loadu_pd(q[0].as_ptr().add(j));
+            let q1 = _mm256_loadu_pd(q[1].as_ptr().add(j));
+            let q2 = _mm256_loadu_pd(q[2].as_ptr().add(j));
+            let q3 = _mm256_loadu_pd(q[3].as_ptr().add(j));
+            let q4 = _mm256_loadu_pd(q[4].as_ptr().add(j));
+            let q5 = _mm256_loadu_pd(q[5].as_ptr().add(j));
+            let qx = _mm256_fmadd_pd(q0, dx, _mm256_fmadd_pd(q1, dy, _mm256_mul_pd(q2, dz)));
+            let qy = _mm256_fmadd_pd(q1, dx, _mm256_fmadd_pd(q3, dy, _mm256_mul_pd(q4, dz)));
+            let qz = _mm256_fmadd_pd(q2, dx, _mm256_fmadd_pd(q4, dy, _mm256_mul_pd(q5, dz)));
+            let dqd = _mm256_fmadd_pd(dx, qx, _mm256_fmadd_pd(dy, qy, _mm256_mul_pd(dz, qz)));
+            let r5 = _mm256_mul_pd(_mm256_mul_pd(ri2, ri2), ri);
+            let tt = _mm256_fmadd_pd(_mm256_mul_pd(c25, dqd), _mm256_mul_pd(r5, ri2), mr3);
+            acc[0] = _mm256_add_pd(acc[0], _mm256_fnmadd_pd(tt, dx, _mm256_mul_pd(qx, r5)));
+            acc[1] = _mm256_add_pd(acc[1], _mm256_fnmadd_pd(tt, dy, _mm256_mul_pd(qy, r5)));
+            acc[2] = _mm256_add_pd(acc[2], _mm256_fnmadd_pd(tt, dz, _mm256_mul_pd(qz, r5)));
+            let pp = _mm256_fmadd_pd(m, ri, _mm256_mul_pd(half, _mm256_mul_pd(dqd, r5)));
+            acc[3] = _mm256_sub_pd(acc[3], pp);
+        }
+        let mut pairs = 0u64;
+        for &j in rej.iter() {
+            let lo = sc.seg[j as usize] as usize;
+            let len = sc.len[j as usize] as usize;
+            let hi = lo + len.next_multiple_of(LANES);
+            assert!(hi <= np);
+            newton_acc::<P>(p, lo, hi, &s, &mut acc);
+            pairs += len as u64;
+        }
+        let accepted = (sc.ncand - rej.len()) as u64;
+        (
+            [hsum(acc[0]), hsum(acc[1]), hsum(acc[2])],
+            hsum(acc[3]),
+            accepted,
+            pairs,
+        )
     }
 }
 
@@ -664,7 +864,11 @@ struct Ctx<'a> {
     rk: f64,
     /// λ, or a negative value when the group expansion is off.
     lambda: f64,
+    /// 1/(μθ)², or a negative value when rejected leaves are not tested per particle.
+    leaf_open: f64,
     gh: Option<(Vec<f64>, Vec<f64>)>,
+    /// 1/h in tree order.
+    hinv: Vec<f64>,
     slot: Vec<u32>,
     sides: Vec3,
     avx2: bool,
@@ -725,12 +929,25 @@ fn group<K: Kernel, const P: bool>(
             prefetch(&tree.nodes[nd.left as usize]);
         }
     }
-    // Direct particles at the image nearest to A's centre, split by the leaf-box test.
+    // Direct particles at the image nearest to A's centre, split by the leaf-box test; leaves
+    // beyond the reach are tested again per particle when μ > 0.
+    s.cand.clear();
+    s.open2.clear();
+    s.seg.clear();
+    s.len.clear();
+    s.candp.clear();
     for &lf in &s.leaves {
         let nd = &tree.nodes[lf as usize];
         let reach = c.rk * gn.hmax.max(nd.hmax);
         let list = if box_box2::<P>(gn, nd, l) < reach * reach {
             &mut s.close
+        } else if c.leaf_open > 0.0 && lf != g {
+            let dc = nearest::<P>(vec3::sub(nd.com, gc), l);
+            s.cand.push(vec3::add(gc, dc), nd.mass, &nd.quad);
+            s.open2.push(nd.size * nd.size * c.leaf_open);
+            s.seg.push(s.candp.m.len() as u32);
+            s.len.push(nd.len() as u32);
+            &mut s.candp
         } else {
             &mut s.newton
         };
@@ -739,12 +956,21 @@ fn group<K: Kernel, const P: bool>(
             let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
             list.push(vec3::add(gc, d), tree.m[ju], tree.h[ju], j);
         }
+        if c.leaf_open > 0.0 {
+            s.candp.pad();
+        }
+    }
+    s.ncand = s.cand.m.len();
+    while !s.cand.m.len().is_multiple_of(LANES) {
+        s.cand.push([FAR; 3], 0.0, &[0.0; 6]);
+        s.open2.push(0.0);
     }
     let n_far = s.far.m.len() as u64;
     let n_pairs = (s.close.m.len() + s.newton.m.len()) as u64;
     s.far.pad();
     s.close.pad();
     s.newton.pad();
+    let mut rej = std::mem::take(&mut s.rej);
     s.r2.resize(s.close.m.len(), 0.0);
     let mut counts = [0u64; 4];
     for ka in gn.start..gn.end {
@@ -796,12 +1022,28 @@ fn group<K: Kernel, const P: bool>(
             c.rk,
             l,
         );
+        if s.ncand > 0 {
+            #[cfg(target_arch = "x86_64")]
+            let (a, p, na, np) = if c.avx2 {
+                // SAFETY: as above.
+                unsafe { avx2::candidates::<P>(s, &mut rej, xa, l) }
+            } else {
+                candidates::<P>(s, &mut rej, xa, l)
+            };
+            #[cfg(not(target_arch = "x86_64"))]
+            let (a, p, na, np) = candidates::<P>(s, &mut rej, xa, l);
+            acc = vec3::add(acc, a);
+            phi += p;
+            counts[0] += na;
+            counts[2] += np;
+        }
         if n_local > 0 {
             let (a, p) = local.eval(vec3::sub(xa, gc));
             acc = vec3::add(acc, a);
             phi += p;
         }
         let ni = s.inside.len();
+        let hai = c.hinv[ka];
         let ga = c.gh.as_ref().map(|(z, o)| (z[ka], o[ka]));
         for &j in &s.inside {
             let j = j as usize;
@@ -815,11 +1057,11 @@ fn group<K: Kernel, const P: bool>(
                 l,
             );
             let gb = c.gh.as_ref().map(|(z, o)| (z[kb], o[kb]));
-            let (f, p) = pair::<K>(
+            let (f, p) = pair_inv::<K>(
                 c.soft,
                 s.r2[j],
-                ha,
-                s.close.h[j],
+                [ha, hai],
+                [s.close.h[j], c.hinv[kb]],
                 s.close.m[j],
                 ga,
                 gb,
@@ -834,6 +1076,7 @@ fn group<K: Kernel, const P: bool>(
         counts[3] += ni as u64;
         out[ka - gn.start as usize] = (acc, phi);
     }
+    s.rej = rej;
     counts
 }
 
@@ -867,6 +1110,13 @@ pub(crate) fn walk_with<K: Kernel>(
         return Err(invalid(
             "walk taylor_ratio",
             tuning.taylor_ratio,
+            "must be finite and ≥ 0",
+        ));
+    }
+    if !(tuning.leaf_ratio.is_finite() && tuning.leaf_ratio >= 0.0) {
+        return Err(invalid(
+            "walk leaf_ratio",
+            tuning.leaf_ratio,
             "must be finite and ≥ 0",
         ));
     }
@@ -935,7 +1185,13 @@ pub(crate) fn walk_with<K: Kernel>(
         } else {
             tuning.taylor_ratio
         },
+        leaf_open: if tuning.leaf_ratio > 0.0 {
+            1.0 / (tuning.leaf_ratio * theta).powi(2)
+        } else {
+            -1.0
+        },
         gh,
+        hinv: tree.h.iter().map(|&h| 1.0 / h).collect(),
         slot,
         sides,
         avx2,
