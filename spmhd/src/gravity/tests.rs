@@ -636,3 +636,49 @@ fn portable_and_avx2_walks_agree() {
         assert_eq!(a.softened_pairs, b.softened_pairs);
     }
 }
+
+/// The per-particle test of the leaves the group criterion rejects (μ, module `walk`): those
+/// leaves become one M2P each at the particles that see them under s < μθ r, so the direct pairs
+/// must drop, and the force must stay within the θ = 0.5 bounds of `tree_against_direct` (issue
+/// goal RMS ≤ 1e-3, p99 < θ³: the physical bounds). Each such leaf's truncation is ≤ (μθ)³ of
+/// its own monopole force, the order of the group-accepted nodes'; the RMS grows by the many
+/// leaves near that limit: 1.29× here (N = 12 000), 1.03× at N = 10⁵ (BENCHMARKS.md). The bound
+/// rms(μ) ≤ 1.5 rms(μ = 0) is a regression lock on that measurement, not a physical bound.
+#[test]
+fn per_particle_leaf_test_keeps_accuracy() {
+    let n = 12_000;
+    let (x, m, h) = sphere(n, false, 23);
+    let d = open();
+    let all: Vec<usize> = (0..n).collect();
+    let g = Gravity::new(GravityParams::default()).unwrap();
+    let direct = g.direct(&x, &m, &h, &d, None, &all).unwrap();
+    let tree = Tree::build(&x, &m, &h, &d).unwrap();
+    let run = |leaf_ratio: f64| {
+        let gt = g
+            .clone()
+            .with_tuning(WalkTuning {
+                leaf_ratio,
+                ..DEFAULT_TUNING
+            })
+            .unwrap();
+        let f = gt.accelerations(&tree, None, &all).unwrap();
+        let (rms, p99, _) = errors(&f.accel, &direct.accel);
+        (rms, p99, f.node_interactions, f.pair_interactions)
+    };
+    let (rms0, p990, nodes0, pairs0) = run(0.0);
+    let (rms1, p991, nodes1, pairs1) = run(DEFAULT_TUNING.leaf_ratio);
+    eprintln!(
+        "μ = 0: rms {rms0:.3e}, p99 {p990:.3e}, {:.0} M2P + {:.0} pairs per particle; μ = {}: rms \
+         {rms1:.3e}, p99 {p991:.3e}, {:.0} M2P + {:.0} pairs per particle (tol: pairs < ½, rms ≤ \
+         1e-3 and ≤ 1.5 × {rms0:.3e}, p99 < 0.125)",
+        nodes0 as f64 / n as f64,
+        pairs0 as f64 / n as f64,
+        DEFAULT_TUNING.leaf_ratio,
+        nodes1 as f64 / n as f64,
+        pairs1 as f64 / n as f64,
+    );
+    assert!(DEFAULT_TUNING.leaf_ratio > 0.0);
+    assert!(2 * pairs1 < pairs0 && nodes1 > nodes0);
+    assert!(rms1 <= 1e-3 && rms1 <= 1.5 * rms0);
+    assert!(p991 < 0.5f64.powi(3));
+}

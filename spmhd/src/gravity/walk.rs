@@ -14,6 +14,18 @@
 //!
 //! Otherwise a leaf S goes to A's direct list and an internal S is opened.
 //!
+//! **Rejected leaves, per particle.** Condition 1 is far stricter for a small leaf than the
+//! Barnes–Hut angle each particle sees (above), so most of A's direct list would be Newtonian
+//! pairs that no single particle needs (issue 11's profile: ~1 800 pairs per particle). A leaf
+//! that fails condition 1 but passes condition 2 is therefore tested again at each particle a of
+//! A: it is used whole (M2P, monopole + quadrupole as below) when s_S < μ θ |x_a − x_c,S| (μ =
+//! [`WalkTuning::leaf_ratio`]), i.e. the Barnes–Hut criterion with angle μθ, so its truncation
+//! is ≤ (μθ)³ of its monopole force, the order of the group-accepted nodes' own; otherwise its
+//! particles are summed directly at a. Condition 2 still holds for the whole group, so no
+//! softened pair is ever approximated. The vector kernel evaluates every such leaf's M2P with
+//! the rejected lanes masked to zero and then sums the rejected leaves' particles (each leaf's
+//! particles padded to the lane width).
+//!
 //! **Accepted nodes much larger than A** (s_A ≤ λ s_S, λ = [`WalkTuning::taylor_ratio`]) are
 //! summed once per group into a local Taylor expansion of the field about A's centre of mass c
 //! (the idea of Phantom's `compute_fnode`, collapse.md §3.2; own derivation): with D = c − x_c,S,
@@ -36,8 +48,9 @@
 //!
 //! **Direct particles** are split by the box test of condition 2: leaves whose box is farther
 //! from A's box than R max(h_max,A, h_max,S) hold only Newtonian partners (−m_b r_ab/|r_ab|³, a
-//! vectorised loop); the others' particles are tested pair by pair and the ones within R max(h_a,
-//! h_b) get the softened PM07 pair of [`super::pair`].
+//! vectorised loop; with μ > 0 these are the per-particle leaves above); the others' particles
+//! are tested pair by pair and the ones within R max(h_a, h_b) get the softened PM07 pair of
+//! [`super::pair`] (with 1/h of both kept per particle, one division per pair).
 //!
 //! Periodic boxes: every separation — particle–node and particle–particle — is taken at its
 //! per-axis minimum image (Phantom images a node once relative to A's centre of mass; per particle
@@ -66,7 +79,7 @@ pub struct WalkTuning {
 }
 
 /// Measured at N = 10⁵, θ = 0.5 (`nimhd bench gravity --tune`, BENCHMARKS.md): see there for the
-/// error and time of each choice.
+/// error and time of each choice (μ = 0.7 and 1 cost the same; 0.7 keeps the lower error).
 pub const DEFAULT_TUNING: WalkTuning = WalkTuning {
     group_size: 32,
     taylor_ratio: 1.0,
