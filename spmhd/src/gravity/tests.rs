@@ -677,7 +677,7 @@ fn per_particle_leaf_test_keeps_accuracy() {
         nodes1 as f64 / n as f64,
         pairs1 as f64 / n as f64,
     );
-    assert!(DEFAULT_TUNING.leaf_ratio > 0.0);
+    const { assert!(DEFAULT_TUNING.leaf_ratio > 0.0) };
     assert!(2 * pairs1 < pairs0 && nodes1 > nodes0);
     assert!(rms1 <= 1e-3 && rms1 <= 1.5 * rms0);
     assert!(p991 < 0.5f64.powi(3));
