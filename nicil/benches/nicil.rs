@@ -5,6 +5,9 @@
 //! structured solve), measured in the same run so that old/new ratios are not skewed by the machine's
 //! load. With `NICIL_BENCH_LEGACY` set, `legacy-*` adds the solver before the built-in first guess
 //! (NICIL's fallback walk and growth guard, dense LU).
+//! *Warm, perturbed*: as warm, but every call moves ρ and T by 1 % from the state's last point (each
+//! point alternates between (ρ, T) and (1.01ρ, 1.01T)), as a particle's do between steps, so no saving
+//! can come from an unchanged (ρ, T).
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nicil::{Config, Ionisation, Nicil};
 use std::hint::black_box;
@@ -62,6 +65,16 @@ fn bench(c: &mut Criterion) {
                 bch.iter(|| {
                     for (p, s) in points.iter().zip(states.iter_mut()) {
                         black_box(nicil.update(p.0, p.1, p.2, s).ok());
+                    }
+                })
+            });
+            let mut up = false;
+            group.bench_function(BenchmarkId::new(format!("{tag}warm-perturbed"), label), |bch| {
+                bch.iter(|| {
+                    up = !up;
+                    let f = if up { 1.01 } else { 1.0 };
+                    for (p, s) in points.iter().zip(states.iter_mut()) {
+                        black_box(nicil.update(f * p.0, f * p.1, p.2, s).ok());
                     }
                 })
             });

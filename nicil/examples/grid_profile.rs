@@ -1,5 +1,6 @@
 //! Runs the bench grid (357 points) warm or cold in a loop, for profilers (perf, callgrind):
-//!     [LEGACY=1] [DENSE=1] cargo run --release -p nicil --example grid_profile -- warm|cold|list NA REPS
+//!     [LEGACY=1] [DENSE=1] cargo run --release -p nicil --example grid_profile -- warm|perturbed|cold|list NA REPS
+//! `perturbed`: warm, but each rep moves ρ and T by 1 % (alternating (ρ, T) and (1.01ρ, 1.01T)).
 use nicil::{Config, Nicil};
 use std::hint::black_box;
 
@@ -56,12 +57,17 @@ fn main() {
     }
     let start = std::time::Instant::now();
     let (mut iters, mut guesses) = (0u64, 0u64);
-    for _ in 0..reps {
+    for rep in 0..reps {
+        let f = if mode == "perturbed" && rep % 2 == 0 {
+            1.01
+        } else {
+            1.0
+        };
         for (p, s) in points.iter().zip(states.iter_mut()) {
             if mode == "cold" {
                 s.reset();
             }
-            if let Ok(o) = black_box(nicil.update(p.0, p.1, p.2, s)) {
+            if let Ok(o) = black_box(nicil.update(f * p.0, f * p.1, p.2, s)) {
                 iters += o.diag.network_iterations;
                 guesses += o.diag.fallback_guesses;
             }
