@@ -1,5 +1,6 @@
 //! Runs the bench grid (357 points) warm or cold in a loop, for profilers (perf, callgrind):
-//!     [LEGACY=1] [DENSE=1] cargo run --release -p nicil --example grid_profile -- warm|perturbed|cold|list NA REPS
+//!     [LEGACY=1] [DENSE=1] cargo run --release -p nicil --example grid_profile -- warm|perturbed|cold|list|eta NA REPS
+//! `eta`: each point cold, then warm at (1.01ρ, 1.01T): η_OR, η_HE, η_AD and n_e to 17 digits (old/new diffs).
 //! `perturbed`: warm, but each rep moves ρ and T by 1 % (alternating (ρ, T) and (1.01ρ, 1.01T)).
 use nicil::{Config, Nicil};
 use std::hint::black_box;
@@ -42,6 +43,21 @@ fn main() {
             s
         })
         .collect();
+    if mode == "eta" {
+        for p in &points {
+            let mut s = nicil.new_state();
+            for f in [1.0, 1.01] {
+                match nicil.update(f * p.0, f * p.1, p.2, &mut s) {
+                    Ok(o) => println!(
+                        "{:.1e} {:.3e} {f} {:.17e} {:.17e} {:.17e} {:.17e}",
+                        p.0, p.1, o.eta.ohm, o.eta.hall, o.eta.ambi, o.n_e
+                    ),
+                    Err(e) => println!("{:.1e} {:.3e} {f} error {e}", p.0, p.1),
+                }
+            }
+        }
+        return;
+    }
     if mode == "list" {
         for p in &points {
             let mut s = nicil.new_state();
