@@ -134,10 +134,17 @@ pub struct NetworkPoint {
     pub recombination: [f64; ion::N_CR],
     /// Grain number density per bin (after evaporation) [cm⁻³].
     pub grain_total: Vec<f64>,
-    /// Ion capture by neutral grains, [ion][bin].
+    /// Ion capture by neutral grains, [ion][bin]: `ion_speed[i]·capture_g0[j]` ([`NetworkPoint::derive_ion_capture`]).
     pub k_ion_g0: Vec<f64>,
-    /// Ion capture by negative grains, [ion][bin].
+    /// Ion capture by negative grains, [ion][bin]: `ion_speed[i]·capture_gneg[j]`.
     pub k_ion_gneg: Vec<f64>,
+    /// ProbI √(8π k_B/m_i) of each network ion: the ion factor of the capture rates, which separate as
+    /// k_ij = s_i c_j (spec §6.3: ion speed times a_j² √T times the focusing factor of bin j).
+    pub ion_speed: [f64; ion::N_CR],
+    /// Bin factor c_j = a_j² √T (1 + √(π/2τ_j)) of ion capture by neutral grains, per bin.
+    pub capture_g0: Vec<f64>,
+    /// Bin factor d_j = a_j² √T (1 + 1/τ_j)(1 + √(2/(2 + τ_j))) of ion capture by negative grains.
+    pub capture_gneg: Vec<f64>,
     /// Electron capture by neutral grains, per bin.
     pub k_e_g0: Vec<f64>,
     /// Electron capture by positive grains, per bin.
@@ -154,6 +161,21 @@ pub struct NetworkPoint {
     /// Newton floor: a component that a step takes below this in magnitude becomes 0. [`NetworkModel::prepare`]
     /// sets NICIL's ε² `scale`.
     pub floor: f64,
+}
+
+impl NetworkPoint {
+    /// Fills the [ion][bin] capture rates of the dense Jacobian from their factors, k_ij = s_i c_j.
+    pub fn derive_ion_capture(&mut self) {
+        let na = self.capture_g0.len();
+        self.k_ion_g0.resize(ion::N_CR * na, 0.0);
+        self.k_ion_gneg.resize(ion::N_CR * na, 0.0);
+        for i in 0..ion::N_CR {
+            for j in 0..na {
+                self.k_ion_g0[i * na + j] = self.ion_speed[i] * self.capture_g0[j];
+                self.k_ion_gneg[i * na + j] = self.ion_speed[i] * self.capture_gneg[j];
+            }
+        }
+    }
 }
 
 impl NetworkModel {
@@ -235,21 +257,21 @@ impl NetworkModel {
         p.grain_total.clear();
         p.grain_total.extend_from_slice(grain_total);
         let sqrt_t = t.sqrt();
-        p.k_ion_g0.resize(ion::N_CR * na, 0.0);
-        p.k_ion_gneg.resize(ion::N_CR * na, 0.0);
+        p.ion_speed = self.ion_speed;
+        p.capture_g0.resize(na, 0.0);
+        p.capture_gneg.resize(na, 0.0);
         p.k_e_g0.resize(na, 0.0);
         p.k_e_gpos.resize(na, 0.0);
         for j in 0..na {
             let tau = self.tau_per_t[j] * t;
             let base = self.radius[j] * self.radius[j] * sqrt_t;
             let (fn_, fo) = (focus_neutral(tau), focus_opposite(tau));
-            for i in 0..ion::N_CR {
-                p.k_ion_g0[i * na + j] = self.ion_speed[i] * base * fn_;
-                p.k_ion_gneg[i * na + j] = self.ion_speed[i] * base * fo;
-            }
+            p.capture_g0[j] = base * fn_;
+            p.capture_gneg[j] = base * fo;
             p.k_e_g0[j] = self.electron_speed * base * fn_;
             p.k_e_gpos[j] = self.electron_speed * base * fo;
         }
+        p.derive_ion_capture();
         p.k_gg.clear();
         p.k_gg.resize(na * na, 0.0);
         p.k_ct.clear();
@@ -382,10 +404,11 @@ impl NetworkModel {
         ne
     }
 
-    /// The residual f(x) of [`NetworkModel::evaluate`] (the same operations, so the same bits) and its
-    /// Jacobian in the block form of [`crate::structured`]: J = J₀ + u wᵀ with wᵀx = n_e, the ion–ion
-    /// block of J₀ triangular. `jac` must be sized for this network ([`NetworkJacobian::ensure`]).
-    /// Returns n_e.
+    /// The residual f(x) of [`NetworkModel::evaluate`] (the same terms, grouped: equal to rounding) and
+    /// its Jacobian in the block form of [`crate::structured`]: J = J₀ + u wᵀ with wᵀx = n_e, the
+    /// ion–ion block of J₀ triangular, and the ion–grain blocks rank one because the capture rates
+    /// separate, k_ij = s_i c_j: B₀ = b sᵀ, C₀ = q cᵀ. `jac` must be sized for this network
+    /// ([`NetworkJacobian::ensure`]). Returns n_e.
     pub fn evaluate_structured(
         &self,
         p: &NetworkPoint,
@@ -393,64 +416,76 @@ impl NetworkModel {
         f: &mut [f64],
         jac: &mut NetworkJacobian,
     ) -> f64 {
-        let na = self.na;
-        let n = self.len();
+        // Literal sizes for one grain size and MRN (na = 10), so the compiler can drop the bounds checks.
+        match self.na {
+            1 => self.evaluate_structured_n(p, x, f, jac, 1),
+            10 => self.evaluate_structured_n(p, x, f, jac, 10),
+            na => self.evaluate_structured_n(p, x, f, jac, na),
+        }
+    }
+
+    #[inline(always)]
+    fn evaluate_structured_n(
+        &self,
+        p: &NetworkPoint,
+        x: &[f64],
+        f: &mut [f64],
+        jac: &mut NetworkJacobian,
+        na: usize,
+    ) -> f64 {
         let g = 2 * na;
-        let ne = self.electrons(x);
-        f[..n].fill(0.0);
-        jac.g0[..g * g].fill(0.0);
+        let n = g + ion::N_CR;
+        let (x, f) = (&x[..n], &mut f[..n]);
+        let (xg, xi) = x.split_at(g);
+        let ne = xg.chunks_exact(2).map(|q| q[0] - q[1]).sum::<f64>() + xi.iter().sum::<f64>();
+        f.fill(0.0);
+        let jg = &mut jac.g0[..g * g];
+        jg.fill(0.0);
         jac.transfer = p.transfer;
+        jac.speed = p.ion_speed;
+        let (cg0, cgm) = (&p.capture_g0[..na], &p.capture_gneg[..na]);
+        let (ke0, kep, total) = (&p.k_e_g0[..na], &p.k_e_gpos[..na], &p.grain_total[..na]);
+        let (bv, cv, u) = (&mut jac.b[..g], &mut jac.c[..g], &mut jac.u[..n]);
+        // Ion capture by grains per unit ion speed, Σ_j (c_j n_G0,j + d_j n_G−,j) [s⁻¹ per cm s⁻¹],
+        // and the ion flux onto unit grain cross-section, Σ_i s_i n_i.
+        let mut capture = 0.0;
+        for j in 0..na {
+            let (gp, gm) = (2 * j, 2 * j + 1);
+            let g0 = total[j] - x[gp] - x[gm];
+            bv[gp] = cg0[j] * g0;
+            bv[gm] = -cgm[j] * x[gm];
+            cv[gp] = cg0[j];
+            cv[gm] = cg0[j] - cgm[j];
+            capture += cg0[j] * g0 + cgm[j] * x[gm];
+        }
+        let flux: f64 = p.ion_speed.iter().zip(xi).map(|(s, v)| s * v).sum();
         for i in 0..ion::N_CR {
             let r = g + i;
             let rec = p.recombination[i];
-            f[r] += p.source[i] - (p.linear_loss[i] + rec * ne) * x[r];
-            jac.u[r] = -rec * x[r];
-            jac.ion_diag[i] = -(p.linear_loss[i] + rec * ne);
-            jac.margin[i] = rec * ne;
+            let grain = p.ion_speed[i] * capture;
+            f[r] += p.source[i] - (p.linear_loss[i] + rec * ne + grain) * x[r];
+            u[r] = -rec * x[r];
+            jac.ion_diag[i] = -(p.linear_loss[i] + rec * ne + grain);
+            jac.margin[i] = rec * ne + grain;
+            jac.q[i] = p.ion_speed[i] * x[r];
         }
         for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
             f[g + to] += p.transfer[m] * x[g + from];
         }
         for j in 0..na {
             let (gp, gm) = (2 * j, 2 * j + 1);
-            let g0 = p.grain_total[j] - x[gp] - x[gm];
-            let (mut dgp_gp, mut dgp_gm, mut dgm_gm) = (0.0, 0.0, 0.0);
-            for i in 0..ion::N_CR {
-                let r = g + i;
-                let xi = x[r];
-                // Ion + G0 → G+.
-                let k0 = p.k_ion_g0[i * na + j];
-                f[r] -= k0 * xi * g0;
-                f[gp] += k0 * xi * g0;
-                // Ion + G− → G0.
-                let km = p.k_ion_gneg[i * na + j];
-                f[r] -= km * xi * x[gm];
-                f[gm] -= km * xi * x[gm];
-                let capture = k0 * g0 + km * x[gm];
-                jac.ion_diag[i] -= capture;
-                jac.margin[i] += capture;
-                jac.c0[i * g + gp] = k0 * xi;
-                jac.c0[i * g + gm] = (k0 - km) * xi;
-                jac.b0[gp * ion::N_CR + i] = k0 * g0;
-                jac.b0[gm * ion::N_CR + i] = -km * x[gm];
-                dgp_gp -= k0 * xi;
-                dgp_gm -= k0 * xi;
-                dgm_gm -= km * xi;
-            }
-            // e + G0 → G−.
-            let ke0 = p.k_e_g0[j];
-            f[gm] += ke0 * ne * g0;
-            jac.u[gm] = ke0 * g0;
-            // e + G+ → G0.
-            let kep = p.k_e_gpos[j];
-            f[gp] -= kep * ne * x[gp];
-            jac.u[gp] = -kep * x[gp];
-            jac.g0[gp * g + gp] += dgp_gp - kep * ne;
-            jac.g0[gp * g + gm] += dgp_gm;
-            jac.g0[gm * g + gp] -= ke0 * ne;
-            jac.g0[gm * g + gm] += dgm_gm - ke0 * ne;
+            let g0 = total[j] - x[gp] - x[gm];
+            // Ion + G0 → G+, ion + G− → G0, e + G0 → G−, e + G+ → G0.
+            f[gp] += bv[gp] * flux - kep[j] * ne * x[gp];
+            f[gm] += ke0[j] * ne * g0 + bv[gm] * flux;
+            u[gm] = ke0[j] * g0;
+            u[gp] = -kep[j] * x[gp];
+            jg[gp * g + gp] -= cg0[j] * flux + kep[j] * ne;
+            jg[gp * g + gm] -= cg0[j] * flux;
+            jg[gm * g + gp] -= ke0[j] * ne;
+            jg[gm * g + gm] -= cgm[j] * flux + ke0[j] * ne;
         }
-        let jg = &mut jac.g0;
+        let (kgg, kct) = (&p.k_gg[..na * na], &p.k_ct[..na * na]);
         for j in 0..na {
             let gpj = 2 * j;
             let gmj = 2 * j + 1;
@@ -458,7 +493,7 @@ impl NetworkModel {
                 let gpl = 2 * l;
                 let gml = 2 * l + 1;
                 // G+_j + G−_l → G0 + G0.
-                let k = p.k_gg[j * na + l];
+                let k = kgg[j * na + l];
                 let r = k * x[gpj] * x[gml];
                 f[gpj] -= r;
                 f[gml] -= r;
@@ -470,8 +505,8 @@ impl NetworkModel {
                     continue;
                 }
                 // Charge transfer G±_j + G0_l → G0_j + G±_l.
-                let kc = p.k_ct[j * na + l];
-                let g0l = p.grain_total[l] - x[gpl] - x[gml];
+                let kc = kct[j * na + l];
+                let g0l = total[l] - x[gpl] - x[gml];
                 for (sj, sl) in [(gpj, gpl), (gmj, gml)] {
                     let r = kc * x[sj] * g0l;
                     f[sj] -= r;

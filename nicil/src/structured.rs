@@ -13,9 +13,13 @@
 //! Schur complement in the 2na + 1 unknowns (Δ_G, ν) (Golub & Van Loan, Matrix Computations, 4th ed.,
 //! §3.2.10 block LU and §4.1 Schur complement):
 //!
-//! Y = L⁻¹ [C₀ | u_I | f_I],
-//! [[G₀ − B₀Y_C, u_G − B₀Y_u], [w_Gᵀ − 1ᵀY_C, −1 − 1ᵀY_u]] (Δ_G, ν) = (f_G − B₀Y_f, −1ᵀY_f),
-//! Δ_I = Y_f − Y_C Δ_G − Y_u ν,
+//! The capture rates of ions on grains separate into an ion factor and a bin factor, k_ij = s_i c_j
+//! (ion speed times cross-section and focusing, spec §6.3), so the ion–grain blocks are rank one:
+//! B₀ = b sᵀ and C₀ = q cᵀ. With y_x = L⁻¹x for x = q, u_I, f_I (three triangular solves),
+//! σ_x = sᵀy_x, τ_x = 1ᵀy_x and φ = cᵀΔ_G,
+//!
+//! [[G₀ − σ_q b cᵀ, u_G − σ_u b], [w_Gᵀ − τ_q cᵀ, −1 − τ_u]] (Δ_G, ν) = (f_G − σ_f b, −τ_f),
+//! Δ_I = y_f − y_q φ − y_u ν,
 //!
 //! solved with the partial-pivoting LU of [`crate::solve`]: a 3 × 3 system for one grain size and 21 × 21
 //! for MRN (na = 10), in place of the dense 12 × 12 and 30 × 30.
@@ -86,10 +90,14 @@ pub struct NetworkJacobian {
     pub(crate) transfer: [f64; 19],
     /// Coefficient of n_e in each row (length 2na + 10).
     pub(crate) u: Vec<f64>,
-    /// C₀: ion rows × grain columns, row-major 10 × 2na.
-    pub(crate) c0: Vec<f64>,
-    /// B₀: grain rows × ion columns, row-major 2na × 10.
-    pub(crate) b0: Vec<f64>,
+    /// B₀ = b sᵀ: grain-row factor b (length 2na), n_G0,j c_j for G⁺_j and −n_G−,j d_j for G⁻_j.
+    pub(crate) b: Vec<f64>,
+    /// Ion factor s of B₀ = b sᵀ: each ion's speed factor of the capture rates.
+    pub(crate) speed: [f64; ion::N_CR],
+    /// C₀ = q cᵀ: ion-row factor q_i = s_i n_i.
+    pub(crate) q: [f64; ion::N_CR],
+    /// Grain-column factor c of C₀ (length 2na): c_j for G⁺_j, c_j − d_j for G⁻_j.
+    pub(crate) c: Vec<f64>,
     /// G₀: grain rows × grain columns without the n_e term, row-major 2na × 2na.
     pub(crate) g0: Vec<f64>,
     y: Vec<f64>,
@@ -111,10 +119,10 @@ impl NetworkJacobian {
         let m = g + 1;
         self.na = na;
         self.u.resize(g + ion::N_CR, 0.0);
-        self.c0.resize(ion::N_CR * g, 0.0);
-        self.b0.resize(g * ion::N_CR, 0.0);
+        self.b.resize(g, 0.0);
+        self.c.resize(g, 0.0);
         self.g0.resize(g * g, 0.0);
-        self.y.resize(ion::N_CR * (g + 2), 0.0);
+        self.y.resize(ion::N_CR * 3, 0.0);
         self.s.resize(m * (m + 1), 0.0);
         self.perm.resize(m, 0);
         self.tmp.resize(m, 0.0);
@@ -152,7 +160,6 @@ impl NetworkJacobian {
     fn solve_n(&mut self, f: &mut [f64], na: usize, refine: bool) -> Result<(), StepFailed> {
         let g = 2 * na;
         let n = g + ion::N_CR;
-        let ncol = g + 2;
         let m = g + 1;
         for i in 0..ion::N_CR {
             let d = self.ion_diag[i];
@@ -161,43 +168,40 @@ impl NetworkJacobian {
             }
             self.inv_diag[i] = 1.0 / d;
         }
-        // Y = L⁻¹ [C₀ | u_I | f_I], one row per ion.
-        let y = &mut self.y[..ion::N_CR * ncol];
-        for (i, row) in y.chunks_exact_mut(ncol).enumerate() {
-            row[..g].copy_from_slice(&self.c0[i * g..(i + 1) * g]);
-            row[g] = self.u[g + i];
-            row[g + 1] = f[g + i];
+        let (b, c, u) = (&self.b[..g], &self.c[..g], &self.u[..n]);
+        // Y = L⁻¹ [q | u_I | f_I], one row per ion.
+        let y = &mut self.y[..ion::N_CR * 3];
+        for (i, row) in y.chunks_exact_mut(3).enumerate() {
+            row[0] = self.q[i];
+            row[1] = u[g + i];
+            row[2] = f[g + i];
         }
-        forward(y, ncol, &self.transfer, &self.inv_diag);
+        forward(y, 3, &self.transfer, &self.inv_diag);
+        let (mut sigma, mut tau) = ([0.0; 3], [0.0; 3]);
+        for (row, s) in y.chunks_exact(3).zip(&self.speed) {
+            for k in 0..3 {
+                sigma[k] += s * row[k];
+                tau[k] += row[k];
+            }
+        }
         // Augmented Schur system [S | r], m rows of m + 1.
         let s = &mut self.s[..m * (m + 1)];
         for (r, row) in s.chunks_exact_mut(m + 1).take(g).enumerate() {
-            row[..g].copy_from_slice(&self.g0[r * g..(r + 1) * g]);
-            row[g] = self.u[r];
-            row[g + 1] = f[r];
-            for (&bri, yrow) in self.b0[r * ion::N_CR..(r + 1) * ion::N_CR]
-                .iter()
-                .zip(y.chunks_exact(ncol))
-            {
-                if bri != 0.0 {
-                    for (t, v) in row.iter_mut().zip(yrow) {
-                        *t -= bri * v;
-                    }
-                }
+            let bq = b[r] * sigma[0];
+            for ((t, &a), &cc) in row[..g].iter_mut().zip(&self.g0[r * g..(r + 1) * g]).zip(c) {
+                *t = a - bq * cc;
             }
+            row[g] = u[r] - b[r] * sigma[1];
+            row[g + 1] = f[r] - b[r] * sigma[2];
         }
         {
             let row = &mut s[g * (m + 1)..];
-            for (h, t) in row[..g].iter_mut().enumerate() {
-                *t = if h % 2 == 0 { 1.0 } else { -1.0 };
+            for (h, (t, &cc)) in row[..g].iter_mut().zip(c).enumerate() {
+                let w = if h % 2 == 0 { 1.0 } else { -1.0 };
+                *t = w - tau[0] * cc;
             }
-            row[g] = -1.0;
-            row[g + 1] = 0.0;
-            for yrow in y.chunks_exact(ncol) {
-                for (t, v) in row.iter_mut().zip(yrow) {
-                    *t -= v;
-                }
-            }
+            row[g] = -1.0 - tau[1];
+            row[g + 1] = -tau[2];
         }
         // Equilibrate the rows (the ν row is O(1), the grain rows carry rate × density units), so that
         // partial pivoting compares relative sizes; then move the right-hand side out and factorise S in
@@ -232,7 +236,7 @@ impl NetworkJacobian {
         let tmp = &mut self.tmp[..m];
         lu_solve(sq, m, perm, z, tmp);
         let dx = &mut self.dx[..n];
-        back(y, ncol, g, z, |k| y_f(y, ncol, g, k), dx)?;
+        back(y, c, g, z, |k| y[3 * k + 2], dx)?;
         if !refine {
             if !dx.iter().all(|v| v.is_finite()) {
                 return Err(StepFailed);
@@ -243,9 +247,11 @@ impl NetworkJacobian {
         // Refinement: r = f − J Δ, then Δ += J⁻¹ r with the factors above.
         let r = &mut self.r[..n];
         let blocks = Blocks {
-            u: &self.u,
-            c0: &self.c0,
-            b0: &self.b0,
+            u,
+            b,
+            speed: &self.speed,
+            q: &self.q,
+            c,
             g0: &self.g0,
             ion_diag: &self.ion_diag,
             transfer: &self.transfer,
@@ -254,24 +260,16 @@ impl NetworkJacobian {
         let yr = &mut self.yr[..ion::N_CR];
         yr.copy_from_slice(&r[g..]);
         forward(yr, 1, &self.transfer, &self.inv_diag);
-        let y = &self.y[..ion::N_CR * ncol];
+        let sy: f64 = self.speed.iter().zip(yr.iter()).map(|(s, v)| s * v).sum();
+        let ty: f64 = yr.iter().sum();
         for (q, zq) in z.iter_mut().enumerate() {
-            let mut v = if q < g { r[q] } else { 0.0 };
-            if q < g {
-                for (b, w) in self.b0[q * ion::N_CR..(q + 1) * ion::N_CR]
-                    .iter()
-                    .zip(yr.iter())
-                {
-                    v -= b * w;
-                }
-            } else {
-                v -= yr.iter().sum::<f64>();
-            }
+            let v = if q < g { r[q] - b[q] * sy } else { -ty };
             *zq = v * self.scale[q];
         }
         lu_solve(&self.s[..m * m], m, &self.perm[..m], z, &mut self.tmp[..m]);
         let corr = &mut self.r[..n];
-        back(y, ncol, g, z, |k| yr[k], corr)?;
+        let y = &self.y[..ion::N_CR * 3];
+        back(y, c, g, z, |k| yr[k], corr)?;
         for (d, c) in dx.iter_mut().zip(corr.iter()) {
             *d += c;
         }
@@ -286,48 +284,36 @@ impl NetworkJacobian {
 /// The blocks of J borrowed apart from the scratch space.
 struct Blocks<'a> {
     u: &'a [f64],
-    c0: &'a [f64],
-    b0: &'a [f64],
+    b: &'a [f64],
+    speed: &'a [f64; ion::N_CR],
+    q: &'a [f64; ion::N_CR],
+    c: &'a [f64],
     g0: &'a [f64],
     ion_diag: &'a [f64; ion::N_CR],
     transfer: &'a [f64; 19],
 }
 
-/// r = f − (J₀ + u wᵀ) Δ.
+/// r = f − (J₀ + u wᵀ) Δ with B₀ = b sᵀ, C₀ = q cᵀ.
 #[inline(always)]
-fn residual_of(blocks: Blocks, f: &[f64], na: usize, dx: &[f64], r: &mut [f64]) {
-    let this = blocks;
-    {
-        let g = 2 * na;
-        let (dg, di) = dx[..g + ion::N_CR].split_at(g);
-        let nu: f64 = dg.chunks_exact(2).map(|p| p[0] - p[1]).sum::<f64>() + di.iter().sum::<f64>();
-        for q in 0..g {
-            let mut v = f[q] - this.u[q] * nu;
-            for (a, b) in this.g0[q * g..(q + 1) * g].iter().zip(dg) {
-                v -= a * b;
-            }
-            for (a, b) in this.b0[q * ion::N_CR..(q + 1) * ion::N_CR].iter().zip(di) {
-                v -= a * b;
-            }
-            r[q] = v;
+fn residual_of(this: Blocks, f: &[f64], na: usize, dx: &[f64], r: &mut [f64]) {
+    let g = 2 * na;
+    let (dg, di) = dx[..g + ion::N_CR].split_at(g);
+    let nu: f64 = dg.chunks_exact(2).map(|p| p[0] - p[1]).sum::<f64>() + di.iter().sum::<f64>();
+    let s_di: f64 = this.speed.iter().zip(di).map(|(s, v)| s * v).sum();
+    let c_dg: f64 = this.c.iter().zip(dg).map(|(c, v)| c * v).sum();
+    for q in 0..g {
+        let mut v = f[q] - this.u[q] * nu - this.b[q] * s_di;
+        for (a, b) in this.g0[q * g..(q + 1) * g].iter().zip(dg) {
+            v -= a * b;
         }
-        for i in 0..ion::N_CR {
-            let mut v = f[g + i] - this.u[g + i] * nu - this.ion_diag[i] * di[i];
-            for (a, b) in this.c0[i * g..(i + 1) * g].iter().zip(dg) {
-                v -= a * b;
-            }
-            r[g + i] = v;
-        }
-        for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
-            r[g + to] -= this.transfer[m] * di[from];
-        }
+        r[q] = v;
     }
-}
-
-/// The f column of Y.
-#[inline(always)]
-fn y_f(y: &[f64], ncol: usize, g: usize, k: usize) -> f64 {
-    y[k * ncol + g + 1]
+    for i in 0..ion::N_CR {
+        r[g + i] = f[g + i] - this.u[g + i] * nu - this.ion_diag[i] * di[i] - this.q[i] * c_dg;
+    }
+    for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
+        r[g + to] -= this.transfer[m] * di[from];
+    }
 }
 
 /// Y ← L⁻¹ Y for the ion rows of Y (`ncol` columns, row-major): forward substitution along
@@ -350,11 +336,12 @@ fn forward(y: &mut [f64], ncol: usize, transfer: &[f64; 19], inv_diag: &[f64; io
     }
 }
 
-/// Δ_I = y_rhs − Y_C Δ_G − Y_u ν and Δ_G from z into `out`; fails on a non-finite component.
+/// Δ_I = y_rhs − y_q φ − y_u ν with φ = cᵀΔ_G, and Δ_G from z, into `out`; fails on a non-finite
+/// component. `y` holds the columns (y_q, y_u, ·) of each ion.
 #[inline(always)]
 fn back(
     y: &[f64],
-    ncol: usize,
+    c: &[f64],
     g: usize,
     z: &[f64],
     rhs: impl Fn(usize) -> f64,
@@ -364,12 +351,10 @@ fn back(
         return Err(StepFailed);
     }
     out[..g].copy_from_slice(&z[..g]);
-    for (k, yrow) in y.chunks_exact(ncol).enumerate() {
-        let mut v = rhs(k);
-        for (a, b) in yrow[..g + 1].iter().zip(z) {
-            v -= a * b;
-        }
-        out[g + k] = v;
+    let phi: f64 = c[..g].iter().zip(z).map(|(a, b)| a * b).sum();
+    let nu = z[g];
+    for (k, yrow) in y.chunks_exact(3).enumerate() {
+        out[g + k] = rhs(k) - yrow[0] * phi - yrow[1] * nu;
     }
     Ok(())
 }
@@ -411,11 +396,15 @@ mod tests {
         let mut d = vec![0.0; n * n];
         for r in 0..g {
             d[r * n..r * n + g].copy_from_slice(&jac.g0[r * g..(r + 1) * g]);
-            d[r * n + g..(r + 1) * n].copy_from_slice(&jac.b0[r * 10..(r + 1) * 10]);
+            for i in 0..10 {
+                d[r * n + g + i] = jac.b[r] * jac.speed[i];
+            }
         }
         for i in 0..10 {
             let r = g + i;
-            d[r * n..r * n + g].copy_from_slice(&jac.c0[i * g..(i + 1) * g]);
+            for h in 0..g {
+                d[r * n + h] = jac.q[i] * jac.c[h];
+            }
             d[r * n + r] += jac.ion_diag[i];
         }
         for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
@@ -449,8 +438,13 @@ mod tests {
             *v = rng.log(1e-13, 1e-6);
         }
         p.grain_total = (0..na).map(|_| rng.log(1e-12, 1e-2)).collect();
-        p.k_ion_g0 = (0..10 * na).map(|_| rng.log(1e-8, 1e-3)).collect();
-        p.k_ion_gneg = (0..10 * na).map(|_| rng.log(1e-8, 1e-2)).collect();
+        // Capture rates separate into ion and bin factors, k_ij = s_i c_j, as `prepare` makes them.
+        for v in p.ion_speed.iter_mut() {
+            *v = rng.log(1e-2, 1e2);
+        }
+        p.capture_g0 = (0..na).map(|_| rng.log(1e-8, 1e-3)).collect();
+        p.capture_gneg = (0..na).map(|_| rng.log(1e-8, 1e-2)).collect();
+        p.derive_ion_capture();
         p.k_e_g0 = (0..na).map(|_| rng.log(1e-6, 1e-1)).collect();
         p.k_e_gpos = (0..na).map(|_| rng.log(1e-6, 1e0)).collect();
         p.k_gg = vec![0.0; na * na];
@@ -583,7 +577,7 @@ mod tests {
         assert!(done.iter().all(|&d| d) && used.iter().all(|&u| u));
     }
 
-    /// The block form's residual is the dense evaluation's bit for bit, and J₀ + u wᵀ is its Jacobian
+    /// The block form's residual is the dense evaluation's to rounding, and J₀ + u wᵀ is its Jacobian
     /// to rounding: entries are sums of at most ~2na + 10 terms of one sign pattern, so they may differ
     /// by a few ulps of the largest term of the row; 1e-13 of the row's largest entry allows for that
     /// and would catch any misplaced or missing term (those are O(1) of an entry).
@@ -593,7 +587,7 @@ mod tests {
         for na in [0usize, 1, 3, 10] {
             let m = model(na);
             let n = m.len();
-            let mut worst: f64 = 0.0;
+            let (mut worst, mut worst_f) = (0.0f64, 0.0f64);
             for _ in 0..50 {
                 let (p, x) = random_system(na, &mut rng);
                 let (mut f, mut jac) = (vec![0.0; n], vec![0.0; n * n]);
@@ -603,8 +597,14 @@ mod tests {
                 let mut fs = vec![0.0; n];
                 let ne_s = m.evaluate_structured(&p, &x, &mut fs, &mut sj);
                 assert_eq!(ne.to_bits(), ne_s.to_bits());
-                for (a, b) in f.iter().zip(&fs) {
-                    assert_eq!(a.to_bits(), b.to_bits(), "residual differs: {a} vs {b}");
+                // The residual groups the capture terms (s_i Σ_j c_j n_j rather than Σ_j k_ij n_j): equal
+                // to a few roundings of the row's largest term |J_rm x_m| (or |f_r|).
+                for r in 0..n {
+                    let scale = (0..n)
+                        .map(|c| (jac[r * n + c] * x[c]).abs())
+                        .fold(f[r].abs(), f64::max);
+                    let e = (f[r] - fs[r]).abs() / scale;
+                    worst_f = worst_f.max(e);
                 }
                 let d = expand(&sj, n);
                 for r in 0..n {
@@ -615,16 +615,21 @@ mod tests {
                     }
                 }
             }
-            eprintln!("na = {na}: worst |J_structured − J_dense| / row max = {worst:.1e} (tolerance 1e-13)");
-            assert!(worst < 1e-13);
+            eprintln!(
+                "na = {na}: worst |J_structured − J_dense| / row max = {worst:.1e}, residual {worst_f:.1e} \
+                 of the row's largest term (tolerances 1e-13)"
+            );
+            assert!(worst < 1e-13 && worst_f < 1e-13);
         }
     }
 
     /// The structured step against the (refined) dense LU on random well-posed systems of the network's
     /// shape, to the conditioning bound of [`compare`]; the structured step's own componentwise
-    /// backward error must also be at the rounding level with refinement: ≤ 10nε, against O(1) for a
-    /// wrong step (each component passes through fewer than 3n roundings: forward substitution, Schur
-    /// update, the m × m LU and back substitution; the measured figure is printed). Without refinement
+    /// backward error (against the block-form J it solves) must also be at the rounding level with
+    /// refinement: ≤ 20nε, against O(1) for a wrong step (each component passes through fewer than 5n
+    /// roundings: forward substitution, the rank-one factors' sums sᵀy, 1ᵀy and cᵀΔ_G, the Schur
+    /// update, the m × m LU, back substitution and the refinement residual; the measured figure is
+    /// printed). Without refinement
     /// (the Newton iteration's choice) it must stay ≤ 1e-5: an inexact step adds a linear term ω·e to
     /// Newton's quadratic error recursion, and from NICIL's NRtol = 1e-8 the polishing step reaches its
     /// 1e-13 in one step only if ω·1e-8 ≤ 1e-13 (see [`NetworkJacobian::solve`]).
@@ -635,6 +640,7 @@ mod tests {
             let m = model(na);
             let n = m.len();
             let (mut worst, mut be_s, mut be_d) = ([0.0f64; 2], [0.0f64; 2], 0.0f64);
+            let mut be_vs_dense = [0.0f64; 2];
             for _ in 0..200 {
                 let (p, x) = random_system(na, &mut rng);
                 let (mut f, mut jac) = (vec![0.0; n], vec![0.0; n * n]);
@@ -644,26 +650,33 @@ mod tests {
                     sj.ensure(na);
                     let mut got = vec![0.0; n];
                     m.evaluate_structured(&p, &x, &mut got, &mut sj);
+                    let (fs, js) = (got.clone(), expand(&sj, n));
                     sj.solve(&mut got, refine)
                         .expect("a physical state is dominant");
                     let (w, bs, bd) = compare(&jac, n, &f, &got, &[]);
                     worst[k] = worst[k].max(w);
-                    be_s[k] = be_s[k].max(bs);
+                    // The stability of the solve is judged against the system it solves, J₀ + u wᵀ in
+                    // the block form; against the dense J the entries' own rounding (a few ulps, mixed
+                    // signs in the grain–grain terms) adds to it, and enters `compare`'s bound instead.
+                    be_s[k] = be_s[k].max(backward_error(&js, n, &fs, &got, &[]));
+                    be_vs_dense[k] = be_vs_dense[k].max(bs);
                     be_d = be_d.max(bd);
                 }
             }
             eprintln!(
                 "na = {na}: 200 systems, worst |structured − refined dense| / bound = {:.2e} refined, \
-                 {:.2e} unrefined (≤ 1); backward error structured {:.1e} refined (≤ 10nε = {:.1e}), \
-                 {:.1e} unrefined (≤ 1e-5), dense unrefined {be_d:.1e}",
+                 {:.2e} unrefined (≤ 1); backward error structured {:.1e} refined (≤ 20nε = {:.1e}), \
+                 {:.1e} unrefined (≤ 1e-5), against the dense J {:.1e} / {:.1e}, dense unrefined {be_d:.1e}",
                 worst[0],
                 worst[1],
                 be_s[0],
-                10.0 * n as f64 * f64::EPSILON,
-                be_s[1]
+                20.0 * n as f64 * f64::EPSILON,
+                be_s[1],
+                be_vs_dense[0],
+                be_vs_dense[1]
             );
             assert!(worst[0] <= 1.0 && worst[1] <= 1.0);
-            assert!(be_s[0] <= 10.0 * n as f64 * f64::EPSILON);
+            assert!(be_s[0] <= 20.0 * n as f64 * f64::EPSILON);
             assert!(be_s[1] <= 1e-5);
         }
     }
