@@ -1,6 +1,6 @@
 //! Runs the bench grid (357 points) warm or cold in a loop, for profilers (perf, callgrind):
 //!     [LEGACY=1] [DENSE=1] cargo run --release -p nicil --example grid_profile -- warm|perturbed|cold|list|eta NA REPS
-//! `eta`: each point cold, then warm at (1.01ρ, 1.01T): η_OR, η_HE, η_AD and n_e to 17 digits (old/new diffs).
+//! `eta`: each point cold, then warm at (1.01ρ, 1.01T): η_OR, η_HE, η_AD and n_e to 17 digits, and κ_e (old/new diffs).
 //! `perturbed`: warm, but each rep moves ρ and T by 1 % (alternating (ρ, T) and (1.01ρ, 1.01T)).
 use nicil::{Config, Nicil};
 use std::hint::black_box;
@@ -48,10 +48,21 @@ fn main() {
             let mut s = nicil.new_state();
             for f in [1.0, 1.01] {
                 match nicil.update(f * p.0, f * p.1, p.2, &mut s) {
-                    Ok(o) => println!(
-                        "{:.1e} {:.3e} {f} {:.17e} {:.17e} {:.17e} {:.17e}",
-                        p.0, p.1, o.eta.ohm, o.eta.hall, o.eta.ambi, o.n_e
-                    ),
+                    Ok(o) => {
+                        // κ_e: the charges' total over n_e, the condition number of n_e as a sum.
+                        let charges: f64 =
+                            s.network.iter().map(|v| v.abs()).sum::<f64>() + s.n_e_thermal;
+                        println!(
+                            "{:.1e} {:.3e} {f} {:.17e} {:.17e} {:.17e} {:.17e} {:.3e}",
+                            p.0,
+                            p.1,
+                            o.eta.ohm,
+                            o.eta.hall,
+                            o.eta.ambi,
+                            o.n_e,
+                            charges / o.n_e
+                        )
+                    }
                     Err(e) => println!("{:.1e} {:.3e} {f} error {e}", p.0, p.1),
                 }
             }

@@ -12,13 +12,16 @@ pub struct CollisionModel {
     grain_mu: Vec<f64>,
 }
 
-/// One charged carrier: number density, sign of its (unit) charge, Ohmic conductivity n e²/(m ν) and β.
+/// One charged carrier: number density, sign of its (unit) charge, Ohmic conductivity n e²/(m ν), β,
+/// and w = 1/(1 + β²) with the Pedersen part P = σ w, each computed once.
 #[derive(Clone, Copy, Debug, Default)]
 struct Carrier {
     n: f64,
     positive: bool,
     sigma: f64,
     beta: f64,
+    w: f64,
+    p: f64,
 }
 
 /// σ_O, σ_H, σ_P [s⁻¹] and the ambipolar combination S = σ_Oσ_P − σ_P² − σ_H² [s⁻²].
@@ -105,11 +108,16 @@ impl CollisionModel {
             let m = mu * M_P;
             let nu = rho_n * rate / (M_P * (mu_n + mu));
             if nu > 0.0 {
+                let sigma = n * Q_E * Q_E / (m * nu);
+                let beta = Q_E * b / (m * C_LIGHT * nu);
+                let w = 1.0 / (1.0 + beta * beta);
                 Carrier {
                     n,
                     positive,
-                    sigma: n * Q_E * Q_E / (m * nu),
-                    beta: Q_E * b / (m * C_LIGHT * nu),
+                    sigma,
+                    beta,
+                    w,
+                    p: sigma * w,
                 }
             } else {
                 // NICIL sets β = 0 where the rate vanishes (HCO⁺ above ≈ 1e4 K); the carrier then adds nothing
@@ -119,6 +127,8 @@ impl CollisionModel {
                     positive,
                     sigma: 0.0,
                     beta: 0.0,
+                    w: 1.0,
+                    p: 0.0,
                 }
             }
         };
@@ -167,10 +177,7 @@ impl CollisionModel {
             out.sigma_p = sigma_o;
             return out;
         }
-        out.sigma_p = carriers
-            .iter()
-            .map(|c| c.sigma / (1.0 + c.beta * c.beta))
-            .sum();
+        out.sigma_p = carriers.iter().map(|c| c.p).sum();
         if need_hall || need_ambi {
             // σ_H = (ec/B) Σ s_j n_j w_j with w_j = 1/(1+β_j²). Under charge neutrality (Σ s_j n_j = 0) the same
             // value is −(ec/B) Σ s_j n_j (1 − w_j). NICIL uses the first form only; where all β ≪ 1 its positive
@@ -178,10 +185,8 @@ impl CollisionModel {
             // with its condition number and the better conditioned one is used.
             let (mut pos_a, mut neg_a, mut pos_b, mut neg_b) = (0.0, 0.0, 0.0, 0.0);
             for c in carriers {
-                let b2 = c.beta * c.beta;
-                let w = 1.0 / (1.0 + b2);
-                let v = c.n * w;
-                let u = c.n * (b2 * w);
+                let v = c.n * c.w;
+                let u = c.n * (c.beta * c.beta * c.w);
                 if c.positive {
                     pos_a += v;
                     pos_b += u;
@@ -216,16 +221,12 @@ impl CollisionModel {
             // evaluated as (ΣP)·ΣP(u − ū)², u = sβ, ū the P-weighted mean: no cancellation.
             let total: f64 = out.sigma_p;
             let u = |c: &Carrier| if c.positive { c.beta } else { -c.beta };
-            let mean: f64 = carriers
-                .iter()
-                .map(|c| c.sigma / (1.0 + c.beta * c.beta) * u(c))
-                .sum::<f64>()
-                / total;
+            let mean: f64 = carriers.iter().map(|c| c.p * u(c)).sum::<f64>() / total;
             let spread: f64 = carriers
                 .iter()
                 .map(|c| {
                     let d = u(c) - mean;
-                    c.sigma / (1.0 + c.beta * c.beta) * d * d
+                    c.p * d * d
                 })
                 .sum();
             // η_AD/(c²/4π) = S/(σ_O(σ_P² + σ_H²)) = (σ_P/r)(spread/σ_O)/r with r = hypot(σ_P, σ_H).

@@ -80,16 +80,40 @@ const RECOMBINATION: [&[usize]; ion::N_CR] = [
     &[29],
 ];
 
-/// All 30 rate coefficients at T [cm³ s⁻¹], from one ln(T/300).
+/// 100β of each reaction: every β of the table is a multiple of 0.01 (checked by a test).
+const BETA_HUNDREDTHS: [i32; 30] = {
+    let mut out = [0i32; 30];
+    let mut i = 0;
+    while i < 30 {
+        let b = REACTIONS[i].1 * 100.0;
+        out[i] = if b < 0.0 {
+            (b - 0.5) as i32
+        } else {
+            (b + 0.5) as i32
+        };
+        i += 1;
+    }
+    out
+};
+
+/// All 30 rate coefficients at T [cm³ s⁻¹], k = α (T/300)^β exp(−γ/T). The ten pure power laws
+/// (γ = 0) share one exponential: (T/300)^β = p^(100β) with p = (T/300)^0.01, an integer power; each
+/// has a relative error of about (|100β| + 2 log₂|100β|) ε ≤ 1e-14 against exp(β ln(T/300)). The four
+/// with γ ≠ 0 take their own exp(β ln(T/300) − γ/T).
 pub fn rate_coefficients(t: f64) -> [f64; 30] {
     let ln = (t / 300.0).ln();
-    REACTIONS.map(|(a, b, g)| {
-        if b == 0.0 && g == 0.0 {
-            a
-        } else {
+    let p = (0.01 * ln).exp();
+    let mut k = [0.0; 30];
+    for (i, (&(a, b, g), &h)) in REACTIONS.iter().zip(&BETA_HUNDREDTHS).enumerate() {
+        k[i] = if g != 0.0 {
             a * (b * ln - g / t).exp()
-        }
-    })
+        } else if h != 0 {
+            a * p.powi(h)
+        } else {
+            a
+        };
+    }
+    k
 }
 
 /// ζ = ζ₀ exp(−Σ/Σ_CR) + ζ_min with the column Σ = √(k_B T ρ_gas/(π G μ_n m_p)) (Wurster 2021; spec §6.7).
@@ -134,7 +158,8 @@ pub struct NetworkPoint {
     pub recombination: [f64; ion::N_CR],
     /// Grain number density per bin (after evaporation) [cm⁻³].
     pub grain_total: Vec<f64>,
-    /// Ion capture by neutral grains, [ion][bin]: `ion_speed[i]·capture_g0[j]` ([`NetworkPoint::derive_ion_capture`]).
+    /// Ion capture by neutral grains, [ion][bin]: `ion_speed[i]·capture_g0[j]`. Not filled by
+    /// [`NetworkModel::prepare`] (the solver uses the factors); [`NetworkPoint::derive_ion_capture`] fills it.
     pub k_ion_g0: Vec<f64>,
     /// Ion capture by negative grains, [ion][bin]: `ion_speed[i]·capture_gneg[j]`.
     pub k_ion_gneg: Vec<f64>,
@@ -271,7 +296,6 @@ impl NetworkModel {
             p.k_e_g0[j] = self.electron_speed * base * fn_;
             p.k_e_gpos[j] = self.electron_speed * base * fo;
         }
-        p.derive_ion_capture();
         p.k_gg.clear();
         p.k_gg.resize(na * na, 0.0);
         p.k_ct.clear();
@@ -335,7 +359,7 @@ impl NetworkModel {
                 let r = off + i;
                 let xi = x[r];
                 // Ion + G0 → G+.
-                let k0 = p.k_ion_g0[i * na + j];
+                let k0 = p.ion_speed[i] * p.capture_g0[j];
                 f[r] -= k0 * xi * g0;
                 f[gp] += k0 * xi * g0;
                 jac[r * n + r] -= k0 * g0;
@@ -345,7 +369,7 @@ impl NetworkModel {
                 jac[gp * n + gp] -= k0 * xi;
                 jac[gp * n + gm] -= k0 * xi;
                 // Ion + G− → G0.
-                let km = p.k_ion_gneg[i * na + j];
+                let km = p.ion_speed[i] * p.capture_gneg[j];
                 f[r] -= km * xi * x[gm];
                 f[gm] -= km * xi * x[gm];
                 jac[r * n + r] -= km * x[gm];
@@ -593,6 +617,29 @@ mod tests {
             eprintln!("na = {na}: worst Jacobian error relative to row scale {worst:.2e} (tolerance 1e-7)");
             assert!(worst < 1e-7);
         }
+    }
+
+    /// The shared-power form against α (T/300)^β exp(−γ/T) term by term, 5 … 1e5 K: within 2e-14
+    /// relative (the bound of [`rate_coefficients`] for |100β| ≤ 75 is ≈ 1.9e-14); β on the 0.01 grid.
+    #[test]
+    fn rate_coefficients_match_the_direct_form() {
+        for (i, &(_, b, _)) in REACTIONS.iter().enumerate() {
+            assert!(
+                (b * 100.0 - BETA_HUNDREDTHS[i] as f64).abs() < 1e-9,
+                "reaction {i}: β = {b}"
+            );
+        }
+        let mut worst: f64 = 0.0;
+        for e in 0..=400 {
+            let t = 5.0 * 10f64.powf(e as f64 * 0.01 * (20000f64).log10());
+            let k = rate_coefficients(t);
+            for (i, &(a, b, g)) in REACTIONS.iter().enumerate() {
+                let direct = a * ((t / 300.0).ln() * b - g / t).exp();
+                worst = worst.max((k[i] - direct).abs() / direct);
+            }
+        }
+        eprintln!("rate coefficients: worst relative difference from the direct form {worst:.1e} (≤ 2e-14)");
+        assert!(worst <= 2e-14);
     }
 
     #[test]

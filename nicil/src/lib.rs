@@ -835,9 +835,12 @@ impl Nicil {
                         ws.point.bound = ws.point.bound.max(10.0 * nuclei);
                         ws.point.floor = ws.point.floor.max(constants::EPS2 * nuclei);
                     }
-                    let (lr, lt) = (rho.log10(), t.log10());
+                    // log ρ, log T only when the first guess is needed (not on a warm call).
                     let interp = |x: &mut [f64]| {
-                        guess.is_some_and(|g| g.interpolate(lr, lt, |m| totals[m / 2], x).is_some())
+                        guess.is_some_and(|g| {
+                            g.interpolate(rho.log10(), t.log10(), |m| totals[m / 2], x)
+                                .is_some()
+                        })
                     };
                     let guess_fn: Option<solve::Guess> =
                         if guess.is_some() { Some(&interp) } else { None };

@@ -86,10 +86,31 @@ pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), Step
     match n {
         3 => lu_factor_n(a, 3, perm),
         12 => lu_factor_n(a, 12, perm),
-        21 => lu_factor_n(a, 21, perm),
-        30 => lu_factor_n(a, 30, perm),
+        21 => lu_factor_wide(a, 21, perm),
+        30 => lu_factor_wide(a, 30, perm),
         _ => lu_factor_n(a, n, perm),
     }
+}
+
+/// [`lu_factor_n`] compiled a second time for AVX (4-wide row updates instead of SSE2's 2-wide) and
+/// taken where the CPU has it: the same additions and multiplications in the same order (no FMA
+/// contraction), so the same bits (`lu_is_bit_identical_to_the_reference_at_every_size`).
+#[inline(always)]
+fn lu_factor_wide(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        #[target_feature(enable = "avx")]
+        fn avx(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {
+            match n {
+                21 => lu_factor_n(a, 21, perm),
+                30 => lu_factor_n(a, 30, perm),
+                _ => lu_factor_n(a, n, perm),
+            }
+        }
+        // SAFETY: `avx` needs only the AVX instructions, and the CPU was just checked to have them.
+        return unsafe { avx(a, n, perm) };
+    }
+    lu_factor_n(a, n, perm)
 }
 
 /// Solves L U x = P b in place (b is overwritten by x) with the factors of [`lu_factor`]; `tmp` has
@@ -260,34 +281,59 @@ fn iterate(
     c: NewtonControls,
     used: &mut usize,
 ) -> Option<f64> {
+    let mut previous = f64::INFINITY;
     for _ in 0..c.max_iter {
         *used += 1;
         match newton_step(model, ws, x, c.tol, c.dense) {
             Err(StepFailed) => return None,
-            Ok((false, _)) => continue,
+            Ok((false, change)) => previous = change,
             Ok((true, change)) => {
                 let ne = accept(model, &ws.point, x, c.mp_tol)?;
-                return Some(polish(model, ws, x, c, change, ne, used));
+                return Some(polish(model, ws, x, c, change, previous, ne, used));
             }
         }
     }
     None
 }
 
+/// Largest predicted next relative step at which polishing is skipped: the rounding level, far below
+/// polishing's own 1e-13.
+const PREDICTED_NEGLIGIBLE: f64 = 1e-16;
+
+/// The relative step Newton would take next, from its last two steps d (this one) and d_prev: in the
+/// quadratic regime d_next ≈ K d² with K ≈ d/d_prev² (Deuflhard, Newton Methods for Nonlinear Problems,
+/// 2004, §2.1: the contraction Θ = d/d_prev falls with the step), so d_next ≈ d³/d_prev². Where the
+/// convergence is only linear (Θ not small) this is large and polishing goes ahead.
+fn predicted_next_step(change: f64, previous: f64) -> f64 {
+    if previous.is_finite() && previous > 0.0 && change < previous {
+        change * (change / previous) * (change / previous)
+    } else {
+        f64::INFINITY
+    }
+}
+
 /// After convergence at NRtol, continue Newton while the relative change exceeds 1e-13 (at most three
 /// steps), keeping the last accepted state if a step fails. Newton converges quadratically, so this costs
-/// one step from a cold start and none from a converged warm start, and it removes the 1e-8-level
-/// error that NICIL's default tolerance leaves (the tables' `_tight` twins are solved to 1e-14).
+/// at most one step from a cold start and none from a converged warm start, and it removes the
+/// 1e-8-level error that NICIL's default tolerance leaves (the tables' `_tight` twins are solved to
+/// 1e-14). No step is taken where the last two steps predict the next one below the rounding level
+/// ([`predicted_next_step`] ≤ 1e-16): e.g. 6e-2, 2e-4, 1e-9 predict 3e-20, and the step taken there
+/// measured 2e-16, round-off.
+#[allow(clippy::too_many_arguments)]
 fn polish(
     model: &NetworkModel,
     ws: &mut Workspace,
     x: &mut [f64],
     c: NewtonControls,
     mut change: f64,
+    previous: f64,
     mut ne: f64,
     used: &mut usize,
 ) -> f64 {
     let n = model.len();
+    if predicted_next_step(change, previous) <= PREDICTED_NEGLIGIBLE {
+        return ne;
+    }
     let mut saved = std::mem::take(&mut ws.saved);
     for _ in 0..if c.polish { 3 } else { 0 } {
         if change <= 1e-13 {
@@ -530,7 +576,7 @@ mod tests {
             (seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5
         };
         // Sizes: the two literal-size paths (12, 30), other network sizes and non-network sizes.
-        for n in [1usize, 3, 10, 12, 13, 14, 22, 30, 31, 50, 52] {
+        for n in [1usize, 3, 10, 12, 13, 14, 21, 22, 30, 31, 50, 52] {
             for trial in 0..20 {
                 // Entries spanning 30 decades, as the network Jacobian's do, with some exact zeros.
                 let a0: Vec<f64> = (0..n * n)

@@ -100,7 +100,7 @@ pub struct NetworkJacobian {
     pub(crate) c: Vec<f64>,
     /// G₀: grain rows × grain columns without the n_e term, row-major 2na × 2na.
     pub(crate) g0: Vec<f64>,
-    y: Vec<f64>,
+    y: [[f64; 3]; ion::N_CR],
     s: Vec<f64>,
     perm: Vec<usize>,
     tmp: Vec<f64>,
@@ -109,7 +109,7 @@ pub struct NetworkJacobian {
     inv_diag: [f64; ion::N_CR],
     dx: Vec<f64>,
     r: Vec<f64>,
-    yr: Vec<f64>,
+    yr: [[f64; 1]; ion::N_CR],
 }
 
 impl NetworkJacobian {
@@ -122,7 +122,6 @@ impl NetworkJacobian {
         self.b.resize(g, 0.0);
         self.c.resize(g, 0.0);
         self.g0.resize(g * g, 0.0);
-        self.y.resize(ion::N_CR * 3, 0.0);
         self.s.resize(m * (m + 1), 0.0);
         self.perm.resize(m, 0);
         self.tmp.resize(m, 0.0);
@@ -130,7 +129,6 @@ impl NetworkJacobian {
         self.scale.resize(m, 1.0);
         self.dx.resize(g + ion::N_CR, 0.0);
         self.r.resize(g + ion::N_CR, 0.0);
-        self.yr.resize(ion::N_CR, 0.0);
     }
 
     /// Overwrites f (length 2na + 10) with J⁻¹f. Fails (and leaves f unchanged) if an ion column is not
@@ -161,24 +159,25 @@ impl NetworkJacobian {
         let g = 2 * na;
         let n = g + ion::N_CR;
         let m = g + 1;
+        // Non-short-circuit `&`: one branch for the ten columns.
+        let mut dominant = true;
         for i in 0..ion::N_CR {
             let d = self.ion_diag[i];
-            if !(self.margin[i] >= 0.0 && d < 0.0 && d.is_finite()) {
-                return Err(StepFailed);
-            }
+            dominant &= (self.margin[i] >= 0.0) & (d < 0.0) & d.is_finite();
             self.inv_diag[i] = 1.0 / d;
+        }
+        if !dominant {
+            return Err(StepFailed);
         }
         let (b, c, u) = (&self.b[..g], &self.c[..g], &self.u[..n]);
         // Y = L⁻¹ [q | u_I | f_I], one row per ion.
-        let y = &mut self.y[..ion::N_CR * 3];
-        for (i, row) in y.chunks_exact_mut(3).enumerate() {
-            row[0] = self.q[i];
-            row[1] = u[g + i];
-            row[2] = f[g + i];
+        let y = &mut self.y;
+        for (i, row) in y.iter_mut().enumerate() {
+            *row = [self.q[i], u[g + i], f[g + i]];
         }
-        forward(y, 3, &self.transfer, &self.inv_diag);
+        forward(y, &self.transfer, &self.inv_diag);
         let (mut sigma, mut tau) = ([0.0; 3], [0.0; 3]);
-        for (row, s) in y.chunks_exact(3).zip(&self.speed) {
+        for (row, s) in y.iter().zip(&self.speed) {
             for k in 0..3 {
                 sigma[k] += s * row[k];
                 tau[k] += row[k];
@@ -236,7 +235,7 @@ impl NetworkJacobian {
         let tmp = &mut self.tmp[..m];
         lu_solve(sq, m, perm, z, tmp);
         let dx = &mut self.dx[..n];
-        back(y, c, g, z, |k| y[3 * k + 2], dx)?;
+        back(y, c, g, z, |k| y[k][2], dx)?;
         if !refine {
             if !dx.iter().all(|v| v.is_finite()) {
                 return Err(StepFailed);
@@ -257,19 +256,25 @@ impl NetworkJacobian {
             transfer: &self.transfer,
         };
         residual_of(blocks, f, na, dx, r);
-        let yr = &mut self.yr[..ion::N_CR];
-        yr.copy_from_slice(&r[g..]);
-        forward(yr, 1, &self.transfer, &self.inv_diag);
-        let sy: f64 = self.speed.iter().zip(yr.iter()).map(|(s, v)| s * v).sum();
-        let ty: f64 = yr.iter().sum();
+        let yr = &mut self.yr;
+        for (v, &ri) in yr.iter_mut().zip(&r[g..]) {
+            *v = [ri];
+        }
+        forward(yr, &self.transfer, &self.inv_diag);
+        let sy: f64 = self
+            .speed
+            .iter()
+            .zip(yr.iter())
+            .map(|(s, v)| s * v[0])
+            .sum();
+        let ty: f64 = yr.iter().map(|v| v[0]).sum();
         for (q, zq) in z.iter_mut().enumerate() {
             let v = if q < g { r[q] - b[q] * sy } else { -ty };
             *zq = v * self.scale[q];
         }
         lu_solve(&self.s[..m * m], m, &self.perm[..m], z, &mut self.tmp[..m]);
         let corr = &mut self.r[..n];
-        let y = &self.y[..ion::N_CR * 3];
-        back(y, c, g, z, |k| yr[k], corr)?;
+        back(&self.y, c, g, z, |k| yr[k][0], corr)?;
         for (d, c) in dx.iter_mut().zip(corr.iter()) {
             *d += c;
         }
@@ -319,18 +324,22 @@ fn residual_of(this: Blocks, f: &[f64], na: usize, dx: &[f64], r: &mut [f64]) {
 /// Y ← L⁻¹ Y for the ion rows of Y (`ncol` columns, row-major): forward substitution along
 /// [`SCHEDULE`], each ion's incoming transfers subtracted before it is divided by its diagonal.
 #[inline(always)]
-fn forward(y: &mut [f64], ncol: usize, transfer: &[f64; 19], inv_diag: &[f64; ion::N_CR]) {
-    let y = &mut y[..ion::N_CR * ncol];
+fn forward<const C: usize>(
+    y: &mut [[f64; C]; ion::N_CR],
+    transfer: &[f64; 19],
+    inv_diag: &[f64; ion::N_CR],
+) {
     for &(k, from, m) in &SCHEDULE {
         if m == SCALE {
             let inv = inv_diag[k];
-            for c in 0..ncol {
-                y[k * ncol + c] *= inv;
+            for v in y[k].iter_mut() {
+                *v *= inv;
             }
         } else {
             let coef = transfer[m];
-            for c in 0..ncol {
-                y[k * ncol + c] -= coef * y[from * ncol + c];
+            let src = y[from];
+            for (v, s) in y[k].iter_mut().zip(src) {
+                *v -= coef * s;
             }
         }
     }
@@ -340,7 +349,7 @@ fn forward(y: &mut [f64], ncol: usize, transfer: &[f64; 19], inv_diag: &[f64; io
 /// component. `y` holds the columns (y_q, y_u, ·) of each ion.
 #[inline(always)]
 fn back(
-    y: &[f64],
+    y: &[[f64; 3]; ion::N_CR],
     c: &[f64],
     g: usize,
     z: &[f64],
@@ -353,7 +362,7 @@ fn back(
     out[..g].copy_from_slice(&z[..g]);
     let phi: f64 = c[..g].iter().zip(z).map(|(a, b)| a * b).sum();
     let nu = z[g];
-    for (k, yrow) in y.chunks_exact(3).enumerate() {
+    for (k, yrow) in y.iter().enumerate() {
         out[g + k] = rhs(k) - yrow[0] * phi - yrow[1] * nu;
     }
     Ok(())
