@@ -97,18 +97,37 @@ const BETA_HUNDREDTHS: [i32; 30] = {
 };
 
 /// All 30 rate coefficients at T [cm³ s⁻¹], k = α (T/300)^β exp(−γ/T). The ten pure power laws
-/// (γ = 0) share one exponential: (T/300)^β = p^(100β) with p = (T/300)^0.01, an integer power; each
-/// has a relative error of about (|100β| + 2 log₂|100β|) ε ≤ 1e-14 against exp(β ln(T/300)). The four
+/// (γ = 0) share one exponential: (T/300)^β = q^(−100β) with q = (T/300)^−0.01, an integer power by
+/// repeated squaring; each has a relative error of about (|100β| + 2 log₂|100β|) ε ≤ 1e-14 against
+/// exp(β ln(T/300)) (the test bounds the difference by 2e-14). The four
 /// with γ ≠ 0 take their own exp(β ln(T/300) − γ/T).
 pub fn rate_coefficients(t: f64) -> [f64; 30] {
     let ln = (t / 300.0).ln();
-    let p = (0.01 * ln).exp();
+    // q^(2^e) for q = (T/300)^(−0.01): the pure power laws here all have β < 0 (|100β| < 128).
+    let mut squares = [(-0.01 * ln).exp(); 7];
+    for e in 1..7 {
+        squares[e] = squares[e - 1] * squares[e - 1];
+    }
+    let power = |h: i32| {
+        let (mut v, mut bits) = (1.0, h.unsigned_abs());
+        for sq in &squares {
+            if bits & 1 == 1 {
+                v *= sq;
+            }
+            bits >>= 1;
+        }
+        if h < 0 {
+            v
+        } else {
+            1.0 / v
+        }
+    };
     let mut k = [0.0; 30];
     for (i, (&(a, b, g), &h)) in REACTIONS.iter().zip(&BETA_HUNDREDTHS).enumerate() {
         k[i] = if g != 0.0 {
             a * (b * ln - g / t).exp()
         } else if h != 0 {
-            a * p.powi(h)
+            a * power(h)
         } else {
             a
         };
@@ -296,9 +315,8 @@ impl NetworkModel {
             p.k_e_g0[j] = self.electron_speed * base * fn_;
             p.k_e_gpos[j] = self.electron_speed * base * fo;
         }
-        p.k_gg.clear();
+        // Every entry is written below (k_ct's diagonal, no reaction, is zero): no clearing pass.
         p.k_gg.resize(na * na, 0.0);
-        p.k_ct.clear();
         p.k_ct.resize(na * na, 0.0);
         for &(j, l, a2, speed, tau_per_t, share) in &self.pairs {
             let tau = tau_per_t * t;
@@ -310,6 +328,8 @@ impl NetworkModel {
                 let kn = v * focus_neutral(tau);
                 p.k_ct[j * na + l] = kn * share;
                 p.k_ct[l * na + j] = kn * (1.0 - share);
+            } else {
+                p.k_ct[j * na + j] = 0.0;
             }
         }
     }
