@@ -69,15 +69,18 @@ fn bench(c: &mut Criterion) {
                 })
             });
             let mut up = false;
-            group.bench_function(BenchmarkId::new(format!("{tag}warm-perturbed"), label), |bch| {
-                bch.iter(|| {
-                    up = !up;
-                    let f = if up { 1.01 } else { 1.0 };
-                    for (p, s) in points.iter().zip(states.iter_mut()) {
-                        black_box(nicil.update(f * p.0, f * p.1, p.2, s).ok());
-                    }
-                })
-            });
+            group.bench_function(
+                BenchmarkId::new(format!("{tag}warm-perturbed"), label),
+                |bch| {
+                    bch.iter(|| {
+                        up = !up;
+                        let f = if up { 1.01 } else { 1.0 };
+                        for (p, s) in points.iter().zip(states.iter_mut()) {
+                            black_box(nicil.update(f * p.0, f * p.1, p.2, s).ok());
+                        }
+                    })
+                },
+            );
             let mut s = nicil.new_state();
             group.bench_function(BenchmarkId::new(format!("{tag}cold"), label), |bch| {
                 bch.iter(|| {

@@ -35,8 +35,9 @@
 //!   kept, `converged = false`, `diag.network_not_converged` counted.
 //! * **ρ_n ≤ 0** (ions outweigh the gas): η = 0, σ = 0, `fully_ionised = true` (NICIL reports σ = −1).
 //! * **Thermal n_e**: a bracketed Newton solve that gives the cold-start answer from any warm start.
-//! * **Tolerance**: Newton stops at `NRtol` as NICIL, then polishes to a relative step ≤ 1e-13, and n_e is
-//!   taken from the final state; η_AD uses the non-cancelling pairwise form of S throughout.
+//! * **Tolerance**: Newton stops at `NRtol` as NICIL, then polishes to a relative step ≤ 1e-13 (no
+//!   polishing step where the last two steps predict the next one below 1e-16), and n_e is taken from
+//!   the final state; η_AD uses the non-cancelling pairwise form of S throughout.
 #![warn(missing_docs)]
 use std::cell::RefCell;
 
