@@ -530,71 +530,41 @@ impl NetworkModel {
             jg[gm * g + gm] -= cgm[j] * flux + ke0[j] * ne;
         }
         let (kgg, kct) = (&p.k_gg[..na * na], &p.k_ct[..na * na]);
-        // Neutral grains per bin, once (the pair loop needs each bin's n_G0 na − 1 times).
-        let mut neutral_buf = [0.0; 16];
-        let mut neutral_vec = Vec::new();
-        let g0: &mut [f64] = if na <= neutral_buf.len() {
-            &mut neutral_buf[..na]
-        } else {
-            neutral_vec.resize(na, 0.0);
-            &mut neutral_vec
-        };
-        for (l, v) in g0.iter_mut().enumerate() {
-            *v = total[l] - x[2 * l] - x[2 * l + 1];
-        }
         for j in 0..na {
             let gpj = 2 * j;
             let gmj = 2 * j + 1;
-            let (xpj, xmj) = (x[gpj], x[gmj]);
-            let (krow, crow) = (&kgg[j * na..(j + 1) * na], &kct[j * na..(j + 1) * na]);
-            // Row gpj's own diagonal and residual, accumulated over l (no other term of the loop
-            // touches them).
-            let (mut d_pp, mut f_p) = (0.0, 0.0);
             for l in 0..na {
                 let gpl = 2 * l;
                 let gml = 2 * l + 1;
                 // G+_j + G−_l → G0 + G0.
-                let k = krow[l];
-                let xml = x[gml];
-                let r = k * xpj * xml;
-                f_p -= r;
+                let k = kgg[j * na + l];
+                let r = k * x[gpj] * x[gml];
+                f[gpj] -= r;
                 f[gml] -= r;
-                d_pp -= k * xml;
-                jg[gpj * g + gml] -= k * xpj;
-                jg[gml * g + gpj] -= k * xml;
-                jg[gml * g + gml] -= k * xpj;
+                jg[gpj * g + gpj] -= k * x[gml];
+                jg[gpj * g + gml] -= k * x[gpj];
+                jg[gml * g + gpj] -= k * x[gml];
+                jg[gml * g + gml] -= k * x[gpj];
                 if j == l {
                     continue;
                 }
                 // Charge transfer G±_j + G0_l → G0_j + G±_l.
-                let kc = crow[l];
-                let g0l = g0[l];
-                let d_own = kc * g0l;
-                // G+_j + G0_l → G0_j + G+_l.
-                let r = kc * xpj * g0l;
-                f_p -= r;
-                f[gpl] += r;
-                d_pp -= d_own;
-                jg[gpl * g + gpj] += d_own;
-                let d_other = -kc * xpj;
-                jg[gpj * g + gpl] -= d_other;
-                jg[gpj * g + gml] -= d_other;
-                jg[gpl * g + gpl] += d_other;
-                jg[gpl * g + gml] += d_other;
-                // G−_j + G0_l → G0_j + G−_l.
-                let r = kc * xmj * g0l;
-                f[gmj] -= r;
-                f[gml] += r;
-                jg[gmj * g + gmj] -= d_own;
-                jg[gml * g + gmj] += d_own;
-                let d_other = -kc * xmj;
-                jg[gmj * g + gpl] -= d_other;
-                jg[gmj * g + gml] -= d_other;
-                jg[gml * g + gpl] += d_other;
-                jg[gml * g + gml] += d_other;
+                let kc = kct[j * na + l];
+                let g0l = total[l] - x[gpl] - x[gml];
+                for (sj, sl) in [(gpj, gpl), (gmj, gml)] {
+                    let r = kc * x[sj] * g0l;
+                    f[sj] -= r;
+                    f[sl] += r;
+                    let d_own = kc * g0l;
+                    let d_other = -kc * x[sj];
+                    jg[sj * g + sj] -= d_own;
+                    jg[sl * g + sj] += d_own;
+                    jg[sj * g + gpl] -= d_other;
+                    jg[sj * g + gml] -= d_other;
+                    jg[sl * g + gpl] += d_other;
+                    jg[sl * g + gml] += d_other;
+                }
             }
-            f[gpj] += f_p;
-            jg[gpj * g + gpj] += d_pp;
         }
         ne
     }
