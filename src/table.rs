@@ -711,12 +711,19 @@ pub fn compute_table(
                 let r = table
                     .update(p.rho, p.t, p.b, state)
                     .map(|out| {
+                        // Grain charge states: the table's carriers inside it, the solved state outside.
+                        let mut n = vec![0.0; table.nodes().n_carriers];
+                        let charged = if table.densities(p.rho, p.t, &mut n) {
+                            n.split_off(1 + nicil::constants::ion::COUNT)
+                        } else {
+                            state.network[..2 * table.nicil().bins()].to_vec()
+                        };
                         let grains = table
                             .nicil()
                             .grain_number_densities(p.rho, p.t)
                             .enumerate()
                             .map(|(j, total)| {
-                                let (pos, neg) = (state.network[2 * j], state.network[2 * j + 1]);
+                                let (pos, neg) = (charged[2 * j], charged[2 * j + 1]);
                                 [pos, total - pos - neg, neg]
                             })
                             .collect();
@@ -750,7 +757,7 @@ fn build_tables(models: &[Nicil], points: &[Point], dex: f64) -> anyhow::Result<
     Ok(models
         .iter()
         .map(|m| nicil::Table::build(m, grid))
-        .collect())
+        .collect::<Result<_, _>>()?)
 }
 
 /// Evaluates every point: cold and parallel, or warm and sequential in order. `tick` is called per row.

@@ -88,30 +88,57 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
         k += 1;
     });
-    println!("d_log,nodes,build_ms,toml_kB,ns_per_call_table,ns_per_call_exact_cold,ns_per_call_exact_warm,max_rel_eta_ohm,max_rel_eta_hall,max_rel_eta_ambi,median_rel_eta_ambi");
-    for d in [0.5, 0.25, 0.1, 0.05, 0.025] {
-        let grid = Grid::covering((-22.5, 0.5), d, (0.5, 5.5), d)?;
+    println!("d_log_rho,d_log_T,nodes,build_s,toml_MB,mean_carriers,ns_per_call_table,ns_per_call_exact_cold,ns_per_call_exact_warm,max_rel_eta_ohm,max_rel_eta_hall,max_rel_eta_ambi,median_rel_eta_ambi");
+    let res: Vec<(f64, f64)> = match std::env::var("TABLE_RES") {
+        // TABLE_RES="0.05:0.05,0.025:0.05" picks the (d log rho, d log T) pairs.
+        Ok(v) => v
+            .split(',')
+            .map(|p| {
+                let (a, b) = p.split_once(':').expect("d_rho:d_T");
+                (a.parse().unwrap(), b.parse().unwrap())
+            })
+            .collect(),
+        Err(_) => vec![
+            (0.25, 0.25),
+            (0.1, 0.1),
+            (0.1, 0.05),
+            (0.05, 0.05),
+            (0.05, 0.025),
+            (0.025, 0.025),
+        ],
+    };
+    for (dr, dt) in res {
+        let grid = Grid::covering((-22.5, 0.5), dr, (0.5, 5.5), dt)?;
         let start = Instant::now();
-        let table = Table::build(&nicil, grid);
-        let build_ms = start.elapsed().as_secs_f64() * 1e3;
-        let kb = table.to_toml()?.len() as f64 / 1e3;
-        let mut scratch = nicil.new_state();
+        let table = Table::build(&nicil, grid)?;
+        let build_s = start.elapsed().as_secs_f64();
+        let mb = if std::env::var_os("TABLE_TOML").is_some() {
+            table.to_toml()?.len() as f64 / 1e6
+        } else {
+            f64::NAN
+        };
         let mut worst = [0.0f64; 3];
         let mut ambi = vec![];
+        let outside = rows.iter().filter(|r| !table.covers(r.rho, r.t)).count();
+        eprintln!(
+            "{dr}:{dt}: {outside} of {} rows solved exactly (outside or unsolved corner)",
+            rows.len()
+        );
         for r in &rows {
-            let o = table.update(r.rho, r.t, r.b, &mut scratch)?;
-            for (q, (&x, &y)) in [o.eta.ohm, o.eta.hall, o.eta.ambi]
-                .iter()
-                .zip(&r.eta)
-                .enumerate()
-            {
+            let o = table.eta(r.rho, r.t, r.b)?;
+            for (q, (&x, &y)) in [o.ohm, o.hall, o.ambi].iter().zip(&r.eta).enumerate() {
                 let e = (x - y).abs() / y.abs();
-                // TABLE_WORST=1 lists the rows off by more than 1e-2 on standard error.
-                if std::env::var_os("TABLE_WORST").is_some() && e > 1e-2 {
-                    eprintln!(
-                        "d {d} q {q} rho {:e} T {:e} err {e:.2e} table {x:e} truth {y:e}",
-                        r.rho, r.t
-                    );
+                // TABLE_WORST=E lists the rows off by more than E on standard error.
+                if let Some(lim) = std::env::var("TABLE_WORST")
+                    .ok()
+                    .and_then(|v| v.parse::<f64>().ok())
+                {
+                    if e > lim {
+                        eprintln!(
+                            "d {dr}:{dt} q {q} rho {:e} T {:e} B {:e} err {e:.2e} table {x:e} truth {y:e}",
+                            r.rho, r.t, r.b
+                        );
+                    }
                 }
                 worst[q] = worst[q].max(e);
                 if q == 2 {
@@ -121,11 +148,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         ambi.sort_by(f64::total_cmp);
         let ns = time_per_call(&rows, |r| {
-            black_box(table.update(r.rho, r.t, r.b, &mut scratch).ok());
+            black_box(table.eta(r.rho, r.t, r.b).ok());
         });
         println!(
-            "{d},{},{build_ms:.1},{kb:.0},{ns:.0},{cold:.0},{warm:.0},{:.3e},{:.3e},{:.3e},{:.3e}",
-            grid.n_rho * grid.n_t,
+            "{dr},{dt},{},{build_s:.2},{mb:.1},{:.2},{ns:.0},{cold:.0},{warm:.0},{:.3e},{:.3e},{:.3e},{:.3e}",
+            table.nodes().ln_values.len() / (2 * table.nodes().n_carriers),
+            table.mean_carriers(),
             worst[0],
             worst[1],
             worst[2],

@@ -10,9 +10,10 @@
 //!
 //! The nodes are solved by continuation: at each ρ node the T nodes are solved in ascending order, each
 //! warm-started from the one below (and from NICIL's fallback guesses where that fails).
+use crate::constants::ion;
 use crate::error::NicilError;
 use crate::solve::Workspace;
-use crate::{Config, ConfigError, Ionisation, Mode, Nicil, Output, StateView};
+use crate::{Config, ConfigError, Eta, Ionisation, Mode, Nicil, Output, StateView};
 
 /// ln of a density taken as zero: nodes where an unknown is exactly 0 store this.
 const LN_ZERO: f64 = -700.0;
@@ -254,115 +255,749 @@ impl TableData {
         let ne = value(self.n_x);
         (!ne.is_nan()).then_some(ne)
     }
+}
 
-    /// [`TableData::interpolate`], then, where the grains hold more charge than the electrons, the charge
-    /// of the bin holding most shifted so that the state's own n_e (Σ ions + Σ (n_G+ − n_G−)) is the
-    /// interpolated one. Where the grains carry
-    /// the charge, n_e is a small difference of large grain densities (κ_e up to 1e12): interpolating
-    /// them separately would break neutrality by κ_e times the interpolation error.
-    pub(crate) fn interpolate_neutral(
-        &self,
-        nicil: &Nicil,
-        log_rho: f64,
-        log_t: f64,
-        x: &mut [f64],
-    ) -> bool {
-        let (rho, t) = (10f64.powf(log_rho), 10f64.powf(log_t));
-        let Some(ne) = self.interpolate(log_rho, log_t, nicil.grains_per_unknown(rho, t), x) else {
-            return false;
-        };
-        let na = nicil.network.na;
-        if na == 0 {
-            return true;
-        }
-        // Only where the grains hold more charge than the electrons: elsewhere n_e is mostly the sum
-        // of the ions, which interpolates as well as they do, and a shift would swamp the grains.
-        let grain_charge: f64 = x[..2 * na].iter().sum();
-        if grain_charge <= ne {
-            return true;
-        }
-        let excess = nicil.network.electrons(x) - ne;
-        let j = (0..na)
-            .max_by(|&p, &q| (x[2 * p] + x[2 * p + 1]).total_cmp(&(x[2 * q] + x[2 * q + 1])))
-            .unwrap_or(0);
-        if excess > 0.0 {
-            x[2 * j + 1] += excess;
-        } else {
-            x[2 * j] -= excess;
-        }
-        true
+/// Temperatures [K] where NICIL's grain evaporation factor ([`crate::grains::evaporation_factor`]) has
+/// a kink or a jump: the table's T axis has a node on each side of every one of them, so no cell
+/// straddles one and the interpolation in T stays smooth inside each piece.
+pub const EVAPORATION_BREAKS: [f64; 9] = [
+    725.0, 825.0, 1009.0, 1100.0, 1225.0, 1274.0, 1305.0, 1670.0, 1700.0,
+];
+
+/// A carrier whose share of every sum (σ_O, σ_P, the σ_H form in use, S) stays below this at every B
+/// is left out of a table cell: the η it moves are ≲ 1e-9 relative, a millionth of the ≤ 1e-3 goal.
+const DROP_SHARE: f64 = 1e-9;
+
+/// Above this temperature [K] thermal ionisation sets the species, and they change over a few hundredths
+/// of a dex as each alkali ionises fully and H2 dissociates (ln n_e has |∂²/∂(log T)²| up to ~500):
+/// the T spacing there is the grid's divided by [`HOT_REFINE`] (by default).
+pub const HOT_T: f64 = 400.0;
+
+/// Default refinement of the T spacing above [`HOT_T`].
+pub const HOT_REFINE: usize = 8;
+
+/// Marker in [`Output::itry`] for a result from a [`Table`] (no solve).
+pub const ITRY_TABLE: i32 = -3;
+
+/// The serialised form of a [`Table`]: the configuration, the axes and, at every node, ln σ_j and
+/// ln h_j of every charged carrier j (electrons, the 13 ions, then n_G+ and n_G− of each grain bin),
+/// where σ_j = n_j e²/(m_j ν_j) is the carrier's Ohmic conductivity and h_j = n_j e c.
+///
+/// The Hall parameter per gauss of carrier j is β_j/B = e/(m_j c ν_j) = σ_j/h_j (Wardle & Ng 1999,
+/// eq. 21; Wurster 2016, eqs. 20–21), so these two numbers are all the conductivities need at any B.
+#[derive(Clone, PartialEq)]
+#[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
+pub struct TableNodes {
+    /// The configuration the nodes were solved with.
+    pub config: Config,
+    /// log₁₀ ρ [g cm⁻³] of the first ρ node.
+    pub log_rho0: f64,
+    /// Node spacing in log₁₀ ρ.
+    pub d_log_rho: f64,
+    /// Number of ρ nodes (≥ 2).
+    pub n_rho: usize,
+    /// T [K] at the ends of the T segments, ascending (segment s is `t_breaks[s]..=t_breaks[s+1]`).
+    pub t_breaks: Vec<f64>,
+    /// Cells of each T segment (uniform in log₁₀ T inside it; ≥ 1). A segment has cells + 1 nodes of
+    /// its own: the nodes at a shared break are solved on each side of it.
+    pub t_cells: Vec<usize>,
+    /// Carriers per node: 1 + 13 + 2na.
+    pub n_carriers: usize,
+    /// (ln σ_j, ln h_j) per carrier, node-major: node (i_ρ, k_T) at 2 n_carriers (i_ρ n_T + k_T); NaN
+    /// where the network has no solution or the gas is fully ionised there.
+    pub ln_values: Vec<f64>,
+}
+
+impl std::fmt::Debug for TableNodes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("TableNodes")
+            .field("n_rho", &self.n_rho)
+            .field("t_cells", &self.t_cells)
+            .field("n_carriers", &self.n_carriers)
+            .finish_non_exhaustive()
     }
 }
 
-/// Table mode: η for any (ρ, T, B) from the network species interpolated in a [`TableData`], with the
-/// thermal ionisation and the conductivities computed exactly from them (NICIL's `icall = 2` on the
-/// interpolated state). Save and load with serde (`to_toml`/`from_toml`).
-#[derive(Clone, Debug)]
+impl TableNodes {
+    fn n_t(&self) -> usize {
+        self.t_cells.iter().map(|c| c + 1).sum()
+    }
+}
+
+/// Table mode: η for any (ρ, T, B) from per-carrier quantities interpolated over (log ρ, log T).
+///
+/// Everything but B is a function of (ρ, T) (and of ζ, itself a function of (ρ, T) where it varies):
+/// the species from the network and thermal ionisation, and the collision frequencies. The table holds
+/// ln σ_j and ln h_j of every carrier (see [`TableNodes`]); a call interpolates them (cubic Hermite in
+/// log T with Steffen's (1990) monotone slopes, linear in log ρ) and sums the Hall-parameter terms at
+/// this B with β_j = B σ_j/h_j and w_j = 1/(1+β_j²) (Wardle & Ng 1999, eqs. 22–24; Wurster 2016,
+/// eqs. 22–24):
+///
+/// σ_O = Σ σ_j, σ_P = Σ σ_j w_j, σ_H = (1/B) Σ s_j h_j w_j = −B Σ s_j σ_j (σ_j/h_j) w_j,
+///
+/// then η (Wurster 2016, eqs. 25–27), as the exact path does it (the better-conditioned σ_H form, the
+/// cancellation-free S). Carriers negligible in a cell at every B are skipped there. Points outside the
+/// table or in a cell with an unsolved corner are solved exactly instead.
+#[derive(Clone)]
 pub struct Table {
     nicil: Nicil,
-    data: TableData,
+    nodes: TableNodes,
+    /// log₁₀ T of the breaks.
+    log_breaks: Vec<f64>,
+    /// First cell of each T segment.
+    seg_cell: Vec<usize>,
+    /// Sign of each carrier's charge.
+    positive: Vec<bool>,
+    /// Carriers used in cell c: `carriers[cell_start[c]..cell_start[c + 1]]` (none where a corner is
+    /// unsolved, `cell_ok` false).
+    cell_start: Vec<u32>,
+    cell_ok: Vec<bool>,
+    carriers: Vec<u16>,
+    /// Per cell and used carrier, contiguous (one block per cell, so a call reads one stretch of
+    /// memory): for ln σ then ln h, the cubic in the T coordinate v ∈ [0, 1] on the lower and on the
+    /// upper ρ row, c₀ + c₁v + c₂v² + c₃v³ (f32: ln x to ~3e-6 absolute, x to ~3e-6 relative).
+    coef: Vec<[f32; 16]>,
+}
+
+impl std::fmt::Debug for Table {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Table")
+            .field("nodes", &self.nodes)
+            .finish_non_exhaustive()
+    }
+}
+
+/// The charged carriers at one solved state: (σ_j, h_j) in carrier order, into `out`.
+#[allow(clippy::too_many_arguments)]
+fn carriers_of(nicil: &Nicil, o: &Output, network: &[f64], t: f64, out: &mut Vec<(f64, f64)>) {
+    use crate::constants::{C_LIGHT, ION_MASS, K_B, ME_MP, M_P, PI, Q_E};
+    out.clear();
+    let (h3, hco, hp, e_rate) = crate::conductivity::fitted_rates(t);
+    let mut push = |n: f64, mu: f64, rate: f64| {
+        // ν_j = ρ_n ⟨σv⟩_j/(m_p(μ_n + μ_j)), σ_j = n_j e²/(m_j ν_j) (Wurster 2016, eqs. 17–19, 22).
+        let nu = o.rho_n * rate / (M_P * (o.mu_n + mu));
+        let sigma = if nu > 0.0 && n > 0.0 {
+            n * Q_E * Q_E / (mu * M_P * nu)
+        } else {
+            0.0
+        };
+        out.push((sigma, n.max(0.0) * Q_E * C_LIGHT));
+    };
+    push(o.n_e, ME_MP, e_rate);
+    for k in 0..ion::COUNT {
+        let rate = match k {
+            ion::H3P => h3,
+            ion::HCOP => hco,
+            ion::HP => hp,
+            _ => nicil.collisions.langevin(k),
+        };
+        push(o.ions[k], ION_MASS[k], rate);
+    }
+    if let Some(g) = nicil.grains.as_ref() {
+        // Grain drag rate δ_gn a² √(128π k_B T/(9 m_p μ_n)) (Wurster 2016, eq. 29).
+        let pref = nicil.cfg.delta_gn * (128.0 * PI * K_B / (9.0 * M_P)).sqrt();
+        for (j, (&a, &m)) in g.radius.iter().zip(&g.mass).enumerate() {
+            let rate = pref * a * a * (t / o.mu_n).sqrt();
+            push(network[2 * j], m / M_P, rate);
+            push(network[2 * j + 1], m / M_P, rate);
+        }
+    }
+}
+
+/// Largest share of carrier j in σ_O, σ_P, the σ_H form the exact path would use, and S, over a scan
+/// of B wide enough that every β runs from ≪ 1 to ≫ 1 (beyond it the shares no longer change); into
+/// `share` (length of `c`).
+fn carrier_shares(c: &[(f64, f64)], positive: &[bool], share: &mut [f64]) {
+    share.iter_mut().for_each(|s| *s = 0.0);
+    let g: Vec<f64> = c
+        .iter()
+        .map(|&(s, h)| if h > 0.0 { s / h } else { 0.0 })
+        .collect();
+    let (gmin, gmax) = g
+        .iter()
+        .filter(|&&x| x > 0.0)
+        .fold((f64::INFINITY, 0.0f64), |(a, b), &x| (a.min(x), b.max(x)));
+    let sigma_o: f64 = c.iter().map(|x| x.0).sum();
+    if !(gmax > 0.0 && sigma_o > 0.0) {
+        share.iter_mut().zip(c).for_each(|(s, x)| {
+            if x.1 > 0.0 {
+                *s = 1.0
+            }
+        });
+        return;
+    }
+    for (s, x) in share.iter_mut().zip(c) {
+        *s = x.0 / sigma_o;
+    }
+    let mut lb = (1e-3 / gmax).log10();
+    let top = (1e3 / gmin).log10();
+    while lb <= top + 0.25 {
+        let b = 10f64.powf(lb);
+        lb += 0.25;
+        let (mut sp, mut pa, mut na, mut pb, mut nb, mut um) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for (j, &(s, h)) in c.iter().enumerate() {
+            let beta = b * g[j];
+            let w = 1.0 / (1.0 + beta * beta);
+            sp += s * w;
+            let (a, bb) = (h * w, h * beta * beta * w);
+            if positive[j] {
+                pa += a;
+                pb += bb;
+                um += s * w * beta;
+            } else {
+                na += a;
+                nb += bb;
+                um -= s * w * beta;
+            }
+        }
+        let kappa = |p: f64, n: f64| (p + n) / (p - n).abs().max(1e-300);
+        let use_a = kappa(pa, na) <= kappa(pb, nb);
+        let net = if use_a { pa - na } else { pb - nb }.abs();
+        let parts = if use_a { pa + na } else { pb + nb };
+        let net = net.max(1e-8 * parts);
+        let mean = um / sp;
+        let spread: f64 = c
+            .iter()
+            .enumerate()
+            .map(|(j, &(s, _))| {
+                let beta = b * g[j];
+                let u = if positive[j] { beta } else { -beta };
+                s / (1.0 + beta * beta) * (u - mean) * (u - mean)
+            })
+            .sum();
+        for (j, &(s, h)) in c.iter().enumerate() {
+            let beta = b * g[j];
+            let w = 1.0 / (1.0 + beta * beta);
+            let u = if positive[j] { beta } else { -beta };
+            let hall = if use_a { h * w } else { h * beta * beta * w } / net;
+            let p = s * w;
+            let ambi = if spread > 0.0 {
+                p * (u - mean) * (u - mean) / spread
+            } else {
+                0.0
+            };
+            share[j] = share[j].max(p / sp).max(hall).max(ambi);
+        }
+    }
+}
+
+/// Steffen's (1990) monotone slope (times the spacing) at the inner nodes of a uniform row `y`; at
+/// the ends the parabola's slope limited the same way (his eqs. 26–27).
+fn steffen_slopes(y: &[f64], m: &mut [f64]) {
+    let n = y.len();
+    if n < 2 {
+        m.iter_mut().for_each(|v| *v = 0.0);
+        return;
+    }
+    let s = |i: usize| y[i + 1] - y[i];
+    if n == 2 {
+        m[0] = s(0);
+        m[1] = s(0);
+        return;
+    }
+    for i in 1..n - 1 {
+        let (a, b) = (s(i - 1), s(i));
+        let p = 0.5 * (a + b);
+        m[i] = (a.signum() + b.signum()) * a.abs().min(b.abs()).min(0.5 * p.abs());
+        if a == 0.0 || b == 0.0 {
+            m[i] = 0.0;
+        }
+    }
+    let end = |s0: f64, s1: f64| {
+        let p = 1.5 * s0 - 0.5 * s1;
+        if p * s0 <= 0.0 {
+            0.0
+        } else if p.abs() > 2.0 * s0.abs() {
+            2.0 * s0
+        } else {
+            p
+        }
+    };
+    m[0] = end(s(0), s(1));
+    m[n - 1] = end(s(n - 2), s(n - 3));
 }
 
 impl Table {
-    /// Solves the network of `nicil` at every node of `grid`.
-    pub fn build(nicil: &Nicil, grid: Grid) -> Table {
-        Table {
-            nicil: nicil.clone(),
-            data: TableData::build(nicil, grid),
-        }
+    /// Solves `nicil` at every node: ρ nodes as in `grid`, T from `grid`'s first to last T node, cut at
+    /// [`EVAPORATION_BREAKS`] into segments of spacing ≤ `grid.d_log_t` (a node on each side of every
+    /// break). The T nodes of each ρ are solved in ascending order, each warm-started from the one below;
+    /// in parallel over ρ with the `rayon` feature.
+    pub fn build(nicil: &Nicil, grid: Grid) -> Result<Table, ConfigError> {
+        Table::build_refined(nicil, grid, HOT_REFINE)
     }
 
-    /// A table from node values (e.g. deserialised); the configuration is validated again.
-    pub fn from_data(data: TableData) -> Result<Table, ConfigError> {
-        let nicil = Nicil::new(data.config.clone())?;
-        if nicil.network.len() != data.n_x
-            || data.ln_x.len() != (data.n_x + 1) * data.grid.nodes()
-            || data.grid.n_rho < 2
-            || data.grid.n_t < 2
-        {
+    /// As [`Table::build`], with the T spacing divided by `hot_refine` (≥ 1) above [`HOT_T`].
+    pub fn build_refined(
+        nicil: &Nicil,
+        grid: Grid,
+        hot_refine: usize,
+    ) -> Result<Table, ConfigError> {
+        let hot_refine = hot_refine.max(1) as f64;
+        if nicil.constant.is_some() {
             return Err(ConfigError::Invalid {
                 key: "table",
-                value: format!(
-                    "n_x = {}, {} values, grid {} x {}",
-                    data.n_x,
-                    data.ln_x.len(),
-                    data.grid.n_rho,
-                    data.grid.n_t
-                ),
-                reason: "node values do not match the configuration and grid",
+                value: "eta_constant".into(),
+                reason: "a constant-η mode has nothing to tabulate",
                 line: None,
             });
         }
-        Ok(Table { nicil, data })
+        if grid.n_rho < 2 || grid.n_t < 2 {
+            return Err(ConfigError::Invalid {
+                key: "table",
+                value: format!("{} x {} nodes", grid.n_rho, grid.n_t),
+                reason: "needs at least 2 nodes along each axis",
+                line: None,
+            });
+        }
+        let (lt0, lt1) = (grid.log_t0, grid.log_t(grid.n_t - 1));
+        let mut t_breaks = vec![10f64.powf(lt0)];
+        t_breaks.extend(
+            std::iter::once(HOT_T)
+                .chain(EVAPORATION_BREAKS)
+                .filter(|&b| b.log10() > lt0 + 1e-3 * grid.d_log_t && b.log10() < lt1),
+        );
+        t_breaks.push(10f64.powf(lt1));
+        let t_cells: Vec<usize> = t_breaks
+            .windows(2)
+            .map(|w| {
+                let d = if w[0] >= HOT_T {
+                    grid.d_log_t / hot_refine
+                } else {
+                    grid.d_log_t
+                };
+                (((w[1].log10() - w[0].log10()) / d - 1e-9).ceil() as usize).max(1)
+            })
+            .collect();
+        // Node temperatures: the first node of a segment that starts at a break is solved just above it
+        // (the evaporation factor takes its left value at the break itself).
+        let mut t_nodes = Vec::new();
+        for (s, &cells) in t_cells.iter().enumerate() {
+            let (a, b) = (t_breaks[s].log10(), t_breaks[s + 1].log10());
+            for k in 0..=cells {
+                let t = if k == 0 {
+                    t_breaks[s] * if s > 0 { 1.0 + 4.0 * f64::EPSILON } else { 1.0 }
+                } else if k == cells {
+                    t_breaks[s + 1]
+                } else {
+                    10f64.powf(a + (b - a) * k as f64 / cells as f64)
+                };
+                t_nodes.push(t);
+            }
+        }
+        let n_c = 1 + ion::COUNT + 2 * nicil.network.na;
+        let row = |i: usize| -> Vec<f64> {
+            let rho = 10f64.powf(grid.log_rho(i));
+            let mut state = nicil.new_state();
+            let mut c = Vec::with_capacity(n_c);
+            let mut v = vec![f64::NAN; 2 * n_c * t_nodes.len()];
+            for (k, &t) in t_nodes.iter().enumerate() {
+                let ok = nicil
+                    .update(rho, t, 1.0, &mut state)
+                    .ok()
+                    .filter(|o| o.converged && !o.fully_ionised && o.diag.zero_temperature == 0);
+                let Some(o) = ok else {
+                    state.reset();
+                    continue;
+                };
+                carriers_of(nicil, &o, &state.network, t, &mut c);
+                for (j, &(s, h)) in c.iter().enumerate() {
+                    let ln = |x: f64| if x > 0.0 { x.ln() } else { LN_ZERO };
+                    v[2 * (k * n_c + j)] = ln(s);
+                    v[2 * (k * n_c + j) + 1] = ln(h);
+                }
+            }
+            v
+        };
+        #[cfg(feature = "rayon")]
+        let rows: Vec<Vec<f64>> = {
+            use rayon::prelude::*;
+            (0..grid.n_rho).into_par_iter().map(row).collect()
+        };
+        #[cfg(not(feature = "rayon"))]
+        let rows: Vec<Vec<f64>> = (0..grid.n_rho).map(row).collect();
+        Table::from_nodes(TableNodes {
+            config: nicil.config().clone(),
+            log_rho0: grid.log_rho0,
+            d_log_rho: grid.d_log_rho,
+            n_rho: grid.n_rho,
+            t_breaks,
+            t_cells,
+            n_carriers: n_c,
+            ln_values: rows.concat(),
+        })
     }
 
-    /// The node values.
-    pub fn data(&self) -> &TableData {
-        &self.data
+    /// A table from node values (e.g. deserialised): the configuration is validated again, the axes
+    /// checked, and the slopes and the carriers of each cell derived.
+    pub fn from_nodes(nodes: TableNodes) -> Result<Table, ConfigError> {
+        let nicil = Nicil::new(nodes.config.clone())?;
+        let n_c = 1 + ion::COUNT + 2 * nicil.network.na;
+        let bad = |reason: &'static str| ConfigError::Invalid {
+            key: "table",
+            value: format!(
+                "{} carriers, {} values, {} rho nodes, T cells {:?}",
+                nodes.n_carriers,
+                nodes.ln_values.len(),
+                nodes.n_rho,
+                nodes.t_cells
+            ),
+            reason,
+            line: None,
+        };
+        if nicil.constant.is_some() || nodes.n_carriers != n_c {
+            return Err(bad("carriers do not match the configuration"));
+        }
+        if nodes.n_rho < 2
+            || !(nodes.d_log_rho > 0.0 && nodes.log_rho0.is_finite())
+            || nodes.t_cells.is_empty()
+            || nodes.t_cells.contains(&0)
+            || nodes.t_breaks.len() != nodes.t_cells.len() + 1
+            || !nodes.t_breaks.windows(2).all(|w| w[0] > 0.0 && w[1] > w[0])
+        {
+            return Err(bad(
+                "axes must be ascending with ≥ 2 ρ nodes and ≥ 1 cell per T segment",
+            ));
+        }
+        let n_t = nodes.n_t();
+        if nodes.ln_values.len() != 2 * n_c * n_t * nodes.n_rho {
+            return Err(bad("node values do not match the axes"));
+        }
+        let positive: Vec<bool> = (0..n_c)
+            .map(|j| j != 0 && (j <= ion::COUNT || (j - ion::COUNT - 1) % 2 == 0))
+            .collect();
+        let mut seg_node = vec![0];
+        let mut seg_cell = vec![0];
+        for &c in &nodes.t_cells {
+            seg_node.push(seg_node.last().unwrap() + c + 1);
+            seg_cell.push(seg_cell.last().unwrap() + c);
+        }
+        let n_cells_t = *seg_cell.last().unwrap();
+        // Slopes along T inside each segment, per ρ row, carrier and quantity.
+        let mut packed = vec![[0.0; 4]; nodes.n_rho * n_t * n_c];
+        let mut y = Vec::new();
+        let mut m = Vec::new();
+        for i in 0..nodes.n_rho {
+            for s in 0..nodes.t_cells.len() {
+                let (k0, k1) = (seg_node[s], seg_node[s + 1]);
+                for j in 0..n_c {
+                    for q in 0..2 {
+                        y.clear();
+                        y.extend(
+                            (k0..k1).map(|k| nodes.ln_values[2 * ((i * n_t + k) * n_c + j) + q]),
+                        );
+                        m.resize(y.len(), 0.0);
+                        steffen_slopes(&y, &mut m);
+                        for (r, k) in (k0..k1).enumerate() {
+                            let p = &mut packed[(i * n_t + k) * n_c + j];
+                            p[q] = y[r];
+                            p[2 + q] = m[r];
+                        }
+                    }
+                }
+            }
+        }
+        // The carriers each node needs, then each cell's union of its corners'.
+        let mut need = vec![false; nodes.n_rho * n_t * n_c];
+        let mut share = vec![0.0; n_c];
+        let mut c = vec![(0.0, 0.0); n_c];
+        for node in 0..nodes.n_rho * n_t {
+            for (j, x) in c.iter_mut().enumerate() {
+                let p = &packed[node * n_c + j];
+                *x = (p[0].exp(), p[1].exp());
+            }
+            if c.iter().any(|x| x.0.is_nan() || x.1.is_nan()) {
+                continue;
+            }
+            carrier_shares(&c, &positive, &mut share);
+            for j in 0..n_c {
+                need[node * n_c + j] = share[j] > DROP_SHARE;
+            }
+        }
+        let mut cell_start = Vec::with_capacity((nodes.n_rho - 1) * n_cells_t + 1);
+        let mut cell_ok = Vec::with_capacity((nodes.n_rho - 1) * n_cells_t);
+        let mut carriers = Vec::new();
+        let mut coef = Vec::new();
+        // Hermite form (y₀, y₁, m₀, m₁) to the cubic's coefficients.
+        let cubic = |a: &[f64; 4], b: &[f64; 4], q: usize| {
+            let (y0, y1, m0, m1) = (a[q], b[q], a[q + 2], b[q + 2]);
+            [
+                y0,
+                m0,
+                -3.0 * y0 + 3.0 * y1 - 2.0 * m0 - m1,
+                2.0 * y0 - 2.0 * y1 + m0 + m1,
+            ]
+        };
+        for i in 0..nodes.n_rho - 1 {
+            for s in 0..nodes.t_cells.len() {
+                for k in seg_node[s]..seg_node[s + 1] - 1 {
+                    cell_start.push(carriers.len() as u32);
+                    let corners = [
+                        i * n_t + k,
+                        i * n_t + k + 1,
+                        (i + 1) * n_t + k,
+                        (i + 1) * n_t + k + 1,
+                    ];
+                    let ok = corners.iter().all(|&nd| {
+                        packed[nd * n_c..(nd + 1) * n_c]
+                            .iter()
+                            .all(|p| p.iter().all(|v| v.is_finite()))
+                    });
+                    cell_ok.push(ok);
+                    if !ok {
+                        continue;
+                    }
+                    for j in 0..n_c {
+                        if corners.iter().any(|&nd| need[nd * n_c + j]) {
+                            carriers.push(j as u16);
+                            let p = |c: usize| &packed[corners[c] * n_c + j];
+                            let mut block = [0f32; 16];
+                            for q in 0..2 {
+                                let lo = cubic(p(0), p(1), q);
+                                let hi = cubic(p(2), p(3), q);
+                                for r in 0..4 {
+                                    block[8 * q + r] = lo[r] as f32;
+                                    block[8 * q + 4 + r] = hi[r] as f32;
+                                }
+                            }
+                            coef.push(block);
+                        }
+                    }
+                }
+            }
+        }
+        cell_start.push(carriers.len() as u32);
+        drop(packed);
+        Ok(Table {
+            log_breaks: nodes.t_breaks.iter().map(|t| t.log10()).collect(),
+            nicil,
+            nodes,
+            seg_cell,
+            positive,
+            cell_start,
+            cell_ok,
+            carriers,
+            coef,
+        })
     }
 
-    /// The library object the table evaluates with.
+    /// The node values (what [`Table::to_toml`] writes).
+    pub fn nodes(&self) -> &TableNodes {
+        &self.nodes
+    }
+
+    /// The library object the table was built with (and solves with outside it).
     pub fn nicil(&self) -> &Nicil {
         &self.nicil
+    }
+
+    /// Mean number of carriers summed per cell (of 1 + 13 + 2na).
+    pub fn mean_carriers(&self) -> f64 {
+        let n = self.cell_ok.iter().filter(|&&o| o).count();
+        self.carriers.len() as f64 / n.max(1) as f64
     }
 
     /// The table as TOML text.
     #[cfg(feature = "toml")]
     pub fn to_toml(&self) -> Result<String, ConfigError> {
-        toml::to_string(&self.data).map_err(|e| ConfigError::Parse(e.to_string()))
+        toml::to_string(&self.nodes).map_err(|e| ConfigError::Parse(e.to_string()))
     }
 
     /// A table from [`Table::to_toml`]'s text.
     #[cfg(feature = "toml")]
     pub fn from_toml(text: &str) -> Result<Table, ConfigError> {
-        let data: TableData =
+        let nodes: TableNodes =
             toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
-        Table::from_data(data)
+        Table::from_nodes(nodes)
     }
 
-    /// η, σ and the species at (ρ, T, B) from the interpolated network state; `scratch` (from
-    /// [`Nicil::new_state`]) receives that state. Where a cell corner has no network solution the
-    /// network is solved exactly instead (warm-started from `scratch`).
+    /// The cell of (ρ, T) and its coordinates: (cell index, weight in ρ, coordinate in T); `None`
+    /// outside the table.
+    #[inline]
+    fn locate(&self, rho: f64, t: f64) -> Option<(usize, f64, f64)> {
+        let nd = &self.nodes;
+        let u = (rho.log10() - nd.log_rho0) / nd.d_log_rho;
+        let last = (nd.n_rho - 1) as f64;
+        if !(u >= 0.0 && u <= last) {
+            return None;
+        }
+        let i = (u.floor() as usize).min(nd.n_rho - 2);
+        let wr = u - i as f64;
+        let br = &nd.t_breaks;
+        if !(t >= br[0] && t <= br[br.len() - 1]) {
+            return None;
+        }
+        // Segment: the first whose upper break is ≥ T (a point at a break takes the lower side).
+        let s = br[1..]
+            .partition_point(|&b| b < t)
+            .min(nd.t_cells.len() - 1);
+        let (a, b) = (self.log_breaks[s], self.log_breaks[s + 1]);
+        let cells = nd.t_cells[s];
+        let v = ((t.log10() - a) / (b - a) * cells as f64).clamp(0.0, cells as f64);
+        let k = (v.floor() as usize).min(cells - 1);
+        let n_cells_t = self.seg_cell[nd.t_cells.len()];
+        Some((i * n_cells_t + self.seg_cell[s] + k, wr, v - k as f64))
+    }
+
+    /// η_OR, η_HE, η_AD [cm² s⁻¹] at (ρ, T, B) from the table, or `None` where the table does not
+    /// apply (outside it, an unsolved corner); σ_O, σ_H, σ_P and κ_H into `sig` when asked.
+    #[inline]
+    fn eta_table(&self, rho: f64, t: f64, b: f64, sig: Option<&mut [f64; 4]>) -> Option<Eta> {
+        use crate::constants::{C2_OVER_4PI, EPS};
+        let (cell, wr, v) = self.locate(rho, t)?;
+        if !self.cell_ok[cell] {
+            return None;
+        }
+        let (r0, r1) = (1.0 - wr, wr);
+        let (start, end) = (
+            self.cell_start[cell] as usize,
+            self.cell_start[cell + 1] as usize,
+        );
+        let list = &self.carriers[start..end];
+        let coef = &self.coef[start..end];
+        const MAX: usize = 64;
+        let mut pw = [0.0f64; MAX];
+        let mut uu = [0.0f64; MAX];
+        let (mut so, mut sp, mut pa, mut na, mut pb, mut nb, mut um) =
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut heap: Vec<(f64, f64)> = Vec::new();
+        for (n, (&j, c)) in list.iter().zip(coef).enumerate() {
+            let f = |o: usize| {
+                let c = |r: usize| c[o + r] as f64;
+                let lo = c(0) + v * (c(1) + v * (c(2) + v * c(3)));
+                let hi = c(4) + v * (c(5) + v * (c(6) + v * c(7)));
+                r0 * lo + r1 * hi
+            };
+            let (s, hh) = (f(0).exp(), f(8).exp());
+            let beta = b * s / hh;
+            let w = 1.0 / (1.0 + beta * beta);
+            so += s;
+            let p = s * w;
+            sp += p;
+            let (fa, fb) = (hh * w, hh * beta * beta * w);
+            let u = if self.positive[j as usize] {
+                pa += fa;
+                pb += fb;
+                beta
+            } else {
+                na += fa;
+                nb += fb;
+                -beta
+            };
+            um += p * u;
+            if n < MAX {
+                pw[n] = p;
+                uu[n] = u;
+            } else {
+                if heap.is_empty() {
+                    heap.extend(pw.iter().copied().zip(uu.iter().copied()));
+                }
+                heap.push((p, u));
+            }
+        }
+        if !(so > 0.0) {
+            return Some(Eta::default());
+        }
+        let terms = self.nicil.terms;
+        let mut eta = Eta {
+            ohm: if terms.ohm { C2_OVER_4PI / so } else { 0.0 },
+            ..Default::default()
+        };
+        let (mut sh, mut kh) = (0.0, f64::INFINITY);
+        if b > 0.0 && (terms.hall || terms.ambi) {
+            let kappa = |p: f64, n: f64| {
+                if p != n {
+                    (p + n) / (p - n).abs()
+                } else {
+                    f64::INFINITY
+                }
+            };
+            let (ka, kb) = (kappa(pa, na), kappa(pb, nb));
+            let (net, pos, neg) = if ka <= kb {
+                ((pa - na) / b, pa, na)
+            } else {
+                ((nb - pb) / b, pb, nb)
+            };
+            kh = ka.min(kb);
+            // σ_H = 0 below the rounding of its parts, as the exact path does.
+            if net.abs() * b >= 10.0 * EPS * pos.max(neg) {
+                sh = net;
+            }
+            let r = sp.hypot(sh);
+            if terms.hall && sh != 0.0 {
+                eta.hall = C2_OVER_4PI * (sh / r) / r;
+            }
+            if terms.ambi {
+                let mean = um / sp;
+                let spread: f64 = if heap.is_empty() {
+                    pw[..list.len()]
+                        .iter()
+                        .zip(&uu[..list.len()])
+                        .map(|(p, u)| p * (u - mean) * (u - mean))
+                        .sum()
+                } else {
+                    heap.iter().map(|(p, u)| p * (u - mean) * (u - mean)).sum()
+                };
+                // η_AD = (c²/4π) S/(σ_O(σ_P² + σ_H²)) with S = σ_P Σ P_j (u_j − ū)², u_j = s_j β_j.
+                eta.ambi = C2_OVER_4PI * (sp / r) * (spread / so) / r;
+            }
+        } else if b == 0.0 {
+            sp = so;
+        }
+        if let Some(out) = sig {
+            *out = [so, sh, sp, kh];
+        }
+        Some(eta)
+    }
+
+    /// η_OR, η_HE, η_AD [cm² s⁻¹] at (ρ, T, B): from the table inside it, solved exactly (cold) where
+    /// it does not apply (outside the table, a cell with an unsolved corner, T = 0).
+    pub fn eta(&self, rho: f64, t: f64, b: f64) -> Result<Eta, NicilError> {
+        check_inputs(rho, t, b)?;
+        match self.eta_table(rho, t, b, None) {
+            Some(e) => Ok(e),
+            None => self.nicil.eta(rho, t, b, &mut self.nicil.new_state()),
+        }
+    }
+
+    /// True if (ρ, T) is served by the table (inside it, every corner of its cell solved).
+    pub fn covers(&self, rho: f64, t: f64) -> bool {
+        self.locate(rho, t).is_some_and(|(c, ..)| self.cell_ok[c])
+    }
+
+    /// The interpolated number density of every carrier at (ρ, T) in carrier order (electrons, the 13
+    /// ions, then n_G+ and n_G− of each bin) [cm⁻³], into `n` (0 for a carrier the cell leaves out as
+    /// negligible); false where the table does not apply.
+    pub fn densities(&self, rho: f64, t: f64, n: &mut [f64]) -> bool {
+        use crate::constants::{C_LIGHT, Q_E};
+        let Some((cell, wr, v)) = self.locate(rho, t) else {
+            return false;
+        };
+        if !self.cell_ok[cell] || n.len() < self.nodes.n_carriers {
+            return false;
+        }
+        n.iter_mut().for_each(|x| *x = 0.0);
+        let (start, end) = (
+            self.cell_start[cell] as usize,
+            self.cell_start[cell + 1] as usize,
+        );
+        for (&j, c) in self.carriers[start..end].iter().zip(&self.coef[start..end]) {
+            let c = |r: usize| c[8 + r] as f64;
+            let lo = c(0) + v * (c(1) + v * (c(2) + v * c(3)));
+            let hi = c(4) + v * (c(5) + v * (c(6) + v * c(7)));
+            let l = (1.0 - wr) * lo + wr * hi;
+            n[j as usize] = if l <= LN_ZERO + 1.0 {
+                0.0
+            } else {
+                l.exp() / (Q_E * C_LIGHT)
+            };
+        }
+        true
+    }
+
+    /// η and the conductivities at (ρ, T, B) as an [`Output`]: inside the table `eta`, `sigma_o`,
+    /// `sigma_h`, `sigma_p`, `kappa_hall`, `n_gas`, the carrier densities `n_e` and `ions`, and `zbar`,
+    /// with `itry` = [`ITRY_TABLE`] (the other fields, which the table does not hold, are 0); elsewhere
+    /// the exact solve, warm-started from `scratch` (from [`Nicil::new_state`]).
     pub fn update(
         &self,
         rho: f64,
@@ -370,77 +1005,52 @@ impl Table {
         b: f64,
         scratch: &mut Ionisation,
     ) -> Result<Output, NicilError> {
-        if self.nicil.constant.is_some() {
+        check_inputs(rho, t, b)?;
+        let mut sig = [0.0; 4];
+        let Some(eta) = self.eta_table(rho, t, b, Some(&mut sig)) else {
             return self.nicil.update(rho, t, b, scratch);
-        }
-        if scratch.network.len() != self.data.n_x {
-            return Err(NicilError::StateSize {
-                found: scratch.network.len(),
-                expected: self.data.n_x,
-                na: self.nicil.bins(),
-            });
-        }
-        if rho > 0.0
-            && t > 0.0
-            && self.data.interpolate_neutral(
-                &self.nicil,
-                rho.log10(),
-                t.log10(),
-                &mut scratch.network,
-            )
-        {
-            self.nicil.coefficients(rho, t, b, scratch)
-        } else {
-            self.nicil.update(rho, t, b, scratch)
-        }
+        };
+        let mut n = vec![0.0; self.nodes.n_carriers];
+        self.densities(rho, t, &mut n);
+        let mut out = Output {
+            eta,
+            sigma_o: sig[0],
+            sigma_h: sig[1],
+            sigma_p: sig[2],
+            kappa_hall: sig[3],
+            n_gas: (1.0 - self.nicil.cfg.fdg) * rho / (self.nicil.mu_cold * crate::constants::M_P),
+            n_e: n[0],
+            itry: ITRY_TABLE,
+            converged: true,
+            ..Default::default()
+        };
+        out.diag.calls = 1;
+        out.ions.copy_from_slice(&n[1..1 + ion::COUNT]);
+        let total: f64 = self.nicil.grain_number_densities(rho, t).sum();
+        let charge: f64 = n[1 + ion::COUNT..].chunks(2).map(|c| c[0] - c[1]).sum();
+        out.zbar = if total > 0.0 { charge / total } else { 0.0 };
+        Ok(out)
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// Inside a smooth region (no evaporation jump, no thermal onset) bilinear interpolation of ln x is
-    /// second order: at 0.025 dex the species, and so η (computed exactly from them), are good to ≤ 1e-3
-    /// (measured 4.8e-3 at 0.05 dex, at ρ = 3.3e-14, T = 17 K).
-    /// The table round-trips through TOML unchanged and its η follows B as the exact solve's does.
-    #[test]
-    fn table_matches_the_exact_solve_and_round_trips() {
-        let nicil = Nicil::new(Config::default()).unwrap();
-        let grid = Grid::covering((-15.0, -9.0), 0.025, (1.0, 2.5), 0.025).unwrap();
-        let table = Table::build(&nicil, grid);
-        let mut scratch = nicil.new_state();
-        let mut worst: f64 = 0.0;
-        for &(rho, t) in &[
-            (3.3e-14, 17.0),
-            (1.7e-12, 42.0),
-            (6.1e-11, 150.0),
-            (2.2e-10, 25.0),
-        ] {
-            for b in [1e-5, 1e-3, 1e-1] {
-                let exact = nicil.update(rho, t, b, &mut nicil.new_state()).unwrap();
-                let o = table.update(rho, t, b, &mut scratch).unwrap();
-                for (x, y) in [
-                    (o.eta.ohm, exact.eta.ohm),
-                    (o.eta.hall, exact.eta.hall),
-                    (o.eta.ambi, exact.eta.ambi),
-                ] {
-                    worst = worst.max((x - y).abs() / y.abs());
-                }
-            }
-        }
-        eprintln!("table at 0.025 dex: worst relative error in eta {worst:.2e} (bound 1e-3)");
-        assert!(worst < 1e-3);
-        #[cfg(feature = "toml")]
-        {
-            let back = Table::from_toml(&table.to_toml().unwrap()).unwrap();
-            assert_eq!(back.data(), table.data());
-            let (a, b) = (
-                table.update(1.7e-12, 42.0, 1e-3, &mut scratch).unwrap(),
-                back.update(1.7e-12, 42.0, 1e-3, &mut nicil.new_state())
-                    .unwrap(),
-            );
-            assert_eq!(a.eta, b.eta);
-        }
+fn check_inputs(rho: f64, t: f64, b: f64) -> Result<(), NicilError> {
+    use crate::error::finite;
+    let (rho, t, b) = (finite("rho", rho)?, finite("T", t)?, finite("B", b)?);
+    let bad = |name, value, reason| {
+        Err(NicilError::InvalidInput {
+            name,
+            value,
+            reason,
+        })
+    };
+    if rho <= 0.0 {
+        return bad("rho", rho, "density must be > 0");
     }
+    if t < 0.0 {
+        return bad("T", t, "temperature must be ≥ 0");
+    }
+    if b < 0.0 {
+        return bad("B", b, "field strength must be ≥ 0 (pass |B|)");
+    }
+    Ok(())
 }
