@@ -88,7 +88,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
         k += 1;
     });
-    println!("d_log_rho,d_log_T,nodes,build_s,toml_MB,mean_carriers,ns_per_call_table,ns_per_call_exact_cold,ns_per_call_exact_warm,max_rel_eta_ohm,max_rel_eta_hall,max_rel_eta_ambi,median_rel_eta_ambi");
+    println!("d_log_rho,d_log_T,hot_refine,nodes,build_s,memory_MB,toml_MB,mean_carriers,ns_per_call_table,ns_per_call_exact_cold,ns_per_call_exact_warm,max_rel_eta_ohm,max_rel_eta_hall,max_rel_eta_ambi,median_rel_eta_ambi");
     let res: Vec<(f64, f64)> = match std::env::var("TABLE_RES") {
         // TABLE_RES="0.05:0.05,0.025:0.05" picks the (d log rho, d log T) pairs.
         Ok(v) => v
@@ -107,10 +107,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             (0.025, 0.025),
         ],
     };
+    // TABLE_HOT=N divides the T spacing above nicil::table::HOT_T by N (default HOT_REFINE).
+    let hot: usize = std::env::var("TABLE_HOT")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(nicil::table::HOT_REFINE);
     for (dr, dt) in res {
         let grid = Grid::covering((-22.5, 0.5), dr, (0.5, 5.5), dt)?;
         let start = Instant::now();
-        let table = Table::build(&nicil, grid)?;
+        let table = Table::build_refined(&nicil, grid, hot)?;
         let build_s = start.elapsed().as_secs_f64();
         let mb = if std::env::var_os("TABLE_TOML").is_some() {
             table.to_toml()?.len() as f64 / 1e6
@@ -151,8 +156,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             black_box(table.eta(r.rho, r.t, r.b).ok());
         });
         println!(
-            "{dr},{dt},{},{build_s:.2},{mb:.1},{:.2},{ns:.0},{cold:.0},{warm:.0},{:.3e},{:.3e},{:.3e},{:.3e}",
+            "{dr},{dt},{hot},{},{build_s:.2},{:.1},{mb:.1},{:.2},{ns:.0},{cold:.0},{warm:.0},{:.3e},{:.3e},{:.3e},{:.3e}",
             table.nodes().ln_values.len() / (2 * table.nodes().n_carriers),
+            table.memory_bytes() as f64 / 1e6,
             table.mean_carriers(),
             worst[0],
             worst[1],

@@ -266,7 +266,7 @@ pub const EVAPORATION_BREAKS: [f64; 9] = [
 
 /// A carrier whose share of every sum (σ_O, σ_P, the σ_H form in use, S) stays below this at every B
 /// is left out of a table cell: the η it moves are ≲ 1e-9 relative, a millionth of the ≤ 1e-3 goal.
-const DROP_SHARE: f64 = 1e-9;
+const DROP_SHARE: f64 = 1e-6;
 
 /// Above this temperature [K] thermal ionisation sets the species, and they change over a few hundredths
 /// of a dex as each alkali ionises fully and H2 dissociates (ln n_e has |∂²/∂(log T)²| up to ~500):
@@ -274,7 +274,14 @@ const DROP_SHARE: f64 = 1e-9;
 pub const HOT_T: f64 = 400.0;
 
 /// Default refinement of the T spacing above [`HOT_T`].
-pub const HOT_REFINE: usize = 8;
+pub const HOT_REFINE: usize = 16;
+
+/// Default node spacing in log₁₀ ρ of [`Table::default_grid`].
+pub const DEFAULT_D_LOG_RHO: f64 = 0.1;
+
+/// Default node spacing in log₁₀ T of [`Table::default_grid`] (divided by [`HOT_REFINE`] above
+/// [`HOT_T`]).
+pub const DEFAULT_D_LOG_T: f64 = 0.05;
 
 /// Marker in [`Output::itry`] for a result from a [`Table`] (no solve).
 pub const ITRY_TABLE: i32 = -3;
@@ -346,16 +353,20 @@ pub struct Table {
     log_breaks: Vec<f64>,
     /// First cell of each T segment.
     seg_cell: Vec<usize>,
-    /// Sign of each carrier's charge.
-    positive: Vec<bool>,
+
     /// Carriers used in cell c: `carriers[cell_start[c]..cell_start[c + 1]]` (none where a corner is
     /// unsolved, `cell_ok` false).
     cell_start: Vec<u32>,
     cell_ok: Vec<bool>,
     carriers: Vec<u16>,
+    /// Charge sign (±1) of each entry of `carriers`.
+    sign: Vec<f64>,
+    /// The CPU has AVX2 and FMA (the sums then run in [`Table::eta_cell_avx2_fma`]).
+    avx2_fma: bool,
     /// Per cell and used carrier, contiguous (one block per cell, so a call reads one stretch of
-    /// memory): for ln σ then ln h, the cubic in the T coordinate v ∈ [0, 1] on the lower and on the
-    /// upper ρ row, c₀ + c₁v + c₂v² + c₃v³ (f32: ln x to ~3e-6 absolute, x to ~3e-6 relative).
+    /// memory): for ln σ then ln g = ln(σ/h) = ln(β/B), the cubic in the T coordinate v ∈ [0, 1] on the
+    /// lower and on the upper ρ row, c₀ + c₁v + c₂v² + c₃v³ (f32: ln x to ~3e-6 absolute, x to ~3e-6
+    /// relative).
     coef: Vec<[f32; 16]>,
 }
 
@@ -376,22 +387,25 @@ fn carriers_of(nicil: &Nicil, o: &Output, network: &[f64], t: f64, out: &mut Vec
     let mut push = |n: f64, mu: f64, rate: f64| {
         // ν_j = ρ_n ⟨σv⟩_j/(m_p(μ_n + μ_j)), σ_j = n_j e²/(m_j ν_j) (Wurster 2016, eqs. 17–19, 22).
         let nu = o.rho_n * rate / (M_P * (o.mu_n + mu));
+        let h = n.max(0.0) * Q_E * C_LIGHT;
         let sigma = if nu > 0.0 && n > 0.0 {
             n * Q_E * Q_E / (mu * M_P * nu)
         } else {
-            0.0
+            // No collision rate (HCO⁺ where its fit is cut to 0): NICIL's β = 0, σ = 0, the carrier
+            // only in Σ s n w of σ_H. β/B = NO_RATE_G and σ = h β/B give that limit (σ ≈ 1e-30 h).
+            h * NO_RATE_G
         };
-        out.push((sigma, n.max(0.0) * Q_E * C_LIGHT));
+        out.push((sigma, h));
     };
     push(o.n_e, ME_MP, e_rate);
-    for k in 0..ion::COUNT {
+    for (k, (&n, &mu)) in o.ions.iter().zip(&ION_MASS).enumerate() {
         let rate = match k {
             ion::H3P => h3,
             ion::HCOP => hco,
             ion::HP => hp,
             _ => nicil.collisions.langevin(k),
         };
-        push(o.ions[k], ION_MASS[k], rate);
+        push(n, mu, rate);
     }
     if let Some(g) = nicil.grains.as_ref() {
         // Grain drag rate δ_gn a² √(128π k_B T/(9 m_p μ_n)) (Wurster 2016, eq. 29).
@@ -495,13 +509,14 @@ fn steffen_slopes(y: &[f64], m: &mut [f64]) {
         m[1] = s(0);
         return;
     }
-    for i in 1..n - 1 {
+    for (i, mi) in m.iter_mut().enumerate().take(n - 1).skip(1) {
         let (a, b) = (s(i - 1), s(i));
         let p = 0.5 * (a + b);
-        m[i] = (a.signum() + b.signum()) * a.abs().min(b.abs()).min(0.5 * p.abs());
-        if a == 0.0 || b == 0.0 {
-            m[i] = 0.0;
-        }
+        *mi = if a == 0.0 || b == 0.0 {
+            0.0
+        } else {
+            (a.signum() + b.signum()) * a.abs().min(b.abs()).min(0.5 * p.abs())
+        };
     }
     let end = |s0: f64, s1: f64| {
         let p = 1.5 * s0 - 0.5 * s1;
@@ -524,6 +539,13 @@ impl Table {
     /// in parallel over ρ with the `rayon` feature.
     pub fn build(nicil: &Nicil, grid: Grid) -> Result<Table, ConfigError> {
         Table::build_refined(nicil, grid, HOT_REFINE)
+    }
+
+    /// The default resolution ([`DEFAULT_D_LOG_RHO`], [`DEFAULT_D_LOG_T`], refined by [`HOT_REFINE`]
+    /// above [`HOT_T`]) over log₁₀ ρ and log₁₀ T ranges: within 1e-3 of the truth in η_OR, η_HE and
+    /// η_AD on every converged truth row (measured worst 2.9e-4; test `table_truth.rs`, BENCHMARKS.md).
+    pub fn default_grid(log_rho: (f64, f64), log_t: (f64, f64)) -> Result<Grid, ConfigError> {
+        Grid::covering(log_rho, DEFAULT_D_LOG_RHO, log_t, DEFAULT_D_LOG_T)
     }
 
     /// As [`Table::build`], with the T spacing divided by `hot_refine` (≥ 1) above [`HOT_T`].
@@ -663,7 +685,7 @@ impl Table {
             return Err(bad("node values do not match the axes"));
         }
         let positive: Vec<bool> = (0..n_c)
-            .map(|j| j != 0 && (j <= ion::COUNT || (j - ion::COUNT - 1) % 2 == 0))
+            .map(|j| j != 0 && (j <= ion::COUNT || (j - ion::COUNT - 1).is_multiple_of(2)))
             .collect();
         let mut seg_node = vec![0];
         let mut seg_cell = vec![0];
@@ -751,13 +773,13 @@ impl Table {
                             carriers.push(j as u16);
                             let p = |c: usize| &packed[corners[c] * n_c + j];
                             let mut block = [0f32; 16];
-                            for q in 0..2 {
-                                let lo = cubic(p(0), p(1), q);
-                                let hi = cubic(p(2), p(3), q);
-                                for r in 0..4 {
-                                    block[8 * q + r] = lo[r] as f32;
-                                    block[8 * q + 4 + r] = hi[r] as f32;
-                                }
+                            let (lo_s, hi_s) = (cubic(p(0), p(1), 0), cubic(p(2), p(3), 0));
+                            let (lo_h, hi_h) = (cubic(p(0), p(1), 1), cubic(p(2), p(3), 1));
+                            for r in 0..4 {
+                                block[r] = lo_s[r] as f32;
+                                block[4 + r] = hi_s[r] as f32;
+                                block[8 + r] = (lo_s[r] - lo_h[r]) as f32;
+                                block[12 + r] = (hi_s[r] - hi_h[r]) as f32;
                             }
                             coef.push(block);
                         }
@@ -767,16 +789,25 @@ impl Table {
         }
         cell_start.push(carriers.len() as u32);
         drop(packed);
+        let sign = carriers
+            .iter()
+            .map(|&j| if positive[j as usize] { 1.0 } else { -1.0 })
+            .collect();
         Ok(Table {
             log_breaks: nodes.t_breaks.iter().map(|t| t.log10()).collect(),
             nicil,
             nodes,
             seg_cell,
-            positive,
             cell_start,
             cell_ok,
+            sign,
             carriers,
             coef,
+            #[cfg(target_arch = "x86_64")]
+            avx2_fma: std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma"),
+            #[cfg(not(target_arch = "x86_64"))]
+            avx2_fma: false,
         })
     }
 
@@ -788,6 +819,14 @@ impl Table {
     /// The library object the table was built with (and solves with outside it).
     pub fn nicil(&self) -> &Nicil {
         &self.nicil
+    }
+
+    /// Memory the evaluation uses (the per-cell cubics and carrier lists) [bytes].
+    pub fn memory_bytes(&self) -> usize {
+        self.coef.len() * std::mem::size_of::<[f32; 16]>()
+            + self.carriers.len() * (2 + 8)
+            + self.cell_start.len() * 4
+            + self.cell_ok.len()
     }
 
     /// Mean number of carriers summed per cell (of 1 + 13 + 2na).
@@ -842,111 +881,153 @@ impl Table {
     /// apply (outside it, an unsolved corner); σ_O, σ_H, σ_P and κ_H into `sig` when asked.
     #[inline]
     fn eta_table(&self, rho: f64, t: f64, b: f64, sig: Option<&mut [f64; 4]>) -> Option<Eta> {
-        use crate::constants::{C2_OVER_4PI, EPS};
         let (cell, wr, v) = self.locate(rho, t)?;
         if !self.cell_ok[cell] {
             return None;
         }
-        let (r0, r1) = (1.0 - wr, wr);
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2_fma {
+            // SAFETY: `avx2_fma` is set only where the CPU reports AVX2 and FMA.
+            return Some(unsafe { self.eta_cell_avx2_fma(cell, wr, v, b, sig) });
+        }
+        Some(self.eta_cell(cell, wr, v, b, sig))
+    }
+
+    /// [`Table::eta_cell`] compiled for AVX2 and FMA, so that its loops run four carriers at a time.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn eta_cell_avx2_fma(
+        &self,
+        cell: usize,
+        wr: f64,
+        v: f64,
+        b: f64,
+        sig: Option<&mut [f64; 4]>,
+    ) -> Eta {
+        self.eta_cell(cell, wr, v, b, sig)
+    }
+
+    /// η in cell `cell` at (weight `wr` in ρ, coordinate `v` in T) and field B.
+    ///
+    /// With β_j = B g_j, w_j = 1/(1+β_j²) and P_j = σ_j w_j: σ_O = Σ σ_j, σ_P = Σ P_j, and σ_H in its
+    /// two forms Σ s_j P_j/β_j (= (ec/B) Σ s_j n_j w_j) and −Σ s_j P_j β_j (equal under charge
+    /// neutrality), the better conditioned one used; S/σ_P = Σ P_j (s_jβ_j − ū)², ū = Σ P s β/σ_P.
+    /// Each loop maps arrays (vectorisable) or sums them.
+    #[inline(always)]
+    fn eta_cell(&self, cell: usize, wr: f64, v: f64, b: f64, sig: Option<&mut [f64; 4]>) -> Eta {
+        use crate::constants::{C2_OVER_4PI, EPS};
         let (start, end) = (
             self.cell_start[cell] as usize,
             self.cell_start[cell + 1] as usize,
         );
-        let list = &self.carriers[start..end];
-        let coef = &self.coef[start..end];
-        const MAX: usize = 64;
-        let mut pw = [0.0f64; MAX];
-        let mut uu = [0.0f64; MAX];
-        let (mut so, mut sp, mut pa, mut na, mut pb, mut nb, mut um) =
-            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        let mut heap: Vec<(f64, f64)> = Vec::new();
-        for (n, (&j, c)) in list.iter().zip(coef).enumerate() {
+        let (coef, sg) = (&self.coef[start..end], &self.sign[start..end]);
+        let m = coef.len();
+        let mut stack = [0.0f64; 4 * MAX_CARRIERS];
+        let mut heap = Vec::new();
+        let buf: &mut [f64] = if m <= MAX_CARRIERS {
+            &mut stack[..4 * m]
+        } else {
+            heap.resize(4 * m, 0.0);
+            &mut heap
+        };
+        let (ls, rest) = buf.split_at_mut(m);
+        let (lg, rest) = rest.split_at_mut(m);
+        let (fa, fb) = rest.split_at_mut(m);
+        // ln σ_j, ln g_j: the cubic in v on each ρ row, blended linearly.
+        let (r0, r1) = (1.0 - wr, wr);
+        for ((c, s), g) in coef.iter().zip(ls.iter_mut()).zip(lg.iter_mut()) {
             let f = |o: usize| {
                 let c = |r: usize| c[o + r] as f64;
                 let lo = c(0) + v * (c(1) + v * (c(2) + v * c(3)));
                 let hi = c(4) + v * (c(5) + v * (c(6) + v * c(7)));
                 r0 * lo + r1 * hi
             };
-            let (s, hh) = (f(0).exp(), f(8).exp());
-            let beta = b * s / hh;
-            let w = 1.0 / (1.0 + beta * beta);
-            so += s;
-            let p = s * w;
-            sp += p;
-            let (fa, fb) = (hh * w, hh * beta * beta * w);
-            let u = if self.positive[j as usize] {
-                pa += fa;
-                pb += fb;
-                beta
-            } else {
-                na += fa;
-                nb += fb;
-                -beta
-            };
-            um += p * u;
-            if n < MAX {
-                pw[n] = p;
-                uu[n] = u;
-            } else {
-                if heap.is_empty() {
-                    heap.extend(pw.iter().copied().zip(uu.iter().copied()));
-                }
-                heap.push((p, u));
-            }
-        }
-        if !(so > 0.0) {
-            return Some(Eta::default());
+            *s = f(0);
+            *g = f(8);
         }
         let terms = self.nicil.terms;
-        let mut eta = Eta {
-            ohm: if terms.ohm { C2_OVER_4PI / so } else { 0.0 },
-            ..Default::default()
+        let ln_b = if b > 0.0 { b.ln() } else { 0.0 };
+        for (s, g) in ls.iter_mut().zip(lg.iter_mut()) {
+            *s = exp_approx(*s);
+            *g = exp_approx(*g + ln_b);
+        }
+        let so: f64 = ls.iter().sum();
+        let mut eta = Eta::default();
+        if so.is_nan() || so <= 0.0 {
+            if let Some(out) = sig {
+                *out = [0.0, 0.0, 0.0, f64::INFINITY];
+            }
+            return eta;
+        }
+        if terms.ohm {
+            eta.ohm = C2_OVER_4PI / so;
+        }
+        if b == 0.0 {
+            // B → 0: σ_P = σ_O, σ_H = 0, S = 0.
+            if let Some(out) = sig {
+                *out = [so, 0.0, so, f64::INFINITY];
+            }
+            return eta;
+        }
+        // P_j (into ls), s_j β_j (into lg), P_j/β_j and P_j β_j.
+        for (((p, beta), (a, bb)), &s) in ls
+            .iter_mut()
+            .zip(lg.iter_mut())
+            .zip(fa.iter_mut().zip(fb.iter_mut()))
+            .zip(sg)
+        {
+            let w = 1.0 / (1.0 + *beta * *beta);
+            *p *= w;
+            *a = *p / *beta;
+            *bb = *p * *beta;
+            *beta *= s;
+        }
+        let (mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) =
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for ((((&p, &u), &a), &bb), &s) in ls
+            .iter()
+            .zip(lg.iter())
+            .zip(fa.iter())
+            .zip(fb.iter())
+            .zip(sg)
+        {
+            sp += p;
+            ha += s * a;
+            ha_abs += a;
+            hb += s * bb;
+            hb_abs += bb;
+            um += p * u;
+        }
+        // κ = (Σ₊ + Σ₋)/|Σ₊ − Σ₋| of each form; σ_H = 0 below the rounding of its parts (exact path).
+        let (ka, kb) = (ha_abs / ha.abs(), hb_abs / hb.abs());
+        let (net, parts, kh) = if ka <= kb {
+            (ha, ha_abs, ka)
+        } else {
+            (-hb, hb_abs, kb)
         };
-        let (mut sh, mut kh) = (0.0, f64::INFINITY);
-        if b > 0.0 && (terms.hall || terms.ambi) {
-            let kappa = |p: f64, n: f64| {
-                if p != n {
-                    (p + n) / (p - n).abs()
-                } else {
-                    f64::INFINITY
-                }
-            };
-            let (ka, kb) = (kappa(pa, na), kappa(pb, nb));
-            let (net, pos, neg) = if ka <= kb {
-                ((pa - na) / b, pa, na)
-            } else {
-                ((nb - pb) / b, pb, nb)
-            };
-            kh = ka.min(kb);
-            // σ_H = 0 below the rounding of its parts, as the exact path does.
-            if net.abs() * b >= 10.0 * EPS * pos.max(neg) {
-                sh = net;
-            }
-            let r = sp.hypot(sh);
-            if terms.hall && sh != 0.0 {
-                eta.hall = C2_OVER_4PI * (sh / r) / r;
-            }
-            if terms.ambi {
-                let mean = um / sp;
-                let spread: f64 = if heap.is_empty() {
-                    pw[..list.len()]
-                        .iter()
-                        .zip(&uu[..list.len()])
-                        .map(|(p, u)| p * (u - mean) * (u - mean))
-                        .sum()
-                } else {
-                    heap.iter().map(|(p, u)| p * (u - mean) * (u - mean)).sum()
-                };
-                // η_AD = (c²/4π) S/(σ_O(σ_P² + σ_H²)) with S = σ_P Σ P_j (u_j − ū)², u_j = s_j β_j.
-                eta.ambi = C2_OVER_4PI * (sp / r) * (spread / so) / r;
-            }
-        } else if b == 0.0 {
-            sp = so;
+        let sh = if (terms.hall || terms.ambi) && net.abs() >= 5.0 * EPS * (parts + net.abs()) {
+            net
+        } else {
+            0.0
+        };
+        let r = sp.hypot(sh);
+        if terms.hall && sh != 0.0 {
+            eta.hall = C2_OVER_4PI * (sh / r) / r;
+        }
+        if terms.ambi {
+            let mean = um / sp;
+            let spread: f64 = ls
+                .iter()
+                .zip(lg.iter())
+                .map(|(p, u)| p * (u - mean) * (u - mean))
+                .sum();
+            // η_AD = (c²/4π) S/(σ_O(σ_P² + σ_H²)) with S = σ_P · spread.
+            eta.ambi = C2_OVER_4PI * (sp / r) * (spread / so) / r;
         }
         if let Some(out) = sig {
             *out = [so, sh, sp, kh];
         }
-        Some(eta)
+        eta
     }
 
     /// η_OR, η_HE, η_AD [cm² s⁻¹] at (ρ, T, B): from the table inside it, solved exactly (cold) where
@@ -981,10 +1062,14 @@ impl Table {
             self.cell_start[cell + 1] as usize,
         );
         for (&j, c) in self.carriers[start..end].iter().zip(&self.coef[start..end]) {
-            let c = |r: usize| c[8 + r] as f64;
-            let lo = c(0) + v * (c(1) + v * (c(2) + v * c(3)));
-            let hi = c(4) + v * (c(5) + v * (c(6) + v * c(7)));
-            let l = (1.0 - wr) * lo + wr * hi;
+            let f = |o: usize| {
+                let c = |r: usize| c[o + r] as f64;
+                let lo = c(0) + v * (c(1) + v * (c(2) + v * c(3)));
+                let hi = c(4) + v * (c(5) + v * (c(6) + v * c(7)));
+                (1.0 - wr) * lo + wr * hi
+            };
+            // ln h = ln σ − ln g.
+            let l = f(0) - f(8);
             n[j as usize] = if l <= LN_ZERO + 1.0 {
                 0.0
             } else {
@@ -1031,6 +1116,44 @@ impl Table {
         out.zbar = if total > 0.0 { charge / total } else { 0.0 };
         Ok(out)
     }
+}
+
+/// β/B [G⁻¹] standing for 0 for a carrier without a collision rate.
+const NO_RATE_G: f64 = 1e-30;
+
+/// Carriers per cell evaluated with stack scratch (all of them for na ≤ 13; beyond, heap).
+const MAX_CARRIERS: usize = 40;
+
+/// e^x for the table's sums, branch-free so that loops over it vectorise (std's `exp` is a libm call):
+/// x = k ln 2 + r with |r| ≤ ln2/2 (k by the 1.5·2⁵² rounding trick, its low bits then the exponent of
+/// 2^k), e^r by its Taylor series to r⁹, whose remainder ≤ (ln2/2)¹⁰/10! ≈ 7e-12 relative, well below
+/// the f32 coefficients' 3e-6. x is clamped to [−708, 709] (e^−708 ≈ 3e-308 stands for 0).
+#[inline(always)]
+fn exp_approx(x: f64) -> f64 {
+    const MAGIC: f64 = 6755399441055744.0; // 1.5 · 2⁵²
+    const LN2_HI: f64 = 0.693_147_180_369_123_8;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    let x = x.clamp(-708.0, 709.0);
+    let kf = x * std::f64::consts::LOG2_E + MAGIC;
+    let bits = kf.to_bits();
+    let k = kf - MAGIC;
+    let r = (x - k * LN2_HI) - k * LN2_LO;
+    let mut p = 1.0 / 362_880.0;
+    for c in [
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = p * r + c;
+    }
+    // The low bits of kf hold k (two's complement): they become the exponent field of 2^k.
+    p * f64::from_bits(bits.wrapping_add(1023) << 52)
 }
 
 fn check_inputs(rho: f64, t: f64, b: f64) -> Result<(), NicilError> {

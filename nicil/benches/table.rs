@@ -1,0 +1,84 @@
+//! Table mode against the exact solve, ns per call on the grid (as `benches/nicil.rs`):
+//! ρ = 1e-20…1 g cm⁻³ (every decade) × T = 10…1e5 K (every 0.25 dex), B = B_P(ρ), na = 1 and na = 10.
+//! `table` is [`nicil::Table::eta`] at the default resolution over that range; `warm` and `cold` are
+//! [`nicil::Nicil::update`], measured in the same run so that the ratios survive a loaded machine.
+//! Each criterion iteration runs the whole grid (357 points).
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use nicil::{Config, Ionisation, Nicil, Table};
+use std::hint::black_box;
+
+fn b_p(rho: f64) -> f64 {
+    let n = rho / (2.38095236 * 1.67262158e-24);
+    if n < 1e6 {
+        1e-3 * (n / 1e6).sqrt()
+    } else {
+        1e-3 * (n / 1e6).powf(0.25)
+    }
+}
+
+fn grid() -> Vec<(f64, f64, f64)> {
+    let mut g = vec![];
+    for i in 0..=20 {
+        let rho = 10f64.powi(-20 + i);
+        for k in 0..=16 {
+            let t = 10f64.powf(1.0 + 0.25 * k as f64);
+            g.push((rho, t, b_p(rho)));
+        }
+    }
+    g
+}
+
+fn bench(c: &mut Criterion) {
+    let points = grid();
+    let mut group = c.benchmark_group("nicil_table");
+    group.throughput(Throughput::Elements(points.len() as u64));
+    group.sample_size(20);
+    for (label, na) in [("na1", 1usize), ("mrn10", 10)] {
+        let nicil = Nicil::new(Config {
+            na,
+            ..Config::default()
+        })
+        .unwrap();
+        let table = Table::build(
+            &nicil,
+            Table::default_grid((-20.5, 0.5), (0.9, 5.1)).unwrap(),
+        )
+        .unwrap();
+        assert!(points.iter().all(|p| table.covers(p.0, p.1)));
+        group.bench_function(BenchmarkId::new("table", label), |bch| {
+            bch.iter(|| {
+                for p in &points {
+                    black_box(table.eta(black_box(p.0), p.1, p.2).ok());
+                }
+            })
+        });
+        let mut states: Vec<Ionisation> = points
+            .iter()
+            .map(|&(r, t, b)| {
+                let mut s = nicil.new_state();
+                let _ = nicil.update(r, t, b, &mut s);
+                s
+            })
+            .collect();
+        group.bench_function(BenchmarkId::new("warm", label), |bch| {
+            bch.iter(|| {
+                for (p, s) in points.iter().zip(states.iter_mut()) {
+                    black_box(nicil.update(p.0, p.1, p.2, s).ok());
+                }
+            })
+        });
+        let mut s = nicil.new_state();
+        group.bench_function(BenchmarkId::new("cold", label), |bch| {
+            bch.iter(|| {
+                for p in &points {
+                    s.reset();
+                    black_box(nicil.update(p.0, p.1, p.2, &mut s).ok());
+                }
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
