@@ -33,6 +33,80 @@ pub struct PointArgs {
     /// Print the report as one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+    /// Also evaluate η in table mode (`nicil::Table`) and report its difference from the exact η: a
+    /// table of 4 x 4 cells around the point with nodes every D dex in log rho and D/2 in log T (the
+    /// T spacing divided by 16 above 400 K); without D the default resolution (0.1 dex).
+    #[arg(long, value_name = "D", num_args = 0..=1, default_missing_value = "0.1")]
+    pub table: Option<f64>,
+    /// Table mode from a table saved by `nimhd table --interp-save` (must cover the point).
+    #[arg(long, value_name = "FILE.toml", conflicts_with = "table")]
+    pub table_load: Option<PathBuf>,
+}
+
+/// η from a `nicil::Table` beside the exact η at the point.
+#[derive(Clone, Debug, Serialize)]
+pub struct TableReport {
+    /// Node spacing in log rho and log T below 400 K (the T spacing above is this over 16).
+    pub d_log_rho: f64,
+    pub d_log_t: f64,
+    /// The point lies inside the table (else the table solves exactly there).
+    pub covered: bool,
+    pub eta_ohm: f64,
+    pub eta_hall: f64,
+    pub eta_ambi: f64,
+    /// |table − exact|/|exact| of each η.
+    pub rel_err_ohm: f64,
+    pub rel_err_hall: f64,
+    pub rel_err_ambi: f64,
+}
+
+/// Builds (or loads) the table of `--table`/`--table-load` and evaluates it at the point.
+fn table_report(
+    nicil: &Nicil,
+    args: &PointArgs,
+    exact: [f64; 3],
+) -> anyhow::Result<Option<TableReport>> {
+    let table = match (&args.table_load, args.table) {
+        (Some(path), _) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read table {}", path.display()))?;
+            nicil::Table::from_toml(&text).with_context(|| format!("table {}", path.display()))?
+        }
+        (None, Some(d)) => {
+            if !(d > 0.0 && d.is_finite()) {
+                return Err(input_error(format!("--table {d}: the spacing must be > 0")));
+            }
+            if !(args.rho > 0.0 && args.temp > 0.0) {
+                return Err(input_error("--table needs rho > 0 and T > 0".to_string()));
+            }
+            let (lr, lt) = (args.rho.log10(), args.temp.log10());
+            let grid =
+                nicil::Grid::covering((lr - 2.0 * d, lr + 2.0 * d), d, (lt - d, lt + d), d / 2.0)?;
+            nicil::Table::build(nicil, grid)?
+        }
+        (None, None) => return Ok(None),
+    };
+    let e = table.eta(args.rho, args.temp, args.bfield)?;
+    let rel = |x: f64, y: f64| {
+        if y != 0.0 {
+            (x - y).abs() / y.abs()
+        } else {
+            (x - y).abs()
+        }
+    };
+    let n = table.nodes();
+    Ok(Some(TableReport {
+        d_log_rho: n.d_log_rho,
+        d_log_t: (n.t_breaks[n.t_breaks.len() - 1] / n.t_breaks[0]).log10()
+            / n.t_cells.iter().sum::<usize>() as f64,
+        covered: table.covers(args.rho, args.temp),
+        eta_ohm: e.ohm,
+        eta_hall: e.hall,
+        eta_ambi: e.ambi,
+        rel_err_ohm: rel(e.ohm, exact[0]),
+        rel_err_hall: rel(e.hall, exact[1]),
+        rel_err_ambi: rel(e.ambi, exact[2]),
+    }))
 }
 
 /// Share of one carrier class (electrons, ions, grains) in each conductivity.
@@ -499,10 +573,36 @@ pub fn run(args: PointArgs) -> anyhow::Result<()> {
             format!("configuration {}", p.display())
         });
     let r = report(&nicil, &args, origin)?;
+    let tab = table_report(&nicil, &args, [r.eta_ohm, r.eta_hall, r.eta_ambi])?;
     let text = if args.json {
-        serde_json::to_string_pretty(&r)? + "\n"
+        let mut v = serde_json::to_value(&r)?;
+        if let (Some(t), Some(obj)) = (&tab, v.as_object_mut()) {
+            obj.insert("table".into(), serde_json::to_value(t)?);
+        }
+        serde_json::to_string_pretty(&v)? + "\n"
     } else {
-        render(&r)
+        let mut text = render(&r);
+        if let Some(t) = &tab {
+            let _ = writeln!(
+                text,
+                "\nTable mode (nicil::Table, d log rho = {}, mean d log T = {:.4}{})",
+                t.d_log_rho,
+                t.d_log_t,
+                if t.covered {
+                    ""
+                } else {
+                    "; point outside: solved exactly"
+                }
+            );
+            for (name, v, e) in [
+                ("eta_OR", t.eta_ohm, t.rel_err_ohm),
+                ("eta_HE", t.eta_hall, t.rel_err_hall),
+                ("eta_AD", t.eta_ambi, t.rel_err_ambi),
+            ] {
+                let _ = writeln!(text, "  {name}   {v:.6e}   relative to exact {e:.2e}");
+            }
+        }
+        text
     };
     let mut out = std::io::stdout().lock();
     match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {

@@ -187,16 +187,23 @@ pub struct TableArgs {
     /// Worker threads for cold rows (default: all cores).
     #[arg(long, value_name = "N")]
     pub threads: Option<usize>,
-    /// Table mode: interpolate the network species in a `nicil::Table` with nodes every DEX in log ρ
-    /// and log T over the rows' range (η then exact for the interpolated species; error and cost in
-    /// BENCHMARKS.md). Rows are then independent of `--warm`.
-    #[arg(long, value_name = "DEX", conflicts_with = "warm")]
+    /// Table mode (`--table`): η from a `nicil::Table` over the rows' range, with nodes every DEX in
+    /// log ρ and DEX/2 in log T (DEX/32 above 400 K); without DEX the default resolution, 0.1 dex
+    /// (within 1e-3 of the truth tables; error and cost in BENCHMARKS.md). Rows are then independent
+    /// of `--warm`; columns the table does not hold (neutrals, ζ, μ_n, ρ_n, diagnostics) are 0.
+    #[arg(long, visible_alias = "table", value_name = "DEX", num_args = 0..=1,
+          default_missing_value = "0.1", conflicts_with = "warm")]
     pub interp: Option<f64>,
-    /// With `--interp`: also write the table (TOML) to this file.
-    #[arg(long, value_name = "FILE.toml", requires = "interp")]
+    /// With `--table`: also write the table (TOML) to this file.
+    #[arg(
+        long,
+        visible_alias = "table-save",
+        value_name = "FILE.toml",
+        requires = "interp"
+    )]
     pub interp_save: Option<PathBuf>,
-    /// Table mode from a table saved with `--interp-save` (its own configuration is used).
-    #[arg(long, value_name = "FILE.toml", conflicts_with_all = ["interp", "warm", "config", "zeta"])]
+    /// Table mode from a table saved with `--table-save` (its own configuration is used).
+    #[arg(long, visible_alias = "table-load", value_name = "FILE.toml", conflicts_with_all = ["interp", "warm", "config", "zeta"])]
     pub interp_load: Option<PathBuf>,
     /// No summary line on standard error.
     #[arg(short, long)]
@@ -753,7 +760,12 @@ fn build_tables(models: &[Nicil], points: &[Point], dex: f64) -> anyhow::Result<
         lt = (lt.0.min(t), lt.1.max(t));
     }
     anyhow::ensure!(lr.0.is_finite(), "--interp: no row with rho > 0 and T > 0");
-    let grid = nicil::Grid::covering((lr.0 - dex, lr.1 + dex), dex, (lt.0 - dex, lt.1 + dex), dex)?;
+    let grid = nicil::Grid::covering(
+        (lr.0 - dex, lr.1 + dex),
+        dex,
+        (lt.0 - dex, lt.1 + dex),
+        dex / 2.0,
+    )?;
     Ok(models
         .iter()
         .map(|m| nicil::Table::build(m, grid))

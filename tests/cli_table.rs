@@ -596,9 +596,9 @@ fn readme_section_documents_every_column() {
     }
 }
 
-/// `--interp DEX` (table mode): the saved table reloads to the same rows (`--interp-load`), and at
-/// 0.025 dex η is within 1e-3 of the exact solve on a smooth cold-cloud block (bilinear interpolation of
-/// ln x is second order there; BENCHMARKS.md has the error against the truth tables).
+/// `--table` (table mode, `--interp`): the saved table reloads to the same rows (`--table-load`), and
+/// at the default resolution η is within 1e-3 of the exact solve (the goal the default meets on every
+/// truth row; BENCHMARKS.md has the error against the truth tables).
 #[test]
 fn interp_table_mode_round_trips_and_is_close_to_exact() {
     let dir = scratch("interp");
@@ -622,8 +622,8 @@ fn interp_table_mode_round_trips_and_is_close_to_exact() {
         Csv::parse(&std::fs::read_to_string(out).unwrap())
     };
     let t = table.to_str().unwrap();
-    let interp = run(&["--interp", "0.025", "--interp-save", t], &a);
-    let loaded = run(&["--interp-load", t], &b);
+    let interp = run(&["--table", "--table-save", t], &a);
+    let loaded = run(&["--table-load", t], &b);
     assert_eq!(interp.rows, loaded.rows);
     let exact = run(&[], &dir.join("exact.csv"));
     let mut worst: f64 = 0.0;
@@ -636,6 +636,8 @@ fn interp_table_mode_round_trips_and_is_close_to_exact() {
             worst = worst.max((x - y).abs() / y.abs());
         }
     }
-    eprintln!("--interp 0.025 against the exact solve: worst relative error in eta {worst:.2e} (bound 1e-3)");
+    eprintln!(
+        "--table against the exact solve: worst relative error in eta {worst:.2e} (bound 1e-3)"
+    );
     assert!(worst < 1e-3);
 }
