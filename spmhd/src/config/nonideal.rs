@@ -95,13 +95,77 @@ pub enum EtaSource {
         eta_ambi: Option<f64>,
     },
     /// nicil per particle (`nicil` = NICIL's flat names; its `use_ohm`, `use_hall`, `use_ambi` pick
-    /// the terms). `mu` is the mean molecular mass in m_p for T (default nicil's μ_cold).
+    /// the terms). `mu` is the mean molecular mass in m_p for T (default nicil's μ_cold). With
+    /// `table = { log_rho = [lo, hi], log_T = [lo, hi] }` (cgs; optional `d_log_rho`, `d_log_T`)
+    /// η comes from a [`nicil::Table`] built once over that range (error ≤ 1e-3 at the default
+    /// resolution, nicil's BENCHMARKS.md); particles outside it are solved exactly, warm.
     Network {
         #[serde(default)]
         nicil: Box<nicil::Config>,
         #[serde(default)]
         mu: Option<f64>,
+        #[serde(default)]
+        table: Option<NetworkTable>,
     },
+}
+
+/// The `table` of the network η: the (ρ, T) range in cgs and the node spacings, and the table once
+/// built (shared by clones of the configuration, not serialised).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NetworkTable {
+    /// log₁₀ ρ [g cm⁻³] range.
+    pub log_rho: [f64; 2],
+    /// log₁₀ T [K] range.
+    #[serde(rename = "log_T")]
+    pub log_t: [f64; 2],
+    /// Node spacing in log₁₀ ρ (default nicil's 0.1).
+    #[serde(default = "d_log_rho")]
+    pub d_log_rho: f64,
+    /// Node spacing in log₁₀ T below 400 K (default nicil's 0.05; 16 times finer above).
+    #[serde(default = "d_log_t", rename = "d_log_T")]
+    pub d_log_t: f64,
+    #[serde(skip)]
+    built: std::sync::Arc<std::sync::OnceLock<nicil::Table>>,
+}
+
+fn d_log_rho() -> f64 {
+    nicil::table::DEFAULT_D_LOG_RHO
+}
+fn d_log_t() -> f64 {
+    nicil::table::DEFAULT_D_LOG_T
+}
+
+impl PartialEq for NetworkTable {
+    fn eq(&self, o: &Self) -> bool {
+        self.log_rho == o.log_rho
+            && self.log_t == o.log_t
+            && self.d_log_rho == o.d_log_rho
+            && self.d_log_t == o.d_log_t
+    }
+}
+
+impl NetworkTable {
+    /// The grid these settings ask for.
+    pub fn grid(&self) -> Result<nicil::Grid> {
+        nicil::Grid::covering(
+            (self.log_rho[0], self.log_rho[1]),
+            self.d_log_rho,
+            (self.log_t[0], self.log_t[1]),
+            self.d_log_t,
+        )
+        .map_err(|e| invalid("physics.mhd.nonideal.eta.table", "range", &e.to_string()))
+    }
+
+    /// The table for `nicil`, built on first use (about 1 µs of solving per node, in parallel).
+    pub fn get(&self, nicil: &nicil::Nicil) -> Result<&nicil::Table> {
+        if let Some(t) = self.built.get() {
+            return Ok(t);
+        }
+        let t = nicil::Table::build(nicil, self.grid()?)
+            .map_err(|e| invalid("physics.mhd.nonideal.eta.table", "build", &e.to_string()))?;
+        Ok(self.built.get_or_init(|| t))
+    }
 }
 
 /// How the Ohmic and ambipolar terms are advanced (Hall always goes with the main step).
@@ -253,7 +317,10 @@ impl NonIdeal {
                 finite("physics.mhd.nonideal.eta.eta_hall", *eta_hall)?;
                 nonneg("physics.mhd.nonideal.eta.eta_ambi", *eta_ambi)?;
             }
-            EtaSource::Network { nicil, mu } => {
+            EtaSource::Network { nicil, mu, table } => {
+                if let Some(t) = table {
+                    t.grid()?;
+                }
                 if let Some(m) = mu {
                     if !(*m > 0.0 && m.is_finite()) {
                         return Err(invalid("physics.mhd.nonideal.eta.mu", m, "must be > 0"));

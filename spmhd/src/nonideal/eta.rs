@@ -35,7 +35,8 @@ pub fn eta_code_law(src: &EtaSource, rho: f64, bmag: f64) -> [f64; 3] {
 
 /// Compute η (code units) for every particle into `p.mhd.eta`, once per derivative evaluation after
 /// the density pass and the equation of state (ρ, B, P are current). Network mode solves the
-/// ionisation with each particle's warm start; an error names the particle and its ρ, T, B.
+/// ionisation with each particle's warm start (or, with a `table`, interpolates inside it); an error
+/// names the particle and its ρ, T, B.
 ///
 /// With `needed` (block timesteps), only the particles marked there get a new η: the active ones
 /// and every particle in an active one's force list, which is all the force loop reads. Phantom
@@ -51,7 +52,11 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> 
     };
     let b = &m.b;
     match &ni.eta {
-        EtaSource::Network { nicil: cfg, mu } => {
+        EtaSource::Network {
+            nicil: cfg,
+            mu,
+            table,
+        } => {
             let net = m.network.get_or_insert_with(NetworkState::default);
             if net.nicil.is_none() {
                 let obj = nicil::Nicil::new((**cfg).clone()).map_err(|e| {
@@ -63,6 +68,7 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> 
             if net.states.len() != n {
                 net.states = (0..n).map(|_| obj.new_state()).collect();
             }
+            let table = table.as_ref().map(|t| t.get(&obj)).transpose()?;
             let mu = mu.unwrap_or_else(nicil::constants::mu_cold);
             let u = ni.units;
             let (ud, ub, ue) = (u.density(), u.b(), u.eta());
@@ -77,8 +83,12 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> 
                     let rc = rho[i] * ud;
                     let t = temperature(pressure[i] / rho[i], &u, mu);
                     let bg = norm2(b[i]).sqrt() * ub;
-                    obj.update(rc, t, bg, st)
-                        .map(|o| Some([o.eta.ohm / ue, o.eta.hall / ue, o.eta.ambi / ue]))
+                    // Table mode inside the table; the exact solve, warm, outside it.
+                    let eta = match table {
+                        Some(tb) if tb.covers(rc, t) => tb.eta(rc, t, bg),
+                        _ => obj.update(rc, t, bg, st).map(|o| o.eta),
+                    };
+                    eta.map(|e| Some([e.ohm / ue, e.hall / ue, e.ambi / ue]))
                         .map_err(|e| {
                             invalid(
                                 &format!(
