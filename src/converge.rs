@@ -55,6 +55,10 @@ pub struct ConvergeArgs {
     /// Worker threads (default: rayon's choice).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Instead: nicil's error against cost (NRtol, polishing, warm/cold, table resolution) to
+    /// `data/nicil_error_cost.csv` and `data/figures/nicil_table_error_cost.svg`.
+    #[arg(long)]
+    pub nicil: bool,
 }
 
 /// `name` or `name@R` → (integrator, max_ratio).
@@ -139,6 +143,12 @@ fn run_one(nx: usize, eta: f64, integrator: &str, t_end: f64) -> anyhow::Result<
 }
 
 pub fn run(args: ConvergeArgs) -> anyhow::Result<()> {
+    if args.nicil {
+        return crate::nicil_converge::run(
+            std::path::Path::new("data/nicil_error_cost.csv"),
+            std::path::Path::new("data/figures/nicil_table_error_cost.svg"),
+        );
+    }
     figure::is_svg(&args.figure)?;
     if args.ratios.iter().any(|r| !(*r >= 1.0 && r.is_finite())) {
         bail!("--ratios {:?}: every ratio must be ≥ 1", args.ratios);

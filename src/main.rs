@@ -10,6 +10,7 @@ mod config_cmd;
 mod converge;
 mod figure;
 mod laws;
+mod nicil_converge;
 mod plot;
 mod point;
 mod render;
