@@ -854,12 +854,12 @@ impl Table {
     #[inline]
     fn locate(&self, rho: f64, t: f64) -> Option<(usize, f64, f64)> {
         let nd = &self.nodes;
-        let u = (rho.log10() - nd.log_rho0) / nd.d_log_rho;
+        let u = (ln_approx(rho) * std::f64::consts::LOG10_E - nd.log_rho0) / nd.d_log_rho;
         let last = (nd.n_rho - 1) as f64;
         if !(u >= 0.0 && u <= last) {
             return None;
         }
-        let i = (u.floor() as usize).min(nd.n_rho - 2);
+        let i = (u as usize).min(nd.n_rho - 2); // u ≥ 0: truncation is floor
         let wr = u - i as f64;
         let br = &nd.t_breaks;
         if !(t >= br[0] && t <= br[br.len() - 1]) {
@@ -871,8 +871,9 @@ impl Table {
             .min(nd.t_cells.len() - 1);
         let (a, b) = (self.log_breaks[s], self.log_breaks[s + 1]);
         let cells = nd.t_cells[s];
-        let v = ((t.log10() - a) / (b - a) * cells as f64).clamp(0.0, cells as f64);
-        let k = (v.floor() as usize).min(cells - 1);
+        let v = ((ln_approx(t) * std::f64::consts::LOG10_E - a) / (b - a) * cells as f64)
+            .clamp(0.0, cells as f64);
+        let k = (v as usize).min(cells - 1); // v ≥ 0
         let n_cells_t = self.seg_cell[nd.t_cells.len()];
         Some((i * n_cells_t + self.seg_cell[s] + k, wr, v - k as f64))
     }
@@ -935,23 +936,29 @@ impl Table {
         let (fa, fb) = rest.split_at_mut(m);
         // ln σ_j, ln g_j: the cubic in v on each ρ row, blended linearly.
         let (r0, r1) = (1.0 - wr, wr);
-        for ((c, s), g) in coef.iter().zip(ls.iter_mut()).zip(lg.iter_mut()) {
+        let (ls, lg, fa, fb) = (&mut ls[..m], &mut lg[..m], &mut fa[..m], &mut fb[..m]);
+        let sg = &sg[..m];
+        for i in 0..m {
+            let c = &coef[i];
             let f = |o: usize| {
                 let c = |r: usize| c[o + r] as f64;
                 let lo = c(0) + v * (c(1) + v * (c(2) + v * c(3)));
                 let hi = c(4) + v * (c(5) + v * (c(6) + v * c(7)));
                 r0 * lo + r1 * hi
             };
-            *s = f(0);
-            *g = f(8);
+            ls[i] = f(0);
+            lg[i] = f(8);
         }
         let terms = self.nicil.terms;
-        let ln_b = if b > 0.0 { b.ln() } else { 0.0 };
-        for (s, g) in ls.iter_mut().zip(lg.iter_mut()) {
-            *s = exp_approx(*s);
-            *g = exp_approx(*g + ln_b);
+        let ln_b = if b > 0.0 { ln_approx(b) } else { 0.0 };
+        for i in 0..m {
+            ls[i] = exp_approx(ls[i]);
+            lg[i] = exp_approx(lg[i] + ln_b);
         }
-        let so: f64 = ls.iter().sum();
+        let mut so = 0.0;
+        for &x in ls.iter() {
+            so += x;
+        }
         let mut eta = Eta::default();
         if so.is_nan() || so <= 0.0 {
             if let Some(out) = sig {
@@ -970,33 +977,23 @@ impl Table {
             return eta;
         }
         // P_j (into ls), s_j β_j (into lg), P_j/β_j and P_j β_j.
-        for (((p, beta), (a, bb)), &s) in ls
-            .iter_mut()
-            .zip(lg.iter_mut())
-            .zip(fa.iter_mut().zip(fb.iter_mut()))
-            .zip(sg)
-        {
-            let w = 1.0 / (1.0 + *beta * *beta);
-            *p *= w;
-            *a = *p / *beta;
-            *bb = *p * *beta;
-            *beta *= s;
+        for i in 0..m {
+            let beta = lg[i];
+            let p = ls[i] / (1.0 + beta * beta);
+            ls[i] = p;
+            fa[i] = p / beta;
+            fb[i] = p * beta;
+            lg[i] = beta * sg[i];
         }
         let (mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) =
             (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for ((((&p, &u), &a), &bb), &s) in ls
-            .iter()
-            .zip(lg.iter())
-            .zip(fa.iter())
-            .zip(fb.iter())
-            .zip(sg)
-        {
-            sp += p;
-            ha += s * a;
-            ha_abs += a;
-            hb += s * bb;
-            hb_abs += bb;
-            um += p * u;
+        for i in 0..m {
+            sp += ls[i];
+            ha += sg[i] * fa[i];
+            ha_abs += fa[i];
+            hb += sg[i] * fb[i];
+            hb_abs += fb[i];
+            um += ls[i] * lg[i];
         }
         // κ = (Σ₊ + Σ₋)/|Σ₊ − Σ₋| of each form; σ_H = 0 below the rounding of its parts (exact path).
         let (ka, kb) = (ha_abs / ha.abs(), hb_abs / hb.abs());
@@ -1010,17 +1007,19 @@ impl Table {
         } else {
             0.0
         };
-        let r = sp.hypot(sh);
+        // r = hypot(σ_P, σ_H), scaled so that neither square can overflow or underflow.
+        let big = sp.max(sh.abs());
+        let r = big * ((sp / big).powi(2) + (sh / big).powi(2)).sqrt();
         if terms.hall && sh != 0.0 {
             eta.hall = C2_OVER_4PI * (sh / r) / r;
         }
         if terms.ambi {
             let mean = um / sp;
-            let spread: f64 = ls
-                .iter()
-                .zip(lg.iter())
-                .map(|(p, u)| p * (u - mean) * (u - mean))
-                .sum();
+            let mut spread = 0.0;
+            for i in 0..m {
+                let d = lg[i] - mean;
+                spread += ls[i] * d * d;
+            }
             // η_AD = (c²/4π) S/(σ_O(σ_P² + σ_H²)) with S = σ_P · spread.
             eta.ambi = C2_OVER_4PI * (sp / r) * (spread / so) / r;
         }
@@ -1156,6 +1155,30 @@ fn exp_approx(x: f64) -> f64 {
     p * f64::from_bits(bits.wrapping_add(1023) << 52)
 }
 
+/// ln x for the table's coordinates (std's `ln` is a libm call): x = 2^e m with m ∈ [√½, √2), ln m =
+/// 2 atanh(s), s = (m − 1)/(m + 1), |s| ≤ 0.172, by its series to s¹³ (remainder ≤ 2 s¹⁵/15 ≈ 4e-13
+/// absolute). Positive normal x; anything else goes to std.
+#[inline]
+fn ln_approx(x: f64) -> f64 {
+    if !(f64::MIN_POSITIVE..=f64::MAX).contains(&x) {
+        return x.ln();
+    }
+    let bits = x.to_bits();
+    let mut e = ((bits >> 52) & 0x7ff) as i64 - 1023;
+    let mut m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
+    if m > std::f64::consts::SQRT_2 {
+        m *= 0.5;
+        e += 1;
+    }
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let mut p = 1.0 / 13.0;
+    for c in [1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0] {
+        p = p * s2 + c;
+    }
+    e as f64 * std::f64::consts::LN_2 + 2.0 * s * p
+}
+
 fn check_inputs(rho: f64, t: f64, b: f64) -> Result<(), NicilError> {
     use crate::error::finite;
     let (rho, t, b) = (finite("rho", rho)?, finite("T", t)?, finite("B", b)?);
@@ -1176,4 +1199,31 @@ fn check_inputs(rho: f64, t: f64, b: f64) -> Result<(), NicilError> {
         return bad("B", b, "field strength must be ≥ 0 (pass |B|)");
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The table's own exp and ln against std over their ranges: exp to 1e-11 relative (series
+    /// remainder 7e-12 plus rounding), ln to 1e-12 absolute (remainder 4e-13 plus rounding).
+    #[test]
+    fn exp_and_ln_approximations_match_std() {
+        let (mut we, mut wl) = (0.0f64, 0.0f64);
+        let mut x = -700.0;
+        while x < 700.0 {
+            we = we.max((exp_approx(x) / x.exp() - 1.0).abs());
+            x += 0.0137;
+        }
+        let mut l = -300.0;
+        while l < 300.0 {
+            let v = 10f64.powf(l);
+            wl = wl.max((ln_approx(v) - v.ln()).abs());
+            l += 0.00731;
+        }
+        eprintln!("exp_approx worst relative {we:.2e} (bound 1e-11); ln_approx worst absolute {wl:.2e} (bound 1e-12)");
+        assert!(we < 1e-11 && wl < 1e-12);
+        assert_eq!(exp_approx(-1e9), exp_approx(-708.0));
+        assert!(ln_approx(0.0) == f64::NEG_INFINITY && ln_approx(-1.0).is_nan());
+    }
 }
