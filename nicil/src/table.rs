@@ -1125,8 +1125,8 @@ const MAX_CARRIERS: usize = 40;
 
 /// e^x for the table's sums, branch-free so that loops over it vectorise (std's `exp` is a libm call):
 /// x = k ln 2 + r with |r| ≤ ln2/2 (k by the 1.5·2⁵² rounding trick, its low bits then the exponent of
-/// 2^k), e^r by its Taylor series to r⁹, whose remainder ≤ (ln2/2)¹⁰/10! ≈ 7e-12 relative, well below
-/// the f32 coefficients' 3e-6. x is clamped to [−708, 709] (e^−708 ≈ 3e-308 stands for 0).
+/// 2^k), e^r by its Taylor series to r⁹, whose remainder ≤ (ln2/2)¹⁰ e^{ln2/2}/10! ≈ 9.8e-12 relative,
+/// far below the f32 coefficients' 3e-6. x is clamped to [−708, 709] (e^−708 ≈ 3e-308 stands for 0).
 #[inline(always)]
 fn exp_approx(x: f64) -> f64 {
     const MAGIC: f64 = 6755399441055744.0; // 1.5 · 2⁵²
@@ -1206,7 +1206,7 @@ mod tests {
     use super::*;
 
     /// The table's own exp and ln against std over their ranges: exp to 1e-11 relative (series
-    /// remainder 7e-12 plus rounding), ln to 1e-12 absolute (remainder 4e-13 plus rounding).
+    /// remainder ≤ 9.8e-12 plus rounding), ln to 1e-12 absolute (remainder 4e-13 plus rounding).
     #[test]
     fn exp_and_ln_approximations_match_std() {
         let (mut we, mut wl) = (0.0f64, 0.0f64);
