@@ -1,15 +1,15 @@
-//! Tables of the network solution over (log ρ, log T): the built-in first guess of the solver and the
-//! table mode [`Table`].
+//! Tables over (log ρ, log T): the built-in first guess of the solver ([`TableData`]) and table
+//! mode ([`Table`]).
 //!
-//! The cosmic-ray network's unknowns (grain charge states and ions, NICIL's `nden`) depend on (ρ, T)
-//! only — not on B — and ζ, where it varies (`zeta_of_rho`), is itself a function of (ρ, T). A table of
-//! ln x over a regular grid in (log₁₀ ρ, log₁₀ T), bilinearly interpolated, therefore gives the
-//! species at any (ρ, T, B); the conductivities and η are then computed exactly from them (with the
-//! thermal ionisation re-solved), so η is exact for the interpolated densities and its error is the
-//! interpolation error of the densities.
+//! Everything but B is a function of (ρ, T): the network unknowns (grain charge states and ions,
+//! NICIL's `nden`), the thermal ionisation, ζ where it varies (`zeta_of_rho`), and the collision
+//! frequencies. [`TableData`] holds ln x of the network unknowns on a regular grid, bilinearly
+//! interpolated: the solver's first guess, which Newton then polishes. [`Table`] holds, per charged
+//! carrier, ln σ_j and ln(σ_j/h_j) = ln(β_j/B), so that a call is an interpolation and the sums of the
+//! Hall-parameter terms at this B (Wardle & Ng 1999; Wurster 2016, eqs. 17–27), with no solve.
 //!
-//! The nodes are solved by continuation: at each ρ node the T nodes are solved in ascending order, each
-//! warm-started from the one below (and from NICIL's fallback guesses where that fails).
+//! The nodes of both are solved by continuation: at each ρ node the T nodes are solved in ascending
+//! order, each warm-started from the one below.
 use crate::constants::ion;
 use crate::error::NicilError;
 use crate::solve::Workspace;
