@@ -56,7 +56,7 @@ pub struct ConvergeArgs {
     #[arg(long)]
     pub threads: Option<usize>,
     /// Instead: nicil's error against cost (NRtol, polishing, warm/cold, table resolution) to
-    /// `data/nicil_error_cost.csv` and `data/figures/nicil_table_error_cost.svg`.
+    /// `data/nicil_error_cost.csv` and `data/figures/nicil_table_error_cost.svg` (and `.png`).
     #[arg(long)]
     pub nicil: bool,
 }

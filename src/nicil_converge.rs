@@ -210,9 +210,12 @@ pub fn run(out: &Path, fig: &Path) -> anyhow::Result<()> {
         line(&mut csv, p, fields, w, m)?;
     }
     println!("csv {}", out.display());
-    figure::save(fig, (900, 600), &Figure { points: &points })
-        .with_context(|| format!("writing {}", fig.display()))?;
-    println!("figure {}", fig.display());
+    // The figure as given, and as PNG beside it.
+    for path in [fig.to_path_buf(), fig.with_extension("png")] {
+        figure::save(&path, (900, 600), &Figure { points: &points })
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("figure {}", path.display());
+    }
     Ok(())
 }
 
