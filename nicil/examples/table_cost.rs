@@ -47,14 +47,25 @@ fn main() {
         for (p, s) in points.iter().zip(states.iter_mut()) {
             acc += match mode.as_str() {
                 "table" => black_box(table.eta(black_box(p.0), p.1, p.2)).unwrap().ohm,
-                "warm" => black_box(nicil.update(black_box(p.0), p.1, p.2, s)).unwrap().eta.ohm,
+                "warm" => {
+                    black_box(nicil.update(black_box(p.0), p.1, p.2, s))
+                        .unwrap()
+                        .eta
+                        .ohm
+                }
                 "cold" => {
                     cold.reset();
-                    black_box(nicil.update(black_box(p.0), p.1, p.2, &mut cold)).unwrap().eta.ohm
+                    black_box(nicil.update(black_box(p.0), p.1, p.2, &mut cold))
+                        .unwrap()
+                        .eta
+                        .ohm
                 }
                 _ => 0.0,
             };
         }
     }
-    println!("{mode} {acc:e} table memory {:.1} MB", table.memory_bytes() as f64 / 1e6);
+    println!(
+        "{mode} {acc:e} table memory {:.1} MB",
+        table.memory_bytes() as f64 / 1e6
+    );
 }
