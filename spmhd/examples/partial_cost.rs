@@ -7,6 +7,13 @@
 //! `scene`: `evrard` (self-gravity, adiabatic; default) or `network` (an isothermal MHD slab with
 //! nicil's network η per particle); `fractions` e.g. `1,0.01` (default 1,0.1,0.01,0.001). Prints, per active fraction, the wall time per evaluation
 //! and per active particle. Timings on a shared machine are noisy: compare rows of one run.
+//!
+//!     cargo run --release -p spmhd --example partial_cost -- scene FILE.toml
+//!
+//! runs a scene file to its end (the threads from `RAYON_NUM_THREADS`) and prints the wall time of
+//! each evaluation stage and of the block integrator's own work (`evaluate::stage_times`), in
+//! seconds and µs per particle-step; "rest" is the run's CPU time not in a stage (logging,
+//! diagnostics, dumps, and any second thread's time).
 use spmhd::evaluate::evaluate;
 use spmhd::scene::Scene;
 use spmhd::simulation::Simulation;
@@ -60,8 +67,45 @@ timesteps = "block"
     Scene::from_toml(&text).expect("scene")
 }
 
+/// Run a scene file to its end and print the per-stage split.
+fn run_scene(path: &str) {
+    let text = std::fs::read_to_string(path).expect("scene file");
+    let mut sim = Simulation::new(Scene::from_toml(&text).expect("scene")).expect("simulation");
+    let cpu0 = spmhd::diagnostics::collapse::process_cpu_seconds().unwrap_or(0.0);
+    let t0 = Instant::now();
+    let summary = sim.run(|_, _| {}).expect("run");
+    let wall = t0.elapsed().as_secs_f64();
+    let cpu = spmhd::diagnostics::collapse::process_cpu_seconds().unwrap_or(0.0) - cpu0;
+    for l in summary.lines.iter().filter(|l| l.starts_with("result")) {
+        println!("{l}");
+    }
+    let ps = sim.particle_steps.max(1) as f64;
+    println!(
+        "# {} particles, {} particle-steps, rayon threads {}, wall {wall:.2} s, cpu {cpu:.2} s",
+        sim.particles.len(),
+        sim.particle_steps,
+        rayon::current_num_threads()
+    );
+    println!("stage,wall_s,us_per_particle_step");
+    let mut sum = 0.0;
+    for (name, s) in spmhd::evaluate::stage_times::seconds() {
+        sum += s;
+        println!("{name},{s:.3},{:.3}", s * 1e6 / ps);
+    }
+    println!(
+        "rest_of_wall,{:.3},{:.3}",
+        wall - sum,
+        (wall - sum) * 1e6 / ps
+    );
+    println!("cpu_total,{cpu:.3},{:.3}", cpu * 1e6 / ps);
+}
+
 fn main() {
     let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("scene") {
+        run_scene(args.get(2).expect("scene FILE.toml"));
+        return;
+    }
     let np: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(20_000);
     let repeats: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(5);
     let kind = args.get(3).map(String::as_str).unwrap_or("evrard");

@@ -15,6 +15,46 @@ use crate::timestep::Timesteps;
 use crate::with_kernel;
 use std::sync::Arc;
 
+/// Wall time spent in each stage of [`evaluate`] and in the block integrator's per-substep work,
+/// summed over the process (one `Instant` pair per stage per evaluation: tens of ns against
+/// milliseconds). Read by `examples/partial_cost.rs scene …` for the per-stage split.
+pub mod stage_times {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::time::Instant;
+
+    /// The stages, in the order they run.
+    pub const NAMES: [&str; 10] = [
+        "density_h",
+        "zeta",
+        "recover_b_gradients",
+        "eos",
+        "eta",
+        "alpha_loc",
+        "gravity",
+        "force",
+        "block_substep",
+        "block_bins",
+    ];
+    static NS: [AtomicU64; 10] = [const { AtomicU64::new(0) }; 10];
+
+    /// Add the time since `t0` to stage `k` (an index into [`NAMES`]) and return now.
+    #[inline]
+    pub fn lap(k: usize, t0: Instant) -> Instant {
+        let now = Instant::now();
+        NS[k].fetch_add((now - t0).as_nanos() as u64, Ordering::Relaxed);
+        now
+    }
+
+    /// Seconds per stage so far.
+    pub fn seconds() -> Vec<(&'static str, f64)> {
+        NAMES
+            .iter()
+            .zip(NS.iter())
+            .map(|(n, t)| (*n, t.load(Ordering::Relaxed) as f64 * 1e-9))
+            .collect()
+    }
+}
+
 /// What one `derivs` call leaves besides the rates stored in the particles.
 #[derive(Clone, Debug)]
 pub struct DerivInfo {
@@ -82,7 +122,9 @@ fn stages(
         } => Some((alpha_min, alpha_max)),
         _ => None,
     };
+    use stage_times::lap;
     with_kernel!(physics.kernel, K, {
+        let t = std::time::Instant::now();
         let (gather, density) = match physics.neighbours {
             NeighbourSearchKind::CellList => {
                 density_h::<K, CellList>(p, domain, hfact, physics.tol_h)?
@@ -91,26 +133,34 @@ fn stages(
                 density_h::<K, TreeSearch>(p, domain, hfact, physics.tol_h)?
             }
         };
+        let t = lap(0, t);
         if physics.gravity.is_some() {
             let soft = crate::gravity::Softening::for_kind(physics.kernel);
             crate::gravity::stage::update_zeta(p, &gather, domain, &soft);
         }
+        let t = lap(1, t);
         recover_b(p);
         let list = Arc::new(gradients::<K>(p, &gather, domain, cd.is_some()));
+        let t = lap(2, t);
         // Boundary particles were active in this (the first) density call only (spec §9.1(b)).
         p.boundary_frozen = true;
         equation_of_state(p, &physics.eos)?;
+        let t = lap(3, t);
         if let Some(ni) = physics.mhd.as_ref().and_then(|m| m.nonideal.as_ref()) {
             let needed = (!p.inactive.is_empty()).then(|| read_by_force(p, &list));
             crate::nonideal::update_eta(p, ni, needed.as_deref())?;
         }
+        let t = lap(4, t);
         if let Some((amin, amax)) = cd {
             update_alpha_loc(p, amin, amax);
         }
+        let t = lap(5, t);
         if let Some(g) = &physics.gravity {
             crate::gravity::stage::update_gravity(p, g.params(physics.kernel), domain)?;
         }
+        let t = lap(6, t);
         let dt = force::<K>(p, &list, domain, physics, ts);
+        lap(7, t);
         if physics
             .mhd
             .as_ref()

@@ -173,6 +173,8 @@ impl BlockIntegrator {
         physics: &Physics,
         ts: &TimestepParams,
     ) -> Result<BlockStepInfo> {
+        use crate::evaluate::stage_times::lap;
+        let clock = std::time::Instant::now();
         let n = p.len();
         if p.dt_own.len() != n {
             p.dt_own = vec![f64::INFINITY; n];
@@ -227,7 +229,9 @@ impl BlockIntegrator {
                 }
             }
         }
+        lap(8, clock);
         let info = evaluate(p, &set, domain, physics, ts)?;
+        let clock = std::time::Instant::now();
         // 5. new bins of the active particles
         let own: Vec<f64> = self.active.iter().map(|&a| p.dt_own[a]).collect();
         let list = &info.list;
@@ -258,6 +262,7 @@ impl BlockIntegrator {
         self.steps.end_step(&mut self.t_mid);
         crate::sph::density::recover_b(p);
         let bins = self.steps.bins();
+        lap(9, clock);
         Ok(BlockStepInfo {
             dt,
             limits: info.dt,

@@ -645,16 +645,29 @@ impl crate::neighbours::NeighbourSearch for TreeSearch {
         self.reach
     }
     fn for_each_within<F: FnMut(usize, Vec3, f64)>(&self, p: Vec3, radius: f64, mut f: F) {
-        let mut stack = Vec::with_capacity(64);
+        // One walk stack per thread, kept between queries (a query is ~1 µs; an allocation
+        // per query was a measurable part of it).
+        thread_local! {
+            static STACK: std::cell::RefCell<Vec<u32>> = const { std::cell::RefCell::new(Vec::new()) };
+        }
         let p = self.tree.domain.wrap(p);
         let order = &self.tree.order;
-        self.tree.visit(
-            p,
-            |_| radius,
-            |_| radius * radius,
-            &mut stack,
-            |j, dx, r2| f(order[j] as usize, dx, r2),
-        );
+        STACK.with(|s| {
+            // A nested query (from inside `f`) would find the stack borrowed: give it its own.
+            let mut own = Vec::new();
+            let mut guard = s.try_borrow_mut();
+            let stack = match guard.as_mut() {
+                Ok(v) => &mut **v,
+                Err(_) => &mut own,
+            };
+            self.tree.visit(
+                p,
+                |_| radius,
+                |_| radius * radius,
+                stack,
+                |j, dx, r2| f(order[j] as usize, dx, r2),
+            );
+        });
     }
 }
 

@@ -27,6 +27,11 @@ use rayon::prelude::*;
 /// Maximum Newton iterations before the density loop gives up (Phantom: 100, spec §2).
 pub const MAX_ITER: usize = 100;
 
+/// Candidate radius of the h–ρ iteration over R h. The converged h of an active particle is
+/// within a few per cent of its predicted start (the drift's h(1 + dt ∇·v/3)); 1.2 (the Newton
+/// clamp) fetched 1.2³ = 1.73 times the neighbours and summed over all of them every iteration.
+const RBUF: f64 = 1.05;
+
 /// Summary of one density evaluation.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct DensityStats {
@@ -232,12 +237,14 @@ fn iterate_h<K: Kernel, S: NeighbourSearch>(
     let xa = x[a];
     let ma = m[a];
     let mut h = h0;
-    // Candidates within a buffer radius 1.2 R h (Newton steps are clamped to ±20 %).
+    // Candidates within a buffer radius RBUF · R h, searched again if h outgrows it. The sums
+    // read only the candidates within R h, in the search's fixed order, so the buffer decides the
+    // cost, never the result.
     let mut rbuf = 0.0;
     let mut change = f64::INFINITY;
     for it in 1..=MAX_ITER {
         if K::RADIUS * h > rbuf {
-            rbuf = 1.2 * K::RADIUS * h;
+            rbuf = RBUF * K::RADIUS * h;
             if rbuf > cl.reach() {
                 if K::RADIUS * h > cl.reach() {
                     return HOutcome::NeedReach(rbuf);
