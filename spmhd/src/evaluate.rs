@@ -97,7 +97,9 @@ pub fn evaluate(
     if active.is_all() {
         p.inactive.clear();
     } else {
-        p.inactive = vec![true; p.len()];
+        // Refilled in place: the buffer keeps its capacity between substeps.
+        p.inactive.clear();
+        p.inactive.resize(p.len(), true);
         for a in active.iter() {
             p.inactive[a] = false;
         }

@@ -492,8 +492,12 @@ impl Tree {
 
     /// Call `f(tree_position, dx, r²)` for every particle within `radius(h_node_max)` of p, where the
     /// pruning radius of a node is `reach(node.hmax)` and the pair test is `r² < pair2(h_b)`.
+    /// `WRAP = false` skips the minimum image: exact when the query ball lies inside the box on
+    /// every periodic axis (no image of any particle is then within reach, and a separation
+    /// shorter than half a side is the one `nearest` returns unchanged), so the found set, its
+    /// order and every dx are the same bits either way.
     #[inline]
-    fn visit(
+    fn visit<const WRAP: bool>(
         &self,
         p: Vec3,
         reach: impl Fn(f64) -> f64,
@@ -506,12 +510,18 @@ impl Tree {
         while let Some(k) = stack.pop() {
             let nd = &self.nodes[k as usize];
             let r = reach(nd.hmax);
-            if self.box_distance2(p, nd) >= r * r {
+            let d2 = if WRAP {
+                self.box_distance2(p, nd)
+            } else {
+                direct_box_distance2(p, nd)
+            };
+            if d2 >= r * r {
                 continue;
             }
             if nd.is_leaf() {
                 for j in nd.start as usize..nd.end as usize {
-                    let dx = self.domain.nearest(crate::vec3::sub(p, self.x[j]));
+                    let d = crate::vec3::sub(p, self.x[j]);
+                    let dx = if WRAP { self.domain.nearest(d) } else { d };
                     let r2 = crate::vec3::norm2(dx);
                     if r2 < pair2(self.h[j]) {
                         f(j, dx, r2);
@@ -575,14 +585,14 @@ impl Tree {
                     let before = idx.len();
                     let rha = radius * ha;
                     match search {
-                        Search::Gather => self.visit(
+                        Search::Gather => self.visit::<true>(
                             p,
                             |_| rha,
                             |_| rha * rha,
                             &mut stack,
                             |j, _, _| idx.push(self.order[j]),
                         ),
-                        Search::GatherScatter => self.visit(
+                        Search::GatherScatter => self.visit::<true>(
                             p,
                             |hn| radius * hn.max(ha),
                             |hb| {
@@ -610,6 +620,18 @@ impl Tree {
         }
         Ok(NeighbourLists { offsets, indices })
     }
+}
+
+/// Squared distance from p to the node's box without images (see `Tree::visit`).
+#[inline(always)]
+fn direct_box_distance2(p: Vec3, node: &Node) -> f64 {
+    let (c, hw) = (node.centre(), node.half());
+    let mut s = 0.0;
+    for k in 0..3 {
+        let e = ((p[k] - c[k]).abs() - hw[k]).max(0.0);
+        s += e * e;
+    }
+    s
 }
 
 /// The kd-tree as a fixed-radius [`crate::neighbours::NeighbourSearch`] (`[physics] neighbours =
@@ -650,8 +672,11 @@ impl crate::neighbours::NeighbourSearch for TreeSearch {
         thread_local! {
             static STACK: std::cell::RefCell<Vec<u32>> = const { std::cell::RefCell::new(Vec::new()) };
         }
-        let p = self.tree.domain.wrap(p);
+        let dom = &self.tree.domain;
+        let p = dom.wrap(p);
         let order = &self.tree.order;
+        let inside = (0..3)
+            .all(|d| !dom.periodic[d] || (p[d] - radius >= dom.lo[d] && p[d] + radius < dom.hi[d]));
         STACK.with(|s| {
             // A nested query (from inside `f`) would find the stack borrowed: give it its own.
             let mut own = Vec::new();
@@ -660,13 +685,14 @@ impl crate::neighbours::NeighbourSearch for TreeSearch {
                 Ok(v) => &mut **v,
                 Err(_) => &mut own,
             };
-            self.tree.visit(
-                p,
-                |_| radius,
-                |_| radius * radius,
-                stack,
-                |j, dx, r2| f(order[j] as usize, dx, r2),
-            );
+            let g = |j: usize, dx, r2| f(order[j] as usize, dx, r2);
+            if inside {
+                self.tree
+                    .visit::<false>(p, |_| radius, |_| radius * radius, stack, g);
+            } else {
+                self.tree
+                    .visit::<true>(p, |_| radius, |_| radius * radius, stack, g);
+            }
         });
     }
 }
