@@ -108,9 +108,9 @@ impl Scene {
 
     /// `[run] timesteps = "block"` needs dt_max (the bins lie below it), with t_end and the dump
     /// interval whole multiples of it (both fall on interval ends), and refuses what the block
-    /// leapfrog does not do: dt_fixed, the velocity iteration (tol_v; Phantom has none with
-    /// individual steps) and operator-split diffusion (`integrator` = "sts" | "rkl2": its
-    /// sub-cycle spans one global step and is not checked inside bins).
+    /// leapfrog does not do: dt_fixed and the velocity iteration (tol_v; Phantom has none with
+    /// individual steps). Split diffusion (`integrator` = "sts" | "rkl2") is advanced at each
+    /// interval start over dt_max (`integrate::block`).
     fn validate_block(&self) -> Result<()> {
         let r = &self.run;
         if r.timesteps != Timestepping::Block {
@@ -162,15 +162,6 @@ impl Scene {
         }
         if let Some(d) = r.dtmax_dratio.filter(|&d| !(d > 1.0 && d.is_finite())) {
             return Err(invalid("run.dtmax_dratio", d, "must be > 1"));
-        }
-        if let Some(ni) = self.physics.mhd.as_ref().and_then(|m| m.nonideal.as_ref()) {
-            if ni.split() {
-                return Err(invalid(
-                    "physics.mhd.nonideal.integrator",
-                    format!("{:?} with run.timesteps = \"block\"", ni.integrator),
-                    "super-timestepping (sts, rkl2) is not supported inside block timesteps: use integrator = \"explicit\" (dt_O, dt_H, dt_A then set each particle's bin) or run.timesteps = \"global\"",
-                ));
-            }
         }
         Ok(())
     }

@@ -398,7 +398,7 @@ impl Simulation {
             return self.record(
                 dt,
                 limit,
-                (0, info.density_iterations, 0),
+                (0, info.density_iterations, info.diffusion_evaluations),
                 (info.active, info.bin_min, info.bin_max),
             );
         }

@@ -157,14 +157,7 @@ resistivity = {{ type = "none" }}
         Scene::from_toml(&text).unwrap_err().to_string()
     };
     let ni = "[physics.mhd.nonideal]\neta = { type = \"semi_constant\", C_OR = 0.05 }";
-    for integ in ["sts", "rkl2"] {
-        let e = bad(
-            "t_end = 1.0\ndt_max = 0.1\ntimesteps = \"block\"",
-            &format!("{ni}\nintegrator = \"{integ}\""),
-        );
-        println!("{integ}: {e}");
-        assert!(e.contains("integrator") && e.contains("timesteps"), "{e}");
-    }
+    // STS and RKL2 are accepted with block steps (issue 11; tests/block_sts.rs runs them).
     let e = bad("t_end = 1.0\ntimesteps = \"block\"", "");
     assert!(e.contains("dt_max"), "{e}");
     let e = bad(

@@ -15,8 +15,26 @@
 //!    then y = y_mid + (t' − t_mid) ẏ for them (inactive ones already hold y* = that);
 //! 7. close the substep (wake neighbours, update n_max, open the next interval).
 //!
-//! No velocity iteration (Phantom has none with individual steps); operator-split diffusion
-//! (STS/RKL2) is refused with block steps by `Scene::validate` (its sub-cycle spans one global step).
+//! No velocity iteration (Phantom has none with individual steps).
+//!
+//! ## Split diffusion (`integrator` = "sts" | "rkl2") with bins
+//! The Ohmic + ambipolar operator L is left out of the force loop and of the bins (which take
+//! min(dt_C, dt_f, dt_ψ, dt_H): Hall stays explicit in them) and is advanced at the start of each
+//! dt_max interval Δ, where every particle is synchronised: after step 1 (each particle's first
+//! half kick, y → y_mid) and before the drift, B/ρ and u of all particles go through
+//! exp(Δ L) by AAG96 or RKL2 super-steps under the cap ([`super::split::diffuse_cached`]), at x(t)
+//! with the neighbour list and dt_diff = min(dt_O, dt_A) of the interval end's evaluation of all
+//! particles. Because y_mid itself is diffused, the saved y_mid of step 3, every predicted y* of
+//! the interval and the final kicks carry the diffused B and u; every rate is evaluated from
+//! post-diffusion values. For a particle in bin 0 this is the global step K½ D(dt) drift K½
+//! (`leapfrog`) exactly; with deeper bins the interval reads K½(dt_a) D(Δ) [substeps], a splitting
+//! symmetric about the interval's middle only for bin 0, so the order in Δ is 2 for bin-0
+//! particles and at least 1 for deeper ones (their half kick before D is ½ dt_a ≤ Δ/4; the
+//! splitting error is O(dt_a Δ ‖L‖)). Cost: ⌈Δ/(cap dt_diff)⌉ super-steps of s ≈ √(Δ/dt_diff)
+//! evaluations of L over all particles per interval, in place of the Δ/dt_diff force
+//! evaluations of the particles in bins set by dt_O, dt_A. A dump (always at an interval start)
+//! holds the state before the next interval's diffusion and the split cache, so a restart
+//! diffuses the same values with the same list: it is bitwise.
 //! With `dtmax_dratio`, dt_max changes at interval ends by Phantom's rule (`bins::DynamicDtMax`),
 //! never above the scene's dt_max.
 use crate::config::{Physics, TimestepParams, Viscosity};
@@ -51,6 +69,8 @@ pub struct BlockStepInfo {
     pub bin_min: u8,
     pub bin_max: u8,
     pub density_iterations: usize,
+    /// Evaluations of the split diffusion operator (nonzero only at interval starts with STS/RKL2).
+    pub diffusion_evaluations: usize,
 }
 
 fn bin_err(e: BinError) -> crate::SpmhdError {
@@ -181,6 +201,8 @@ impl BlockIntegrator {
         // 1. back to the mid-step values
         let tm = &self.t_mid;
         shift(p, 0..n, |i| tm[i] - t);
+        // 1b. split diffusion of y_mid over the interval (module docs)
+        let diffusion_evaluations = self.diffuse_interval(p, domain, physics)?;
         // 2. drift with v_mid
         let dt = self.steps.begin_step();
         for i in 0..n {
@@ -265,6 +287,22 @@ impl BlockIntegrator {
             bin_min: bins.iter().copied().min().unwrap_or(0),
             bin_max: bins.iter().copied().max().unwrap_or(0),
             density_iterations: info.density.max_iterations,
+            diffusion_evaluations,
         })
+    }
+
+    /// The split Ohmic + ambipolar update over the whole interval dt_max, at an interval start
+    /// only (module docs, "Split diffusion"); the number of evaluations of L (0 elsewhere and
+    /// without STS/RKL2).
+    fn diffuse_interval(
+        &self,
+        p: &mut Particles,
+        domain: &Domain,
+        physics: &Physics,
+    ) -> Result<usize> {
+        if !self.at_interval_start() {
+            return Ok(0);
+        }
+        super::split::diffuse_cached(p, domain, physics, self.steps.dt_max())
     }
 }

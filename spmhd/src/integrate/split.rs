@@ -1,7 +1,10 @@
 //! The split Ohmic + ambipolar step: the non-ideal operator ([`SplitDiffusion`]) advanced over dt
-//! by AAG96 STS or RKL2 ([`super::sts`]) in equal super-steps under the cap in effect.
+//! by AAG96 STS or RKL2 ([`super::sts`]) in equal super-steps under the cap in effect. The global
+//! leapfrog calls it once a step (`leapfrog`), the block leapfrog once a dt_max interval, at its
+//! start (`block`, [`diffuse_cached`]).
 use super::sts::{self, Diffusion};
 use crate::config::nonideal::{Integrator, NonIdeal};
+use crate::config::Physics;
 use crate::error::{invalid, Result};
 use crate::kernel::Kernel;
 use crate::neighbours::{Domain, NeighbourList};
@@ -75,6 +78,40 @@ pub fn diffuse<K: Kernel>(
         t.u.copy_from_slice(&y[3 * n..]);
     }
     Ok(evals)
+}
+
+/// [`diffuse`] over dt for a scene whose non-ideal integrator is split (0 evaluations otherwise),
+/// with the neighbour list and dt_diff the last evaluation left in [`crate::state::SplitCache`];
+/// B is recovered from the new B/ρ. The block leapfrog calls it at each interval start, where
+/// that evaluation was of every particle.
+pub fn diffuse_cached(
+    p: &mut Particles,
+    domain: &Domain,
+    physics: &Physics,
+    dt: f64,
+) -> Result<usize> {
+    let Some(ni) = physics
+        .mhd
+        .as_ref()
+        .and_then(|m| m.nonideal.as_ref())
+        .filter(|ni| ni.split())
+    else {
+        return Ok(0);
+    };
+    let Some(cache) = p.mhd.as_ref().and_then(|m| m.split.clone()) else {
+        return Err(invalid(
+            "physics.mhd.nonideal.integrator",
+            ni.integrator.name(),
+            "split diffusion without a prior evaluation of the particles (no neighbour list)",
+        ));
+    };
+    let n = crate::with_kernel!(
+        physics.kernel,
+        K,
+        diffuse::<K>(p, &cache.list, domain, ni, dt, cache.dt_diff)?
+    );
+    crate::sph::density::recover_b(p);
+    Ok(n)
 }
 
 #[cfg(test)]
