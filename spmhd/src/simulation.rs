@@ -395,6 +395,7 @@ impl Simulation {
             let (dt, limit, info) = self.advance_block()?;
             self.step += 1;
             self.dt_next = info.limits;
+            self.particle_steps += info.reevaluated as u64;
             return self.record(
                 dt,
                 limit,

@@ -19,24 +19,27 @@
 //!
 //! ## Split diffusion (`integrator` = "sts" | "rkl2") with bins
 //! The Ohmic + ambipolar operator L is left out of the force loop and of the bins (which take
-//! min(dt_C, dt_f, dt_ψ, dt_H): Hall stays explicit in them) and is advanced at the start of each
-//! dt_max interval Δ, where every particle is synchronised: after step 1 (each particle's first
-//! half kick, y → y_mid) and before the drift, B/ρ and u of all particles go through
-//! exp(Δ L) by AAG96 or RKL2 super-steps under the cap ([`super::split::diffuse_cached`]), at x(t)
-//! with the neighbour list and dt_diff = min(dt_O, dt_A) of the interval end's evaluation of all
-//! particles. Because y_mid itself is diffused, the saved y_mid of step 3, every predicted y* of
-//! the interval and the final kicks carry the diffused B and u; every rate is evaluated from
-//! post-diffusion values. For a particle in bin 0 this is the global step K½ D(dt) drift K½
-//! (`leapfrog`) exactly; with deeper bins the interval reads K½(dt_a) D(Δ) [substeps], a splitting
-//! symmetric about the interval's middle only for bin 0, so the order in Δ is 2 for bin-0
-//! particles and at least 1 for deeper ones (their half kick before D is ½ dt_a ≤ Δ/4; the
-//! splitting error is O(dt_a Δ ‖L‖)). Cost: ⌈Δ/(cap dt_diff)⌉ super-steps of s ≈ √(Δ/dt_diff)
-//! evaluations of L over all particles per interval, in place of the Δ/dt_diff force
-//! evaluations of the particles in bins set by dt_O, dt_A. A dump (always at an interval start)
-//! holds the state before the next interval's diffusion and the split cache, so a restart
-//! diffuses the same values with the same list: it is bitwise.
-//! With `dtmax_dratio`, dt_max changes at interval ends by Phantom's rule (`bins::DynamicDtMax`),
-//! never above the scene's dt_max.
+//! min(dt_C, dt_f, dt_ψ, dt_H): Hall stays explicit in them). Every particle is synchronised at
+//! the ends of each dt_max interval Δ, and there the interval is Strang split,
+//! D(Δ/2) B(Δ) D(Δ/2), with B(Δ) the block leapfrog over the interval and D(τ) = exp(τ L) for
+//! B/ρ and u of all particles by AAG96 or RKL2 super-steps under the cap
+//! ([`super::split::diffuse_cached`]), at fixed x with the neighbour list and
+//! dt_diff = min(dt_O, dt_A) of the last evaluation of all particles:
+//! * closing an interval (after step 7): D(Δ/2) of the full-step values y, the state that is
+//!   sampled, dumped and ends a run;
+//! * opening one (before step 1): D(Δ/2) with the new Δ (dynamic dt_max), then one evaluation
+//!   of all particles, so that the first half kicks, every predicted y* and the saved y_mid of
+//!   the interval start from rates of the diffused B and u (a kick with the rates of the
+//!   undiffused state would leave an O(dt Δ ‖L‖) error per interval, first order). The bins set
+//!   at the interval end are kept.
+//!
+//! Order 2 in Δ for the splitting (Strang, with RKL2 itself second order; AAG96 first order in
+//! its super-step), whatever the bins, as the global leapfrog's K½ D(dt) drift K½. Cost per
+//! interval: one extra evaluation of all particles and two D(Δ/2), each
+//! ⌈Δ/(2 cap dt_diff)⌉ super-steps of s ≈ √(Δ/dt_diff) evaluations of L over all particles,
+//! in place of the Δ/dt_diff substeps of the particles that dt_O, dt_A would put in deep bins.
+//! A dump (always at an interval start) holds the state after the closing D(Δ/2) with the split
+//! cache, so a restart opens the next interval with the same values and list: it is bitwise.
 use crate::config::{Physics, TimestepParams, Viscosity};
 use crate::error::{invalid, Result};
 use crate::evaluate::evaluate;
@@ -69,8 +72,10 @@ pub struct BlockStepInfo {
     pub bin_min: u8,
     pub bin_max: u8,
     pub density_iterations: usize,
-    /// Evaluations of the split diffusion operator (nonzero only at interval starts with STS/RKL2).
+    /// Evaluations of the split diffusion operator (nonzero only at interval ends with STS/RKL2).
     pub diffusion_evaluations: usize,
+    /// Particles of the extra evaluation that opened an interval after its diffusion (0 or N).
+    pub reevaluated: usize,
 }
 
 fn bin_err(e: BinError) -> crate::SpmhdError {
@@ -197,12 +202,14 @@ impl BlockIntegrator {
         if p.dt_own.len() != n {
             p.dt_own = vec![f64::INFINITY; n];
         }
+        // 0. split diffusion opening the interval, and the re-evaluation (module docs)
+        let (mut diffusion_evaluations, reevaluated) =
+            self.open_interval(p, domain, physics, ts)?;
+        let interval = self.steps.dt_max();
         let t = self.steps.time();
         // 1. back to the mid-step values
         let tm = &self.t_mid;
         shift(p, 0..n, |i| tm[i] - t);
-        // 1b. split diffusion of y_mid over the interval (module docs)
-        let diffusion_evaluations = self.diffuse_interval(p, domain, physics)?;
         // 2. drift with v_mid
         let dt = self.steps.begin_step();
         for i in 0..n {
@@ -279,6 +286,7 @@ impl BlockIntegrator {
         // 7. close the substep
         self.steps.end_step(&mut self.t_mid);
         crate::sph::density::recover_b(p);
+        diffusion_evaluations += self.close_interval(p, domain, physics, interval)?;
         let bins = self.steps.bins();
         Ok(BlockStepInfo {
             dt,
@@ -288,21 +296,41 @@ impl BlockIntegrator {
             bin_max: bins.iter().copied().max().unwrap_or(0),
             density_iterations: info.density.max_iterations,
             diffusion_evaluations,
+            reevaluated,
         })
     }
 
-    /// The split Ohmic + ambipolar update over the whole interval dt_max, at an interval start
-    /// only (module docs, "Split diffusion"); the number of evaluations of L (0 elsewhere and
-    /// without STS/RKL2).
-    fn diffuse_interval(
+    /// At an interval start with split diffusion: D(dt_max/2) and an evaluation of all particles
+    /// (module docs). Returns the evaluations of L and the particles evaluated (0, 0 elsewhere).
+    fn open_interval(
         &self,
         p: &mut Particles,
         domain: &Domain,
         physics: &Physics,
+        ts: &TimestepParams,
+    ) -> Result<(usize, usize)> {
+        if !self.at_interval_start() {
+            return Ok((0, 0));
+        }
+        let evals = super::split::diffuse_cached(p, domain, physics, 0.5 * self.steps.dt_max())?;
+        if evals == 0 {
+            return Ok((0, 0)); // nothing split, or η = 0 everywhere: the rates stand
+        }
+        evaluate(p, &ActiveSet::all(p.len()), domain, physics, ts)?;
+        Ok((evals, p.len()))
+    }
+
+    /// After the substep that closed an interval of length `interval`: D(interval/2).
+    fn close_interval(
+        &self,
+        p: &mut Particles,
+        domain: &Domain,
+        physics: &Physics,
+        interval: f64,
     ) -> Result<usize> {
         if !self.at_interval_start() {
             return Ok(0);
         }
-        super::split::diffuse_cached(p, domain, physics, self.steps.dt_max())
+        super::split::diffuse_cached(p, domain, physics, 0.5 * interval)
     }
 }
