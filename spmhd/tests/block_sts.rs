@@ -289,11 +289,14 @@ fn large_eta_does_not_grow() {
 
 /// A dense clump in small bins: the n_x = 32 sine-decay slab, 12 rows thick (the rarefied
 /// x = ±½ needs the width) (B_z = A sin 2π(x + ½), A = 0.05,
-/// B_x = 0) compressed towards x = 0 by x → x − (a/2π) sin 2πx with a = 0.8 (ρ up to 5, h down by
+/// B_x = 0) compressed towards x_c = 0.2 by x → x − (a/2π) sin 2π(x − x_c) with a = 0.8 (ρ up to 5, h down by
 /// 5^{1/3}), B/ρ kept (flux frozen), isothermal c_s = 1, constant α = 1 viscosity, constant
-/// η_O = 0.02; optional converging flow v_x = −v0 sin 2πx (compression factor a); dt_max = 0.02 (the clump's Courant
+/// η_O = 0.02; optional converging flow v_x = −v0 sin 2π(x − x_c) (compression factor a); dt_max = 0.02 (the clump's Courant
 /// bin lies below the rest's), t_end = 0.16.
 /// (a = 0.8 above; the restart test uses a = 0.5 with v0 = 6, ρ_max 4 → 48 → 2.)
+/// The clump's centre: off the nodes of B_z, so that no mirror symmetry makes ∫B_z dV vanish.
+const XC: f64 = 0.2;
+
 fn clump(integrator: &str, a: f64, v0: f64, extra_run: &str) -> Simulation {
     let text = format!(
         r#"
@@ -322,10 +325,10 @@ timesteps = "block"
     let k = 2.0 * PI;
     let p = &mut sim.particles;
     for i in 0..p.len() {
-        let x = p.x[i][0];
-        p.x[i][0] = x - a / k * (k * x).sin();
+        let x = p.x[i][0] - XC;
+        p.x[i][0] = sim.domain.wrap([XC + x - a / k * (k * x).sin(), 0.0, 0.0])[0];
         p.h[i] *= (1.0 - a * (k * x).cos()).cbrt();
-        p.v[i][0] = -v0 * (k * p.x[i][0]).sin();
+        p.v[i][0] = -v0 * (k * (p.x[i][0] - XC)).sin();
     }
     re_evaluate(&mut sim);
     sim
@@ -343,8 +346,9 @@ fn flux_z(sim: &Simulation) -> (f64, f64) {
 
 /// Mixed bins with the diffusion at interval ends: the Ohmic operator's pair sum is antisymmetric
 /// and RKL2 advances all particles together, so ∫B_z dV changes at each interval end only by
-/// rounding; explicit block steps kick the two members of a pair over different steps and need
-/// not conserve it. Tolerance: worst |Δ∫B_z dV| over the interval ends ≤ 1e-12 Σ m|B_z/ρ| for RKL2.
+/// rounding; explicit block steps kick the two members of a pair over different steps and
+/// do not conserve it (measured: RKL2 9e-17, explicit 7.5e-4 of Σ m|B_z/ρ|). Tolerance: worst
+/// |Δ∫B_z dV| over the interval ends ≤ 1e-12 Σ m|B_z/ρ| for RKL2 (rounding of 4608 terms).
 #[test]
 fn mixed_bins_conserve_the_flux() {
     let mut res = Vec::new();
