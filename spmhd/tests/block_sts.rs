@@ -72,20 +72,16 @@ fn re_evaluate(sim: &mut Simulation) {
     }
 }
 
-/// The ambipolar wave-damping box of `examples/scenes/wavedamp.toml` at n_x = 16 with C_AD = 0.25
-/// (η_A = 0.25: dt_A ≈ 1/5 of the Courant step) to t = 0.3, with `integrator` and `run` lines.
+/// `examples/scenes/wavedamp_block.toml` (the wave-damping box at n_x = 16 with C_AD = 0.25:
+/// dt_A ≈ 1/5 of the Courant step, to t = 0.3) with `integrator` and `run` lines in place of its
+/// RKL2 and block ones.
 fn wave_box(integrator: &str, run: &str) -> Scene {
-    let text = include_str!("../../examples/scenes/wavedamp.toml")
-        .patch("nx = 32", "nx = 16")
-        .patch("C_AD = 0.01", "C_AD = 0.25")
+    let text = include_str!("../../examples/scenes/wavedamp_block.toml")
         .patch(
-            "integrator = \"explicit\"",
+            "integrator = \"rkl2\"",
             &format!("integrator = \"{integrator}\""),
         )
-        .patch(
-            "t_end = 0.5\ndt_fixed = 4e-3",
-            &format!("t_end = 0.3\n{run}"),
-        );
+        .patch("dt_max = 0.0375\ntimesteps = \"block\"", run);
     Scene::from_toml(&text).unwrap()
 }
 
