@@ -101,7 +101,7 @@ fn ambipolar_wave_with_block_rkl2() {
         let c = run_to_end(&mut sim);
         let l2 = err(&sim, "L2_Bz_rms_exact");
         println!(
-            "AD wave, {name}: {} substeps, {:.1} force evaluations of all, {} diffusion evaluations, \
+            "AD wave, {name}: {} substeps, {:.1} evaluations of all, {} diffusion evaluations, \
              bins {}..{}, L2_Bz_rms_exact = {l2:.4e}",
             c.steps, c.force_evals, c.diffusion_evals, c.bin_min, c.bin_max
         );
@@ -423,4 +423,42 @@ fn restarts_are_bitwise() {
         assert!(a.particles == r.particles, "{name}: particles differ");
         println!("{name} restart: {} particles identical", r.particles.len());
     }
+}
+
+/// The splitting's order in Δ = dt_max: on the wave box the leapfrog substep stays 0.009375 (the
+/// Courant bin) for Δ = 0.075, 0.0375, 0.01875, 0.009375 (bins 3, 2, 1, 0), so only the Strang
+/// interval changes. Successive differences of the final B_z (RMS over particles) must fall by
+/// ≥ 3× per halving (4 for second order, 2 for first, as the Lie split was).
+#[test]
+fn splitting_is_second_order_in_dt_max() {
+    let bz: Vec<Vec<f64>> = [0.075, 0.0375, 0.01875, 0.009375]
+        .iter()
+        .map(|dt| {
+            let mut sim = Simulation::new(wave_box(
+                "rkl2",
+                &format!("dt_max = {dt}\ntimesteps = \"block\""),
+            ))
+            .unwrap();
+            let c = run_to_end(&mut sim);
+            assert_eq!(c.steps, 32, "the substep must stay 0.3/32");
+            sim.particles
+                .mhd
+                .as_ref()
+                .unwrap()
+                .b
+                .iter()
+                .map(|b| b[2])
+                .collect()
+        })
+        .collect();
+    let rms = |a: &[f64], b: &[f64]| {
+        (a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum::<f64>() / a.len() as f64).sqrt()
+    };
+    let d: Vec<f64> = (0..3).map(|k| rms(&bz[k], &bz[k + 1])).collect();
+    let (r1, r2) = (d[0] / d[1], d[1] / d[2]);
+    println!(
+        "|B_z(Δ) − B_z(Δ/2)| RMS: {:.3e}, {:.3e}, {:.3e}; ratios {r1:.2}, {r2:.2} (tolerance ≥ 3)",
+        d[0], d[1], d[2]
+    );
+    assert!(r1 >= 3.0 && r2 >= 3.0);
 }
