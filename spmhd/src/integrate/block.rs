@@ -34,7 +34,10 @@
 //!   at the interval end are kept.
 //!
 //! Order 2 in Δ for the splitting (Strang, with RKL2 itself second order; AAG96 first order in
-//! its super-step), whatever the bins, as the global leapfrog's K½ D(dt) drift K½. Cost per
+//! its super-step), whatever the bins, as the global leapfrog's K½ D(dt) drift K½: at a fixed
+//! substep the difference between Δ and Δ/2 falls 3.75× and 3.86× per halving on the ambipolar
+//! wave (`tests/block_sts.rs`); a first version with D(Δ) after the first half kicks (a Lie
+//! split) had 6.5× the global RKL2 error there. Cost per
 //! interval: one extra evaluation of all particles and two D(Δ/2), each
 //! ⌈Δ/(2 cap dt_diff)⌉ super-steps of s ≈ √(Δ/dt_diff) evaluations of L over all particles,
 //! in place of the Δ/dt_diff substeps of the particles that dt_O, dt_A would put in deep bins.
