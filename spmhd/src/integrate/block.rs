@@ -15,7 +15,9 @@
 //!    then y = y_mid + (t' − t_mid) ẏ for them (inactive ones already hold y* = that);
 //! 7. close the substep (wake neighbours, update n_max, open the next interval).
 //!
-//! No velocity iteration (Phantom has none with individual steps).
+//! No velocity iteration (Phantom has none with individual steps). With `dtmax_dratio`, dt_max
+//! changes at interval ends by Phantom's rule (`bins::DynamicDtMax`), never above the scene's
+//! dt_max.
 //!
 //! ## Split diffusion (`integrator` = "sts" | "rkl2") with bins
 //! The Ohmic + ambipolar operator L is left out of the force loop and of the bins (which take
@@ -38,9 +40,11 @@
 //! substep the difference between Δ and Δ/2 falls 3.75× and 3.86× per halving on the ambipolar
 //! wave (`tests/block_sts.rs`); a first version with D(Δ) after the first half kicks (a Lie
 //! split) had 6.5× the global RKL2 error there. Cost per
-//! interval: one extra evaluation of all particles and two D(Δ/2), each
-//! ⌈Δ/(2 cap dt_diff)⌉ super-steps of s ≈ √(Δ/dt_diff) evaluations of L over all particles,
-//! in place of the Δ/dt_diff substeps of the particles that dt_O, dt_A would put in deep bins.
+//! interval: one extra evaluation of all particles and two D(Δ/2), each k = ⌈Δ/(2 cap dt_diff)⌉
+//! RKL2 super-steps of s stages ((s² + s − 2)/4 ≥ Δ/(2k dt_diff), so s ≈ 2√(Δ/(2k dt_diff))),
+//! each stage one evaluation of L over all particles, in place of the Δ/dt_diff substeps of the
+//! particles that dt_O, dt_A would put in deep bins. dt_diff is the minimum over all particles,
+//! so one stiff particle sets the stage count of every sweep.
 //! A dump (always at an interval start) holds the state after the closing D(Δ/2) with the split
 //! cache, so a restart opens the next interval with the same values and list: it is bitwise.
 use crate::config::{Physics, TimestepParams, Viscosity};
