@@ -163,5 +163,21 @@ t_end = 1.0
             .unwrap_err()
             .to_string();
         assert!(e.contains("max_ratio") && e.contains("0.5"), "{e}");
+        // diffuse_cached: nothing to do for an explicit scene; an error naming the integrator
+        // for a split one whose particles were never evaluated (no neighbour list cached).
+        for (integ, want_err) in [("explicit", false), ("rkl2", true)] {
+            let mut sc = scene(&format!("integrator = \"{integ}\"")).unwrap();
+            sc.setup.resolve(&mut sc.physics).unwrap();
+            let (mut p, dom) = sc.setup.build(&sc.physics).unwrap();
+            let r = diffuse_cached(&mut p, &dom, &sc.physics, 0.1);
+            match (r, want_err) {
+                (Ok(n), false) => assert_eq!(n, 0),
+                (Err(e), true) => {
+                    let e = e.to_string();
+                    assert!(e.contains("integrator") && e.contains("rkl2"), "{e}");
+                }
+                (r, _) => panic!("{integ}: {r:?}"),
+            }
+        }
     }
 }
