@@ -84,7 +84,8 @@ pub struct StepRecord {
     pub density_iterations: usize,
     /// Evaluations of the split Ohmic/ambipolar operator (STS, RKL2) in this step.
     pub diffusion_evaluations: usize,
-    /// Particles evaluated in this step (all with global steps).
+    /// Particle evaluations in this step: all with global steps; with bins the active set, plus
+    /// all N in a step that opened an interval with split diffusion (its re-evaluation).
     pub active: usize,
     /// Shallowest and deepest occupied bin after the step (0, 0 with global steps).
     pub bin_min: u8,
@@ -395,12 +396,11 @@ impl Simulation {
             let (dt, limit, info) = self.advance_block()?;
             self.step += 1;
             self.dt_next = info.limits;
-            self.particle_steps += info.reevaluated as u64;
             return self.record(
                 dt,
                 limit,
                 (0, info.density_iterations, info.diffusion_evaluations),
-                (info.active, info.bin_min, info.bin_max),
+                (info.active + info.reevaluated, info.bin_min, info.bin_max),
             );
         }
         let r = &self.scene.run;

@@ -43,7 +43,8 @@ fn run_to_end(sim: &mut Simulation) -> Cost {
         c.bin_min = c.bin_min.min(r.bin_min);
         c.bin_max = c.bin_max.max(r.bin_max);
     }
-    // Particle-steps include the evaluation of all that opens each interval after its diffusion.
+    // Particle-steps (and the log's `active`) include the evaluation of all that opens each
+    // interval after its diffusion.
     c.force_evals = (sim.particle_steps - ps0) as f64 / n;
     c
 }
