@@ -1,7 +1,10 @@
 //! The split Ohmic + ambipolar step: the non-ideal operator ([`SplitDiffusion`]) advanced over dt
-//! by AAG96 STS or RKL2 ([`super::sts`]) in equal super-steps under the cap in effect.
+//! by AAG96 STS or RKL2 ([`super::sts`]) in equal super-steps under the cap in effect. The global
+//! leapfrog calls it once a step (`leapfrog`), the block leapfrog once a dt_max interval, at its
+//! start (`block`, [`diffuse_cached`]).
 use super::sts::{self, Diffusion};
 use crate::config::nonideal::{Integrator, NonIdeal};
+use crate::config::Physics;
 use crate::error::{invalid, Result};
 use crate::kernel::Kernel;
 use crate::neighbours::{Domain, NeighbourList};
@@ -77,6 +80,40 @@ pub fn diffuse<K: Kernel>(
     Ok(evals)
 }
 
+/// [`diffuse`] over dt for a scene whose non-ideal integrator is split (0 evaluations otherwise),
+/// with the neighbour list and dt_diff the last evaluation left in [`crate::state::SplitCache`];
+/// B is recovered from the new B/ρ. The block leapfrog calls it at each interval start, where
+/// that evaluation was of every particle.
+pub fn diffuse_cached(
+    p: &mut Particles,
+    domain: &Domain,
+    physics: &Physics,
+    dt: f64,
+) -> Result<usize> {
+    let Some(ni) = physics
+        .mhd
+        .as_ref()
+        .and_then(|m| m.nonideal.as_ref())
+        .filter(|ni| ni.split())
+    else {
+        return Ok(0);
+    };
+    let Some(cache) = p.mhd.as_ref().and_then(|m| m.split.clone()) else {
+        return Err(invalid(
+            "physics.mhd.nonideal.integrator",
+            ni.integrator.name(),
+            "split diffusion without a prior evaluation of the particles (no neighbour list)",
+        ));
+    };
+    let n = crate::with_kernel!(
+        physics.kernel,
+        K,
+        diffuse::<K>(p, &cache.list, domain, ni, dt, cache.dt_diff)?
+    );
+    crate::sph::density::recover_b(p);
+    Ok(n)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -126,5 +163,21 @@ t_end = 1.0
             .unwrap_err()
             .to_string();
         assert!(e.contains("max_ratio") && e.contains("0.5"), "{e}");
+        // diffuse_cached: nothing to do for an explicit scene; an error naming the integrator
+        // for a split one whose particles were never evaluated (no neighbour list cached).
+        for (integ, want_err) in [("explicit", false), ("rkl2", true)] {
+            let mut sc = scene(&format!("integrator = \"{integ}\"")).unwrap();
+            sc.setup.resolve(&mut sc.physics).unwrap();
+            let (mut p, dom) = sc.setup.build(&sc.physics).unwrap();
+            let r = diffuse_cached(&mut p, &dom, &sc.physics, 0.1);
+            match (r, want_err) {
+                (Ok(n), false) => assert_eq!(n, 0),
+                (Err(e), true) => {
+                    let e = e.to_string();
+                    assert!(e.contains("integrator") && e.contains("rkl2"), "{e}");
+                }
+                (r, _) => panic!("{integ}: {r:?}"),
+            }
+        }
     }
 }
