@@ -56,7 +56,7 @@ pub fn load_config(path: Option<&Path>) -> anyhow::Result<Config> {
     })?;
     Config::from_toml_str(&text).map_err(|e| {
         let detail = match &e {
-            ConfigError::Parse(m) => one_line(m),
+            ConfigError::Parse { message, .. } => one_line(message),
             other => other.to_string(),
         };
         input_error(format!("configuration file {}: {detail}", path.display()))
@@ -86,10 +86,10 @@ mod tests {
     #[test]
     fn toml_diagnostic_becomes_one_line() {
         let e = Config::from_toml_str("use_hall = false\nbogus_key = 3\n").unwrap_err();
-        let ConfigError::Parse(m) = e else {
+        let ConfigError::Parse { message: m, .. } = &e else {
             panic!("expected a parse error")
         };
-        let line = one_line(&m);
+        let line = one_line(m);
         assert!(!line.contains('\n'));
         assert!(line.contains("line 2"), "{line}");
         assert!(line.contains("bogus_key"), "{line}");

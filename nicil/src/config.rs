@@ -220,7 +220,7 @@ impl Config {
     /// Parses a flat TOML table of NICIL names over the defaults, then validates it.
     #[cfg(feature = "toml")]
     pub fn from_toml_str(text: &str) -> Result<Config, ConfigError> {
-        let cfg: Config = toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+        let cfg: Config = toml::from_str(text).map_err(ConfigError::parse)?;
         cfg.validate().map_err(|e| match e {
             ConfigError::Invalid {
                 key, value, reason, ..
@@ -245,7 +245,10 @@ impl Config {
             source: std::sync::Arc::new(e),
         })?;
         Self::from_toml_str(&text).map_err(|e| match e {
-            ConfigError::Parse(m) => ConfigError::Parse(format!("{}: {m}", path.display())),
+            ConfigError::Parse { message, source } => ConfigError::Parse {
+                message: format!("{}: {message}", path.display()),
+                source,
+            },
             other => other,
         })
     }

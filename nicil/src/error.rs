@@ -16,9 +16,15 @@ pub enum ConfigError {
         /// Line of the TOML text that set it, if it came from TOML.
         line: Option<usize>,
     },
-    /// The TOML text could not be read (syntax, unknown key, wrong type); the message carries line and key.
-    /// (A message, not the parser's error: the variant's shape is matched by callers.)
-    Parse(String),
+    /// The TOML text could not be read or written (syntax, unknown key, wrong type); the message
+    /// carries line and key, and [`std::error::Error::source`] is the parser's own error.
+    Parse {
+        /// The parser's message (multi-line for TOML: the offending line and a caret).
+        message: String,
+        /// The parser's error (`toml::de::Error`, `toml::ser::Error`), shared so that the error stays
+        /// `Clone`; None where the message is all there is.
+        source: Option<std::sync::Arc<dyn std::error::Error + Send + Sync + 'static>>,
+    },
     /// The configuration file could not be read; [`std::error::Error::source`] is the `std::io::Error`.
     Io {
         /// The file's path.
@@ -28,6 +34,16 @@ pub enum ConfigError {
         /// The error the read returned (shared, so that the error stays `Clone`).
         source: std::sync::Arc<std::io::Error>,
     },
+}
+
+impl ConfigError {
+    /// A [`ConfigError::Parse`] carrying the parser's error as its source.
+    pub fn parse<E: std::error::Error + Send + Sync + 'static>(e: E) -> ConfigError {
+        ConfigError::Parse {
+            message: e.to_string(),
+            source: Some(std::sync::Arc::new(e)),
+        }
+    }
 }
 
 impl std::fmt::Display for ConfigError {
@@ -45,7 +61,7 @@ impl std::fmt::Display for ConfigError {
                 }
                 write!(f, ": {reason}")
             }
-            ConfigError::Parse(m) => write!(f, "configuration: {m}"),
+            ConfigError::Parse { message, .. } => write!(f, "configuration: {message}"),
             ConfigError::Io { path, message, .. } => {
                 write!(f, "cannot read configuration file {path}: {message}")
             }
@@ -54,10 +70,14 @@ impl std::fmt::Display for ConfigError {
 }
 
 impl std::error::Error for ConfigError {
-    /// The `std::io::Error` of [`ConfigError::Io`] (downcastable to it); none for the others.
+    /// The `std::io::Error` of [`ConfigError::Io`] and the parser's error of [`ConfigError::Parse`]
+    /// (downcastable to them); none for the others.
     fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
         match self {
             ConfigError::Io { source, .. } => Some(source.as_ref()),
+            ConfigError::Parse {
+                source: Some(s), ..
+            } => Some(s.as_ref()),
             _ => None,
         }
     }
@@ -82,7 +102,7 @@ impl PartialEq for ConfigError {
                     line: i,
                 },
             ) => (a, b, c, d) == (e, g, h, i),
-            (Parse(a), Parse(b)) => a == b,
+            (Parse { message: a, .. }, Parse { message: b, .. }) => a == b,
             (
                 Io {
                     path: a,
@@ -177,8 +197,8 @@ mod tests {
     use super::*;
     use std::error::Error;
 
-    /// An unreadable file's error keeps the `std::io::Error` as its source (kind intact); the
-    /// errors that wrap nothing have none.
+    /// An unreadable file's error keeps the `std::io::Error` as its source (kind intact), a TOML
+    /// error the parser's; the errors that wrap nothing have none.
     #[test]
     #[cfg(feature = "toml")]
     fn config_errors_keep_their_source() {
@@ -191,8 +211,19 @@ mod tests {
         assert_eq!(io.kind(), std::io::ErrorKind::NotFound);
         assert!(e.to_string().contains("none.toml"), "{e}");
         assert_eq!(e.clone(), e);
-        let bad = crate::Config::from_toml_str("na = -3").unwrap_err();
-        assert!(bad.source().is_none(), "{bad}");
+        // A TOML error keeps the parser's error (with its span) as source, also through a file.
+        let bad = crate::Config::from_toml_str("use_hall = false\nbogus_key = 3\n").unwrap_err();
+        let de = bad
+            .source()
+            .and_then(|s| s.downcast_ref::<toml::de::Error>())
+            .expect("the toml::de::Error as source");
+        assert!(de.span().is_some() && bad.to_string().contains("bogus_key"), "{bad}");
+        let file = std::env::temp_dir().join(format!("nicil-bad-{}.toml", std::process::id()));
+        std::fs::write(&file, "bogus_key = 3\n").unwrap();
+        let e = crate::Config::from_toml_file(&file).unwrap_err();
+        std::fs::remove_file(&file).ok();
+        assert!(e.to_string().contains("nicil-bad-"), "{e}");
+        assert!(e.source().is_some_and(|s| s.is::<toml::de::Error>()), "{e}");
         let invalid = ConfigError::Invalid {
             key: "na",
             value: "-3".into(),

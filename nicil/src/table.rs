@@ -838,14 +838,14 @@ impl Table {
     /// The table as TOML text.
     #[cfg(feature = "toml")]
     pub fn to_toml(&self) -> Result<String, ConfigError> {
-        toml::to_string(&self.nodes).map_err(|e| ConfigError::Parse(e.to_string()))
+        toml::to_string(&self.nodes).map_err(ConfigError::parse)
     }
 
     /// A table from [`Table::to_toml`]'s text.
     #[cfg(feature = "toml")]
     pub fn from_toml(text: &str) -> Result<Table, ConfigError> {
         let nodes: TableNodes =
-            toml::from_str(text).map_err(|e| ConfigError::Parse(e.to_string()))?;
+            toml::from_str(text).map_err(ConfigError::parse)?;
         Table::from_nodes(nodes)
     }
 
