@@ -190,7 +190,8 @@ pub struct TableArgs {
     /// Table mode (`--table`): η from a `nicil::Table` over the rows' range, with nodes every DEX in
     /// log ρ and DEX/2 in log T (DEX/32 above 400 K); without DEX the default resolution, 0.1 dex
     /// (within 1e-3 of the truth tables; error and cost in BENCHMARKS.md). Rows are then independent
-    /// of `--warm`; columns the table does not hold (neutrals, ζ, μ_n, ρ_n, diagnostics) are 0.
+    /// of `--warm`; in rows from the table (itry = -3) the columns it does not hold (ρ_n, n_H2, n_H,
+    /// n_e_thermal, n_e_CR, ζ, μ_n, fully_ionised, iterations, warnings) are empty; rows outside it are solved.
     #[arg(long, visible_alias = "table", value_name = "DEX", num_args = 0..=1,
           default_missing_value = "0.1", conflicts_with = "warm")]
     pub interp: Option<f64>,
@@ -647,6 +648,26 @@ impl Col {
         }
         let Ok(e) = row else { return };
         let o = &e.out;
+        // A row from a nicil::Table holds η, σ, n_gas, n_e, the ions and the grains only: the
+        // quantities it does not hold are left empty, not written as 0.
+        let from_table = o.itry == nicil::table::ITRY_TABLE;
+        if from_table
+            && matches!(
+                self,
+                Col::RhoN
+                    | Col::NH2
+                    | Col::NH
+                    | Col::NEThermal
+                    | Col::NECr
+                    | Col::Zeta
+                    | Col::MuN
+                    | Col::Iterations
+                    | Col::Warnings
+                    | Col::FullyIonised
+            )
+        {
+            return;
+        }
         match self {
             Col::EtaOhm => f(s, o.eta.ohm),
             Col::EtaHall => f(s, o.eta.hall),

@@ -640,4 +640,32 @@ fn interp_table_mode_round_trips_and_is_close_to_exact() {
         "--table against the exact solve: worst relative error in eta {worst:.2e} (bound 1e-3)"
     );
     assert!(worst < 1e-3);
+    // Columns the table does not hold are empty in its rows (itry = -3), not 0.
+    let out = nimhd(&[
+        "table",
+        "--rho",
+        "1e-14:1e-12:3",
+        "--temp",
+        "20",
+        "--columns",
+        "eta_ohm,n_H2,zeta,n_e,itry",
+        "--table",
+        "-q",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let c = Csv::parse(&String::from_utf8_lossy(&out.stdout));
+    assert_eq!(c.rows.len(), 3);
+    for r in &c.rows {
+        assert_eq!(r[c.col("itry")], "-3", "{r:?}");
+        assert_eq!(
+            (r[c.col("n_H2")].as_str(), r[c.col("zeta")].as_str()),
+            ("", ""),
+            "{r:?}"
+        );
+        assert!(r[c.col("n_e")].parse::<f64>().unwrap() > 0.0, "{r:?}");
+    }
 }

@@ -217,7 +217,10 @@ mod tests {
             .source()
             .and_then(|s| s.downcast_ref::<toml::de::Error>())
             .expect("the toml::de::Error as source");
-        assert!(de.span().is_some() && bad.to_string().contains("bogus_key"), "{bad}");
+        assert!(
+            de.span().is_some() && bad.to_string().contains("bogus_key"),
+            "{bad}"
+        );
         let file = std::env::temp_dir().join(format!("nicil-bad-{}.toml", std::process::id()));
         std::fs::write(&file, "bogus_key = 3\n").unwrap();
         let e = crate::Config::from_toml_file(&file).unwrap_err();

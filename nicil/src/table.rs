@@ -844,8 +844,7 @@ impl Table {
     /// A table from [`Table::to_toml`]'s text.
     #[cfg(feature = "toml")]
     pub fn from_toml(text: &str) -> Result<Table, ConfigError> {
-        let nodes: TableNodes =
-            toml::from_str(text).map_err(ConfigError::parse)?;
+        let nodes: TableNodes = toml::from_str(text).map_err(ConfigError::parse)?;
         Table::from_nodes(nodes)
     }
 
