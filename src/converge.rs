@@ -18,7 +18,7 @@
 //! the inviscid lattice at rest (seen with B = 0 too: v_max from 7e-13 at t = 0.5 to 0.1 c_s at
 //! t = 1.9, n_x = 64, no viscosity), which otherwise lowers the Courant step of the longest
 //! (R = 1) runs.
-use crate::figure::{self, draw_err, log_range, sci, Drawing, PALETTE};
+use crate::figure::{self, Drawing};
 use anyhow::{bail, Context};
 use clap::Args;
 use plotters::coord::Shift;
@@ -243,78 +243,24 @@ struct Figure<'a> {
 
 impl Drawing for Figure<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()> {
-        let ok = |p: &&(String, f64, f64, f64)| {
-            p.2 > 0.0 && p.2.is_finite() && p.3 > 0.0 && p.3.is_finite()
+        let points: Vec<figure::CostPoint> = self
+            .points
+            .iter()
+            .map(|p| figure::CostPoint {
+                series: &p.0,
+                cost: p.2,
+                error: p.3,
+                label: format!("{}", p.1),
+            })
+            .collect();
+        let axes = figure::CostAxes {
+            caption: "Sine decay: error against wall time (labels: dt_Courant/dt_diff)",
+            x_desc: "wall time [s]",
+            y_desc: "relative amplitude error vs exp(-η k² t)",
+            x_decades: 12.0,
+            y_decades: 12.0,
+            empty: "nothing to plot: no run has a positive wall time and error",
         };
-        let shown: Vec<&(String, f64, f64, f64)> = self.points.iter().filter(ok).collect();
-        let x = log_range(shown.iter().map(|p| p.2), 12.0);
-        let y = log_range(shown.iter().map(|p| p.3), 12.0);
-        let (Some(x), Some(y)) = (x, y) else {
-            anyhow::bail!("nothing to plot: no run has a positive wall time and error");
-        };
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                "Sine decay: error against wall time (labels: dt_Courant/dt_diff)",
-                ("sans-serif", 20),
-            )
-            .margin(15)
-            .x_label_area_size(50)
-            .y_label_area_size(80)
-            .build_cartesian_2d(x.0.log10()..x.1.log10(), y.0.log10()..y.1.log10())
-            .map_err(draw_err)?;
-        chart
-            .configure_mesh()
-            .x_desc("wall time [s]")
-            .y_desc("relative amplitude error vs exp(-η k² t)")
-            .x_label_formatter(&sci)
-            .y_label_formatter(&sci)
-            .label_style(("sans-serif", 14))
-            .axis_desc_style(("sans-serif", 16))
-            .draw()
-            .map_err(draw_err)?;
-        let mut names: Vec<&str> = Vec::new();
-        for p in &shown {
-            if !names.contains(&p.0.as_str()) {
-                names.push(&p.0);
-            }
-        }
-        for (i, name) in names.iter().enumerate() {
-            let color = PALETTE[i % PALETTE.len()];
-            let pts: Vec<(f64, f64, f64)> = shown
-                .iter()
-                .filter(|p| p.0 == *name)
-                .map(|p| (p.2.log10(), p.3.log10(), p.1))
-                .collect();
-            chart
-                .draw_series(LineSeries::new(
-                    pts.iter().map(|p| (p.0, p.1)),
-                    color.stroke_width(2),
-                ))
-                .map_err(draw_err)?
-                .label(*name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-            chart
-                .draw_series(pts.iter().map(|p| {
-                    EmptyElement::at((p.0, p.1))
-                        + Circle::new((0, 0), 3, color.filled())
-                        + Text::new(
-                            format!("{}", p.2),
-                            (4, -12),
-                            ("sans-serif", 11).into_font().color(&color),
-                        )
-                }))
-                .map_err(draw_err)?;
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(("sans-serif", 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(draw_err)?;
-        Ok(())
+        figure::error_cost_chart(root, &axes, &points)
     }
 }

@@ -133,6 +133,109 @@ pub fn log_range(values: impl Iterator<Item = f64>, floor_decades: f64) -> Optio
     Some((lo / 10f64.powf(0.1), hi * 10f64.powf(0.1)))
 }
 
+/// One point of an error-against-cost chart ([`error_cost_chart`]).
+pub struct CostPoint<'a> {
+    /// Its line and legend entry.
+    pub series: &'a str,
+    pub cost: f64,
+    pub error: f64,
+    /// Drawn beside the point (the setting that produced it).
+    pub label: String,
+}
+
+/// The texts and axis spans of an error-against-cost chart.
+pub struct CostAxes<'a> {
+    pub caption: &'a str,
+    pub x_desc: &'a str,
+    pub y_desc: &'a str,
+    /// Decades below the largest cost and error shown at most ([`log_range`]).
+    pub x_decades: f64,
+    pub y_decades: f64,
+    /// The error when no point has a positive, finite cost and error.
+    pub empty: &'a str,
+}
+
+/// Error against cost, log–log: one line per series through its points in the given order, each
+/// point circled and labelled, a legend of the series (`nimhd converge`, `nimhd converge --nicil`).
+pub fn error_cost_chart<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    axes: &CostAxes,
+    points: &[CostPoint],
+) -> anyhow::Result<()> {
+    let ok = |v: f64| v > 0.0 && v.is_finite();
+    let shown: Vec<&CostPoint> = points
+        .iter()
+        .filter(|p| ok(p.cost) && ok(p.error))
+        .collect();
+    let (Some(x), Some(y)) = (
+        log_range(shown.iter().map(|p| p.cost), axes.x_decades),
+        log_range(shown.iter().map(|p| p.error), axes.y_decades),
+    ) else {
+        return Err(anyhow!("{}", axes.empty));
+    };
+    let mut chart = ChartBuilder::on(root)
+        .caption(axes.caption, ("sans-serif", 20))
+        .margin(15)
+        .x_label_area_size(50)
+        .y_label_area_size(80)
+        .build_cartesian_2d(x.0.log10()..x.1.log10(), y.0.log10()..y.1.log10())
+        .map_err(draw_err)?;
+    chart
+        .configure_mesh()
+        .x_desc(axes.x_desc)
+        .y_desc(axes.y_desc)
+        .x_label_formatter(&sci)
+        .y_label_formatter(&sci)
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()
+        .map_err(draw_err)?;
+    let mut names: Vec<&str> = Vec::new();
+    for p in &shown {
+        if !names.contains(&p.series) {
+            names.push(p.series);
+        }
+    }
+    for (i, name) in names.iter().enumerate() {
+        let color = PALETTE[i % PALETTE.len()];
+        let pts: Vec<(f64, f64, &str)> = shown
+            .iter()
+            .filter(|p| p.series == *name)
+            .map(|p| (p.cost.log10(), p.error.log10(), p.label.as_str()))
+            .collect();
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().map(|p| (p.0, p.1)),
+                color.stroke_width(2),
+            ))
+            .map_err(draw_err)?
+            .label(*name)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
+            });
+        chart
+            .draw_series(pts.iter().map(|p| {
+                EmptyElement::at((p.0, p.1))
+                    + Circle::new((0, 0), 3, color.filled())
+                    + Text::new(
+                        p.2.to_string(),
+                        (4, -12),
+                        ("sans-serif", 11).into_font().color(&color),
+                    )
+            }))
+            .map_err(draw_err)?;
+    }
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .draw()
+        .map_err(draw_err)?;
+    Ok(())
+}
+
 /// Tick label for a log10 coordinate: `1e-12`, or `3.2e-12` between decades.
 pub fn sci(v: &f64) -> String {
     if (v - v.round()).abs() < 1e-9 {

@@ -5,7 +5,7 @@
 //! several resolutions. Per setting: ns per call (all settings timed in the same run, so ratios hold
 //! on a loaded machine), the worst relative error in η_OR, η_HE and η_AD against the truth and the
 //! median in η_AD; for tables also nodes, memory and build time.
-use crate::figure::{self, draw_err, log_range, sci, Drawing, PALETTE};
+use crate::figure::{self, Drawing};
 use anyhow::Context;
 use nicil::{Config, Eta, Grid, Nicil, Table};
 use plotters::coord::Shift;
@@ -227,80 +227,24 @@ struct Figure<'a> {
 
 impl Drawing for Figure<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> anyhow::Result<()> {
-        let shown: Vec<&Point> = self
+        let points: Vec<figure::CostPoint> = self
             .points
             .iter()
-            .filter(|p| p.ns > 0.0 && p.worst > 0.0 && p.worst.is_finite())
+            .map(|p| figure::CostPoint {
+                series: &p.series,
+                cost: p.ns,
+                error: p.worst,
+                label: p.label.clone(),
+            })
             .collect();
-        let (Some(x), Some(y)) = (
-            log_range(shown.iter().map(|p| p.ns), 6.0),
-            log_range(shown.iter().map(|p| p.worst), 12.0),
-        ) else {
-            anyhow::bail!("nothing to plot");
+        let axes = figure::CostAxes {
+            caption: "nicil: worst relative error in η vs the truth tables against cost",
+            x_desc: "ns per call (one thread, same run)",
+            y_desc: "max relative error (η_OR, η_HE, η_AD)",
+            x_decades: 6.0,
+            y_decades: 12.0,
+            empty: "nothing to plot",
         };
-        let mut chart = ChartBuilder::on(root)
-            .caption(
-                "nicil: worst relative error in η vs the truth tables against cost",
-                ("sans-serif", 20),
-            )
-            .margin(15)
-            .x_label_area_size(50)
-            .y_label_area_size(80)
-            .build_cartesian_2d(x.0.log10()..x.1.log10(), y.0.log10()..y.1.log10())
-            .map_err(draw_err)?;
-        chart
-            .configure_mesh()
-            .x_desc("ns per call (one thread, same run)")
-            .y_desc("max relative error (η_OR, η_HE, η_AD)")
-            .x_label_formatter(&sci)
-            .y_label_formatter(&sci)
-            .label_style(("sans-serif", 14))
-            .axis_desc_style(("sans-serif", 16))
-            .draw()
-            .map_err(draw_err)?;
-        let mut names: Vec<&str> = vec![];
-        for p in &shown {
-            if !names.contains(&p.series.as_str()) {
-                names.push(&p.series);
-            }
-        }
-        for (i, name) in names.iter().enumerate() {
-            let color = PALETTE[i % PALETTE.len()];
-            let pts: Vec<(f64, f64, &str)> = shown
-                .iter()
-                .filter(|p| p.series == *name)
-                .map(|p| (p.ns.log10(), p.worst.log10(), p.label.as_str()))
-                .collect();
-            chart
-                .draw_series(LineSeries::new(
-                    pts.iter().map(|p| (p.0, p.1)),
-                    color.stroke_width(2),
-                ))
-                .map_err(draw_err)?
-                .label(*name)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                });
-            chart
-                .draw_series(pts.iter().map(|p| {
-                    EmptyElement::at((p.0, p.1))
-                        + Circle::new((0, 0), 3, color.filled())
-                        + Text::new(
-                            p.2.to_string(),
-                            (4, -12),
-                            ("sans-serif", 11).into_font().color(&color),
-                        )
-                }))
-                .map_err(draw_err)?;
-        }
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(("sans-serif", 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .draw()
-            .map_err(draw_err)?;
-        Ok(())
+        figure::error_cost_chart(root, &axes, &points)
     }
 }
