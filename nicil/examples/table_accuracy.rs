@@ -9,44 +9,9 @@ use nicil::{Config, Grid, Nicil, Table};
 use std::hint::black_box;
 use std::time::Instant;
 
-struct Row {
-    rho: f64,
-    t: f64,
-    b: f64,
-    eta: [f64; 3],
-}
-
-fn read(name: &str) -> Vec<Row> {
-    let path = format!(
-        "{}/../data/reference/truth/{name}_truth.csv",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let mut rdr = csv::Reader::from_path(&path).expect("truth table");
-    let head: Vec<String> = rdr.headers().unwrap().iter().map(str::to_string).collect();
-    let col = |n: &str| head.iter().position(|h| h == n).unwrap();
-    let (ir, it, ib, io, ih, ia, isrc) = (
-        col("rho_cgs"),
-        col("T_K"),
-        col("B_G"),
-        col("eta_ohm"),
-        col("eta_hall"),
-        col("eta_ambi"),
-        col("truth_source"),
-    );
-    rdr.records()
-        .map(|r| r.unwrap())
-        .filter(|r| r[isrc].trim() == "quad")
-        .map(|r| {
-            let v = |i: usize| r[i].trim().parse::<f64>().unwrap();
-            Row {
-                rho: v(ir),
-                t: v(it),
-                b: v(ib),
-                eta: [v(io), v(ih), v(ia)],
-            }
-        })
-        .collect()
-}
+#[path = "../tests/common/truth_rows.rs"]
+mod truth_rows;
+use truth_rows::{read, Row};
 
 fn time_per_call(rows: &[Row], mut f: impl FnMut(&Row)) -> f64 {
     let reps = 20;

@@ -5,44 +5,10 @@
 //! Also: the table round-trips through TOML, and B-independence (one table serves every B) holds.
 use nicil::{Config, Nicil, Table};
 
-struct Row {
-    rho: f64,
-    t: f64,
-    b: f64,
-    eta: [f64; 3],
+mod common {
+    pub mod truth_rows;
 }
-
-fn read(name: &str) -> Vec<Row> {
-    let path = format!(
-        "{}/../data/reference/truth/{name}_truth.csv",
-        env!("CARGO_MANIFEST_DIR")
-    );
-    let mut rdr = csv::Reader::from_path(&path).unwrap_or_else(|e| panic!("{path}: {e}"));
-    let head: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
-    let col = |n: &str| head.iter().position(|h| h == n).unwrap();
-    let (ir, it, ib, io, ih, ia, is) = (
-        col("rho_cgs"),
-        col("T_K"),
-        col("B_G"),
-        col("eta_ohm"),
-        col("eta_hall"),
-        col("eta_ambi"),
-        col("truth_source"),
-    );
-    rdr.records()
-        .map(|r| r.unwrap())
-        .filter(|r| r[is].trim() == "quad")
-        .map(|r| {
-            let v = |i: usize| r[i].trim().parse::<f64>().unwrap();
-            Row {
-                rho: v(ir),
-                t: v(it),
-                b: v(ib),
-                eta: [v(io), v(ih), v(ia)],
-            }
-        })
-        .collect()
-}
+use common::truth_rows::read;
 
 #[test]
 fn default_table_is_within_1e_3_of_the_truth() {
