@@ -7,26 +7,9 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use nicil::{Config, Ionisation, Nicil, Table};
 use std::hint::black_box;
 
-fn b_p(rho: f64) -> f64 {
-    let n = rho / (2.38095236 * 1.67262158e-24);
-    if n < 1e6 {
-        1e-3 * (n / 1e6).sqrt()
-    } else {
-        1e-3 * (n / 1e6).powf(0.25)
-    }
-}
-
-fn grid() -> Vec<(f64, f64, f64)> {
-    let mut g = vec![];
-    for i in 0..=20 {
-        let rho = 10f64.powi(-20 + i);
-        for k in 0..=16 {
-            let t = 10f64.powf(1.0 + 0.25 * k as f64);
-            g.push((rho, t, b_p(rho)));
-        }
-    }
-    g
-}
+#[path = "common/grid.rs"]
+mod grid;
+use grid::grid;
 
 fn bench(c: &mut Criterion) {
     let points = grid();

@@ -5,27 +5,16 @@
 use nicil::{Config, Nicil};
 use std::hint::black_box;
 
-fn b_p(rho: f64) -> f64 {
-    let n = rho / (2.38095236 * 1.67262158e-24);
-    if n < 1e6 {
-        1e-3 * (n / 1e6).sqrt()
-    } else {
-        1e-3 * (n / 1e6).powf(0.25)
-    }
-}
+#[path = "../benches/common/grid.rs"]
+mod grid;
+use grid::grid;
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let mode = args.get(1).map_or("warm", |s| s.as_str()).to_string();
     let na: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(1);
     let reps: usize = args.get(3).and_then(|s| s.parse().ok()).unwrap_or(100);
-    let mut points = vec![];
-    for i in 0..=20 {
-        let rho = 10f64.powi(-20 + i);
-        for k in 0..=16 {
-            points.push((rho, 10f64.powf(1.0 + 0.25 * k as f64), b_p(rho)));
-        }
-    }
+    let points = grid();
     let mut nicil = Nicil::new(Config {
         na,
         ..Config::default()

@@ -8,14 +8,9 @@ use nicil::{Config, Ionisation, Nicil};
 use std::hint::black_box;
 use std::time::Instant;
 
-fn b_p(rho: f64) -> f64 {
-    let n = rho / (2.38095236 * 1.67262158e-24);
-    if n < 1e6 {
-        1e-3 * (n / 1e6).sqrt()
-    } else {
-        1e-3 * (n / 1e6).powf(0.25)
-    }
-}
+#[path = "../benches/common/grid.rs"]
+mod grid;
+use grid::grid;
 
 struct Case {
     nicil: Nicil,
@@ -75,13 +70,7 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(200);
-    let mut points = vec![];
-    for i in 0..=20 {
-        let rho = 10f64.powi(-20 + i);
-        for k in 0..=16 {
-            points.push((rho, 10f64.powf(1.0 + 0.25 * k as f64), b_p(rho)));
-        }
-    }
+    let points = grid();
     let np = points.len() as f64;
     println!("case,reps,structured_ns_per_call,dense_ns_per_call,ratio_median,ratio_q1,ratio_q3");
     for (label, na) in [("na1", 1usize), ("mrn10", 10)] {

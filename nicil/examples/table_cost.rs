@@ -9,27 +9,16 @@
 use nicil::{Config, Grid, Nicil, Table};
 use std::hint::black_box;
 
-fn b_p(rho: f64) -> f64 {
-    let n = rho / (2.38095236 * 1.67262158e-24);
-    if n < 1e6 {
-        1e-3 * (n / 1e6).sqrt()
-    } else {
-        1e-3 * (n / 1e6).powf(0.25)
-    }
-}
+#[path = "../benches/common/grid.rs"]
+mod grid;
+use grid::grid;
 
 fn main() {
     let env = |k: &str, d: &str| std::env::var(k).unwrap_or_else(|_| d.to_string());
     let mode = env("TABLE_COST_MODE", "table");
     let passes: usize = env("TABLE_COST_PASSES", "4").parse().expect("passes");
     let d: f64 = env("TABLE_COST_D", "0.25").parse().expect("d");
-    let mut points = vec![];
-    for i in 0..=20 {
-        for k in 0..=16 {
-            let rho = 10f64.powi(-20 + i);
-            points.push((rho, 10f64.powf(1.0 + 0.25 * k as f64), b_p(rho)));
-        }
-    }
+    let points = grid();
     let nicil = Nicil::new(Config::default()).unwrap();
     let grid = Grid::covering((-20.5, 0.5), d, (0.9, 5.1), d).unwrap();
     let table = Table::build(&nicil, grid).unwrap();
