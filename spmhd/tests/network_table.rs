@@ -3,44 +3,10 @@
 //! `nicil_eta_through_the_pipeline` in `nonideal.rs`) in a uniform box. The table's resolution is
 //! nicil's default, which is within 1e-3 of the truth on every converged truth row; the bound here is
 //! that 1e-3 (the exact network is itself within 1e-8 of the truth).
+mod common;
+use common::network_box;
 use spmhd::scene::Scene;
 use spmhd::simulation::Simulation;
-
-fn scene(rho_cgs: f64, b_g: f64, t_k: f64, table: &str) -> (Scene, spmhd::config::nonideal::Units) {
-    let g = 6.67408e-8;
-    let udist: f64 = 1e16;
-    let umass = rho_cgs * udist * udist * udist;
-    let utime = (udist.powi(3) / (g * umass)).sqrt();
-    let units = spmhd::config::nonideal::Units {
-        udist,
-        umass,
-        utime,
-    };
-    let mu = nicil::constants::mu_cold();
-    let cs = (nicil::constants::K_B * t_k / (mu * nicil::constants::M_P)).sqrt() / units.velocity();
-    let bx = units.b_from_gauss(b_g);
-    let text = format!(
-        r#"
-[setup]
-type = "standing_alfven"
-nx = 8
-amplitude = 0.0
-bx = {bx:e}
-[physics]
-kernel = "cubic"
-eos = {{ type = "isothermal", cs = {cs:e} }}
-viscosity = {{ type = "none" }}
-[physics.mhd]
-resistivity = {{ type = "none" }}
-[physics.mhd.nonideal]
-eta = {{ type = "network"{table} }}
-units = {{ udist = {udist:e}, umass = {umass:e}, utime = {utime:e} }}
-[run]
-t_end = 1.0
-"#
-    );
-    (Scene::from_toml(&text).unwrap(), units)
-}
 
 fn eta_of(scene: &Scene) -> Vec<[f64; 3]> {
     let mut sim = Simulation::new(scene.clone()).unwrap();
@@ -65,8 +31,8 @@ fn table_network_eta_is_within_the_table_error_of_the_exact_network() {
             lt - 0.3,
             lt + 0.3
         );
-        let (exact_scene, units) = scene(rho, b, t, "");
-        let (table_scene, _) = scene(rho, b, t, &range);
+        let (exact_scene, units) = network_box(rho, b, t, "");
+        let (table_scene, _) = network_box(rho, b, t, &range);
         let (exact, table) = (eta_of(&exact_scene), eta_of(&table_scene));
         assert_eq!(exact.len(), table.len());
         let mut worst = [0.0f64; 3];

@@ -239,41 +239,9 @@ fn nicil_eta_through_the_pipeline() {
     // per-particle warm state. Every particle's η·unit_eta must match nicil called directly (cold
     // start) at that particle's ρ, T, |B| to 1e-10 relative (Ohm, AD) and 2e-7 (Hall), Phantom's
     // tolerances.
-    let g = 6.67408e-8;
     for (rho_cgs, b_g, t_k) in [(7.42e-18, 8.13e-5, 13.7198), (4.6e-3, 192.0, 7638.88)] {
-        let udist: f64 = 1e16;
-        let umass = rho_cgs * udist * udist * udist;
-        let utime = (udist.powi(3) / (g * umass)).sqrt();
-        let units = spmhd::config::nonideal::Units {
-            udist,
-            umass,
-            utime,
-        };
+        let (scene, units) = network_box(rho_cgs, b_g, t_k, "");
         let mu = nicil::constants::mu_cold();
-        let cs =
-            (nicil::constants::K_B * t_k / (mu * nicil::constants::M_P)).sqrt() / units.velocity();
-        let bx = units.b_from_gauss(b_g);
-        let text = format!(
-            r#"
-[setup]
-type = "standing_alfven"
-nx = 8
-amplitude = 0.0
-bx = {bx:e}
-[physics]
-kernel = "cubic"
-eos = {{ type = "isothermal", cs = {cs:e} }}
-viscosity = {{ type = "none" }}
-[physics.mhd]
-resistivity = {{ type = "none" }}
-[physics.mhd.nonideal]
-eta = {{ type = "network" }}
-units = {{ udist = {udist:e}, umass = {umass:e}, utime = {utime:e} }}
-[run]
-t_end = 1.0
-"#
-        );
-        let scene = Scene::from_toml(&text).unwrap();
         let mut sim = Simulation::new(scene.clone()).unwrap();
         spmhd::evaluate::derivs(
             &mut sim.particles,

@@ -80,3 +80,48 @@ pub fn advance_to_mid_interval(
     }
     k
 }
+
+/// A uniform box at one of Phantom's nicil test states (spec §9.1(c)): n_x = 8 close-packed,
+/// B = B_x x̂, nicil's network η with `eta_extra` appended inside its table (e.g. a `table = {…}`).
+/// Code units: udist = 1e16 cm, umass such that code ρ = 1 is ρ_cgs, G = 1 for utime; c_s set so
+/// that T = μ m_p c_s²/k_B is `t_k`.
+pub fn network_box(
+    rho_cgs: f64,
+    b_g: f64,
+    t_k: f64,
+    eta_extra: &str,
+) -> (Scene, spmhd::config::nonideal::Units) {
+    let g = 6.67408e-8;
+    let udist: f64 = 1e16;
+    let umass = rho_cgs * udist * udist * udist;
+    let utime = (udist.powi(3) / (g * umass)).sqrt();
+    let units = spmhd::config::nonideal::Units {
+        udist,
+        umass,
+        utime,
+    };
+    let mu = nicil::constants::mu_cold();
+    let cs = (nicil::constants::K_B * t_k / (mu * nicil::constants::M_P)).sqrt() / units.velocity();
+    let bx = units.b_from_gauss(b_g);
+    let text = format!(
+        r#"
+[setup]
+type = "standing_alfven"
+nx = 8
+amplitude = 0.0
+bx = {bx:e}
+[physics]
+kernel = "cubic"
+eos = {{ type = "isothermal", cs = {cs:e} }}
+viscosity = {{ type = "none" }}
+[physics.mhd]
+resistivity = {{ type = "none" }}
+[physics.mhd.nonideal]
+eta = {{ type = "network"{eta_extra} }}
+units = {{ udist = {udist:e}, umass = {umass:e}, utime = {utime:e} }}
+[run]
+t_end = 1.0
+"#
+    );
+    (Scene::from_toml(&text).unwrap(), units)
+}
