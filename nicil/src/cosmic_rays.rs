@@ -409,42 +409,7 @@ impl NetworkModel {
             add_dne(&mut jac[gp * n..(gp + 1) * n], -kep * x[gp]);
             jac[gp * n + gp] -= kep * ne;
         }
-        for j in 0..na {
-            let gpj = 2 * j;
-            let gmj = 2 * j + 1;
-            for l in 0..na {
-                let gpl = 2 * l;
-                let gml = 2 * l + 1;
-                // G+_j + G−_l → G0 + G0.
-                let k = p.k_gg[j * na + l];
-                let r = k * x[gpj] * x[gml];
-                f[gpj] -= r;
-                f[gml] -= r;
-                jac[gpj * n + gpj] -= k * x[gml];
-                jac[gpj * n + gml] -= k * x[gpj];
-                jac[gml * n + gpj] -= k * x[gml];
-                jac[gml * n + gml] -= k * x[gpj];
-                if j == l {
-                    continue;
-                }
-                // Charge transfer G±_j + G0_l → G0_j + G±_l.
-                let kc = p.k_ct[j * na + l];
-                let g0l = p.grain_total[l] - x[gpl] - x[gml];
-                for (sj, sl) in [(gpj, gpl), (gmj, gml)] {
-                    let r = kc * x[sj] * g0l;
-                    f[sj] -= r;
-                    f[sl] += r;
-                    let d_own = kc * g0l;
-                    let d_other = -kc * x[sj];
-                    jac[sj * n + sj] -= d_own;
-                    jac[sl * n + sj] += d_own;
-                    jac[sj * n + gpl] -= d_other;
-                    jac[sj * n + gml] -= d_other;
-                    jac[sl * n + gpl] += d_other;
-                    jac[sl * n + gml] += d_other;
-                }
-            }
-        }
+        grain_grain_terms(na, x, &p.grain_total, &p.k_gg, &p.k_ct, f, jac, n);
         ne
     }
 
@@ -530,43 +495,62 @@ impl NetworkModel {
             jg[gm * g + gm] -= cgm[j] * flux + ke0[j] * ne;
         }
         let (kgg, kct) = (&p.k_gg[..na * na], &p.k_ct[..na * na]);
-        for j in 0..na {
-            let gpj = 2 * j;
-            let gmj = 2 * j + 1;
-            for l in 0..na {
-                let gpl = 2 * l;
-                let gml = 2 * l + 1;
-                // G+_j + G−_l → G0 + G0.
-                let k = kgg[j * na + l];
-                let r = k * x[gpj] * x[gml];
-                f[gpj] -= r;
-                f[gml] -= r;
-                jg[gpj * g + gpj] -= k * x[gml];
-                jg[gpj * g + gml] -= k * x[gpj];
-                jg[gml * g + gpj] -= k * x[gml];
-                jg[gml * g + gml] -= k * x[gpj];
-                if j == l {
-                    continue;
-                }
-                // Charge transfer G±_j + G0_l → G0_j + G±_l.
-                let kc = kct[j * na + l];
-                let g0l = total[l] - x[gpl] - x[gml];
-                for (sj, sl) in [(gpj, gpl), (gmj, gml)] {
-                    let r = kc * x[sj] * g0l;
-                    f[sj] -= r;
-                    f[sl] += r;
-                    let d_own = kc * g0l;
-                    let d_other = -kc * x[sj];
-                    jg[sj * g + sj] -= d_own;
-                    jg[sl * g + sj] += d_own;
-                    jg[sj * g + gpl] -= d_other;
-                    jg[sj * g + gml] -= d_other;
-                    jg[sl * g + gpl] += d_other;
-                    jg[sl * g + gml] += d_other;
-                }
+        grain_grain_terms(na, x, total, kgg, kct, f, jg, g);
+        ne
+    }
+}
+
+/// Grain–grain terms of the residual f and Jacobian J (row stride `stride`; grains are unknowns
+/// 2j (G+_j) and 2j + 1 (G−_j)): neutralisation G+_j + G−_l → G0 + G0 (rate k_gg) and charge
+/// transfer G±_j + G0_l → G0_j + G±_l (rate k_ct), n_G0,l = total_l − n_G+,l − n_G−,l. Shared by
+/// the dense and the structured assembly.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn grain_grain_terms(
+    na: usize,
+    x: &[f64],
+    total: &[f64],
+    kgg: &[f64],
+    kct: &[f64],
+    f: &mut [f64],
+    jac: &mut [f64],
+    stride: usize,
+) {
+    for j in 0..na {
+        let gpj = 2 * j;
+        let gmj = 2 * j + 1;
+        for l in 0..na {
+            let gpl = 2 * l;
+            let gml = 2 * l + 1;
+            // G+_j + G−_l → G0 + G0.
+            let k = kgg[j * na + l];
+            let r = k * x[gpj] * x[gml];
+            f[gpj] -= r;
+            f[gml] -= r;
+            jac[gpj * stride + gpj] -= k * x[gml];
+            jac[gpj * stride + gml] -= k * x[gpj];
+            jac[gml * stride + gpj] -= k * x[gml];
+            jac[gml * stride + gml] -= k * x[gpj];
+            if j == l {
+                continue;
+            }
+            // Charge transfer G±_j + G0_l → G0_j + G±_l.
+            let kc = kct[j * na + l];
+            let g0l = total[l] - x[gpl] - x[gml];
+            for (sj, sl) in [(gpj, gpl), (gmj, gml)] {
+                let r = kc * x[sj] * g0l;
+                f[sj] -= r;
+                f[sl] += r;
+                let d_own = kc * g0l;
+                let d_other = -kc * x[sj];
+                jac[sj * stride + sj] -= d_own;
+                jac[sl * stride + sj] += d_own;
+                jac[sj * stride + gpl] -= d_other;
+                jac[sj * stride + gml] -= d_other;
+                jac[sl * stride + gpl] += d_other;
+                jac[sl * stride + gml] += d_other;
             }
         }
-        ne
     }
 }
 
