@@ -112,33 +112,6 @@ fn restore(p: &mut Particles, h: &Half) {
     }
 }
 
-/// The split Ohmic/ambipolar update over dt between the first kick and the drift (K/2 D K/2 with
-/// the drift, a symmetric splitting), at x^n with the last evaluation's list, ρ, h, Ω and dt_diff.
-fn diffuse_split(p: &mut Particles, domain: &Domain, physics: &Physics, dt: f64) -> Result<usize> {
-    let Some(ni) = physics
-        .mhd
-        .as_ref()
-        .and_then(|m| m.nonideal.as_ref())
-        .filter(|ni| ni.split())
-    else {
-        return Ok(0);
-    };
-    let Some(cache) = p.mhd.as_ref().and_then(|m| m.split.clone()) else {
-        return Err(SpmhdError::BadTimestep {
-            dt,
-            time: f64::NAN,
-            limit: "split diffusion without a prior evaluation (call derivs first)",
-        });
-    };
-    let n = crate::with_kernel!(
-        physics.kernel,
-        K,
-        super::split::diffuse::<K>(p, &cache.list, domain, ni, dt, cache.dt_diff)?
-    );
-    crate::sph::density::recover_b(p);
-    Ok(n)
-}
-
 /// Advance by dt. The particles must hold the rates of their current state (call
 /// [`derivs`] once before the first step).
 pub fn step(
@@ -157,7 +130,9 @@ pub fn step(
         });
     }
     kick_all(p, 0.5 * dt);
-    let devals = diffuse_split(p, domain, physics, dt)?;
+    // The split Ohmic/ambipolar update between the first kick and the drift (K/2 D K/2 with the
+    // drift, a symmetric splitting), at x^n with the last evaluation's list, ρ, h, Ω and dt_diff.
+    let devals = super::split::diffuse_cached(p, domain, physics, dt)?;
     let dom = domain.clone();
     p.x.par_iter_mut().zip(p.v.par_iter()).for_each(|(x, v)| {
         axpy(x, dt, *v);

@@ -82,8 +82,8 @@ pub fn diffuse<K: Kernel>(
 
 /// [`diffuse`] over dt for a scene whose non-ideal integrator is split (0 evaluations otherwise),
 /// with the neighbour list and dt_diff the last evaluation left in [`crate::state::SplitCache`];
-/// B is recovered from the new B/ρ. The block leapfrog calls it at each interval start, where
-/// that evaluation was of every particle.
+/// B is recovered from the new B/ρ. The global leapfrog calls it between its first kick and the
+/// drift, the block leapfrog at each interval end, where that evaluation was of every particle.
 pub fn diffuse_cached(
     p: &mut Particles,
     domain: &Domain,
