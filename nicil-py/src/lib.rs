@@ -126,16 +126,7 @@ fn eta<'py>(
     b: PyReadonlyArray1<'py, f64>,
     config: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<(Arr<'py>, Arr<'py>, Arr<'py>)> {
-    let nicil = library(config)?;
-    let (_, out) = run(
-        py,
-        &nicil,
-        rho.as_slice()?,
-        temperature.as_slice()?,
-        b.as_slice()?,
-    )?;
-    let col = |f: fn(&Output) -> f64| out.iter().map(f).collect::<Vec<f64>>().into_pyarray(py);
-    Ok((col(|o| o.eta.ohm), col(|o| o.eta.hall), col(|o| o.eta.ambi)))
+    Library::new(config)?.eta(py, rho, temperature, b, None)
 }
 
 /// Everything per point as a dict of flat arrays, with the reference tables' column names.
@@ -148,11 +139,7 @@ fn ionisation<'py>(
     b: PyReadonlyArray1<'py, f64>,
     config: Option<&Bound<'py, PyDict>>,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let nicil = library(config)?;
-    let (rho, t) = (rho.as_slice()?, temperature.as_slice()?);
-    let (states, out) = run(py, &nicil, rho, t, b.as_slice()?)?;
-    let network: Vec<&[f64]> = states.iter().map(|s| &s.network[..]).collect();
-    breakdown(py, &nicil, rho, t, &network, &out)
+    Library::new(config)?.ionisation(py, rho, temperature, b, None)
 }
 
 /// The dict of [`ionisation`]: one column per output field, ions and grain charge states per bin
