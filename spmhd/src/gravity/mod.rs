@@ -139,23 +139,7 @@ impl Gravity {
     /// ratio μ): for the
     /// benchmark's tuning table and the tests that compare the choices.
     pub fn with_tuning(mut self, tuning: WalkTuning) -> Result<Self> {
-        if tuning.group_size == 0 {
-            return Err(invalid("walk group size", 0, "must be ≥ 1"));
-        }
-        if !(tuning.taylor_ratio.is_finite() && tuning.taylor_ratio >= 0.0) {
-            return Err(invalid(
-                "walk taylor_ratio",
-                tuning.taylor_ratio,
-                "must be finite and ≥ 0",
-            ));
-        }
-        if !(tuning.leaf_ratio.is_finite() && tuning.leaf_ratio >= 0.0) {
-            return Err(invalid(
-                "walk leaf_ratio",
-                tuning.leaf_ratio,
-                "must be finite and ≥ 0",
-            ));
-        }
+        tuning.validate()?;
         self.tuning = tuning;
         Ok(self)
     }

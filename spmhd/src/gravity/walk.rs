@@ -86,6 +86,30 @@ pub const DEFAULT_TUNING: WalkTuning = WalkTuning {
     leaf_ratio: 0.7,
 };
 
+impl WalkTuning {
+    /// The tuning's own checks: group size ≥ 1, λ and μ finite and ≥ 0.
+    pub fn validate(&self) -> Result<()> {
+        if self.group_size == 0 {
+            return Err(invalid("walk group size", 0, "must be ≥ 1"));
+        }
+        if !(self.taylor_ratio.is_finite() && self.taylor_ratio >= 0.0) {
+            return Err(invalid(
+                "walk taylor_ratio",
+                self.taylor_ratio,
+                "must be finite and ≥ 0",
+            ));
+        }
+        if !(self.leaf_ratio.is_finite() && self.leaf_ratio >= 0.0) {
+            return Err(invalid(
+                "walk leaf_ratio",
+                self.leaf_ratio,
+                "must be finite and ≥ 0",
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl Default for WalkTuning {
     fn default() -> Self {
         DEFAULT_TUNING
@@ -1116,23 +1140,7 @@ pub(crate) fn walk_with<K: Kernel>(
     portable: bool,
 ) -> Result<GravityField> {
     let n = tree.len();
-    if tuning.group_size == 0 {
-        return Err(invalid("walk group size", 0, "must be ≥ 1"));
-    }
-    if !(tuning.taylor_ratio.is_finite() && tuning.taylor_ratio >= 0.0) {
-        return Err(invalid(
-            "walk taylor_ratio",
-            tuning.taylor_ratio,
-            "must be finite and ≥ 0",
-        ));
-    }
-    if !(tuning.leaf_ratio.is_finite() && tuning.leaf_ratio >= 0.0) {
-        return Err(invalid(
-            "walk leaf_ratio",
-            tuning.leaf_ratio,
-            "must be finite and ≥ 0",
-        ));
-    }
+    tuning.validate()?;
     let mut slot = vec![u32::MAX; n]; // tree position → index in `active`
     let mut rank = vec![0u32; n];
     for (k, &i) in tree.order.iter().enumerate() {
