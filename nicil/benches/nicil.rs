@@ -8,10 +8,11 @@
 //! *Warm, perturbed*: as warm, but every call moves ρ and T by 1 % from the state's last point (each
 //! point alternates between (ρ, T) and (1.01ρ, 1.01T)), as a particle's do between steps, so no saving
 //! can come from an unchanged (ρ, T).
-use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use nicil::{Config, Ionisation, Nicil};
-use std::hint::black_box;
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use nicil::{Config, Nicil};
 
+#[path = "common/exact.rs"]
+mod exact;
 #[path = "common/grid.rs"]
 mod grid;
 use grid::grid;
@@ -34,45 +35,7 @@ fn bench(c: &mut Criterion) {
             .unwrap();
             nicil.set_legacy_solver(legacy);
             nicil.set_dense_solver(dense);
-            // Warm: each point starts from its own converged state, as a particle does between steps.
-            // (The first call also solves the built-in first guess, outside the timing.)
-            let mut states: Vec<Ionisation> = points
-                .iter()
-                .map(|&(r, t, b)| {
-                    let mut s = nicil.new_state();
-                    let _ = nicil.update(r, t, b, &mut s);
-                    s
-                })
-                .collect();
-            group.bench_function(BenchmarkId::new(format!("{tag}warm"), label), |bch| {
-                bch.iter(|| {
-                    for (p, s) in points.iter().zip(states.iter_mut()) {
-                        black_box(nicil.update(p.0, p.1, p.2, s).ok());
-                    }
-                })
-            });
-            let mut up = false;
-            group.bench_function(
-                BenchmarkId::new(format!("{tag}warm-perturbed"), label),
-                |bch| {
-                    bch.iter(|| {
-                        up = !up;
-                        let f = if up { 1.01 } else { 1.0 };
-                        for (p, s) in points.iter().zip(states.iter_mut()) {
-                            black_box(nicil.update(f * p.0, f * p.1, p.2, s).ok());
-                        }
-                    })
-                },
-            );
-            let mut s = nicil.new_state();
-            group.bench_function(BenchmarkId::new(format!("{tag}cold"), label), |bch| {
-                bch.iter(|| {
-                    for p in &points {
-                        s.reset();
-                        black_box(nicil.update(p.0, p.1, p.2, &mut s).ok());
-                    }
-                })
-            });
+            exact::warm_and_cold(&mut group, tag, label, &nicil, &points, true);
         }
     }
     group.finish();

@@ -4,9 +4,11 @@
 //! [`nicil::Nicil::update`], measured in the same run so that the ratios survive a loaded machine.
 //! Each criterion iteration runs the whole grid (357 points).
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use nicil::{Config, Ionisation, Nicil, Table};
+use nicil::{Config, Nicil, Table};
 use std::hint::black_box;
 
+#[path = "common/exact.rs"]
+mod exact;
 #[path = "common/grid.rs"]
 mod grid;
 use grid::grid;
@@ -35,30 +37,7 @@ fn bench(c: &mut Criterion) {
                 }
             })
         });
-        let mut states: Vec<Ionisation> = points
-            .iter()
-            .map(|&(r, t, b)| {
-                let mut s = nicil.new_state();
-                let _ = nicil.update(r, t, b, &mut s);
-                s
-            })
-            .collect();
-        group.bench_function(BenchmarkId::new("warm", label), |bch| {
-            bch.iter(|| {
-                for (p, s) in points.iter().zip(states.iter_mut()) {
-                    black_box(nicil.update(p.0, p.1, p.2, s).ok());
-                }
-            })
-        });
-        let mut s = nicil.new_state();
-        group.bench_function(BenchmarkId::new("cold", label), |bch| {
-            bch.iter(|| {
-                for p in &points {
-                    s.reset();
-                    black_box(nicil.update(p.0, p.1, p.2, &mut s).ok());
-                }
-            })
-        });
+        exact::warm_and_cold(&mut group, "", label, &nicil, &points, false);
     }
     group.finish();
 }
