@@ -426,6 +426,38 @@ fn restarts_are_bitwise() {
     }
 }
 
+/// With `dtmax_dratio` the run still ends at t_end: the clump's ρ_max first grows (dt_max halves)
+/// and then falls by more than dratio² in one interval (p > 1), where Phantom doubles dt_max off
+/// the doubled grid; here doubling waits for the grid (`DynamicDtMax`), so every interval end stays
+/// on the grid of the starting dt_max and the last one is t_end = 0.16 (it was 0.165 before).
+#[test]
+fn dynamic_dt_max_ends_at_t_end() {
+    let mut sim = clump("rkl2", 0.5, 6.0, "dtmax_dratio = 1.1");
+    let dt0 = sim.block.as_ref().unwrap().steps.dt_max();
+    let mut history = vec![(sim.time, dt0)];
+    while !sim.finished() {
+        sim.advance(None).unwrap();
+        if sim.synchronised() {
+            history.push((sim.time, sim.block.as_ref().unwrap().steps.dt_max()));
+        }
+    }
+    let shrank = history.windows(2).any(|w| w[1].1 < w[0].1);
+    let grew = history.windows(2).any(|w| w[1].1 > w[0].1);
+    println!("interval ends (t, dt_max): {history:?}");
+    assert!(shrank && grew, "dt_max must both shrink and grow back here");
+    // Each interval starts on a multiple of its own dt_max (a power-of-two fraction of dt0), so
+    // the multiples of dt0 (t_end among them) stay interval ends.
+    for &(t, dt) in &history {
+        let k = t / dt;
+        assert!(
+            (k - k.round()).abs() < 1e-9,
+            "interval start {t} off its dt_max {dt} grid"
+        );
+    }
+    println!("end time {} (t_end 0.16, tolerance 1e-12)", sim.time);
+    assert!((sim.time - 0.16).abs() <= 1e-12, "ended at {}", sim.time);
+}
+
 /// The splitting's order in Δ = dt_max: on the wave box the leapfrog substep stays 0.009375 (the
 /// Courant bin) for Δ = 0.075, 0.0375, 0.01875, 0.009375 (bins 3, 2, 1, 0), so only the Strang
 /// interval changes. Successive differences of the final B_z (RMS over particles) must fall by

@@ -277,6 +277,12 @@ fn checked_bin(particle: usize, dt: f64, dt_max: f64) -> Result<u8, BinError> {
 
 /// Phantom's dynamic dt_max (`dtmax_dratio`, collapse.md §4.3), decided once per dt_max interval
 /// from the growth of ρ_max.
+///
+/// One deviation from Phantom: dt_max doubles only where t lies on the doubled grid, also when
+/// ρ_max fell by ≥ dratio² (p > 1), which Phantom doubles at once. Off the grid the interval ends
+/// would leave the multiples of the starting dt_max, so t_end and the dump times (validated to be
+/// such multiples) would no longer be interval ends and a run could stop past t_end. The cost is at
+/// most one more interval at the shorter dt_max.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DynamicDtMax {
     /// Density ratio per bin change (Phantom's `dtmax_dratio`, 1.258 in the collapse).
@@ -304,7 +310,7 @@ impl DynamicDtMax {
                 let fr = (t / (2.0 * dt_max)).fract();
                 !(fr > 0.25 && fr < 0.75)
             };
-            if 2.0 * dt_max <= self.dt_max_max * (1.0 + 1e-12) && (p > 1 || on_grid) {
+            if 2.0 * dt_max <= self.dt_max_max * (1.0 + 1e-12) && on_grid {
                 return 0.5;
             }
         } else if p <= -1 {
@@ -610,8 +616,13 @@ mod tests {
         );
         assert_eq!(
             f(1.0 / 1.7, 0.25, 0.25),
+            1.0,
+            "p = 2 off the doubled grid: refused too (deviation from Phantom, see the type's docs)"
+        );
+        assert_eq!(
+            f(1.0 / 1.7, 0.5, 0.25),
             0.5,
-            "p = 2: double without the grid check"
+            "p = 2 on the doubled grid: double"
         );
     }
 
