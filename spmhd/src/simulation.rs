@@ -407,7 +407,10 @@ impl Simulation {
             &self.scene.run.timestep,
         )?;
         self.time = b.time();
-        let (_, limit) = info.limits.choose(b.steps.dt_of_bin(info.bin_max));
+        // The limit that set the smallest own step of the substep; dt_max only where no limit is
+        // below the interval (the deepest bin's step is the limit rounded down to a power of two,
+        // so capping at it named dt_max for every substep).
+        let (_, limit) = info.limits.choose(b.steps.dt_max());
         Ok((info.dt, limit, info))
     }
 

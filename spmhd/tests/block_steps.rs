@@ -351,6 +351,22 @@ fn step_log_has_active_count_and_bins() {
         sim.time
     );
     assert!(partial > 0);
+    // dt_limit names the limit of the smallest own step: with a particle below bin 0 that is not
+    // dt_max (the log used to name dt_max for every substep).
+    let (il, ib) = (
+        cols.iter().position(|&c| c == "dt_limit").unwrap(),
+        cols.iter().position(|&c| c == "bin_max").unwrap(),
+    );
+    let deep: Vec<&str> = rows
+        .iter()
+        .filter(|r| r[ib].parse::<u8>().unwrap() > 0)
+        .map(|r| r[il].as_str())
+        .collect();
+    println!(
+        "dt_limit of the {} substeps with bin_max > 0: {deep:?}",
+        deep.len()
+    );
+    assert!(!deep.is_empty() && deep.iter().all(|&l| l != "dt_max"));
     assert!((sim.time - 0.1).abs() < 1e-12 && sim.synchronised());
     assert_eq!(dumps, 2, "dumps at t = 0.05 and the final one at 0.1");
 }
