@@ -2,6 +2,7 @@
 //! conservation, the early growth of the central density against the pressure-free time scale,
 //! the `result` lines of a run to a density threshold, and an exact dump/restart round trip.
 //! Each prints its measured figure beside its bound.
+mod common;
 use spmhd::diagnostics::collapse::monitors_of;
 use spmhd::reference::freefall::UniformCollapse;
 use spmhd::scene::Scene;
@@ -91,17 +92,34 @@ fn mass_is_conserved_exactly() {
 
 /// A dump written mid-run and continued gives bitwise the state of the uninterrupted run
 /// (gravity, Cullen–Dehnen, cleaning, the barotropic EOS and, with block steps, the scheduler all
-/// carried by the dump).
-fn round_trip(name: &str, run: &str, steps_before: usize) {
+/// carried by the dump). `mid_interval`: with block steps, the dump is taken inside a dt_max
+/// interval with differing bins (after at least `steps_before` substeps).
+fn round_trip(name: &str, run: &str, steps_before: usize, mid_interval: bool) {
     let dir = out_dir(name);
     std::fs::create_dir_all(&dir).unwrap();
     let s = cloud(1000, 10.7517767103835, run, &dir);
     let mut a = Simulation::new(s.clone()).unwrap();
-    for _ in 0..steps_before {
-        a.advance(None).unwrap();
+    if mid_interval {
+        let k = common::advance_to_mid_interval(&mut a, steps_before, 400);
+        eprintln!("{name}: dumped inside an interval after {k} substeps");
+        assert!(!a.synchronised());
+    } else {
+        for _ in 0..steps_before {
+            a.advance(None).unwrap();
+        }
     }
     let path = std::path::Path::new(&dir).join("mid.bin");
     a.write_dump(&path).unwrap();
+    if mid_interval {
+        // E_cons and L_z are those of the last interval end, also for the restarted run (dump
+        // version 7); before, it took them from its own, partly predicted, restart state.
+        let b = Simulation::from_dump(s.clone(), &path).unwrap();
+        let (ra, rb) = (
+            a.collapse.as_ref().unwrap().result_lines(None),
+            b.collapse.as_ref().unwrap().result_lines(None),
+        );
+        assert_eq!(ra, rb, "result lines right after a mid-interval restart");
+    }
     while !a.finished() {
         a.advance(None).unwrap();
     }
@@ -149,7 +167,7 @@ fn round_trip(name: &str, run: &str, steps_before: usize) {
 
 #[test]
 fn dump_restart_round_trip_is_exact() {
-    round_trip("restart-global", "max_steps = 6", 3);
+    round_trip("restart-global", "max_steps = 6", 3, false);
 }
 
 /// The same with block steps and dynamic dt_max, the dump written inside a dt_max interval.
@@ -157,8 +175,9 @@ fn dump_restart_round_trip_is_exact() {
 fn dump_restart_round_trip_is_exact_with_block_steps() {
     round_trip(
         "restart-block",
-        "max_steps = 12\ntimesteps = \"block\"\ndtmax_dratio = 1.258",
+        "max_steps = 78\ntimesteps = \"block\"\ndtmax_dratio = 1.258",
         5,
+        true,
     );
 }
 

@@ -127,6 +127,7 @@ impl CollapseMonitor {
             lz0: self.lz0,
             particle_steps: self.particle_steps,
             thresholds: self.thresholds.clone(),
+            synced: Some((self.synced.0, self.synced.1.e_cons, self.synced.1.l[2])),
         }
     }
 
@@ -137,6 +138,13 @@ impl CollapseMonitor {
         self.lz0 = r.lz0;
         self.particle_steps = r.particle_steps;
         self.thresholds = r.thresholds.clone();
+        // A dump inside a dt_max interval: E_cons and L_z stay those of its last interval end
+        // (older dumps do not hold them: the restart state's are kept).
+        if let Some((t, e, lz)) = r.synced {
+            self.synced.0 = t;
+            self.synced.1.e_cons = e;
+            self.synced.1.l[2] = lz;
+        }
     }
 
     /// ρ_max in g cm⁻³ of the latest state.

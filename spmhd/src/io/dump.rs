@@ -19,6 +19,9 @@
 //! Version 6 adds the run record ([`RunRecord`]): the accumulated error samples and worst values,
 //! particle-steps, CPU seconds so far and a collapse's threshold crossings, E_cons and L_z at the
 //! start, so that the `error` and `result` lines of a restarted run cover the whole run.
+//! Version 7 adds to a collapse's record the time, E_cons and L_z of the last synchronised state, so
+//! that a run restarted from a dump inside a dt_max interval reports E_cons and L_z there (not at
+//! the restart's own, partly predicted state) until its next interval end.
 //! Written to `<path>.tmp`, synced, then renamed, so an interrupted write never leaves a truncated
 //! dump under the final name.
 use crate::error::{Result, SpmhdError};
@@ -30,7 +33,7 @@ use crate::vec3::Vec3;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"SPMHDDMP";
-const VERSION: u32 = 6;
+const VERSION: u32 = 7;
 /// Oldest version this build reads.
 const OLDEST: u32 = 2;
 const HAS_ENERGY: u64 = 1;
@@ -75,6 +78,8 @@ pub struct CollapseRecord {
     pub lz0: f64,
     pub particle_steps: u64,
     pub thresholds: crate::diagnostics::thresholds::Thresholds,
+    /// (t, E_cons, L_z) of the last synchronised state (version ≥ 7).
+    pub synced: Option<(f64, f64, f64)>,
 }
 
 /// Everything a dump holds.
@@ -350,15 +355,20 @@ fn write_record(w: &mut W, rec: &RunRecord) {
                 }
             }
             w.u(th.last.is_some() as u64);
-            let (a, b, c) = th.last.unwrap_or_default();
-            for x in [a, b, c] {
+            let (a, b, l) = th.last.unwrap_or_default();
+            for x in [a, b, l] {
+                w.f(x);
+            }
+            w.u(c.synced.is_some() as u64);
+            let (t, e, lz) = c.synced.unwrap_or_default();
+            for x in [t, e, lz] {
                 w.f(x);
             }
         }
     }
 }
 
-fn read_record(r: &mut R) -> Result<RunRecord> {
+fn read_record(r: &mut R, ver: u32) -> Result<RunRecord> {
     let n = r.len()?;
     let mut tracked = Vec::with_capacity(n);
     for _ in 0..n {
@@ -391,11 +401,19 @@ fn read_record(r: &mut R) -> Result<RunRecord> {
             let on = r.u()? != 0;
             let last = (r.f()?, r.f()?, r.f()?);
             th.last = on.then_some(last);
+            let synced = if ver >= 7 {
+                let on = r.u()? != 0;
+                let s = (r.f()?, r.f()?, r.f()?);
+                on.then_some(s)
+            } else {
+                None
+            };
             Some(CollapseRecord {
                 e_cons0,
                 lz0,
                 particle_steps: steps,
                 thresholds: th,
+                synced,
             })
         }
     };
@@ -599,7 +617,7 @@ pub fn read(path: &Path) -> Result<Snapshot> {
         });
     }
     let record = if flags & HAS_RECORD != 0 {
-        Some(read_record(&mut r)?)
+        Some(read_record(&mut r, ver)?)
     } else {
         None
     };
@@ -715,6 +733,7 @@ mod tests {
                         th.record(0.3, 3e-17, 2e-5);
                         th
                     },
+                    synced: Some((0.25, -0.112, 2.51e-3)),
                 }),
             }),
         };
