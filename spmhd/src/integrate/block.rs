@@ -16,8 +16,8 @@
 //! 7. close the substep (wake neighbours, update n_max, open the next interval).
 //!
 //! No velocity iteration (Phantom has none with individual steps). With `dtmax_dratio`, dt_max
-//! changes at interval ends by Phantom's rule (`bins::DynamicDtMax`), never above the scene's
-//! dt_max.
+//! changes at interval ends by Phantom's rule (`bins::DynamicDtMax`; it doubles only on the
+//! doubled grid, so t_end and the dump times stay interval ends), never above the scene's dt_max.
 //!
 //! ## Split diffusion (`integrator` = "sts" | "rkl2") with bins
 //! The Ohmic + ambipolar operator L is left out of the force loop and of the bins (which take
