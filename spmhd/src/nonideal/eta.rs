@@ -7,6 +7,11 @@ use rayon::prelude::*;
 use std::sync::Arc;
 
 /// Gas temperature from the equation of state for nicil: T = μ m_p (P/ρ)_cgs / k_B.
+///
+/// The proton mass, as Phantom's EOS module (its temperature coefficient is m_p/k_B times the
+/// velocity unit squared, `eos.f90`) and NICIL (which never uses m_H or the atomic mass unit,
+/// nicil.md §1); collapse.md §2 writes "m_H" for the same factor. m_H = 1.00784 m_p would give
+/// T 0.78 % higher.
 pub fn temperature(p_over_rho_code: f64, units: &Units, mu: f64) -> f64 {
     mu * nicil::constants::M_P * p_over_rho_code * units.velocity().powi(2) / nicil::constants::K_B
 }
