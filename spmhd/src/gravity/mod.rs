@@ -29,6 +29,7 @@
 //!
 //! Entry points: [`Gravity::accelerations`] (a tree already built over x, m, h — the same tree
 //! serves the neighbour search) and [`Gravity::solve`] (builds it), both for an active set.
+pub mod groups;
 pub mod problems;
 pub mod softening;
 pub mod stage;
@@ -39,6 +40,7 @@ use crate::kernel::{Kernel, KernelKind};
 use crate::neighbours::tree::Tree;
 use crate::neighbours::Domain;
 use crate::vec3::Vec3;
+pub use groups::{GroupRule, DEFAULT_RULE};
 use rayon::prelude::*;
 pub use softening::{zeta, Softening, SofteningKernel};
 pub use walk::{WalkTuning, DEFAULT_TUNING};
@@ -114,6 +116,7 @@ pub struct Gravity {
     pub params: GravityParams,
     softening: Softening,
     tuning: WalkTuning,
+    groups: GroupRule,
 }
 
 impl Gravity {
@@ -132,6 +135,7 @@ impl Gravity {
             params,
             softening: Softening::for_kind(params.kernel),
             tuning: DEFAULT_TUNING,
+            groups: DEFAULT_RULE,
         })
     }
 
@@ -146,6 +150,25 @@ impl Gravity {
 
     pub fn tuning(&self) -> WalkTuning {
         self.tuning
+    }
+
+    /// The same solver with another rule for the walk's target groups ([`groups`]): for the
+    /// benchmarks that compare the rules and the tests that hold them to the same accuracy.
+    pub fn with_groups(mut self, rule: GroupRule) -> Result<Self> {
+        if let GroupRule::Active { span, floor } = rule {
+            if span == 0 {
+                return Err(invalid("walk group span", 0, "must be ≥ 1"));
+            }
+            if !(floor.is_finite() && floor >= 0.0) {
+                return Err(invalid("walk group floor", floor, "must be finite and ≥ 0"));
+            }
+        }
+        self.groups = rule;
+        Ok(self)
+    }
+
+    pub fn groups(&self) -> GroupRule {
+        self.groups
     }
 
     pub fn softening(&self) -> &Softening {
@@ -181,6 +204,7 @@ impl Gravity {
                 &self.softening,
                 self.params.theta,
                 self.tuning,
+                self.groups,
                 gradh,
                 active,
             )?

@@ -1,8 +1,9 @@
 //! The tree walk: one walk per group of particles; far nodes through a group expansion or per
 //! particle, near particles exactly.
 //!
-//! For a target group A (the largest node with ≤ [`WalkTuning::group_size`] particles) the walk
-//! starts at the root. A node S is **accepted** (its multipole used whole) when both
+//! For a target group A (module [`super::groups`]: by default the largest node with ≤
+//! [`WalkTuning::group_size`] *active* particles, with the centre, size, box and h_max of its
+//! active particles; below, "A's" geometry is that one) the walk starts at the root. A node S is **accepted** (its multipole used whole) when both
 //!
 //! 1. θ² r² > (s_A + s_S)², r the distance between the centres of mass of A and S — Phantom's
 //!    criterion with θ = `tree_accuracy` (`kdtree.F90:1673-1675`, collapse.md §3.2). Since
@@ -57,6 +58,7 @@
 //! is the same except for groups that straddle the box edge, which a median split can produce when
 //! a clump is cut by the wrap). The group expansion is not used in periodic boxes (one image per
 //! group would differ from the per-particle image near L/2). No Ewald sum.
+use super::groups::{self, GroupGeom, GroupRule};
 use super::{pair_inv, GradH, GravityField, Softening};
 use crate::error::{invalid, Result};
 use crate::kernel::Kernel;
@@ -915,17 +917,18 @@ struct Ctx<'a> {
 /// each summed over the group's active particles.
 type Counts = [u64; 4];
 
-/// Walk for group `g` and evaluate its active particles into `out` (tree order from the group's
-/// first particle; entries of inactive particles are left alone).
+/// Walk for group `a` and evaluate its active particles into `out` (tree order from the group's
+/// first particle; entries of inactive particles are left alone). A's centre, size, box and h_max
+/// are those of `a.shape` ([`super::groups`]), its particle range that of node `a.node`.
 fn group<K: Kernel, const P: bool>(
     c: &Ctx,
     s: &mut Scratch,
-    g: u32,
+    a: &GroupGeom,
     out: &mut [(Vec3, f64)],
 ) -> Counts {
     let tree = c.tree;
     let l = c.sides;
-    let gn = &tree.nodes[g as usize];
+    let (g, gn) = (a.node, &a.shape);
     let gc = gn.com;
     let mut local = Local::default();
     let mut n_local = 0u64;
@@ -1117,24 +1120,52 @@ fn group<K: Kernel, const P: bool>(
     counts
 }
 
-/// Field at the active particles (original indices) from the tree; see the module docs.
+/// Field at the active particles (original indices) from the tree, target groups by `rule`
+/// ([`super::groups`]); see the module docs.
 pub(crate) fn walk<K: Kernel>(
+    tree: &Tree,
+    soft: &Softening,
+    theta: f64,
+    tuning: WalkTuning,
+    rule: GroupRule,
+    gradh: Option<GradH>,
+    active: &[usize],
+) -> Result<GravityField> {
+    walk_rule::<K>(tree, soft, theta, tuning, rule, gradh, active, false)
+}
+
+/// [`walk`] with the default group rule, `portable` forcing the portable loops instead of the
+/// AVX2 kernels (tests).
+#[cfg(test)]
+pub(crate) fn walk_with<K: Kernel>(
     tree: &Tree,
     soft: &Softening,
     theta: f64,
     tuning: WalkTuning,
     gradh: Option<GradH>,
     active: &[usize],
+    portable: bool,
 ) -> Result<GravityField> {
-    walk_with::<K>(tree, soft, theta, tuning, gradh, active, false)
+    walk_rule::<K>(
+        tree,
+        soft,
+        theta,
+        tuning,
+        groups::DEFAULT_RULE,
+        gradh,
+        active,
+        portable,
+    )
 }
 
-/// [`walk`], with `portable` forcing the portable loops instead of the AVX2 kernels (tests).
-pub(crate) fn walk_with<K: Kernel>(
+/// [`walk_with`] with the group rule given.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn walk_rule<K: Kernel>(
     tree: &Tree,
     soft: &Softening,
     theta: f64,
     tuning: WalkTuning,
+    rule: GroupRule,
     gradh: Option<GradH>,
     active: &[usize],
     portable: bool,
@@ -1167,21 +1198,8 @@ pub(crate) fn walk_with<K: Kernel>(
             tree.order.iter().map(|&i| g.omega[i as usize]).collect(),
         )
     });
-    // Groups: the largest nodes of at most group_size particles (leaves if the tree is small)
-    // that hold an active particle, in tree order (disjoint, increasing particle ranges).
-    let mut groups: Vec<u32> = Vec::new();
-    let mut stack = vec![0u32];
-    while let Some(k) = stack.pop() {
-        let nd = &tree.nodes[k as usize];
-        if nd.is_leaf() || nd.len() <= tuning.group_size {
-            if (nd.start..nd.end).any(|j| slot[j as usize] != u32::MAX) {
-                groups.push(k);
-            }
-        } else {
-            stack.push(nd.right);
-            stack.push(nd.left);
-        }
-    }
+    // Groups by `rule` (module `groups`), in tree order (disjoint, increasing particle ranges).
+    let groups = groups::select(tree, &groups::active_prefix(&slot), tuning.group_size, rule);
     let periodic = tree.domain.periodic.iter().any(|&p| p);
     let mut sides = [0.0; 3];
     for d in 0..3 {
@@ -1235,10 +1253,11 @@ pub(crate) fn walk_with<K: Kernel>(
     let counts: Counts = jobs
         .into_par_iter()
         .map_init(Scratch::default, |s, (g, out)| {
+            let a = groups::geometry(tree, &ctx.slot, g, rule);
             if periodic {
-                group::<K, true>(&ctx, s, g, out)
+                group::<K, true>(&ctx, s, &a, out)
             } else {
-                group::<K, false>(&ctx, s, g, out)
+                group::<K, false>(&ctx, s, &a, out)
             }
         })
         .reduce(
