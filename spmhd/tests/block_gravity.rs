@@ -235,20 +235,26 @@ timesteps = "block"
         )
         .unwrap();
         let (mut kept, mut renewed, mut worst_a) = (0, 0, 0.0f64);
+        let (mut g2, mut ng) = (0.0f64, 0usize);
         for i in 0..n {
             if is_active[i] {
+                // The gravity field of a partial evaluation comes from groups of active particles
+                // (gravity::groups::PARTIAL_RULE): another walk approximation than the full
+                // evaluation's, each within rms 1e-3 of direct summation, so their difference is
+                // checked to 2e-3 rms (gravity_rms below); the rest of a to 1e-13.
+                let (mut ga, mut gf_a) = ([0.0; 3], [0.0; 3]);
                 if let (Some(gp), Some(gf)) = (&part.gravity, &full.gravity) {
                     assert_eq!(gp.zeta[i], gf.zeta[i], "{tag}: active {i}: zeta");
-                    let dg = (0..3)
-                        .map(|c| (gp.accel[i][c] - gf.accel[i][c]).abs())
-                        .fold(0.0, f64::max);
-                    worst_a = worst_a.max(dg / spmhd::vec3::norm2(gf.accel[i]).sqrt());
+                    let dg = spmhd::vec3::norm2(spmhd::vec3::sub(gp.accel[i], gf.accel[i]));
+                    g2 += dg / spmhd::vec3::norm2(gf.accel[i]);
+                    ng += 1;
+                    (ga, gf_a) = (gp.accel[i], gf.accel[i]);
                 }
                 // The full evaluation re-sums the inactive neighbours' Ω over a candidate buffer
                 // gathered at another radius than their stored Ω was (another order): ~1 ulp in Ω,
                 // which enters the pair forces (hydro and the softened gravity's ζ/Ω term).
                 let da = (0..3)
-                    .map(|c| (part.a[i][c] - full.a[i][c]).abs())
+                    .map(|c| ((part.a[i][c] - ga[c]) - (full.a[i][c] - gf_a[c])).abs())
                     .fold(0.0, f64::max);
                 worst_a = worst_a.max(da / spmhd::vec3::norm2(full.a[i]).sqrt());
                 if let (Some(mp), Some(mf)) = (&part.mhd, &full.mhd) {
@@ -276,12 +282,18 @@ timesteps = "block"
                 }
             }
         }
+        let gravity_rms = if ng > 0 { (g2 / ng as f64).sqrt() } else { 0.0 };
         println!(
             "{tag}: {n_active} active particles: ζ, η, dB/dt bitwise equal to the full \
-             evaluation, a and the gravity field to {worst_a:.1e} relative (tol 1e-13); inactive: η renewed for {renewed} \
+             evaluation, a without gravity to {worst_a:.1e} relative (tol 1e-13), the gravity \
+             field to rms {gravity_rms:.1e} (tol 2e-3); inactive: η renewed for {renewed} \
              read by the force loop, kept for {kept}"
         );
         assert!(worst_a < 1e-13, "{tag}: a differs by {worst_a:e}");
+        assert!(
+            gravity_rms <= 2e-3,
+            "{tag}: gravity differs by rms {gravity_rms:e}"
+        );
         if part.mhd.is_some() {
             assert!(
                 kept > 0 && renewed > 0,

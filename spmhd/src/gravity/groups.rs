@@ -19,6 +19,16 @@
 //! [`super::WalkTuning::group_size`]) and at most `span`·G particles in all. With every particle
 //! active both rules give the same groups and the same geometry up to the node's own bounds
 //! (the tree's size is an upper bound from the children, here the exact maximum).
+//!
+//! **The size floor.** Each active particle sees an accepted node S under an angle
+//! < θ s_S/(s_S + (1 − θ) s_A) (walk module docs): the group criterion is stricter than the
+//! Barnes–Hut angle by the group's own size, and the full walk's accuracy rests on that. A tight
+//! s_A (0 for a lone active particle) loosens it to θ itself: rms 1.8e-3 at θ = 0.5 on a uniform
+//! sphere with 1 % active, against 7.6e-4 for the full walk (`gravity_active`, BENCHMARKS.md).
+//! So s_A is floored at `floor`·h_max,A — any s_A ≥ max |x_a − c| is valid, a larger one only
+//! opens more — and floor 2 (a 32-particle node's radius is ≈ 1.6 h at h = 1.2 (m/ρ)^{1/3})
+//! gives ≤ 8.1e-4 on every sparse case measured.
+//!
 //! [`GroupRule::Nodes`] is the rule before issue 13: the largest nodes with ≤ G particles that
 //! hold an active one, with the whole node's geometry, so a group with 1 active particle of 32
 //! paid the walk of all 32.
@@ -36,9 +46,12 @@ pub enum GroupRule {
     Active { span: usize, floor: f64 },
 }
 
-/// Measured on the sparse-active spheres and the 8k collapse (`gravity_active` example,
-/// spmhd/BENCHMARKS.md).
-pub const DEFAULT_RULE: GroupRule = GroupRule::Active {
+/// The rule of the block-timestep gravity stage's partial evaluations ([`super::stage`]): span 4
+/// and floor 2 are the cheapest of the `gravity_active` sweep that keep the full walk's rms (≤ 8.1e-4
+/// against 7.6e-4 at θ = 0.5 on every sparse case, spmhd/BENCHMARKS.md). [`super::Gravity`]
+/// defaults to [`GroupRule::Nodes`], whose partial evaluations give the full walk's field bit for
+/// bit.
+pub const PARTIAL_RULE: GroupRule = GroupRule::Active {
     span: 4,
     floor: 2.0,
 };

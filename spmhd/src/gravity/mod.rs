@@ -40,7 +40,7 @@ use crate::kernel::{Kernel, KernelKind};
 use crate::neighbours::tree::Tree;
 use crate::neighbours::Domain;
 use crate::vec3::Vec3;
-pub use groups::{GroupRule, DEFAULT_RULE};
+pub use groups::{GroupRule, PARTIAL_RULE};
 use rayon::prelude::*;
 pub use softening::{zeta, Softening, SofteningKernel};
 pub use walk::{WalkTuning, DEFAULT_TUNING};
@@ -135,7 +135,7 @@ impl Gravity {
             params,
             softening: Softening::for_kind(params.kernel),
             tuning: DEFAULT_TUNING,
-            groups: DEFAULT_RULE,
+            groups: GroupRule::Nodes,
         })
     }
 
@@ -152,8 +152,8 @@ impl Gravity {
         self.tuning
     }
 
-    /// The same solver with another rule for the walk's target groups ([`groups`]): for the
-    /// benchmarks that compare the rules and the tests that hold them to the same accuracy.
+    /// The same solver with another rule for the walk's target groups ([`groups`]; default
+    /// [`GroupRule::Nodes`]): [`PARTIAL_RULE`] for the partial evaluations of block timesteps.
     pub fn with_groups(mut self, rule: GroupRule) -> Result<Self> {
         if let GroupRule::Active { span, floor } = rule {
             if span == 0 {

@@ -19,7 +19,7 @@
 //! whenever all particles were active (at every dt_max interval end, where dumps and diagnostics
 //! fall). The velocity iteration (`force_again`) redoes the force loop at fixed positions and h,
 //! which adds the same stored field again.
-use super::{GradH, Gravity, GravityParams, Softening};
+use super::{GradH, Gravity, GravityParams, GroupRule, Softening, PARTIAL_RULE};
 use crate::error::Result;
 use crate::neighbours::tree::Tree;
 use crate::neighbours::{Domain, NeighbourList};
@@ -62,9 +62,12 @@ pub fn update_zeta(p: &mut Particles, gather: &NeighbourList, domain: &Domain, s
 /// sizes, so the accuracy holds; nodes only grow looser as the particles drift within one
 /// interval (test `refitted_tree_is_as_accurate_as_a_rebuilt_one`).
 pub fn update_gravity(p: &mut Particles, params: GravityParams, domain: &Domain) -> Result<()> {
-    let grav = Gravity::new(params)?;
     let n = p.len();
     let all = p.inactive.is_empty();
+    // A partial evaluation walks from groups of active particles with their own geometry
+    // (`groups::PARTIAL_RULE`, issue 13); a full one from the tree's nodes, as global steps do.
+    let grav =
+        Gravity::new(params)?.with_groups(if all { GroupRule::Nodes } else { PARTIAL_RULE })?;
     let keep = p.dt_own.len() == n;
     let active: Vec<usize> = p.active_indices().collect();
     let Some(g) = p.gravity.as_mut() else {

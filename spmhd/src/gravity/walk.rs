@@ -1,9 +1,10 @@
 //! The tree walk: one walk per group of particles; far nodes through a group expansion or per
 //! particle, near particles exactly.
 //!
-//! For a target group A (module [`super::groups`]: by default the largest node with ≤
-//! [`WalkTuning::group_size`] *active* particles, with the centre, size, box and h_max of its
-//! active particles; below, "A's" geometry is that one) the walk starts at the root. A node S is **accepted** (its multipole used whole) when both
+//! For a target group A (module [`super::groups`]: the largest node with ≤
+//! [`WalkTuning::group_size`] particles, or in block steps' partial evaluations the largest with
+//! ≤ that many *active* particles, with the centre, size, box and h_max of its active particles;
+//! below, "A's" geometry is that one) the walk starts at the root. A node S is **accepted** (its multipole used whole) when both
 //!
 //! 1. θ² r² > (s_A + s_S)², r the distance between the centres of mass of A and S — Phantom's
 //!    criterion with θ = `tree_accuracy` (`kdtree.F90:1673-1675`, collapse.md §3.2). Since
@@ -1134,7 +1135,7 @@ pub(crate) fn walk<K: Kernel>(
     walk_rule::<K>(tree, soft, theta, tuning, rule, gradh, active, false)
 }
 
-/// [`walk`] with the default group rule, `portable` forcing the portable loops instead of the
+/// [`walk`] with the node groups ([`GroupRule::Nodes`], the solver's default), `portable` forcing the portable loops instead of the
 /// AVX2 kernels (tests).
 #[cfg(test)]
 pub(crate) fn walk_with<K: Kernel>(
@@ -1151,7 +1152,7 @@ pub(crate) fn walk_with<K: Kernel>(
         soft,
         theta,
         tuning,
-        groups::DEFAULT_RULE,
+        GroupRule::Nodes,
         gradh,
         active,
         portable,

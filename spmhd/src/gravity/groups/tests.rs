@@ -50,8 +50,10 @@ fn sparse_active_fields_match_direct() {
         let (x, m, h) = sphere(n, condensed, 11);
         let tree = Tree::build(&x, &m, &h, &open()).unwrap();
         let active = pick(&h, frac, densest, 5);
-        let g = Gravity::new(GravityParams::default()).unwrap();
-        assert_eq!(g.groups(), DEFAULT_RULE);
+        let g = Gravity::new(GravityParams::default())
+            .unwrap()
+            .with_groups(PARTIAL_RULE)
+            .unwrap();
         let direct = g.direct(&x, &m, &h, &open(), None, &active).unwrap();
         let sparse = g.accelerations(&tree, None, &active).unwrap();
         let all: Vec<usize> = (0..n).collect();
@@ -86,7 +88,7 @@ fn sparse_active_fields_match_direct() {
 
 /// The active fields against the full walk's at the same particles: both are within rms 1e-3 of
 /// direct summation, so by the triangle inequality of the rms they differ by ≤ 2e-3 (asserted);
-/// the measured difference is printed. With the old rule (`Nodes`) a partial evaluation gives the
+/// the measured difference is printed. With the default rule (`Nodes`) a partial evaluation gives the
 /// full walk's field bit for bit (the same groups and geometry; only inactive targets skipped).
 #[test]
 fn active_fields_agree_with_the_full_walk() {
@@ -97,21 +99,25 @@ fn active_fields_agree_with_the_full_walk() {
         let active = pick(&h, frac, densest, 6);
         let all: Vec<usize> = (0..n).collect();
         let g = Gravity::new(GravityParams::default()).unwrap();
+        assert_eq!(g.groups(), GroupRule::Nodes);
         let full = g.accelerations(&tree, None, &all).unwrap();
         let full_a: Vec<_> = active.iter().map(|&a| full.accel[a]).collect();
-        let sparse = g.accelerations(&tree, None, &active).unwrap();
+        let sparse = g
+            .clone()
+            .with_groups(PARTIAL_RULE)
+            .unwrap()
+            .accelerations(&tree, None, &active)
+            .unwrap();
         let (rms, _, max) = relative_errors(&sparse.accel, &full_a);
         eprintln!(
             "condensed {condensed}, {:.0} %: active vs full walk rms {rms:.2e} (tol 2e-3), max {max:.2e}",
             frac * 100.0
         );
         assert!(rms <= 2e-3);
-        let old = g.clone().with_groups(GroupRule::Nodes).unwrap();
-        let old_full = old.accelerations(&tree, None, &all).unwrap();
-        let old_part = old.accelerations(&tree, None, &active).unwrap();
+        let old_part = g.accelerations(&tree, None, &active).unwrap();
         for (k, &a) in active.iter().enumerate() {
-            assert_eq!(old_part.accel[k], old_full.accel[a]);
-            assert_eq!(old_part.phi[k], old_full.phi[a]);
+            assert_eq!(old_part.accel[k], full.accel[a]);
+            assert_eq!(old_part.phi[k], full.phi[a]);
         }
     }
 }
@@ -138,7 +144,7 @@ fn every_softened_pair_of_an_active_particle_is_direct() {
             }
         }
         for rule in [
-            DEFAULT_RULE,
+            PARTIAL_RULE,
             GroupRule::Active {
                 span: 1,
                 floor: 0.0,
@@ -180,17 +186,17 @@ fn group_geometry_bounds_its_active_particles() {
         }
         let count = active_prefix(&slot);
         let g = DEFAULT_TUNING.group_size;
-        let groups = select(&tree, &count, g, DEFAULT_RULE);
+        let groups = select(&tree, &count, g, PARTIAL_RULE);
         let mut covered = 0;
         for &k in &groups {
-            let a = geometry(&tree, &slot, k, DEFAULT_RULE);
+            let a = geometry(&tree, &slot, k, PARTIAL_RULE);
             let nd = &tree.nodes[k as usize];
             let sh = &a.shape;
             assert_eq!((sh.start, sh.end), (nd.start, nd.end));
             let na = (count[nd.end as usize] - count[nd.start as usize]) as usize;
             assert!(na >= 1 && (nd.is_leaf() || (na <= g && nd.len() <= 4 * g)));
             covered += na;
-            let GroupRule::Active { floor, .. } = DEFAULT_RULE else {
+            let GroupRule::Active { floor, .. } = PARTIAL_RULE else {
                 unreachable!()
             };
             assert!(sh.size >= floor * sh.hmax);
