@@ -98,6 +98,11 @@ fn run_scene(path: &str) {
         (wall - sum) * 1e6 / ps
     );
     println!("cpu_total,{cpu:.3},{:.3}", cpu * 1e6 / ps);
+    let (it, np) = spmhd::evaluate::stage_times::iterations();
+    println!(
+        "# h-rho Newton iterations: {it} over {np} particle iterations, {:.3} per particle",
+        it as f64 / np.max(1) as f64
+    );
 }
 
 fn main() {

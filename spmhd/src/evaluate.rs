@@ -45,6 +45,23 @@ pub mod stage_times {
         now
     }
 
+    static ITERATIONS: AtomicU64 = AtomicU64::new(0);
+    static ITERATED: AtomicU64 = AtomicU64::new(0);
+
+    /// Add one density evaluation's h–ρ Newton iterations and the number of particles iterated.
+    pub fn count_iterations(iterations: usize, iterated: usize) {
+        ITERATIONS.fetch_add(iterations as u64, Ordering::Relaxed);
+        ITERATED.fetch_add(iterated as u64, Ordering::Relaxed);
+    }
+
+    /// (Newton iterations, particles iterated) so far.
+    pub fn iterations() -> (u64, u64) {
+        (
+            ITERATIONS.load(Ordering::Relaxed),
+            ITERATED.load(Ordering::Relaxed),
+        )
+    }
+
     /// Seconds per stage so far.
     pub fn seconds() -> Vec<(&'static str, f64)> {
         NAMES
@@ -136,6 +153,7 @@ fn stages(
             }
         };
         let t = lap(0, t);
+        stage_times::count_iterations(density.iterations, density.iterated);
         if physics.gravity.is_some() {
             let soft = crate::gravity::Softening::for_kind(physics.kernel);
             crate::gravity::stage::update_zeta(p, &gather, domain, &soft);

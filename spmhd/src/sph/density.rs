@@ -37,6 +37,10 @@ const RBUF: f64 = 1.05;
 pub struct DensityStats {
     pub max_iterations: usize,
     pub rebuilds: usize,
+    /// Newton iterations summed over the particles that iterated (the last search pass).
+    pub iterations: usize,
+    /// Particles that iterated (active, not frozen): `iterations / iterated` is the mean count.
+    pub iterated: usize,
 }
 
 enum HOutcome {
@@ -190,6 +194,10 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                     p.rho[a] = rho;
                     p.omega[a] = omega;
                     stats.max_iterations = stats.max_iterations.max(iters);
+                    if iters > 0 {
+                        stats.iterations += iters;
+                        stats.iterated += 1;
+                    }
                 }
                 a += 1;
             }
