@@ -7,13 +7,6 @@
 //! minimum-image arithmetic is done per pair. This is exact as long as reach ≤ L/2 on every periodic
 //! axis (checked at build), which also guarantees that no two images of one particle are both found.
 //! Positions are copied in cell order, so a query streams through contiguous memory.
-//!
-//! Crowded cells: the cells are sized from the smallest h and capped at 4 per particle, so in a
-//! collapsed core one cell holds hundreds of particles while a core particle's query radius is a
-//! fraction of the cell. A cell with more than [`CROWDED`] particles is therefore also indexed by
-//! x: the query scans only the slab |x − p_x| < r of it (binary search), and reports the hits in
-//! the cell's own (particle-index) order, so the found set, its order and every dx are those of
-//! the full scan, bit for bit.
 use super::domain::Domain;
 use crate::error::{Result, SpmhdError};
 use crate::vec3::Vec3;
@@ -29,21 +22,8 @@ pub struct CellList {
     start: Vec<u32>,
     pos: Vec<Vec3>,
     idx: Vec<u32>,
-    /// For a crowded cell c, `by_x[start[c]..start[c + 1]]` are its slots sorted by x and
-    /// `x_sorted` their x (empty ranges' entries unused for the other cells).
-    by_x: Vec<u32>,
-    x_sorted: Vec<f64>,
-    /// [`CROWDED`] (tests set it to `usize::MAX` for the plain scan to compare with).
-    crowded: usize,
     reach: f64,
 }
-
-/// Cells with more particles than this are scanned through their x index (a slab) instead of
-/// whole; below it a full scan is cheaper than two binary searches and the reordering.
-const CROWDED: usize = 48;
-/// Most hits one crowded cell may report through the slab (a stack buffer); beyond it that cell
-/// is scanned whole, which gives the same hits.
-const SLAB_HITS: usize = 128;
 
 impl CellList {
     /// Build for queries of radius ≤ `reach` with cells of side ≥ `cell_size` (about half the
@@ -122,18 +102,6 @@ impl CellList {
             pos[k] = x[i];
             idx[k] = i as u32;
         }
-        let mut by_x: Vec<u32> = (0..x.len() as u32).collect();
-        let mut x_sorted = vec![0.0; x.len()];
-        for c in 0..ncell {
-            let (s, e) = (start[c] as usize, start[c + 1] as usize);
-            if e - s > CROWDED {
-                by_x[s..e]
-                    .sort_unstable_by(|&a, &b| pos[a as usize][0].total_cmp(&pos[b as usize][0]));
-                for k in s..e {
-                    x_sorted[k] = pos[by_x[k] as usize][0];
-                }
-            }
-        }
         Ok(CellList {
             lo,
             cell,
@@ -143,9 +111,6 @@ impl CellList {
             start,
             pos,
             idx,
-            by_x,
-            x_sorted,
-            crowded: CROWDED,
             reach,
         })
     }
@@ -188,9 +153,6 @@ impl CellList {
                     let c = (row + cx) as usize;
                     let q = [p[0] + sx, p[1] + sy, p[2] + sz];
                     let (s, e) = (self.start[c] as usize, self.start[c + 1] as usize);
-                    if e - s > self.crowded && self.scan_slab(s, e, q, radius, r2max, &mut f) {
-                        continue;
-                    }
                     for k in s..e {
                         let xj = self.pos[k];
                         let dx = [q[0] - xj[0], q[1] - xj[1], q[2] - xj[2]];
@@ -202,52 +164,6 @@ impl CellList {
                 }
             }
         }
-    }
-
-    /// The hits of crowded cell slots `s..e` for the (shifted) query point `q`, through the x
-    /// slab, reported in slot order with the full scan's dx and r²; false (nothing reported) if
-    /// more than [`SLAB_HITS`] pass, for the caller to scan the cell whole.
-    ///
-    /// The slab is widened by a few ulps of |q_x| + r: a slot outside it has |fl(q_x − x_j)| ≥ r,
-    /// so fl(dx_x²) ≥ fl(r²) and r² ≥ r²_max (rounding is monotonic): it would fail the test anyway.
-    #[inline]
-    fn scan_slab(
-        &self,
-        s: usize,
-        e: usize,
-        q: Vec3,
-        radius: f64,
-        r2max: f64,
-        f: &mut impl FnMut(usize, Vec3, f64),
-    ) -> bool {
-        let margin = 8.0 * f64::EPSILON * (q[0].abs() + radius);
-        let (xlo, xhi) = (q[0] - radius - margin, q[0] + radius + margin);
-        let xs = &self.x_sorted[s..e];
-        let a = xs.partition_point(|&v| v < xlo);
-        let b = a + xs[a..].partition_point(|&v| v <= xhi);
-        let mut hits = [0u32; SLAB_HITS];
-        let mut nh = 0;
-        for &k in &self.by_x[s + a..s + b] {
-            let xj = self.pos[k as usize];
-            let dx = [q[0] - xj[0], q[1] - xj[1], q[2] - xj[2]];
-            let r2 = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2];
-            if r2 < r2max {
-                if nh == SLAB_HITS {
-                    return false;
-                }
-                hits[nh] = k;
-                nh += 1;
-            }
-        }
-        let hits = &mut hits[..nh];
-        hits.sort_unstable();
-        for &k in hits.iter() {
-            let xj = self.pos[k as usize];
-            let dx = [q[0] - xj[0], q[1] - xj[1], q[2] - xj[2]];
-            let r2 = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2];
-            f(self.idx[k as usize] as usize, dx, r2);
-        }
-        true
     }
 
     /// Wrapped cell index and the shift to add to the query point, or None off an open edge.
@@ -407,73 +323,6 @@ mod tests {
         }
         eprintln!("gather = brute force for {pairs} pairs");
         assert!(pairs > 1000, "the test must see neighbours ({pairs} pairs)");
-    }
-
-    /// A collapsed-core-like cloud (a dense Gaussian clump in a sparse box, cells sized from the
-    /// clump's spacing and capped at 4 per particle, so the clump's cells hold hundreds): the slab
-    /// scan of crowded cells reports the same particles, in the same order, with the same dx and
-    /// r² bits as the whole-cell scan, and both equal brute force.
-    #[test]
-    fn crowded_cells_give_the_plain_scan_bit_for_bit() {
-        let d = Domain::periodic_box([0.0; 3], [1.0, 1.0, 1.0]);
-        let mut seed = 5;
-        let mut x: Vec<Vec3> = (0..3000)
-            .map(|_| [uniform(&mut seed), uniform(&mut seed), uniform(&mut seed)])
-            .collect();
-        for _ in 0..5000 {
-            // Box–Muller radius, σ = 0.01 about the centre.
-            let r = 0.01 * (-2.0 * (1.0 - uniform(&mut seed)).ln()).sqrt();
-            let (t, u) = (uniform(&mut seed), uniform(&mut seed));
-            let ct = 2.0 * t - 1.0;
-            let st = (1.0 - ct * ct).sqrt();
-            let ph = std::f64::consts::TAU * u;
-            x.push([
-                0.5 + r * st * ph.cos(),
-                0.5 + r * st * ph.sin(),
-                0.5 + r * ct,
-            ]);
-        }
-        let slab = CellList::build(&x, &d, 0.3, 0.002).unwrap();
-        let mut plain = slab.clone();
-        plain.crowded = usize::MAX;
-        let crowded = (0..slab.start.len() - 1)
-            .filter(|&c| (slab.start[c + 1] - slab.start[c]) as usize > CROWDED)
-            .count();
-        let fullest = (0..slab.start.len() - 1)
-            .map(|c| slab.start[c + 1] - slab.start[c])
-            .max()
-            .unwrap();
-        assert!(crowded > 0, "the test must have crowded cells");
-        let mut pairs = 0;
-        for (i, &p) in x.iter().enumerate().step_by(5) {
-            // Core particles ask for ~0.005, box ones up to 0.29 (crossing the core).
-            let radius = if i >= 3000 {
-                0.005
-            } else {
-                0.05 + 0.08 * (i % 4) as f64
-            };
-            let mut a: Vec<(usize, [u64; 3], u64)> = Vec::new();
-            let mut b = Vec::new();
-            let bits = |dx: Vec3| [dx[0].to_bits(), dx[1].to_bits(), dx[2].to_bits()];
-            slab.for_each_within(p, radius, |j, dx, r2| a.push((j, bits(dx), r2.to_bits())));
-            plain.for_each_within(p, radius, |j, dx, r2| b.push((j, bits(dx), r2.to_bits())));
-            assert_eq!(a, b, "particle {i}, radius {radius}");
-            let want = x
-                .iter()
-                .filter(|&&q| {
-                    crate::vec3::norm2(min_image(&d, crate::vec3::sub(p, q))) < radius * radius
-                })
-                .count();
-            assert_eq!(a.len(), want, "particle {i}: brute force");
-            pairs += a.len();
-        }
-        eprintln!(
-            "slab = plain scan bit for bit over {pairs} pairs ({crowded} crowded cells, fullest {fullest})"
-        );
-        assert!(
-            pairs > 10_000,
-            "the test must see neighbours ({pairs} pairs)"
-        );
     }
 
     #[test]
