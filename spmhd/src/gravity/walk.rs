@@ -133,6 +133,30 @@ struct NodeList {
     z: Vec<f64>,
     m: Vec<f64>,
     q: [Vec<f64>; 6],
+    /// Entries every field has room for (the smallest capacity): `push` checks this once
+    /// instead of once per field (the per-field checks were ~5 % of the walk's instructions).
+    cap: usize,
+}
+
+/// Write x at index n = v.len() and grow the length by one.
+///
+/// # Safety
+/// `v.len() == n < v.capacity()`.
+#[inline(always)]
+unsafe fn put<T>(v: &mut Vec<T>, n: usize, x: T) {
+    debug_assert!(v.len() == n && n < v.capacity());
+    v.as_mut_ptr().add(n).write(x);
+    v.set_len(n + 1);
+}
+
+/// Room for at least `want` entries in every vector, returning the smallest capacity.
+fn reserve_all<'a, T: 'a>(vs: impl Iterator<Item = &'a mut Vec<T>>, want: usize) -> usize {
+    let mut cap = usize::MAX;
+    for v in vs {
+        v.reserve(want - v.len());
+        cap = cap.min(v.capacity());
+    }
+    cap
 }
 
 impl NodeList {
@@ -144,14 +168,28 @@ impl NodeList {
             v.clear();
         }
     }
+    #[cold]
+    fn grow(&mut self) {
+        let want = (2 * self.m.len()).max(64);
+        let [x, y, z, m] = [&mut self.x, &mut self.y, &mut self.z, &mut self.m];
+        self.cap = reserve_all([x, y, z, m].into_iter().chain(self.q.iter_mut()), want);
+    }
     #[inline]
     fn push(&mut self, c: Vec3, m: f64, q: &[f64; 6]) {
-        self.x.push(c[0]);
-        self.y.push(c[1]);
-        self.z.push(c[2]);
-        self.m.push(m);
-        for k in 0..6 {
-            self.q[k].push(q[k]);
+        let n = self.m.len();
+        if n >= self.cap {
+            self.grow();
+        }
+        // SAFETY: every field has length n (they only grow together, here, and `clear` empties
+        // them all) and capacity ≥ cap > n.
+        unsafe {
+            put(&mut self.x, n, c[0]);
+            put(&mut self.y, n, c[1]);
+            put(&mut self.z, n, c[2]);
+            put(&mut self.m, n, m);
+            for k in 0..6 {
+                put(&mut self.q[k], n, q[k]);
+            }
         }
     }
     fn pad(&mut self) {
@@ -171,6 +209,8 @@ struct PartList {
     h: Vec<f64>,
     /// Tree position (u32::MAX for padding).
     k: Vec<u32>,
+    /// As [`NodeList::cap`].
+    cap: usize,
 }
 
 impl PartList {
@@ -186,14 +226,35 @@ impl PartList {
         }
         self.k.clear();
     }
+    #[cold]
+    fn grow(&mut self) {
+        let want = (2 * self.m.len()).max(64);
+        let [x, y, z, m, h] = [
+            &mut self.x,
+            &mut self.y,
+            &mut self.z,
+            &mut self.m,
+            &mut self.h,
+        ];
+        let cap = reserve_all([x, y, z, m, h].into_iter(), want);
+        self.k.reserve(want - self.k.len());
+        self.cap = cap.min(self.k.capacity());
+    }
     #[inline]
     fn push(&mut self, p: Vec3, m: f64, h: f64, k: u32) {
-        self.x.push(p[0]);
-        self.y.push(p[1]);
-        self.z.push(p[2]);
-        self.m.push(m);
-        self.h.push(h);
-        self.k.push(k);
+        let n = self.m.len();
+        if n >= self.cap {
+            self.grow();
+        }
+        // SAFETY: as in `NodeList::push`.
+        unsafe {
+            put(&mut self.x, n, p[0]);
+            put(&mut self.y, n, p[1]);
+            put(&mut self.z, n, p[2]);
+            put(&mut self.m, n, m);
+            put(&mut self.h, n, h);
+            put(&mut self.k, n, k);
+        }
     }
     fn pad(&mut self) {
         while !self.m.len().is_multiple_of(LANES) {
@@ -268,6 +329,18 @@ impl Local {
         self.j[5] += q[5] * r5 - f * 2.0 * qz * z - c + e * z * z;
     }
 
+    /// The expansion of every node of `f` (entries at D = c − x_S; padding contributes 0).
+    fn of(f: &NodeList) -> Local {
+        let mut l = Local::default();
+        for j in 0..f.m.len() {
+            let q = [
+                f.q[0][j], f.q[1][j], f.q[2][j], f.q[3][j], f.q[4][j], f.q[5][j],
+            ];
+            l.add([f.x[j], f.y[j], f.z[j]], f.m[j], &q);
+        }
+        l
+    }
+
     /// Field and potential at c + δ.
     #[inline]
     pub fn eval(&self, dl: Vec3) -> (Vec3, f64) {
@@ -298,8 +371,9 @@ impl Local {
 /// Per-thread scratch of one group's walk (reused: no allocation per group once warm).
 #[derive(Default)]
 struct Scratch {
-    stack: Vec<u32>,
     far: NodeList,
+    /// Accepted nodes for the group expansion, at D = c − x_S (c the group's centre).
+    loc: NodeList,
     leaves: Vec<u32>,
     /// Particles of leaves within the softening reach of the group's box.
     close: PartList,
@@ -309,13 +383,13 @@ struct Scratch {
     r2: Vec<f64>,
     inside: Vec<u32>,
     /// Leaves tested per particle: multipoles, the squared distance beyond which each is
-    /// accepted ((s_S/(μθ))², 0 for padding), and each one's particles in `candp` (segments
+    /// accepted ((s_S/(μθ))², 0 for padding), and where each one's particles are in the walk's
+    /// leaf-padded particle array [`Ctx::parts`] (segments
     /// `seg[j]..seg[j] + len[j]`, padded to LANES).
     cand: NodeList,
     open2: Vec<f64>,
     seg: Vec<u32>,
     len: Vec<u32>,
-    candp: PartList,
     /// Candidates before padding.
     ncand: usize,
     /// Per target: the candidate leaves it rejects.
@@ -357,6 +431,29 @@ fn box_box2<const P: bool>(a: &Node, b: &Node, l: Vec3) -> f64 {
         s += e * e;
     }
     s
+}
+
+/// Whether every particle pair between nodes a and b is at least `reach` apart (condition 2 of
+/// the module docs), given r² between their centres of mass and the sum of their sizes: the
+/// spheres about the centres of mass (r − s_a − s_b ≥ reach, no node load) or, if that fails,
+/// the boxes. Periodic boxes use the box test alone (the per-axis images of the pairs need not
+/// follow the image of the centres).
+#[inline(always)]
+fn beyond_reach<const P: bool>(
+    r2: f64,
+    sizes: f64,
+    reach: f64,
+    a: &Node,
+    b: &Node,
+    l: Vec3,
+) -> bool {
+    if !P {
+        let d = reach + sizes;
+        if r2 >= d * d {
+            return true;
+        }
+    }
+    box_box2::<P>(a, b, l) >= reach * reach
 }
 
 /// Sum of LANES partial sums.
@@ -447,6 +544,7 @@ fn newton_lanes<const P: bool>(
 #[inline(always)]
 fn candidates<const P: bool>(
     s: &Scratch,
+    parts: &PartList,
     rej: &mut Vec<u32>,
     x: Vec3,
     l: Vec3,
@@ -489,14 +587,7 @@ fn candidates<const P: bool>(
     for &j in rej.iter() {
         let lo = s.seg[j as usize] as usize;
         let len = s.len[j as usize] as usize;
-        newton_lanes::<P>(
-            &s.candp,
-            lo,
-            lo + len.next_multiple_of(LANES),
-            x,
-            l,
-            &mut acc,
-        );
+        newton_lanes::<P>(parts, lo, lo + len.next_multiple_of(LANES), x, l, &mut acc);
         pairs += len as u64;
     }
     let accepted = (s.ncand - rej.len()) as u64;
@@ -583,7 +674,7 @@ fn fields<const P: bool>(
 /// arithmetic as the portable loops, with fused multiply-adds.
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
-    use super::{NodeList, PartList, Scratch, LANES};
+    use super::{Local, NodeList, PartList, Scratch, LANES};
     use crate::vec3::Vec3;
     use std::arch::x86_64::*;
 
@@ -787,10 +878,141 @@ mod avx2 {
         }
     }
 
+    /// See [`super::Local::add`]: the same terms for 4 nodes per instruction, summed over the
+    /// lanes at the end.
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn m2l(f: &NodeList) -> Local {
+        let n = f.m.len();
+        assert!(n.is_multiple_of(LANES) && f.x.len() == n && f.y.len() == n && f.z.len() == n);
+        assert!(f.q.iter().all(|q| q.len() == n));
+        let set = |v: f64| _mm256_set1_pd(v);
+        let (one, half, c25, three, five, c15, c175) = (
+            set(1.0),
+            set(0.5),
+            set(2.5),
+            set(3.0),
+            set(5.0),
+            set(15.0),
+            set(17.5),
+        );
+        let mut phi = _mm256_setzero_pd();
+        let mut a = [_mm256_setzero_pd(); 3];
+        let mut jj = [_mm256_setzero_pd(); 6];
+        let mut hh = [_mm256_setzero_pd(); 10];
+        let ld = |v: &[f64], j: usize| _mm256_loadu_pd(v.as_ptr().add(j));
+        let (add, sub, mul) = (_mm256_add_pd, _mm256_sub_pd, _mm256_mul_pd);
+        let fma = |a, b, c| _mm256_fmadd_pd(a, b, c);
+        for j in (0..n).step_by(LANES) {
+            let (x, y, z, m) = (ld(&f.x, j), ld(&f.y, j), ld(&f.z, j), ld(&f.m, j));
+            let q: [__m256d; 6] = std::array::from_fn(|k| ld(&f.q[k], j));
+            let r2 = fma(x, x, fma(y, y, mul(z, z)));
+            let ri = _mm256_div_pd(one, _mm256_sqrt_pd(r2));
+            let ri2 = mul(ri, ri);
+            let r3 = mul(ri, ri2);
+            let r5 = mul(r3, ri2);
+            let r7 = mul(r5, ri2);
+            let r9 = mul(r7, ri2);
+            // Monopole.
+            phi = _mm256_fnmadd_pd(m, ri, phi);
+            let mr3 = mul(m, r3);
+            a[0] = _mm256_fnmadd_pd(mr3, x, a[0]);
+            a[1] = _mm256_fnmadd_pd(mr3, y, a[1]);
+            a[2] = _mm256_fnmadd_pd(mr3, z, a[2]);
+            let t = mul(three, mul(m, r5));
+            let (tx, ty, tz) = (mul(t, x), mul(t, y), mul(t, z));
+            jj[0] = add(jj[0], _mm256_fmsub_pd(tx, x, mr3));
+            jj[1] = fma(tx, y, jj[1]);
+            jj[2] = fma(tx, z, jj[2]);
+            jj[3] = add(jj[3], _mm256_fmsub_pd(ty, y, mr3));
+            jj[4] = fma(ty, z, jj[4]);
+            jj[5] = add(jj[5], _mm256_fmsub_pd(tz, z, mr3));
+            let u = mul(c15, mul(m, r7));
+            let (ux, uy, uz) = (mul(u, x), mul(u, y), mul(u, z));
+            let (uxx, uyy, uzz) = (mul(ux, x), mul(uy, y), mul(uz, z));
+            hh[0] = add(hh[0], _mm256_fnmadd_pd(uxx, x, mul(three, tx)));
+            hh[1] = add(hh[1], _mm256_fnmadd_pd(uxx, y, ty));
+            hh[2] = add(hh[2], _mm256_fnmadd_pd(uxx, z, tz));
+            hh[3] = add(hh[3], _mm256_fnmadd_pd(uyy, x, tx));
+            hh[4] = _mm256_fnmadd_pd(mul(ux, y), z, hh[4]);
+            hh[5] = add(hh[5], _mm256_fnmadd_pd(uzz, x, tx));
+            hh[6] = add(hh[6], _mm256_fnmadd_pd(uyy, y, mul(three, ty)));
+            hh[7] = add(hh[7], _mm256_fnmadd_pd(uyy, z, tz));
+            hh[8] = add(hh[8], _mm256_fnmadd_pd(uzz, y, ty));
+            hh[9] = add(hh[9], _mm256_fnmadd_pd(uzz, z, mul(three, tz)));
+            // Quadrupole.
+            let qx = fma(q[0], x, fma(q[1], y, mul(q[2], z)));
+            let qy = fma(q[1], x, fma(q[3], y, mul(q[4], z)));
+            let qz = fma(q[2], x, fma(q[4], y, mul(q[5], z)));
+            let p = fma(x, qx, fma(y, qy, mul(z, qz)));
+            phi = _mm256_fnmadd_pd(mul(half, p), r5, phi);
+            let c = mul(mul(c25, p), r7);
+            a[0] = add(a[0], _mm256_fmsub_pd(qx, r5, mul(c, x)));
+            a[1] = add(a[1], _mm256_fmsub_pd(qy, r5, mul(c, y)));
+            a[2] = add(a[2], _mm256_fmsub_pd(qz, r5, mul(c, z)));
+            let ff = mul(five, r7);
+            let e = mul(mul(c175, p), r9);
+            let (ex, ey, ez) = (mul(e, x), mul(e, y), mul(e, z));
+            // q_k r⁵ − f (…) − c δ + e d_i d_j, term by term as in the scalar code.
+            let two = add(ff, ff);
+            jj[0] = add(
+                jj[0],
+                sub(
+                    fma(ex, x, _mm256_fnmadd_pd(mul(two, qx), x, mul(q[0], r5))),
+                    c,
+                ),
+            );
+            jj[1] = add(
+                jj[1],
+                fma(
+                    ex,
+                    y,
+                    _mm256_fnmadd_pd(ff, fma(qx, y, mul(qy, x)), mul(q[1], r5)),
+                ),
+            );
+            jj[2] = add(
+                jj[2],
+                fma(
+                    ex,
+                    z,
+                    _mm256_fnmadd_pd(ff, fma(qx, z, mul(qz, x)), mul(q[2], r5)),
+                ),
+            );
+            jj[3] = add(
+                jj[3],
+                sub(
+                    fma(ey, y, _mm256_fnmadd_pd(mul(two, qy), y, mul(q[3], r5))),
+                    c,
+                ),
+            );
+            jj[4] = add(
+                jj[4],
+                fma(
+                    ey,
+                    z,
+                    _mm256_fnmadd_pd(ff, fma(qy, z, mul(qz, y)), mul(q[4], r5)),
+                ),
+            );
+            jj[5] = add(
+                jj[5],
+                sub(
+                    fma(ez, z, _mm256_fnmadd_pd(mul(two, qz), z, mul(q[5], r5))),
+                    c,
+                ),
+            );
+        }
+        Local {
+            phi: hsum(phi),
+            a: [hsum(a[0]), hsum(a[1]), hsum(a[2])],
+            j: std::array::from_fn(|k| hsum(jj[k])),
+            h: std::array::from_fn(|k| hsum(hh[k])),
+        }
+    }
+
     /// See [`super::candidates`]: the M2P lanes of leaves rejected at x are masked to 0.
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn candidates<const P: bool>(
         sc: &Scratch,
+        p: &PartList,
         rej: &mut Vec<u32>,
         x: Vec3,
         l: Vec3,
@@ -800,7 +1022,6 @@ mod avx2 {
         assert!(n.is_multiple_of(LANES) && f.x.len() == n && f.y.len() == n && f.z.len() == n);
         assert!(f.q.iter().all(|q| q.len() == n) && sc.open2.len() == n);
         assert!(sc.seg.len() >= sc.ncand && sc.len.len() >= sc.ncand);
-        let p = &sc.candp;
         let np = p.m.len();
         assert!(p.x.len() == np && p.y.len() == np && p.z.len() == np);
         let s = sep(x, l);
@@ -879,23 +1100,88 @@ unsafe fn fields_avx2<const P: bool>(
     (vec3::add(vec3::add(a1, a2), a3), p1 + p2 + p3)
 }
 
-/// Ask for a node's first cache line ahead of its visit (the walk's time goes to node loads).
-#[inline(always)]
-fn prefetch(nd: &Node) {
-    // SAFETY: SSE is part of the x86_64 baseline, and a prefetch never faults or writes.
-    #[cfg(target_arch = "x86_64")]
-    unsafe {
-        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(
-            (nd as *const Node).cast::<i8>(),
-        )
-    };
-    #[cfg(not(target_arch = "x86_64"))]
-    let _ = nd;
+/// What the traversal reads of one node, packed (48 bytes, the tree's pre-order): the walk is a
+/// forward scan over this array, to `k + 1` when a node is opened and to `skip` (the first node
+/// after k's subtree) when it is accepted or finished, so it needs no stack and reads memory in
+/// increasing order; the full [`Node`] (box, mass, quadrupole) is read only for the box test and
+/// for an accepted node.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C)]
+struct WalkNode {
+    com: Vec3,
+    size: f64,
+    hmax: f64,
+    /// First node after this node's subtree.
+    skip: u32,
+    /// 0 internal, 1 leaf, 2 empty (no particle: skipped whole).
+    kind: u32,
+}
+
+const INTERNAL: u32 = 0;
+const LEAF: u32 = 1;
+const EMPTY: u32 = 2;
+
+/// The packed traversal array of `tree` (see [`WalkNode`]). Pre-order puts the left child at
+/// k + 1 and the right child's subtree right after the left's, so skip(left) = right and
+/// skip(right) = skip(k), set parent before children in one forward pass.
+fn walk_nodes(tree: &Tree) -> Vec<WalkNode> {
+    let n = tree.nodes.len();
+    let mut w = vec![WalkNode::default(); n];
+    if n > 0 {
+        w[0].skip = n as u32;
+    }
+    for (k, nd) in tree.nodes.iter().enumerate() {
+        let skip = w[k].skip;
+        w[k] = WalkNode {
+            com: nd.com,
+            size: nd.size,
+            hmax: nd.hmax,
+            skip,
+            kind: if nd.is_empty() {
+                EMPTY
+            } else if nd.is_leaf() {
+                LEAF
+            } else {
+                INTERNAL
+            },
+        };
+        if !nd.is_leaf() {
+            debug_assert_eq!(nd.left as usize, k + 1);
+            w[nd.left as usize].skip = nd.right;
+            w[nd.right as usize].skip = skip;
+        }
+    }
+    w
+}
+
+/// The particles of every leaf, in tree order, each leaf padded to a multiple of LANES, and each
+/// leaf's first entry by node index: the per-particle leaf test sums a rejected leaf straight
+/// from here (no copy per group; every separation is wrapped in the kernel).
+fn leaf_parts(tree: &Tree) -> (PartList, Vec<u32>) {
+    let mut p = PartList::default();
+    let mut at = vec![u32::MAX; tree.nodes.len()];
+    for (k, nd) in tree.nodes.iter().enumerate() {
+        if nd.is_leaf() {
+            at[k] = p.m.len() as u32;
+            for j in nd.start..nd.end {
+                let ju = j as usize;
+                p.push(tree.x[ju], tree.m[ju], tree.h[ju], j);
+            }
+            p.pad();
+        }
+    }
+    (p, at)
 }
 
 /// Everything one group's walk reads.
 struct Ctx<'a> {
     tree: &'a Tree,
+    /// The packed traversal array ([`walk_nodes`]).
+    wn: Vec<WalkNode>,
+    /// The particles in tree order, each leaf's padded to a multiple of LANES with massless
+    /// entries, and where each leaf starts in it (by node index; [`leaf_parts`]).
+    parts: PartList,
+    leaf_at: Vec<u32>,
     soft: &'a Softening,
     theta2: f64,
     rk: f64,
@@ -925,45 +1211,46 @@ fn group<K: Kernel, const P: bool>(
 ) -> Counts {
     let tree = c.tree;
     let l = c.sides;
+    // The group A's geometry, read here only: centre, size, h_max, box (via `gn`) and range.
     let gn = &tree.nodes[g as usize];
-    let gc = gn.com;
-    let mut local = Local::default();
-    let mut n_local = 0u64;
+    let (gc, gsize, ghmax) = (gn.com, gn.size, gn.hmax);
     s.far.clear();
+    s.loc.clear();
     s.leaves.clear();
     s.close.clear();
     s.newton.clear();
-    s.stack.clear();
-    s.stack.push(0);
-    while let Some(k) = s.stack.pop() {
-        let nd = &tree.nodes[k as usize];
-        if nd.is_empty() {
+    let wn = &c.wn[..];
+    let mut k = 0usize;
+    while k < wn.len() {
+        let w = &wn[k];
+        if w.kind == EMPTY {
+            k = w.skip as usize;
             continue;
         }
-        if k != g {
+        if k != g as usize {
             // Image of S's COM nearest to A's COM (Phantom's criterion, collapse.md §3.2).
-            let dc = nearest::<P>(vec3::sub(nd.com, gc), l);
-            let sizes = gn.size + nd.size;
-            if sizes * sizes < c.theta2 * vec3::norm2(dc) {
-                let reach = c.rk * gn.hmax.max(nd.hmax);
-                if box_box2::<P>(gn, nd, l) >= reach * reach {
-                    if gn.size <= c.lambda * nd.size {
-                        local.add(vec3::scale(dc, -1.0), nd.mass, &nd.quad);
-                        n_local += 1;
+            let dc = nearest::<P>(vec3::sub(w.com, gc), l);
+            let sizes = gsize + w.size;
+            let r2 = vec3::norm2(dc);
+            if sizes * sizes < c.theta2 * r2 {
+                let reach = c.rk * ghmax.max(w.hmax);
+                if beyond_reach::<P>(r2, sizes, reach, gn, &tree.nodes[k], l) {
+                    let nd = &tree.nodes[k];
+                    if gsize <= c.lambda * w.size {
+                        s.loc.push(vec3::scale(dc, -1.0), nd.mass, &nd.quad);
                     } else {
                         s.far.push(vec3::add(gc, dc), nd.mass, &nd.quad);
                     }
+                    k = w.skip as usize;
                     continue;
                 }
             }
         }
-        if nd.is_leaf() {
-            s.leaves.push(k);
+        if w.kind == LEAF {
+            s.leaves.push(k as u32);
+            k = w.skip as usize;
         } else {
-            s.stack.push(nd.right);
-            s.stack.push(nd.left);
-            prefetch(&tree.nodes[nd.right as usize]);
-            prefetch(&tree.nodes[nd.left as usize]);
+            k += 1;
         }
     }
     // Direct particles at the image nearest to A's centre, split by the leaf-box test; leaves
@@ -972,19 +1259,19 @@ fn group<K: Kernel, const P: bool>(
     s.open2.clear();
     s.seg.clear();
     s.len.clear();
-    s.candp.clear();
     for &lf in &s.leaves {
         let nd = &tree.nodes[lf as usize];
-        let reach = c.rk * gn.hmax.max(nd.hmax);
-        let list = if box_box2::<P>(gn, nd, l) < reach * reach {
+        let reach = c.rk * ghmax.max(nd.hmax);
+        let r2 = vec3::norm2(nearest::<P>(vec3::sub(nd.com, gc), l));
+        let list = if !beyond_reach::<P>(r2, gsize + nd.size, reach, gn, nd, l) {
             &mut s.close
         } else if c.leaf_open > 0.0 && lf != g {
             let dc = nearest::<P>(vec3::sub(nd.com, gc), l);
             s.cand.push(vec3::add(gc, dc), nd.mass, &nd.quad);
             s.open2.push(nd.size * nd.size * c.leaf_open);
-            s.seg.push(s.candp.m.len() as u32);
+            s.seg.push(c.leaf_at[lf as usize]);
             s.len.push(nd.len() as u32);
-            &mut s.candp
+            continue;
         } else {
             &mut s.newton
         };
@@ -993,15 +1280,23 @@ fn group<K: Kernel, const P: bool>(
             let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
             list.push(vec3::add(gc, d), tree.m[ju], tree.h[ju], j);
         }
-        if c.leaf_open > 0.0 {
-            s.candp.pad();
-        }
     }
     s.ncand = s.cand.m.len();
     while !s.cand.m.len().is_multiple_of(LANES) {
         s.cand.push([FAR; 3], 0.0, &[0.0; 6]);
         s.open2.push(0.0);
     }
+    let n_local = s.loc.m.len() as u64;
+    s.loc.pad();
+    #[cfg(target_arch = "x86_64")]
+    let local = if c.avx2 {
+        // SAFETY: `avx2` is true only when the CPU reports AVX2 and FMA (checked in `walk`).
+        unsafe { avx2::m2l(&s.loc) }
+    } else {
+        Local::of(&s.loc)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let local = Local::of(&s.loc);
     let n_far = s.far.m.len() as u64;
     let n_pairs = (s.close.m.len() + s.newton.m.len()) as u64;
     s.far.pad();
@@ -1063,12 +1358,12 @@ fn group<K: Kernel, const P: bool>(
             #[cfg(target_arch = "x86_64")]
             let (a, p, na, np) = if c.avx2 {
                 // SAFETY: as above.
-                unsafe { avx2::candidates::<P>(s, &mut rej, xa, l) }
+                unsafe { avx2::candidates::<P>(s, &c.parts, &mut rej, xa, l) }
             } else {
-                candidates::<P>(s, &mut rej, xa, l)
+                candidates::<P>(s, &c.parts, &mut rej, xa, l)
             };
             #[cfg(not(target_arch = "x86_64"))]
-            let (a, p, na, np) = candidates::<P>(s, &mut rej, xa, l);
+            let (a, p, na, np) = candidates::<P>(s, &c.parts, &mut rej, xa, l);
             acc = vec3::add(acc, a);
             phi += p;
             counts[0] += na;
@@ -1196,8 +1491,12 @@ pub(crate) fn walk_with<K: Kernel>(
         let _ = portable;
         false
     };
+    let (parts, leaf_at) = leaf_parts(tree);
     let ctx = Ctx {
         tree,
+        wn: walk_nodes(tree),
+        parts,
+        leaf_at,
         soft,
         theta2: theta * theta,
         rk: soft.radius(),
