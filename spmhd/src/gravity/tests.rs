@@ -603,6 +603,56 @@ fn group_expansion_converges_at_third_order() {
     assert!(worst_phi[0] < 1e-4 && order_phi >= 2.5);
 }
 
+/// The stackless walk's array: each node's skip pointer is the first node after its subtree
+/// (k + the subtree's node count, from the tree's own pre-order counting), kinds match the tree,
+/// and the leaf-padded particle array holds every leaf's particles in order, padded with massless
+/// entries to a multiple of 4 (exact integer checks).
+#[test]
+fn walk_array_skips_subtrees_and_pads_leaves() {
+    use crate::neighbours::tree::node_count;
+    for n in [1usize, 9, 10, 11, 1000, 4097] {
+        let (x, m, h) = sphere(n, true, 3);
+        let tree = Tree::build(&x, &m, &h, &open()).unwrap();
+        let w = walk::walk_nodes(&tree);
+        let (parts, at) = walk::leaf_parts(&tree);
+        assert_eq!(w.len(), tree.nodes.len());
+        let mut next = 0usize;
+        for (k, nd) in tree.nodes.iter().enumerate() {
+            assert_eq!(
+                w[k].skip as usize,
+                k + node_count(nd.len()),
+                "n {n}, node {k}"
+            );
+            let kind = if nd.is_empty() {
+                walk::EMPTY
+            } else if nd.is_leaf() {
+                walk::LEAF
+            } else {
+                walk::INTERNAL
+            };
+            assert_eq!(w[k].kind, kind);
+            if nd.is_leaf() {
+                let a = at[k] as usize;
+                assert_eq!(a, next);
+                for (i, j) in (nd.start..nd.end).enumerate() {
+                    assert_eq!(parts.k[a + i], j);
+                    assert_eq!(parts.m[a + i], tree.m[j as usize]);
+                }
+                next = a + nd.len().next_multiple_of(4);
+                for i in a + nd.len()..next {
+                    assert_eq!((parts.k[i], parts.m[i]), (u32::MAX, 0.0));
+                }
+            }
+        }
+        assert_eq!(w[0].skip as usize, tree.nodes.len());
+        assert_eq!(parts.m.len(), next);
+        eprintln!(
+            "n {n}: {} nodes, skip pointers and {next} padded leaf entries exact",
+            w.len()
+        );
+    }
+}
+
 /// The portable loops (the fallback without AVX2/FMA) and the AVX2 kernels compute the same sums
 /// in the same lane order; they differ only by the rounding of fused multiply-adds, so the fields
 /// agree to a few ulps of the largest term: tol 1e-12 relative per particle, open and periodic.

@@ -201,14 +201,14 @@ impl NodeList {
 
 /// Direct particles (structure of arrays, images relative to the group's centre applied).
 #[derive(Default)]
-struct PartList {
+pub(super) struct PartList {
     x: Vec<f64>,
     y: Vec<f64>,
     z: Vec<f64>,
-    m: Vec<f64>,
+    pub(super) m: Vec<f64>,
     h: Vec<f64>,
     /// Tree position (u32::MAX for padding).
-    k: Vec<u32>,
+    pub(super) k: Vec<u32>,
     /// As [`NodeList::cap`].
     cap: usize,
 }
@@ -1107,24 +1107,24 @@ unsafe fn fields_avx2<const P: bool>(
 /// for an accepted node.
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C)]
-struct WalkNode {
+pub(super) struct WalkNode {
     com: Vec3,
     size: f64,
     hmax: f64,
     /// First node after this node's subtree.
-    skip: u32,
+    pub(super) skip: u32,
     /// 0 internal, 1 leaf, 2 empty (no particle: skipped whole).
-    kind: u32,
+    pub(super) kind: u32,
 }
 
-const INTERNAL: u32 = 0;
-const LEAF: u32 = 1;
-const EMPTY: u32 = 2;
+pub(super) const INTERNAL: u32 = 0;
+pub(super) const LEAF: u32 = 1;
+pub(super) const EMPTY: u32 = 2;
 
 /// The packed traversal array of `tree` (see [`WalkNode`]). Pre-order puts the left child at
 /// k + 1 and the right child's subtree right after the left's, so skip(left) = right and
 /// skip(right) = skip(k), set parent before children in one forward pass.
-fn walk_nodes(tree: &Tree) -> Vec<WalkNode> {
+pub(super) fn walk_nodes(tree: &Tree) -> Vec<WalkNode> {
     let n = tree.nodes.len();
     let mut w = vec![WalkNode::default(); n];
     if n > 0 {
@@ -1157,7 +1157,7 @@ fn walk_nodes(tree: &Tree) -> Vec<WalkNode> {
 /// The particles of every leaf, in tree order, each leaf padded to a multiple of LANES, and each
 /// leaf's first entry by node index: the per-particle leaf test sums a rejected leaf straight
 /// from here (no copy per group; every separation is wrapped in the kernel).
-fn leaf_parts(tree: &Tree) -> (PartList, Vec<u32>) {
+pub(super) fn leaf_parts(tree: &Tree) -> (PartList, Vec<u32>) {
     let mut p = PartList::default();
     let mut at = vec![u32::MAX; tree.nodes.len()];
     for (k, nd) in tree.nodes.iter().enumerate() {
