@@ -8,9 +8,15 @@
 //!    criterion with θ = `tree_accuracy` (`kdtree.F90:1673-1675`, collapse.md §3.2). Since
 //!    |x_a − x_c,S| ≥ r − s_A, every particle of A sees S under s_S/|x_a − x_c,S| <
 //!    θ s_S/(s_S + (1 − θ) s_A) ≤ θ, the Barnes–Hut angle;
-//! 2. the boxes of A and S are farther apart than R max(h_max,A, h_max,S) — no pair within the
-//!    softening reach is ever approximated, so every softened pair (every SPH neighbour) is
-//!    computed directly (the purpose of Phantom's second condition).
+//! 2. every particle pair of A and S is farther apart than R max(h_max,A, h_max,S) — shown by the
+//!    spheres about the centres of mass (r − s_A − s_S ≥ R h_max, no further node load) or else by
+//!    the boxes (periodic: the boxes only) — so no pair within the softening reach is ever
+//!    approximated and every softened pair (every SPH neighbour) is computed directly (the
+//!    purpose of Phantom's second condition).
+//!
+//! The traversal is a forward scan over a packed copy of the tree's pre-order node array (centre
+//! of mass, size, h_max and a skip pointer to the first node after the subtree): an opened node
+//! continues at k + 1, an accepted or finished one at its skip pointer, with no stack.
 //!
 //! Otherwise a leaf S goes to A's direct list and an internal S is opened.
 //!
