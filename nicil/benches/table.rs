@@ -3,6 +3,11 @@
 //! `table` is [`nicil::Table::eta`] at the default resolution over that range; `warm` and `cold` are
 //! [`nicil::Nicil::update`], measured in the same run so that the ratios survive a loaded machine.
 //! Each criterion iteration runs the whole grid (357 points).
+//!
+//! The grid walks 357 cells in order, whose coefficients stay in the L2 cache. `scattered` is the
+//! same table (and the exact warm call) on 4096 points uniform in log ρ ∈ [−20, 0], log T ∈ [1, 5]
+//! (fixed seed), each in a different part of the table, so that a call mostly misses the caches as a
+//! simulation's particles in a large table would.
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use nicil::{Config, Nicil, Table};
 use std::hint::black_box;
@@ -11,13 +16,30 @@ use std::hint::black_box;
 mod exact;
 #[path = "common/grid.rs"]
 mod grid;
-use grid::grid;
+use grid::{b_p, grid};
+
+/// 4096 points uniform in (log ρ, log T) over the bench grid's range, from a fixed 64-bit LCG
+/// (Knuth's MMIX constants), B = B_P(ρ).
+fn scattered() -> Vec<(f64, f64, f64)> {
+    let mut s: u64 = 0x2545_f491_4f6c_dd1d;
+    let mut uniform = || {
+        s = s
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (s >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..4096)
+        .map(|_| {
+            let rho = 10f64.powf(-20.0 + 20.0 * uniform());
+            let t = 10f64.powf(1.0 + 4.0 * uniform());
+            (rho, t, b_p(rho))
+        })
+        .collect()
+}
 
 fn bench(c: &mut Criterion) {
     let points = grid();
-    let mut group = c.benchmark_group("nicil_table");
-    group.throughput(Throughput::Elements(points.len() as u64));
-    group.sample_size(20);
+    let far = scattered();
     for (label, na) in [("na1", 1usize), ("mrn10", 10)] {
         let nicil = Nicil::new(Config {
             na,
@@ -30,6 +52,10 @@ fn bench(c: &mut Criterion) {
         )
         .unwrap();
         assert!(points.iter().all(|p| table.covers(p.0, p.1)));
+        assert!(far.iter().all(|p| table.covers(p.0, p.1)));
+        let mut group = c.benchmark_group("nicil_table");
+        group.throughput(Throughput::Elements(points.len() as u64));
+        group.sample_size(20);
         group.bench_function(BenchmarkId::new("table", label), |bch| {
             bch.iter(|| {
                 for p in &points {
@@ -38,8 +64,34 @@ fn bench(c: &mut Criterion) {
             })
         });
         exact::warm_and_cold(&mut group, "", label, &nicil, &points, false);
+        group.finish();
+        let mut group = c.benchmark_group("nicil_table_scattered");
+        group.throughput(Throughput::Elements(far.len() as u64));
+        group.sample_size(10);
+        group.bench_function(BenchmarkId::new("table", label), |bch| {
+            bch.iter(|| {
+                for p in &far {
+                    black_box(table.eta(black_box(p.0), p.1, p.2).ok());
+                }
+            })
+        });
+        let mut states: Vec<_> = far
+            .iter()
+            .map(|&(r, t, b)| {
+                let mut s = nicil.new_state();
+                let _ = nicil.update(r, t, b, &mut s);
+                s
+            })
+            .collect();
+        group.bench_function(BenchmarkId::new("warm", label), |bch| {
+            bch.iter(|| {
+                for (p, s) in far.iter().zip(states.iter_mut()) {
+                    black_box(nicil.update(p.0, p.1, p.2, s).ok());
+                }
+            })
+        });
+        group.finish();
     }
-    group.finish();
 }
 
 criterion_group!(benches, bench);
