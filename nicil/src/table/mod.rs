@@ -14,6 +14,9 @@ use crate::constants::ion;
 use crate::error::NicilError;
 use crate::solve::Workspace;
 use crate::{Config, ConfigError, Eta, Ionisation, Mode, Nicil, Output, StateView};
+use kernel::{ln_approx, Cell, Group, LANES};
+
+mod kernel;
 
 /// ln of a density taken as zero: nodes where an unknown is exactly 0 store this.
 const LN_ZERO: f64 = -700.0;
@@ -349,25 +352,38 @@ impl TableNodes {
 pub struct Table {
     nicil: Nicil,
     nodes: TableNodes,
-    /// log₁₀ T of the breaks.
-    log_breaks: Vec<f64>,
-    /// First cell of each T segment.
-    seg_cell: Vec<usize>,
-
-    /// Carriers used in cell c: `carriers[cell_start[c]..cell_start[c + 1]]` (none where a corner is
-    /// unsolved, `cell_ok` false).
-    cell_start: Vec<u32>,
-    cell_ok: Vec<bool>,
+    /// The T segments, in order.
+    segs: Vec<Segment>,
+    /// log₁₀ T of the first break, and bins of the log T axis per dex: bin n starts at
+    /// `seg_lt0 + n/seg_bins_per_dex`, no wider than the narrowest segment, so it meets at most two.
+    seg_lt0: f64,
+    seg_bins_per_dex: f64,
+    /// The segment holding the start of each bin.
+    seg_of_bin: Vec<u16>,
+    /// ρ coordinate u = ln ρ · `rho_scale` − `rho_offset` (in nodes from the first).
+    rho_scale: f64,
+    rho_offset: f64,
+    /// Cells per ρ row.
+    n_cells_t: usize,
+    /// Every cell: its groups of carriers, ρ-row-major.
+    cells: Vec<Cell>,
+    /// The carrier (index in carrier order) of every lane of `groups`, `u16::MAX` for padding.
     carriers: Vec<u16>,
-    /// Charge sign (±1) of each entry of `carriers`.
-    sign: Vec<f64>,
-    /// The CPU has AVX2 and FMA (the sums then run in [`Table::eta_cell_avx2_fma`]).
-    avx2_fma: bool,
-    /// Per cell and used carrier, contiguous (one block per cell, so a call reads one stretch of
-    /// memory): for ln σ then ln g = ln(σ/h) = ln(β/B), the cubic in the T coordinate v ∈ [0, 1] on the
-    /// lower and on the upper ρ row, c₀ + c₁v + c₂v² + c₃v³ (f32: ln x to ~3e-6 absolute, x to ~3e-6
-    /// relative).
-    coef: Vec<[f32; 16]>,
+    /// The CPU has AVX2 and FMA (the sums then run in [`kernel::sums_avx2`]).
+    avx2: bool,
+    /// Per cell and group of [`LANES`] used carriers, contiguous (one block per cell, so a call reads
+    /// one stretch of memory): the cubics of ln σ and ln g in structure-of-arrays form ([`Group`]).
+    groups: Vec<Group>,
+}
+
+/// One T segment of a [`Table`]: log₁₀ T of its lower break, cells per dex of log T, its cells and
+/// the first of them in a ρ row.
+#[derive(Clone, Copy, Debug)]
+struct Segment {
+    lt_lo: f64,
+    cells_per_dex: f64,
+    cells: usize,
+    first_cell: usize,
 }
 
 impl std::fmt::Debug for Table {
@@ -735,10 +751,9 @@ impl Table {
                 need[node * n_c + j] = share[j] > DROP_SHARE;
             }
         }
-        let mut cell_start = Vec::with_capacity((nodes.n_rho - 1) * n_cells_t + 1);
-        let mut cell_ok = Vec::with_capacity((nodes.n_rho - 1) * n_cells_t);
+        let mut cells = Vec::with_capacity((nodes.n_rho - 1) * n_cells_t);
         let mut carriers = Vec::new();
-        let mut coef = Vec::new();
+        let mut groups = Vec::new();
         // Hermite form (y₀, y₁, m₀, m₁) to the cubic's coefficients.
         let cubic = |a: &[f64; 4], b: &[f64; 4], q: usize| {
             let (y0, y1, m0, m1) = (a[q], b[q], a[q + 2], b[q + 2]);
@@ -749,10 +764,10 @@ impl Table {
                 2.0 * y0 - 2.0 * y1 + m0 + m1,
             ]
         };
+        let mut used = Vec::with_capacity(n_c);
         for i in 0..nodes.n_rho - 1 {
             for s in 0..nodes.t_cells.len() {
                 for k in seg_node[s]..seg_node[s + 1] - 1 {
-                    cell_start.push(carriers.len() as u32);
                     let corners = [
                         i * n_t + k,
                         i * n_t + k + 1,
@@ -764,50 +779,88 @@ impl Table {
                             .iter()
                             .all(|p| p.iter().all(|v| v.is_finite()))
                     });
-                    cell_ok.push(ok);
-                    if !ok {
-                        continue;
-                    }
-                    for j in 0..n_c {
-                        if corners.iter().any(|&nd| need[nd * n_c + j]) {
-                            carriers.push(j as u16);
-                            let p = |c: usize| &packed[corners[c] * n_c + j];
-                            let mut block = [0f32; 16];
-                            let (lo_s, hi_s) = (cubic(p(0), p(1), 0), cubic(p(2), p(3), 0));
-                            let (lo_h, hi_h) = (cubic(p(0), p(1), 1), cubic(p(2), p(3), 1));
-                            for r in 0..4 {
-                                block[r] = lo_s[r] as f32;
-                                block[4 + r] = hi_s[r] as f32;
-                                block[8 + r] = (lo_s[r] - lo_h[r]) as f32;
-                                block[12 + r] = (hi_s[r] - hi_h[r]) as f32;
+                    let mut cell = Cell {
+                        start: groups.len() as u32,
+                        ok,
+                        ..Cell::default()
+                    };
+                    if ok {
+                        // The carriers any corner needs, negative ones first.
+                        used.clear();
+                        let needed = |j: &usize| corners.iter().any(|&nd| need[nd * n_c + j]);
+                        used.extend((0..n_c).filter(|j| !positive[*j]).filter(needed));
+                        let neg = used.len();
+                        used.extend((0..n_c).filter(|j| positive[*j]).filter(needed));
+                        let n_groups = used.len().div_ceil(LANES);
+                        cell.n_groups = n_groups as u16;
+                        cell.neg = neg as u16;
+                        cell.used = used.len() as u16;
+                        for lanes in used.chunks(LANES) {
+                            let mut g = Group::default();
+                            for (l, &j) in lanes.iter().enumerate() {
+                                let p = |c: usize| &packed[corners[c] * n_c + j];
+                                let (lo_s, hi_s) = (cubic(p(0), p(1), 0), cubic(p(2), p(3), 0));
+                                let (lo_h, hi_h) = (cubic(p(0), p(1), 1), cubic(p(2), p(3), 1));
+                                for r in 0..4 {
+                                    g.c[r][l] = lo_s[r] as f32;
+                                    g.c[4 + r][l] = hi_s[r] as f32;
+                                    g.c[8 + r][l] = (lo_s[r] - lo_h[r]) as f32;
+                                    g.c[12 + r][l] = (hi_s[r] - hi_h[r]) as f32;
+                                }
                             }
-                            coef.push(block);
+                            groups.push(g);
+                            carriers.extend(lanes.iter().map(|&j| j as u16));
+                            carriers.resize(groups.len() * LANES, u16::MAX);
                         }
                     }
+                    cells.push(cell);
                 }
             }
         }
-        cell_start.push(carriers.len() as u32);
         drop(packed);
-        let sign = carriers
-            .iter()
-            .map(|&j| if positive[j as usize] { 1.0 } else { -1.0 })
+        // Bins of the log T axis no wider than the narrowest segment.
+        let log_breaks: Vec<f64> = nodes.t_breaks.iter().map(|t| t.log10()).collect();
+        let narrowest = log_breaks
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .fold(f64::INFINITY, f64::min);
+        let span = log_breaks[log_breaks.len() - 1] - log_breaks[0];
+        let bins_per_dex = 1.0 / narrowest;
+        let n_bins = (span * bins_per_dex).ceil() as usize + 1;
+        let segs: Vec<Segment> = (0..nodes.t_cells.len())
+            .map(|s| Segment {
+                lt_lo: log_breaks[s],
+                cells_per_dex: nodes.t_cells[s] as f64 / (log_breaks[s + 1] - log_breaks[s]),
+                cells: nodes.t_cells[s],
+                first_cell: seg_cell[s],
+            })
+            .collect();
+        let seg_of_bin = (0..n_bins)
+            .map(|n| {
+                let lt = log_breaks[0] + n as f64 / bins_per_dex;
+                log_breaks[1..]
+                    .partition_point(|&b| b < lt)
+                    .min(segs.len() - 1) as u16
+            })
             .collect();
         Ok(Table {
-            log_breaks: nodes.t_breaks.iter().map(|t| t.log10()).collect(),
+            seg_lt0: log_breaks[0],
+            seg_bins_per_dex: bins_per_dex,
+            seg_of_bin,
+            segs,
+            rho_scale: std::f64::consts::LOG10_E / nodes.d_log_rho,
+            rho_offset: nodes.log_rho0 / nodes.d_log_rho,
+            n_cells_t,
             nicil,
             nodes,
-            seg_cell,
-            cell_start,
-            cell_ok,
-            sign,
+            cells,
             carriers,
-            coef,
+            groups,
             #[cfg(target_arch = "x86_64")]
-            avx2_fma: std::arch::is_x86_feature_detected!("avx2")
+            avx2: std::arch::is_x86_feature_detected!("avx2")
                 && std::arch::is_x86_feature_detected!("fma"),
             #[cfg(not(target_arch = "x86_64"))]
-            avx2_fma: false,
+            avx2: false,
         })
     }
 
@@ -821,18 +874,21 @@ impl Table {
         &self.nicil
     }
 
-    /// Memory the evaluation uses (the per-cell cubics and carrier lists) [bytes].
+    /// Memory the evaluation uses (the per-cell cubics, cell records, lane carriers and the T index)
+    /// [bytes].
     pub fn memory_bytes(&self) -> usize {
-        self.coef.len() * std::mem::size_of::<[f32; 16]>()
-            + self.carriers.len() * (2 + 8)
-            + self.cell_start.len() * 4
-            + self.cell_ok.len()
+        self.groups.len() * std::mem::size_of::<Group>()
+            + self.cells.len() * std::mem::size_of::<Cell>()
+            + self.carriers.len() * 2
+            + self.seg_of_bin.len() * 2
     }
 
-    /// Mean number of carriers summed per cell (of 1 + 13 + 2na).
+    /// Mean number of carriers summed per cell (of 1 + 13 + 2na; the lanes evaluated are this rounded
+    /// up to a multiple of 4).
     pub fn mean_carriers(&self) -> f64 {
-        let n = self.cell_ok.iter().filter(|&&o| o).count();
-        self.carriers.len() as f64 / n.max(1) as f64
+        let ok = self.cells.iter().filter(|c| c.ok);
+        let (n, used) = ok.fold((0usize, 0usize), |(n, u), c| (n + 1, u + c.used as usize));
+        used as f64 / n.max(1) as f64
     }
 
     /// The table as TOML text.
@@ -849,11 +905,12 @@ impl Table {
     }
 
     /// The cell of (ρ, T) and its coordinates: (cell index, weight in ρ, coordinate in T); `None`
-    /// outside the table.
+    /// outside the table. The T segment comes from a uniform bin of log T (at most one step to a
+    /// neighbour, decided on T itself so that a point at a break takes the lower side).
     #[inline]
     fn locate(&self, rho: f64, t: f64) -> Option<(usize, f64, f64)> {
         let nd = &self.nodes;
-        let u = (ln_approx(rho) * std::f64::consts::LOG10_E - nd.log_rho0) / nd.d_log_rho;
+        let u = ln_approx(rho) * self.rho_scale - self.rho_offset;
         let last = (nd.n_rho - 1) as f64;
         if !(u >= 0.0 && u <= last) {
             return None;
@@ -864,17 +921,21 @@ impl Table {
         if !(t >= br[0] && t <= br[br.len() - 1]) {
             return None;
         }
-        // Segment: the first whose upper break is ≥ T (a point at a break takes the lower side).
-        let s = br[1..]
-            .partition_point(|&b| b < t)
-            .min(nd.t_cells.len() - 1);
-        let (a, b) = (self.log_breaks[s], self.log_breaks[s + 1]);
-        let cells = nd.t_cells[s];
-        let v = ((ln_approx(t) * std::f64::consts::LOG10_E - a) / (b - a) * cells as f64)
-            .clamp(0.0, cells as f64);
-        let k = (v as usize).min(cells - 1); // v ≥ 0
-        let n_cells_t = self.seg_cell[nd.t_cells.len()];
-        Some((i * n_cells_t + self.seg_cell[s] + k, wr, v - k as f64))
+        let lt = ln_approx(t) * std::f64::consts::LOG10_E;
+        let bin = (((lt - self.seg_lt0) * self.seg_bins_per_dex).max(0.0) as usize)
+            .min(self.seg_of_bin.len() - 1);
+        // The first segment whose upper break is ≥ T.
+        let mut s = self.seg_of_bin[bin] as usize;
+        while s + 1 < self.segs.len() && t > br[s + 1] {
+            s += 1;
+        }
+        while s > 0 && t <= br[s] {
+            s -= 1;
+        }
+        let seg = &self.segs[s];
+        let v = ((lt - seg.lt_lo) * seg.cells_per_dex).clamp(0.0, seg.cells as f64);
+        let k = (v as usize).min(seg.cells - 1); // v ≥ 0
+        Some((i * self.n_cells_t + seg.first_cell + k, wr, v - k as f64))
     }
 
     /// η_OR, η_HE, η_AD [cm² s⁻¹] at (ρ, T, B) from the table, or `None` where the table does not
@@ -882,83 +943,75 @@ impl Table {
     #[inline]
     fn eta_table(&self, rho: f64, t: f64, b: f64, sig: Option<&mut [f64; 4]>) -> Option<Eta> {
         let (cell, wr, v) = self.locate(rho, t)?;
-        if !self.cell_ok[cell] {
+        let cell = self.cells[cell];
+        if !cell.ok {
             return None;
         }
-        #[cfg(target_arch = "x86_64")]
-        if self.avx2_fma {
-            // SAFETY: `avx2_fma` is set only where the CPU reports AVX2 and FMA.
-            return Some(unsafe { self.eta_cell_avx2_fma(cell, wr, v, b, sig) });
-        }
-        Some(self.eta_cell(cell, wr, v, b, sig))
+        Some(self.eta_cell(&cell, wr, v, b, sig, self.avx2))
     }
 
-    /// [`Table::eta_cell`] compiled for AVX2 and FMA, so that its loops run four carriers at a time.
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn eta_cell_avx2_fma(
-        &self,
-        cell: usize,
-        wr: f64,
-        v: f64,
-        b: f64,
-        sig: Option<&mut [f64; 4]>,
-    ) -> Eta {
-        self.eta_cell(cell, wr, v, b, sig)
-    }
-
-    /// η in cell `cell` at (weight `wr` in ρ, coordinate `v` in T) and field B.
+    /// η in `cell` at (weight `wr` in ρ, coordinate `v` in T) and field B, the sums by
+    /// [`kernel::sums_avx2`] if `avx2` (the caller has checked the CPU), else [`kernel::sums_portable`].
     ///
     /// With β_j = B g_j, w_j = 1/(1+β_j²) and P_j = σ_j w_j: σ_O = Σ σ_j, σ_P = Σ P_j, and σ_H in its
     /// two forms Σ s_j P_j/β_j (= (ec/B) Σ s_j n_j w_j) and −Σ s_j P_j β_j (equal under charge
     /// neutrality), the better conditioned one used; S/σ_P = Σ P_j (s_jβ_j − ū)², ū = Σ P s β/σ_P.
-    /// Each loop maps arrays (vectorisable) or sums them.
+    /// Then η_OR = c²/(4π σ_O), η_HE = c² σ_H/(4π σ_⊥²), η_AD = c² S/(4π σ_O σ_⊥²) with
+    /// σ_⊥² = σ_P² + σ_H² (Wurster 2016, eqs. 25–27).
     #[inline(always)]
-    fn eta_cell(&self, cell: usize, wr: f64, v: f64, b: f64, sig: Option<&mut [f64; 4]>) -> Eta {
+    fn eta_cell(
+        &self,
+        cell: &Cell,
+        wr: f64,
+        v: f64,
+        b: f64,
+        sig: Option<&mut [f64; 4]>,
+        avx2: bool,
+    ) -> Eta {
         use crate::constants::{C2_OVER_4PI, EPS};
-        let (start, end) = (
-            self.cell_start[cell] as usize,
-            self.cell_start[cell + 1] as usize,
-        );
-        let (coef, sg) = (&self.coef[start..end], &self.sign[start..end]);
-        let m = coef.len();
-        let mut stack = [0.0f64; 4 * MAX_CARRIERS];
-        let mut heap = Vec::new();
-        let buf: &mut [f64] = if m <= MAX_CARRIERS {
-            &mut stack[..4 * m]
-        } else {
-            heap.resize(4 * m, 0.0);
-            &mut heap
-        };
-        let (ls, rest) = buf.split_at_mut(m);
-        let (lg, rest) = rest.split_at_mut(m);
-        let (fa, fb) = rest.split_at_mut(m);
-        // ln σ_j, ln g_j: the cubic in v on each ρ row, blended linearly.
-        let (r0, r1) = (1.0 - wr, wr);
-        let (ls, lg, fa, fb) = (&mut ls[..m], &mut lg[..m], &mut fa[..m], &mut fb[..m]);
-        let sg = &sg[..m];
-        for i in 0..m {
-            let c = &coef[i];
-            let f = |o: usize| {
-                let c = |r: usize| c[o + r] as f64;
-                let lo = c(0) + v * (c(1) + v * (c(2) + v * c(3)));
-                let hi = c(4) + v * (c(5) + v * (c(6) + v * c(7)));
-                r0 * lo + r1 * hi
-            };
-            ls[i] = f(0);
-            lg[i] = f(8);
-        }
+        let start = cell.start as usize;
+        let groups = &self.groups[start..start + cell.n_groups as usize];
         let terms = self.nicil.terms;
-        let ln_b = if b > 0.0 { ln_approx(b) } else { 0.0 };
-        for i in 0..m {
-            ls[i] = exp_approx(ls[i]);
-            lg[i] = exp_approx(lg[i] + ln_b);
-        }
-        let mut so = 0.0;
-        for &x in ls.iter() {
-            so += x;
-        }
         let mut eta = Eta::default();
+        if b == 0.0 {
+            // B → 0: σ_P = σ_O, σ_H = 0, S = 0.
+            let mut so = 0.0;
+            for (k, g) in groups.iter().enumerate() {
+                let (ls, _) = kernel::ln_values(g, wr, v);
+                for (l, &x) in ls.iter().enumerate() {
+                    if k * LANES + l < cell.used as usize {
+                        so += kernel::exp_approx(x);
+                    }
+                }
+            }
+            if so.is_nan() || so <= 0.0 {
+                if let Some(out) = sig {
+                    *out = [0.0, 0.0, 0.0, f64::INFINITY];
+                }
+                return eta;
+            }
+            if terms.ohm {
+                eta.ohm = C2_OVER_4PI / so;
+            }
+            if let Some(out) = sig {
+                *out = [so, 0.0, so, f64::INFINITY];
+            }
+            return eta;
+        }
+        let ln_b = ln_approx(b);
+        #[cfg(target_arch = "x86_64")]
+        let s = if avx2 {
+            // SAFETY: `avx2` is set only where the CPU reports AVX2 and FMA.
+            unsafe { kernel::sums_avx2(cell, groups, wr, v, ln_b, terms.ambi) }
+        } else {
+            kernel::sums_portable(cell, groups, wr, v, ln_b, terms.ambi)
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let s = {
+            let _ = avx2;
+            kernel::sums_portable(cell, groups, wr, v, ln_b, terms.ambi)
+        };
+        let so = s.so;
         if so.is_nan() || so <= 0.0 {
             if let Some(out) = sig {
                 *out = [0.0, 0.0, 0.0, f64::INFINITY];
@@ -968,38 +1021,13 @@ impl Table {
         if terms.ohm {
             eta.ohm = C2_OVER_4PI / so;
         }
-        if b == 0.0 {
-            // B → 0: σ_P = σ_O, σ_H = 0, S = 0.
-            if let Some(out) = sig {
-                *out = [so, 0.0, so, f64::INFINITY];
-            }
-            return eta;
-        }
-        // P_j (into ls), s_j β_j (into lg), P_j/β_j and P_j β_j.
-        for i in 0..m {
-            let beta = lg[i];
-            let p = ls[i] / (1.0 + beta * beta);
-            ls[i] = p;
-            fa[i] = p / beta;
-            fb[i] = p * beta;
-            lg[i] = beta * sg[i];
-        }
-        let (mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) =
-            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        for i in 0..m {
-            sp += ls[i];
-            ha += sg[i] * fa[i];
-            ha_abs += fa[i];
-            hb += sg[i] * fb[i];
-            hb_abs += fb[i];
-            um += ls[i] * lg[i];
-        }
+        let sp = s.sp;
         // κ = (Σ₊ + Σ₋)/|Σ₊ − Σ₋| of each form; σ_H = 0 below the rounding of its parts (exact path).
-        let (ka, kb) = (ha_abs / ha.abs(), hb_abs / hb.abs());
+        let (ka, kb) = (s.ha_abs / s.ha.abs(), s.hb_abs / s.hb.abs());
         let (net, parts, kh) = if ka <= kb {
-            (ha, ha_abs, ka)
+            (s.ha, s.ha_abs, ka)
         } else {
-            (-hb, hb_abs, kb)
+            (-s.hb, s.hb_abs, kb)
         };
         let sh = if (terms.hall || terms.ambi) && net.abs() >= 5.0 * EPS * (parts + net.abs()) {
             net
@@ -1013,14 +1041,8 @@ impl Table {
             eta.hall = C2_OVER_4PI * (sh / r) / r;
         }
         if terms.ambi {
-            let mean = um / sp;
-            let mut spread = 0.0;
-            for i in 0..m {
-                let d = lg[i] - mean;
-                spread += ls[i] * d * d;
-            }
             // η_AD = (c²/4π) S/(σ_O(σ_P² + σ_H²)) with S = σ_P · spread.
-            eta.ambi = C2_OVER_4PI * (sp / r) * (spread / so) / r;
+            eta.ambi = C2_OVER_4PI * (sp / r) * (s.spread / so) / r;
         }
         if let Some(out) = sig {
             *out = [so, sh, sp, kh];
@@ -1040,7 +1062,7 @@ impl Table {
 
     /// True if (ρ, T) is served by the table (inside it, every corner of its cell solved).
     pub fn covers(&self, rho: f64, t: f64) -> bool {
-        self.locate(rho, t).is_some_and(|(c, ..)| self.cell_ok[c])
+        self.locate(rho, t).is_some_and(|(c, ..)| self.cells[c].ok)
     }
 
     /// The interpolated number density of every carrier at (ρ, T) in carrier order (electrons, the 13
@@ -1051,28 +1073,28 @@ impl Table {
         let Some((cell, wr, v)) = self.locate(rho, t) else {
             return false;
         };
-        if !self.cell_ok[cell] || n.len() < self.nodes.n_carriers {
+        let cell = self.cells[cell];
+        if !cell.ok || n.len() < self.nodes.n_carriers {
             return false;
         }
         n.iter_mut().for_each(|x| *x = 0.0);
-        let (start, end) = (
-            self.cell_start[cell] as usize,
-            self.cell_start[cell + 1] as usize,
-        );
-        for (&j, c) in self.carriers[start..end].iter().zip(&self.coef[start..end]) {
-            let f = |o: usize| {
-                let c = |r: usize| c[o + r] as f64;
-                let lo = c(0) + v * (c(1) + v * (c(2) + v * c(3)));
-                let hi = c(4) + v * (c(5) + v * (c(6) + v * c(7)));
-                (1.0 - wr) * lo + wr * hi
-            };
-            // ln h = ln σ − ln g.
-            let l = f(0) - f(8);
-            n[j as usize] = if l <= LN_ZERO + 1.0 {
-                0.0
-            } else {
-                l.exp() / (Q_E * C_LIGHT)
-            };
+        let start = cell.start as usize;
+        let groups = &self.groups[start..start + cell.n_groups as usize];
+        let lanes = &self.carriers[start * LANES..(start + groups.len()) * LANES];
+        for (g, js) in groups.iter().zip(lanes.chunks(LANES)) {
+            let (ls, lg) = kernel::ln_values(g, wr, v);
+            for (l, &j) in js.iter().enumerate() {
+                if j == u16::MAX {
+                    continue;
+                }
+                // ln h = ln σ − ln g.
+                let x = ls[l] - lg[l];
+                n[j as usize] = if x <= LN_ZERO + 1.0 {
+                    0.0
+                } else {
+                    x.exp() / (Q_E * C_LIGHT)
+                };
+            }
         }
         true
     }
@@ -1119,65 +1141,6 @@ impl Table {
 /// β/B [G⁻¹] standing for 0 for a carrier without a collision rate.
 const NO_RATE_G: f64 = 1e-30;
 
-/// Carriers per cell evaluated with stack scratch (all of them for na ≤ 13; beyond, heap).
-const MAX_CARRIERS: usize = 40;
-
-/// e^x for the table's sums, branch-free so that loops over it vectorise (std's `exp` is a libm call):
-/// x = k ln 2 + r with |r| ≤ ln2/2 (k by the 1.5·2⁵² rounding trick, its low bits then the exponent of
-/// 2^k), e^r by its Taylor series to r⁹, whose remainder ≤ (ln2/2)¹⁰ e^{ln2/2}/10! ≈ 9.8e-12 relative,
-/// far below the f32 coefficients' 3e-6. x is clamped to [−708, 709] (e^−708 ≈ 3e-308 stands for 0).
-#[inline(always)]
-fn exp_approx(x: f64) -> f64 {
-    const MAGIC: f64 = 6755399441055744.0; // 1.5 · 2⁵²
-    const LN2_HI: f64 = 0.693_147_180_369_123_8;
-    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-    let x = x.clamp(-708.0, 709.0);
-    let kf = x * std::f64::consts::LOG2_E + MAGIC;
-    let bits = kf.to_bits();
-    let k = kf - MAGIC;
-    let r = (x - k * LN2_HI) - k * LN2_LO;
-    let mut p = 1.0 / 362_880.0;
-    for c in [
-        1.0 / 40_320.0,
-        1.0 / 5_040.0,
-        1.0 / 720.0,
-        1.0 / 120.0,
-        1.0 / 24.0,
-        1.0 / 6.0,
-        0.5,
-        1.0,
-        1.0,
-    ] {
-        p = p * r + c;
-    }
-    // The low bits of kf hold k (two's complement): they become the exponent field of 2^k.
-    p * f64::from_bits(bits.wrapping_add(1023) << 52)
-}
-
-/// ln x for the table's coordinates (std's `ln` is a libm call): x = 2^e m with m ∈ [√½, √2), ln m =
-/// 2 atanh(s), s = (m − 1)/(m + 1), |s| ≤ 0.172, by its series to s¹³ (remainder ≤ 2 s¹⁵/15 ≈ 4e-13
-/// absolute). Positive normal x; anything else goes to std.
-#[inline]
-fn ln_approx(x: f64) -> f64 {
-    if !(f64::MIN_POSITIVE..=f64::MAX).contains(&x) {
-        return x.ln();
-    }
-    let bits = x.to_bits();
-    let mut e = ((bits >> 52) & 0x7ff) as i64 - 1023;
-    let mut m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
-    if m > std::f64::consts::SQRT_2 {
-        m *= 0.5;
-        e += 1;
-    }
-    let s = (m - 1.0) / (m + 1.0);
-    let s2 = s * s;
-    let mut p = 1.0 / 13.0;
-    for c in [1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0] {
-        p = p * s2 + c;
-    }
-    e as f64 * std::f64::consts::LN_2 + 2.0 * s * p
-}
-
 fn check_inputs(rho: f64, t: f64, b: f64) -> Result<(), NicilError> {
     use crate::error::finite;
     let (rho, t, b) = (finite("rho", rho)?, finite("T", t)?, finite("B", b)?);
@@ -1198,31 +1161,4 @@ fn check_inputs(rho: f64, t: f64, b: f64) -> Result<(), NicilError> {
         return bad("B", b, "field strength must be ≥ 0 (pass |B|)");
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// The table's own exp and ln against std over their ranges: exp to 1e-11 relative (series
-    /// remainder ≤ 9.8e-12 plus rounding), ln to 1e-12 absolute (remainder 4e-13 plus rounding).
-    #[test]
-    fn exp_and_ln_approximations_match_std() {
-        let (mut we, mut wl) = (0.0f64, 0.0f64);
-        let mut x = -700.0;
-        while x < 700.0 {
-            we = we.max((exp_approx(x) / x.exp() - 1.0).abs());
-            x += 0.0137;
-        }
-        let mut l = -300.0;
-        while l < 300.0 {
-            let v = 10f64.powf(l);
-            wl = wl.max((ln_approx(v) - v.ln()).abs());
-            l += 0.00731;
-        }
-        eprintln!("exp_approx worst relative {we:.2e} (bound 1e-11); ln_approx worst absolute {wl:.2e} (bound 1e-12)");
-        assert!(we < 1e-11 && wl < 1e-12);
-        assert_eq!(exp_approx(-1e9), exp_approx(-708.0));
-        assert!(ln_approx(0.0) == f64::NEG_INFINITY && ln_approx(-1.0).is_nan());
-    }
 }

@@ -1,0 +1,457 @@
+//! The per-call arithmetic of table mode, structure of arrays: a cell's carriers in groups of
+//! [`LANES`], every step a map over the lanes of a group, so that the loops compile to 256-bit vector
+//! code where the CPU has AVX2 and FMA ([`sums_avx2`], intrinsics) and to the same steps one lane at
+//! a time elsewhere ([`sums_portable`]); the two agree to rounding (test
+//! `avx2_and_portable_sums_agree`).
+
+use std::mem::MaybeUninit;
+
+/// Carriers per group: one 256-bit vector of f64.
+pub(super) const LANES: usize = 4;
+
+/// A lane-wide value.
+pub(super) type V = [f64; LANES];
+
+/// Four carriers of one cell: row r of `c` is coefficient r of every lane. Rows 0–3 and 4–7 are the
+/// cubic c₀ + c₁v + c₂v² + c₃v³ of ln σ in the T coordinate v ∈ [0, 1] on the lower and the upper ρ
+/// row, rows 8–11 and 12–15 those of ln g = ln(σ/h) = ln(β/B). f32: ln x to ~3e-6 absolute, so x to
+/// ~3e-6 relative. A padding lane holds zeros (its charge sign is 0, which drops it from every sum).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C, align(32))]
+pub(super) struct Group {
+    pub c: [[f32; LANES]; 16],
+}
+
+/// One cell of the table: its groups `groups[start..start + n_groups]`, whose lanes hold first the
+/// `neg` negative carriers, then positive ones up to lane `used`, then padding.
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Cell {
+    pub start: u32,
+    pub n_groups: u16,
+    pub neg: u16,
+    pub used: u16,
+    /// Every corner of the cell solved (else the table does not serve it).
+    pub ok: bool,
+}
+
+/// The sums of one call: σ_O = Σ σ_j, σ_P = Σ P_j, the two forms of σ_H with their absolute sums
+/// (Σ s_j P_j/β_j, Σ P_j/β_j, Σ s_j P_j β_j, Σ P_j β_j) and S/σ_P = Σ P_j (s_j β_j − ū)² with
+/// ū = Σ P_j s_j β_j/σ_P, where β_j = B g_j, P_j = σ_j/(1 + β_j²) and s_j the charge sign
+/// (Wardle & Ng 1999, eqs. 22–24; Wurster 2016, eqs. 22–24, 27). `spread` is computed only if asked.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(super) struct Sums {
+    pub so: f64,
+    pub sp: f64,
+    pub ha: f64,
+    pub ha_abs: f64,
+    pub hb: f64,
+    pub hb_abs: f64,
+    pub spread: f64,
+}
+
+/// Groups a call evaluates with stack scratch (40 carriers: all of them for na ≤ 13; beyond, heap).
+const MAX_GROUPS: usize = 10;
+
+/// e^x for the table's sums, branch-free so that a map over lanes vectorises (std's `exp` is a libm
+/// call): x = k ln 2 + r with |r| ≤ ln2/2 (k by the 1.5·2⁵² rounding trick, its low bits then the
+/// exponent of 2^k), e^r by its Taylor series to r⁹, whose remainder ≤ (ln2/2)¹⁰ e^{ln2/2}/10! ≈
+/// 9.8e-12 relative, far below the f32 coefficients' 3e-6. x is clamped to [−708, 709]
+/// (e^−708 ≈ 3e-308 stands for 0).
+#[inline(always)]
+pub(super) fn exp_approx(x: f64) -> f64 {
+    const MAGIC: f64 = 6755399441055744.0; // 1.5 · 2⁵²
+    const LN2_HI: f64 = 0.693_147_180_369_123_8;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    let x = x.clamp(-708.0, 709.0);
+    let kf = x * std::f64::consts::LOG2_E + MAGIC;
+    let bits = kf.to_bits();
+    let k = kf - MAGIC;
+    let r = (x - k * LN2_HI) - k * LN2_LO;
+    let mut p = 1.0 / 362_880.0;
+    for c in [
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = p * r + c;
+    }
+    // The low bits of kf hold k (two's complement): they become the exponent field of 2^k.
+    p * f64::from_bits(bits.wrapping_add(1023) << 52)
+}
+
+/// ln x for the table's coordinates (std's `ln` is a libm call): x = 2^e m with m ∈ [√½, √2), ln m =
+/// 2 atanh(s), s = (m − 1)/(m + 1), |s| ≤ 0.172, by its series to s¹³ (remainder ≤ 2 s¹⁵/15 ≈ 4e-13
+/// absolute). Positive normal x; anything else goes to std.
+#[inline]
+pub(super) fn ln_approx(x: f64) -> f64 {
+    if !(f64::MIN_POSITIVE..=f64::MAX).contains(&x) {
+        return x.ln();
+    }
+    let bits = x.to_bits();
+    let mut e = ((bits >> 52) & 0x7ff) as i64 - 1023;
+    let mut m = f64::from_bits((bits & 0x000f_ffff_ffff_ffff) | 0x3ff0_0000_0000_0000);
+    if m > std::f64::consts::SQRT_2 {
+        m *= 0.5;
+        e += 1;
+    }
+    let s = (m - 1.0) / (m + 1.0);
+    let s2 = s * s;
+    let mut p = 1.0 / 13.0;
+    for c in [1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0] {
+        p = p * s2 + c;
+    }
+    e as f64 * std::f64::consts::LN_2 + 2.0 * s * p
+}
+
+#[inline(always)]
+fn map(f: impl Fn(usize) -> f64) -> V {
+    [f(0), f(1), f(2), f(3)]
+}
+
+/// ln σ and ln g of the lanes of `g` at (weight `wr` in ρ, coordinate `v` in T): each row's cubic by
+/// Horner, blended linearly between the rows.
+#[inline(always)]
+pub(super) fn ln_values(g: &Group, wr: f64, v: f64) -> (V, V) {
+    let (r0, r1) = (1.0 - wr, wr);
+    let row = |o: usize, l: usize| {
+        let c = |r: usize| g.c[o + r][l] as f64;
+        c(0) + v * (c(1) + v * (c(2) + v * c(3)))
+    };
+    (
+        map(|l| r0 * row(0, l) + r1 * row(4, l)),
+        map(|l| r0 * row(8, l) + r1 * row(12, l)),
+    )
+}
+
+/// Charge sign of lane `l` of group `k` of `cell`: −1, +1, or 0 for padding.
+#[inline(always)]
+fn signs(cell: &Cell, k: usize) -> V {
+    map(|l| {
+        let i = k * LANES + l;
+        if i < cell.neg as usize {
+            -1.0
+        } else if i < cell.used as usize {
+            1.0
+        } else {
+            0.0
+        }
+    })
+}
+
+/// The sums of `cell` (its groups `groups`) at (`wr`, `v`) and field B > 0 (ln B = `ln_b`); S only
+/// if `spread`. `scratch` holds P_j and s_j β_j between the two passes (2 per group).
+#[inline(always)]
+fn sums_in(
+    cell: &Cell,
+    groups: &[Group],
+    wr: f64,
+    v: f64,
+    ln_b: f64,
+    spread: bool,
+    scratch: &mut [MaybeUninit<V>],
+) -> Sums {
+    let z = [0.0; LANES];
+    let (mut so, mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) = (z, z, z, z, z, z, z);
+    for (k, g) in groups.iter().enumerate() {
+        let (ls, lg) = ln_values(g, wr, v);
+        let s = signs(cell, k);
+        let sigma = map(|l| exp_approx(ls[l]) * s[l].abs());
+        let beta = map(|l| exp_approx(lg[l] + ln_b));
+        // fa = P/β = σ/(β(1 + β²)), P = fa β, fb = P β: one division.
+        let fa = map(|l| sigma[l] / (beta[l] * (1.0 + beta[l] * beta[l])));
+        let p = map(|l| fa[l] * beta[l]);
+        let fb = map(|l| p[l] * beta[l]);
+        let u = map(|l| s[l] * beta[l]);
+        so = map(|l| so[l] + sigma[l]);
+        sp = map(|l| sp[l] + p[l]);
+        ha = map(|l| ha[l] + s[l] * fa[l]);
+        ha_abs = map(|l| ha_abs[l] + fa[l]);
+        hb = map(|l| hb[l] + s[l] * fb[l]);
+        hb_abs = map(|l| hb_abs[l] + fb[l]);
+        um = map(|l| um[l] + p[l] * u[l]);
+        scratch[2 * k].write(p);
+        scratch[2 * k + 1].write(u);
+    }
+    let total = |x: V| (x[0] + x[1]) + (x[2] + x[3]);
+    let mut out = Sums {
+        so: total(so),
+        sp: total(sp),
+        ha: total(ha),
+        ha_abs: total(ha_abs),
+        hb: total(hb),
+        hb_abs: total(hb_abs),
+        spread: 0.0,
+    };
+    if spread {
+        let mean = total(um) / out.sp;
+        let mut acc = z;
+        for k in 0..groups.len() {
+            // SAFETY: the first pass wrote entries 2k and 2k + 1 for every group.
+            let (p, u) = unsafe {
+                (
+                    scratch[2 * k].assume_init(),
+                    scratch[2 * k + 1].assume_init(),
+                )
+            };
+            acc = map(|l| acc[l] + p[l] * (u[l] - mean) * (u[l] - mean));
+        }
+        out.spread = total(acc);
+    }
+    out
+}
+
+/// [`sums_in`] with its scratch on the stack (on the heap beyond [`MAX_GROUPS`]). A macro, not a
+/// function taking a closure: a closure would not inherit [`sums_avx2`]'s target feature.
+macro_rules! sums_with_scratch {
+    ($cell:expr, $groups:expr, $wr:expr, $v:expr, $ln_b:expr, $spread:expr) => {{
+        let mut stack = [MaybeUninit::<V>::uninit(); 2 * MAX_GROUPS];
+        let mut heap = Vec::new();
+        let scratch: &mut [MaybeUninit<V>] = if $groups.len() <= MAX_GROUPS {
+            &mut stack
+        } else {
+            heap.resize(2 * $groups.len(), MaybeUninit::<V>::uninit());
+            &mut heap
+        };
+        sums_in($cell, $groups, $wr, $v, $ln_b, $spread, scratch)
+    }};
+}
+
+/// [`sums_in`], one lane at a time (any CPU).
+pub(super) fn sums_portable(
+    cell: &Cell,
+    groups: &[Group],
+    wr: f64,
+    v: f64,
+    ln_b: f64,
+    spread: bool,
+) -> Sums {
+    sums_with_scratch!(cell, groups, wr, v, ln_b, spread)
+}
+
+/// [`sums_in`] in AVX2/FMA intrinsics, each lane-wise step one 256-bit operation (the compiler's
+/// vectoriser leaves [`sums_in`]'s lane maps mostly scalar). The same steps in the same order, but
+/// with fused multiply-adds, so it agrees with [`sums_portable`] to rounding, not bitwise (test
+/// `avx2_and_portable_sums_agree`).
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn sums_avx2(
+    cell: &Cell,
+    groups: &[Group],
+    wr: f64,
+    v: f64,
+    ln_b: f64,
+    spread: bool,
+) -> Sums {
+    use std::arch::x86_64::*;
+    let mut stack = [MaybeUninit::<__m256d>::uninit(); 2 * MAX_GROUPS];
+    let mut heap = Vec::new();
+    let scratch: &mut [MaybeUninit<__m256d>] = if groups.len() <= MAX_GROUPS {
+        &mut stack
+    } else {
+        heap.resize(2 * groups.len(), MaybeUninit::uninit());
+        &mut heap
+    };
+    let (r0, r1, vv) = (
+        _mm256_set1_pd(1.0 - wr),
+        _mm256_set1_pd(wr),
+        _mm256_set1_pd(v),
+    );
+    let lnb = _mm256_set1_pd(ln_b);
+    let (one, zero) = (_mm256_set1_pd(1.0), _mm256_setzero_pd());
+    let minus_one = _mm256_set1_pd(-1.0);
+    let (neg, used) = (
+        _mm256_set1_pd(cell.neg as f64),
+        _mm256_set1_pd(cell.used as f64),
+    );
+    let mut idx = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
+    let four = _mm256_set1_pd(LANES as f64);
+    let z = zero;
+    let (mut so, mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) = (z, z, z, z, z, z, z);
+    for (k, g) in groups.iter().enumerate() {
+        let row = |o: usize| {
+            let c = |r: usize| _mm256_cvtps_pd(_mm_load_ps(g.c[o + r].as_ptr()));
+            let h = _mm256_fmadd_pd(vv, c(3), c(2));
+            let h = _mm256_fmadd_pd(vv, h, c(1));
+            _mm256_fmadd_pd(vv, h, c(0))
+        };
+        let ls = _mm256_fmadd_pd(r1, row(4), _mm256_mul_pd(r0, row(0)));
+        let lg = _mm256_fmadd_pd(r1, row(12), _mm256_mul_pd(r0, row(8)));
+        let is_used = _mm256_cmp_pd::<_CMP_LT_OQ>(idx, used);
+        let is_neg = _mm256_cmp_pd::<_CMP_LT_OQ>(idx, neg);
+        let s = _mm256_blendv_pd(_mm256_and_pd(one, is_used), minus_one, is_neg);
+        idx = _mm256_add_pd(idx, four);
+        let sigma = _mm256_and_pd(exp_avx2(ls), is_used);
+        let beta = exp_avx2(_mm256_add_pd(lg, lnb));
+        // fa = P/β = σ/(β(1 + β²)), P = fa β, fb = P β: one division.
+        let den = _mm256_mul_pd(beta, _mm256_fmadd_pd(beta, beta, one));
+        let fa = _mm256_div_pd(sigma, den);
+        let p = _mm256_mul_pd(fa, beta);
+        let fb = _mm256_mul_pd(p, beta);
+        let u = _mm256_mul_pd(s, beta);
+        so = _mm256_add_pd(so, sigma);
+        sp = _mm256_add_pd(sp, p);
+        ha = _mm256_fmadd_pd(s, fa, ha);
+        ha_abs = _mm256_add_pd(ha_abs, fa);
+        hb = _mm256_fmadd_pd(s, fb, hb);
+        hb_abs = _mm256_add_pd(hb_abs, fb);
+        um = _mm256_fmadd_pd(p, u, um);
+        scratch[2 * k].write(p);
+        scratch[2 * k + 1].write(u);
+    }
+    let total = |x: __m256d| {
+        let mut a = [0.0; LANES];
+        _mm256_storeu_pd(a.as_mut_ptr(), x);
+        (a[0] + a[1]) + (a[2] + a[3])
+    };
+    let mut out = Sums {
+        so: total(so),
+        sp: total(sp),
+        ha: total(ha),
+        ha_abs: total(ha_abs),
+        hb: total(hb),
+        hb_abs: total(hb_abs),
+        spread: 0.0,
+    };
+    if spread {
+        let mean = _mm256_set1_pd(total(um) / out.sp);
+        let mut acc = zero;
+        for k in 0..groups.len() {
+            // The first pass wrote entries 2k and 2k + 1 for every group.
+            let (p, u) = (
+                scratch[2 * k].assume_init(),
+                scratch[2 * k + 1].assume_init(),
+            );
+            let d = _mm256_sub_pd(u, mean);
+            acc = _mm256_fmadd_pd(_mm256_mul_pd(p, d), d, acc);
+        }
+        out.spread = total(acc);
+    }
+    out
+}
+
+/// [`exp_approx`] on four lanes (FMA in the reduction and the series).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn exp_avx2(x: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    const MAGIC: f64 = 6755399441055744.0; // 1.5 · 2⁵²
+    const LN2_HI: f64 = 0.693_147_180_369_123_8;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    let x = _mm256_min_pd(
+        _mm256_max_pd(x, _mm256_set1_pd(-708.0)),
+        _mm256_set1_pd(709.0),
+    );
+    let kf = _mm256_fmadd_pd(
+        x,
+        _mm256_set1_pd(std::f64::consts::LOG2_E),
+        _mm256_set1_pd(MAGIC),
+    );
+    let k = _mm256_sub_pd(kf, _mm256_set1_pd(MAGIC));
+    let r = _mm256_fnmadd_pd(k, _mm256_set1_pd(LN2_HI), x);
+    let r = _mm256_fnmadd_pd(k, _mm256_set1_pd(LN2_LO), r);
+    let mut p = _mm256_set1_pd(1.0 / 362_880.0);
+    for c in [
+        1.0 / 40_320.0,
+        1.0 / 5_040.0,
+        1.0 / 720.0,
+        1.0 / 120.0,
+        1.0 / 24.0,
+        1.0 / 6.0,
+        0.5,
+        1.0,
+        1.0,
+    ] {
+        p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(c));
+    }
+    let bits = _mm256_slli_epi64::<52>(_mm256_add_epi64(
+        _mm256_castpd_si256(kf),
+        _mm256_set1_epi64x(1023),
+    ));
+    _mm256_mul_pd(p, _mm256_castsi256_pd(bits))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The table's own exp and ln against std over their ranges: exp to 1e-11 relative (series
+    /// remainder ≤ 9.8e-12 plus rounding), ln to 1e-12 absolute (remainder 4e-13 plus rounding).
+    #[test]
+    fn exp_and_ln_approximations_match_std() {
+        let (mut we, mut wl) = (0.0f64, 0.0f64);
+        let mut x = -700.0;
+        while x < 700.0 {
+            we = we.max((exp_approx(x) / x.exp() - 1.0).abs());
+            x += 0.0137;
+        }
+        let mut l = -300.0;
+        while l < 300.0 {
+            let v = 10f64.powf(l);
+            wl = wl.max((ln_approx(v) - v.ln()).abs());
+            l += 0.00731;
+        }
+        eprintln!("exp_approx worst relative {we:.2e} (bound 1e-11); ln_approx worst absolute {wl:.2e} (bound 1e-12)");
+        assert!(we < 1e-11 && wl < 1e-12);
+        assert_eq!(exp_approx(-1e9), exp_approx(-708.0));
+        assert!(ln_approx(0.0) == f64::NEG_INFINITY && ln_approx(-1.0).is_nan());
+    }
+
+    /// The sums of one group against the formulas written out per carrier in f64 with std's exp:
+    /// within 1e-10 relative (exp_approx's 1e-11 per factor, a few roundings per sum; the sums here
+    /// are of positive terms or of terms of one sign, so nothing cancels).
+    #[test]
+    fn sums_match_the_formulas() {
+        let mut g = Group::default();
+        // Three carriers: one negative (lane 0), two positive; lane 3 padding. Constant in v, with a
+        // slope in ρ so that the blend matters.
+        let ls = [(-2.0, -1.0), (-5.0, -4.5), (-9.0, -8.0)];
+        let lgs = [(3.0, 2.5), (-1.0, -1.2), (-6.0, -5.0)];
+        for l in 0..3 {
+            g.c[0][l] = ls[l].0;
+            g.c[4][l] = ls[l].1;
+            g.c[8][l] = lgs[l].0;
+            g.c[12][l] = lgs[l].1;
+        }
+        let cell = Cell {
+            start: 0,
+            n_groups: 1,
+            neg: 1,
+            used: 3,
+            ok: true,
+        };
+        let (wr, b) = (0.3, 2.0f64);
+        let s = sums_portable(&cell, &[g], wr, 0.7, b.ln(), true);
+        let (mut so, mut sp, mut hb, mut um) = (0.0, 0.0, 0.0, 0.0);
+        let mut terms = vec![];
+        for l in 0..3 {
+            let sg = if l == 0 { -1.0 } else { 1.0 };
+            let sigma = ((1.0 - wr) * ls[l].0 as f64 + wr * ls[l].1 as f64).exp();
+            let beta = b * ((1.0 - wr) * lgs[l].0 as f64 + wr * lgs[l].1 as f64).exp();
+            let p = sigma / (1.0 + beta * beta);
+            so += sigma;
+            sp += p;
+            hb += p * beta;
+            um += p * sg * beta;
+            terms.push((p, sg * beta));
+        }
+        let mean = um / sp;
+        let spread: f64 = terms.iter().map(|&(p, u)| p * (u - mean).powi(2)).sum();
+        let rel = |a: f64, b: f64| ((a - b) / b).abs();
+        let worst = rel(s.so, so)
+            .max(rel(s.sp, sp))
+            .max(rel(s.hb_abs, hb))
+            .max(rel(s.spread, spread));
+        eprintln!("sums against the formulas: worst relative {worst:.2e} (bound 1e-10)");
+        assert!(worst < 1e-10);
+    }
+}
