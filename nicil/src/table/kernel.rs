@@ -338,6 +338,51 @@ pub(super) unsafe fn sums_avx2(
     out
 }
 
+/// [`ln_approx`] on four lanes, each a positive normal number (FMA in the series): the exponent
+/// field to a double by the 2⁵² trick (AVX2 has no i64 → f64 conversion), the same reduction to
+/// m ∈ [√½, √2) and the same series.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+pub(super) unsafe fn ln_avx2(x: V) -> V {
+    use std::arch::x86_64::*;
+    let bits = _mm256_loadu_si256(x.as_ptr().cast());
+    // 2⁵² + e_biased as a double, minus (2⁵² + 1023): the unbiased exponent.
+    let two52 = _mm256_set1_epi64x(0x4330_0000_0000_0000);
+    let e_biased = _mm256_or_si256(_mm256_srli_epi64::<52>(bits), two52);
+    let mut e = _mm256_sub_pd(
+        _mm256_castsi256_pd(e_biased),
+        _mm256_set1_pd(4503599627370496.0 + 1023.0),
+    );
+    let mantissa = _mm256_or_si256(
+        _mm256_and_si256(bits, _mm256_set1_epi64x(0x000f_ffff_ffff_ffff)),
+        _mm256_set1_epi64x(0x3ff0_0000_0000_0000),
+    );
+    let mut m = _mm256_castsi256_pd(mantissa);
+    let big = _mm256_cmp_pd::<_CMP_GT_OQ>(m, _mm256_set1_pd(std::f64::consts::SQRT_2));
+    m = _mm256_blendv_pd(m, _mm256_mul_pd(m, _mm256_set1_pd(0.5)), big);
+    e = _mm256_add_pd(e, _mm256_and_pd(big, _mm256_set1_pd(1.0)));
+    let one = _mm256_set1_pd(1.0);
+    let s = _mm256_div_pd(_mm256_sub_pd(m, one), _mm256_add_pd(m, one));
+    let s2 = _mm256_mul_pd(s, s);
+    let mut p = _mm256_set1_pd(1.0 / 13.0);
+    for c in [1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0] {
+        p = _mm256_fmadd_pd(p, s2, _mm256_set1_pd(c));
+    }
+    let two_s = _mm256_add_pd(s, s);
+    let l = _mm256_fmadd_pd(
+        e,
+        _mm256_set1_pd(std::f64::consts::LN_2),
+        _mm256_mul_pd(two_s, p),
+    );
+    let mut out = [0.0; LANES];
+    _mm256_storeu_pd(out.as_mut_ptr(), l);
+    out
+}
+
 /// [`exp_approx`] on four lanes (FMA in the reduction and the series).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]

@@ -909,8 +909,14 @@ impl Table {
     /// neighbour, decided on T itself so that a point at a break takes the lower side).
     #[inline]
     fn locate(&self, rho: f64, t: f64) -> Option<(usize, f64, f64)> {
+        self.locate_ln(t, ln_approx(rho), ln_approx(t))
+    }
+
+    /// [`Table::locate`] given ln ρ and ln T.
+    #[inline(always)]
+    fn locate_ln(&self, t: f64, ln_rho: f64, ln_t: f64) -> Option<(usize, f64, f64)> {
         let nd = &self.nodes;
-        let u = ln_approx(rho) * self.rho_scale - self.rho_offset;
+        let u = ln_rho * self.rho_scale - self.rho_offset;
         let last = (nd.n_rho - 1) as f64;
         if !(u >= 0.0 && u <= last) {
             return None;
@@ -921,7 +927,7 @@ impl Table {
         if !(t >= br[0] && t <= br[br.len() - 1]) {
             return None;
         }
-        let lt = ln_approx(t) * std::f64::consts::LOG10_E;
+        let lt = ln_t * std::f64::consts::LOG10_E;
         let bin = (((lt - self.seg_lt0) * self.seg_bins_per_dex).max(0.0) as usize)
             .min(self.seg_of_bin.len() - 1);
         // The first segment whose upper break is ≥ T.
@@ -942,15 +948,60 @@ impl Table {
     /// apply (outside it, an unsolved corner); σ_O, σ_H, σ_P and κ_H into `sig` when asked.
     #[inline]
     fn eta_table(&self, rho: f64, t: f64, b: f64, sig: Option<&mut [f64; 4]>) -> Option<Eta> {
-        let (cell, wr, v) = self.locate(rho, t)?;
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only where the CPU reports AVX2 and FMA.
+            return unsafe { self.eta_table_avx2(rho, t, b, sig) };
+        }
+        self.eta_table_in::<false>(rho, t, b, sig)
+    }
+
+    /// [`Table::eta_table_in`] with AVX2 and FMA: the logarithms and the sums in 256-bit vectors.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn eta_table_avx2(
+        &self,
+        rho: f64,
+        t: f64,
+        b: f64,
+        sig: Option<&mut [f64; 4]>,
+    ) -> Option<Eta> {
+        self.eta_table_in::<true>(rho, t, b, sig)
+    }
+
+    /// The table's η: ln ρ, ln T and ln B (four lanes at once with `AVX`, which only
+    /// [`Table::eta_table_avx2`] sets), the cell, then [`Table::eta_cell`].
+    #[inline(always)]
+    fn eta_table_in<const AVX: bool>(
+        &self,
+        rho: f64,
+        t: f64,
+        b: f64,
+        sig: Option<&mut [f64; 4]>,
+    ) -> Option<Eta> {
+        let normal = |x: f64| (f64::MIN_POSITIVE..=f64::MAX).contains(&x);
+        #[cfg(target_arch = "x86_64")]
+        let (lr, lt, lb) = if AVX && normal(rho) && normal(t) && normal(b) {
+            // SAFETY: AVX is true only inside `eta_table_avx2`, on a CPU with AVX2 and FMA.
+            let l = unsafe { kernel::ln_avx2([rho, t, b, 1.0]) };
+            (l[0], l[1], l[2])
+        } else {
+            (ln_approx(rho), ln_approx(t), ln_approx(b))
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let (lr, lt, lb) = (ln_approx(rho), ln_approx(t), ln_approx(b));
+        let (cell, wr, v) = self.locate_ln(t, lr, lt)?;
         let cell = self.cells[cell];
         if !cell.ok {
             return None;
         }
-        Some(self.eta_cell(&cell, wr, v, b, sig, self.avx2))
+        Some(self.eta_cell(&cell, wr, v, b, lb, sig, AVX))
     }
 
-    /// η in `cell` at (weight `wr` in ρ, coordinate `v` in T) and field B, the sums by
+    /// η in `cell` at (weight `wr` in ρ, coordinate `v` in T) and field B (ln B = `ln_b`), the sums by
     /// [`kernel::sums_avx2`] if `avx2` (the caller has checked the CPU), else [`kernel::sums_portable`].
     ///
     /// With β_j = B g_j, w_j = 1/(1+β_j²) and P_j = σ_j w_j: σ_O = Σ σ_j, σ_P = Σ P_j, and σ_H in its
@@ -958,6 +1009,7 @@ impl Table {
     /// neutrality), the better conditioned one used; S/σ_P = Σ P_j (s_jβ_j − ū)², ū = Σ P s β/σ_P.
     /// Then η_OR = c²/(4π σ_O), η_HE = c² σ_H/(4π σ_⊥²), η_AD = c² S/(4π σ_O σ_⊥²) with
     /// σ_⊥² = σ_P² + σ_H² (Wurster 2016, eqs. 25–27).
+    #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn eta_cell(
         &self,
@@ -965,6 +1017,7 @@ impl Table {
         wr: f64,
         v: f64,
         b: f64,
+        ln_b: f64,
         sig: Option<&mut [f64; 4]>,
         avx2: bool,
     ) -> Eta {
@@ -998,7 +1051,6 @@ impl Table {
             }
             return eta;
         }
-        let ln_b = ln_approx(b);
         #[cfg(target_arch = "x86_64")]
         let s = if avx2 {
             // SAFETY: `avx2` is set only where the CPU reports AVX2 and FMA.
@@ -1018,33 +1070,46 @@ impl Table {
             }
             return eta;
         }
+        let inv_so = 1.0 / so;
         if terms.ohm {
-            eta.ohm = C2_OVER_4PI / so;
+            eta.ohm = C2_OVER_4PI * inv_so;
         }
         let sp = s.sp;
-        // κ = (Σ₊ + Σ₋)/|Σ₊ − Σ₋| of each form; σ_H = 0 below the rounding of its parts (exact path).
-        let (ka, kb) = (s.ha_abs / s.ha.abs(), s.hb_abs / s.hb.abs());
-        let (net, parts, kh) = if ka <= kb {
-            (s.ha, s.ha_abs, ka)
+        // κ = (Σ₊ + Σ₋)/|Σ₊ − Σ₋| of each form, compared without dividing (both are ≥ 1, or ∞ where
+        // the form's net sum is 0); σ_H = 0 below the rounding of its parts (exact path).
+        let use_a = s.ha_abs * s.hb.abs() <= s.hb_abs * s.ha.abs();
+        let (net, parts) = if use_a {
+            (s.ha, s.ha_abs)
         } else {
-            (-s.hb, s.hb_abs, kb)
+            (-s.hb, s.hb_abs)
         };
         let sh = if (terms.hall || terms.ambi) && net.abs() >= 5.0 * EPS * (parts + net.abs()) {
             net
         } else {
             0.0
         };
-        // r = hypot(σ_P, σ_H), scaled so that neither square can overflow or underflow.
+        // 1/σ_⊥², unscaled where the squares cannot overflow or underflow (conductivities far inside
+        // 1e±150), else through hypot's scaling.
         let big = sp.max(sh.abs());
-        let r = big * ((sp / big).powi(2) + (sh / big).powi(2)).sqrt();
+        let inv_r2 = if big > 1e-150 && big < 1e150 {
+            1.0 / (sp * sp + sh * sh)
+        } else {
+            let r = big * ((sp / big).powi(2) + (sh / big).powi(2)).sqrt();
+            (1.0 / r) / r
+        };
         if terms.hall && sh != 0.0 {
-            eta.hall = C2_OVER_4PI * (sh / r) / r;
+            eta.hall = C2_OVER_4PI * sh * inv_r2;
         }
         if terms.ambi {
             // η_AD = (c²/4π) S/(σ_O(σ_P² + σ_H²)) with S = σ_P · spread.
-            eta.ambi = C2_OVER_4PI * (sp / r) * (s.spread / so) / r;
+            eta.ambi = C2_OVER_4PI * (sp * s.spread) * inv_so * inv_r2;
         }
         if let Some(out) = sig {
+            let kh = if use_a {
+                s.ha_abs / s.ha.abs()
+            } else {
+                s.hb_abs / s.hb.abs()
+            };
             *out = [so, sh, sp, kh];
         }
         eta
