@@ -451,6 +451,30 @@ mod tests {
         assert!(ln_approx(0.0) == f64::NEG_INFINITY && ln_approx(-1.0).is_nan());
     }
 
+    /// The four-lane ln against the scalar one it vectorises, over 1e-300 … 1e300: the same series
+    /// and reduction with FMA, so within 1e-15 absolute plus 4 ε relative.
+    #[test]
+    fn ln_avx2_matches_ln_approx() {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            let mut worst = 0.0f64;
+            let mut l = -300.0;
+            while l < 300.0 {
+                let x = [10f64.powf(l), 10f64.powf(l + 0.1), 1.0, 10f64.powf(-l)];
+                // SAFETY: the CPU has AVX2 and FMA (checked above).
+                let v = unsafe { ln_avx2(x) };
+                for (a, &xi) in v.iter().zip(&x) {
+                    let s = ln_approx(xi);
+                    worst = worst.max((a - s).abs() / (1e-15 + 4.0 * f64::EPSILON * s.abs()));
+                }
+                l += 0.0731;
+            }
+            eprintln!("ln_avx2 vs ln_approx: worst difference {worst:.2} of the bound");
+            assert!(worst <= 1.0);
+        }
+    }
+
     /// The sums of one group against the formulas written out per carrier in f64 with std's exp:
     /// within 1e-10 relative (exp_approx's 1e-11 per factor, a few roundings per sum; the sums here
     /// are of positive terms or of terms of one sign, so nothing cancels).

@@ -928,9 +928,20 @@ impl Table {
             return None;
         }
         let lt = ln_t * std::f64::consts::LOG10_E;
+        let seg = &self.segs[self.segment(t, lt)];
+        let v = ((lt - seg.lt_lo) * seg.cells_per_dex).clamp(0.0, seg.cells as f64);
+        let k = (v as usize).min(seg.cells - 1); // v ≥ 0
+        Some((i * self.n_cells_t + seg.first_cell + k, wr, v - k as f64))
+    }
+
+    /// The T segment of T (log₁₀ T = `lt`, T within the breaks): the first whose upper break is ≥ T,
+    /// from the uniform bin of `lt`, corrected by at most a step or two decided on T itself (a bin is
+    /// no wider than a segment; the steps also absorb the rounding of `lt` at a bin edge).
+    #[inline(always)]
+    fn segment(&self, t: f64, lt: f64) -> usize {
+        let br = &self.nodes.t_breaks;
         let bin = (((lt - self.seg_lt0) * self.seg_bins_per_dex).max(0.0) as usize)
             .min(self.seg_of_bin.len() - 1);
-        // The first segment whose upper break is ≥ T.
         let mut s = self.seg_of_bin[bin] as usize;
         while s + 1 < self.segs.len() && t > br[s + 1] {
             s += 1;
@@ -938,10 +949,7 @@ impl Table {
         while s > 0 && t <= br[s] {
             s -= 1;
         }
-        let seg = &self.segs[s];
-        let v = ((lt - seg.lt_lo) * seg.cells_per_dex).clamp(0.0, seg.cells as f64);
-        let k = (v as usize).min(seg.cells - 1); // v ≥ 0
-        Some((i * self.n_cells_t + seg.first_cell + k, wr, v - k as f64))
+        s
     }
 
     /// η_OR, η_HE, η_AD [cm² s⁻¹] at (ρ, T, B) from the table, or `None` where the table does not
@@ -1226,4 +1234,104 @@ fn check_inputs(rho: f64, t: f64, b: f64) -> Result<(), NicilError> {
         return bad("B", b, "field strength must be ≥ 0 (pass |B|)");
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small_table(na: usize) -> Table {
+        let nicil = Nicil::new(Config {
+            na,
+            ..Config::default()
+        })
+        .unwrap();
+        Table::build(
+            &nicil,
+            Grid::covering((-20.5, 0.5), 0.5, (0.9, 5.1), 0.25).unwrap(),
+        )
+        .unwrap()
+    }
+
+    /// The segment from the uniform bins is the one a binary search over the breaks finds (the first
+    /// whose upper break is ≥ T), at every break, one ulp either side of it, and at 20 000 T spread
+    /// over the axis.
+    #[test]
+    fn segment_bins_agree_with_a_search_over_the_breaks() {
+        let table = small_table(1);
+        let br = &table.nodes.t_breaks;
+        let search = |t: f64| br[1..].partition_point(|&b| b < t).min(br.len() - 2);
+        let mut ts: Vec<f64> = br
+            .iter()
+            .flat_map(|&b| [b.next_down(), b, b.next_up()])
+            .filter(|&t| t >= br[0] && t <= br[br.len() - 1])
+            .collect();
+        let (a, b) = (br[0].log10(), br[br.len() - 1].log10());
+        ts.extend((0..=20_000).map(|n| 10f64.powf(a + (b - a) * n as f64 / 20_000.0)));
+        let mut bad = 0;
+        for &t in &ts {
+            let lt = ln_approx(t) * std::f64::consts::LOG10_E;
+            if table.segment(t, lt) != search(t) {
+                bad += 1;
+            }
+        }
+        eprintln!(
+            "{} T over {} segments: {bad} differ from the search",
+            ts.len(),
+            br.len() - 1
+        );
+        assert_eq!(bad, 0);
+    }
+
+    /// The AVX2/FMA call and the portable one agree to rounding on every point of a 60 × 60 (ρ, T)
+    /// sweep at three B each, one grain size and MRN. They run the same steps in the same order, the
+    /// AVX2 one with fused multiply-adds. ln σ_j and ln g_j (|ln| ≲ 60) then differ by a few ulps of
+    /// 60 (7e-15 each), so σ_j, β_j and the positive sums by ≲ 1e-13 relative (bound on η_OR), and
+    /// σ_H, the difference of its two charge signs' parts, by that much of the parts: 1e-13 κ_H
+    /// relative (bound on η_HE and η_AD, which holds σ_H in σ_⊥²).
+    #[test]
+    fn avx2_and_portable_sums_agree() {
+        #[cfg(target_arch = "x86_64")]
+        for na in [1, 10] {
+            let table = small_table(na);
+            if !table.avx2 {
+                eprintln!("no AVX2/FMA on this CPU: nothing to compare");
+                return;
+            }
+            let (mut w_ohm, mut w_hall, mut w_ambi, mut n) = (0.0f64, 0.0f64, 0.0f64, 0);
+            for i in 0..60 {
+                for k in 0..60 {
+                    let rho = 10f64.powf(-20.0 + 20.0 * i as f64 / 59.0);
+                    let t = 10f64.powf(1.0 + 4.0 * k as f64 / 59.0);
+                    for b in [1e-6, 1e-2, 1e2] {
+                        let mut sig = [0.0; 4];
+                        // SAFETY: `avx2` says the CPU has AVX2 and FMA.
+                        let Some(v) = (unsafe { table.eta_table_avx2(rho, t, b, Some(&mut sig)) })
+                        else {
+                            continue;
+                        };
+                        let s = table.eta_table_in::<false>(rho, t, b, None).unwrap();
+                        let rel = |a: f64, b: f64| {
+                            if a == b {
+                                0.0
+                            } else {
+                                ((a - b) / b).abs()
+                            }
+                        };
+                        let kh = sig[3].max(1.0);
+                        w_ohm = w_ohm.max(rel(v.ohm, s.ohm));
+                        w_hall = w_hall.max(rel(v.hall, s.hall) / kh);
+                        w_ambi = w_ambi.max(rel(v.ambi, s.ambi) / kh);
+                        n += 1;
+                    }
+                }
+            }
+            eprintln!(
+                "na = {na}, {n} points: AVX2 vs portable worst relative eta_OR {w_ohm:.2e} \
+                 (bound 1e-13), eta_HE/kappa_H {w_hall:.2e}, eta_AD/kappa_H {w_ambi:.2e} \
+                 (bound 1e-13)"
+            );
+            assert!(n > 10_000 && w_ohm < 1e-13 && w_hall < 1e-13 && w_ambi < 1e-13);
+        }
+    }
 }
