@@ -276,7 +276,7 @@ pub(super) unsafe fn sums_avx2(
     let four = _mm256_set1_pd(LANES as f64);
     let z = zero;
     let (mut so, mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) = (z, z, z, z, z, z, z);
-    for (k, g) in groups.iter().enumerate() {
+    for (g, sc) in groups.iter().zip(scratch.chunks_exact_mut(2)) {
         let row = |o: usize| {
             let c = |r: usize| _mm256_cvtps_pd(_mm_load_ps(g.c[o + r].as_ptr()));
             let h = _mm256_fmadd_pd(vv, c(3), c(2));
@@ -304,36 +304,42 @@ pub(super) unsafe fn sums_avx2(
         hb = _mm256_fmadd_pd(s, fb, hb);
         hb_abs = _mm256_add_pd(hb_abs, fb);
         um = _mm256_fmadd_pd(p, u, um);
-        scratch[2 * k].write(p);
-        scratch[2 * k + 1].write(u);
+        sc[0].write(p);
+        sc[1].write(u);
     }
-    let total = |x: __m256d| {
-        let mut a = [0.0; LANES];
-        _mm256_storeu_pd(a.as_mut_ptr(), x);
-        (a[0] + a[1]) + (a[2] + a[3])
+    // The lane totals (x₀ + x₁) + (x₂ + x₃) of four accumulators at once, in [`sums_in`]'s order:
+    // hadd pairs the lanes, the 128-bit halves are then swapped and added.
+    let totals = |a: __m256d, b: __m256d, c: __m256d, d: __m256d| {
+        let (ab, cd) = (_mm256_hadd_pd(a, b), _mm256_hadd_pd(c, d));
+        let lo = _mm256_permute2f128_pd::<0x20>(ab, cd);
+        let hi = _mm256_permute2f128_pd::<0x31>(ab, cd);
+        let mut t = [0.0; LANES];
+        _mm256_storeu_pd(t.as_mut_ptr(), _mm256_add_pd(lo, hi));
+        t
     };
+    let [t_so, t_sp, t_ha, t_ha_abs] = totals(so, sp, ha, ha_abs);
+    let [t_hb, t_hb_abs, t_um, _] = totals(hb, hb_abs, um, zero);
     let mut out = Sums {
-        so: total(so),
-        sp: total(sp),
-        ha: total(ha),
-        ha_abs: total(ha_abs),
-        hb: total(hb),
-        hb_abs: total(hb_abs),
+        so: t_so,
+        sp: t_sp,
+        ha: t_ha,
+        ha_abs: t_ha_abs,
+        hb: t_hb,
+        hb_abs: t_hb_abs,
         spread: 0.0,
     };
     if spread {
-        let mean = _mm256_set1_pd(total(um) / out.sp);
+        let mean = _mm256_set1_pd(t_um / out.sp);
         let mut acc = zero;
-        for k in 0..groups.len() {
-            // The first pass wrote entries 2k and 2k + 1 for every group.
-            let (p, u) = (
-                scratch[2 * k].assume_init(),
-                scratch[2 * k + 1].assume_init(),
-            );
+        for sc in scratch[..2 * groups.len()].chunks_exact(2) {
+            // The first pass wrote both entries for every group.
+            let (p, u) = (sc[0].assume_init(), sc[1].assume_init());
             let d = _mm256_sub_pd(u, mean);
             acc = _mm256_fmadd_pd(_mm256_mul_pd(p, d), d, acc);
         }
-        out.spread = total(acc);
+        let mut a = [0.0; LANES];
+        _mm256_storeu_pd(a.as_mut_ptr(), acc);
+        out.spread = (a[0] + a[1]) + (a[2] + a[3]);
     }
     out
 }

@@ -734,21 +734,37 @@ impl Table {
                 }
             }
         }
-        // The carriers each node needs, then each cell's union of its corners'.
+        // The carriers each node needs (in parallel over nodes with `rayon`: the B scan of
+        // `carrier_shares` is most of a build after the solves), then each cell's union of its
+        // corners'.
         let mut need = vec![false; nodes.n_rho * n_t * n_c];
-        let mut share = vec![0.0; n_c];
-        let mut c = vec![(0.0, 0.0); n_c];
-        for node in 0..nodes.n_rho * n_t {
-            for (j, x) in c.iter_mut().enumerate() {
-                let p = &packed[node * n_c + j];
-                *x = (p[0].exp(), p[1].exp());
-            }
-            if c.iter().any(|x| x.0.is_nan() || x.1.is_nan()) {
-                continue;
-            }
-            carrier_shares(&c, &positive, &mut share);
-            for j in 0..n_c {
-                need[node * n_c + j] = share[j] > DROP_SHARE;
+        let node_needs =
+            |(c, share): &mut (Vec<(f64, f64)>, Vec<f64>), node: usize, out: &mut [bool]| {
+                for (j, x) in c.iter_mut().enumerate() {
+                    let p = &packed[node * n_c + j];
+                    *x = (p[0].exp(), p[1].exp());
+                }
+                if c.iter().any(|x| x.0.is_nan() || x.1.is_nan()) {
+                    return;
+                }
+                carrier_shares(c, &positive, share);
+                for (o, &sh) in out.iter_mut().zip(share.iter()) {
+                    *o = sh > DROP_SHARE;
+                }
+            };
+        let scratch = || (vec![(0.0, 0.0); n_c], vec![0.0; n_c]);
+        #[cfg(feature = "rayon")]
+        {
+            use rayon::prelude::*;
+            need.par_chunks_mut(n_c)
+                .enumerate()
+                .for_each_init(scratch, |sc, (node, out)| node_needs(sc, node, out));
+        }
+        #[cfg(not(feature = "rayon"))]
+        {
+            let mut sc = scratch();
+            for (node, out) in need.chunks_mut(n_c).enumerate() {
+                node_needs(&mut sc, node, out);
             }
         }
         let mut cells = Vec::with_capacity((nodes.n_rho - 1) * n_cells_t);
@@ -921,7 +937,9 @@ impl Table {
         if !(u >= 0.0 && u <= last) {
             return None;
         }
-        let i = (u as usize).min(nd.n_rho - 2); // u ≥ 0: truncation is floor
+        // 0 ≤ u ≤ n_rho − 1: truncation is floor (through i64, one instruction; usize's saturating
+        // conversion costs several).
+        let i = (u as i64 as usize).min(nd.n_rho - 2);
         let wr = u - i as f64;
         let br = &nd.t_breaks;
         if !(t >= br[0] && t <= br[br.len() - 1]) {
@@ -930,7 +948,7 @@ impl Table {
         let lt = ln_t * std::f64::consts::LOG10_E;
         let seg = &self.segs[self.segment(t, lt)];
         let v = ((lt - seg.lt_lo) * seg.cells_per_dex).clamp(0.0, seg.cells as f64);
-        let k = (v as usize).min(seg.cells - 1); // v ≥ 0
+        let k = (v as i64 as usize).min(seg.cells - 1); // 0 ≤ v ≤ cells
         Some((i * self.n_cells_t + seg.first_cell + k, wr, v - k as f64))
     }
 
@@ -940,7 +958,8 @@ impl Table {
     #[inline(always)]
     fn segment(&self, t: f64, lt: f64) -> usize {
         let br = &self.nodes.t_breaks;
-        let bin = (((lt - self.seg_lt0) * self.seg_bins_per_dex).max(0.0) as usize)
+        // T within the breaks: the bin is ≥ 0 up to rounding, and far inside i64.
+        let bin = (((lt - self.seg_lt0) * self.seg_bins_per_dex).max(0.0) as i64 as usize)
             .min(self.seg_of_bin.len() - 1);
         let mut s = self.seg_of_bin[bin] as usize;
         while s + 1 < self.segs.len() && t > br[s + 1] {
