@@ -6,23 +6,27 @@ use crate::constants::{ion, C_LIGHT, EPS, ION_MASS, K_B, ME_MP, M_P, PI, Q_E};
 pub struct CollisionModel {
     /// Langevin rate 2.81e-9 √(α_H2/μ) [cm³ s⁻¹] for ions without a fitted rate (H2 the only partner).
     langevin: [f64; ion::COUNT],
-    /// δ_gn √(128π k_B/(9 m_p)) a_j² for each grain bin.
-    grain_rate: Vec<f64>,
+    /// 1/(μ_k ⟨σv⟩_k) of each ion with a Langevin rate (0 where the rate is fitted, filled per call).
+    inv_mu_rate: [f64; ion::COUNT],
     /// Grain mass in m_p for each bin.
     grain_mu: Vec<f64>,
+    /// 1/(μ_j δ_gn √(128π k_B/(9 m_p)) a_j²): the grain's 1/(μ⟨σv⟩) times √(T/μ_n).
+    grain_inv_mu_rate: Vec<f64>,
 }
 
-/// One charged carrier: number density, sign of its (unit) charge, Ohmic conductivity n e²/(m ν), β,
-/// and w = 1/(1 + β²) with the Pedersen part P = σ w, each computed once.
-#[derive(Clone, Copy, Debug, Default)]
-struct Carrier {
-    n: f64,
-    positive: bool,
-    sigma: f64,
-    beta: f64,
-    w: f64,
-    p: f64,
+/// 1/(μ ⟨σv⟩), or 0 where the rate vanishes: NICIL sets β = 0 there (HCO⁺ above ≈ 1e4 K), and the
+/// carrier adds nothing to σ_O or σ_P but still counts in σ_H.
+fn inv_mu_rate(mu: f64, rate: f64) -> f64 {
+    if rate > 0.0 {
+        1.0 / (mu * rate)
+    } else {
+        0.0
+    }
 }
+
+/// Most carriers whose per-carrier arrays live on the stack: the electrons, 13 ions and 2na grain
+/// states for na ≤ 17 (MRN's na = 10 has 34); more go to the heap.
+const STACK_CARRIERS: usize = 48;
 
 /// σ_O, σ_H, σ_P [s⁻¹] and the ambipolar combination S = σ_Oσ_P − σ_P² − σ_H² [s⁻²].
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -70,10 +74,20 @@ impl CollisionModel {
             2.81e-9 * (pn_h2 / mu).sqrt()
         });
         let pref = delta_gn * (128.0 * PI * K_B / (9.0 * M_P)).sqrt();
+        let grain_rate: Vec<f64> = grains.iter().map(|(a, _)| pref * a * a).collect();
+        let grain_mu: Vec<f64> = grains.iter().map(|(_, m)| m / M_P).collect();
         CollisionModel {
+            inv_mu_rate: std::array::from_fn(|k| match k {
+                ion::H3P | ion::HCOP | ion::HP => 0.0,
+                _ => inv_mu_rate(ION_MASS[k], langevin[k]),
+            }),
             langevin,
-            grain_rate: grains.iter().map(|(a, _)| pref * a * a).collect(),
-            grain_mu: grains.iter().map(|(_, m)| m / M_P).collect(),
+            grain_inv_mu_rate: grain_mu
+                .iter()
+                .zip(&grain_rate)
+                .map(|(&m, &r)| inv_mu_rate(m, r))
+                .collect(),
+            grain_mu,
         }
     }
 
@@ -102,73 +116,101 @@ impl CollisionModel {
         need_hall: bool,
         need_ambi: bool,
     ) -> Conductivities {
+        // Carriers in a fixed order (electrons, the 13 ions, then G⁺_j, G⁻_j per bin) as parallel
+        // arrays: n, the charge sign s, and a = 1/(μ⟨σv⟩) [m_p⁻¹ cm⁻³ s], so that with
+        // ν = ρ_n⟨σv⟩/(m_p(μ_n + μ)), 1/(mν) = (μ_n + μ) a/ρ_n.
         let (h3, hco, hp, e_rate) = fitted_rates(t);
-        let sqrt_t_mu = (t / mu_n).sqrt();
-        let carrier = |n: f64, positive: bool, mu: f64, rate: f64| -> Carrier {
-            let m = mu * M_P;
-            let nu = rho_n * rate / (M_P * (mu_n + mu));
-            if nu > 0.0 {
-                let sigma = n * Q_E * Q_E / (m * nu);
-                let beta = Q_E * b / (m * C_LIGHT * nu);
-                let w = 1.0 / (1.0 + beta * beta);
-                Carrier {
-                    n,
-                    positive,
-                    sigma,
-                    beta,
-                    w,
-                    p: sigma * w,
-                }
-            } else {
-                // NICIL sets β = 0 where the rate vanishes (HCO⁺ above ≈ 1e4 K); the carrier then adds nothing
-                // to σ_O or σ_P but still counts in σ_H.
-                Carrier {
-                    n,
-                    positive,
-                    sigma: 0.0,
-                    beta: 0.0,
-                    w: 1.0,
-                    p: 0.0,
-                }
-            }
-        };
-        let mut buf = [Carrier::default(); 64];
-        let mut list: Vec<Carrier> = Vec::new();
-        let mut count = 0;
-        let mut push = |c: Carrier| {
-            if c.n > 0.0 {
-                if count < buf.len() {
-                    buf[count] = c;
-                } else {
-                    if list.is_empty() {
-                        list.extend_from_slice(&buf);
-                    }
-                    list.push(c);
-                }
-                count += 1;
-            }
-        };
-        push(carrier(n_e, false, ME_MP, e_rate));
-        for k in 0..ion::COUNT {
-            let rate = match k {
-                ion::H3P => h3,
-                ion::HCOP => hco,
-                ion::HP => hp,
-                _ => self.langevin[k],
-            };
-            push(carrier(ions[k], true, ION_MASS[k], rate));
-        }
-        for (j, (gp, gm)) in grains.enumerate() {
-            let rate = self.grain_rate[j] * sqrt_t_mu;
-            push(carrier(gp, true, self.grain_mu[j], rate));
-            push(carrier(gm, false, self.grain_mu[j], rate));
-        }
-        let carriers: &[Carrier] = if count <= buf.len() {
-            &buf[..count]
+        let mut stack = [[0.0f64; STACK_CARRIERS]; 3];
+        let mut heap: Vec<f64> = Vec::new();
+        // At most one (n_G+, n_G−) pair per bin of the model.
+        let bins = grains
+            .size_hint()
+            .1
+            .map_or(self.grain_mu.len(), |h| h.min(self.grain_mu.len()));
+        let most = 1 + ion::COUNT + 2 * bins;
+        let [n, sign, a] = if most <= STACK_CARRIERS {
+            let [n, s, a] = &mut stack;
+            [&mut n[..], &mut s[..], &mut a[..]]
         } else {
-            &list
+            // Only for more bins than the stack holds (na > 17).
+            heap.resize(3 * most, 0.0);
+            let (n, rest) = heap.split_at_mut(most);
+            let (s, a) = rest.split_at_mut(most);
+            [n, s, a]
         };
-        let sigma_o: f64 = carriers.iter().map(|c| c.sigma).sum();
+        // A carrier of zero (or negative, or NaN) density is no carrier, as in NICIL's sums.
+        n[0] = n_e.max(0.0);
+        sign[0] = -1.0;
+        a[0] = (mu_n + ME_MP) * inv_mu_rate(ME_MP, e_rate);
+        for k in 0..ion::COUNT {
+            let r = match k {
+                ion::H3P => inv_mu_rate(ION_MASS[k], h3),
+                ion::HCOP => inv_mu_rate(ION_MASS[k], hco),
+                ion::HP => inv_mu_rate(ION_MASS[k], hp),
+                _ => self.inv_mu_rate[k],
+            };
+            n[1 + k] = ions[k].max(0.0);
+            sign[1 + k] = 1.0;
+            a[1 + k] = (mu_n + ION_MASS[k]) * r;
+        }
+        // Grains: ⟨σv⟩_j = grain_rate_j √(T/μ_n), so 1/(μ⟨σv⟩) = grain_inv_mu_rate_j √(μ_n/T).
+        let sqrt_mu_t = (mu_n / t).sqrt();
+        let mut count = 1 + ion::COUNT;
+        for (j, (gp, gm)) in grains.enumerate().take(bins) {
+            let r = (mu_n + self.grain_mu[j]) * self.grain_inv_mu_rate[j] * sqrt_mu_t;
+            n[count] = gp.max(0.0);
+            n[count + 1] = gm.max(0.0);
+            sign[count] = 1.0;
+            sign[count + 1] = -1.0;
+            a[count] = r;
+            a[count + 1] = r;
+            count += 2;
+        }
+        let inv_rho = if rho_n > 0.0 { 1.0 / rho_n } else { 0.0 };
+        self.sums(
+            &n[..count],
+            &sign[..count],
+            &mut a[..count],
+            inv_rho,
+            b,
+            need_hall,
+            need_ambi,
+        )
+    }
+
+    /// The conductivity sums of [`CollisionModel::conductivities`] over carriers given as n, sign and
+    /// (μ_n + μ) a (overwritten by 1/(mν) = (μ_n + μ) a/ρ_n).
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn sums(
+        &self,
+        n: &[f64],
+        sign: &[f64],
+        t_inv: &mut [f64],
+        inv_rho: f64,
+        b: f64,
+        need_hall: bool,
+        need_ambi: bool,
+    ) -> Conductivities {
+        let q2 = Q_E * Q_E;
+        for v in t_inv.iter_mut() {
+            *v *= inv_rho;
+        }
+        // σ_j = n_j e²/(m_j ν_j), in `ps` (later P_j = σ_j w_j); and `w`.
+        let mut stack = [[0.0f64; STACK_CARRIERS]; 2];
+        let mut heap = Vec::new();
+        let [ps, w] = if n.len() <= STACK_CARRIERS {
+            let [a, b] = &mut stack;
+            [&mut a[..n.len()], &mut b[..n.len()]]
+        } else {
+            heap.resize(2 * n.len(), 0.0);
+            let (a, b) = heap.split_at_mut(n.len());
+            [a, b]
+        };
+        for ((s, n), t) in ps.iter_mut().zip(n).zip(&*t_inv) {
+            *s = n * q2 * t;
+        }
+        let sigma_o: f64 = ps.iter().sum();
         let mut out = Conductivities {
             sigma_o,
             ..Default::default()
@@ -177,17 +219,28 @@ impl CollisionModel {
             out.sigma_p = sigma_o;
             return out;
         }
-        out.sigma_p = carriers.iter().map(|c| c.p).sum();
+        // β_j = e B/(m_j c ν_j), w_j = 1/(1 + β_j²): t_inv becomes β and a second array w, in loops
+        // without a reduction (they vectorise); the sums follow in the carriers' order.
+        let eb_c = Q_E * b / C_LIGHT;
+        let beta = t_inv;
+        for ((bj, wj), pj) in beta.iter_mut().zip(w.iter_mut()).zip(ps.iter_mut()) {
+            *bj *= eb_c;
+            *wj = 1.0 / (1.0 + *bj * *bj);
+            *pj *= *wj;
+        }
+        let (beta, w, ps) = (&*beta, &*w, &*ps);
+        // P_j = σ_j w_j.
+        out.sigma_p = ps.iter().sum();
         if need_hall || need_ambi {
             // σ_H = (ec/B) Σ s_j n_j w_j with w_j = 1/(1+β_j²). Under charge neutrality (Σ s_j n_j = 0) the same
             // value is −(ec/B) Σ s_j n_j (1 − w_j). NICIL uses the first form only; where all β ≪ 1 its positive
             // and negative parts cancel to κ_H ~ 1e12 and the result is rounding noise. Each form is evaluated
             // with its condition number and the better conditioned one is used.
             let (mut pos_a, mut neg_a, mut pos_b, mut neg_b) = (0.0, 0.0, 0.0, 0.0);
-            for c in carriers {
-                let v = c.n * c.w;
-                let u = c.n * (c.beta * c.beta * c.w);
-                if c.positive {
+            for j in 0..n.len() {
+                let v = n[j] * w[j];
+                let u = n[j] * (beta[j] * beta[j] * w[j]);
+                if sign[j] > 0.0 {
                     pos_a += v;
                     pos_b += u;
                 } else {
@@ -220,13 +273,12 @@ impl CollisionModel {
             // S = Σ_{i<p} P_i P_p (s_iβ_i − s_pβ_p)² with P = σ_j/(1+β_j²) (exact under charge neutrality),
             // evaluated as (ΣP)·ΣP(u − ū)², u = sβ, ū the P-weighted mean: no cancellation.
             let total: f64 = out.sigma_p;
-            let u = |c: &Carrier| if c.positive { c.beta } else { -c.beta };
-            let mean: f64 = carriers.iter().map(|c| c.p * u(c)).sum::<f64>() / total;
-            let spread: f64 = carriers
-                .iter()
-                .map(|c| {
-                    let d = u(c) - mean;
-                    c.p * d * d
+            let u = |j: usize| sign[j] * beta[j];
+            let mean: f64 = (0..n.len()).map(|j| ps[j] * u(j)).sum::<f64>() / total;
+            let spread: f64 = (0..n.len())
+                .map(|j| {
+                    let d = u(j) - mean;
+                    ps[j] * d * d
                 })
                 .sum();
             // η_AD/(c²/4π) = S/(σ_O(σ_P² + σ_H²)) = (σ_P/r)(spread/σ_O)/r with r = hypot(σ_P, σ_H).
