@@ -25,7 +25,7 @@ fn inv_mu_rate(mu: f64, rate: f64) -> f64 {
 }
 
 /// Most carriers whose per-carrier arrays live on the stack: the electrons, 13 ions and 2na grain
-/// states for na ≤ 17 (MRN's na = 10 has 34); more go to the heap.
+/// states for na ≤ 17 (MRN's na = 10 has 34); more go to the heap. One grain size (16) has its own size.
 const STACK_CARRIERS: usize = 48;
 
 /// σ_O, σ_H, σ_P [s⁻¹] and the ambipolar combination S = σ_Oσ_P − σ_P² − σ_H² [s⁻²].
@@ -116,27 +116,59 @@ impl CollisionModel {
         need_hall: bool,
         need_ambi: bool,
     ) -> Conductivities {
-        // Carriers in a fixed order (electrons, the 13 ions, then G⁺_j, G⁻_j per bin) as parallel
-        // arrays: n, the charge sign s, and a = 1/(μ⟨σv⟩) [m_p⁻¹ cm⁻³ s], so that with
-        // ν = ρ_n⟨σv⟩/(m_p(μ_n + μ)), 1/(mν) = (μ_n + μ) a/ρ_n.
-        let (h3, hco, hp, e_rate) = fitted_rates(t);
-        let mut stack = [[0.0f64; STACK_CARRIERS]; 3];
-        let mut heap: Vec<f64> = Vec::new();
         // At most one (n_G+, n_G−) pair per bin of the model.
         let bins = grains
             .size_hint()
             .1
             .map_or(self.grain_mu.len(), |h| h.min(self.grain_mu.len()));
         let most = 1 + ion::COUNT + 2 * bins;
-        let [n, sign, a] = if most <= STACK_CARRIERS {
-            let [n, s, a] = &mut stack;
-            [&mut n[..], &mut s[..], &mut a[..]]
+        // Scratch arrays sized for one grain size, for up to 17 bins, or on the heap.
+        let args = (n_e, ions, rho_n, mu_n, t, b, need_hall, need_ambi);
+        if most <= 16 {
+            self.conductivities_n::<16>(args, grains, bins)
+        } else if most <= STACK_CARRIERS {
+            self.conductivities_n::<STACK_CARRIERS>(args, grains, bins)
         } else {
-            // Only for more bins than the stack holds (na > 17).
-            heap.resize(3 * most, 0.0);
+            self.conductivities_n::<0>(args, grains, bins)
+        }
+    }
+
+    /// [`CollisionModel::conductivities`] with five scratch arrays of N carriers on the stack (N = 0:
+    /// on the heap).
+    #[allow(clippy::type_complexity)]
+    #[inline(always)]
+    fn conductivities_n<const N: usize>(
+        &self,
+        (n_e, ions, rho_n, mu_n, t, b, need_hall, need_ambi): (
+            f64,
+            &[f64; ion::COUNT],
+            f64,
+            f64,
+            f64,
+            f64,
+            bool,
+            bool,
+        ),
+        grains: impl Iterator<Item = (f64, f64)>,
+        bins: usize,
+    ) -> Conductivities {
+        // Carriers in a fixed order (electrons, the 13 ions, then G⁺_j, G⁻_j per bin) as parallel
+        // arrays: n, the charge sign s, and a = 1/(μ⟨σv⟩) [m_p⁻¹ cm⁻³ s], so that with
+        // ν = ρ_n⟨σv⟩/(m_p(μ_n + μ)), 1/(mν) = (μ_n + μ) a/ρ_n.
+        let (h3, hco, hp, e_rate) = fitted_rates(t);
+        let most = 1 + ion::COUNT + 2 * bins;
+        let mut stack = [[0.0f64; N]; 5];
+        let mut heap: Vec<f64> = Vec::new();
+        let [n, sign, a, ps, w] = if N > 0 {
+            let [n, s, a, p, w] = &mut stack;
+            [&mut n[..], &mut s[..], &mut a[..], &mut p[..], &mut w[..]]
+        } else {
+            heap.resize(5 * most, 0.0);
             let (n, rest) = heap.split_at_mut(most);
-            let (s, a) = rest.split_at_mut(most);
-            [n, s, a]
+            let (s, rest) = rest.split_at_mut(most);
+            let (a, rest) = rest.split_at_mut(most);
+            let (p, w) = rest.split_at_mut(most);
+            [n, s, a, p, w]
         };
         // A carrier of zero (or negative, or NaN) density is no carrier, as in NICIL's sums.
         n[0] = n_e.max(0.0);
@@ -171,6 +203,8 @@ impl CollisionModel {
             &n[..count],
             &sign[..count],
             &mut a[..count],
+            &mut ps[..count],
+            &mut w[..count],
             inv_rho,
             b,
             need_hall,
@@ -187,6 +221,8 @@ impl CollisionModel {
         n: &[f64],
         sign: &[f64],
         t_inv: &mut [f64],
+        ps: &mut [f64],
+        w: &mut [f64],
         inv_rho: f64,
         b: f64,
         need_hall: bool,
@@ -196,17 +232,7 @@ impl CollisionModel {
         for v in t_inv.iter_mut() {
             *v *= inv_rho;
         }
-        // σ_j = n_j e²/(m_j ν_j), in `ps` (later P_j = σ_j w_j); and `w`.
-        let mut stack = [[0.0f64; STACK_CARRIERS]; 2];
-        let mut heap = Vec::new();
-        let [ps, w] = if n.len() <= STACK_CARRIERS {
-            let [a, b] = &mut stack;
-            [&mut a[..n.len()], &mut b[..n.len()]]
-        } else {
-            heap.resize(2 * n.len(), 0.0);
-            let (a, b) = heap.split_at_mut(n.len());
-            [a, b]
-        };
+        // σ_j = n_j e²/(m_j ν_j), in `ps` (later P_j = σ_j w_j).
         for ((s, n), t) in ps.iter_mut().zip(n).zip(&*t_inv) {
             *s = n * q2 * t;
         }

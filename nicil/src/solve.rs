@@ -218,7 +218,10 @@ fn newton_step(
     let floor = point.floor;
     let bound = point.bound;
     let mut converged = true;
-    let mut change: f64 = 0.0;
+    // The largest relative change max d/|old| kept as the fraction (num, den) and divided once at the
+    // end: d/|old| > num/den ⇔ d·den > num·|old| for den, |old| > 0 (the products stay far inside the
+    // range: every component is below `bound`).
+    let (mut num, mut den) = (0.0f64, 1.0f64);
     for i in 0..n {
         let old = x[i];
         let mut new = old - f[i];
@@ -229,18 +232,21 @@ fn newton_step(
             new = 0.0;
         } else {
             let d = (old - new).abs();
-            if d > tol * old.abs() {
+            let o = old.abs();
+            if d > tol * o {
                 converged = false;
             }
             if old != 0.0 {
-                change = change.max(d / old.abs());
+                if d * den > num * o {
+                    (num, den) = (d, o);
+                }
             } else if d != 0.0 {
-                change = f64::INFINITY;
+                (num, den) = (f64::INFINITY, 1.0);
             }
         }
         x[i] = new;
     }
-    Ok((converged, change))
+    Ok((converged, num / den))
 }
 
 /// NICIL's acceptance test [V2:1539-1563]: neutral grains ≥ 0, n_e > 0 (a tiny negative is round-off and
