@@ -547,6 +547,72 @@ impl Nicil {
         b: f64,
         nden: &mut [f64],
     ) -> Result<Output, NicilError> {
+        self.nden_call(rho, t, b, nden, Mode::Full, None)
+    }
+
+    /// [`Nicil::update_ionisation`] on a flat `nden` state (see [`Nicil::update_nden`]).
+    pub fn update_ionisation_nden(
+        &self,
+        rho: f64,
+        t: f64,
+        nden: &mut [f64],
+    ) -> Result<IonisationSummary, NicilError> {
+        let o = self.nden_call(rho, t, 1.0, nden, Mode::IonisationOnly, None)?;
+        Ok(IonisationSummary {
+            n_e: o.n_e,
+            n_e_thermal: o.n_e_thermal,
+            n_e_cr: o.n_e_cr,
+            zeta: o.zeta,
+            itry: o.itry,
+            converged: o.converged,
+            diag: o.diag,
+        })
+    }
+
+    /// [`Nicil::coefficients`] on a flat `nden` state (see [`Nicil::update_nden`]).
+    pub fn coefficients_nden(
+        &self,
+        rho: f64,
+        t: f64,
+        b: f64,
+        nden: &mut [f64],
+    ) -> Result<Output, NicilError> {
+        self.nden_call(rho, t, b, nden, Mode::CoefficientsOnly, None)
+    }
+
+    /// [`Nicil::update_with_dust`] on a flat `nden` state (see [`Nicil::update_nden`]).
+    pub fn update_with_dust_nden(
+        &self,
+        rho: f64,
+        t: f64,
+        b: f64,
+        fdg: &[f64],
+        nden: &mut [f64],
+    ) -> Result<Output, NicilError> {
+        self.nden_call(rho, t, b, nden, Mode::Full, Some(fdg))
+    }
+
+    /// [`Nicil::update_with`] on a flat `nden` state: caller-owned workspace, state and output, so a
+    /// particle loop over one array of states allocates, copies and moves nothing per call.
+    pub fn update_nden_with(
+        &self,
+        ws: &mut Workspace,
+        rho: f64,
+        t: f64,
+        b: f64,
+        nden: &mut [f64],
+        out: &mut Output,
+    ) -> Result<(), NicilError> {
+        self.check_nden(nden)?;
+        if nden.is_empty() {
+            let mut empty = self.new_state();
+            return self.update_with(ws, rho, t, b, &mut empty, out);
+        }
+        let mut view = StateView::flat(nden);
+        self.evaluate_into(ws, rho, t, b, &mut view, Mode::Full, None, true, out)
+    }
+
+    fn check_nden(&self, nden: &[f64]) -> Result<(), NicilError> {
         if nden.len() != self.nden_len() {
             return Err(NicilError::StateSize {
                 found: nden.len(),
@@ -554,11 +620,26 @@ impl Nicil {
                 na: self.network.na,
             });
         }
+        Ok(())
+    }
+
+    /// One call of any kind on a flat `nden` state; a constant-η mode (empty state) takes the
+    /// [`Ionisation`] path with an empty state.
+    fn nden_call(
+        &self,
+        rho: f64,
+        t: f64,
+        b: f64,
+        nden: &mut [f64],
+        mode: Mode,
+        fdg: Option<&[f64]>,
+    ) -> Result<Output, NicilError> {
+        self.check_nden(nden)?;
         if nden.is_empty() {
             let mut empty = self.new_state();
-            return self.update(rho, t, b, &mut empty);
+            return self.evaluate(rho, t, b, &mut StateView::of(&mut empty), mode, fdg);
         }
-        self.evaluate(rho, t, b, &mut StateView::flat(nden), Mode::Full, None)
+        self.evaluate(rho, t, b, &mut StateView::flat(nden), mode, fdg)
     }
 
     /// [`Nicil::update_nden`] over arrays, in parallel with the `rayon` feature: `nden` holds one state of length

@@ -536,3 +536,69 @@ fn embedding_calls_agree_with_update() {
         }
     }
 }
+
+/// Every call kind has a flat-`nden` form (issue 12: a per-particle state that is a flat slice for every
+/// call kind): each must give the same output and the same state, bit for bit, as its `Ionisation`
+/// form, for one grain size and MRN, warm (a second call from the first's state) and with caller-given
+/// dust fractions.
+#[test]
+fn flat_state_calls_match_the_ionisation_calls() {
+    use nicil::{Output, Workspace};
+    for na in [1usize, 10] {
+        let nicil = Nicil::new(Config {
+            na,
+            ..Config::default()
+        })
+        .unwrap();
+        let dusty = Nicil::new(Config {
+            na,
+            use_fdg_in: true,
+            ..Config::default()
+        })
+        .unwrap();
+        let fdg = vec![0.01 / na as f64; na];
+        let same = |s: &nicil::Ionisation, flat: &[f64]| {
+            assert_eq!(&flat[..flat.len() - 1], &s.network[..]);
+            assert_eq!(flat[flat.len() - 1].to_bits(), s.n_e_thermal.to_bits());
+        };
+        let mut ws = Workspace::default();
+        for &(rho, t, b) in &[(1e-18, 15.0, 1e-5), (1e-12, 60.0, 1e-2), (1e-6, 1.5e3, 1.0)] {
+            let mut s = nicil.new_state();
+            let mut flat = vec![0.0; nicil.nden_len()];
+            let mut out = Output::default();
+            for _ in 0..2 {
+                let o = nicil.update(rho, t, b, &mut s).unwrap();
+                nicil
+                    .update_nden_with(&mut ws, rho, t, b, &mut flat, &mut out)
+                    .unwrap();
+                assert_eq!(o, out, "update_nden_with, na = {na}, ρ = {rho:e}");
+                same(&s, &flat);
+                let o = nicil.update_ionisation(1.01 * rho, t, &mut s).unwrap();
+                let f = nicil
+                    .update_ionisation_nden(1.01 * rho, t, &mut flat)
+                    .unwrap();
+                assert_eq!(o, f, "update_ionisation_nden, na = {na}, ρ = {rho:e}");
+                same(&s, &flat);
+                let o = nicil.coefficients(1.01 * rho, t, b, &mut s).unwrap();
+                let f = nicil
+                    .coefficients_nden(1.01 * rho, t, b, &mut flat)
+                    .unwrap();
+                assert_eq!(o, f, "coefficients_nden, na = {na}, ρ = {rho:e}");
+                same(&s, &flat);
+            }
+            let mut s = dusty.new_state();
+            let mut flat = vec![0.0; dusty.nden_len()];
+            let o = dusty.update_with_dust(rho, t, b, &fdg, &mut s).unwrap();
+            let f = dusty
+                .update_with_dust_nden(rho, t, b, &fdg, &mut flat)
+                .unwrap();
+            assert_eq!(o, f, "update_with_dust_nden, na = {na}, ρ = {rho:e}");
+            same(&s, &flat);
+        }
+        let mut short = vec![0.0; 3];
+        assert!(matches!(
+            nicil.coefficients_nden(1e-12, 20.0, 1e-3, &mut short),
+            Err(NicilError::StateSize { .. })
+        ));
+    }
+}
