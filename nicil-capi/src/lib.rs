@@ -27,7 +27,7 @@
 // pointer must point to, so they are not `unsafe fn` (a C caller cannot see the difference).
 #![allow(clippy::not_unsafe_ptr_arg_deref)]
 
-use nicil::{Config, ConfigError, Eta, Ionisation, Nicil, NicilError, Output};
+use nicil::{Config, ConfigError, Eta, Nicil, NicilError, Output};
 use rayon::prelude::*;
 use std::cell::RefCell;
 use std::ffi::{c_char, c_int, CStr, CString};
@@ -278,11 +278,6 @@ impl From<ConfigError> for Failure {
 
 thread_local! {
     static LAST_ERROR: RefCell<CString> = RefCell::new(CString::default());
-    static SCRATCH: RefCell<Ionisation> = const { RefCell::new(Ionisation {
-        network: Vec::new(),
-        n_e_thermal: 0.0,
-        gave_up_at: None,
-    }) };
 }
 
 fn set_last_error(message: &str) {
@@ -343,24 +338,12 @@ fn state_slice<'a>(nicil: &Nicil, state: *mut f64, len: usize) -> Result<&'a mut
     Ok(unsafe { std::slice::from_raw_parts_mut(state, len) })
 }
 
-/// Runs `f` with the thread's scratch [`Ionisation`] loaded from `state`, and stores it back afterwards
-/// (also on error, since a T = 0 call resets the state before returning).
-fn with_state<T>(
-    state: &mut [f64],
-    f: impl FnOnce(&mut Ionisation) -> Result<T, NicilError>,
-) -> Result<T, NicilError> {
-    SCRATCH.with(|cell| {
-        let mut s = cell.borrow_mut();
-        let n = state.len() - 1;
-        s.network.clear();
-        s.network.extend_from_slice(&state[..n]);
-        s.n_e_thermal = state[n];
-        s.gave_up_at = None;
-        let r = f(&mut s);
-        state[..n].copy_from_slice(&s.network);
-        state[n] = s.n_e_thermal;
-        r
-    })
+/// The caller's state as NICIL's flat `nden` (network unknowns, then the thermal n_e): the library
+/// works on it in place, no copy. A constant-η library keeps no state (`nden_len` 0) although the C
+/// state has one double, which it leaves alone.
+fn nden<'a>(nicil: &Nicil, state: &'a mut [f64]) -> &'a mut [f64] {
+    let n = nicil.nden_len();
+    &mut state[..n]
 }
 
 fn write<T>(p: *mut T, v: T) {
@@ -471,14 +454,14 @@ fn eta_call(
     state_len: usize,
     eta: *mut NicilEta,
     out: *mut NicilOutput,
-    call: impl FnOnce(&Nicil, &mut nicil::Ionisation) -> Result<nicil::Output, nicil::NicilError>,
+    call: impl FnOnce(&Nicil, &mut [f64]) -> Result<nicil::Output, nicil::NicilError>,
 ) -> Result<(), Failure> {
     let h = handle_ref(handle)?;
     if eta.is_null() {
         return Err(Failure::null("eta"));
     }
     let st = state_slice(&h.nicil, state, state_len)?;
-    let o = with_state(st, |s| call(&h.nicil, s))?;
+    let o = call(&h.nicil, nden(&h.nicil, st))?;
     write(eta, o.eta.into());
     write(out, NicilOutput::from(&o));
     Ok(())
@@ -500,7 +483,7 @@ pub extern "C" fn nicil_update(
 ) -> c_int {
     guard(|| {
         eta_call(handle, state, state_len, eta, out, |n, s| {
-            n.update(rho, temperature, b, s)
+            n.update_nden(rho, temperature, b, s)
         })
     })
 }
@@ -518,7 +501,9 @@ pub extern "C" fn nicil_update_ionisation(
     guard(|| {
         let h = handle_ref(handle)?;
         let st = state_slice(&h.nicil, state, state_len)?;
-        let o = with_state(st, |s| h.nicil.update_ionisation(rho, temperature, s))?;
+        let o = h
+            .nicil
+            .update_ionisation_nden(rho, temperature, nden(&h.nicil, st))?;
         write(
             out,
             NicilIonisation {
@@ -550,7 +535,7 @@ pub extern "C" fn nicil_coefficients(
 ) -> c_int {
     guard(|| {
         eta_call(handle, state, state_len, eta, out, |n, s| {
-            n.coefficients(rho, temperature, b, s)
+            n.coefficients_nden(rho, temperature, b, s)
         })
     })
 }
@@ -586,7 +571,7 @@ pub extern "C" fn nicil_update_with_dust(
             unsafe { std::slice::from_raw_parts(fdg, n_fdg) }
         };
         eta_call(handle, state, state_len, eta, out, |n, s| {
-            n.update_with_dust(rho, temperature, b, f, s)
+            n.update_with_dust_nden(rho, temperature, b, f, s)
         })
     })
 }
@@ -658,7 +643,7 @@ pub extern "C" fn nicil_update_batch(
             .zip(codes.par_iter_mut())
             .enumerate()
             .map(|(i, ((st, (o, (hh, a))), code))| {
-                match with_state(st, |s| h.nicil.update(rho[i], t[i], b[i], s)) {
+                match h.nicil.update_nden(rho[i], t[i], b[i], nden(&h.nicil, st)) {
                     Ok(out) => {
                         (*o, *hh, *a) = (out.eta.ohm, out.eta.hall, out.eta.ambi);
                         None

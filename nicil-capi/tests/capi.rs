@@ -47,6 +47,8 @@ fn update_matches_the_library_bit_for_bit_cold_and_warm() {
         None,
         Some("na = 10"),
         Some("zeta_cgs = 1e-16\nuse_hall = false"),
+        // No network: the C state keeps one double, the library's flat state none.
+        Some("eta_constant = true"),
     ] {
         let h = handle(toml);
         let cfg = toml.map_or(Config::default(), |t| Config::from_toml_str(t).unwrap());
