@@ -121,9 +121,25 @@ pub fn evaluate(
             p.inactive[a] = false;
         }
     }
-    let r = stages(p, domain, physics, ts);
+    let r = stages(p, domain, physics, ts, false);
     p.inactive.clear();
     r
+}
+
+/// [`derivs`] for particles that have not moved since the last evaluation of all of them, with
+/// only B changed (the split diffusion that opens a dt_max interval of block steps,
+/// `integrate::block`): the self-gravity field and φ stored by that evaluation are kept instead of
+/// walking the tree again. The walk would rebuild the same tree from the same positions and h and
+/// return the same field, so the result is that of [`derivs`] at about half the cost on a
+/// self-gravitating cloud (the walk is ~55 % of a collapse's evaluation).
+pub fn derivs_same_positions(
+    p: &mut Particles,
+    domain: &Domain,
+    physics: &Physics,
+    ts: &TimestepParams,
+) -> Result<DerivInfo> {
+    p.inactive.clear();
+    stages(p, domain, physics, ts, true)
 }
 
 fn stages(
@@ -131,6 +147,7 @@ fn stages(
     domain: &Domain,
     physics: &Physics,
     ts: &TimestepParams,
+    keep_gravity: bool,
 ) -> Result<DerivInfo> {
     let hfact = physics.hfact();
     let cd = match physics.viscosity {
@@ -175,7 +192,7 @@ fn stages(
             update_alpha_loc(p, amin, amax);
         }
         let t = lap(5, t);
-        if let Some(g) = &physics.gravity {
+        if let Some(g) = physics.gravity.as_ref().filter(|_| !keep_gravity) {
             crate::gravity::stage::update_gravity(p, g.params(physics.kernel), domain)?;
         }
         let t = lap(6, t);

@@ -495,3 +495,61 @@ fn splitting_is_second_order_in_dt_max() {
     );
     assert!(r1 >= 3.0 && r2 >= 3.0);
 }
+
+/// The evaluation of all particles that opens a dt_max interval after the split diffusion keeps the
+/// stored self-gravity field (`evaluate::derivs_same_positions`): x has not moved since the
+/// interval's last substep evaluated every particle, so the walk would return the same field. On a
+/// 3 325-particle version of the non-ideal collapse with RKL2 in bins, at the end of an interval
+/// of mixed bins and with B changed as the diffusion changes it, the kept-field evaluation must equal a full one bit
+/// for bit (field, φ, accelerations, dB/dt, every stored array).
+#[test]
+fn opening_evaluation_keeps_gravity_bit_for_bit() {
+    let text = include_str!("../../examples/scenes/collapse_nimhd_8k.toml")
+        .patch("np = 5000", "np = 2000")
+        .patch("integrator = \"explicit\"", "integrator = \"rkl2\"");
+    let mut sim = Simulation::new(Scene::from_toml(&text).unwrap()).unwrap();
+    // To the end of an interval of several substeps (mixed bins), whose last substep evaluated
+    // every particle.
+    let (mut k, mut since) = (0, 0);
+    loop {
+        sim.advance(None).unwrap();
+        k += 1;
+        since += 1;
+        if sim.synchronised() {
+            if since >= 2 {
+                break;
+            }
+            since = 0;
+        }
+        assert!(k < 3000, "no interval of several substeps");
+    }
+    let (ph, ts) = (sim.scene.physics.clone(), sim.scene.run.timestep.clone());
+    let mut base = sim.particles.clone();
+    let evals = spmhd::integrate::split::diffuse_cached(
+        &mut base,
+        &sim.domain,
+        &ph,
+        0.5 * sim.block.as_ref().unwrap().steps.dt_max(),
+    )
+    .unwrap();
+    assert!(evals > 0, "the diffusion must have changed B");
+    let (mut full, mut kept) = (base.clone(), base.clone());
+    spmhd::evaluate::derivs(&mut full, &sim.domain, &ph, &ts).unwrap();
+    spmhd::evaluate::derivs_same_positions(&mut kept, &sim.domain, &ph, &ts).unwrap();
+    let g = full.gravity.as_ref().unwrap();
+    let gmax = g.accel.iter().map(|a| a[0].abs()).fold(0.0, f64::max);
+    println!(
+        "after {k} substeps, the last interval {since} of them ({} particles, {evals} diffusion \
+         evaluations): max |g_x| {gmax:.3e}",
+        full.len()
+    );
+    assert!(gmax > 0.0);
+    let bits = |v: &[[f64; 3]]| v.iter().flatten().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(
+        bits(&g.accel),
+        bits(&kept.gravity.as_ref().unwrap().accel),
+        "field"
+    );
+    assert_eq!(bits(&full.a), bits(&kept.a), "accelerations");
+    assert!(full == kept, "some stored array differs");
+}

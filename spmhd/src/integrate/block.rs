@@ -328,7 +328,9 @@ impl BlockIntegrator {
         if evals == 0 {
             return Ok((0, 0)); // nothing split, or η = 0 everywhere: the rates stand
         }
-        evaluate(p, &ActiveSet::all(p.len()), domain, physics, ts)?;
+        // x has not moved since the interval's last substep evaluated every particle: the
+        // stored gravity field stands.
+        crate::evaluate::derivs_same_positions(p, domain, physics, ts)?;
         Ok((evals, p.len()))
     }
 
