@@ -216,6 +216,21 @@ pub struct IonisationSummary {
     pub diag: Diagnostics,
 }
 
+impl IonisationSummary {
+    /// The ionisation part of an ionisation-only call's output.
+    fn of(o: &Output) -> Self {
+        IonisationSummary {
+            n_e: o.n_e,
+            n_e_thermal: o.n_e_thermal,
+            n_e_cr: o.n_e_cr,
+            zeta: o.zeta,
+            itry: o.itry,
+            converged: o.converged,
+            diag: o.diag,
+        }
+    }
+}
+
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Mode {
     Full,
@@ -460,15 +475,7 @@ impl Nicil {
             Mode::IonisationOnly,
             None,
         )?;
-        Ok(IonisationSummary {
-            n_e: o.n_e,
-            n_e_thermal: o.n_e_thermal,
-            n_e_cr: o.n_e_cr,
-            zeta: o.zeta,
-            itry: o.itry,
-            converged: o.converged,
-            diag: o.diag,
-        })
+        Ok(IonisationSummary::of(&o))
     }
 
     /// Coefficients from the stored network state (NICIL's `icall = 2`); the thermal part is re-solved.
@@ -558,15 +565,7 @@ impl Nicil {
         nden: &mut [f64],
     ) -> Result<IonisationSummary, NicilError> {
         let o = self.nden_call(rho, t, 1.0, nden, Mode::IonisationOnly, None)?;
-        Ok(IonisationSummary {
-            n_e: o.n_e,
-            n_e_thermal: o.n_e_thermal,
-            n_e_cr: o.n_e_cr,
-            zeta: o.zeta,
-            itry: o.itry,
-            converged: o.converged,
-            diag: o.diag,
-        })
+        Ok(IonisationSummary::of(&o))
     }
 
     /// [`Nicil::coefficients`] on a flat `nden` state (see [`Nicil::update_nden`]).
