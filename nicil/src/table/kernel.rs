@@ -52,6 +52,27 @@ pub(super) struct Sums {
 /// Groups a call evaluates with stack scratch (40 carriers: all of them for na ≤ 13; beyond, heap).
 const MAX_GROUPS: usize = 10;
 
+// Constants of exp_approx / ln_approx, shared with their AVX2 twins so both evaluate the same series.
+const MAGIC: f64 = 6755399441055744.0; // 1.5 · 2⁵²
+const LN2_HI: f64 = 0.693_147_180_369_123_8;
+const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+/// e^r = Σ r^k/k! to k = 9, Horner from 1/9! (`EXP_LEAD`) down.
+const EXP_LEAD: f64 = 1.0 / 362_880.0;
+const EXP_SERIES: [f64; 9] = [
+    1.0 / 40_320.0,
+    1.0 / 5_040.0,
+    1.0 / 720.0,
+    1.0 / 120.0,
+    1.0 / 24.0,
+    1.0 / 6.0,
+    0.5,
+    1.0,
+    1.0,
+];
+/// atanh(s)/s = Σ s^{2k}/(2k + 1) to k = 6, Horner from 1/13 (`LN_LEAD`) down.
+const LN_LEAD: f64 = 1.0 / 13.0;
+const LN_SERIES: [f64; 6] = [1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0];
+
 /// e^x for the table's sums, branch-free so that a map over lanes vectorises (std's `exp` is a libm
 /// call): x = k ln 2 + r with |r| ≤ ln2/2 (k by the 1.5·2⁵² rounding trick, its low bits then the
 /// exponent of 2^k), e^r by its Taylor series to r⁹, whose remainder ≤ (ln2/2)¹⁰ e^{ln2/2}/10! ≈
@@ -59,26 +80,13 @@ const MAX_GROUPS: usize = 10;
 /// (e^−708 ≈ 3e-308 stands for 0).
 #[inline(always)]
 pub(super) fn exp_approx(x: f64) -> f64 {
-    const MAGIC: f64 = 6755399441055744.0; // 1.5 · 2⁵²
-    const LN2_HI: f64 = 0.693_147_180_369_123_8;
-    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
     let x = x.clamp(-708.0, 709.0);
     let kf = x * std::f64::consts::LOG2_E + MAGIC;
     let bits = kf.to_bits();
     let k = kf - MAGIC;
     let r = (x - k * LN2_HI) - k * LN2_LO;
-    let mut p = 1.0 / 362_880.0;
-    for c in [
-        1.0 / 40_320.0,
-        1.0 / 5_040.0,
-        1.0 / 720.0,
-        1.0 / 120.0,
-        1.0 / 24.0,
-        1.0 / 6.0,
-        0.5,
-        1.0,
-        1.0,
-    ] {
+    let mut p = EXP_LEAD;
+    for c in EXP_SERIES {
         p = p * r + c;
     }
     // The low bits of kf hold k (two's complement): they become the exponent field of 2^k.
@@ -102,8 +110,8 @@ pub(super) fn ln_approx(x: f64) -> f64 {
     }
     let s = (m - 1.0) / (m + 1.0);
     let s2 = s * s;
-    let mut p = 1.0 / 13.0;
-    for c in [1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0] {
+    let mut p = LN_LEAD;
+    for c in LN_SERIES {
         p = p * s2 + c;
     }
     e as f64 * std::f64::consts::LN_2 + 2.0 * s * p
@@ -374,8 +382,8 @@ pub(super) unsafe fn ln_avx2(x: V) -> V {
     let one = _mm256_set1_pd(1.0);
     let s = _mm256_div_pd(_mm256_sub_pd(m, one), _mm256_add_pd(m, one));
     let s2 = _mm256_mul_pd(s, s);
-    let mut p = _mm256_set1_pd(1.0 / 13.0);
-    for c in [1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0] {
+    let mut p = _mm256_set1_pd(LN_LEAD);
+    for c in LN_SERIES {
         p = _mm256_fmadd_pd(p, s2, _mm256_set1_pd(c));
     }
     let two_s = _mm256_add_pd(s, s);
@@ -395,9 +403,6 @@ pub(super) unsafe fn ln_avx2(x: V) -> V {
 #[inline]
 unsafe fn exp_avx2(x: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d {
     use std::arch::x86_64::*;
-    const MAGIC: f64 = 6755399441055744.0; // 1.5 · 2⁵²
-    const LN2_HI: f64 = 0.693_147_180_369_123_8;
-    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
     let x = _mm256_min_pd(
         _mm256_max_pd(x, _mm256_set1_pd(-708.0)),
         _mm256_set1_pd(709.0),
@@ -410,18 +415,8 @@ unsafe fn exp_avx2(x: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d 
     let k = _mm256_sub_pd(kf, _mm256_set1_pd(MAGIC));
     let r = _mm256_fnmadd_pd(k, _mm256_set1_pd(LN2_HI), x);
     let r = _mm256_fnmadd_pd(k, _mm256_set1_pd(LN2_LO), r);
-    let mut p = _mm256_set1_pd(1.0 / 362_880.0);
-    for c in [
-        1.0 / 40_320.0,
-        1.0 / 5_040.0,
-        1.0 / 720.0,
-        1.0 / 120.0,
-        1.0 / 24.0,
-        1.0 / 6.0,
-        0.5,
-        1.0,
-        1.0,
-    ] {
+    let mut p = _mm256_set1_pd(EXP_LEAD);
+    for c in EXP_SERIES {
         p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(c));
     }
     let bits = _mm256_slli_epi64::<52>(_mm256_add_epi64(
