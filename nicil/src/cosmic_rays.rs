@@ -66,7 +66,9 @@ pub(crate) const TRANSFERS: [(usize, usize, usize, usize); 19] = [
     (27, ion::SP, neutral::MG, ion::MGP),
 ];
 
-/// Radiative/dissociative recombination of each network ion with electrons (reaction numbers).
+/// Radiative/dissociative recombination of each network ion with electrons (reaction numbers);
+/// [`recombination`] writes the sums out, and a test checks it against this list.
+#[allow(dead_code)]
 const RECOMBINATION: [&[usize]; ion::N_CR] = [
     &[2, 3],
     &[5],
@@ -79,6 +81,25 @@ const RECOMBINATION: [&[usize]; ion::N_CR] = [
     &[28],
     &[29],
 ];
+
+/// The electron-recombination coefficient of each network ion, Σ k_r over its [`RECOMBINATION`]
+/// reactions, written out (H3⁺ has two, every other ion one; the test
+/// `recombination_matches_the_reaction_lists` checks the lists).
+#[inline(always)]
+fn recombination(k: &[f64; 30]) -> [f64; ion::N_CR] {
+    [
+        k[2] + k[3],
+        k[5],
+        k[23],
+        k[11],
+        k[16],
+        k[19],
+        k[20],
+        k[25],
+        k[28],
+        k[29],
+    ]
+}
 
 /// 100β of each reaction: every β of the table is a multiple of 0.01 (checked by a test).
 const BETA_HUNDREDTHS: [i32; 30] = {
@@ -108,31 +129,41 @@ pub fn rate_coefficients(t: f64) -> [f64; 30] {
     for e in 1..7 {
         squares[e] = squares[e - 1] * squares[e - 1];
     }
-    let power = |h: i32| {
-        let (mut v, mut bits) = (1.0, h.unsigned_abs());
-        for sq in &squares {
-            if bits & 1 == 1 {
-                v *= sq;
-            }
-            bits >>= 1;
-        }
-        if h < 0 {
-            v
-        } else {
-            1.0 / v
-        }
-    };
     let mut k = [0.0; 30];
-    for (i, (&(a, b, g), &h)) in REACTIONS.iter().zip(&BETA_HUNDREDTHS).enumerate() {
-        k[i] = if g != 0.0 {
-            a * (b * ln - g / t).exp()
-        } else if h != 0 {
-            a * power(h)
-        } else {
-            a
-        };
+    // One arm per reaction with its (α, β, γ) as constants, so that the bit tests of the integer
+    // power and the choice of form fold away at compile time (the loop over 30 table entries with
+    // seven bit tests each cost ≈ 600 instructions per call).
+    macro_rules! rates {
+        ($($i:literal)*) => { $( k[$i] = rate_at::<$i>(ln, t, &squares); )* };
     }
+    rates!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29);
     k
+}
+
+/// Reaction I's k = α (T/300)^β exp(−γ/T): exp(β ln(T/300) − γ/T) where γ ≠ 0, else α q^(−100β) from
+/// the squares q^(2^e) of q = (T/300)^(−0.01), multiplied in ascending bit order.
+#[inline(always)]
+fn rate_at<const I: usize>(ln: f64, t: f64, squares: &[f64; 7]) -> f64 {
+    let (a, b, g) = REACTIONS[I];
+    let h = BETA_HUNDREDTHS[I];
+    if g != 0.0 {
+        return a * (b * ln - g / t).exp();
+    }
+    if h == 0 {
+        return a;
+    }
+    let (mut v, mut bits) = (1.0, h.unsigned_abs());
+    for sq in squares {
+        if bits & 1 == 1 {
+            v *= sq;
+        }
+        bits >>= 1;
+    }
+    if h < 0 {
+        a * v
+    } else {
+        a * (1.0 / v)
+    }
 }
 
 /// ζ = ζ₀ exp(−Σ/Σ_CR) + ζ_min with the column Σ = √(k_B T ρ_gas/(π G μ_n m_p)) (Wurster 2021; spec §6.7).
@@ -292,9 +323,7 @@ impl NetworkModel {
             p.transfer[m] = k[r] * n[partner];
             p.linear_loss[from] += p.transfer[m];
         }
-        for (i, rs) in RECOMBINATION.iter().enumerate() {
-            p.recombination[i] = rs.iter().map(|&r| k[r]).sum();
-        }
+        p.recombination = recombination(&k);
         p.scale = n[neutral::H2] + 2.0 * n[neutral::H] + n[neutral::HE];
         p.bound = 10.0 * p.scale;
         p.floor = crate::constants::EPS2 * p.scale;
@@ -644,6 +673,19 @@ mod tests {
         }
         eprintln!("rate coefficients: worst relative difference from the direct form {worst:.1e} (≤ 2e-14)");
         assert!(worst <= 2e-14);
+    }
+
+    /// The written-out sums equal the sums over [`RECOMBINATION`], bit for bit.
+    #[test]
+    fn recombination_matches_the_reaction_lists() {
+        for t in [7.0, 30.0, 300.0, 4e3, 9e4] {
+            let k = rate_coefficients(t);
+            let got = recombination(&k);
+            for (i, rs) in RECOMBINATION.iter().enumerate() {
+                let want: f64 = rs.iter().map(|&r| k[r]).sum();
+                assert_eq!(got[i].to_bits(), want.to_bits(), "ion {i} at {t} K");
+            }
+        }
     }
 
     #[test]

@@ -690,10 +690,28 @@ impl Nicil {
         mode: Mode,
         fdg_in: Option<&[f64]>,
     ) -> Result<Output, NicilError> {
-        WORKSPACE.with(|cell| {
-            let mut ws = cell.borrow_mut();
-            self.evaluate_in(&mut ws, rho, t, b, state, mode, fdg_in, true)
+        Self::output_in_place(|out| {
+            WORKSPACE.with(|cell| {
+                let mut ws = cell.borrow_mut();
+                self.evaluate_into(&mut ws, rho, t, b, state, mode, fdg_in, true, out)
+            })
         })
+    }
+
+    /// Runs `fill` on an `Output` that lives in the returned `Result` itself (the one local that is
+    /// returned, so the compiler builds it in the caller's return slot): no 384-byte result is copied
+    /// out of the call.
+    #[inline(always)]
+    fn output_in_place(
+        fill: impl FnOnce(&mut Output) -> Result<(), NicilError>,
+    ) -> Result<Output, NicilError> {
+        let mut res = Ok(Output::default());
+        if let Ok(out) = &mut res {
+            if let Err(e) = fill(out) {
+                res = Err(e);
+            }
+        }
+        res
     }
 
     /// [`Nicil::evaluate_into`], returning the output.
@@ -709,9 +727,9 @@ impl Nicil {
         fdg_in: Option<&[f64]>,
         allow_guess: bool,
     ) -> Result<Output, NicilError> {
-        let mut out = Output::default();
-        self.evaluate_into(ws, rho, t, b, state, mode, fdg_in, allow_guess, &mut out)?;
-        Ok(out)
+        Self::output_in_place(|out| {
+            self.evaluate_into(ws, rho, t, b, state, mode, fdg_in, allow_guess, out)
+        })
     }
 
     /// One evaluation with an explicit workspace, written into `out`; `allow_guess` = false keeps the
@@ -862,7 +880,8 @@ impl Nicil {
             composition::dissociate_h2(&mut n, t, self.chi_diss_k, cfg.texp_thresh0);
         out.mu_n = composition::neutral_mean_mass(&n);
         let before = n;
-        let thermal = if cfg.ion_thermal && !self.saha.inactive(t) {
+        let saha_active = cfg.ion_thermal && !self.saha.inactive(t);
+        let thermal = if saha_active {
             self.saha.solve(&mut n, t, *state.n_e_thermal).ok_or(
                 NicilError::ThermalNotConverged {
                     rho,
@@ -875,9 +894,12 @@ impl Nicil {
             thermal::ThermalState::default()
         };
         *state.n_e_thermal = thermal.n_e;
-        for (a, b) in before.iter().zip(n.iter()) {
-            if *b > 0.0 {
-                out.kappa_neutral = out.kappa_neutral.max(a / b);
+        // Without Saha the neutrals are unchanged (every ratio 1, and κ from dissociation is ≥ 1).
+        if saha_active {
+            for (a, b) in before.iter().zip(n.iter()) {
+                if *b > 0.0 {
+                    out.kappa_neutral = out.kappa_neutral.max(a / b);
+                }
             }
         }
         out.n_h2 = n[neutral::H2];

@@ -25,6 +25,9 @@ pub struct Workspace {
 
 impl Workspace {
     fn ensure(&mut self, n: usize) {
+        if self.f.len() == n {
+            return;
+        }
         self.f.resize(n, 0.0);
         self.jac.resize(n * n, 0.0);
         self.perm.resize(n, 0);
@@ -258,7 +261,13 @@ fn accept(model: &NetworkModel, p: &NetworkPoint, x: &mut [f64], mp_tol: f64) ->
             return None;
         }
     }
-    let xmax = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    // One pass for the largest magnitude and whether any component is negative: the usual accepted
+    // state has none, and then the round-off rule for negatives has nothing to do.
+    let (mut xmax, mut negative) = (0.0f64, false);
+    for &v in x.iter() {
+        xmax = xmax.max(v.abs());
+        negative |= v < 0.0;
+    }
     let mut ne = model.electrons(x);
     if ne < 0.0 {
         if ne.abs() < mp_tol * xmax {
@@ -266,6 +275,9 @@ fn accept(model: &NetworkModel, p: &NetworkPoint, x: &mut [f64], mp_tol: f64) ->
         } else {
             return None;
         }
+    }
+    if !negative {
+        return Some(ne);
     }
     for v in x.iter_mut() {
         if *v < 0.0 {

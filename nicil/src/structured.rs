@@ -115,6 +115,9 @@ pub struct NetworkJacobian {
 impl NetworkJacobian {
     /// Sizes the blocks for `na` grain bins (no allocation once sized).
     pub(crate) fn ensure(&mut self, na: usize) {
+        if self.na == na && self.u.len() == 2 * na + ion::N_CR {
+            return;
+        }
         let g = 2 * na;
         let m = g + 1;
         self.na = na;
