@@ -771,11 +771,11 @@ impl Nicil {
                 reason: "field strength must be ≥ 0 (pass |B|)",
             });
         }
-        *out = Output {
-            converged: true,
-            itry: -1,
-            ..Default::default()
-        };
+        // Field by field into `out` (a struct literal with `..Default::default()` is built aside and
+        // copied in).
+        *out = Output::default();
+        out.converged = true;
+        out.itry = -1;
         out.diag.calls = 1;
         if let Some(law) = self.constant {
             out.eta = coefficients::constant(&self.cfg, law, rho, b, self.terms);

@@ -87,7 +87,7 @@ pub struct NetworkSolution {
 /// literal size so the compiler can unroll it.
 pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {
     match n {
-        3 => lu_factor_n(a, 3, perm),
+        3 => lu_factor_fixed::<3>(a, perm),
         12 => lu_factor_n(a, 12, perm),
         21 => lu_factor_wide(a, 21, perm),
         30 => lu_factor_wide(a, 30, perm),
@@ -120,7 +120,7 @@ fn lu_factor_wide(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), Ste
 /// length n.
 pub fn lu_solve(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
     match n {
-        3 => lu_solve_n(a, 3, perm, b, tmp),
+        3 => lu_solve_fixed::<3>(a, perm, b),
         12 => lu_solve_n(a, 12, perm, b, tmp),
         21 => lu_solve_n(a, 21, perm, b, tmp),
         30 => lu_solve_n(a, 30, perm, b, tmp),
@@ -165,6 +165,67 @@ fn lu_factor_n(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFa
         }
     }
     Ok(())
+}
+
+/// [`lu_factor_n`] on rows as fixed-size arrays, for the smallest systems (the one-size Schur
+/// complement, 3 × 3): fully unrolled, the same operations in the same order, so the same bits.
+#[inline(always)]
+fn lu_factor_fixed<const N: usize>(a: &mut [f64], perm: &mut [usize]) -> Result<(), StepFailed> {
+    let (rows, _) = a[..N * N].as_chunks_mut::<N>();
+    let perm = &mut perm[..N];
+    for (i, p) in perm.iter_mut().enumerate() {
+        *p = i;
+    }
+    for k in 0..N {
+        let (mut piv, mut big) = (k, 0.0f64);
+        for (r, row) in rows.iter().enumerate().skip(k) {
+            if row[k].abs() > big {
+                big = row[k].abs();
+                piv = r;
+            }
+        }
+        if big == 0.0 || !big.is_finite() {
+            return Err(StepFailed);
+        }
+        if piv != k {
+            rows.swap(k, piv);
+            perm.swap(k, piv);
+        }
+        let urow = rows[k];
+        let inv = 1.0 / urow[k];
+        for row in rows[k + 1..].iter_mut() {
+            let l = row[k] * inv;
+            row[k] = l;
+            if l != 0.0 {
+                for c in k + 1..N {
+                    row[c] -= l * urow[c];
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// [`lu_solve_n`] for [`lu_factor_fixed`]'s factors, the same operations in the same order.
+#[inline(always)]
+fn lu_solve_fixed<const N: usize>(a: &[f64], perm: &[usize], b: &mut [f64]) {
+    let (rows, _) = a[..N * N].as_chunks::<N>();
+    let mut y = [0.0f64; N];
+    for (i, row) in rows.iter().enumerate() {
+        let mut s = b[perm[i]];
+        for k in 0..i {
+            s -= row[k] * y[k];
+        }
+        y[i] = s;
+    }
+    for (i, row) in rows.iter().enumerate().rev() {
+        let mut s = y[i];
+        for k in i + 1..N {
+            s -= row[k] * y[k];
+        }
+        y[i] = s / row[i];
+    }
+    b[..N].copy_from_slice(&y);
 }
 
 #[inline(always)]

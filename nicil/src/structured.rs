@@ -163,10 +163,11 @@ impl NetworkJacobian {
         let n = g + ion::N_CR;
         let m = g + 1;
         // Non-short-circuit `&`: one branch for the ten columns.
+        // −∞ < d < 0 is "negative and finite" (NaN fails both).
         let mut dominant = true;
         for i in 0..ion::N_CR {
             let d = self.ion_diag[i];
-            dominant &= (self.margin[i] >= 0.0) & (d < 0.0) & d.is_finite();
+            dominant &= (self.margin[i] >= 0.0) & (d < 0.0) & (d > f64::NEG_INFINITY);
             self.inv_diag[i] = 1.0 / d;
         }
         if !dominant {
@@ -325,25 +326,39 @@ fn residual_of(this: Blocks, f: &[f64], na: usize, dx: &[f64], r: &mut [f64]) {
 }
 
 /// Y ← L⁻¹ Y for the ion rows of Y (`ncol` columns, row-major): forward substitution along
-/// [`SCHEDULE`], each ion's incoming transfers subtracted before it is divided by its diagonal.
+/// [`SCHEDULE`], each ion's incoming transfers subtracted before it is divided by its diagonal. The
+/// 29 steps are written out with their (ion, reactant, transfer) as constants: straight-line code, the
+/// same operations in the same order as a loop over the schedule.
 #[inline(always)]
 fn forward<const C: usize>(
     y: &mut [[f64; C]; ion::N_CR],
     transfer: &[f64; 19],
     inv_diag: &[f64; ion::N_CR],
 ) {
-    for &(k, from, m) in &SCHEDULE {
-        if m == SCALE {
-            let inv = inv_diag[k];
-            for v in y[k].iter_mut() {
-                *v *= inv;
-            }
-        } else {
-            let coef = transfer[m];
-            let src = y[from];
-            for (v, s) in y[k].iter_mut().zip(src) {
-                *v -= coef * s;
-            }
+    macro_rules! steps {
+        ($($s:literal)*) => { $( forward_step::<C, $s>(y, transfer, inv_diag); )* };
+    }
+    steps!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28);
+}
+
+/// Step S of [`SCHEDULE`] in [`forward`].
+#[inline(always)]
+fn forward_step<const C: usize, const S: usize>(
+    y: &mut [[f64; C]; ion::N_CR],
+    transfer: &[f64; 19],
+    inv_diag: &[f64; ion::N_CR],
+) {
+    let (k, from, m) = const { SCHEDULE[S] };
+    if m == SCALE {
+        let inv = inv_diag[k];
+        for v in y[k].iter_mut() {
+            *v *= inv;
+        }
+    } else {
+        let coef = transfer[m];
+        let src = y[from];
+        for (v, s) in y[k].iter_mut().zip(src) {
+            *v -= coef * s;
         }
     }
 }
