@@ -174,13 +174,12 @@ impl CollisionModel {
         n[0] = n_e.max(0.0);
         sign[0] = -1.0;
         a[0] = (mu_n + ME_MP) * inv_mu_rate(ME_MP, e_rate);
-        for k in 0..ion::COUNT {
-            let r = match k {
-                ion::H3P => inv_mu_rate(ION_MASS[k], h3),
-                ion::HCOP => inv_mu_rate(ION_MASS[k], hco),
-                ion::HP => inv_mu_rate(ION_MASS[k], hp),
-                _ => self.inv_mu_rate[k],
-            };
+        // 1/(μ⟨σv⟩): the Langevin ions' precomputed, the three fitted ones per call.
+        let mut rates = self.inv_mu_rate;
+        rates[ion::H3P] = inv_mu_rate(ION_MASS[ion::H3P], h3);
+        rates[ion::HCOP] = inv_mu_rate(ION_MASS[ion::HCOP], hco);
+        rates[ion::HP] = inv_mu_rate(ION_MASS[ion::HP], hp);
+        for (k, &r) in rates.iter().enumerate() {
             n[1 + k] = ions[k].max(0.0);
             sign[1 + k] = 1.0;
             a[1 + k] = (mu_n + ION_MASS[k]) * r;
@@ -212,7 +211,8 @@ impl CollisionModel {
         )
     }
 
-    /// The conductivity sums of [`CollisionModel::conductivities`] over carriers given as n, sign and
+    /// The conductivity sums of [`CollisionModel::conductivities`] over carriers in its order (e⁻, the
+    /// 13 ions, then (G⁺_j, G⁻_j) per bin), given as n, sign and
     /// (μ_n + μ) a (overwritten by 1/(mν) = (μ_n + μ) a/ρ_n).
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
@@ -262,17 +262,25 @@ impl CollisionModel {
             // value is −(ec/B) Σ s_j n_j (1 − w_j). NICIL uses the first form only; where all β ≪ 1 its positive
             // and negative parts cancel to κ_H ~ 1e12 and the result is rounding noise. Each form is evaluated
             // with its condition number and the better conditioned one is used.
+            // Positive and negative parts, each summed in the carriers' order; the carriers' signs
+            // are fixed by their order (e⁻; the ions; then G⁺_j, G⁻_j), so no per-carrier branch.
             let (mut pos_a, mut neg_a, mut pos_b, mut neg_b) = (0.0, 0.0, 0.0, 0.0);
-            for j in 0..n.len() {
-                let v = n[j] * w[j];
-                let u = n[j] * (beta[j] * beta[j] * w[j]);
-                if sign[j] > 0.0 {
-                    pos_a += v;
-                    pos_b += u;
-                } else {
-                    neg_a += v;
-                    neg_b += u;
-                }
+            let part = |j: usize| (n[j] * w[j], n[j] * (beta[j] * beta[j] * w[j]));
+            let (v, u) = part(0);
+            neg_a += v;
+            neg_b += u;
+            for j in 1..(1 + ion::COUNT).min(n.len()) {
+                let (v, u) = part(j);
+                pos_a += v;
+                pos_b += u;
+            }
+            for j in (1 + ion::COUNT..n.len()).step_by(2) {
+                let (v, u) = part(j);
+                pos_a += v;
+                pos_b += u;
+                let (v, u) = part(j + 1);
+                neg_a += v;
+                neg_b += u;
             }
             let kappa = |p: f64, n: f64| {
                 if p != n {

@@ -319,10 +319,15 @@ impl NetworkModel {
         p.source[ion::CP] = 1.92 * zeta * n[neutral::C];
         p.source[ion::OP] = 2.83 * zeta * n[neutral::O];
         p.linear_loss = [0.0; ion::N_CR];
-        for (m, &(r, from, partner, _)) in TRANSFERS.iter().enumerate() {
-            p.transfer[m] = k[r] * n[partner];
-            p.linear_loss[from] += p.transfer[m];
+        // The 19 transfers in table order, written out with their indices as constants.
+        macro_rules! transfers {
+            ($($m:literal)*) => { $({
+                let (r, from, partner, _) = const { TRANSFERS[$m] };
+                p.transfer[$m] = k[r] * n[partner];
+                p.linear_loss[from] += p.transfer[$m];
+            })* };
         }
+        transfers!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18);
         p.recombination = recombination(&k);
         p.scale = n[neutral::H2] + 2.0 * n[neutral::H] + n[neutral::HE];
         p.bound = 10.0 * p.scale;
@@ -479,8 +484,6 @@ impl NetworkModel {
         f.fill(0.0);
         let jg = &mut jac.g0[..g * g];
         jg.fill(0.0);
-        jac.transfer = p.transfer;
-        jac.speed = p.ion_speed;
         let (cg0, cgm) = (&p.capture_g0[..na], &p.capture_gneg[..na]);
         let (ke0, kep, total) = (&p.k_e_g0[..na], &p.k_e_gpos[..na], &p.grain_total[..na]);
         let (bv, cv, u) = (&mut jac.b[..g], &mut jac.c[..g], &mut jac.u[..n]);
@@ -507,9 +510,16 @@ impl NetworkModel {
             jac.margin[i] = rec * ne + grain;
             jac.q[i] = p.ion_speed[i] * x[r];
         }
-        for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
-            f[g + to] += p.transfer[m] * x[g + from];
+        // The transfers' production terms in table order, indices as constants.
+        let fi: &mut [f64; ion::N_CR] = (&mut f[g..]).try_into().expect("ten ions");
+        let xi: &[f64; ion::N_CR] = xi.try_into().expect("ten ions");
+        macro_rules! transfers {
+            ($($m:literal)*) => { $({
+                let (_, from, _, to) = const { TRANSFERS[$m] };
+                fi[to] += p.transfer[$m] * xi[from];
+            })* };
         }
+        transfers!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18);
         for j in 0..na {
             let (gp, gm) = (2 * j, 2 * j + 1);
             let g0 = total[j] - x[gp] - x[gm];

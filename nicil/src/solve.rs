@@ -272,7 +272,7 @@ fn newton_step(
     // The structured step where it is safe; the dense LU where it refuses (see `structured`).
     let done = !dense && {
         model.evaluate_structured(point, x, f, structured);
-        structured.solve(f, false).is_ok()
+        structured.solve(point, f, false).is_ok()
     };
     if !done {
         model.evaluate(point, x, f, jac);

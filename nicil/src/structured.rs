@@ -30,6 +30,7 @@
 //! Newton iterate breaks it (the margin is negative) [`NetworkJacobian::solve`] refuses, and the caller
 //! takes the dense LU, so the iteration is the dense one wherever the structured step is not safe.
 use crate::constants::ion;
+use crate::cosmic_rays::NetworkPoint;
 use crate::cosmic_rays::TRANSFERS;
 use crate::solve::{lu_factor, lu_solve, StepFailed};
 
@@ -86,14 +87,10 @@ pub struct NetworkJacobian {
     pub(crate) ion_diag: [f64; ion::N_CR],
     /// Dominance margin of each ion column: recombination plus grain capture, −L_ii − Σ transfers out.
     pub(crate) margin: [f64; ion::N_CR],
-    /// Off-diagonals of L: the rate of each transfer of [`TRANSFERS`], at (product, reactant).
-    pub(crate) transfer: [f64; 19],
     /// Coefficient of n_e in each row (length 2na + 10).
     pub(crate) u: Vec<f64>,
     /// B₀ = b sᵀ: grain-row factor b (length 2na), n_G0,j c_j for G⁺_j and −n_G−,j d_j for G⁻_j.
     pub(crate) b: Vec<f64>,
-    /// Ion factor s of B₀ = b sᵀ: each ion's speed factor of the capture rates.
-    pub(crate) speed: [f64; ion::N_CR],
     /// C₀ = q cᵀ: ion-row factor q_i = s_i n_i.
     pub(crate) q: [f64; ion::N_CR],
     /// Grain-column factor c of C₀ (length 2na): c_j for G⁺_j, c_j − d_j for G⁻_j.
@@ -134,7 +131,8 @@ impl NetworkJacobian {
         self.r.resize(g + ion::N_CR, 0.0);
     }
 
-    /// Overwrites f (length 2na + 10) with J⁻¹f. Fails (and leaves f unchanged) if an ion column is not
+    /// Overwrites f (length 2na + 10) with J⁻¹f, reading L's transfers and B₀'s ion factor s from `p`
+    /// (the point the blocks were assembled for, not copied into them). Fails (and leaves f unchanged) if an ion column is not
     /// diagonally dominant, or if the Schur complement is singular or not finite; the caller then takes
     /// the dense LU.
     ///
@@ -149,16 +147,29 @@ impl NetworkJacobian {
     /// whose componentwise backward error is ω is the exact step of a Jacobian within ω|J|, which
     /// changes the convergence rate by O(ω) only (Dembo, Eisenstat & Steihaug 1982, SIAM J. Numer.
     /// Anal. 19:400); `structured_step_equals_the_dense_lu` measures ω both ways.
-    pub fn solve(&mut self, f: &mut [f64], refine: bool) -> Result<(), StepFailed> {
+    pub fn solve(
+        &mut self,
+        p: &NetworkPoint,
+        f: &mut [f64],
+        refine: bool,
+    ) -> Result<(), StepFailed> {
+        let (transfer, speed) = (&p.transfer, &p.ion_speed);
         match self.na {
-            1 => self.solve_n(f, 1, refine),
-            10 => self.solve_n(f, 10, refine),
-            na => self.solve_n(f, na, refine),
+            1 => self.solve_n(transfer, speed, f, 1, refine),
+            10 => self.solve_n(transfer, speed, f, 10, refine),
+            na => self.solve_n(transfer, speed, f, na, refine),
         }
     }
 
     #[inline(always)]
-    fn solve_n(&mut self, f: &mut [f64], na: usize, refine: bool) -> Result<(), StepFailed> {
+    fn solve_n(
+        &mut self,
+        transfer: &[f64; 19],
+        speed: &[f64; ion::N_CR],
+        f: &mut [f64],
+        na: usize,
+        refine: bool,
+    ) -> Result<(), StepFailed> {
         let g = 2 * na;
         let n = g + ion::N_CR;
         let m = g + 1;
@@ -179,9 +190,9 @@ impl NetworkJacobian {
         for (i, row) in y.iter_mut().enumerate() {
             *row = [self.q[i], u[g + i], f[g + i]];
         }
-        forward(y, &self.transfer, &self.inv_diag);
+        forward(y, transfer, &self.inv_diag);
         let (mut sigma, mut tau) = ([0.0; 3], [0.0; 3]);
-        for (row, s) in y.iter().zip(&self.speed) {
+        for (row, s) in y.iter().zip(speed) {
             for k in 0..3 {
                 sigma[k] += s * row[k];
                 tau[k] += row[k];
@@ -252,25 +263,20 @@ impl NetworkJacobian {
         let blocks = Blocks {
             u,
             b,
-            speed: &self.speed,
+            speed,
             q: &self.q,
             c,
             g0: &self.g0,
             ion_diag: &self.ion_diag,
-            transfer: &self.transfer,
+            transfer,
         };
         residual_of(blocks, f, na, dx, r);
         let yr = &mut self.yr;
         for (v, &ri) in yr.iter_mut().zip(&r[g..]) {
             *v = [ri];
         }
-        forward(yr, &self.transfer, &self.inv_diag);
-        let sy: f64 = self
-            .speed
-            .iter()
-            .zip(yr.iter())
-            .map(|(s, v)| s * v[0])
-            .sum();
+        forward(yr, transfer, &self.inv_diag);
+        let sy: f64 = speed.iter().zip(yr.iter()).map(|(s, v)| s * v[0]).sum();
         let ty: f64 = yr.iter().map(|v| v[0]).sum();
         for (q, zq) in z.iter_mut().enumerate() {
             let v = if q < g { r[q] - b[q] * sy } else { -ty };
@@ -389,7 +395,7 @@ fn back(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cosmic_rays::{NetworkModel, NetworkPoint};
+    use crate::cosmic_rays::NetworkModel;
     use crate::grains::GrainBins;
     use crate::{Config, Nicil};
 
@@ -418,13 +424,13 @@ mod tests {
     }
 
     /// J₀ + u wᵀ as a dense row-major matrix.
-    fn expand(jac: &NetworkJacobian, n: usize) -> Vec<f64> {
+    fn expand(jac: &NetworkJacobian, p: &NetworkPoint, n: usize) -> Vec<f64> {
         let g = 2 * jac.na;
         let mut d = vec![0.0; n * n];
         for r in 0..g {
             d[r * n..r * n + g].copy_from_slice(&jac.g0[r * g..(r + 1) * g]);
             for i in 0..10 {
-                d[r * n + g + i] = jac.b[r] * jac.speed[i];
+                d[r * n + g + i] = jac.b[r] * p.ion_speed[i];
             }
         }
         for i in 0..10 {
@@ -435,7 +441,7 @@ mod tests {
             d[r * n + r] += jac.ion_diag[i];
         }
         for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
-            d[(g + to) * n + g + from] += jac.transfer[m];
+            d[(g + to) * n + g + from] += p.transfer[m];
         }
         for r in 0..n {
             for c in 0..n {
@@ -633,7 +639,7 @@ mod tests {
                     let e = (f[r] - fs[r]).abs() / scale;
                     worst_f = worst_f.max(e);
                 }
-                let d = expand(&sj, n);
+                let d = expand(&sj, &p, n);
                 for r in 0..n {
                     let scale = (0..n).map(|c| jac[r * n + c].abs()).fold(0.0, f64::max);
                     for c in 0..n {
@@ -677,8 +683,8 @@ mod tests {
                     sj.ensure(na);
                     let mut got = vec![0.0; n];
                     m.evaluate_structured(&p, &x, &mut got, &mut sj);
-                    let (fs, js) = (got.clone(), expand(&sj, n));
-                    sj.solve(&mut got, refine)
+                    let (fs, js) = (got.clone(), expand(&sj, &p, n));
+                    sj.solve(&p, &mut got, refine)
                         .expect("a physical state is dominant");
                     let (w, bs, bd) = compare(&jac, n, &f, &got, &[]);
                     worst[k] = worst[k].max(w);
@@ -745,7 +751,7 @@ mod tests {
                     let mut got = vec![0.0; n];
                     m.evaluate_structured(&p, &x, &mut got, &mut sj);
                     // Without refinement, as the Newton iteration solves.
-                    sj.solve(&mut got, false)
+                    sj.solve(&p, &mut got, false)
                         .expect("dominant at a physical state");
                     let empty: Vec<usize> = (0..2 * na)
                         .filter(|&r| p.grain_total[r / 2] == 0.0)
@@ -790,7 +796,7 @@ mod tests {
         let ne = m.evaluate_structured(&p, &x, &mut f, &mut sj);
         assert!(ne < 0.0);
         let before = f.clone();
-        assert!(sj.solve(&mut f, true).is_err());
+        assert!(sj.solve(&p, &mut f, true).is_err());
         assert_eq!(f, before);
     }
 }
