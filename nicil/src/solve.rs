@@ -286,12 +286,14 @@ fn newton_step(
     // end: d/|old| > num/den ⇔ d·den > num·|old| for den, |old| > 0 (the products stay far inside the
     // range: every component is below `bound`).
     let (mut num, mut den) = (0.0f64, 1.0f64);
+    // A non-finite or runaway component fails the step after the loop (no branch out of it); x is
+    // then discarded by the caller (the next guess overwrites it, polishing restores its copy).
+    let mut runaway = false;
+    let (x, f) = (&mut x[..n], &f[..n]);
     for i in 0..n {
         let old = x[i];
         let mut new = old - f[i];
-        if !new.is_finite() || new.abs() > bound {
-            return Err(StepFailed);
-        }
+        runaway |= !(new.abs() <= bound) | !new.is_finite();
         if new != 0.0 && new.abs() < floor {
             new = 0.0;
         } else {
@@ -309,6 +311,9 @@ fn newton_step(
             }
         }
         x[i] = new;
+    }
+    if runaway {
+        return Err(StepFailed);
     }
     Ok((converged, num / den))
 }

@@ -122,7 +122,7 @@ impl NetworkJacobian {
         self.b.resize(g, 0.0);
         self.c.resize(g, 0.0);
         self.g0.resize(g * g, 0.0);
-        self.s.resize(m * (m + 1), 0.0);
+        self.s.resize(m * m, 0.0);
         self.perm.resize(m, 0);
         self.tmp.resize(m, 0.0);
         self.z.resize(m, 0.0);
@@ -173,6 +173,7 @@ impl NetworkJacobian {
         let g = 2 * na;
         let n = g + ion::N_CR;
         let m = g + 1;
+        let f = &mut f[..n];
         // Non-short-circuit `&`: one branch for the ten columns.
         // −∞ < d < 0 is "negative and finite" (NaN fails both).
         let mut dominant = true;
@@ -198,35 +199,30 @@ impl NetworkJacobian {
                 tau[k] += row[k];
             }
         }
-        // Augmented Schur system [S | r], m rows of m + 1.
-        let s = &mut self.s[..m * (m + 1)];
-        for (r, row) in s.chunks_exact_mut(m + 1).take(g).enumerate() {
+        // The Schur system S z = r: S compact m × m, r straight into z.
+        let s = &mut self.s[..m * m];
+        let z = &mut self.z[..m];
+        for (r, row) in s.chunks_exact_mut(m).take(g).enumerate() {
             let bq = b[r] * sigma[0];
             for ((t, &a), &cc) in row[..g].iter_mut().zip(&self.g0[r * g..(r + 1) * g]).zip(c) {
                 *t = a - bq * cc;
             }
             row[g] = u[r] - b[r] * sigma[1];
-            row[g + 1] = f[r] - b[r] * sigma[2];
+            z[r] = f[r] - b[r] * sigma[2];
         }
         {
-            let row = &mut s[g * (m + 1)..];
+            let row = &mut s[g * m..];
             for (h, (t, &cc)) in row[..g].iter_mut().zip(c).enumerate() {
                 let w = if h % 2 == 0 { 1.0 } else { -1.0 };
                 *t = w - tau[0] * cc;
             }
             row[g] = -1.0 - tau[1];
-            row[g + 1] = -tau[2];
+            z[g] = -tau[2];
         }
         // Equilibrate the rows (the ν row is O(1), the grain rows carry rate × density units), so that
-        // partial pivoting compares relative sizes; then move the right-hand side out and factorise S in
-        // place (row stride m + 1 → compact m × m).
-        let z = &mut self.z[..m];
-        for ((row, sc), zr) in s
-            .chunks_exact_mut(m + 1)
-            .zip(&mut self.scale)
-            .zip(z.iter_mut())
-        {
-            let big = row[..m].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        // partial pivoting compares relative sizes; then factorise S in place.
+        for ((row, sc), zr) in s.chunks_exact_mut(m).zip(&mut self.scale).zip(z.iter_mut()) {
+            let big = row.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             *sc = if big > 0.0 && big.is_finite() {
                 1.0 / big
             } else {
@@ -235,12 +231,9 @@ impl NetworkJacobian {
             for v in row.iter_mut() {
                 *v *= *sc;
             }
-            *zr = row[m];
+            *zr *= *sc;
         }
-        for r in 1..m {
-            s.copy_within(r * (m + 1)..r * (m + 1) + m, r * m);
-        }
-        let sq = &mut s[..m * m];
+        let sq = s;
         let perm = &mut self.perm[..m];
         match m {
             3 => lu_factor(sq, 3, perm)?,
