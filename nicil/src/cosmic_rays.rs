@@ -462,9 +462,37 @@ impl NetworkModel {
         // Literal sizes for one grain size and MRN (na = 10), so the compiler can drop the bounds checks.
         match self.na {
             1 => self.evaluate_structured_n(p, x, f, jac, 1),
-            10 => self.evaluate_structured_n(p, x, f, jac, 10),
+            10 => self.evaluate_structured_wide(p, x, f, jac),
             na => self.evaluate_structured_n(p, x, f, jac, na),
         }
+    }
+
+    /// [`NetworkModel::evaluate_structured_n`] for MRN (na = 10) compiled a second time for AVX where
+    /// the CPU has it: the same operations in the same order (no FMA contraction), so the same bits.
+    #[inline(always)]
+    fn evaluate_structured_wide(
+        &self,
+        p: &NetworkPoint,
+        x: &[f64],
+        f: &mut [f64],
+        jac: &mut NetworkJacobian,
+    ) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            #[target_feature(enable = "avx")]
+            fn avx(
+                this: &NetworkModel,
+                p: &NetworkPoint,
+                x: &[f64],
+                f: &mut [f64],
+                jac: &mut NetworkJacobian,
+            ) -> f64 {
+                this.evaluate_structured_n(p, x, f, jac, 10)
+            }
+            // SAFETY: `avx` needs only the AVX instructions, and the CPU was just checked to have them.
+            return unsafe { avx(self, p, x, f, jac) };
+        }
+        self.evaluate_structured_n(p, x, f, jac, 10)
     }
 
     #[inline(always)]

@@ -156,9 +156,39 @@ impl NetworkJacobian {
         let (transfer, speed) = (&p.transfer, &p.ion_speed);
         match self.na {
             1 => self.solve_n(transfer, speed, f, 1, refine),
-            10 => self.solve_n(transfer, speed, f, 10, refine),
+            10 => self.solve_wide(transfer, speed, f, refine),
             na => self.solve_n(transfer, speed, f, na, refine),
         }
+    }
+
+    /// [`NetworkJacobian::solve_n`] for MRN (na = 10) compiled a second time for AVX where the CPU
+    /// has it: the 21-wide Schur update and equilibration in 4-wide vectors instead of SSE2's 2-wide,
+    /// the same operations in the same order (no FMA contraction, no reassociated sums), so the same
+    /// bits.
+    #[inline(always)]
+    fn solve_wide(
+        &mut self,
+        transfer: &[f64; 19],
+        speed: &[f64; ion::N_CR],
+        f: &mut [f64],
+        refine: bool,
+    ) -> Result<(), StepFailed> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            #[target_feature(enable = "avx")]
+            fn avx(
+                this: &mut NetworkJacobian,
+                transfer: &[f64; 19],
+                speed: &[f64; ion::N_CR],
+                f: &mut [f64],
+                refine: bool,
+            ) -> Result<(), StepFailed> {
+                this.solve_n(transfer, speed, f, 10, refine)
+            }
+            // SAFETY: `avx` needs only the AVX instructions, and the CPU was just checked to have them.
+            return unsafe { avx(self, transfer, speed, f, refine) };
+        }
+        self.solve_n(transfer, speed, f, 10, refine)
     }
 
     #[inline(always)]
