@@ -293,7 +293,7 @@ fn newton_step(
     for i in 0..n {
         let old = x[i];
         let mut new = old - f[i];
-        runaway |= !(new.abs() <= bound) | !new.is_finite();
+        runaway |= !new.is_finite() | (new.abs() > bound);
         if new != 0.0 && new.abs() < floor {
             new = 0.0;
         } else {
