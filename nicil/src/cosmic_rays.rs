@@ -193,6 +193,10 @@ pub struct NetworkModel {
     electron_speed: f64,
     /// Grain pairs j ≤ l: (j, l, A², √(8π k_B/μ_jl), A k_B/e², a_l²/(a_j²+a_l²)).
     pairs: Vec<(usize, usize, f64, f64, f64, f64)>,
+    /// A² √(8π k_B/μ_jl) of each pair (the product `prepare` multiplies by √T), in `pairs` order.
+    pair_rate: Vec<f64>,
+    /// A k_B/e² of each pair, in `pairs` order.
+    pair_tau_per_t: Vec<f64>,
 }
 
 /// Coefficients of one (ρ, T) point: sources, linear losses and grain rates, fixed during the Newton solve.
@@ -287,6 +291,8 @@ impl NetworkModel {
                 prob_i * (8.0 * PI * K_B / (ION_MASS[i] * M_P)).sqrt()
             }),
             electron_speed: prob_e * (8.0 * PI * K_B / M_E).sqrt(),
+            pair_rate: pairs.iter().map(|q| q.2 * q.3).collect(),
+            pair_tau_per_t: pairs.iter().map(|q| q.4).collect(),
             pairs,
         }
     }
@@ -340,30 +346,95 @@ impl NetworkModel {
         p.capture_gneg.resize(na, 0.0);
         p.k_e_g0.resize(na, 0.0);
         p.k_e_gpos.resize(na, 0.0);
-        for j in 0..na {
-            let tau = self.tau_per_t[j] * t;
-            let base = self.radius[j] * self.radius[j] * sqrt_t;
-            let (fn_, fo) = (focus_neutral(tau), focus_opposite(tau));
-            p.capture_g0[j] = base * fn_;
-            p.capture_gneg[j] = base * fo;
-            p.k_e_g0[j] = self.electron_speed * base * fn_;
-            p.k_e_gpos[j] = self.electron_speed * base * fo;
-        }
-        // Every entry is written below (k_ct's diagonal, no reaction, is zero): no clearing pass.
+        // Every entry of k_gg and k_ct is written (k_ct's diagonal, no reaction, is zero): no
+        // clearing pass.
         p.k_gg.resize(na * na, 0.0);
         p.k_ct.resize(na * na, 0.0);
-        for &(j, l, a2, speed, tau_per_t, share) in &self.pairs {
-            let tau = tau_per_t * t;
-            let v = a2 * speed * sqrt_t;
-            let kgg = v * focus_opposite(tau);
+        #[cfg(target_arch = "x86_64")]
+        if na > 1 && std::arch::is_x86_feature_detected!("avx") {
+            #[target_feature(enable = "avx")]
+            fn avx(m: &NetworkModel, p: &mut NetworkPoint, t: f64, sqrt_t: f64) {
+                m.grain_rates(p, t, sqrt_t)
+            }
+            // SAFETY: `avx` needs only the AVX instructions, and the CPU was just checked to have them.
+            unsafe { avx(self, p, t, sqrt_t) };
+            return;
+        }
+        self.grain_rates(p, t, sqrt_t);
+    }
+
+    /// The grain rates of [`NetworkModel::prepare`] (`p`'s grain vectors sized): per bin, ion and
+    /// electron capture; per pair, neutralisation and charge transfer. The focusing factors are
+    /// computed in loops over bins and pairs without dependences (divisions and square roots in
+    /// vectors where the compiler can, correctly rounded as the scalar ones: the same bits), then
+    /// placed in the [j][l] matrices.
+    #[inline(always)]
+    fn grain_rates(&self, p: &mut NetworkPoint, t: f64, sqrt_t: f64) {
+        let na = self.na;
+        for ((((g0, gm), e0), ep), (&r, &tpt)) in p
+            .capture_g0
+            .iter_mut()
+            .zip(p.capture_gneg.iter_mut())
+            .zip(p.k_e_g0.iter_mut())
+            .zip(p.k_e_gpos.iter_mut())
+            .zip(self.radius.iter().zip(&self.tau_per_t))
+        {
+            let tau = tpt * t;
+            let base = r * r * sqrt_t;
+            let (fn_, fo) = (focus_neutral(tau), focus_opposite(tau));
+            *g0 = base * fn_;
+            *gm = base * fo;
+            *e0 = self.electron_speed * base * fn_;
+            *ep = self.electron_speed * base * fo;
+        }
+        // Per pair (v = A² √(8π k_B/μ) √T): k_gg = v × opposite-charge focusing, the charge
+        // transfer's v × neutral focusing; for 4…64 pairs (MRN's na = 10 has 55) first in a loop
+        // over stack buffers, one grain size directly.
+        #[inline(always)]
+        fn place(
+            p: &mut NetworkPoint,
+            na: usize,
+            (j, l, share): (usize, usize, f64),
+            kgg: f64,
+            kn: f64,
+        ) {
             p.k_gg[j * na + l] = kgg;
             p.k_gg[l * na + j] = kgg;
             if j != l {
-                let kn = v * focus_neutral(tau);
                 p.k_ct[j * na + l] = kn * share;
                 p.k_ct[l * na + j] = kn * (1.0 - share);
             } else {
                 p.k_ct[j * na + j] = 0.0;
+            }
+        }
+        const MOST: usize = 64;
+        if (4..=MOST).contains(&self.pairs.len()) {
+            let (mut gg, mut nn) = ([0.0f64; MOST], [0.0f64; MOST]);
+            for (((g, n), &rate), &tpt) in gg
+                .iter_mut()
+                .zip(nn.iter_mut())
+                .zip(&self.pair_rate)
+                .zip(&self.pair_tau_per_t)
+            {
+                let tau = tpt * t;
+                let v = rate * sqrt_t;
+                *g = v * focus_opposite(tau);
+                *n = v * focus_neutral(tau);
+            }
+            for (q, &(j, l, _, _, _, share)) in self.pairs.iter().enumerate() {
+                place(p, na, (j, l, share), gg[q], nn[q]);
+            }
+        } else {
+            for &(j, l, a2, speed, tau_per_t, share) in &self.pairs {
+                let tau = tau_per_t * t;
+                let v = a2 * speed * sqrt_t;
+                place(
+                    p,
+                    na,
+                    (j, l, share),
+                    v * focus_opposite(tau),
+                    v * focus_neutral(tau),
+                );
             }
         }
     }

@@ -98,11 +98,13 @@ pub fn reduced_temperature(a: f64, t: f64) -> f64 {
 
 /// Coulomb focusing for a charged particle meeting a neutral grain: 1 + sqrt(π/(2τ))
 /// (Draine & Sutin 1987, eq. 3.3 with polarisation; NICIL [V2:618-631]).
+#[inline]
 pub fn focus_neutral(tau: f64) -> f64 {
     1.0 + (PI / (2.0 * tau)).sqrt()
 }
 
 /// Coulomb focusing for opposite charges (|Z| = 1): (1 + 1/τ)[1 + sqrt(2/(2+τ))] (Draine & Sutin 1987, eq. 3.4).
+#[inline]
 pub fn focus_opposite(tau: f64) -> f64 {
     (1.0 + 1.0 / tau) * (1.0 + (2.0 / (2.0 + tau)).sqrt())
 }
