@@ -1,5 +1,6 @@
 //! Runs the bench grid (357 points) warm or cold in a loop, for profilers (perf, callgrind):
-//!     [LEGACY=1] [DENSE=1] cargo run --release -p nicil --example grid_profile -- warm|perturbed|cold|list|eta NA REPS
+//!     [LEGACY=1] [DENSE=1] cargo run --release -p nicil --example grid_profile -- warm|perturbed|cold|into|list|eta NA REPS
+//! `into`: warm through `update_into` with one reused `Output` (the particle-loop form).
 //! `eta`: each point cold, then warm at (1.01ρ, 1.01T): η_OR, η_HE, η_AD and n_e to 17 digits, and κ_e (old/new diffs).
 //! `perturbed`: warm, but each rep moves ρ and T by 1 % (alternating (ρ, T) and (1.01ρ, 1.01T)).
 use nicil::{Config, Nicil};
@@ -73,7 +74,18 @@ fn main() {
     }
     let start = std::time::Instant::now();
     let (mut iters, mut guesses) = (0u64, 0u64);
-    for rep in 0..reps {
+    if mode == "into" {
+        // Warm through `update_into` (a particle loop's call: the caller's `Output` reused).
+        let mut o = nicil::Output::default();
+        for _ in 0..reps {
+            for (p, s) in points.iter().zip(states.iter_mut()) {
+                if black_box(nicil.update_into(p.0, p.1, p.2, s, &mut o)).is_ok() {
+                    iters += o.diag.network_iterations;
+                }
+            }
+        }
+    }
+    for rep in 0..if mode == "into" { 0 } else { reps } {
         let f = if mode == "perturbed" && rep % 2 == 0 {
             1.01
         } else {
