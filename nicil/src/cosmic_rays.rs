@@ -66,7 +66,9 @@ pub(crate) const TRANSFERS: [(usize, usize, usize, usize); 19] = [
     (27, ion::SP, neutral::MG, ion::MGP),
 ];
 
-/// Radiative/dissociative recombination of each network ion with electrons (reaction numbers).
+/// Radiative/dissociative recombination of each network ion with electrons (reaction numbers);
+/// [`recombination`] writes the sums out, and a test checks it against this list.
+#[allow(dead_code)]
 const RECOMBINATION: [&[usize]; ion::N_CR] = [
     &[2, 3],
     &[5],
@@ -79,6 +81,25 @@ const RECOMBINATION: [&[usize]; ion::N_CR] = [
     &[28],
     &[29],
 ];
+
+/// The electron-recombination coefficient of each network ion, Σ k_r over its [`RECOMBINATION`]
+/// reactions, written out (H3⁺ has two, every other ion one; the test
+/// `recombination_matches_the_reaction_lists` checks the lists).
+#[inline(always)]
+fn recombination(k: &[f64; 30]) -> [f64; ion::N_CR] {
+    [
+        k[2] + k[3],
+        k[5],
+        k[23],
+        k[11],
+        k[16],
+        k[19],
+        k[20],
+        k[25],
+        k[28],
+        k[29],
+    ]
+}
 
 /// 100β of each reaction: every β of the table is a multiple of 0.01 (checked by a test).
 const BETA_HUNDREDTHS: [i32; 30] = {
@@ -108,31 +129,41 @@ pub fn rate_coefficients(t: f64) -> [f64; 30] {
     for e in 1..7 {
         squares[e] = squares[e - 1] * squares[e - 1];
     }
-    let power = |h: i32| {
-        let (mut v, mut bits) = (1.0, h.unsigned_abs());
-        for sq in &squares {
-            if bits & 1 == 1 {
-                v *= sq;
-            }
-            bits >>= 1;
-        }
-        if h < 0 {
-            v
-        } else {
-            1.0 / v
-        }
-    };
     let mut k = [0.0; 30];
-    for (i, (&(a, b, g), &h)) in REACTIONS.iter().zip(&BETA_HUNDREDTHS).enumerate() {
-        k[i] = if g != 0.0 {
-            a * (b * ln - g / t).exp()
-        } else if h != 0 {
-            a * power(h)
-        } else {
-            a
-        };
+    // One arm per reaction with its (α, β, γ) as constants, so that the bit tests of the integer
+    // power and the choice of form fold away at compile time (the loop over 30 table entries with
+    // seven bit tests each cost ≈ 600 instructions per call).
+    macro_rules! rates {
+        ($($i:literal)*) => { $( k[$i] = rate_at::<$i>(ln, t, &squares); )* };
     }
+    rates!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29);
     k
+}
+
+/// Reaction I's k = α (T/300)^β exp(−γ/T): exp(β ln(T/300) − γ/T) where γ ≠ 0, else α q^(−100β) from
+/// the squares q^(2^e) of q = (T/300)^(−0.01), multiplied in ascending bit order.
+#[inline(always)]
+fn rate_at<const I: usize>(ln: f64, t: f64, squares: &[f64; 7]) -> f64 {
+    let (a, b, g) = REACTIONS[I];
+    let h = BETA_HUNDREDTHS[I];
+    if g != 0.0 {
+        return a * (b * ln - g / t).exp();
+    }
+    if h == 0 {
+        return a;
+    }
+    let (mut v, mut bits) = (1.0, h.unsigned_abs());
+    for sq in squares {
+        if bits & 1 == 1 {
+            v *= sq;
+        }
+        bits >>= 1;
+    }
+    if h < 0 {
+        a * v
+    } else {
+        a * (1.0 / v)
+    }
 }
 
 /// ζ = ζ₀ exp(−Σ/Σ_CR) + ζ_min with the column Σ = √(k_B T ρ_gas/(π G μ_n m_p)) (Wurster 2021; spec §6.7).
@@ -162,6 +193,10 @@ pub struct NetworkModel {
     electron_speed: f64,
     /// Grain pairs j ≤ l: (j, l, A², √(8π k_B/μ_jl), A k_B/e², a_l²/(a_j²+a_l²)).
     pairs: Vec<(usize, usize, f64, f64, f64, f64)>,
+    /// A² √(8π k_B/μ_jl) of each pair (the product `prepare` multiplies by √T), in `pairs` order.
+    pair_rate: Vec<f64>,
+    /// A k_B/e² of each pair, in `pairs` order.
+    pair_tau_per_t: Vec<f64>,
 }
 
 /// Coefficients of one (ρ, T) point: sources, linear losses and grain rates, fixed during the Newton solve.
@@ -256,6 +291,8 @@ impl NetworkModel {
                 prob_i * (8.0 * PI * K_B / (ION_MASS[i] * M_P)).sqrt()
             }),
             electron_speed: prob_e * (8.0 * PI * K_B / M_E).sqrt(),
+            pair_rate: pairs.iter().map(|q| q.2 * q.3).collect(),
+            pair_tau_per_t: pairs.iter().map(|q| q.4).collect(),
             pairs,
         }
     }
@@ -288,13 +325,16 @@ impl NetworkModel {
         p.source[ion::CP] = 1.92 * zeta * n[neutral::C];
         p.source[ion::OP] = 2.83 * zeta * n[neutral::O];
         p.linear_loss = [0.0; ion::N_CR];
-        for (m, &(r, from, partner, _)) in TRANSFERS.iter().enumerate() {
-            p.transfer[m] = k[r] * n[partner];
-            p.linear_loss[from] += p.transfer[m];
+        // The 19 transfers in table order, written out with their indices as constants.
+        macro_rules! transfers {
+            ($($m:literal)*) => { $({
+                let (r, from, partner, _) = const { TRANSFERS[$m] };
+                p.transfer[$m] = k[r] * n[partner];
+                p.linear_loss[from] += p.transfer[$m];
+            })* };
         }
-        for (i, rs) in RECOMBINATION.iter().enumerate() {
-            p.recombination[i] = rs.iter().map(|&r| k[r]).sum();
-        }
+        transfers!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18);
+        p.recombination = recombination(&k);
         p.scale = n[neutral::H2] + 2.0 * n[neutral::H] + n[neutral::HE];
         p.bound = 10.0 * p.scale;
         p.floor = crate::constants::EPS2 * p.scale;
@@ -306,30 +346,95 @@ impl NetworkModel {
         p.capture_gneg.resize(na, 0.0);
         p.k_e_g0.resize(na, 0.0);
         p.k_e_gpos.resize(na, 0.0);
-        for j in 0..na {
-            let tau = self.tau_per_t[j] * t;
-            let base = self.radius[j] * self.radius[j] * sqrt_t;
-            let (fn_, fo) = (focus_neutral(tau), focus_opposite(tau));
-            p.capture_g0[j] = base * fn_;
-            p.capture_gneg[j] = base * fo;
-            p.k_e_g0[j] = self.electron_speed * base * fn_;
-            p.k_e_gpos[j] = self.electron_speed * base * fo;
-        }
-        // Every entry is written below (k_ct's diagonal, no reaction, is zero): no clearing pass.
+        // Every entry of k_gg and k_ct is written (k_ct's diagonal, no reaction, is zero): no
+        // clearing pass.
         p.k_gg.resize(na * na, 0.0);
         p.k_ct.resize(na * na, 0.0);
-        for &(j, l, a2, speed, tau_per_t, share) in &self.pairs {
-            let tau = tau_per_t * t;
-            let v = a2 * speed * sqrt_t;
-            let kgg = v * focus_opposite(tau);
+        #[cfg(target_arch = "x86_64")]
+        if na > 1 && std::arch::is_x86_feature_detected!("avx") {
+            #[target_feature(enable = "avx")]
+            fn avx(m: &NetworkModel, p: &mut NetworkPoint, t: f64, sqrt_t: f64) {
+                m.grain_rates(p, t, sqrt_t)
+            }
+            // SAFETY: `avx` needs only the AVX instructions, and the CPU was just checked to have them.
+            unsafe { avx(self, p, t, sqrt_t) };
+            return;
+        }
+        self.grain_rates(p, t, sqrt_t);
+    }
+
+    /// The grain rates of [`NetworkModel::prepare`] (`p`'s grain vectors sized): per bin, ion and
+    /// electron capture; per pair, neutralisation and charge transfer. The focusing factors are
+    /// computed in loops over bins and pairs without dependences (divisions and square roots in
+    /// vectors where the compiler can, correctly rounded as the scalar ones: the same bits), then
+    /// placed in the [j][l] matrices.
+    #[inline(always)]
+    fn grain_rates(&self, p: &mut NetworkPoint, t: f64, sqrt_t: f64) {
+        let na = self.na;
+        for ((((g0, gm), e0), ep), (&r, &tpt)) in p
+            .capture_g0
+            .iter_mut()
+            .zip(p.capture_gneg.iter_mut())
+            .zip(p.k_e_g0.iter_mut())
+            .zip(p.k_e_gpos.iter_mut())
+            .zip(self.radius.iter().zip(&self.tau_per_t))
+        {
+            let tau = tpt * t;
+            let base = r * r * sqrt_t;
+            let (fn_, fo) = (focus_neutral(tau), focus_opposite(tau));
+            *g0 = base * fn_;
+            *gm = base * fo;
+            *e0 = self.electron_speed * base * fn_;
+            *ep = self.electron_speed * base * fo;
+        }
+        // Per pair (v = A² √(8π k_B/μ) √T): k_gg = v × opposite-charge focusing, the charge
+        // transfer's v × neutral focusing; for 4…64 pairs (MRN's na = 10 has 55) first in a loop
+        // over stack buffers, one grain size directly.
+        #[inline(always)]
+        fn place(
+            p: &mut NetworkPoint,
+            na: usize,
+            (j, l, share): (usize, usize, f64),
+            kgg: f64,
+            kn: f64,
+        ) {
             p.k_gg[j * na + l] = kgg;
             p.k_gg[l * na + j] = kgg;
             if j != l {
-                let kn = v * focus_neutral(tau);
                 p.k_ct[j * na + l] = kn * share;
                 p.k_ct[l * na + j] = kn * (1.0 - share);
             } else {
                 p.k_ct[j * na + j] = 0.0;
+            }
+        }
+        const MOST: usize = 64;
+        if (4..=MOST).contains(&self.pairs.len()) {
+            let (mut gg, mut nn) = ([0.0f64; MOST], [0.0f64; MOST]);
+            for (((g, n), &rate), &tpt) in gg
+                .iter_mut()
+                .zip(nn.iter_mut())
+                .zip(&self.pair_rate)
+                .zip(&self.pair_tau_per_t)
+            {
+                let tau = tpt * t;
+                let v = rate * sqrt_t;
+                *g = v * focus_opposite(tau);
+                *n = v * focus_neutral(tau);
+            }
+            for (q, &(j, l, _, _, _, share)) in self.pairs.iter().enumerate() {
+                place(p, na, (j, l, share), gg[q], nn[q]);
+            }
+        } else {
+            for &(j, l, a2, speed, tau_per_t, share) in &self.pairs {
+                let tau = tau_per_t * t;
+                let v = a2 * speed * sqrt_t;
+                place(
+                    p,
+                    na,
+                    (j, l, share),
+                    v * focus_opposite(tau),
+                    v * focus_neutral(tau),
+                );
             }
         }
     }
@@ -428,9 +533,37 @@ impl NetworkModel {
         // Literal sizes for one grain size and MRN (na = 10), so the compiler can drop the bounds checks.
         match self.na {
             1 => self.evaluate_structured_n(p, x, f, jac, 1),
-            10 => self.evaluate_structured_n(p, x, f, jac, 10),
+            10 => self.evaluate_structured_wide(p, x, f, jac),
             na => self.evaluate_structured_n(p, x, f, jac, na),
         }
+    }
+
+    /// [`NetworkModel::evaluate_structured_n`] for MRN (na = 10) compiled a second time for AVX where
+    /// the CPU has it: the same operations in the same order (no FMA contraction), so the same bits.
+    #[inline(always)]
+    fn evaluate_structured_wide(
+        &self,
+        p: &NetworkPoint,
+        x: &[f64],
+        f: &mut [f64],
+        jac: &mut NetworkJacobian,
+    ) -> f64 {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            #[target_feature(enable = "avx")]
+            fn avx(
+                this: &NetworkModel,
+                p: &NetworkPoint,
+                x: &[f64],
+                f: &mut [f64],
+                jac: &mut NetworkJacobian,
+            ) -> f64 {
+                this.evaluate_structured_n(p, x, f, jac, 10)
+            }
+            // SAFETY: `avx` needs only the AVX instructions, and the CPU was just checked to have them.
+            return unsafe { avx(self, p, x, f, jac) };
+        }
+        self.evaluate_structured_n(p, x, f, jac, 10)
     }
 
     #[inline(always)]
@@ -450,8 +583,6 @@ impl NetworkModel {
         f.fill(0.0);
         let jg = &mut jac.g0[..g * g];
         jg.fill(0.0);
-        jac.transfer = p.transfer;
-        jac.speed = p.ion_speed;
         let (cg0, cgm) = (&p.capture_g0[..na], &p.capture_gneg[..na]);
         let (ke0, kep, total) = (&p.k_e_g0[..na], &p.k_e_gpos[..na], &p.grain_total[..na]);
         let (bv, cv, u) = (&mut jac.b[..g], &mut jac.c[..g], &mut jac.u[..n]);
@@ -478,9 +609,16 @@ impl NetworkModel {
             jac.margin[i] = rec * ne + grain;
             jac.q[i] = p.ion_speed[i] * x[r];
         }
-        for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
-            f[g + to] += p.transfer[m] * x[g + from];
+        // The transfers' production terms in table order, indices as constants.
+        let fi: &mut [f64; ion::N_CR] = (&mut f[g..]).try_into().expect("ten ions");
+        let xi: &[f64; ion::N_CR] = xi.try_into().expect("ten ions");
+        macro_rules! transfers {
+            ($($m:literal)*) => { $({
+                let (_, from, _, to) = const { TRANSFERS[$m] };
+                fi[to] += p.transfer[$m] * xi[from];
+            })* };
         }
+        transfers!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18);
         for j in 0..na {
             let (gp, gm) = (2 * j, 2 * j + 1);
             let g0 = total[j] - x[gp] - x[gm];
@@ -644,6 +782,19 @@ mod tests {
         }
         eprintln!("rate coefficients: worst relative difference from the direct form {worst:.1e} (≤ 2e-14)");
         assert!(worst <= 2e-14);
+    }
+
+    /// The written-out sums equal the sums over [`RECOMBINATION`], bit for bit.
+    #[test]
+    fn recombination_matches_the_reaction_lists() {
+        for t in [7.0, 30.0, 300.0, 4e3, 9e4] {
+            let k = rate_coefficients(t);
+            let got = recombination(&k);
+            for (i, rs) in RECOMBINATION.iter().enumerate() {
+                let want: f64 = rs.iter().map(|&r| k[r]).sum();
+                assert_eq!(got[i].to_bits(), want.to_bits(), "ion {i} at {t} K");
+            }
+        }
     }
 
     #[test]

@@ -25,6 +25,9 @@ pub struct Workspace {
 
 impl Workspace {
     fn ensure(&mut self, n: usize) {
+        if self.f.len() == n {
+            return;
+        }
         self.f.resize(n, 0.0);
         self.jac.resize(n * n, 0.0);
         self.perm.resize(n, 0);
@@ -84,7 +87,7 @@ pub struct NetworkSolution {
 /// literal size so the compiler can unroll it.
 pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {
     match n {
-        3 => lu_factor_n(a, 3, perm),
+        3 => lu_factor_fixed::<3>(a, perm),
         12 => lu_factor_n(a, 12, perm),
         21 => lu_factor_wide(a, 21, perm),
         30 => lu_factor_wide(a, 30, perm),
@@ -117,7 +120,7 @@ fn lu_factor_wide(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), Ste
 /// length n.
 pub fn lu_solve(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
     match n {
-        3 => lu_solve_n(a, 3, perm, b, tmp),
+        3 => lu_solve_fixed::<3>(a, perm, b),
         12 => lu_solve_n(a, 12, perm, b, tmp),
         21 => lu_solve_n(a, 21, perm, b, tmp),
         30 => lu_solve_n(a, 30, perm, b, tmp),
@@ -164,6 +167,67 @@ fn lu_factor_n(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFa
     Ok(())
 }
 
+/// [`lu_factor_n`] on rows as fixed-size arrays, for the smallest systems (the one-size Schur
+/// complement, 3 × 3): fully unrolled, the same operations in the same order, so the same bits.
+#[inline(always)]
+fn lu_factor_fixed<const N: usize>(a: &mut [f64], perm: &mut [usize]) -> Result<(), StepFailed> {
+    let (rows, _) = a[..N * N].as_chunks_mut::<N>();
+    let perm = &mut perm[..N];
+    for (i, p) in perm.iter_mut().enumerate() {
+        *p = i;
+    }
+    for k in 0..N {
+        let (mut piv, mut big) = (k, 0.0f64);
+        for (r, row) in rows.iter().enumerate().skip(k) {
+            if row[k].abs() > big {
+                big = row[k].abs();
+                piv = r;
+            }
+        }
+        if big == 0.0 || !big.is_finite() {
+            return Err(StepFailed);
+        }
+        if piv != k {
+            rows.swap(k, piv);
+            perm.swap(k, piv);
+        }
+        let urow = rows[k];
+        let inv = 1.0 / urow[k];
+        for row in rows[k + 1..].iter_mut() {
+            let l = row[k] * inv;
+            row[k] = l;
+            if l != 0.0 {
+                for c in k + 1..N {
+                    row[c] -= l * urow[c];
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// [`lu_solve_n`] for [`lu_factor_fixed`]'s factors, the same operations in the same order.
+#[inline(always)]
+fn lu_solve_fixed<const N: usize>(a: &[f64], perm: &[usize], b: &mut [f64]) {
+    let (rows, _) = a[..N * N].as_chunks::<N>();
+    let mut y = [0.0f64; N];
+    for (i, row) in rows.iter().enumerate() {
+        let mut s = b[perm[i]];
+        for k in 0..i {
+            s -= row[k] * y[k];
+        }
+        y[i] = s;
+    }
+    for (i, row) in rows.iter().enumerate().rev() {
+        let mut s = y[i];
+        for k in i + 1..N {
+            s -= row[k] * y[k];
+        }
+        y[i] = s / row[i];
+    }
+    b[..N].copy_from_slice(&y);
+}
+
 #[inline(always)]
 fn lu_solve_n(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
     let (a, b, y) = (&a[..n * n], &mut b[..n], &mut tmp[..n]);
@@ -208,7 +272,7 @@ fn newton_step(
     // The structured step where it is safe; the dense LU where it refuses (see `structured`).
     let done = !dense && {
         model.evaluate_structured(point, x, f, structured);
-        structured.solve(f, false).is_ok()
+        structured.solve(point, f, false).is_ok()
     };
     if !done {
         model.evaluate(point, x, f, jac);
@@ -222,12 +286,14 @@ fn newton_step(
     // end: d/|old| > num/den ⇔ d·den > num·|old| for den, |old| > 0 (the products stay far inside the
     // range: every component is below `bound`).
     let (mut num, mut den) = (0.0f64, 1.0f64);
+    // A non-finite or runaway component fails the step after the loop (no branch out of it); x is
+    // then discarded by the caller (the next guess overwrites it, polishing restores its copy).
+    let mut runaway = false;
+    let (x, f) = (&mut x[..n], &f[..n]);
     for i in 0..n {
         let old = x[i];
         let mut new = old - f[i];
-        if !new.is_finite() || new.abs() > bound {
-            return Err(StepFailed);
-        }
+        runaway |= !new.is_finite() | (new.abs() > bound);
         if new != 0.0 && new.abs() < floor {
             new = 0.0;
         } else {
@@ -246,6 +312,9 @@ fn newton_step(
         }
         x[i] = new;
     }
+    if runaway {
+        return Err(StepFailed);
+    }
     Ok((converged, num / den))
 }
 
@@ -258,7 +327,13 @@ fn accept(model: &NetworkModel, p: &NetworkPoint, x: &mut [f64], mp_tol: f64) ->
             return None;
         }
     }
-    let xmax = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    // One pass for the largest magnitude and whether any component is negative: the usual accepted
+    // state has none, and then the round-off rule for negatives has nothing to do.
+    let (mut xmax, mut negative) = (0.0f64, false);
+    for &v in x.iter() {
+        xmax = xmax.max(v.abs());
+        negative |= v < 0.0;
+    }
     let mut ne = model.electrons(x);
     if ne < 0.0 {
         if ne.abs() < mp_tol * xmax {
@@ -266,6 +341,9 @@ fn accept(model: &NetworkModel, p: &NetworkPoint, x: &mut [f64], mp_tol: f64) ->
         } else {
             return None;
         }
+    }
+    if !negative {
+        return Some(ne);
     }
     for v in x.iter_mut() {
         if *v < 0.0 {

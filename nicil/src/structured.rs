@@ -30,6 +30,7 @@
 //! Newton iterate breaks it (the margin is negative) [`NetworkJacobian::solve`] refuses, and the caller
 //! takes the dense LU, so the iteration is the dense one wherever the structured step is not safe.
 use crate::constants::ion;
+use crate::cosmic_rays::NetworkPoint;
 use crate::cosmic_rays::TRANSFERS;
 use crate::solve::{lu_factor, lu_solve, StepFailed};
 
@@ -86,14 +87,10 @@ pub struct NetworkJacobian {
     pub(crate) ion_diag: [f64; ion::N_CR],
     /// Dominance margin of each ion column: recombination plus grain capture, −L_ii − Σ transfers out.
     pub(crate) margin: [f64; ion::N_CR],
-    /// Off-diagonals of L: the rate of each transfer of [`TRANSFERS`], at (product, reactant).
-    pub(crate) transfer: [f64; 19],
     /// Coefficient of n_e in each row (length 2na + 10).
     pub(crate) u: Vec<f64>,
     /// B₀ = b sᵀ: grain-row factor b (length 2na), n_G0,j c_j for G⁺_j and −n_G−,j d_j for G⁻_j.
     pub(crate) b: Vec<f64>,
-    /// Ion factor s of B₀ = b sᵀ: each ion's speed factor of the capture rates.
-    pub(crate) speed: [f64; ion::N_CR],
     /// C₀ = q cᵀ: ion-row factor q_i = s_i n_i.
     pub(crate) q: [f64; ion::N_CR],
     /// Grain-column factor c of C₀ (length 2na): c_j for G⁺_j, c_j − d_j for G⁻_j.
@@ -115,6 +112,9 @@ pub struct NetworkJacobian {
 impl NetworkJacobian {
     /// Sizes the blocks for `na` grain bins (no allocation once sized).
     pub(crate) fn ensure(&mut self, na: usize) {
+        if self.na == na && self.u.len() == 2 * na + ion::N_CR {
+            return;
+        }
         let g = 2 * na;
         let m = g + 1;
         self.na = na;
@@ -122,7 +122,7 @@ impl NetworkJacobian {
         self.b.resize(g, 0.0);
         self.c.resize(g, 0.0);
         self.g0.resize(g * g, 0.0);
-        self.s.resize(m * (m + 1), 0.0);
+        self.s.resize(m * m, 0.0);
         self.perm.resize(m, 0);
         self.tmp.resize(m, 0.0);
         self.z.resize(m, 0.0);
@@ -131,7 +131,8 @@ impl NetworkJacobian {
         self.r.resize(g + ion::N_CR, 0.0);
     }
 
-    /// Overwrites f (length 2na + 10) with J⁻¹f. Fails (and leaves f unchanged) if an ion column is not
+    /// Overwrites f (length 2na + 10) with J⁻¹f, reading L's transfers and B₀'s ion factor s from `p`
+    /// (the point the blocks were assembled for, not copied into them). Fails (and leaves f unchanged) if an ion column is not
     /// diagonally dominant, or if the Schur complement is singular or not finite; the caller then takes
     /// the dense LU.
     ///
@@ -146,24 +147,69 @@ impl NetworkJacobian {
     /// whose componentwise backward error is ω is the exact step of a Jacobian within ω|J|, which
     /// changes the convergence rate by O(ω) only (Dembo, Eisenstat & Steihaug 1982, SIAM J. Numer.
     /// Anal. 19:400); `structured_step_equals_the_dense_lu` measures ω both ways.
-    pub fn solve(&mut self, f: &mut [f64], refine: bool) -> Result<(), StepFailed> {
+    pub fn solve(
+        &mut self,
+        p: &NetworkPoint,
+        f: &mut [f64],
+        refine: bool,
+    ) -> Result<(), StepFailed> {
+        let (transfer, speed) = (&p.transfer, &p.ion_speed);
         match self.na {
-            1 => self.solve_n(f, 1, refine),
-            10 => self.solve_n(f, 10, refine),
-            na => self.solve_n(f, na, refine),
+            1 => self.solve_n(transfer, speed, f, 1, refine),
+            10 => self.solve_wide(transfer, speed, f, refine),
+            na => self.solve_n(transfer, speed, f, na, refine),
         }
     }
 
+    /// [`NetworkJacobian::solve_n`] for MRN (na = 10) compiled a second time for AVX where the CPU
+    /// has it: the 21-wide Schur update and equilibration in 4-wide vectors instead of SSE2's 2-wide,
+    /// the same operations in the same order (no FMA contraction, no reassociated sums), so the same
+    /// bits.
     #[inline(always)]
-    fn solve_n(&mut self, f: &mut [f64], na: usize, refine: bool) -> Result<(), StepFailed> {
+    fn solve_wide(
+        &mut self,
+        transfer: &[f64; 19],
+        speed: &[f64; ion::N_CR],
+        f: &mut [f64],
+        refine: bool,
+    ) -> Result<(), StepFailed> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx") {
+            #[target_feature(enable = "avx")]
+            fn avx(
+                this: &mut NetworkJacobian,
+                transfer: &[f64; 19],
+                speed: &[f64; ion::N_CR],
+                f: &mut [f64],
+                refine: bool,
+            ) -> Result<(), StepFailed> {
+                this.solve_n(transfer, speed, f, 10, refine)
+            }
+            // SAFETY: `avx` needs only the AVX instructions, and the CPU was just checked to have them.
+            return unsafe { avx(self, transfer, speed, f, refine) };
+        }
+        self.solve_n(transfer, speed, f, 10, refine)
+    }
+
+    #[inline(always)]
+    fn solve_n(
+        &mut self,
+        transfer: &[f64; 19],
+        speed: &[f64; ion::N_CR],
+        f: &mut [f64],
+        na: usize,
+        refine: bool,
+    ) -> Result<(), StepFailed> {
         let g = 2 * na;
         let n = g + ion::N_CR;
         let m = g + 1;
+        let f = &mut f[..n];
         // Non-short-circuit `&`: one branch for the ten columns.
+        // −∞ < d < 0 is "negative and finite" (NaN fails both).
         let mut dominant = true;
         for i in 0..ion::N_CR {
             let d = self.ion_diag[i];
-            dominant &= (self.margin[i] >= 0.0) & (d < 0.0) & d.is_finite();
+            dominant &= (self.margin[i] >= 0.0) & (d < 0.0) & (d > f64::NEG_INFINITY);
             self.inv_diag[i] = 1.0 / d;
         }
         if !dominant {
@@ -175,43 +221,38 @@ impl NetworkJacobian {
         for (i, row) in y.iter_mut().enumerate() {
             *row = [self.q[i], u[g + i], f[g + i]];
         }
-        forward(y, &self.transfer, &self.inv_diag);
+        forward(y, transfer, &self.inv_diag);
         let (mut sigma, mut tau) = ([0.0; 3], [0.0; 3]);
-        for (row, s) in y.iter().zip(&self.speed) {
+        for (row, s) in y.iter().zip(speed) {
             for k in 0..3 {
                 sigma[k] += s * row[k];
                 tau[k] += row[k];
             }
         }
-        // Augmented Schur system [S | r], m rows of m + 1.
-        let s = &mut self.s[..m * (m + 1)];
-        for (r, row) in s.chunks_exact_mut(m + 1).take(g).enumerate() {
+        // The Schur system S z = r: S compact m × m, r straight into z.
+        let s = &mut self.s[..m * m];
+        let z = &mut self.z[..m];
+        for (r, row) in s.chunks_exact_mut(m).take(g).enumerate() {
             let bq = b[r] * sigma[0];
             for ((t, &a), &cc) in row[..g].iter_mut().zip(&self.g0[r * g..(r + 1) * g]).zip(c) {
                 *t = a - bq * cc;
             }
             row[g] = u[r] - b[r] * sigma[1];
-            row[g + 1] = f[r] - b[r] * sigma[2];
+            z[r] = f[r] - b[r] * sigma[2];
         }
         {
-            let row = &mut s[g * (m + 1)..];
+            let row = &mut s[g * m..];
             for (h, (t, &cc)) in row[..g].iter_mut().zip(c).enumerate() {
                 let w = if h % 2 == 0 { 1.0 } else { -1.0 };
                 *t = w - tau[0] * cc;
             }
             row[g] = -1.0 - tau[1];
-            row[g + 1] = -tau[2];
+            z[g] = -tau[2];
         }
         // Equilibrate the rows (the ν row is O(1), the grain rows carry rate × density units), so that
-        // partial pivoting compares relative sizes; then move the right-hand side out and factorise S in
-        // place (row stride m + 1 → compact m × m).
-        let z = &mut self.z[..m];
-        for ((row, sc), zr) in s
-            .chunks_exact_mut(m + 1)
-            .zip(&mut self.scale)
-            .zip(z.iter_mut())
-        {
-            let big = row[..m].iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        // partial pivoting compares relative sizes; then factorise S in place.
+        for ((row, sc), zr) in s.chunks_exact_mut(m).zip(&mut self.scale).zip(z.iter_mut()) {
+            let big = row.iter().fold(0.0f64, |a, v| a.max(v.abs()));
             *sc = if big > 0.0 && big.is_finite() {
                 1.0 / big
             } else {
@@ -220,12 +261,9 @@ impl NetworkJacobian {
             for v in row.iter_mut() {
                 *v *= *sc;
             }
-            *zr = row[m];
+            *zr *= *sc;
         }
-        for r in 1..m {
-            s.copy_within(r * (m + 1)..r * (m + 1) + m, r * m);
-        }
-        let sq = &mut s[..m * m];
+        let sq = s;
         let perm = &mut self.perm[..m];
         match m {
             3 => lu_factor(sq, 3, perm)?,
@@ -248,25 +286,20 @@ impl NetworkJacobian {
         let blocks = Blocks {
             u,
             b,
-            speed: &self.speed,
+            speed,
             q: &self.q,
             c,
             g0: &self.g0,
             ion_diag: &self.ion_diag,
-            transfer: &self.transfer,
+            transfer,
         };
         residual_of(blocks, f, na, dx, r);
         let yr = &mut self.yr;
         for (v, &ri) in yr.iter_mut().zip(&r[g..]) {
             *v = [ri];
         }
-        forward(yr, &self.transfer, &self.inv_diag);
-        let sy: f64 = self
-            .speed
-            .iter()
-            .zip(yr.iter())
-            .map(|(s, v)| s * v[0])
-            .sum();
+        forward(yr, transfer, &self.inv_diag);
+        let sy: f64 = speed.iter().zip(yr.iter()).map(|(s, v)| s * v[0]).sum();
         let ty: f64 = yr.iter().map(|v| v[0]).sum();
         for (q, zq) in z.iter_mut().enumerate() {
             let v = if q < g { r[q] - b[q] * sy } else { -ty };
@@ -322,25 +355,39 @@ fn residual_of(this: Blocks, f: &[f64], na: usize, dx: &[f64], r: &mut [f64]) {
 }
 
 /// Y ← L⁻¹ Y for the ion rows of Y (`ncol` columns, row-major): forward substitution along
-/// [`SCHEDULE`], each ion's incoming transfers subtracted before it is divided by its diagonal.
+/// [`SCHEDULE`], each ion's incoming transfers subtracted before it is divided by its diagonal. The
+/// 29 steps are written out with their (ion, reactant, transfer) as constants: straight-line code, the
+/// same operations in the same order as a loop over the schedule.
 #[inline(always)]
 fn forward<const C: usize>(
     y: &mut [[f64; C]; ion::N_CR],
     transfer: &[f64; 19],
     inv_diag: &[f64; ion::N_CR],
 ) {
-    for &(k, from, m) in &SCHEDULE {
-        if m == SCALE {
-            let inv = inv_diag[k];
-            for v in y[k].iter_mut() {
-                *v *= inv;
-            }
-        } else {
-            let coef = transfer[m];
-            let src = y[from];
-            for (v, s) in y[k].iter_mut().zip(src) {
-                *v -= coef * s;
-            }
+    macro_rules! steps {
+        ($($s:literal)*) => { $( forward_step::<C, $s>(y, transfer, inv_diag); )* };
+    }
+    steps!(0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28);
+}
+
+/// Step S of [`SCHEDULE`] in [`forward`].
+#[inline(always)]
+fn forward_step<const C: usize, const S: usize>(
+    y: &mut [[f64; C]; ion::N_CR],
+    transfer: &[f64; 19],
+    inv_diag: &[f64; ion::N_CR],
+) {
+    let (k, from, m) = const { SCHEDULE[S] };
+    if m == SCALE {
+        let inv = inv_diag[k];
+        for v in y[k].iter_mut() {
+            *v *= inv;
+        }
+    } else {
+        let coef = transfer[m];
+        let src = y[from];
+        for (v, s) in y[k].iter_mut().zip(src) {
+            *v -= coef * s;
         }
     }
 }
@@ -371,7 +418,7 @@ fn back(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::cosmic_rays::{NetworkModel, NetworkPoint};
+    use crate::cosmic_rays::NetworkModel;
     use crate::grains::GrainBins;
     use crate::{Config, Nicil};
 
@@ -400,13 +447,13 @@ mod tests {
     }
 
     /// J₀ + u wᵀ as a dense row-major matrix.
-    fn expand(jac: &NetworkJacobian, n: usize) -> Vec<f64> {
+    fn expand(jac: &NetworkJacobian, p: &NetworkPoint, n: usize) -> Vec<f64> {
         let g = 2 * jac.na;
         let mut d = vec![0.0; n * n];
         for r in 0..g {
             d[r * n..r * n + g].copy_from_slice(&jac.g0[r * g..(r + 1) * g]);
             for i in 0..10 {
-                d[r * n + g + i] = jac.b[r] * jac.speed[i];
+                d[r * n + g + i] = jac.b[r] * p.ion_speed[i];
             }
         }
         for i in 0..10 {
@@ -417,7 +464,7 @@ mod tests {
             d[r * n + r] += jac.ion_diag[i];
         }
         for (m, &(_, from, _, to)) in TRANSFERS.iter().enumerate() {
-            d[(g + to) * n + g + from] += jac.transfer[m];
+            d[(g + to) * n + g + from] += p.transfer[m];
         }
         for r in 0..n {
             for c in 0..n {
@@ -615,7 +662,7 @@ mod tests {
                     let e = (f[r] - fs[r]).abs() / scale;
                     worst_f = worst_f.max(e);
                 }
-                let d = expand(&sj, n);
+                let d = expand(&sj, &p, n);
                 for r in 0..n {
                     let scale = (0..n).map(|c| jac[r * n + c].abs()).fold(0.0, f64::max);
                     for c in 0..n {
@@ -659,8 +706,8 @@ mod tests {
                     sj.ensure(na);
                     let mut got = vec![0.0; n];
                     m.evaluate_structured(&p, &x, &mut got, &mut sj);
-                    let (fs, js) = (got.clone(), expand(&sj, n));
-                    sj.solve(&mut got, refine)
+                    let (fs, js) = (got.clone(), expand(&sj, &p, n));
+                    sj.solve(&p, &mut got, refine)
                         .expect("a physical state is dominant");
                     let (w, bs, bd) = compare(&jac, n, &f, &got, &[]);
                     worst[k] = worst[k].max(w);
@@ -727,7 +774,7 @@ mod tests {
                     let mut got = vec![0.0; n];
                     m.evaluate_structured(&p, &x, &mut got, &mut sj);
                     // Without refinement, as the Newton iteration solves.
-                    sj.solve(&mut got, false)
+                    sj.solve(&p, &mut got, false)
                         .expect("dominant at a physical state");
                     let empty: Vec<usize> = (0..2 * na)
                         .filter(|&r| p.grain_total[r / 2] == 0.0)
@@ -772,7 +819,7 @@ mod tests {
         let ne = m.evaluate_structured(&p, &x, &mut f, &mut sj);
         assert!(ne < 0.0);
         let before = f.clone();
-        assert!(sj.solve(&mut f, true).is_err());
+        assert!(sj.solve(&p, &mut f, true).is_err());
         assert_eq!(f, before);
     }
 }
