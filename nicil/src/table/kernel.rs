@@ -54,29 +54,63 @@ const MAX_GROUPS: usize = 10;
 
 // Constants of exp_approx / ln_approx, shared with their AVX2 twins so both evaluate the same series.
 const MAGIC: f64 = 6755399441055744.0; // 1.5 · 2⁵²
-const LN2_HI: f64 = 0.693_147_180_369_123_8;
-const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-/// e^r = Σ r^k/k! to k = 9, Horner from 1/9! (`EXP_LEAD`) down.
-const EXP_LEAD: f64 = 1.0 / 362_880.0;
-const EXP_SERIES: [f64; 9] = [
-    1.0 / 40_320.0,
-    1.0 / 5_040.0,
-    1.0 / 720.0,
-    1.0 / 120.0,
-    1.0 / 24.0,
-    1.0 / 6.0,
+/// e^r ≈ Σ_{k≤7} r^k/k! (Taylor), coefficient k at index k, evaluated by Estrin's scheme
+/// ((c₀ + c₁r) + r²(c₂ + c₃r)) + r⁴((c₄ + c₅r) + r²(c₆ + c₇r)): three levels instead of seven
+/// dependent multiply-adds.
+const EXP_C: [f64; 8] = [
+    1.0,
+    1.0,
     0.5,
-    1.0,
-    1.0,
+    1.0 / 6.0,
+    1.0 / 24.0,
+    1.0 / 120.0,
+    1.0 / 720.0,
+    1.0 / 5_040.0,
 ];
-/// atanh(s)/s = Σ s^{2k}/(2k + 1) to k = 6, Horner from 1/13 (`LN_LEAD`) down.
-const LN_LEAD: f64 = 1.0 / 13.0;
-const LN_SERIES: [f64; 6] = [1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0];
+/// atanh(s)/s = Σ_{k≤6} z^k/(2k + 1) with z = s², coefficient k at index k, by Estrin's scheme
+/// ((c₀ + c₁z) + z²(c₂ + c₃z)) + z⁴((c₄ + c₅z) + z²c₆).
+const LN_C: [f64; 7] = [
+    1.0,
+    1.0 / 3.0,
+    1.0 / 5.0,
+    1.0 / 7.0,
+    1.0 / 9.0,
+    1.0 / 11.0,
+    1.0 / 13.0,
+];
+
+/// Sign patterns of a group by its number n ∈ 0..=4 of negative lanes (the lanes hold negative
+/// carriers first): row n has −1 in lanes 0..n, +1 beyond.
+const SIGN_ROWS: [[f64; LANES]; LANES + 1] = [
+    [1.0, 1.0, 1.0, 1.0],
+    [-1.0, 1.0, 1.0, 1.0],
+    [-1.0, -1.0, 1.0, 1.0],
+    [-1.0, -1.0, -1.0, 1.0],
+    [-1.0, -1.0, -1.0, -1.0],
+];
+
+/// Lane masks of a group by its number n ∈ 0..=4 of used lanes: all bits set in lanes 0..n.
+const USED_ROWS: [[u64; LANES]; LANES + 1] = [
+    [0, 0, 0, 0],
+    [!0, 0, 0, 0],
+    [!0, !0, 0, 0],
+    [!0, !0, !0, 0],
+    [!0, !0, !0, !0],
+];
+
+/// Rows of [`SIGN_ROWS`] and [`USED_ROWS`] for group k of `cell`.
+#[inline(always)]
+fn group_rows(cell: &Cell, k: usize) -> (usize, usize) {
+    let base = k * LANES;
+    let n = |x: u16| (x as usize).saturating_sub(base).min(LANES);
+    (n(cell.neg), n(cell.used))
+}
 
 /// e^x for the table's sums, branch-free so that a map over lanes vectorises (std's `exp` is a libm
 /// call): x = k ln 2 + r with |r| ≤ ln2/2 (k by the 1.5·2⁵² rounding trick, its low bits then the
-/// exponent of 2^k), e^r by its Taylor series to r⁹, whose remainder ≤ (ln2/2)¹⁰ e^{ln2/2}/10! ≈
-/// 9.8e-12 relative, far below the f32 coefficients' 3e-6. x is clamped to [−708, 709]
+/// exponent of 2^k), e^r by its Taylor polynomial to r⁷ ([`EXP_C`]), whose remainder ≤
+/// (ln2/2)⁸ e^{ln2/2}/8! ≈ 7.3e-9 relative, 400 times below the f32 coefficients' 3e-6. ln 2 in one
+/// double: k ≤ 1024 times its rounding (2.3e-17) is ≤ 2.4e-14 in r. x is clamped to [−708, 709]
 /// (e^−708 ≈ 3e-308 stands for 0).
 #[inline(always)]
 pub(super) fn exp_approx(x: f64) -> f64 {
@@ -84,18 +118,18 @@ pub(super) fn exp_approx(x: f64) -> f64 {
     let kf = x * std::f64::consts::LOG2_E + MAGIC;
     let bits = kf.to_bits();
     let k = kf - MAGIC;
-    let r = (x - k * LN2_HI) - k * LN2_LO;
-    let mut p = EXP_LEAD;
-    for c in EXP_SERIES {
-        p = p * r + c;
-    }
+    let r = x - k * std::f64::consts::LN_2;
+    let c = EXP_C;
+    let (r2, lin) = (r * r, |i: usize| c[i] + c[i + 1] * r);
+    let r4 = r2 * r2;
+    let p = (lin(0) + r2 * lin(2)) + r4 * (lin(4) + r2 * lin(6));
     // The low bits of kf hold k (two's complement): they become the exponent field of 2^k.
     p * f64::from_bits(bits.wrapping_add(1023) << 52)
 }
 
 /// ln x for the table's coordinates (std's `ln` is a libm call): x = 2^e m with m ∈ [√½, √2), ln m =
-/// 2 atanh(s), s = (m − 1)/(m + 1), |s| ≤ 0.172, by its series to s¹³ (remainder ≤ 2 s¹⁵/15 ≈ 4e-13
-/// absolute). Positive normal x; anything else goes to std.
+/// 2 atanh(s), s = (m − 1)/(m + 1), |s| ≤ 0.172, by its series to s¹³ ([`LN_C`]; remainder ≤ 2 s¹⁵/15
+/// ≈ 4e-13 absolute). Positive normal x; anything else goes to std.
 #[inline]
 pub(super) fn ln_approx(x: f64) -> f64 {
     if !(f64::MIN_POSITIVE..=f64::MAX).contains(&x) {
@@ -109,11 +143,11 @@ pub(super) fn ln_approx(x: f64) -> f64 {
         e += 1;
     }
     let s = (m - 1.0) / (m + 1.0);
-    let s2 = s * s;
-    let mut p = LN_LEAD;
-    for c in LN_SERIES {
-        p = p * s2 + c;
-    }
+    let z = s * s;
+    let c = LN_C;
+    let (z2, lin) = (z * z, |i: usize| c[i] + c[i + 1] * z);
+    let z4 = z2 * z2;
+    let p = (lin(0) + z2 * lin(2)) + z4 * (lin(4) + z2 * c[6]);
     e as f64 * std::f64::consts::LN_2 + 2.0 * s * p
 }
 
@@ -137,21 +171,6 @@ pub(super) fn ln_values(g: &Group, wr: f64, v: f64) -> (V, V) {
     )
 }
 
-/// Charge sign of lane `l` of group `k` of `cell`: −1, +1, or 0 for padding.
-#[inline(always)]
-fn signs(cell: &Cell, k: usize) -> V {
-    map(|l| {
-        let i = k * LANES + l;
-        if i < cell.neg as usize {
-            -1.0
-        } else if i < cell.used as usize {
-            1.0
-        } else {
-            0.0
-        }
-    })
-}
-
 /// The sums of `cell` (its groups `groups`) at (`wr`, `v`) and field B > 0 (ln B = `ln_b`); S only
 /// if `spread`. `scratch` holds P_j and s_j β_j between the two passes (2 per group).
 #[inline(always)]
@@ -168,8 +187,10 @@ fn sums_in(
     let (mut so, mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) = (z, z, z, z, z, z, z);
     for (k, g) in groups.iter().enumerate() {
         let (ls, lg) = ln_values(g, wr, v);
-        let s = signs(cell, k);
-        let sigma = map(|l| exp_approx(ls[l]) * s[l].abs());
+        let (n_neg, n_used) = group_rows(cell, k);
+        let s = SIGN_ROWS[n_neg];
+        let used = USED_ROWS[n_used];
+        let sigma = map(|l| f64::from_bits(exp_approx(ls[l]).to_bits() & used[l]));
         let beta = map(|l| exp_approx(lg[l] + ln_b));
         // fa = P/β = σ/(β(1 + β²)), P = fa β, fb = P β: one division.
         let fa = map(|l| sigma[l] / (beta[l] * (1.0 + beta[l] * beta[l])));
@@ -275,16 +296,9 @@ pub(super) unsafe fn sums_avx2(
     );
     let lnb = _mm256_set1_pd(ln_b);
     let (one, zero) = (_mm256_set1_pd(1.0), _mm256_setzero_pd());
-    let minus_one = _mm256_set1_pd(-1.0);
-    let (neg, used) = (
-        _mm256_set1_pd(cell.neg as f64),
-        _mm256_set1_pd(cell.used as f64),
-    );
-    let mut idx = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
-    let four = _mm256_set1_pd(LANES as f64);
     let z = zero;
     let (mut so, mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) = (z, z, z, z, z, z, z);
-    for (g, sc) in groups.iter().zip(scratch.chunks_exact_mut(2)) {
+    for (k, (g, sc)) in groups.iter().zip(scratch.chunks_exact_mut(2)).enumerate() {
         let row = |o: usize| {
             let c = |r: usize| _mm256_cvtps_pd(_mm_load_ps(g.c[o + r].as_ptr()));
             let h = _mm256_fmadd_pd(vv, c(3), c(2));
@@ -293,10 +307,9 @@ pub(super) unsafe fn sums_avx2(
         };
         let ls = _mm256_fmadd_pd(r1, row(4), _mm256_mul_pd(r0, row(0)));
         let lg = _mm256_fmadd_pd(r1, row(12), _mm256_mul_pd(r0, row(8)));
-        let is_used = _mm256_cmp_pd::<_CMP_LT_OQ>(idx, used);
-        let is_neg = _mm256_cmp_pd::<_CMP_LT_OQ>(idx, neg);
-        let s = _mm256_blendv_pd(_mm256_and_pd(one, is_used), minus_one, is_neg);
-        idx = _mm256_add_pd(idx, four);
+        let (n_neg, n_used) = group_rows(cell, k);
+        let s = _mm256_loadu_pd(SIGN_ROWS[n_neg].as_ptr());
+        let is_used = _mm256_loadu_pd(USED_ROWS[n_used].as_ptr().cast());
         let sigma = _mm256_and_pd(exp_avx2(ls), is_used);
         let beta = exp_avx2(_mm256_add_pd(lg, lnb));
         // fa = P/β = σ/(β(1 + β²)), P = fa β, fb = P β: one division.
@@ -381,11 +394,16 @@ pub(super) unsafe fn ln_avx2(x: V) -> V {
     e = _mm256_add_pd(e, _mm256_and_pd(big, _mm256_set1_pd(1.0)));
     let one = _mm256_set1_pd(1.0);
     let s = _mm256_div_pd(_mm256_sub_pd(m, one), _mm256_add_pd(m, one));
-    let s2 = _mm256_mul_pd(s, s);
-    let mut p = _mm256_set1_pd(LN_LEAD);
-    for c in LN_SERIES {
-        p = _mm256_fmadd_pd(p, s2, _mm256_set1_pd(c));
-    }
+    let z = _mm256_mul_pd(s, s);
+    let c = |i: usize| _mm256_set1_pd(LN_C[i]);
+    let lin = |i: usize| _mm256_fmadd_pd(c(i + 1), z, c(i));
+    let z2 = _mm256_mul_pd(z, z);
+    let z4 = _mm256_mul_pd(z2, z2);
+    let p = _mm256_fmadd_pd(
+        z4,
+        _mm256_fmadd_pd(z2, c(6), lin(4)),
+        _mm256_fmadd_pd(z2, lin(2), lin(0)),
+    );
     let two_s = _mm256_add_pd(s, s);
     let l = _mm256_fmadd_pd(
         e,
@@ -397,7 +415,7 @@ pub(super) unsafe fn ln_avx2(x: V) -> V {
     out
 }
 
-/// [`exp_approx`] on four lanes (FMA in the reduction and the series).
+/// [`exp_approx`] on four lanes (FMA in the reduction and the series, the same Estrin tree).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline]
@@ -413,12 +431,16 @@ unsafe fn exp_avx2(x: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d 
         _mm256_set1_pd(MAGIC),
     );
     let k = _mm256_sub_pd(kf, _mm256_set1_pd(MAGIC));
-    let r = _mm256_fnmadd_pd(k, _mm256_set1_pd(LN2_HI), x);
-    let r = _mm256_fnmadd_pd(k, _mm256_set1_pd(LN2_LO), r);
-    let mut p = _mm256_set1_pd(EXP_LEAD);
-    for c in EXP_SERIES {
-        p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(c));
-    }
+    let r = _mm256_fnmadd_pd(k, _mm256_set1_pd(std::f64::consts::LN_2), x);
+    let c = |i: usize| _mm256_set1_pd(EXP_C[i]);
+    let lin = |i: usize| _mm256_fmadd_pd(c(i + 1), r, c(i));
+    let r2 = _mm256_mul_pd(r, r);
+    let r4 = _mm256_mul_pd(r2, r2);
+    let p = _mm256_fmadd_pd(
+        r4,
+        _mm256_fmadd_pd(r2, lin(6), lin(4)),
+        _mm256_fmadd_pd(r2, lin(2), lin(0)),
+    );
     let bits = _mm256_slli_epi64::<52>(_mm256_add_epi64(
         _mm256_castpd_si256(kf),
         _mm256_set1_epi64x(1023),
@@ -430,8 +452,8 @@ unsafe fn exp_avx2(x: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d 
 mod tests {
     use super::*;
 
-    /// The table's own exp and ln against std over their ranges: exp to 1e-11 relative (series
-    /// remainder ≤ 9.8e-12 plus rounding), ln to 1e-12 absolute (remainder 4e-13 plus rounding).
+    /// The table's own exp and ln against std over their ranges: exp to 1e-8 relative (series
+    /// remainder ≤ 7.3e-9 plus rounding), ln to 1e-12 absolute (remainder 4e-13 plus rounding).
     #[test]
     fn exp_and_ln_approximations_match_std() {
         let (mut we, mut wl) = (0.0f64, 0.0f64);
@@ -446,8 +468,8 @@ mod tests {
             wl = wl.max((ln_approx(v) - v.ln()).abs());
             l += 0.00731;
         }
-        eprintln!("exp_approx worst relative {we:.2e} (bound 1e-11); ln_approx worst absolute {wl:.2e} (bound 1e-12)");
-        assert!(we < 1e-11 && wl < 1e-12);
+        eprintln!("exp_approx worst relative {we:.2e} (bound 1e-8); ln_approx worst absolute {wl:.2e} (bound 1e-12)");
+        assert!(we < 1e-8 && wl < 1e-12);
         assert_eq!(exp_approx(-1e9), exp_approx(-708.0));
         assert!(ln_approx(0.0) == f64::NEG_INFINITY && ln_approx(-1.0).is_nan());
     }
@@ -477,8 +499,9 @@ mod tests {
     }
 
     /// The sums of one group against the formulas written out per carrier in f64 with std's exp:
-    /// within 1e-10 relative (exp_approx's 1e-11 per factor, a few roundings per sum; the sums here
-    /// are of positive terms or of terms of one sign, so nothing cancels).
+    /// within 1e-7 relative (exp_approx's 7.3e-9 per factor; a term of S holds σ once and β up to
+    /// four times, so ≤ 5 × 7.3e-9 plus roundings; the sums here are of positive terms or of terms of
+    /// one sign, so nothing cancels).
     #[test]
     fn sums_match_the_formulas() {
         let mut g = Group::default();
@@ -521,7 +544,7 @@ mod tests {
             .max(rel(s.sp, sp))
             .max(rel(s.hb_abs, hb))
             .max(rel(s.spread, spread));
-        eprintln!("sums against the formulas: worst relative {worst:.2e} (bound 1e-10)");
-        assert!(worst < 1e-10);
+        eprintln!("sums against the formulas: worst relative {worst:.2e} (bound 1e-7)");
+        assert!(worst < 1e-7);
     }
 }

@@ -355,16 +355,23 @@ pub struct Table {
     /// The T segments, in order.
     segs: Vec<Segment>,
     /// log₁₀ T of the first break, and bins of the log T axis per dex: bin n starts at
-    /// `seg_lt0 + n/seg_bins_per_dex`, no wider than the narrowest segment, so it meets at most two.
+    /// `seg_lt0 + n/seg_bins_per_dex`, at most ⅔ of the narrowest segment wide, so that a bin widened
+    /// by [`BIN_MARGIN`] on each side holds at most one break.
     seg_lt0: f64,
     seg_bins_per_dex: f64,
-    /// The segment holding the start of each bin.
-    seg_of_bin: Vec<u16>,
+    /// The segments of each bin.
+    seg_of_bin: Vec<TBin>,
     /// ρ coordinate u = ln ρ · `rho_scale` − `rho_offset` (in nodes from the first).
     rho_scale: f64,
     rho_offset: f64,
     /// Cells per ρ row.
-    n_cells_t: usize,
+    n_cells_t: i64,
+    /// ρ nodes, and the last one's u (n_rho − 1).
+    n_rho: i64,
+    rho_last: f64,
+    /// T [K] of the first and the last break (the table's T range).
+    t_min: f64,
+    t_max: f64,
     /// Every cell: its groups of carriers, ρ-row-major.
     cells: Vec<Cell>,
     /// The carrier (index in carrier order) of every lane of `groups`, `u16::MAX` for padding.
@@ -376,14 +383,32 @@ pub struct Table {
     groups: Vec<Group>,
 }
 
+/// Widening of a log T bin [dex] on each side when its break is found: far above the rounding of
+/// log₁₀ T (~1e-15), so a log T rounded into the neighbouring bin still finds its segment there.
+const BIN_MARGIN: f64 = 1e-9;
+
+/// One bin of the log T axis: the T [K] of the break in it (widened by [`BIN_MARGIN`]; +∞ if none),
+/// the segment below it and the one above (T > `split` takes `hi`, so a point at a break the lower
+/// side).
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(16))]
+struct TBin {
+    split: f64,
+    lo: u16,
+    hi: u16,
+}
+
 /// One T segment of a [`Table`]: log₁₀ T of its lower break, cells per dex of log T, its cells and
 /// the first of them in a ρ row.
 #[derive(Clone, Copy, Debug)]
 struct Segment {
     lt_lo: f64,
     cells_per_dex: f64,
-    cells: usize,
-    first_cell: usize,
+    /// Cells, as f64 (the clamp of the T coordinate).
+    cells: f64,
+    /// The first cell (in a ρ row) and the last one's offset from it, cells − 1.
+    first_cell: u32,
+    last: u32,
 }
 
 impl std::fmt::Debug for Table {
@@ -834,29 +859,47 @@ impl Table {
             }
         }
         drop(packed);
-        // Bins of the log T axis no wider than the narrowest segment.
+        // Bins of the log T axis, ⅔ of the narrowest segment wide.
         let log_breaks: Vec<f64> = nodes.t_breaks.iter().map(|t| t.log10()).collect();
         let narrowest = log_breaks
             .windows(2)
             .map(|w| w[1] - w[0])
             .fold(f64::INFINITY, f64::min);
         let span = log_breaks[log_breaks.len() - 1] - log_breaks[0];
-        let bins_per_dex = 1.0 / narrowest;
+        let bins_per_dex = 1.5 / narrowest;
         let n_bins = (span * bins_per_dex).ceil() as usize + 1;
         let segs: Vec<Segment> = (0..nodes.t_cells.len())
             .map(|s| Segment {
                 lt_lo: log_breaks[s],
                 cells_per_dex: nodes.t_cells[s] as f64 / (log_breaks[s + 1] - log_breaks[s]),
-                cells: nodes.t_cells[s],
-                first_cell: seg_cell[s],
+                cells: nodes.t_cells[s] as f64,
+                first_cell: seg_cell[s] as u32,
+                last: nodes.t_cells[s] as u32 - 1,
             })
             .collect();
+        let inner = &log_breaks[1..log_breaks.len() - 1];
         let seg_of_bin = (0..n_bins)
             .map(|n| {
-                let lt = log_breaks[0] + n as f64 / bins_per_dex;
-                log_breaks[1..]
-                    .partition_point(|&b| b < lt)
-                    .min(segs.len() - 1) as u16
+                let a = log_breaks[0] + n as f64 / bins_per_dex;
+                let b = log_breaks[0] + (n + 1) as f64 / bins_per_dex;
+                let mid = 0.5 * (a + b);
+                let seg = inner.partition_point(|&x| x < mid) as u16;
+                match inner
+                    .iter()
+                    .position(|&x| x >= a - BIN_MARGIN && x <= b + BIN_MARGIN)
+                {
+                    // Break j separates segments j and j + 1.
+                    Some(j) => TBin {
+                        split: nodes.t_breaks[j + 1],
+                        lo: j as u16,
+                        hi: j as u16 + 1,
+                    },
+                    None => TBin {
+                        split: f64::INFINITY,
+                        lo: seg,
+                        hi: seg,
+                    },
+                }
             })
             .collect();
         Ok(Table {
@@ -866,7 +909,11 @@ impl Table {
             segs,
             rho_scale: std::f64::consts::LOG10_E / nodes.d_log_rho,
             rho_offset: nodes.log_rho0 / nodes.d_log_rho,
-            n_cells_t,
+            n_cells_t: n_cells_t as i64,
+            n_rho: nodes.n_rho as i64,
+            rho_last: (nodes.n_rho - 1) as f64,
+            t_min: nodes.t_breaks[0],
+            t_max: nodes.t_breaks[nodes.t_breaks.len() - 1],
             nicil,
             nodes,
             cells,
@@ -896,7 +943,7 @@ impl Table {
         self.groups.len() * std::mem::size_of::<Group>()
             + self.cells.len() * std::mem::size_of::<Cell>()
             + self.carriers.len() * 2
-            + self.seg_of_bin.len() * 2
+            + self.seg_of_bin.len() * std::mem::size_of::<TBin>()
     }
 
     /// Mean number of carriers summed per cell (of 1 + 13 + 2na; the lanes evaluated are this rounded
@@ -931,50 +978,48 @@ impl Table {
     /// [`Table::locate`] given ln ρ and ln T.
     #[inline(always)]
     fn locate_ln(&self, t: f64, ln_rho: f64, ln_t: f64) -> Option<(usize, f64, f64)> {
-        let nd = &self.nodes;
         let u = ln_rho * self.rho_scale - self.rho_offset;
-        let last = (nd.n_rho - 1) as f64;
-        if !(u >= 0.0 && u <= last) {
+        if !(u >= 0.0 && u <= self.rho_last) {
             return None;
         }
-        // 0 ≤ u ≤ n_rho − 1: truncation is floor (through i64, one instruction; usize's saturating
-        // conversion costs several).
-        let i = (u as i64 as usize).min(nd.n_rho - 2);
+        let i = trunc(u).min(self.n_rho - 2);
         let wr = u - i as f64;
-        let br = &nd.t_breaks;
-        if !(t >= br[0] && t <= br[br.len() - 1]) {
+        if !(t >= self.t_min && t <= self.t_max) {
             return None;
         }
         let lt = ln_t * std::f64::consts::LOG10_E;
-        let seg = &self.segs[self.segment(t, lt)];
-        let v = ((lt - seg.lt_lo) * seg.cells_per_dex).clamp(0.0, seg.cells as f64);
-        let k = (v as i64 as usize).min(seg.cells - 1); // 0 ≤ v ≤ cells
-        Some((i * self.n_cells_t + seg.first_cell + k, wr, v - k as f64))
+        // SAFETY: `segment` returns a segment index (its bins hold only those).
+        let seg = unsafe { self.segs.get_unchecked(self.segment(t, lt)) };
+        let v = ((lt - seg.lt_lo) * seg.cells_per_dex).clamp(0.0, seg.cells);
+        let k = trunc(v).min(seg.last as i64);
+        let cell = i * self.n_cells_t + (seg.first_cell as i64 + k);
+        Some((cell as usize, wr, v - k as f64))
     }
 
     /// The T segment of T (log₁₀ T = `lt`, T within the breaks): the first whose upper break is ≥ T,
-    /// from the uniform bin of `lt`, corrected by at most a step or two decided on T itself (a bin is
-    /// no wider than a segment; the steps also absorb the rounding of `lt` at a bin edge).
+    /// from the uniform bin of `lt` and, in a bin with a break, T against that break.
     #[inline(always)]
     fn segment(&self, t: f64, lt: f64) -> usize {
-        let br = &self.nodes.t_breaks;
         // T within the breaks: the bin is ≥ 0 up to rounding, and far inside i64.
-        let bin = (((lt - self.seg_lt0) * self.seg_bins_per_dex).max(0.0) as i64 as usize)
-            .min(self.seg_of_bin.len() - 1);
-        let mut s = self.seg_of_bin[bin] as usize;
-        while s + 1 < self.segs.len() && t > br[s + 1] {
-            s += 1;
+        let bin = trunc(((lt - self.seg_lt0) * self.seg_bins_per_dex).max(0.0))
+            .min(self.seg_of_bin.len() as i64 - 1);
+        // SAFETY: 0 ≤ bin < seg_of_bin.len().
+        let b = unsafe { self.seg_of_bin.get_unchecked(bin as usize) };
+        if t > b.split {
+            b.hi as usize
+        } else {
+            b.lo as usize
         }
-        while s > 0 && t <= br[s] {
-            s -= 1;
-        }
-        s
     }
 
     /// η_OR, η_HE, η_AD [cm² s⁻¹] at (ρ, T, B) from the table, or `None` where the table does not
     /// apply (outside it, an unsolved corner); σ_O, σ_H, σ_P and κ_H into `sig` when asked.
-    #[inline]
+    #[inline(always)]
     fn eta_table(&self, rho: f64, t: f64, b: f64, sig: Option<&mut [f64; 4]>) -> Option<Eta> {
+        // ρ > 0 and T within the table's range are checked where the cell is found (NaN fails there).
+        if !(0.0..=f64::MAX).contains(&b) {
+            return None;
+        }
         #[cfg(target_arch = "x86_64")]
         if self.avx2 {
             // SAFETY: `avx2` is set only where the CPU reports AVX2 and FMA.
@@ -1021,7 +1066,8 @@ impl Table {
         #[cfg(not(target_arch = "x86_64"))]
         let (lr, lt, lb) = (ln_approx(rho), ln_approx(t), ln_approx(b));
         let (cell, wr, v) = self.locate_ln(t, lr, lt)?;
-        let cell = self.cells[cell];
+        // SAFETY: `locate_ln` returns the index of a cell (i ≤ n_rho − 2, first_cell + k < n_cells_t).
+        let cell = unsafe { *self.cells.get_unchecked(cell) };
         if !cell.ok {
             return None;
         }
@@ -1050,7 +1096,11 @@ impl Table {
     ) -> Eta {
         use crate::constants::{C2_OVER_4PI, EPS};
         let start = cell.start as usize;
-        let groups = &self.groups[start..start + cell.n_groups as usize];
+        // SAFETY: a cell's groups are `groups[start..start + n_groups]` by construction.
+        let groups = unsafe {
+            self.groups
+                .get_unchecked(start..start + cell.n_groups as usize)
+        };
         let terms = self.nicil.terms;
         let mut eta = Eta::default();
         if b == 0.0 {
@@ -1145,11 +1195,13 @@ impl Table {
     /// η_OR, η_HE, η_AD [cm² s⁻¹] at (ρ, T, B): from the table inside it, solved exactly (cold) where
     /// it does not apply (outside the table, a cell with an unsolved corner, T = 0).
     pub fn eta(&self, rho: f64, t: f64, b: f64) -> Result<Eta, NicilError> {
-        check_inputs(rho, t, b)?;
-        match self.eta_table(rho, t, b, None) {
-            Some(e) => Ok(e),
-            None => self.nicil.eta(rho, t, b, &mut self.nicil.new_state()),
+        // The table takes only valid inputs (finite B ≥ 0 here; ρ and T by its bounds), so the checks
+        // and their error messages are needed only off it.
+        if let Some(e) = self.eta_table(rho, t, b, None) {
+            return Ok(e);
         }
+        check_inputs(rho, t, b)?;
+        self.nicil.eta(rho, t, b, &mut self.nicil.new_state())
     }
 
     /// True if (ρ, T) is served by the table (inside it, every corner of its cell solved).
@@ -1228,6 +1280,15 @@ impl Table {
         out.zbar = if total > 0.0 { charge / total } else { 0.0 };
         Ok(out)
     }
+}
+
+/// ⌊x⌋ for 0 ≤ x < 2⁶³ (a cell or bin coordinate, checked or clamped to its range by the caller): one
+/// truncating conversion, where `as` adds the saturation and NaN handling (five more instructions).
+#[inline(always)]
+fn trunc(x: f64) -> i64 {
+    debug_assert!((0.0..9.2e18).contains(&x));
+    // SAFETY: x is finite and inside i64 (callers clamp or check it; debug builds assert it).
+    unsafe { x.to_int_unchecked::<i64>() }
 }
 
 /// β/B [G⁻¹] standing for 0 for a carrier without a collision rate.
