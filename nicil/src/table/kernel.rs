@@ -12,14 +12,17 @@ pub(super) const LANES: usize = 4;
 /// A lane-wide value.
 pub(super) type V = [f64; LANES];
 
-/// Four carriers of one cell: row r of `c` is coefficient r of every lane. Rows 0–3 and 4–7 are the
-/// cubic c₀ + c₁v + c₂v² + c₃v³ of ln σ in the T coordinate v ∈ [0, 1] on the lower and the upper ρ
-/// row, rows 8–11 and 12–15 those of ln g = ln(σ/h) = ln(β/B). f32: ln x to ~3e-6 absolute, so x to
-/// ~3e-6 relative. A padding lane holds zeros (its charge sign is 0, which drops it from every sum).
+/// Four carriers of one cell. With v ∈ [0, 1] the T coordinate, each lane's ln σ and ln g = ln(σ/h) =
+/// ln(β/B) on the lower and the upper ρ row are cubics c₀ + c₁v + c₂v² + c₃v³. `w` holds c₁, c₂, c₃
+/// of the lower row (rows 0–2) and of the upper (rows 3–5), `c0` the lower row's c₀ (row 0) and the
+/// upper's minus that (row 1); in every row lanes 0–3 are ln σ of the four carriers, lanes 4–7 ln g,
+/// so one 8-lane f32 vector holds a coefficient of both. f32: ln x to ~3e-6 absolute, so x to ~3e-6
+/// relative. A padding lane holds zeros (the used-lane mask drops it from every sum).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[repr(C, align(32))]
 pub(super) struct Group {
-    pub c: [[f32; LANES]; 16],
+    pub w: [[f32; 2 * LANES]; 6],
+    pub c0: [[f32; 2 * LANES]; 2],
 }
 
 /// One cell of the table: its groups `groups[start..start + n_groups]`, whose lanes hold first the
@@ -156,18 +159,24 @@ fn map(f: impl Fn(usize) -> f64) -> V {
     [f(0), f(1), f(2), f(3)]
 }
 
-/// ln σ and ln g of the lanes of `g` at (weight `wr` in ρ, coordinate `v` in T): each row's cubic by
-/// Horner, blended linearly between the rows.
+/// ln σ and ln g of the lanes of `g` at (weight `wr` in ρ, coordinate `v` in T). The variation
+/// q = v(c₁ + v(c₂ + v c₃)) of each row by Horner in f32 with fused multiply-adds, blended in f32 as
+/// q_lo + wr (q_hi − q_lo); then in f64 c₀,lo + wr Δc₀ + q. The f32 steps round to ~6e-8 |q| (|q| is
+/// the change of ln x across a cell, ≲ 10), far below the coefficients' own f32 storage; they are
+/// the ones [`sums_avx2`] takes, so both paths agree to f64 rounding.
 #[inline(always)]
 pub(super) fn ln_values(g: &Group, wr: f64, v: f64) -> (V, V) {
-    let (r0, r1) = (1.0 - wr, wr);
-    let row = |o: usize, l: usize| {
-        let c = |r: usize| g.c[o + r][l] as f64;
-        c(0) + v * (c(1) + v * (c(2) + v * c(3)))
+    let (v32, wr32) = (v as f32, wr as f32);
+    let w = &g.w;
+    let q = |l: usize| {
+        let row = |o: usize| w[o + 2][l].mul_add(v32, w[o + 1][l]).mul_add(v32, w[o][l]) * v32;
+        let (lo, hi) = (row(0), row(3));
+        (hi - lo).mul_add(wr32, lo) as f64
     };
+    let base = |l: usize| g.c0[0][l] as f64 + wr * g.c0[1][l] as f64;
     (
-        map(|l| r0 * row(0, l) + r1 * row(4, l)),
-        map(|l| r0 * row(8, l) + r1 * row(12, l)),
+        map(|l| base(l) + q(l)),
+        map(|l| base(LANES + l) + q(LANES + l)),
     )
 }
 
@@ -289,24 +298,33 @@ pub(super) unsafe fn sums_avx2(
         heap.resize(2 * groups.len(), MaybeUninit::uninit());
         &mut heap
     };
-    let (r0, r1, vv) = (
-        _mm256_set1_pd(1.0 - wr),
+    let (v8, wr8, wr4) = (
+        _mm256_set1_ps(v as f32),
+        _mm256_set1_ps(wr as f32),
         _mm256_set1_pd(wr),
-        _mm256_set1_pd(v),
     );
     let lnb = _mm256_set1_pd(ln_b);
     let (one, zero) = (_mm256_set1_pd(1.0), _mm256_setzero_pd());
     let z = zero;
     let (mut so, mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) = (z, z, z, z, z, z, z);
     for (k, (g, sc)) in groups.iter().zip(scratch.chunks_exact_mut(2)).enumerate() {
+        // [`ln_values`]' steps: the variation q of both quantities in one 8-lane f32 vector.
         let row = |o: usize| {
-            let c = |r: usize| _mm256_cvtps_pd(_mm_load_ps(g.c[o + r].as_ptr()));
-            let h = _mm256_fmadd_pd(vv, c(3), c(2));
-            let h = _mm256_fmadd_pd(vv, h, c(1));
-            _mm256_fmadd_pd(vv, h, c(0))
+            let c = |r: usize| _mm256_load_ps(g.w[o + r].as_ptr());
+            let h = _mm256_fmadd_ps(c(2), v8, c(1));
+            _mm256_mul_ps(_mm256_fmadd_ps(h, v8, c(0)), v8)
         };
-        let ls = _mm256_fmadd_pd(r1, row(4), _mm256_mul_pd(r0, row(0)));
-        let lg = _mm256_fmadd_pd(r1, row(12), _mm256_mul_pd(r0, row(8)));
+        let (lo, hi) = (row(0), row(3));
+        let q = _mm256_fmadd_ps(_mm256_sub_ps(hi, lo), wr8, lo);
+        let c0 = |r: usize, h: usize| _mm256_cvtps_pd(_mm_load_ps(g.c0[r][h..].as_ptr()));
+        let ls = _mm256_add_pd(
+            _mm256_fmadd_pd(wr4, c0(1, 0), c0(0, 0)),
+            _mm256_cvtps_pd(_mm256_castps256_ps128(q)),
+        );
+        let lg = _mm256_add_pd(
+            _mm256_fmadd_pd(wr4, c0(1, LANES), c0(0, LANES)),
+            _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(q)),
+        );
         let (n_neg, n_used) = group_rows(cell, k);
         let s = _mm256_loadu_pd(SIGN_ROWS[n_neg].as_ptr());
         let is_used = _mm256_loadu_pd(USED_ROWS[n_used].as_ptr().cast());
@@ -510,10 +528,10 @@ mod tests {
         let ls = [(-2.0, -1.0), (-5.0, -4.5), (-9.0, -8.0)];
         let lgs = [(3.0, 2.5), (-1.0, -1.2), (-6.0, -5.0)];
         for l in 0..3 {
-            g.c[0][l] = ls[l].0;
-            g.c[4][l] = ls[l].1;
-            g.c[8][l] = lgs[l].0;
-            g.c[12][l] = lgs[l].1;
+            g.c0[0][l] = ls[l].0;
+            g.c0[1][l] = ls[l].1 - ls[l].0;
+            g.c0[0][LANES + l] = lgs[l].0;
+            g.c0[1][LANES + l] = lgs[l].1 - lgs[l].0;
         }
         let cell = Cell {
             start: 0,

@@ -805,6 +805,7 @@ impl Table {
                 2.0 * y0 - 2.0 * y1 + m0 + m1,
             ]
         };
+        let sub = |a: [f64; 4], b: [f64; 4]| [a[0] - b[0], a[1] - b[1], a[2] - b[2], a[3] - b[3]];
         let mut used = Vec::with_capacity(n_c);
         for i in 0..nodes.n_rho - 1 {
             for s in 0..nodes.t_cells.len() {
@@ -842,11 +843,18 @@ impl Table {
                                 let p = |c: usize| &packed[corners[c] * n_c + j];
                                 let (lo_s, hi_s) = (cubic(p(0), p(1), 0), cubic(p(2), p(3), 0));
                                 let (lo_h, hi_h) = (cubic(p(0), p(1), 1), cubic(p(2), p(3), 1));
-                                for r in 0..4 {
-                                    g.c[r][l] = lo_s[r] as f32;
-                                    g.c[4 + r][l] = hi_s[r] as f32;
-                                    g.c[8 + r][l] = (lo_s[r] - lo_h[r]) as f32;
-                                    g.c[12 + r][l] = (hi_s[r] - hi_h[r]) as f32;
+                                // ln σ in lanes 0–3, ln g = ln σ − ln h in lanes 4–7.
+                                for (h, lo, hi) in
+                                    [(0, lo_s, hi_s), (LANES, sub(lo_s, lo_h), sub(hi_s, hi_h))]
+                                {
+                                    for r in 1..4 {
+                                        g.w[r - 1][h + l] = lo[r] as f32;
+                                        g.w[2 + r][h + l] = hi[r] as f32;
+                                    }
+                                    // The step to the upper row from the stored lower c₀.
+                                    let c0 = lo[0] as f32;
+                                    g.c0[0][h + l] = c0;
+                                    g.c0[1][h + l] = (hi[0] - c0 as f64) as f32;
                                 }
                             }
                             groups.push(g);
