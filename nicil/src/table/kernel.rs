@@ -82,31 +82,43 @@ const LN_C: [f64; 7] = [
     1.0 / 13.0,
 ];
 
-/// Sign patterns of a group by its number n ∈ 0..=4 of negative lanes (the lanes hold negative
-/// carriers first): row n has −1 in lanes 0..n, +1 beyond.
-const SIGN_ROWS: [[f64; LANES]; LANES + 1] = [
-    [1.0, 1.0, 1.0, 1.0],
-    [-1.0, 1.0, 1.0, 1.0],
-    [-1.0, -1.0, 1.0, 1.0],
-    [-1.0, -1.0, -1.0, 1.0],
-    [-1.0, -1.0, -1.0, -1.0],
-];
+/// Most carriers a cell can have: e⁻, the ions, n_G± of each of at most `MAX_BINS` grain bins.
+const MAX_CARRIERS: usize = 1 + crate::constants::ion::COUNT + 2 * crate::config::MAX_BINS;
 
-/// Lane masks of a group by its number n ∈ 0..=4 of used lanes: all bits set in lanes 0..n.
-const USED_ROWS: [[u64; LANES]; LANES + 1] = [
-    [0, 0, 0, 0],
-    [!0, 0, 0, 0],
-    [!0, !0, 0, 0],
-    [!0, !0, !0, 0],
-    [!0, !0, !0, !0],
-];
+/// Charge signs along a line: −1 before [`MAX_CARRIERS`], +1 from it. Lane l of group k of a cell
+/// with `neg` negative carriers (the lanes hold them first) reads entry MAX_CARRIERS − neg + 4k + l,
+/// which is < MAX_CARRIERS exactly when 4k + l < neg: the group's signs are one unaligned load.
+static SIGN_LINE: [f64; 2 * MAX_CARRIERS + LANES] = {
+    let mut a = [1.0; 2 * MAX_CARRIERS + LANES];
+    let mut i = 0;
+    while i < MAX_CARRIERS {
+        a[i] = -1.0;
+        i += 1;
+    }
+    a
+};
 
-/// Rows of [`SIGN_ROWS`] and [`USED_ROWS`] for group k of `cell`.
+/// Lane masks along a line, as [`SIGN_LINE`]: all bits set before [`MAX_CARRIERS`] (a used lane:
+/// entry MAX_CARRIERS − used + 4k + l for 4k + l < used), 0 from it (padding).
+static USED_LINE: [u64; 2 * MAX_CARRIERS + LANES] = {
+    let mut a = [0; 2 * MAX_CARRIERS + LANES];
+    let mut i = 0;
+    while i < MAX_CARRIERS {
+        a[i] = !0;
+        i += 1;
+    }
+    a
+};
+
+/// Where `cell`'s group 0 starts in [`SIGN_LINE`] and [`USED_LINE`] (group k at + 4k). Group k's
+/// last entry is ≤ MAX_CARRIERS + 4 n_groups − 1 ≤ MAX_CARRIERS + used + 3, inside the lines.
 #[inline(always)]
-fn group_rows(cell: &Cell, k: usize) -> (usize, usize) {
-    let base = k * LANES;
-    let n = |x: u16| (x as usize).saturating_sub(base).min(LANES);
-    (n(cell.neg), n(cell.used))
+fn line_starts(cell: &Cell) -> (usize, usize) {
+    debug_assert!((cell.used as usize) <= MAX_CARRIERS);
+    (
+        MAX_CARRIERS - cell.neg as usize,
+        MAX_CARRIERS - cell.used as usize,
+    )
 }
 
 /// e^x for the table's sums, branch-free so that a map over lanes vectorises (std's `exp` is a libm
@@ -196,9 +208,11 @@ fn sums_in(
     let (mut so, mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) = (z, z, z, z, z, z, z);
     for (k, g) in groups.iter().enumerate() {
         let (ls, lg) = ln_values(g, wr, v);
-        let (n_neg, n_used) = group_rows(cell, k);
-        let s = SIGN_ROWS[n_neg];
-        let used = USED_ROWS[n_used];
+        let (s0, u0) = line_starts(cell);
+        let s: V = SIGN_LINE[s0 + k * LANES..s0 + (k + 1) * LANES]
+            .try_into()
+            .unwrap();
+        let used = &USED_LINE[u0 + k * LANES..u0 + (k + 1) * LANES];
         let sigma = map(|l| f64::from_bits(exp_approx(ls[l]).to_bits() & used[l]));
         let beta = map(|l| exp_approx(lg[l] + ln_b));
         // fa = P/β = σ/(β(1 + β²)), P = fa β, fb = P β: one division.
@@ -306,6 +320,10 @@ pub(super) unsafe fn sums_avx2(
     let lnb = _mm256_set1_pd(ln_b);
     let (one, zero) = (_mm256_set1_pd(1.0), _mm256_setzero_pd());
     let z = zero;
+    let (s0, u0) = line_starts(cell);
+    // SAFETY (the loads below): group k reads entries s0 + 4k … s0 + 4k + 3 and u0 + 4k … u0 + 4k + 3,
+    // inside the lines ([`line_starts`]).
+    let (sign_at, used_at) = (SIGN_LINE.as_ptr().add(s0), USED_LINE.as_ptr().add(u0));
     let (mut so, mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) = (z, z, z, z, z, z, z);
     for (k, (g, sc)) in groups.iter().zip(scratch.chunks_exact_mut(2)).enumerate() {
         // [`ln_values`]' steps: the variation q of both quantities in one 8-lane f32 vector.
@@ -325,9 +343,8 @@ pub(super) unsafe fn sums_avx2(
             _mm256_fmadd_pd(wr4, c0(1, LANES), c0(0, LANES)),
             _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(q)),
         );
-        let (n_neg, n_used) = group_rows(cell, k);
-        let s = _mm256_loadu_pd(SIGN_ROWS[n_neg].as_ptr());
-        let is_used = _mm256_loadu_pd(USED_ROWS[n_used].as_ptr().cast());
+        let s = _mm256_loadu_pd(sign_at.add(k * LANES));
+        let is_used = _mm256_loadu_pd(used_at.add(k * LANES).cast());
         let sigma = _mm256_and_pd(exp_avx2(ls), is_used);
         let beta = exp_avx2(_mm256_add_pd(lg, lnb));
         // fa = P/β = σ/(β(1 + β²)), P = fa β, fb = P β: one division.
