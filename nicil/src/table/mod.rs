@@ -1205,9 +1205,17 @@ impl Table {
     pub fn eta(&self, rho: f64, t: f64, b: f64) -> Result<Eta, NicilError> {
         // The table takes only valid inputs (finite B ≥ 0 here; ρ and T by its bounds), so the checks
         // and their error messages are needed only off it.
-        if let Some(e) = self.eta_table(rho, t, b, None) {
-            return Ok(e);
+        match self.eta_table(rho, t, b, None) {
+            Some(e) => Ok(e),
+            None => self.eta_off_table(rho, t, b),
         }
+    }
+
+    /// [`Table::eta`] where the table does not apply: the input checks, then the exact solve (cold).
+    /// Out of line, so that the table's path carries none of its frame.
+    #[cold]
+    #[inline(never)]
+    fn eta_off_table(&self, rho: f64, t: f64, b: f64) -> Result<Eta, NicilError> {
         check_inputs(rho, t, b)?;
         self.nicil.eta(rho, t, b, &mut self.nicil.new_state())
     }
