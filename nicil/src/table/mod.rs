@@ -976,8 +976,8 @@ impl Table {
     }
 
     /// The cell of (ρ, T) and its coordinates: (cell index, weight in ρ, coordinate in T); `None`
-    /// outside the table. The T segment comes from a uniform bin of log T (at most one step to a
-    /// neighbour, decided on T itself so that a point at a break takes the lower side).
+    /// outside the table. The T segment comes from a uniform bin of log T and, in a bin with a break,
+    /// T against that break (so that a point at a break takes the lower side).
     #[inline]
     fn locate(&self, rho: f64, t: f64) -> Option<(usize, f64, f64)> {
         self.locate_ln(t, ln_approx(rho), ln_approx(t))
