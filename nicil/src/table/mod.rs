@@ -1229,6 +1229,27 @@ impl Table {
     /// ions, then n_G+ and n_G− of each bin) [cm⁻³], into `n` (0 for a carrier the cell leaves out as
     /// negligible); false where the table does not apply.
     pub fn densities(&self, rho: f64, t: f64, n: &mut [f64]) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only where the CPU reports AVX2 and FMA.
+            return unsafe { self.densities_avx2(rho, t, n) };
+        }
+        self.densities_in(rho, t, n)
+    }
+
+    /// [`Table::densities`] compiled with FMA, so that [`kernel::ln_values`]' f32 `mul_add`s are
+    /// instructions rather than calls to libm's `fmaf`.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn densities_avx2(&self, rho: f64, t: f64, n: &mut [f64]) -> bool {
+        self.densities_in(rho, t, n)
+    }
+
+    #[inline(always)]
+    fn densities_in(&self, rho: f64, t: f64, n: &mut [f64]) -> bool {
         use crate::constants::{C_LIGHT, Q_E};
         let Some((cell, wr, v)) = self.locate(rho, t) else {
             return false;
@@ -1377,6 +1398,36 @@ mod tests {
             br.len() - 1
         );
         assert_eq!(bad, 0);
+    }
+
+    /// The densities compiled with FMA (their f32 `mul_add`s as instructions) and without (libm's
+    /// `fmaf`) are the same numbers: both round each fused step once, exactly.
+    #[test]
+    fn densities_with_and_without_fma_are_identical() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let table = small_table(1);
+            if !table.avx2 {
+                return;
+            }
+            let n_c = table.nodes.n_carriers;
+            let (mut a, mut b) = (vec![0.0; n_c], vec![0.0; n_c]);
+            let mut n = 0;
+            for i in 0..40 {
+                for k in 0..40 {
+                    let rho = 10f64.powf(-20.0 + 20.0 * i as f64 / 39.0);
+                    let t = 10f64.powf(1.0 + 4.0 * k as f64 / 39.0);
+                    // SAFETY: `avx2` says the CPU has AVX2 and FMA.
+                    let ok = unsafe { table.densities_avx2(rho, t, &mut a) };
+                    assert_eq!(ok, table.densities_in(rho, t, &mut b));
+                    if ok {
+                        assert_eq!(a, b, "rho {rho:e} T {t:e}");
+                        n += 1;
+                    }
+                }
+            }
+            assert!(n > 1000);
+        }
     }
 
     /// The AVX2/FMA call and the portable one agree to rounding on every point of a 60 × 60 (ρ, T)
