@@ -12,14 +12,17 @@ pub(super) const LANES: usize = 4;
 /// A lane-wide value.
 pub(super) type V = [f64; LANES];
 
-/// Four carriers of one cell: row r of `c` is coefficient r of every lane. Rows 0–3 and 4–7 are the
-/// cubic c₀ + c₁v + c₂v² + c₃v³ of ln σ in the T coordinate v ∈ [0, 1] on the lower and the upper ρ
-/// row, rows 8–11 and 12–15 those of ln g = ln(σ/h) = ln(β/B). f32: ln x to ~3e-6 absolute, so x to
-/// ~3e-6 relative. A padding lane holds zeros (its charge sign is 0, which drops it from every sum).
+/// Four carriers of one cell. With v ∈ [0, 1] the T coordinate, each lane's ln σ and ln g = ln(σ/h) =
+/// ln(β/B) on the lower and the upper ρ row are cubics c₀ + c₁v + c₂v² + c₃v³. `w` holds c₁, c₂, c₃
+/// of the lower row (rows 0–2) and of the upper (rows 3–5), `c0` the lower row's c₀ (row 0) and the
+/// upper's minus that (row 1); in every row lanes 0–3 are ln σ of the four carriers, lanes 4–7 ln g,
+/// so one 8-lane f32 vector holds a coefficient of both. f32: ln x to ~3e-6 absolute, so x to ~3e-6
+/// relative. A padding lane holds zeros (the used-lane mask drops it from every sum).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[repr(C, align(32))]
 pub(super) struct Group {
-    pub c: [[f32; LANES]; 16],
+    pub w: [[f32; 2 * LANES]; 6],
+    pub c0: [[f32; 2 * LANES]; 2],
 }
 
 /// One cell of the table: its groups `groups[start..start + n_groups]`, whose lanes hold first the
@@ -54,29 +57,75 @@ const MAX_GROUPS: usize = 10;
 
 // Constants of exp_approx / ln_approx, shared with their AVX2 twins so both evaluate the same series.
 const MAGIC: f64 = 6755399441055744.0; // 1.5 · 2⁵²
-const LN2_HI: f64 = 0.693_147_180_369_123_8;
-const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-/// e^r = Σ r^k/k! to k = 9, Horner from 1/9! (`EXP_LEAD`) down.
-const EXP_LEAD: f64 = 1.0 / 362_880.0;
-const EXP_SERIES: [f64; 9] = [
-    1.0 / 40_320.0,
-    1.0 / 5_040.0,
-    1.0 / 720.0,
-    1.0 / 120.0,
-    1.0 / 24.0,
-    1.0 / 6.0,
+/// e^r ≈ Σ_{k≤7} r^k/k! (Taylor), coefficient k at index k, evaluated by Estrin's scheme
+/// ((c₀ + c₁r) + r²(c₂ + c₃r)) + r⁴((c₄ + c₅r) + r²(c₆ + c₇r)): three levels instead of seven
+/// dependent multiply-adds.
+const EXP_C: [f64; 8] = [
+    1.0,
+    1.0,
     0.5,
-    1.0,
-    1.0,
+    1.0 / 6.0,
+    1.0 / 24.0,
+    1.0 / 120.0,
+    1.0 / 720.0,
+    1.0 / 5_040.0,
 ];
-/// atanh(s)/s = Σ s^{2k}/(2k + 1) to k = 6, Horner from 1/13 (`LN_LEAD`) down.
-const LN_LEAD: f64 = 1.0 / 13.0;
-const LN_SERIES: [f64; 6] = [1.0 / 11.0, 1.0 / 9.0, 1.0 / 7.0, 1.0 / 5.0, 1.0 / 3.0, 1.0];
+/// atanh(s)/s = Σ_{k≤6} z^k/(2k + 1) with z = s², coefficient k at index k, by Estrin's scheme
+/// ((c₀ + c₁z) + z²(c₂ + c₃z)) + z⁴((c₄ + c₅z) + z²c₆).
+const LN_C: [f64; 7] = [
+    1.0,
+    1.0 / 3.0,
+    1.0 / 5.0,
+    1.0 / 7.0,
+    1.0 / 9.0,
+    1.0 / 11.0,
+    1.0 / 13.0,
+];
+
+/// Most carriers a cell can have: e⁻, the ions, n_G± of each of at most `MAX_BINS` grain bins.
+const MAX_CARRIERS: usize = 1 + crate::constants::ion::COUNT + 2 * crate::config::MAX_BINS;
+
+/// Charge signs along a line: −1 before [`MAX_CARRIERS`], +1 from it. Lane l of group k of a cell
+/// with `neg` negative carriers (the lanes hold them first) reads entry MAX_CARRIERS − neg + 4k + l,
+/// which is < MAX_CARRIERS exactly when 4k + l < neg: the group's signs are one unaligned load.
+static SIGN_LINE: [f64; 2 * MAX_CARRIERS + LANES] = {
+    let mut a = [1.0; 2 * MAX_CARRIERS + LANES];
+    let mut i = 0;
+    while i < MAX_CARRIERS {
+        a[i] = -1.0;
+        i += 1;
+    }
+    a
+};
+
+/// Lane masks along a line, as [`SIGN_LINE`]: all bits set before [`MAX_CARRIERS`] (a used lane:
+/// entry MAX_CARRIERS − used + 4k + l for 4k + l < used), 0 from it (padding).
+static USED_LINE: [u64; 2 * MAX_CARRIERS + LANES] = {
+    let mut a = [0; 2 * MAX_CARRIERS + LANES];
+    let mut i = 0;
+    while i < MAX_CARRIERS {
+        a[i] = !0;
+        i += 1;
+    }
+    a
+};
+
+/// Where `cell`'s group 0 starts in [`SIGN_LINE`] and [`USED_LINE`] (group k at + 4k). Group k's
+/// last entry is ≤ MAX_CARRIERS + 4 n_groups − 1 ≤ MAX_CARRIERS + used + 3, inside the lines.
+#[inline(always)]
+fn line_starts(cell: &Cell) -> (usize, usize) {
+    debug_assert!((cell.used as usize) <= MAX_CARRIERS);
+    (
+        MAX_CARRIERS - cell.neg as usize,
+        MAX_CARRIERS - cell.used as usize,
+    )
+}
 
 /// e^x for the table's sums, branch-free so that a map over lanes vectorises (std's `exp` is a libm
 /// call): x = k ln 2 + r with |r| ≤ ln2/2 (k by the 1.5·2⁵² rounding trick, its low bits then the
-/// exponent of 2^k), e^r by its Taylor series to r⁹, whose remainder ≤ (ln2/2)¹⁰ e^{ln2/2}/10! ≈
-/// 9.8e-12 relative, far below the f32 coefficients' 3e-6. x is clamped to [−708, 709]
+/// exponent of 2^k), e^r by its Taylor polynomial to r⁷ ([`EXP_C`]), whose remainder ≤
+/// (ln2/2)⁸ e^{ln2/2}/8! ≈ 7.3e-9 relative, 400 times below the f32 coefficients' 3e-6. ln 2 in one
+/// double: k ≤ 1024 times its rounding (2.3e-17) is ≤ 2.4e-14 in r. x is clamped to [−708, 709]
 /// (e^−708 ≈ 3e-308 stands for 0).
 #[inline(always)]
 pub(super) fn exp_approx(x: f64) -> f64 {
@@ -84,18 +133,18 @@ pub(super) fn exp_approx(x: f64) -> f64 {
     let kf = x * std::f64::consts::LOG2_E + MAGIC;
     let bits = kf.to_bits();
     let k = kf - MAGIC;
-    let r = (x - k * LN2_HI) - k * LN2_LO;
-    let mut p = EXP_LEAD;
-    for c in EXP_SERIES {
-        p = p * r + c;
-    }
+    let r = x - k * std::f64::consts::LN_2;
+    let c = EXP_C;
+    let (r2, lin) = (r * r, |i: usize| c[i] + c[i + 1] * r);
+    let r4 = r2 * r2;
+    let p = (lin(0) + r2 * lin(2)) + r4 * (lin(4) + r2 * lin(6));
     // The low bits of kf hold k (two's complement): they become the exponent field of 2^k.
     p * f64::from_bits(bits.wrapping_add(1023) << 52)
 }
 
 /// ln x for the table's coordinates (std's `ln` is a libm call): x = 2^e m with m ∈ [√½, √2), ln m =
-/// 2 atanh(s), s = (m − 1)/(m + 1), |s| ≤ 0.172, by its series to s¹³ (remainder ≤ 2 s¹⁵/15 ≈ 4e-13
-/// absolute). Positive normal x; anything else goes to std.
+/// 2 atanh(s), s = (m − 1)/(m + 1), |s| ≤ 0.172, by its series to s¹³ ([`LN_C`]; remainder ≤ 2 s¹⁵/15
+/// ≈ 4e-13 absolute). Positive normal x; anything else goes to std.
 #[inline]
 pub(super) fn ln_approx(x: f64) -> f64 {
     if !(f64::MIN_POSITIVE..=f64::MAX).contains(&x) {
@@ -109,11 +158,11 @@ pub(super) fn ln_approx(x: f64) -> f64 {
         e += 1;
     }
     let s = (m - 1.0) / (m + 1.0);
-    let s2 = s * s;
-    let mut p = LN_LEAD;
-    for c in LN_SERIES {
-        p = p * s2 + c;
-    }
+    let z = s * s;
+    let c = LN_C;
+    let (z2, lin) = (z * z, |i: usize| c[i] + c[i + 1] * z);
+    let z4 = z2 * z2;
+    let p = (lin(0) + z2 * lin(2)) + z4 * (lin(4) + z2 * c[6]);
     e as f64 * std::f64::consts::LN_2 + 2.0 * s * p
 }
 
@@ -122,34 +171,25 @@ fn map(f: impl Fn(usize) -> f64) -> V {
     [f(0), f(1), f(2), f(3)]
 }
 
-/// ln σ and ln g of the lanes of `g` at (weight `wr` in ρ, coordinate `v` in T): each row's cubic by
-/// Horner, blended linearly between the rows.
+/// ln σ and ln g of the lanes of `g` at (weight `wr` in ρ, coordinate `v` in T). The variation
+/// q = v(c₁ + v(c₂ + v c₃)) of each row by Horner in f32 with fused multiply-adds, blended in f32 as
+/// q_lo + wr (q_hi − q_lo); then in f64 c₀,lo + wr Δc₀ + q. The f32 steps round to ~6e-8 |q| (|q| is
+/// the change of ln x across a cell, ≲ 10), far below the coefficients' own f32 storage; they are
+/// the ones [`sums_avx2`] takes, so both paths agree to f64 rounding.
 #[inline(always)]
 pub(super) fn ln_values(g: &Group, wr: f64, v: f64) -> (V, V) {
-    let (r0, r1) = (1.0 - wr, wr);
-    let row = |o: usize, l: usize| {
-        let c = |r: usize| g.c[o + r][l] as f64;
-        c(0) + v * (c(1) + v * (c(2) + v * c(3)))
+    let (v32, wr32) = (v as f32, wr as f32);
+    let w = &g.w;
+    let q = |l: usize| {
+        let row = |o: usize| w[o + 2][l].mul_add(v32, w[o + 1][l]).mul_add(v32, w[o][l]) * v32;
+        let (lo, hi) = (row(0), row(3));
+        (hi - lo).mul_add(wr32, lo) as f64
     };
+    let base = |l: usize| g.c0[0][l] as f64 + wr * g.c0[1][l] as f64;
     (
-        map(|l| r0 * row(0, l) + r1 * row(4, l)),
-        map(|l| r0 * row(8, l) + r1 * row(12, l)),
+        map(|l| base(l) + q(l)),
+        map(|l| base(LANES + l) + q(LANES + l)),
     )
-}
-
-/// Charge sign of lane `l` of group `k` of `cell`: −1, +1, or 0 for padding.
-#[inline(always)]
-fn signs(cell: &Cell, k: usize) -> V {
-    map(|l| {
-        let i = k * LANES + l;
-        if i < cell.neg as usize {
-            -1.0
-        } else if i < cell.used as usize {
-            1.0
-        } else {
-            0.0
-        }
-    })
 }
 
 /// The sums of `cell` (its groups `groups`) at (`wr`, `v`) and field B > 0 (ln B = `ln_b`); S only
@@ -168,8 +208,12 @@ fn sums_in(
     let (mut so, mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) = (z, z, z, z, z, z, z);
     for (k, g) in groups.iter().enumerate() {
         let (ls, lg) = ln_values(g, wr, v);
-        let s = signs(cell, k);
-        let sigma = map(|l| exp_approx(ls[l]) * s[l].abs());
+        let (s0, u0) = line_starts(cell);
+        let s: V = SIGN_LINE[s0 + k * LANES..s0 + (k + 1) * LANES]
+            .try_into()
+            .unwrap();
+        let used = &USED_LINE[u0 + k * LANES..u0 + (k + 1) * LANES];
+        let sigma = map(|l| f64::from_bits(exp_approx(ls[l]).to_bits() & used[l]));
         let beta = map(|l| exp_approx(lg[l] + ln_b));
         // fa = P/β = σ/(β(1 + β²)), P = fa β, fb = P β: one division.
         let fa = map(|l| sigma[l] / (beta[l] * (1.0 + beta[l] * beta[l])));
@@ -268,35 +312,39 @@ pub(super) unsafe fn sums_avx2(
         heap.resize(2 * groups.len(), MaybeUninit::uninit());
         &mut heap
     };
-    let (r0, r1, vv) = (
-        _mm256_set1_pd(1.0 - wr),
+    let (v8, wr8, wr4) = (
+        _mm256_set1_ps(v as f32),
+        _mm256_set1_ps(wr as f32),
         _mm256_set1_pd(wr),
-        _mm256_set1_pd(v),
     );
     let lnb = _mm256_set1_pd(ln_b);
     let (one, zero) = (_mm256_set1_pd(1.0), _mm256_setzero_pd());
-    let minus_one = _mm256_set1_pd(-1.0);
-    let (neg, used) = (
-        _mm256_set1_pd(cell.neg as f64),
-        _mm256_set1_pd(cell.used as f64),
-    );
-    let mut idx = _mm256_set_pd(3.0, 2.0, 1.0, 0.0);
-    let four = _mm256_set1_pd(LANES as f64);
     let z = zero;
+    let (s0, u0) = line_starts(cell);
+    // SAFETY (the loads below): group k reads entries s0 + 4k … s0 + 4k + 3 and u0 + 4k … u0 + 4k + 3,
+    // inside the lines ([`line_starts`]).
+    let (sign_at, used_at) = (SIGN_LINE.as_ptr().add(s0), USED_LINE.as_ptr().add(u0));
     let (mut so, mut sp, mut ha, mut ha_abs, mut hb, mut hb_abs, mut um) = (z, z, z, z, z, z, z);
-    for (g, sc) in groups.iter().zip(scratch.chunks_exact_mut(2)) {
+    for (k, (g, sc)) in groups.iter().zip(scratch.chunks_exact_mut(2)).enumerate() {
+        // [`ln_values`]' steps: the variation q of both quantities in one 8-lane f32 vector.
         let row = |o: usize| {
-            let c = |r: usize| _mm256_cvtps_pd(_mm_load_ps(g.c[o + r].as_ptr()));
-            let h = _mm256_fmadd_pd(vv, c(3), c(2));
-            let h = _mm256_fmadd_pd(vv, h, c(1));
-            _mm256_fmadd_pd(vv, h, c(0))
+            let c = |r: usize| _mm256_load_ps(g.w[o + r].as_ptr());
+            let h = _mm256_fmadd_ps(c(2), v8, c(1));
+            _mm256_mul_ps(_mm256_fmadd_ps(h, v8, c(0)), v8)
         };
-        let ls = _mm256_fmadd_pd(r1, row(4), _mm256_mul_pd(r0, row(0)));
-        let lg = _mm256_fmadd_pd(r1, row(12), _mm256_mul_pd(r0, row(8)));
-        let is_used = _mm256_cmp_pd::<_CMP_LT_OQ>(idx, used);
-        let is_neg = _mm256_cmp_pd::<_CMP_LT_OQ>(idx, neg);
-        let s = _mm256_blendv_pd(_mm256_and_pd(one, is_used), minus_one, is_neg);
-        idx = _mm256_add_pd(idx, four);
+        let (lo, hi) = (row(0), row(3));
+        let q = _mm256_fmadd_ps(_mm256_sub_ps(hi, lo), wr8, lo);
+        let c0 = |r: usize, h: usize| _mm256_cvtps_pd(_mm_load_ps(g.c0[r][h..].as_ptr()));
+        let ls = _mm256_add_pd(
+            _mm256_fmadd_pd(wr4, c0(1, 0), c0(0, 0)),
+            _mm256_cvtps_pd(_mm256_castps256_ps128(q)),
+        );
+        let lg = _mm256_add_pd(
+            _mm256_fmadd_pd(wr4, c0(1, LANES), c0(0, LANES)),
+            _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(q)),
+        );
+        let s = _mm256_loadu_pd(sign_at.add(k * LANES));
+        let is_used = _mm256_loadu_pd(used_at.add(k * LANES).cast());
         let sigma = _mm256_and_pd(exp_avx2(ls), is_used);
         let beta = exp_avx2(_mm256_add_pd(lg, lnb));
         // fa = P/β = σ/(β(1 + β²)), P = fa β, fb = P β: one division.
@@ -381,11 +429,16 @@ pub(super) unsafe fn ln_avx2(x: V) -> V {
     e = _mm256_add_pd(e, _mm256_and_pd(big, _mm256_set1_pd(1.0)));
     let one = _mm256_set1_pd(1.0);
     let s = _mm256_div_pd(_mm256_sub_pd(m, one), _mm256_add_pd(m, one));
-    let s2 = _mm256_mul_pd(s, s);
-    let mut p = _mm256_set1_pd(LN_LEAD);
-    for c in LN_SERIES {
-        p = _mm256_fmadd_pd(p, s2, _mm256_set1_pd(c));
-    }
+    let z = _mm256_mul_pd(s, s);
+    let c = |i: usize| _mm256_set1_pd(LN_C[i]);
+    let lin = |i: usize| _mm256_fmadd_pd(c(i + 1), z, c(i));
+    let z2 = _mm256_mul_pd(z, z);
+    let z4 = _mm256_mul_pd(z2, z2);
+    let p = _mm256_fmadd_pd(
+        z4,
+        _mm256_fmadd_pd(z2, c(6), lin(4)),
+        _mm256_fmadd_pd(z2, lin(2), lin(0)),
+    );
     let two_s = _mm256_add_pd(s, s);
     let l = _mm256_fmadd_pd(
         e,
@@ -397,7 +450,7 @@ pub(super) unsafe fn ln_avx2(x: V) -> V {
     out
 }
 
-/// [`exp_approx`] on four lanes (FMA in the reduction and the series).
+/// [`exp_approx`] on four lanes (FMA in the reduction and the series, the same Estrin tree).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline]
@@ -413,12 +466,16 @@ unsafe fn exp_avx2(x: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d 
         _mm256_set1_pd(MAGIC),
     );
     let k = _mm256_sub_pd(kf, _mm256_set1_pd(MAGIC));
-    let r = _mm256_fnmadd_pd(k, _mm256_set1_pd(LN2_HI), x);
-    let r = _mm256_fnmadd_pd(k, _mm256_set1_pd(LN2_LO), r);
-    let mut p = _mm256_set1_pd(EXP_LEAD);
-    for c in EXP_SERIES {
-        p = _mm256_fmadd_pd(p, r, _mm256_set1_pd(c));
-    }
+    let r = _mm256_fnmadd_pd(k, _mm256_set1_pd(std::f64::consts::LN_2), x);
+    let c = |i: usize| _mm256_set1_pd(EXP_C[i]);
+    let lin = |i: usize| _mm256_fmadd_pd(c(i + 1), r, c(i));
+    let r2 = _mm256_mul_pd(r, r);
+    let r4 = _mm256_mul_pd(r2, r2);
+    let p = _mm256_fmadd_pd(
+        r4,
+        _mm256_fmadd_pd(r2, lin(6), lin(4)),
+        _mm256_fmadd_pd(r2, lin(2), lin(0)),
+    );
     let bits = _mm256_slli_epi64::<52>(_mm256_add_epi64(
         _mm256_castpd_si256(kf),
         _mm256_set1_epi64x(1023),
@@ -430,8 +487,8 @@ unsafe fn exp_avx2(x: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d 
 mod tests {
     use super::*;
 
-    /// The table's own exp and ln against std over their ranges: exp to 1e-11 relative (series
-    /// remainder ≤ 9.8e-12 plus rounding), ln to 1e-12 absolute (remainder 4e-13 plus rounding).
+    /// The table's own exp and ln against std over their ranges: exp to 1e-8 relative (series
+    /// remainder ≤ 7.3e-9 plus rounding), ln to 1e-12 absolute (remainder 4e-13 plus rounding).
     #[test]
     fn exp_and_ln_approximations_match_std() {
         let (mut we, mut wl) = (0.0f64, 0.0f64);
@@ -446,8 +503,8 @@ mod tests {
             wl = wl.max((ln_approx(v) - v.ln()).abs());
             l += 0.00731;
         }
-        eprintln!("exp_approx worst relative {we:.2e} (bound 1e-11); ln_approx worst absolute {wl:.2e} (bound 1e-12)");
-        assert!(we < 1e-11 && wl < 1e-12);
+        eprintln!("exp_approx worst relative {we:.2e} (bound 1e-8); ln_approx worst absolute {wl:.2e} (bound 1e-12)");
+        assert!(we < 1e-8 && wl < 1e-12);
         assert_eq!(exp_approx(-1e9), exp_approx(-708.0));
         assert!(ln_approx(0.0) == f64::NEG_INFINITY && ln_approx(-1.0).is_nan());
     }
@@ -477,8 +534,9 @@ mod tests {
     }
 
     /// The sums of one group against the formulas written out per carrier in f64 with std's exp:
-    /// within 1e-10 relative (exp_approx's 1e-11 per factor, a few roundings per sum; the sums here
-    /// are of positive terms or of terms of one sign, so nothing cancels).
+    /// within 1e-7 relative (exp_approx's 7.3e-9 per factor; a term of S holds σ once and β up to
+    /// four times, so ≤ 5 × 7.3e-9 plus roundings; the sums here are of positive terms or of terms of
+    /// one sign, so nothing cancels).
     #[test]
     fn sums_match_the_formulas() {
         let mut g = Group::default();
@@ -487,10 +545,10 @@ mod tests {
         let ls = [(-2.0, -1.0), (-5.0, -4.5), (-9.0, -8.0)];
         let lgs = [(3.0, 2.5), (-1.0, -1.2), (-6.0, -5.0)];
         for l in 0..3 {
-            g.c[0][l] = ls[l].0;
-            g.c[4][l] = ls[l].1;
-            g.c[8][l] = lgs[l].0;
-            g.c[12][l] = lgs[l].1;
+            g.c0[0][l] = ls[l].0;
+            g.c0[1][l] = ls[l].1 - ls[l].0;
+            g.c0[0][LANES + l] = lgs[l].0;
+            g.c0[1][LANES + l] = lgs[l].1 - lgs[l].0;
         }
         let cell = Cell {
             start: 0,
@@ -521,7 +579,7 @@ mod tests {
             .max(rel(s.sp, sp))
             .max(rel(s.hb_abs, hb))
             .max(rel(s.spread, spread));
-        eprintln!("sums against the formulas: worst relative {worst:.2e} (bound 1e-10)");
-        assert!(worst < 1e-10);
+        eprintln!("sums against the formulas: worst relative {worst:.2e} (bound 1e-7)");
+        assert!(worst < 1e-7);
     }
 }
