@@ -19,6 +19,9 @@ use std::f64::consts::PI;
 pub trait SofteningKernel: Kernel {
     /// w(q) as pieces (q_lo, q_hi, coefficients of 1, q, q², … ascending), covering [0, R).
     fn pieces() -> Vec<(f64, f64, Vec<f64>)>;
+    /// The same pieces in powers of t = q − q_hi (each piece's upper end), built from their
+    /// factors so that no expansion cancels where w is small (the ζ term of the vector pairs).
+    fn pieces_at_hi() -> Vec<Vec<f64>>;
 }
 
 /// Coefficients of (a + b q)^n, ascending powers.
@@ -57,6 +60,15 @@ impl SofteningKernel for CubicM4 {
         add_scaled(&mut outer, &binomial_power(2.0, -1.0, 3), 0.25);
         vec![(0.0, 1.0, inner), (1.0, 2.0, outer)]
     }
+    fn pieces_at_hi() -> Vec<Vec<f64>> {
+        // q = 1 + t: 1 − 3/2 (1 + t)² + 3/4 (1 + t)³ ; q = 2 + t: ¼ (−t)³
+        let mut inner = vec![1.0];
+        add_scaled(&mut inner, &binomial_power(1.0, 1.0, 2), -1.5);
+        add_scaled(&mut inner, &binomial_power(1.0, 1.0, 3), 0.75);
+        let mut outer = Vec::new();
+        add_scaled(&mut outer, &binomial_power(0.0, -1.0, 3), 0.25);
+        vec![inner, outer]
+    }
 }
 
 impl SofteningKernel for WendlandC4 {
@@ -64,6 +76,13 @@ impl SofteningKernel for WendlandC4 {
         // (1 − q/2)⁶ (35/12 q² + 3q + 1)
         let w = mul(&binomial_power(1.0, -0.5, 6), &[1.0, 3.0, 35.0 / 12.0]);
         vec![(0.0, 2.0, w)]
+    }
+    fn pieces_at_hi() -> Vec<Vec<f64>> {
+        // q = 2 + t: (−t/2)⁶ (35/12 (2 + t)² + 3 (2 + t) + 1)
+        let mut p = vec![1.0];
+        add_scaled(&mut p, &binomial_power(2.0, 1.0, 1), 3.0);
+        add_scaled(&mut p, &binomial_power(2.0, 1.0, 2), 35.0 / 12.0);
+        vec![mul(&binomial_power(0.0, -0.5, 6), &p)]
     }
 }
 
@@ -79,6 +98,16 @@ impl SofteningKernel for Quintic {
         let mut inner = mid.clone();
         add_scaled(&mut inner, &t1, 15.0);
         vec![(0.0, 1.0, inner), (1.0, 2.0, mid), (2.0, 3.0, outer)]
+    }
+    fn pieces_at_hi() -> Vec<Vec<f64>> {
+        // (c − q)⁵ at q = hi + t is (c − hi − t)⁵.
+        let t = |c: f64, hi: f64| binomial_power(c - hi, -1.0, 5);
+        let mut inner = t(3.0, 1.0);
+        add_scaled(&mut inner, &t(2.0, 1.0), -6.0);
+        add_scaled(&mut inner, &t(1.0, 1.0), 15.0);
+        let mut mid = t(3.0, 2.0);
+        add_scaled(&mut mid, &t(2.0, 2.0), -6.0);
+        vec![inner, mid, t(3.0, 3.0)]
     }
 }
 
@@ -96,6 +125,10 @@ struct Piece {
     nd: usize,
     phi: [f64; MAX_COEF],
     dphi: [f64; MAX_COEF],
+    /// w′ on the piece in ascending powers of q − hi (`nw` of them): the ζ term of the vector
+    /// pairs.
+    nw: usize,
+    dw: [f64; MAX_COEF],
 }
 
 impl Piece {
@@ -115,6 +148,9 @@ pub struct Softening {
     radius: f64,
     pieces: Vec<Piece>,
     phi0: f64,
+    /// C_norm and name of the kernel integrated.
+    cnorm: f64,
+    name: &'static str,
 }
 
 #[inline(always)]
@@ -163,15 +199,22 @@ impl Softening {
                 target = horner(phi, lo_of_piece) - *c / lo_of_piece;
             }
         }
+        let at_hi = K::pieces_at_hi();
+        assert_eq!(at_hi.len(), pieces.len());
         let out: Vec<Piece> = out
             .into_iter()
-            .map(|(hi, c, phi, dphi)| {
+            .zip(&at_hi)
+            .map(|((hi, c, phi, dphi), w)| {
                 // Invariant of the three kernels (each is integrated by the Poisson tests).
-                assert!(phi.len() <= MAX_COEF && dphi.len() <= MAX_COEF);
+                assert!(phi.len() <= MAX_COEF && dphi.len() <= MAX_COEF && w.len() <= MAX_COEF);
                 let mut p = [0.0; MAX_COEF];
                 let mut d = [0.0; MAX_COEF];
+                let mut dw = [0.0; MAX_COEF];
                 p[..phi.len()].copy_from_slice(&phi);
                 d[..dphi.len()].copy_from_slice(&dphi);
+                for n in 1..w.len() {
+                    dw[n - 1] = n as f64 * w[n];
+                }
                 Piece {
                     hi,
                     c,
@@ -179,6 +222,8 @@ impl Softening {
                     nd: dphi.len(),
                     phi: p,
                     dphi: d,
+                    nw: w.len().saturating_sub(1).max(1),
+                    dw,
                 }
             })
             .collect();
@@ -187,6 +232,8 @@ impl Softening {
             radius: K::RADIUS,
             pieces: out,
             phi0,
+            cnorm: K::CNORM,
+            name: K::NAME,
         }
     }
 
@@ -202,6 +249,11 @@ impl Softening {
     /// Support radius R in units of h: beyond it the softened force is exactly Newtonian.
     pub fn radius(&self) -> f64 {
         self.radius
+    }
+
+    /// Name of the kernel this softening was integrated for ([`Kernel::NAME`]).
+    pub fn kernel_name(&self) -> &'static str {
+        self.name
     }
 
     /// φ̃(0), the self-potential coefficient (−7/5 for the cubic M4; PM07, Phantom `kernel_cubic`).
@@ -280,6 +332,196 @@ impl Softening {
     }
 }
 
+/// The softened pairs of one target a, structure of arrays padded to a multiple of 4 with
+/// massless entries (r² = 1, h = 1): the separation x_a − x_b, r², m_b, h_b, 1/h_b and, with the
+/// gradient-of-h terms, ζ_b and Ω_b. A pair with r² = 0 is a's own (PM07's self term).
+#[derive(Default)]
+pub(crate) struct SoftPairs {
+    pub dx: Vec<f64>,
+    pub dy: Vec<f64>,
+    pub dz: Vec<f64>,
+    pub r2: Vec<f64>,
+    pub m: Vec<f64>,
+    pub h: Vec<f64>,
+    pub hi: Vec<f64>,
+    pub z: Vec<f64>,
+    pub o: Vec<f64>,
+}
+
+impl SoftPairs {
+    pub fn clear(&mut self) {
+        for v in self.fields() {
+            v.clear();
+        }
+    }
+    fn fields(&mut self) -> [&mut Vec<f64>; 9] {
+        [
+            &mut self.dx,
+            &mut self.dy,
+            &mut self.dz,
+            &mut self.r2,
+            &mut self.m,
+            &mut self.h,
+            &mut self.hi,
+            &mut self.z,
+            &mut self.o,
+        ]
+    }
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub fn push(&mut self, d: [f64; 3], r2: f64, m: f64, h: f64, hi: f64, z: f64, o: f64) {
+        for (v, x) in self
+            .fields()
+            .into_iter()
+            .zip([d[0], d[1], d[2], r2, m, h, hi, z, o])
+        {
+            v.push(x);
+        }
+    }
+    pub fn pad(&mut self) {
+        while !self.m.len().is_multiple_of(4) {
+            self.push([0.0; 3], 1.0, 0.0, 1.0, 1.0, 0.0, 1.0);
+        }
+    }
+}
+
+/// The softened pairs of [`super::pair_inv`], 4 per instruction (AVX2 + FMA): every piece of
+/// φ̃, φ̃′ and w′ is evaluated in every lane and the lane's own piece (the first with q < hi)
+/// selected by blends; lanes with q ≥ R on a side take the Newtonian terms there, lanes with
+/// r² = 0 the self term m_b φ̃(0)/h_a. Same formulae as the scalar pair (PM07 eqs. 8–10, 29):
+/// force −m_b ½ (F_a + F_b)/r · (x_a − x_b), F = φ̃′(q)/h² + ζ C_norm w′(q)/(h⁴ Ω) (ζ term with
+/// `G`), potential m_b φ̃(q_a)/h_a.
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx2 {
+    use super::{SoftPairs, Softening};
+    use std::arch::x86_64::*;
+
+    /// Horner sum of `c` at q (all lanes).
+    #[inline(always)]
+    unsafe fn horner(c: &[f64], q: __m256d) -> __m256d {
+        let mut acc = _mm256_setzero_pd();
+        for &a in c.iter().rev() {
+            acc = _mm256_fmadd_pd(acc, q, _mm256_set1_pd(a));
+        }
+        acc
+    }
+
+    /// (φ̃, φ̃′, w′) at q with 1/q = qi, each lane on its own piece (`PHI`: φ̃ too; `DW`: w′ too).
+    #[inline(always)]
+    unsafe fn eval<const PHI: bool, const DW: bool>(
+        s: &Softening,
+        q: __m256d,
+        qi: __m256d,
+    ) -> [__m256d; 3] {
+        let mut out = [_mm256_setzero_pd(); 3];
+        for (k, p) in s.pieces.iter().enumerate().rev() {
+            let mut v = [_mm256_setzero_pd(); 3];
+            if PHI {
+                v[0] = horner(p.phi(), q);
+            }
+            v[1] = horner(p.dphi(), q);
+            if p.c != 0.0 {
+                let c = _mm256_set1_pd(p.c);
+                if PHI {
+                    v[0] = _mm256_fnmadd_pd(c, qi, v[0]);
+                }
+                v[1] = _mm256_fmadd_pd(_mm256_mul_pd(c, qi), qi, v[1]);
+            }
+            if DW {
+                v[2] = horner(&p.dw[..p.nw], _mm256_sub_pd(q, _mm256_set1_pd(p.hi)));
+            }
+            if k + 1 == s.pieces.len() {
+                out = v;
+            } else {
+                let here = _mm256_cmp_pd::<_CMP_LT_OQ>(q, _mm256_set1_pd(p.hi));
+                for i in 0..3 {
+                    out[i] = _mm256_blendv_pd(out[i], v[i], here);
+                }
+            }
+        }
+        out
+    }
+
+    /// The sum over the pairs `p` of target a (h_a, 1/h_a; ζ_a, Ω_a with `G`): (a, φ).
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) unsafe fn pairs<const G: bool>(
+        s: &Softening,
+        p: &SoftPairs,
+        [ha, hai]: [f64; 2],
+        [za, oa]: [f64; 2],
+    ) -> ([f64; 3], f64) {
+        let n = p.m.len();
+        assert!(n.is_multiple_of(4));
+        assert!([&p.dx, &p.dy, &p.dz, &p.r2, &p.h, &p.hi]
+            .iter()
+            .all(|v| v.len() == n));
+        assert!(!G || (p.z.len() == n && p.o.len() == n));
+        let ld = |v: &[f64], j: usize| _mm256_loadu_pd(v.as_ptr().add(j));
+        let set = |x: f64| _mm256_set1_pd(x);
+        let (one, half, rk) = (set(1.0), set(0.5), set(s.radius));
+        let (hav, haiv) = (set(ha), set(hai));
+        let hai2 = hai * hai;
+        let ga = set(za * s.cnorm * hai2 * hai2 / oa);
+        let cn = set(s.cnorm);
+        let self_phi = set(s.phi0 * hai);
+        let mut acc = [_mm256_setzero_pd(); 4];
+        for j in (0..n).step_by(4) {
+            let r2 = ld(&p.r2, j);
+            let zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(r2, _mm256_setzero_pd());
+            let ri = _mm256_div_pd(one, _mm256_sqrt_pd(r2));
+            let ri2 = _mm256_mul_pd(ri, ri);
+            let r = _mm256_mul_pd(r2, ri);
+            let qa = _mm256_mul_pd(r, haiv);
+            let hbi = ld(&p.hi, j);
+            let qb = _mm256_mul_pd(r, hbi);
+            // Side a: φ′ and φ.
+            let [pa, dpa, dwa] = eval::<true, G>(s, qa, _mm256_mul_pd(hav, ri));
+            let mut fa = _mm256_mul_pd(dpa, set(hai2));
+            if G {
+                fa = _mm256_fmadd_pd(ga, dwa, fa);
+            }
+            let ina = _mm256_cmp_pd::<_CMP_LT_OQ>(qa, rk);
+            let fa = _mm256_blendv_pd(ri2, fa, ina);
+            let pa = _mm256_blendv_pd(
+                _mm256_sub_pd(_mm256_setzero_pd(), ri),
+                _mm256_mul_pd(pa, haiv),
+                ina,
+            );
+            // Side b: φ′ only.
+            let [_, dpb, dwb] = eval::<false, G>(s, qb, _mm256_mul_pd(ld(&p.h, j), ri));
+            let hbi2 = _mm256_mul_pd(hbi, hbi);
+            let mut fb = _mm256_mul_pd(dpb, hbi2);
+            if G {
+                let gb = _mm256_div_pd(
+                    _mm256_mul_pd(_mm256_mul_pd(ld(&p.z, j), cn), _mm256_mul_pd(hbi2, hbi2)),
+                    ld(&p.o, j),
+                );
+                fb = _mm256_fmadd_pd(gb, dwb, fb);
+            }
+            let inb = _mm256_cmp_pd::<_CMP_LT_OQ>(qb, rk);
+            let fb = _mm256_blendv_pd(ri2, fb, inb);
+            let m = ld(&p.m, j);
+            let f = _mm256_mul_pd(
+                _mm256_mul_pd(_mm256_mul_pd(m, half), _mm256_add_pd(fa, fb)),
+                ri,
+            );
+            let f = _mm256_andnot_pd(zero, f);
+            let phi = _mm256_blendv_pd(_mm256_mul_pd(m, pa), _mm256_mul_pd(m, self_phi), zero);
+            acc[0] = _mm256_fnmadd_pd(f, ld(&p.dx, j), acc[0]);
+            acc[1] = _mm256_fnmadd_pd(f, ld(&p.dy, j), acc[1]);
+            acc[2] = _mm256_fnmadd_pd(f, ld(&p.dz, j), acc[2]);
+            acc[3] = _mm256_add_pd(acc[3], phi);
+        }
+        let mut out = [0.0; 4];
+        for k in 0..4 {
+            let mut a = [0.0; 4];
+            _mm256_storeu_pd(a.as_mut_ptr(), acc[k]);
+            out[k] = (a[0] + a[1]) + (a[2] + a[3]);
+        }
+        ([out[0], out[1], out[2]], out[3])
+    }
+}
+
 /// ζ_a of PM07 (their eq. 26 with Phantom's normalisation, `dens.F90`): ζ_a = (∂h_a/∂ρ_a)(1/h_a²)
 /// Σ_b m_b ψ(q_ab), the sum over the neighbours within R h_a *including a itself* (ψ(0) = −φ̃(0)).
 /// With ρ_a = m_a (h_fact/h_a)³, ∂h/∂ρ = −h/(3ρ). The density loop accumulates `psi_sum` =
@@ -315,6 +557,26 @@ mod tests {
             K::NAME
         );
         assert!(worst_w < 2e-13);
+        // The pieces about their upper ends, and the w′ the vector pairs take from them, against
+        // kernel.rs (tol 1e-14 of w(0): no expansion about a point where w cancels).
+        let (mut worst_hi, mut worst_dw): (f64, f64) = (0.0, 0.0);
+        for i in 0..3000 {
+            let q = i as f64 * K::RADIUS / 3000.0;
+            let k = K::pieces()
+                .iter()
+                .position(|(lo, hi, _)| q >= *lo && q < *hi)
+                .unwrap();
+            let t = q - s.pieces[k].hi;
+            worst_hi = worst_hi.max((horner(&K::pieces_at_hi()[k], t) - K::w(q)).abs() / K::w(0.0));
+            let p = &s.pieces[k];
+            worst_dw = worst_dw.max((horner(&p.dw[..p.nw], t) - K::dw(q)).abs() / K::w(0.0));
+        }
+        eprintln!(
+            "{}: pieces about their ends: max |w − w_kernel.rs|/w(0) = {worst_hi:.2e}, \
+             |w′ − w′_kernel.rs|/w(0) = {worst_dw:.2e} (tol 1e-14)",
+            K::NAME
+        );
+        assert!(worst_hi < 1e-14 && worst_dw < 1e-14);
         // Poisson: φ̃″ + 2φ̃′/q = 4πC w, with φ̃″ from a centred difference of the analytic φ̃′
         // (step 1e-5: truncation ~ 1e-10 φ̃‴, rounding ~ 1e-16/1e-5); tol 1e-7 absolute against
         // 4πC w(0) of order 1. Points straddling a break of w″ are skipped (there φ̃‴ jumps).

@@ -653,9 +653,10 @@ fn walk_array_skips_subtrees_and_pads_leaves() {
     }
 }
 
-/// The portable loops (the fallback without AVX2/FMA) and the AVX2 kernels compute the same sums
-/// in the same lane order; they differ only by the rounding of fused multiply-adds, so the fields
-/// agree to a few ulps of the largest term: tol 1e-12 relative per particle, open and periodic.
+/// The portable loops (the fallback without AVX2/FMA) and the f64 AVX2 kernels compute the same
+/// sums in the same lane order; they differ only by the rounding of fused multiply-adds, so the
+/// fields agree to a few ulps of the largest term: tol 1e-12 relative per particle, open and
+/// periodic, with the same interaction counts.
 #[test]
 fn portable_and_avx2_walks_agree() {
     let (x, m, h) = sphere(6000, true, 5);
@@ -664,19 +665,12 @@ fn portable_and_avx2_walks_agree() {
     let per = Domain::periodic_box([-1.1; 3], [1.1; 3]);
     for d in [open(), per] {
         let tree = Tree::build(&x, &m, &h, &d).unwrap();
-        let run = |portable| {
-            walk::walk_with::<CubicM4>(&tree, g.softening(), 0.5, g.tuning(), None, &all, portable)
+        let run = |k| {
+            walk::walk_with::<CubicM4>(&tree, g.softening(), 0.5, g.tuning(), None, &all, k)
                 .unwrap()
         };
-        let (a, b) = (run(false), run(true));
-        let mut worst: f64 = 0.0;
-        for k in 0..all.len() {
-            let e =
-                (vec3::norm2(vec3::sub(a.accel[k], b.accel[k])) / vec3::norm2(b.accel[k])).sqrt();
-            worst = worst
-                .max(e)
-                .max((a.phi[k] - b.phi[k]).abs() / b.phi[k].abs());
-        }
+        let (a, b) = (run(walk::Kernels::Avx2), run(walk::Kernels::Portable));
+        let worst = worst_difference(&a, &b);
         eprintln!(
             "periodic {:?}: AVX2 vs portable walk, worst relative difference {worst:.2e} (tol 1e-12)",
             d.periodic
@@ -684,6 +678,74 @@ fn portable_and_avx2_walks_agree() {
         assert!(worst < 1e-12);
         assert_eq!(a.pair_interactions, b.pair_interactions);
         assert_eq!(a.softened_pairs, b.softened_pairs);
+        assert_eq!(a.node_interactions, b.node_interactions);
+    }
+}
+
+/// Worst per-particle relative difference of the fields and of the potentials of two walks.
+fn worst_difference(a: &GravityField, b: &GravityField) -> f64 {
+    let mut worst: f64 = 0.0;
+    for k in 0..a.phi.len() {
+        let e = (vec3::norm2(vec3::sub(a.accel[k], b.accel[k])) / vec3::norm2(b.accel[k])).sqrt();
+        worst = worst
+            .max(e)
+            .max((a.phi[k] - b.phi[k]).abs() / b.phi[k].abs());
+    }
+    worst
+}
+
+/// The mixed-precision kernels (f32 Newtonian pairs and M2P, module `walk::pairs`) against the
+/// f64 portable walk, uniform and condensed spheres (open box; the periodic walk stays f64):
+/// * per particle, the difference is rounding: 2⁻²⁴ of the offsets from the group centre and
+///   ≈ 2e-7 of 1/r per term, summed over terms that cancel in the net force; tol 1e-5 relative
+///   (a, φ), i.e. ≤ 1 % of the tree's own RMS error 7e-4;
+/// * against direct summation, the RMS, 99th percentile and maximum relative force errors change
+///   by ≤ 1e-5 absolute (the task's bound), |Σ m a|/Σ m|a| stays below the RMS error (the bound of
+///   `tree_against_direct`), and E_pot by ≤ 1e-6 relative;
+/// * the softened pairs are decided in f64 (same count); the accept/reject decisions of the
+///   per-particle leaf test are taken in f32, so a leaf at its opening distance to 1e-7 may flip:
+///   the node and pair counts agree to 1e-4 relative.
+#[test]
+fn mixed_precision_walk_keeps_accuracy() {
+    let n = 12_000;
+    let d = open();
+    let all: Vec<usize> = (0..n).collect();
+    let g = Gravity::new(GravityParams::default()).unwrap();
+    for condensed in [false, true] {
+        let (x, m, h) = sphere(n, condensed, 29);
+        let direct = g.direct(&x, &m, &h, &d, None, &all).unwrap();
+        let tree = Tree::build(&x, &m, &h, &d).unwrap();
+        let run = |k| {
+            walk::walk_with::<CubicM4>(&tree, g.softening(), 0.5, g.tuning(), None, &all, k)
+                .unwrap()
+        };
+        let (a, b) = (run(walk::Kernels::Mixed), run(walk::Kernels::Portable));
+        let worst = worst_difference(&a, &b);
+        let (ra, pa, ma) = errors(&a.accel, &direct.accel);
+        let (rb, pb, mb) = errors(&b.accel, &direct.accel);
+        let (neta, maga) = net(&m, &a.accel);
+        let de = (a.potential_energy(&m) / b.potential_energy(&m) - 1.0).abs();
+        let rel = |p: u64, q: u64| (p as f64 - q as f64).abs() / q as f64;
+        eprintln!(
+            "condensed {condensed}: mixed vs f64 walk, worst relative difference {worst:.2e} (tol \
+             1e-5); against direct: rms {ra:.6e} vs {rb:.6e}, p99 {pa:.6e} vs {pb:.6e}, max \
+             {ma:.6e} vs {mb:.6e} (tol 1e-5 absolute each); |Σ m a|/Σ m|a| {:.2e} (tol < rms); \
+             E_pot rel {de:.2e} (tol 1e-6); counts nodes {} vs {}, pairs {} vs {}, softened {} vs {}",
+            neta / maga,
+            a.node_interactions,
+            b.node_interactions,
+            a.pair_interactions,
+            b.pair_interactions,
+            a.softened_pairs,
+            b.softened_pairs,
+        );
+        assert!(worst < 1e-5);
+        assert!((ra - rb).abs() <= 1e-5 && (pa - pb).abs() <= 1e-5 && (ma - mb).abs() <= 1e-5);
+        assert!(neta / maga < ra);
+        assert!(de < 1e-6);
+        assert_eq!(a.softened_pairs, b.softened_pairs);
+        assert!(rel(a.node_interactions, b.node_interactions) < 1e-4);
+        assert!(rel(a.pair_interactions, b.pair_interactions) < 1e-4);
     }
 }
 
@@ -731,4 +793,85 @@ fn per_particle_leaf_test_keeps_accuracy() {
     assert!(2 * pairs1 < pairs0 && nodes1 > nodes0);
     assert!(rms1 <= 1e-3 && rms1 <= 1.5 * rms0);
     assert!(p991 < 0.5f64.powi(3));
+}
+
+/// The vector softened pairs (`softening::avx2::pairs`, every piece evaluated and blended) against
+/// the scalar [`pair_inv`] pair by pair, for the three kernels, with and without the ζ terms: q_a
+/// and q_b over [0, 1.3 R] (both pieces of each side, the Newtonian side beyond R and the r = 0
+/// self term), h_b/h_a over [0.3, 3]. The two evaluate the same polynomials (φ̃, φ̃′ from the same
+/// coefficients; w′ from the expanded kernel pieces instead of `Kernel::dw`, 2e-13 of w(0) apart:
+/// `softening` tests) in a different order: tol 1e-12 relative to the sum of the pair magnitudes.
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn vector_softened_pairs_match_scalar() {
+    use crate::kernel::{Quintic, WendlandC4};
+    if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+        eprintln!("no AVX2/FMA: the vector softened pairs are not used on this CPU");
+        return;
+    }
+    fn check<K: softening::SofteningKernel>() {
+        let s = Softening::of::<K>();
+        let mut rng = 0x2545F4914F6CDD1Du64;
+        let mut u = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut worst: f64 = 0.0;
+        for gradh in [false, true] {
+            for _ in 0..200 {
+                let ha = 0.05 + u();
+                let (za, oa) = (u() - 0.5, 0.5 + u());
+                let mut sp = softening::SoftPairs::default();
+                let (mut fa, mut pa, mut mag) = ([0.0; 3], 0.0, 0.0);
+                for k in 0..13 {
+                    let hb = ha * (0.3 + 2.7 * u());
+                    let r = if k == 0 {
+                        0.0
+                    } else {
+                        1.3 * K::RADIUS * ha.max(hb) * u()
+                    };
+                    let dir = [u() - 0.5, u() - 0.5, u() - 0.5];
+                    let d = vec3::scale(dir, r / vec3::norm2(dir).sqrt());
+                    let r2 = vec3::norm2(d);
+                    let mb = 0.1 + u();
+                    let (zb, ob) = (u() - 0.5, 0.5 + u());
+                    let g = |z, o| if gradh { Some((z, o)) } else { None };
+                    let (f, p) = pair_inv::<K>(
+                        &s,
+                        r2,
+                        [ha, 1.0 / ha],
+                        [hb, 1.0 / hb],
+                        mb,
+                        g(za, oa),
+                        g(zb, ob),
+                        false,
+                    );
+                    vec3::axpy(&mut fa, f, d);
+                    pa += p;
+                    mag += (f * r).abs() + p.abs();
+                    sp.push(d, r2, mb, hb, 1.0 / hb, if gradh { zb } else { 0.0 }, ob);
+                }
+                sp.pad();
+                let (a, p) = unsafe {
+                    if gradh {
+                        softening::avx2::pairs::<true>(&s, &sp, [ha, 1.0 / ha], [za, oa])
+                    } else {
+                        softening::avx2::pairs::<false>(&s, &sp, [ha, 1.0 / ha], [0.0, 1.0])
+                    }
+                };
+                let e = (vec3::norm2(vec3::sub(a, fa)).sqrt() + (p - pa).abs()) / mag;
+                worst = worst.max(e);
+            }
+        }
+        eprintln!(
+            "{}: vector vs scalar softened pairs, worst difference {worst:.2e} of the pair sum (tol 1e-12)",
+            K::NAME
+        );
+        assert!(worst < 1e-12);
+    }
+    check::<CubicM4>();
+    check::<WendlandC4>();
+    check::<Quintic>();
 }

@@ -66,12 +66,31 @@
 //! a clump is cut by the wrap). The group expansion is not used in periodic boxes (one image per
 //! group would differ from the per-particle image near L/2). No Ewald sum.
 use super::groups::{self, GroupGeom, GroupRule};
+use super::softening::{self, SoftPairs};
 use super::{pair_inv, GradH, GravityField, Softening};
 use crate::error::{invalid, Result};
 use crate::kernel::Kernel;
 use crate::neighbours::tree::{Node, Tree};
 use crate::vec3::{self, Vec3};
 use rayon::prelude::*;
+
+/// The mixed-precision (f32) AVX2 kernels of the open-box walk.
+#[cfg(target_arch = "x86_64")]
+#[path = "pairs.rs"]
+mod pairs;
+
+/// Which kernels evaluate the walk's sums.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Kernels {
+    /// The portable f64 loops (any CPU).
+    Portable,
+    /// The f64 AVX2 + FMA kernels (the periodic walk's).
+    #[cfg_attr(not(test), allow(dead_code))]
+    Avx2,
+    /// The f32 AVX2 + FMA kernels of [`pairs`] for the Newtonian pairs and the M2P, f64
+    /// elsewhere (the open-box walk's when the CPU has AVX2 and FMA).
+    Mixed,
+}
 
 /// The walk's tuning: group size and which accepted nodes go to the group expansion.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -403,6 +422,88 @@ struct Scratch {
     ncand: usize,
     /// Per target: the candidate leaves it rejects.
     rej: Vec<u32>,
+    /// Per target: its softened pairs for the vector kernel.
+    soft: SoftPairs,
+    /// The f32 lists of the mixed-precision kernels ([`Kernels::Mixed`]), in the group's units.
+    #[cfg(target_arch = "x86_64")]
+    m32: Lists32,
+}
+
+/// A group's lists for the mixed-precision kernels (group units, [`pairs`]): accepted nodes
+/// (M2P), Newtonian particles, the close particles (beside their f64 copy in `Scratch::close`),
+/// the candidate leaves with their squared opening distances and node indices.
+#[cfg(target_arch = "x86_64")]
+#[derive(Default)]
+struct Lists32 {
+    far: pairs::Nodes32,
+    newton: pairs::Parts32,
+    close: pairs::Parts32,
+    cand: pairs::Nodes32,
+    open2: Vec<f32>,
+    node: Vec<u32>,
+    /// Candidates before padding.
+    ncand: usize,
+}
+
+/// One target's Newtonian pairs, M2P and leaf test on the mixed-precision kernels (module
+/// `pairs`): the target at x (tree units), the group's centre c and length unit 1/`il`; the
+/// close pairs within the f32 reach mask are left in `s.inside`. Returns (a, φ, M2P nodes
+/// accepted per particle, direct pairs of the rejected leaves).
+///
+/// # Safety
+/// The CPU must have AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn mixed_fields(
+    c: &Ctx,
+    s: &mut Scratch,
+    rej: &mut Vec<u32>,
+    x: Vec3,
+    gc: Vec3,
+    ha: f64,
+    il: f64,
+) -> (Vec3, f64, u64, u64) {
+    let m = &s.m32;
+    let to32 = |d: Vec3| [(d[0] * il) as f32, (d[1] * il) as f32, (d[2] * il) as f32];
+    let t = to32(vec3::sub(x, gc));
+    let mut acc = pairs::zero();
+    pairs::m2p(&m.far, t, &mut acc);
+    pairs::newton(&m.newton, t, &mut acc);
+    pairs::close(
+        &m.close,
+        t,
+        (ha * il) as f32,
+        c.rk as f32,
+        &mut s.inside,
+        &mut acc,
+    );
+    let (mut accepted, mut direct) = (0u64, 0u64);
+    if m.ncand > 0 {
+        pairs::candidates(&m.cand, &m.open2, t, rej, &mut acc);
+        let lv = &c.leaves32;
+        for &j in rej.iter() {
+            let kn = m.node[j as usize] as usize;
+            let nd = &c.tree.nodes[kn];
+            let tl = to32(vec3::sub(x, nd.com));
+            let lo = lv.at[kn] as usize;
+            pairs::leaf(
+                &lv.p,
+                lo,
+                nd.len().next_multiple_of(pairs::L32),
+                tl,
+                il as f32,
+                &mut acc,
+            );
+            direct += nd.len() as u64;
+        }
+        accepted = (m.ncand - rej.len()) as u64;
+    }
+    let [ax, ay, az, p] = pairs::total(&acc);
+    // Back to tree units: a × M/L_g², φ × M/L_g.
+    let ma = il * il / c.inv_mass;
+    let mp = il / c.inv_mass;
+    ([ax * ma, ay * ma, az * ma], p * mp, accepted, direct)
 }
 
 /// Per-axis minimum image of one separation component (periodic axes have `l` > 0).
@@ -1204,6 +1305,15 @@ struct Ctx<'a> {
     slot: Vec<u32>,
     sides: Vec3,
     avx2: bool,
+    /// The open-box walk on the mixed-precision kernels ([`Kernels::Mixed`]).
+    mixed: bool,
+    /// The softened pairs on the vector kernel (`avx2` and the softening is the walk's kernel's).
+    soft_avx2: bool,
+    /// 1/M, M the tree's total mass (1 if massless): the f32 kernels' mass unit.
+    inv_mass: f64,
+    /// The leaves' particles for the mixed-precision leaf test (empty unless `mixed`).
+    #[cfg(target_arch = "x86_64")]
+    leaves32: pairs::Leaves32,
 }
 
 /// Interaction counts of one group: (per-particle nodes, expansion nodes, pairs, softened pairs),
@@ -1230,6 +1340,23 @@ fn group<K: Kernel, const P: bool>(
     s.leaves.clear();
     s.close.clear();
     s.newton.clear();
+    // The mixed-precision kernels' units (module `pairs`): L_g = s_A + R h_max,A and 1/M.
+    #[cfg(target_arch = "x86_64")]
+    let mixed = c.mixed && !P;
+    #[cfg(not(target_arch = "x86_64"))]
+    let mixed = false;
+    let il = 1.0 / (gsize + c.rk * ghmax);
+    let im = c.inv_mass;
+    #[cfg(target_arch = "x86_64")]
+    if mixed {
+        let m = &mut s.m32;
+        m.far.clear();
+        m.newton.clear();
+        m.close.clear();
+        m.cand.clear();
+        m.open2.clear();
+        m.node.clear();
+    }
     let wn = &c.wn[..];
     let mut k = 0usize;
     while k < wn.len() {
@@ -1249,6 +1376,9 @@ fn group<K: Kernel, const P: bool>(
                     let nd = &tree.nodes[k];
                     if gsize <= c.lambda * w.size {
                         s.loc.push(vec3::scale(dc, -1.0), nd.mass, &nd.quad);
+                    } else if mixed {
+                        #[cfg(target_arch = "x86_64")]
+                        s.m32.far.push(dc, nd.mass, &nd.quad, il, im);
                     } else {
                         s.far.push(vec3::add(gc, dc), nd.mass, &nd.quad);
                     }
@@ -1274,7 +1404,35 @@ fn group<K: Kernel, const P: bool>(
         let nd = &tree.nodes[lf as usize];
         let reach = c.rk * ghmax.max(nd.hmax);
         let r2 = vec3::norm2(nearest::<P>(vec3::sub(nd.com, gc), l));
-        let list = if !beyond_reach::<P>(r2, gsize + nd.size, reach, gn, nd, l) {
+        let is_close = !beyond_reach::<P>(r2, gsize + nd.size, reach, gn, nd, l);
+        if mixed {
+            #[cfg(target_arch = "x86_64")]
+            {
+                let m = &mut s.m32;
+                if is_close {
+                    for j in nd.start..nd.end {
+                        let ju = j as usize;
+                        let d = vec3::sub(tree.x[ju], gc);
+                        s.close.push(vec3::add(gc, d), tree.m[ju], tree.h[ju], j);
+                        m.close.push::<true>(d, tree.m[ju], tree.h[ju], il, im);
+                    }
+                } else if c.leaf_open > 0.0 && lf != g {
+                    m.cand
+                        .push(vec3::sub(nd.com, gc), nd.mass, &nd.quad, il, im);
+                    m.open2
+                        .push((nd.size * nd.size * c.leaf_open * il * il) as f32);
+                    m.node.push(lf);
+                } else {
+                    for j in nd.start..nd.end {
+                        let ju = j as usize;
+                        let d = vec3::sub(tree.x[ju], gc);
+                        m.newton.push::<false>(d, tree.m[ju], 0.0, il, im);
+                    }
+                }
+            }
+            continue;
+        }
+        let list = if is_close {
             &mut s.close
         } else if c.leaf_open > 0.0 && lf != g {
             let dc = nearest::<P>(vec3::sub(nd.com, gc), l);
@@ -1308,8 +1466,20 @@ fn group<K: Kernel, const P: bool>(
     };
     #[cfg(not(target_arch = "x86_64"))]
     let local = Local::of(&s.loc);
-    let n_far = s.far.m.len() as u64;
-    let n_pairs = (s.close.m.len() + s.newton.m.len()) as u64;
+    let mut n_far = s.far.m.len() as u64;
+    let mut n_pairs = (s.close.m.len() + s.newton.m.len()) as u64;
+    #[cfg(target_arch = "x86_64")]
+    if mixed {
+        let m = &mut s.m32;
+        n_far = m.far.len() as u64;
+        n_pairs = (m.close.len() + m.newton.len()) as u64;
+        m.ncand = m.cand.len();
+        m.far.pad();
+        m.newton.pad::<false>();
+        m.close.pad::<true>();
+        m.cand.pad();
+        m.open2.resize(m.cand.len(), 0.0);
+    }
     s.far.pad();
     s.close.pad();
     s.newton.pad();
@@ -1325,7 +1495,13 @@ fn group<K: Kernel, const P: bool>(
         let ha = tree.h[ka];
         s.inside.clear();
         #[cfg(target_arch = "x86_64")]
-        let (mut acc, mut phi) = if c.avx2 {
+        let (mut acc, mut phi) = if mixed {
+            // SAFETY: `mixed` is true only when the CPU reports AVX2 and FMA (checked in `walk`).
+            let (a, p, na, np) = unsafe { mixed_fields(c, s, &mut rej, tree.x[ka], gc, ha, il) };
+            counts[0] += na;
+            counts[2] += np;
+            (a, p)
+        } else if c.avx2 {
             // SAFETY: `avx2` is true only when the CPU reports AVX2 and FMA (checked in `walk`).
             unsafe {
                 fields_avx2::<P>(
@@ -1365,7 +1541,7 @@ fn group<K: Kernel, const P: bool>(
             c.rk,
             l,
         );
-        if s.ncand > 0 {
+        if s.ncand > 0 && !mixed {
             #[cfg(target_arch = "x86_64")]
             let (a, p, na, np) = if c.avx2 {
                 // SAFETY: as above.
@@ -1385,9 +1561,63 @@ fn group<K: Kernel, const P: bool>(
             acc = vec3::add(acc, a);
             phi += p;
         }
-        let ni = s.inside.len();
+        let mut ni = s.inside.len();
         let hai = c.hinv[ka];
+        // Mixed kernels: the pairs the f32 reach mask routed here, with r² in f64 (module
+        // `pairs`); counted as softened when within R max(h_a, h_b).
+        let rk2 = c.rk * c.rk;
+        if mixed {
+            ni = 0;
+        }
         let ga = c.gh.as_ref().map(|(z, o)| (z[ka], o[ka]));
+        #[cfg(target_arch = "x86_64")]
+        if c.soft_avx2 {
+            // The same pairs staged for the vector kernel (`softening::avx2::pairs`).
+            let sp = &mut s.soft;
+            sp.clear();
+            for &j in &s.inside {
+                let j = j as usize;
+                let kb = s.close.k[j] as usize;
+                let dx = nearest::<P>(
+                    [
+                        xa[0] - s.close.x[j],
+                        xa[1] - s.close.y[j],
+                        xa[2] - s.close.z[j],
+                    ],
+                    l,
+                );
+                let hb = s.close.h[j];
+                let r2 = if mixed {
+                    let r2 = vec3::norm2(dx);
+                    let hm = ha.max(hb);
+                    ni += (r2 < rk2 * hm * hm) as usize;
+                    r2
+                } else {
+                    s.r2[j]
+                };
+                let (zb, ob) = c.gh.as_ref().map_or((0.0, 1.0), |(z, o)| (z[kb], o[kb]));
+                let r2 = if kb == ka { 0.0 } else { r2 };
+                sp.push(dx, r2, s.close.m[j], hb, c.hinv[kb], zb, ob);
+            }
+            sp.pad();
+            // SAFETY: `soft_avx2` implies `avx2`: the CPU reports AVX2 and FMA.
+            let (a, p) = unsafe {
+                match ga {
+                    Some((za, oa)) => {
+                        softening::avx2::pairs::<true>(c.soft, sp, [ha, hai], [za, oa])
+                    }
+                    None => softening::avx2::pairs::<false>(c.soft, sp, [ha, hai], [0.0, 1.0]),
+                }
+            };
+            acc = vec3::add(acc, a);
+            phi += p;
+            counts[0] += n_far;
+            counts[1] += n_local;
+            counts[2] += n_pairs;
+            counts[3] += ni as u64;
+            out[ka - gn.start as usize] = (acc, phi);
+            continue;
+        }
         for &j in &s.inside {
             let j = j as usize;
             let kb = s.close.k[j] as usize;
@@ -1400,9 +1630,17 @@ fn group<K: Kernel, const P: bool>(
                 l,
             );
             let gb = c.gh.as_ref().map(|(z, o)| (z[kb], o[kb]));
+            let r2 = if mixed {
+                let r2 = vec3::norm2(dx);
+                let hm = ha.max(s.close.h[j]);
+                ni += (r2 < rk2 * hm * hm) as usize;
+                r2
+            } else {
+                s.r2[j]
+            };
             let (f, p) = pair_inv::<K>(
                 c.soft,
-                s.r2[j],
+                r2,
                 [ha, hai],
                 [s.close.h[j], c.hinv[kb]],
                 s.close.m[j],
@@ -1434,11 +1672,12 @@ pub(crate) fn walk<K: Kernel>(
     gradh: Option<GradH>,
     active: &[usize],
 ) -> Result<GravityField> {
-    walk_rule::<K>(tree, soft, theta, tuning, rule, gradh, active, false)
+    walk_rule::<K>(tree, soft, theta, tuning, rule, gradh, active, None)
 }
 
-/// [`walk`] with the node groups ([`GroupRule::Nodes`], the solver's default), `portable` forcing the portable loops instead of the
-/// AVX2 kernels (tests).
+/// [`walk`] with the node groups ([`GroupRule::Nodes`], the solver's default) and the kernels
+/// `kernels` (tests; [`Kernels::Avx2`] and [`Kernels::Mixed`] fall back to the portable loops on
+/// a CPU without AVX2 and FMA, and the periodic walk never uses [`Kernels::Mixed`]).
 #[cfg(test)]
 pub(crate) fn walk_with<K: Kernel>(
     tree: &Tree,
@@ -1447,7 +1686,7 @@ pub(crate) fn walk_with<K: Kernel>(
     tuning: WalkTuning,
     gradh: Option<GradH>,
     active: &[usize],
-    portable: bool,
+    kernels: Kernels,
 ) -> Result<GravityField> {
     walk_rule::<K>(
         tree,
@@ -1457,11 +1696,11 @@ pub(crate) fn walk_with<K: Kernel>(
         GroupRule::Nodes,
         gradh,
         active,
-        portable,
+        Some(kernels),
     )
 }
 
-/// [`walk_with`] with the group rule given.
+/// [`walk_with`] with the group rule given; `kernels` None: the best the CPU has.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn walk_rule<K: Kernel>(
     tree: &Tree,
@@ -1471,7 +1710,7 @@ pub(crate) fn walk_rule<K: Kernel>(
     rule: GroupRule,
     gradh: Option<GradH>,
     active: &[usize],
-    portable: bool,
+    kernels: Option<Kernels>,
 ) -> Result<GravityField> {
     let n = tree.len();
     tuning.validate()?;
@@ -1511,13 +1750,22 @@ pub(crate) fn walk_rule<K: Kernel>(
         }
     }
     #[cfg(target_arch = "x86_64")]
-    let avx2 = !portable && is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma");
+    let avx2 = kernels != Some(Kernels::Portable)
+        && is_x86_feature_detected!("avx2")
+        && is_x86_feature_detected!("fma");
     #[cfg(not(target_arch = "x86_64"))]
     let avx2 = {
-        let _ = portable;
+        let _ = kernels;
         false
     };
+    let mixed = avx2 && !periodic && kernels.is_none_or(|k| k == Kernels::Mixed);
     let (parts, leaf_at) = leaf_parts(tree);
+    let mass = tree.nodes.first().map_or(0.0, |r| r.mass);
+    let inv_mass = if mass > 0.0 && mass.is_finite() {
+        1.0 / mass
+    } else {
+        1.0
+    };
     let ctx = Ctx {
         tree,
         wn: walk_nodes(tree),
@@ -1541,6 +1789,15 @@ pub(crate) fn walk_rule<K: Kernel>(
         slot,
         sides,
         avx2,
+        mixed,
+        soft_avx2: avx2 && soft.kernel_name() == K::NAME,
+        inv_mass,
+        #[cfg(target_arch = "x86_64")]
+        leaves32: if mixed {
+            pairs::Leaves32::of(tree, inv_mass)
+        } else {
+            Default::default()
+        },
     };
     // Results in tree order; each group owns the disjoint slice of its particle range.
     let mut res: Vec<(Vec3, f64)> = vec![([0.0; 3], 0.0); n];

@@ -1,0 +1,482 @@
+//! Mixed-precision kernels of the walk (open boxes, AVX2 + FMA): the Newtonian pairs and the
+//! multipole (M2P) evaluations in 8-lane f32, sums carried in f64.
+//!
+//! **Units and range.** Every separation is taken relative to the group's centre c in f64 and
+//! only then rounded to f32, in the group's own length unit L_g = s_A + R h_max,A, with masses in
+//! units of the tree's total mass M: every accepted node and every leaf beyond the reach lies at
+//! r ≥ L_g, a Newtonian close pair at r ≥ R h_a, so r/L_g stays within a few decades of 1 and no
+//! term of r⁻³, r⁻⁵ or (d·Q·d) r⁻⁷ (evaluated as (d·Q·d r⁻²) r⁻⁵) leaves the f32 range whatever
+//! the units of the scene. The caller multiplies the sums by M/L_g² (a) and M/L_g (φ).
+//!
+//! **Precision.** A separation x_a − x_b = (x_a − c) − (x_b − c) carries the rounding of both
+//! offsets, 2⁻²⁴ |x − c| each, i.e. ≤ 6e-8 (1 + s_A/r) relative for r beyond the reach; 1/r is
+//! `_mm256_rsqrt_ps` (relative error ≤ 1.5·2⁻¹², Intel and AMD manuals) refined by one
+//! Newton–Raphson step y ← y (3 − r² y²)/2, which squares the error: ≤ 1.5 (1.5·2⁻¹²)² ≈ 2e-7.
+//! Each 8-lane block of at most [`BLOCK`] chunks is summed in f32 and then added to f64
+//! accumulators, so the rounding of the long sums is that of f64 apart from ≤ 128-term f32
+//! partial sums (≈ 1e-6 of the block's largest term at worst). The softened pairs (the PM07
+//! potential, the ζ terms) stay f64: the caller recomputes their r² in f64, and the f32 reach mask
+//! only routes pairs: a pair within (1 + 1e-4) of the reach in f32 r² goes to the f64 softened
+//! pass ([`super::pair_inv`] returns the exact Newtonian pair for q ≥ R), so no pair within the
+//! reach is ever taken as Newtonian unless its f32 r² is off by more than 1e-4, which needs
+//! |x − c| > 10³ r (the effect is then O((1e-4)²) of the pair: the softened force is C¹ at R).
+//!
+//! Periodic boxes keep the f64 kernels: a separation wrapped by ±L after rounding would lose
+//! 2⁻²⁴ L/r.
+use crate::vec3::Vec3;
+use std::arch::x86_64::*;
+
+/// f32 lanes per instruction.
+pub(super) const L32: usize = 8;
+/// Chunks of 8 summed in f32 before the partial sums go to the f64 accumulators.
+pub(super) const BLOCK: usize = 16;
+/// Offset of a padding entry in group units (massless; r² = 3e8 keeps every power of 1/r normal).
+const FAR32: f32 = 1e4;
+/// A close pair goes to the f64 softened pass when its f32 r² is below (1 + this) × reach².
+const REACH_MARGIN: f32 = 1e-4;
+
+/// Multipoles in group units (SoA, padded to [`L32`]).
+#[derive(Default)]
+pub(super) struct Nodes32 {
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    pub z: Vec<f32>,
+    pub m: Vec<f32>,
+    pub q: [Vec<f32>; 6],
+    /// Entries every field has room for (one capacity check per push, as `walk::NodeList`).
+    cap: usize,
+}
+
+/// Write x at index n = v.len() and grow the length by one.
+///
+/// # Safety
+/// `v.len() == n < v.capacity()`.
+#[inline(always)]
+unsafe fn put(v: &mut Vec<f32>, n: usize, x: f32) {
+    debug_assert!(v.len() == n && n < v.capacity());
+    v.as_mut_ptr().add(n).write(x);
+    v.set_len(n + 1);
+}
+
+/// Room for at least `want` entries in every vector, returning the smallest capacity.
+fn reserve_all<'a>(vs: impl Iterator<Item = &'a mut Vec<f32>>, want: usize) -> usize {
+    let mut cap = usize::MAX;
+    for v in vs {
+        v.reserve(want - v.len());
+        cap = cap.min(v.capacity());
+    }
+    cap
+}
+
+impl Nodes32 {
+    pub fn clear(&mut self) {
+        for v in [&mut self.x, &mut self.y, &mut self.z, &mut self.m] {
+            v.clear();
+        }
+        for v in self.q.iter_mut() {
+            v.clear();
+        }
+    }
+    pub fn len(&self) -> usize {
+        self.m.len()
+    }
+    #[cold]
+    fn grow(&mut self) {
+        let want = (2 * self.m.len()).max(64);
+        let [x, y, z, m] = [&mut self.x, &mut self.y, &mut self.z, &mut self.m];
+        self.cap = reserve_all([x, y, z, m].into_iter().chain(self.q.iter_mut()), want);
+    }
+    /// A node at d from the centre (f64), mass m, traceless quadrupole q, scaled by 1/L (length)
+    /// and 1/M (mass).
+    #[inline(always)]
+    pub fn push(&mut self, d: Vec3, m: f64, q: &[f64; 6], il: f64, im: f64) {
+        let n = self.m.len();
+        if n >= self.cap {
+            self.grow();
+        }
+        let sq = im * il * il;
+        // SAFETY: every field has length n (they grow together, here and in `pad`, and `clear`
+        // empties them all) and capacity ≥ cap > n.
+        unsafe {
+            put(&mut self.x, n, (d[0] * il) as f32);
+            put(&mut self.y, n, (d[1] * il) as f32);
+            put(&mut self.z, n, (d[2] * il) as f32);
+            put(&mut self.m, n, (m * im) as f32);
+            for k in 0..6 {
+                put(&mut self.q[k], n, (q[k] * sq) as f32);
+            }
+        }
+    }
+    pub fn pad(&mut self) {
+        while !self.m.len().is_multiple_of(L32) {
+            let d = [FAR32 as f64; 3];
+            self.push(d, 0.0, &[0.0; 6], 1.0, 1.0);
+        }
+    }
+}
+
+/// Particles in group units (SoA, padded to [`L32`]); `h` only for the close list.
+#[derive(Default)]
+pub(super) struct Parts32 {
+    pub x: Vec<f32>,
+    pub y: Vec<f32>,
+    pub z: Vec<f32>,
+    pub m: Vec<f32>,
+    pub h: Vec<f32>,
+    /// As [`Nodes32`]'s.
+    cap: usize,
+}
+
+impl Parts32 {
+    pub fn clear(&mut self) {
+        for v in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.z,
+            &mut self.m,
+            &mut self.h,
+        ] {
+            v.clear();
+        }
+    }
+    pub fn len(&self) -> usize {
+        self.m.len()
+    }
+    #[cold]
+    fn grow(&mut self) {
+        let want = (2 * self.m.len()).max(64);
+        let [x, y, z, m, h] = [
+            &mut self.x,
+            &mut self.y,
+            &mut self.z,
+            &mut self.m,
+            &mut self.h,
+        ];
+        self.cap = reserve_all([x, y, z, m, h].into_iter(), want);
+    }
+    /// A particle at d from the centre with mass m (and smoothing length h when `H`), scaled.
+    /// A list is pushed with one `H` only.
+    #[inline(always)]
+    pub fn push<const H: bool>(&mut self, d: Vec3, m: f64, h: f64, il: f64, im: f64) {
+        let n = self.m.len();
+        if n >= self.cap {
+            self.grow();
+        }
+        // SAFETY: as in `Nodes32::push` (`h` has length n too when H: the list is pushed with
+        // one H only).
+        unsafe {
+            put(&mut self.x, n, (d[0] * il) as f32);
+            put(&mut self.y, n, (d[1] * il) as f32);
+            put(&mut self.z, n, (d[2] * il) as f32);
+            put(&mut self.m, n, (m * im) as f32);
+            if H {
+                put(&mut self.h, n, (h * il) as f32);
+            }
+        }
+    }
+    pub fn pad<const H: bool>(&mut self) {
+        while !self.m.len().is_multiple_of(L32) {
+            self.push::<H>([FAR32 as f64; 3], 0.0, 0.0, 1.0, 1.0);
+        }
+    }
+}
+
+/// Every leaf's particles as offsets from the leaf's centre of mass (tree units, f32) and masses
+/// in units of the tree's mass, each leaf padded to [`L32`], with each leaf's first entry by node
+/// index (u32::MAX for internal nodes). Built once per walk; a group's rejected leaf is summed
+/// from here with the offsets scaled to the group's units inside the kernel.
+#[derive(Default)]
+pub(super) struct Leaves32 {
+    pub p: Parts32,
+    pub at: Vec<u32>,
+}
+
+impl Leaves32 {
+    pub fn of(tree: &crate::neighbours::tree::Tree, im: f64) -> Self {
+        let mut p = Parts32::default();
+        let mut at = vec![u32::MAX; tree.nodes.len()];
+        for (k, nd) in tree.nodes.iter().enumerate() {
+            if nd.is_leaf() {
+                at[k] = p.len() as u32;
+                for j in nd.start as usize..nd.end as usize {
+                    let d = crate::vec3::sub(tree.x[j], nd.com);
+                    p.push::<false>(d, tree.m[j], 0.0, 1.0, im);
+                }
+                p.pad::<false>();
+            }
+        }
+        Leaves32 { p, at }
+    }
+}
+
+/// f64 accumulators of (a_x, a_y, a_z, φ), 4 lanes each.
+pub(super) type Acc = [__m256d; 4];
+
+#[inline(always)]
+unsafe fn flush(acc: &mut Acc, f: &[__m256; 4]) {
+    for k in 0..4 {
+        let lo = _mm256_cvtps_pd(_mm256_castps256_ps128(f[k]));
+        let hi = _mm256_cvtps_pd(_mm256_extractf128_ps::<1>(f[k]));
+        acc[k] = _mm256_add_pd(acc[k], _mm256_add_pd(lo, hi));
+    }
+}
+
+/// Sum of the 4 lanes of each accumulator.
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn total(acc: &Acc) -> [f64; 4] {
+    let mut out = [0.0; 4];
+    for k in 0..4 {
+        let mut a = [0.0; 4];
+        _mm256_storeu_pd(a.as_mut_ptr(), acc[k]);
+        out[k] = (a[0] + a[1]) + (a[2] + a[3]);
+    }
+    out
+}
+
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn zero() -> Acc {
+    [_mm256_setzero_pd(); 4]
+}
+
+/// 1/√r² to ≈ 2e-7: the hardware estimate and one Newton–Raphson step (module docs).
+#[inline(always)]
+unsafe fn rsqrt(r2: __m256) -> __m256 {
+    let y = _mm256_rsqrt_ps(r2);
+    let t = _mm256_fnmadd_ps(_mm256_mul_ps(r2, y), y, _mm256_set1_ps(3.0));
+    _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(0.5), y), t)
+}
+
+#[inline(always)]
+unsafe fn ld(v: &[f32], j: usize) -> __m256 {
+    _mm256_loadu_ps(v.as_ptr().add(j))
+}
+
+/// Monopole + quadrupole field of 8 nodes at separation d (target − node), `ri` = 1/r (0 in
+/// lanes to be dropped), added to the f32 partial sums: a = −m d/r³ + Q·d/r⁵ − (5/2)(d·Q·d) d/r⁷,
+/// φ = −m/r − (d·Q·d)/(2r⁵) (module `walk`).
+#[inline(always)]
+unsafe fn m2p8(f: &Nodes32, j: usize, d: [__m256; 3], ri: __m256, s: &mut [__m256; 4]) {
+    let [dx, dy, dz] = d;
+    let ri2 = _mm256_mul_ps(ri, ri);
+    let ri3 = _mm256_mul_ps(ri, ri2);
+    let ri5 = _mm256_mul_ps(ri3, ri2);
+    let m = ld(&f.m, j);
+    let q: [__m256; 6] = std::array::from_fn(|k| ld(&f.q[k], j));
+    let qx = _mm256_fmadd_ps(q[0], dx, _mm256_fmadd_ps(q[1], dy, _mm256_mul_ps(q[2], dz)));
+    let qy = _mm256_fmadd_ps(q[1], dx, _mm256_fmadd_ps(q[3], dy, _mm256_mul_ps(q[4], dz)));
+    let qz = _mm256_fmadd_ps(q[2], dx, _mm256_fmadd_ps(q[4], dy, _mm256_mul_ps(q[5], dz)));
+    let dqd = _mm256_fmadd_ps(dx, qx, _mm256_fmadd_ps(dy, qy, _mm256_mul_ps(dz, qz)));
+    // u = (d·Q·d) r⁻⁴ (no r⁻⁷ intermediate): a = Q·d r⁻⁵ − (m + 5u/2) r⁻³ d, φ = −(m + u/2)/r.
+    let u = _mm256_mul_ps(_mm256_mul_ps(dqd, ri2), ri2);
+    let tt = _mm256_mul_ps(_mm256_fmadd_ps(_mm256_set1_ps(2.5), u, m), ri3);
+    s[0] = _mm256_add_ps(s[0], _mm256_fmsub_ps(qx, ri5, _mm256_mul_ps(tt, dx)));
+    s[1] = _mm256_add_ps(s[1], _mm256_fmsub_ps(qy, ri5, _mm256_mul_ps(tt, dy)));
+    s[2] = _mm256_add_ps(s[2], _mm256_fmsub_ps(qz, ri5, _mm256_mul_ps(tt, dz)));
+    let p = _mm256_mul_ps(_mm256_fmadd_ps(_mm256_set1_ps(0.5), u, m), ri);
+    s[3] = _mm256_sub_ps(s[3], p);
+}
+
+#[inline(always)]
+unsafe fn sep(t: [f32; 3]) -> [__m256; 3] {
+    [
+        _mm256_set1_ps(t[0]),
+        _mm256_set1_ps(t[1]),
+        _mm256_set1_ps(t[2]),
+    ]
+}
+
+#[inline(always)]
+unsafe fn d3(t: &[__m256; 3], x: &[f32], y: &[f32], z: &[f32], j: usize) -> [__m256; 3] {
+    [
+        _mm256_sub_ps(t[0], ld(x, j)),
+        _mm256_sub_ps(t[1], ld(y, j)),
+        _mm256_sub_ps(t[2], ld(z, j)),
+    ]
+}
+
+#[inline(always)]
+unsafe fn norm2(d: &[__m256; 3]) -> __m256 {
+    _mm256_fmadd_ps(
+        d[0],
+        d[0],
+        _mm256_fmadd_ps(d[1], d[1], _mm256_mul_ps(d[2], d[2])),
+    )
+}
+
+/// M2P of every node of `f` at the target t (group units) into `acc`.
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn m2p(f: &Nodes32, t: [f32; 3], acc: &mut Acc) {
+    let n = f.len();
+    assert!(n.is_multiple_of(L32) && f.x.len() == n && f.y.len() == n && f.z.len() == n);
+    assert!(f.q.iter().all(|q| q.len() == n));
+    let tv = sep(t);
+    for b in (0..n).step_by(L32 * BLOCK) {
+        let mut s = [_mm256_setzero_ps(); 4];
+        for j in (b..n.min(b + L32 * BLOCK)).step_by(L32) {
+            let d = d3(&tv, &f.x, &f.y, &f.z, j);
+            let ri = rsqrt(norm2(&d));
+            m2p8(f, j, d, ri, &mut s);
+        }
+        flush(acc, &s);
+    }
+}
+
+/// Newtonian sum over entries `lo..hi` (a multiple of 8) of `p` at the target t, the entries'
+/// positions scaled by `sc` first (1 for a group's own lists; L/L_g for a leaf's offsets, t then
+/// being the target's offset from the leaf's centre): a = −m d/r³, φ = −m/r.
+#[inline(always)]
+unsafe fn newton_in(p: &Parts32, lo: usize, hi: usize, t: [f32; 3], sc: f32, acc: &mut Acc) {
+    let tv = sep(t);
+    let scv = _mm256_set1_ps(sc);
+    for b in (lo..hi).step_by(L32 * BLOCK) {
+        let mut s = [_mm256_setzero_ps(); 4];
+        for j in (b..hi.min(b + L32 * BLOCK)).step_by(L32) {
+            let dx = _mm256_fnmadd_ps(ld(&p.x, j), scv, tv[0]);
+            let dy = _mm256_fnmadd_ps(ld(&p.y, j), scv, tv[1]);
+            let dz = _mm256_fnmadd_ps(ld(&p.z, j), scv, tv[2]);
+            let ri = rsqrt(norm2(&[dx, dy, dz]));
+            let mri = _mm256_mul_ps(ld(&p.m, j), ri);
+            let mr3 = _mm256_mul_ps(mri, _mm256_mul_ps(ri, ri));
+            s[0] = _mm256_fnmadd_ps(mr3, dx, s[0]);
+            s[1] = _mm256_fnmadd_ps(mr3, dy, s[1]);
+            s[2] = _mm256_fnmadd_ps(mr3, dz, s[2]);
+            s[3] = _mm256_sub_ps(s[3], mri);
+        }
+        flush(acc, &s);
+    }
+}
+
+/// Newtonian sum over all of `p` (entries beyond every target's reach) at t.
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn newton(p: &Parts32, t: [f32; 3], acc: &mut Acc) {
+    let n = p.len();
+    assert!(n.is_multiple_of(L32) && p.x.len() == n && p.y.len() == n && p.z.len() == n);
+    newton_in(p, 0, n, t, 1.0, acc);
+}
+
+/// For each 8-bit mask, the positions of its set bits in increasing order (then zeros).
+static SET_BITS: [[u32; L32]; 256] = {
+    let mut t = [[0u32; L32]; 256];
+    let mut b = 0;
+    while b < 256 {
+        let (mut k, mut w) = (0, 0);
+        while k < L32 {
+            if b >> k & 1 == 1 {
+                t[b][w] = k as u32;
+                w += 1;
+            }
+            k += 1;
+        }
+        b += 1;
+    }
+    t
+};
+
+/// Number of set bits of each 8-bit mask (no `popcnt` needed beyond AVX2 + FMA).
+static SET_COUNT: [u8; 256] = {
+    let mut t = [0u8; 256];
+    let mut b = 0;
+    while b < 256 {
+        t[b] = (b as u32).count_ones() as u8;
+        b += 1;
+    }
+    t
+};
+
+/// Append j + k for each set bit k of the 8-bit `bits`: one table load, add and store.
+#[inline(always)]
+unsafe fn compact8(v: &mut Vec<u32>, j: u32, bits: u32) {
+    let n = v.len();
+    v.reserve(L32);
+    // SAFETY: capacity ≥ n + 8 after `reserve`; the length grows over the written slots only.
+    let ks = _mm256_loadu_si256(SET_BITS[(bits & 0xff) as usize].as_ptr().cast());
+    let idx = _mm256_add_epi32(ks, _mm256_set1_epi32(j as i32));
+    _mm256_storeu_si256(v.as_mut_ptr().add(n).cast(), idx);
+    v.set_len(n + SET_COUNT[(bits & 0xff) as usize] as usize);
+}
+
+/// Newtonian sum over the close list at the target (t, h_a in group units), the pairs within
+/// (1 + 1e-4) R max(h_a, h_b) in f32 masked out and their indices pushed to `inside` (module
+/// docs: the f64 softened pass decides them).
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn close(
+    p: &Parts32,
+    t: [f32; 3],
+    ha: f32,
+    rk: f32,
+    inside: &mut Vec<u32>,
+    acc: &mut Acc,
+) {
+    let n = p.len();
+    assert!(n.is_multiple_of(L32) && p.x.len() == n && p.y.len() == n && p.z.len() == n);
+    assert!(p.h.len() == n);
+    let tv = sep(t);
+    let hav = _mm256_set1_ps(ha);
+    let rk2 = _mm256_set1_ps(rk * rk * (1.0 + REACH_MARGIN));
+    for b in (0..n).step_by(L32 * BLOCK) {
+        let mut s = [_mm256_setzero_ps(); 4];
+        for j in (b..n.min(b + L32 * BLOCK)).step_by(L32) {
+            let d = d3(&tv, &p.x, &p.y, &p.z, j);
+            let r2 = norm2(&d);
+            let hm = _mm256_max_ps(hav, ld(&p.h, j));
+            let within = _mm256_cmp_ps::<_CMP_LT_OQ>(r2, _mm256_mul_ps(rk2, _mm256_mul_ps(hm, hm)));
+            // Lanes within reach (r = 0 among them: NaN there) are masked, not multiplied.
+            let ri = _mm256_andnot_ps(within, rsqrt(r2));
+            compact8(inside, j as u32, _mm256_movemask_ps(within) as u32);
+            let mri = _mm256_mul_ps(ld(&p.m, j), ri);
+            let mr3 = _mm256_mul_ps(mri, _mm256_mul_ps(ri, ri));
+            s[0] = _mm256_fnmadd_ps(mr3, d[0], s[0]);
+            s[1] = _mm256_fnmadd_ps(mr3, d[1], s[1]);
+            s[2] = _mm256_fnmadd_ps(mr3, d[2], s[2]);
+            s[3] = _mm256_sub_ps(s[3], mri);
+        }
+        flush(acc, &s);
+    }
+}
+
+/// The leaves tested per particle: M2P of the ones with r² > `open2` (group units) at t, the
+/// others' indices into `rej` (their particles are summed by [`leaf`]).
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn candidates(
+    f: &Nodes32,
+    open2: &[f32],
+    t: [f32; 3],
+    rej: &mut Vec<u32>,
+    acc: &mut Acc,
+) {
+    let n = f.len();
+    assert!(n.is_multiple_of(L32) && f.x.len() == n && f.y.len() == n && f.z.len() == n);
+    assert!(f.q.iter().all(|q| q.len() == n) && open2.len() == n);
+    let tv = sep(t);
+    rej.clear();
+    for b in (0..n).step_by(L32 * BLOCK) {
+        let mut s = [_mm256_setzero_ps(); 4];
+        for j in (b..n.min(b + L32 * BLOCK)).step_by(L32) {
+            let d = d3(&tv, &f.x, &f.y, &f.z, j);
+            let r2 = norm2(&d);
+            let open = _mm256_cmp_ps::<_CMP_LE_OQ>(r2, ld(open2, j));
+            compact8(rej, j as u32, _mm256_movemask_ps(open) as u32);
+            // Rejected lanes: ri = 0 zeroes every term (r² > 0 there: the leaf is beyond reach).
+            let ri = _mm256_andnot_ps(open, rsqrt(r2));
+            m2p8(f, j, d, ri, &mut s);
+        }
+        flush(acc, &s);
+    }
+}
+
+/// Newtonian sum over one leaf's particles (entries `lo..lo + len` of `lv`, len a multiple of 8)
+/// at t, the target's offset from the leaf's centre in group units; `sc` = 1/L_g in tree units.
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn leaf(
+    lv: &Parts32,
+    lo: usize,
+    len: usize,
+    t: [f32; 3],
+    sc: f32,
+    acc: &mut Acc,
+) {
+    let hi = lo + len;
+    assert!(len.is_multiple_of(L32) && hi <= lv.m.len());
+    assert!(lv.x.len() == lv.m.len() && lv.y.len() == lv.m.len() && lv.z.len() == lv.m.len());
+    newton_in(lv, lo, hi, t, sc, acc);
+}
