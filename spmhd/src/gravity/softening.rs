@@ -251,6 +251,18 @@ impl Softening {
         self.radius
     }
 
+    /// (pieces, most φ̃, φ̃′ and w′ coefficients of a piece): the vector pairs' unrolling.
+    /// The vector pairs take at most 3 pieces.
+    pub(crate) fn shape(&self) -> (usize, usize, usize, usize) {
+        let most = |f: fn(&Piece) -> usize| self.pieces.iter().map(f).max().unwrap_or(0);
+        (
+            self.pieces.len(),
+            most(|p| p.np),
+            most(|p| p.nd),
+            most(|p| p.nw),
+        )
+    }
+
     /// Name of the kernel this softening was integrated for ([`Kernel::NAME`]).
     pub fn kernel_name(&self) -> &'static str {
         self.name
@@ -396,30 +408,42 @@ pub(crate) mod avx2 {
     use super::{SoftPairs, Softening};
     use std::arch::x86_64::*;
 
-    /// Horner sum of `c` at q (all lanes).
+    use super::{Piece, MAX_COEF};
+
+    /// Horner sum of the first N coefficients of `c` at q (all lanes; N known at compile time,
+    /// so the loop unrolls and each coefficient is one broadcast).
     #[inline(always)]
-    unsafe fn horner(c: &[f64], q: __m256d) -> __m256d {
-        let mut acc = _mm256_setzero_pd();
-        for &a in c.iter().rev() {
-            acc = _mm256_fmadd_pd(acc, q, _mm256_set1_pd(a));
+    unsafe fn horner<const N: usize>(c: &[f64; MAX_COEF], q: __m256d) -> __m256d {
+        let mut acc = _mm256_set1_pd(c[N - 1]);
+        for i in (0..N - 1).rev() {
+            acc = _mm256_fmadd_pd(acc, q, _mm256_set1_pd(c[i]));
         }
         acc
     }
 
-    /// (φ̃, φ̃′, w′) at q with 1/q = qi, each lane on its own piece (`PHI`: φ̃ too; `DW`: w′ too).
+    /// (φ̃, φ̃′, w′) at q with 1/q = qi, each lane on its own piece (`PHI`: φ̃ too; `DW`: w′ too),
+    /// for NPC pieces with at most NP, ND, NW coefficients (zero above a piece's own count).
     #[inline(always)]
-    unsafe fn eval<const PHI: bool, const DW: bool>(
-        s: &Softening,
+    unsafe fn eval<
+        const PHI: bool,
+        const DW: bool,
+        const NPC: usize,
+        const NP: usize,
+        const ND: usize,
+        const NW: usize,
+    >(
+        pcs: &[Piece; NPC],
         q: __m256d,
         qi: __m256d,
     ) -> [__m256d; 3] {
         let mut out = [_mm256_setzero_pd(); 3];
-        for (k, p) in s.pieces.iter().enumerate().rev() {
+        for k in (0..NPC).rev() {
+            let p = &pcs[k];
             let mut v = [_mm256_setzero_pd(); 3];
             if PHI {
-                v[0] = horner(p.phi(), q);
+                v[0] = horner::<NP>(&p.phi, q);
             }
-            v[1] = horner(p.dphi(), q);
+            v[1] = horner::<ND>(&p.dphi, q);
             if p.c != 0.0 {
                 let c = _mm256_set1_pd(p.c);
                 if PHI {
@@ -428,9 +452,9 @@ pub(crate) mod avx2 {
                 v[1] = _mm256_fmadd_pd(_mm256_mul_pd(c, qi), qi, v[1]);
             }
             if DW {
-                v[2] = horner(&p.dw[..p.nw], _mm256_sub_pd(q, _mm256_set1_pd(p.hi)));
+                v[2] = horner::<NW>(&p.dw, _mm256_sub_pd(q, _mm256_set1_pd(p.hi)));
             }
-            if k + 1 == s.pieces.len() {
+            if k + 1 == NPC {
                 out = v;
             } else {
                 let here = _mm256_cmp_pd::<_CMP_LT_OQ>(q, _mm256_set1_pd(p.hi));
@@ -442,14 +466,46 @@ pub(crate) mod avx2 {
         out
     }
 
-    /// The sum over the pairs `p` of target a (h_a, 1/h_a; ζ_a, Ω_a with `G`): (a, φ).
+    /// The sum over the pairs `p` of target a (h_a, 1/h_a; ζ_a, Ω_a with `G`): (a, φ). Unrolled
+    /// for the three kernels' piece shapes; any other softening (≤ 3 pieces) takes the
+    /// full-length coefficient arrays.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA.
     #[target_feature(enable = "avx2,fma")]
     pub(crate) unsafe fn pairs<const G: bool>(
+        s: &Softening,
+        p: &SoftPairs,
+        h: [f64; 2],
+        g: [f64; 2],
+    ) -> ([f64; 3], f64) {
+        const M: usize = MAX_COEF;
+        match s.shape() {
+            (2, 7, 6, 3) => pairs_n::<G, 2, 7, 6, 3>(s, p, h, g),
+            (1, 12, 11, 8) => pairs_n::<G, 1, 12, 11, 8>(s, p, h, g),
+            (3, 9, 8, 5) => pairs_n::<G, 3, 9, 8, 5>(s, p, h, g),
+            (1, ..) => pairs_n::<G, 1, M, M, M>(s, p, h, g),
+            (2, ..) => pairs_n::<G, 2, M, M, M>(s, p, h, g),
+            (3, ..) => pairs_n::<G, 3, M, M, M>(s, p, h, g),
+            _ => panic!("vector softened pairs: more than 3 kernel pieces"),
+        }
+    }
+
+    /// [`pairs`] for NPC pieces of at most NP, ND, NW coefficients.
+    #[inline(always)]
+    unsafe fn pairs_n<
+        const G: bool,
+        const NPC: usize,
+        const NP: usize,
+        const ND: usize,
+        const NW: usize,
+    >(
         s: &Softening,
         p: &SoftPairs,
         [ha, hai]: [f64; 2],
         [za, oa]: [f64; 2],
     ) -> ([f64; 3], f64) {
+        let pcs: &[Piece; NPC] = s.pieces[..].try_into().expect("piece count");
         let n = p.m.len();
         assert!(n.is_multiple_of(4));
         assert!([&p.dx, &p.dy, &p.dz, &p.r2, &p.h, &p.hi]
@@ -475,7 +531,7 @@ pub(crate) mod avx2 {
             let hbi = ld(&p.hi, j);
             let qb = _mm256_mul_pd(r, hbi);
             // Side a: φ′ and φ.
-            let [pa, dpa, dwa] = eval::<true, G>(s, qa, _mm256_mul_pd(hav, ri));
+            let [pa, dpa, dwa] = eval::<true, G, NPC, NP, ND, NW>(pcs, qa, _mm256_mul_pd(hav, ri));
             let mut fa = _mm256_mul_pd(dpa, set(hai2));
             if G {
                 fa = _mm256_fmadd_pd(ga, dwa, fa);
@@ -488,7 +544,8 @@ pub(crate) mod avx2 {
                 ina,
             );
             // Side b: φ′ only.
-            let [_, dpb, dwb] = eval::<false, G>(s, qb, _mm256_mul_pd(ld(&p.h, j), ri));
+            let [_, dpb, dwb] =
+                eval::<false, G, NPC, NP, ND, NW>(pcs, qb, _mm256_mul_pd(ld(&p.h, j), ri));
             let hbi2 = _mm256_mul_pd(hbi, hbi);
             let mut fb = _mm256_mul_pd(dpb, hbi2);
             if G {

@@ -866,8 +866,10 @@ fn vector_softened_pairs_match_scalar() {
             }
         }
         eprintln!(
-            "{}: vector vs scalar softened pairs, worst difference {worst:.2e} of the pair sum (tol 1e-12)",
-            K::NAME
+            "{} (pieces, coefficients {:?}): vector vs scalar softened pairs, worst difference \
+             {worst:.2e} of the pair sum (tol 1e-12)",
+            K::NAME,
+            s.shape()
         );
         assert!(worst < 1e-12);
     }

@@ -1790,7 +1790,7 @@ pub(crate) fn walk_rule<K: Kernel>(
         sides,
         avx2,
         mixed,
-        soft_avx2: avx2 && soft.kernel_name() == K::NAME,
+        soft_avx2: avx2 && soft.kernel_name() == K::NAME && soft.shape().0 <= 3,
         inv_mass,
         #[cfg(target_arch = "x86_64")]
         leaves32: if mixed {
