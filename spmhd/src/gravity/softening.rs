@@ -358,6 +358,9 @@ pub(crate) struct SoftPairs {
     pub hi: Vec<f64>,
     pub z: Vec<f64>,
     pub o: Vec<f64>,
+    /// Entries every field has room for: one capacity check per push (the per-field checks
+    /// of `Vec::push` were most of the staging's instructions).
+    cap: usize,
 }
 
 impl SoftPairs {
@@ -379,15 +382,31 @@ impl SoftPairs {
             &mut self.o,
         ]
     }
+    #[cold]
+    fn grow(&mut self) {
+        let want = (2 * self.m.len()).max(64);
+        let mut cap = usize::MAX;
+        for v in self.fields() {
+            v.reserve(want - v.len());
+            cap = cap.min(v.capacity());
+        }
+        self.cap = cap;
+    }
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     pub fn push(&mut self, d: [f64; 3], r2: f64, m: f64, h: f64, hi: f64, z: f64, o: f64) {
-        for (v, x) in self
-            .fields()
-            .into_iter()
-            .zip([d[0], d[1], d[2], r2, m, h, hi, z, o])
-        {
-            v.push(x);
+        let n = self.m.len();
+        if n >= self.cap {
+            self.grow();
+        }
+        let xs = [d[0], d[1], d[2], r2, m, h, hi, z, o];
+        for (v, x) in self.fields().into_iter().zip(xs) {
+            // SAFETY: every field has length n (they grow together, here, and `clear` empties
+            // them all) and capacity ≥ cap > n.
+            unsafe {
+                v.as_mut_ptr().add(n).write(x);
+                v.set_len(n + 1);
+            }
         }
     }
     pub fn pad(&mut self) {
