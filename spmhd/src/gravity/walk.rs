@@ -60,6 +60,13 @@
 //! are tested pair by pair and the ones within R max(h_a, h_b) get the softened PM07 pair of
 //! [`super::pair`] (with 1/h of both kept per particle, one division per pair).
 //!
+//! **Kernels.** The sums run in AVX2 + FMA kernels when the CPU has them (runtime detection;
+//! portable f64 loops otherwise, [`Kernels`]). In open boxes the Newtonian pairs and the M2P are
+//! evaluated in 8-lane f32 in the group's own units with f64 accumulation (module `pairs`:
+//! ≤ 5e-7 relative per particle against f64, tested); the softened pairs, the group expansion
+//! and every periodic sum stay f64, the softened pairs 4 per instruction
+//! ([`super::softening::avx2`]).
+//!
 //! Periodic boxes: every separation — particle–node and particle–particle — is taken at its
 //! per-axis minimum image (Phantom images a node once relative to A's centre of mass; per particle
 //! is the same except for groups that straddle the box edge, which a median split can produce when
@@ -1341,11 +1348,12 @@ fn group<K: Kernel, const P: bool>(
     s.close.clear();
     s.newton.clear();
     // The mixed-precision kernels' units (module `pairs`): L_g = s_A + R h_max,A and 1/M.
+    let il = 1.0 / (gsize + c.rk * ghmax);
+    // (A group of h = 0 particles has no length unit: f64 kernels.)
     #[cfg(target_arch = "x86_64")]
-    let mixed = c.mixed && !P;
+    let mixed = c.mixed && !P && il.is_finite();
     #[cfg(not(target_arch = "x86_64"))]
     let mixed = false;
-    let il = 1.0 / (gsize + c.rk * ghmax);
     let im = c.inv_mass;
     #[cfg(target_arch = "x86_64")]
     if mixed {
