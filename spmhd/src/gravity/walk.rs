@@ -61,11 +61,11 @@
 //! [`super::pair`] (with 1/h of both kept per particle, one division per pair).
 //!
 //! **Kernels.** The sums run in AVX2 + FMA kernels when the CPU has them (runtime detection;
-//! portable f64 loops otherwise, [`Kernels`]). In open boxes the Newtonian pairs and the M2P are
+//! portable f64 loops otherwise, `Kernels`). In open boxes the Newtonian pairs and the M2P are
 //! evaluated in 8-lane f32 in the group's own units with f64 accumulation (module `pairs`:
 //! ≤ 5e-7 relative per particle against f64, tested); the softened pairs, the group expansion
 //! and every periodic sum stay f64, the softened pairs 4 per instruction
-//! ([`super::softening::avx2`]).
+//! (`softening::avx2`).
 //!
 //! Periodic boxes: every separation — particle–node and particle–particle — is taken at its
 //! per-axis minimum image (Phantom images a node once relative to A's centre of mass; per particle
