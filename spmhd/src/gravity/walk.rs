@@ -81,10 +81,8 @@ use crate::neighbours::tree::{Node, Tree};
 use crate::vec3::{self, Vec3};
 use rayon::prelude::*;
 
-/// The mixed-precision (f32) AVX2 kernels of the open-box walk.
 #[cfg(target_arch = "x86_64")]
-#[path = "pairs.rs"]
-mod pairs;
+use super::pairs;
 
 /// Which kernels evaluate the walk's sums.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
