@@ -6,7 +6,8 @@
 //! index that runs off the grid is wrapped and the query point shifted by the box side, so no
 //! minimum-image arithmetic is done per pair. This is exact as long as reach ≤ L/2 on every periodic
 //! axis (checked at build), which also guarantees that no two images of one particle are both found.
-//! Positions are copied in cell order, so a query streams through contiguous memory.
+//! Positions are copied in cell order as three coordinate arrays (SoA), so a query streams through
+//! contiguous memory and [`CellList::collect_within`] tests four candidates per AVX2 instruction.
 use super::domain::Domain;
 use crate::error::{Result, SpmhdError};
 use crate::vec3::Vec3;
@@ -20,9 +21,12 @@ pub struct CellList {
     n: [i64; 3],
     periodic: [bool; 3],
     start: Vec<u32>,
-    pos: Vec<Vec3>,
+    /// Coordinates in cell order (slot k is particle `idx[k]`).
+    pos: [Vec<f64>; 3],
     idx: Vec<u32>,
     reach: f64,
+    /// AVX2 available (checked once at build) for [`CellList::collect_within`].
+    avx2: bool,
 }
 
 impl CellList {
@@ -94,14 +98,20 @@ impl CellList {
         }
         let start = count.clone();
         let mut fill = count;
-        let mut pos = vec![[0.0; 3]; x.len()];
+        let mut pos = [vec![0.0; x.len()], vec![0.0; x.len()], vec![0.0; x.len()]];
         let mut idx = vec![0u32; x.len()];
         for (i, &c) in cells.iter().enumerate() {
             let k = fill[c] as usize;
             fill[c] += 1;
-            pos[k] = x[i];
+            for d in 0..3 {
+                pos[d][k] = x[i][d];
+            }
             idx[k] = i as u32;
         }
+        #[cfg(target_arch = "x86_64")]
+        let avx2 = is_x86_feature_detected!("avx2");
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx2 = false;
         Ok(CellList {
             lo,
             cell,
@@ -112,6 +122,7 @@ impl CellList {
             pos,
             idx,
             reach,
+            avx2,
         })
     }
 
@@ -124,8 +135,107 @@ impl CellList {
     /// nearest image on periodic axes). `radius` must not exceed [`CellList::reach`].
     #[inline]
     pub fn for_each_within(&self, p: Vec3, radius: f64, mut f: impl FnMut(usize, Vec3, f64)) {
-        debug_assert!(radius <= self.reach * (1.0 + 1e-12));
         let r2max = radius * radius;
+        let [xs, ys, zs] = &self.pos;
+        self.for_each_cell(p, radius, |q, s, e| {
+            for k in s..e {
+                let dx = [q[0] - xs[k], q[1] - ys[k], q[2] - zs[k]];
+                let r2 = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2];
+                if r2 < r2max {
+                    f(self.idx[k] as usize, dx, r2);
+                }
+            }
+        });
+    }
+
+    /// Append (j, r²) of every particle j with |p − x_j| < radius to `js`, `r2s`: the pairs and
+    /// order of [`CellList::for_each_within`], r² the same bits (dx = q − x_j per axis, then
+    /// (dx² + dy²) + dz², no fused multiply-add), four slots per AVX2 compare where available.
+    #[inline]
+    pub fn collect_within(&self, p: Vec3, radius: f64, js: &mut Vec<u32>, r2s: &mut Vec<f64>) {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: AVX2 was detected at build.
+            unsafe { self.collect_avx2(p, radius, js, r2s) };
+            return;
+        }
+        let r2max = radius * radius;
+        self.for_each_cell(p, radius, |q, s, e| self.scan(q, r2max, s..e, js, r2s));
+    }
+
+    /// The scalar pair test over slots `range` (also the tail of the AVX2 scan).
+    #[inline(always)]
+    fn scan(
+        &self,
+        q: Vec3,
+        r2max: f64,
+        range: std::ops::Range<usize>,
+        js: &mut Vec<u32>,
+        r2s: &mut Vec<f64>,
+    ) {
+        let [xs, ys, zs] = &self.pos;
+        for k in range {
+            let dx = [q[0] - xs[k], q[1] - ys[k], q[2] - zs[k]];
+            let r2 = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2];
+            if r2 < r2max {
+                js.push(self.idx[k]);
+                r2s.push(r2);
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn collect_avx2(&self, p: Vec3, radius: f64, js: &mut Vec<u32>, r2s: &mut Vec<f64>) {
+        use std::arch::x86_64::*;
+        let r2max = radius * radius;
+        let [xs, ys, zs] = &self.pos;
+        let lim = _mm256_set1_pd(r2max);
+        self.for_each_cell(p, radius, |q, s, e| {
+            let (qx, qy, qz) = (
+                _mm256_set1_pd(q[0]),
+                _mm256_set1_pd(q[1]),
+                _mm256_set1_pd(q[2]),
+            );
+            js.reserve(e - s);
+            r2s.reserve(e - s);
+            let mut k = s;
+            while k + 4 <= e {
+                // SAFETY: k + 4 ≤ e ≤ len of each coordinate array.
+                let (dx, dy, dz) = unsafe {
+                    (
+                        _mm256_sub_pd(qx, _mm256_loadu_pd(xs.as_ptr().add(k))),
+                        _mm256_sub_pd(qy, _mm256_loadu_pd(ys.as_ptr().add(k))),
+                        _mm256_sub_pd(qz, _mm256_loadu_pd(zs.as_ptr().add(k))),
+                    )
+                };
+                let r2 = _mm256_add_pd(
+                    _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                    _mm256_mul_pd(dz, dz),
+                );
+                let mut m = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, lim)) as u32;
+                if m != 0 {
+                    let mut lanes = [0.0f64; 4];
+                    // SAFETY: four f64 into a four-element array.
+                    unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), r2) };
+                    while m != 0 {
+                        let l = m.trailing_zeros() as usize;
+                        js.push(self.idx[k + l]);
+                        r2s.push(lanes[l]);
+                        m &= m - 1;
+                    }
+                }
+                k += 4;
+            }
+            self.scan(q, r2max, k..e, js, r2s);
+        });
+    }
+
+    /// Call `g(q, s, e)` for every cell that overlaps [p − r, p + r] on each axis, in (z, y, x)
+    /// offset order: q = p shifted by the cell's periodic image, s..e its slots.
+    #[inline(always)]
+    fn for_each_cell(&self, p: Vec3, radius: f64, mut g: impl FnMut(Vec3, usize, usize)) {
+        debug_assert!(radius <= self.reach * (1.0 + 1e-12));
         // Exactly the cells that overlap [p − r, p + r] on each axis.
         let mut lo_c = [0i64; 3];
         let mut hi_c = [0i64; 3];
@@ -151,15 +261,9 @@ impl CellList {
                         continue;
                     };
                     let c = (row + cx) as usize;
-                    let q = [p[0] + sx, p[1] + sy, p[2] + sz];
                     let (s, e) = (self.start[c] as usize, self.start[c + 1] as usize);
-                    for k in s..e {
-                        let xj = self.pos[k];
-                        let dx = [q[0] - xj[0], q[1] - xj[1], q[2] - xj[2]];
-                        let r2 = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2];
-                        if r2 < r2max {
-                            f(self.idx[k] as usize, dx, r2);
-                        }
+                    if s < e {
+                        g([p[0] + sx, p[1] + sy, p[2] + sz], s, e);
                     }
                 }
             }
@@ -191,6 +295,10 @@ impl super::NeighbourSearch for CellList {
     #[inline]
     fn for_each_within<F: FnMut(usize, Vec3, f64)>(&self, p: Vec3, radius: f64, f: F) {
         CellList::for_each_within(self, p, radius, f)
+    }
+    #[inline]
+    fn collect_within(&self, p: Vec3, radius: f64, js: &mut Vec<u32>, r2s: &mut Vec<f64>) {
+        CellList::collect_within(self, p, radius, js, r2s)
     }
 }
 
@@ -323,6 +431,64 @@ mod tests {
         }
         eprintln!("gather = brute force for {pairs} pairs");
         assert!(pairs > 1000, "the test must see neighbours ({pairs} pairs)");
+    }
+
+    /// `collect_within` (AVX2 where available) against `for_each_within`: the same pairs in the
+    /// same order with the same r² bits, on periodic, open and mixed boxes, cells from a few
+    /// slots to crowded ones (the tail of every 4-wide block included).
+    #[test]
+    fn collect_within_is_for_each_within_bit_for_bit() {
+        let mut seed = 5;
+        let mut pairs = 0usize;
+        for (periodic, cell) in [
+            ([true; 3], 0.05),
+            ([false; 3], 0.05),
+            ([true, false, true], 0.12),
+            ([true; 3], 0.2),
+        ] {
+            let mut d = Domain::periodic_box([-0.5, 0.0, 0.0], [0.5, 0.6, 0.47]);
+            d.periodic = periodic;
+            // Half uniform, half in a clump (crowded cells).
+            let x: Vec<Vec3> = (0..3000)
+                .map(|i| {
+                    let u = [uniform(&mut seed), uniform(&mut seed), uniform(&mut seed)];
+                    let f = if i % 2 == 0 { 1.0 } else { 0.05 };
+                    [
+                        d.lo[0] + (0.3 + f * (u[0] - 0.3)) * d.side(0),
+                        d.lo[1] + (0.3 + f * (u[1] - 0.3)) * d.side(1),
+                        d.lo[2] + (0.3 + f * (u[2] - 0.3)) * d.side(2),
+                    ]
+                })
+                .collect();
+            let built = CellList::build(&x, &d, 0.23, cell).unwrap();
+            // The vector scan (if the CPU has it) and the scalar one.
+            for avx2 in [built.avx2, false] {
+                let cl = CellList {
+                    avx2,
+                    ..built.clone()
+                };
+                for (i, &p) in x.iter().enumerate().step_by(5) {
+                    let r = 0.01 + 0.22 * (i % 11) as f64 / 10.0;
+                    let mut want: Vec<(u32, u64)> = Vec::new();
+                    cl.for_each_within(p, r, |j, _, r2| want.push((j as u32, r2.to_bits())));
+                    let (mut js, mut r2s) = (vec![7], vec![-1.0]);
+                    cl.collect_within(p, r, &mut js, &mut r2s);
+                    assert_eq!((js[0], r2s[0]), (7, -1.0), "appends");
+                    let got: Vec<(u32, u64)> = js[1..]
+                        .iter()
+                        .zip(&r2s[1..])
+                        .map(|(&j, &r2)| (j, r2.to_bits()))
+                        .collect();
+                    assert_eq!(
+                        got, want,
+                        "particle {i}, periodic {periodic:?}, avx2 {avx2}"
+                    );
+                    pairs += got.len();
+                }
+            }
+        }
+        eprintln!("collect_within = for_each_within bit for bit: {pairs} pairs");
+        assert!(pairs > 100_000, "{pairs}");
     }
 
     #[test]

@@ -29,6 +29,16 @@ pub trait NeighbourSearch: Sized + Sync {
     /// sums over the result are reproducible).
     fn for_each_within<F: FnMut(usize, Vec3, f64)>(&self, p: Vec3, radius: f64, f: F);
 
+    /// Append (j, r²) of every call [`Self::for_each_within`] would make, in its order, to `js`
+    /// and `r2s` (a search may override it with a faster scan giving the same entries).
+    #[inline]
+    fn collect_within(&self, p: Vec3, radius: f64, js: &mut Vec<u32>, r2s: &mut Vec<f64>) {
+        self.for_each_within(p, radius, |j, _, r2| {
+            js.push(j as u32);
+            r2s.push(r2);
+        });
+    }
+
     /// The CSR list {j ≠ a : |x_a − x_j| < `factor` h_a} of every a in `active` (an active set's
     /// `iter()`), row k for the k-th active particle.
     fn gather(

@@ -43,6 +43,20 @@ pub struct DensityStats {
     pub iterated: usize,
 }
 
+/// The candidates of one particle's search, in the search's order: particle j and r².
+#[derive(Default)]
+struct Candidates {
+    j: Vec<u32>,
+    r2: Vec<f64>,
+}
+
+impl Candidates {
+    fn clear(&mut self) {
+        self.j.clear();
+        self.r2.clear();
+    }
+}
+
 enum HOutcome {
     Done {
         h: f64,
@@ -110,7 +124,7 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
             .into_par_iter()
             .map(|c| {
                 let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-                let mut buf = Vec::<(u32, f64)>::new();
+                let mut buf = Candidates::default();
                 let mut outs = Vec::with_capacity(hi - lo);
                 let mut js = Vec::with_capacity((hi - lo) * 128);
                 let mut counts = Vec::with_capacity(hi - lo);
@@ -119,8 +133,8 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                         let o = gather_frozen::<K, S>(
                             a, p.h[a], p.rho[a], p.omega[a], x, near, &mut buf,
                         );
-                        for e in buf.iter_mut() {
-                            e.0 = active[e.0 as usize] as u32;
+                        for e in buf.j.iter_mut() {
+                            *e = active[*e as usize] as u32;
                         }
                         o
                     } else if p.skips_density(a) {
@@ -131,7 +145,7 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                     let before = js.len();
                     if let HOutcome::Done { h, .. } = o {
                         let r2max = K::RADIUS * K::RADIUS * h * h;
-                        for &(j, r2) in buf.iter() {
+                        for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
                             if r2 < r2max && j as usize != a {
                                 js.push(j);
                             }
@@ -215,13 +229,13 @@ fn gather_frozen<K: Kernel, S: NeighbourSearch>(
     omega: f64,
     x: &[Vec3],
     cl: &S,
-    buf: &mut Vec<(u32, f64)>,
+    buf: &mut Candidates,
 ) -> HOutcome {
     if K::RADIUS * h > cl.reach() {
         return HOutcome::NeedReach(1.2 * K::RADIUS * h);
     }
     buf.clear();
-    cl.for_each_within(x[a], K::RADIUS * h, |j, _dx, r2| buf.push((j as u32, r2)));
+    cl.collect_within(x[a], K::RADIUS * h, &mut buf.j, &mut buf.r2);
     HOutcome::Done {
         h,
         rho,
@@ -240,7 +254,7 @@ fn iterate_h<K: Kernel, S: NeighbourSearch>(
     cl: &S,
     hfact: f64,
     tol_h: f64,
-    buf: &mut Vec<(u32, f64)>,
+    buf: &mut Candidates,
 ) -> HOutcome {
     let xa = x[a];
     let ma = m[a];
@@ -260,14 +274,14 @@ fn iterate_h<K: Kernel, S: NeighbourSearch>(
                 rbuf = cl.reach();
             }
             buf.clear();
-            cl.for_each_within(xa, rbuf, |j, _dx, r2| buf.push((j as u32, r2)));
+            cl.collect_within(xa, rbuf, &mut buf.j, &mut buf.r2);
         }
         let hi = 1.0 / h;
         let hi2 = hi * hi;
         let r2max = K::RADIUS * K::RADIUS * h * h;
         let mut sum_w = 0.0;
         let mut sum_dwdh = 0.0;
-        for &(j, r2) in buf.iter() {
+        for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
             if r2 < r2max {
                 let q = (r2 * hi2).sqrt();
                 let (w, dw) = K::w_dw(q);
