@@ -27,6 +27,10 @@ pub struct CellList {
     reach: f64,
     /// AVX2 available (checked once at build) for [`CellList::collect_within`].
     avx2: bool,
+    /// How much nearer than its cell's nominal bounds a particle may lie, per axis: 10⁻⁸ of a
+    /// cell (rounding in the cell assignment), ∞ if a particle lies outside the box on a periodic
+    /// axis (its cell is then clamped, not its own: the queries scan whole cubes of cells).
+    margin: Vec3,
 }
 
 impl CellList {
@@ -108,6 +112,16 @@ impl CellList {
             }
             idx[k] = i as u32;
         }
+        let mut margin = [0.0; 3];
+        for d in 0..3 {
+            let outside =
+                domain.periodic[d] && x.iter().any(|p| p[d] < lo[d] || p[d] >= lo[d] + side[d]);
+            margin[d] = if outside {
+                f64::INFINITY
+            } else {
+                1e-8 * cell[d]
+            };
+        }
         #[cfg(target_arch = "x86_64")]
         let avx2 = is_x86_feature_detected!("avx2");
         #[cfg(not(target_arch = "x86_64"))]
@@ -123,6 +137,7 @@ impl CellList {
             idx,
             reach,
             avx2,
+            margin,
         })
     }
 
@@ -231,12 +246,19 @@ impl CellList {
         });
     }
 
-    /// Call `g(q, s, e)` for every cell that overlaps [p − r, p + r] on each axis, in (z, y, x)
-    /// offset order: q = p shifted by the cell's periodic image, s..e its slots.
+    /// Call `g(q, s, e)` for the cells within `radius` of p, in (z, y, x) offset order: q = p
+    /// shifted by the cells' periodic image, s..e their slots. Of the cells overlapping
+    /// [p − r, p + r] on each axis, a (z, y) row is skipped if its slab is farther than r from p,
+    /// and each row keeps only the x cells that overlap its chord ±√(r² − e_y² − e_z²) (e = the
+    /// distance from p to the row's cell range on that axis, less [`CellList::margin`] so that
+    /// rounding never drops a particle within r). Cells are numbered x fastest and their
+    /// slots are consecutive, so a row's run of cells in one image is one slot range: one call
+    /// per run. The skipped cells hold no particle within r, so the particles found, their order
+    /// and r² are those of a scan of every overlapping cell.
     #[inline(always)]
     fn for_each_cell(&self, p: Vec3, radius: f64, mut g: impl FnMut(Vec3, usize, usize)) {
         debug_assert!(radius <= self.reach * (1.0 + 1e-12));
-        // Exactly the cells that overlap [p − r, p + r] on each axis.
+        let r2max = radius * radius;
         let mut lo_c = [0i64; 3];
         let mut hi_c = [0i64; 3];
         for d in 0..3 {
@@ -247,24 +269,47 @@ impl CellList {
                 hi_c[d] = hi_c[d].min(self.n[d] - 1);
             }
         }
+        // Distance from p to the cells of offset o on axis d (unwrapped frame), less the margin.
+        let gap = |d: usize, o: i64| -> f64 {
+            let a = self.lo[d] + o as f64 * self.cell[d];
+            let b = a + self.cell[d];
+            ((a - p[d]).max(p[d] - b) - self.margin[d]).max(0.0)
+        };
         for oz in lo_c[2]..=hi_c[2] {
             let Some((cz, sz)) = self.axis(2, oz) else {
                 continue;
             };
+            let ez = gap(2, oz);
+            let rem_z = r2max - ez * ez;
+            if rem_z <= 0.0 {
+                continue;
+            }
             for oy in lo_c[1]..=hi_c[1] {
                 let Some((cy, sy)) = self.axis(1, oy) else {
                     continue;
                 };
+                let ey = gap(1, oy);
+                let rem = rem_z - ey * ey;
+                if rem <= 0.0 {
+                    continue;
+                }
+                let w = rem.sqrt() + self.margin[0];
+                let x0 = ((p[0] - w - self.lo[0]) / self.cell[0]).floor() as i64;
+                let x1 = ((p[0] + w - self.lo[0]) / self.cell[0]).floor() as i64;
                 let row = (cz * self.n[1] + cy) * self.n[0];
-                for ox in lo_c[0]..=hi_c[0] {
+                let (mut ox, hx) = (lo_c[0].max(x0), hi_c[0].min(x1));
+                while ox <= hx {
                     let Some((cx, sx)) = self.axis(0, ox) else {
-                        continue;
+                        break;
                     };
-                    let c = (row + cx) as usize;
-                    let (s, e) = (self.start[c] as usize, self.start[c + 1] as usize);
+                    // Cells cx..=cx + run of this image (up to the row's end).
+                    let run = (self.n[0] - 1 - cx).min(hx - ox);
+                    let s = self.start[(row + cx) as usize] as usize;
+                    let e = self.start[(row + cx + run + 1) as usize] as usize;
                     if s < e {
                         g([p[0] + sx, p[1] + sy, p[2] + sz], s, e);
                     }
+                    ox += run + 1;
                 }
             }
         }
@@ -488,6 +533,97 @@ mod tests {
             }
         }
         eprintln!("collect_within = for_each_within bit for bit: {pairs} pairs");
+        assert!(pairs > 100_000, "{pairs}");
+    }
+
+    /// Every cell overlapping [p − r, p + r], cell by cell (the scan before the row runs and the
+    /// chord trimming), as the reference order.
+    fn cube_scan(cl: &CellList, p: Vec3, radius: f64) -> Vec<(u32, u64)> {
+        let mut out = Vec::new();
+        let mut lo_c = [0i64; 3];
+        let mut hi_c = [0i64; 3];
+        for d in 0..3 {
+            lo_c[d] = ((p[d] - radius - cl.lo[d]) / cl.cell[d]).floor() as i64;
+            hi_c[d] = ((p[d] + radius - cl.lo[d]) / cl.cell[d]).floor() as i64;
+            if !cl.periodic[d] {
+                lo_c[d] = lo_c[d].max(0);
+                hi_c[d] = hi_c[d].min(cl.n[d] - 1);
+            }
+        }
+        for oz in lo_c[2]..=hi_c[2] {
+            let Some((cz, sz)) = cl.axis(2, oz) else {
+                continue;
+            };
+            for oy in lo_c[1]..=hi_c[1] {
+                let Some((cy, sy)) = cl.axis(1, oy) else {
+                    continue;
+                };
+                for ox in lo_c[0]..=hi_c[0] {
+                    let Some((cx, sx)) = cl.axis(0, ox) else {
+                        continue;
+                    };
+                    let c = ((cz * cl.n[1] + cy) * cl.n[0] + cx) as usize;
+                    let q = [p[0] + sx, p[1] + sy, p[2] + sz];
+                    for k in cl.start[c] as usize..cl.start[c + 1] as usize {
+                        let dx = [
+                            q[0] - cl.pos[0][k],
+                            q[1] - cl.pos[1][k],
+                            q[2] - cl.pos[2][k],
+                        ];
+                        let r2 = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2];
+                        if r2 < radius * radius {
+                            out.push((cl.idx[k], r2.to_bits()));
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The row runs with chord trimming find what the cell-by-cell cube scan finds, in its order
+    /// and with its r² bits: periodic, open and mixed boxes, crowded and sparse cells, queries
+    /// from near zero to the reach, and particles outside a periodic box (no trimming there).
+    #[test]
+    fn trimmed_rows_are_the_cube_scan_bit_for_bit() {
+        let mut seed = 17;
+        let mut pairs = 0usize;
+        for (periodic, cell, spill) in [
+            ([true; 3], 0.04, 0.0),
+            ([false; 3], 0.04, 0.0),
+            ([true, false, true], 0.1, 0.0),
+            ([true; 3], 0.02, 0.0),
+            ([true; 3], 0.04, 0.03),
+        ] {
+            let mut d = Domain::periodic_box([-0.5, 0.0, 0.0], [0.5, 0.6, 0.47]);
+            d.periodic = periodic;
+            let x: Vec<Vec3> = (0..3000)
+                .map(|i| {
+                    let u = [uniform(&mut seed), uniform(&mut seed), uniform(&mut seed)];
+                    let f = if i % 3 == 0 { 0.03 } else { 1.0 };
+                    std::array::from_fn(|k| {
+                        d.lo[k] + (0.7 + f * (u[k] - 0.7)) * d.side(k) * (1.0 + spill)
+                            - 0.5 * spill * d.side(k)
+                    })
+                })
+                .collect();
+            let cl = CellList::build(&x, &d, 0.23, cell).unwrap();
+            if spill > 0.0 {
+                assert!(cl.margin.iter().all(|m| m.is_infinite()));
+            }
+            for (i, &p) in x.iter().enumerate().step_by(3) {
+                let r = 0.23 * ((i % 13) as f64 / 12.0).max(0.01);
+                let mut got = Vec::new();
+                cl.for_each_within(p, r, |j, _, r2| got.push((j as u32, r2.to_bits())));
+                assert_eq!(
+                    got,
+                    cube_scan(&cl, p, r),
+                    "particle {i}, periodic {periodic:?}"
+                );
+                pairs += got.len();
+            }
+        }
+        eprintln!("trimmed rows = cube scan bit for bit: {pairs} pairs");
         assert!(pairs > 100_000, "{pairs}");
     }
 
