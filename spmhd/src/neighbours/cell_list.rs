@@ -6,7 +6,8 @@
 //! index that runs off the grid is wrapped and the query point shifted by the box side, so no
 //! minimum-image arithmetic is done per pair. This is exact as long as reach ≤ L/2 on every periodic
 //! axis (checked at build), which also guarantees that no two images of one particle are both found.
-//! Positions are copied in cell order, so a query streams through contiguous memory.
+//! Positions are copied in cell order as three coordinate arrays (SoA), so a query streams through
+//! contiguous memory and [`CellList::collect_within`] tests four candidates per AVX2 instruction.
 use super::domain::Domain;
 use crate::error::{Result, SpmhdError};
 use crate::vec3::Vec3;
@@ -20,9 +21,16 @@ pub struct CellList {
     n: [i64; 3],
     periodic: [bool; 3],
     start: Vec<u32>,
-    pos: Vec<Vec3>,
+    /// Coordinates in cell order (slot k is particle `idx[k]`).
+    pos: [Vec<f64>; 3],
     idx: Vec<u32>,
     reach: f64,
+    /// AVX2 available (checked once at build) for [`CellList::collect_within`].
+    avx2: bool,
+    /// How much nearer than its cell's nominal bounds a particle may lie, per axis: 10⁻⁸ of a
+    /// cell (rounding in the cell assignment), ∞ if a particle lies outside the box on a periodic
+    /// axis (its cell is then clamped, not its own: the queries scan whole cubes of cells).
+    margin: Vec3,
 }
 
 impl CellList {
@@ -94,14 +102,30 @@ impl CellList {
         }
         let start = count.clone();
         let mut fill = count;
-        let mut pos = vec![[0.0; 3]; x.len()];
+        let mut pos = [vec![0.0; x.len()], vec![0.0; x.len()], vec![0.0; x.len()]];
         let mut idx = vec![0u32; x.len()];
         for (i, &c) in cells.iter().enumerate() {
             let k = fill[c] as usize;
             fill[c] += 1;
-            pos[k] = x[i];
+            for d in 0..3 {
+                pos[d][k] = x[i][d];
+            }
             idx[k] = i as u32;
         }
+        let mut margin = [0.0; 3];
+        for d in 0..3 {
+            let outside =
+                domain.periodic[d] && x.iter().any(|p| p[d] < lo[d] || p[d] >= lo[d] + side[d]);
+            margin[d] = if outside {
+                f64::INFINITY
+            } else {
+                1e-8 * cell[d]
+            };
+        }
+        #[cfg(target_arch = "x86_64")]
+        let avx2 = is_x86_feature_detected!("avx2");
+        #[cfg(not(target_arch = "x86_64"))]
+        let avx2 = false;
         Ok(CellList {
             lo,
             cell,
@@ -112,6 +136,8 @@ impl CellList {
             pos,
             idx,
             reach,
+            avx2,
+            margin,
         })
     }
 
@@ -124,9 +150,115 @@ impl CellList {
     /// nearest image on periodic axes). `radius` must not exceed [`CellList::reach`].
     #[inline]
     pub fn for_each_within(&self, p: Vec3, radius: f64, mut f: impl FnMut(usize, Vec3, f64)) {
+        let r2max = radius * radius;
+        let [xs, ys, zs] = &self.pos;
+        self.for_each_cell(p, radius, |q, s, e| {
+            for k in s..e {
+                let dx = [q[0] - xs[k], q[1] - ys[k], q[2] - zs[k]];
+                let r2 = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2];
+                if r2 < r2max {
+                    f(self.idx[k] as usize, dx, r2);
+                }
+            }
+        });
+    }
+
+    /// Append (j, r²) of every particle j with |p − x_j| < radius to `js`, `r2s`: the pairs and
+    /// order of [`CellList::for_each_within`], r² the same bits (dx = q − x_j per axis, then
+    /// (dx² + dy²) + dz², no fused multiply-add), four slots per AVX2 compare where available.
+    #[inline]
+    pub fn collect_within(&self, p: Vec3, radius: f64, js: &mut Vec<u32>, r2s: &mut Vec<f64>) {
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: AVX2 was detected at build.
+            unsafe { self.collect_avx2(p, radius, js, r2s) };
+            return;
+        }
+        let r2max = radius * radius;
+        self.for_each_cell(p, radius, |q, s, e| self.scan(q, r2max, s..e, js, r2s));
+    }
+
+    /// The scalar pair test over slots `range` (also the tail of the AVX2 scan).
+    #[inline(always)]
+    fn scan(
+        &self,
+        q: Vec3,
+        r2max: f64,
+        range: std::ops::Range<usize>,
+        js: &mut Vec<u32>,
+        r2s: &mut Vec<f64>,
+    ) {
+        let [xs, ys, zs] = &self.pos;
+        for k in range {
+            let dx = [q[0] - xs[k], q[1] - ys[k], q[2] - zs[k]];
+            let r2 = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2];
+            if r2 < r2max {
+                js.push(self.idx[k]);
+                r2s.push(r2);
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn collect_avx2(&self, p: Vec3, radius: f64, js: &mut Vec<u32>, r2s: &mut Vec<f64>) {
+        use std::arch::x86_64::*;
+        let r2max = radius * radius;
+        let [xs, ys, zs] = &self.pos;
+        let lim = _mm256_set1_pd(r2max);
+        self.for_each_cell(p, radius, |q, s, e| {
+            let (qx, qy, qz) = (
+                _mm256_set1_pd(q[0]),
+                _mm256_set1_pd(q[1]),
+                _mm256_set1_pd(q[2]),
+            );
+            js.reserve(e - s);
+            r2s.reserve(e - s);
+            let mut k = s;
+            while k + 4 <= e {
+                // SAFETY: k + 4 ≤ e ≤ len of each coordinate array.
+                let (dx, dy, dz) = unsafe {
+                    (
+                        _mm256_sub_pd(qx, _mm256_loadu_pd(xs.as_ptr().add(k))),
+                        _mm256_sub_pd(qy, _mm256_loadu_pd(ys.as_ptr().add(k))),
+                        _mm256_sub_pd(qz, _mm256_loadu_pd(zs.as_ptr().add(k))),
+                    )
+                };
+                let r2 = _mm256_add_pd(
+                    _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                    _mm256_mul_pd(dz, dz),
+                );
+                let mut m = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, lim)) as u32;
+                if m != 0 {
+                    let mut lanes = [0.0f64; 4];
+                    // SAFETY: four f64 into a four-element array.
+                    unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), r2) };
+                    while m != 0 {
+                        let l = m.trailing_zeros() as usize;
+                        js.push(self.idx[k + l]);
+                        r2s.push(lanes[l]);
+                        m &= m - 1;
+                    }
+                }
+                k += 4;
+            }
+            self.scan(q, r2max, k..e, js, r2s);
+        });
+    }
+
+    /// Call `g(q, s, e)` for the cells within `radius` of p, in (z, y, x) offset order: q = p
+    /// shifted by the cells' periodic image, s..e their slots. Of the cells overlapping
+    /// [p − r, p + r] on each axis, a (z, y) row is skipped if its slab is farther than r from p,
+    /// and each row keeps only the x cells that overlap its chord ±√(r² − e_y² − e_z²) (e = the
+    /// distance from p to the row's cell range on that axis, less [`CellList::margin`] so that
+    /// rounding never drops a particle within r). Cells are numbered x fastest and their
+    /// slots are consecutive, so a row's run of cells in one image is one slot range: one call
+    /// per run. The skipped cells hold no particle within r, so the particles found, their order
+    /// and r² are those of a scan of every overlapping cell.
+    #[inline(always)]
+    fn for_each_cell(&self, p: Vec3, radius: f64, mut g: impl FnMut(Vec3, usize, usize)) {
         debug_assert!(radius <= self.reach * (1.0 + 1e-12));
         let r2max = radius * radius;
-        // Exactly the cells that overlap [p − r, p + r] on each axis.
         let mut lo_c = [0i64; 3];
         let mut hi_c = [0i64; 3];
         for d in 0..3 {
@@ -137,30 +269,47 @@ impl CellList {
                 hi_c[d] = hi_c[d].min(self.n[d] - 1);
             }
         }
+        // Distance from p to the cells of offset o on axis d (unwrapped frame), less the margin.
+        let gap = |d: usize, o: i64| -> f64 {
+            let a = self.lo[d] + o as f64 * self.cell[d];
+            let b = a + self.cell[d];
+            ((a - p[d]).max(p[d] - b) - self.margin[d]).max(0.0)
+        };
         for oz in lo_c[2]..=hi_c[2] {
             let Some((cz, sz)) = self.axis(2, oz) else {
                 continue;
             };
+            let ez = gap(2, oz);
+            let rem_z = r2max - ez * ez;
+            if rem_z <= 0.0 {
+                continue;
+            }
             for oy in lo_c[1]..=hi_c[1] {
                 let Some((cy, sy)) = self.axis(1, oy) else {
                     continue;
                 };
+                let ey = gap(1, oy);
+                let rem = rem_z - ey * ey;
+                if rem <= 0.0 {
+                    continue;
+                }
+                let w = rem.sqrt() + self.margin[0];
+                let x0 = ((p[0] - w - self.lo[0]) / self.cell[0]).floor() as i64;
+                let x1 = ((p[0] + w - self.lo[0]) / self.cell[0]).floor() as i64;
                 let row = (cz * self.n[1] + cy) * self.n[0];
-                for ox in lo_c[0]..=hi_c[0] {
+                let (mut ox, hx) = (lo_c[0].max(x0), hi_c[0].min(x1));
+                while ox <= hx {
                     let Some((cx, sx)) = self.axis(0, ox) else {
-                        continue;
+                        break;
                     };
-                    let c = (row + cx) as usize;
-                    let q = [p[0] + sx, p[1] + sy, p[2] + sz];
-                    let (s, e) = (self.start[c] as usize, self.start[c + 1] as usize);
-                    for k in s..e {
-                        let xj = self.pos[k];
-                        let dx = [q[0] - xj[0], q[1] - xj[1], q[2] - xj[2]];
-                        let r2 = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2];
-                        if r2 < r2max {
-                            f(self.idx[k] as usize, dx, r2);
-                        }
+                    // Cells cx..=cx + run of this image (up to the row's end).
+                    let run = (self.n[0] - 1 - cx).min(hx - ox);
+                    let s = self.start[(row + cx) as usize] as usize;
+                    let e = self.start[(row + cx + run + 1) as usize] as usize;
+                    if s < e {
+                        g([p[0] + sx, p[1] + sy, p[2] + sz], s, e);
                     }
+                    ox += run + 1;
                 }
             }
         }
@@ -191,6 +340,10 @@ impl super::NeighbourSearch for CellList {
     #[inline]
     fn for_each_within<F: FnMut(usize, Vec3, f64)>(&self, p: Vec3, radius: f64, f: F) {
         CellList::for_each_within(self, p, radius, f)
+    }
+    #[inline]
+    fn collect_within(&self, p: Vec3, radius: f64, js: &mut Vec<u32>, r2s: &mut Vec<f64>) {
+        CellList::collect_within(self, p, radius, js, r2s)
     }
 }
 
@@ -323,6 +476,155 @@ mod tests {
         }
         eprintln!("gather = brute force for {pairs} pairs");
         assert!(pairs > 1000, "the test must see neighbours ({pairs} pairs)");
+    }
+
+    /// `collect_within` (AVX2 where available) against `for_each_within`: the same pairs in the
+    /// same order with the same r² bits, on periodic, open and mixed boxes, cells from a few
+    /// slots to crowded ones (the tail of every 4-wide block included).
+    #[test]
+    fn collect_within_is_for_each_within_bit_for_bit() {
+        let mut seed = 5;
+        let mut pairs = 0usize;
+        for (periodic, cell) in [
+            ([true; 3], 0.05),
+            ([false; 3], 0.05),
+            ([true, false, true], 0.12),
+            ([true; 3], 0.2),
+        ] {
+            let mut d = Domain::periodic_box([-0.5, 0.0, 0.0], [0.5, 0.6, 0.47]);
+            d.periodic = periodic;
+            // Half uniform, half in a clump (crowded cells).
+            let x: Vec<Vec3> = (0..3000)
+                .map(|i| {
+                    let u = [uniform(&mut seed), uniform(&mut seed), uniform(&mut seed)];
+                    let f = if i % 2 == 0 { 1.0 } else { 0.05 };
+                    [
+                        d.lo[0] + (0.3 + f * (u[0] - 0.3)) * d.side(0),
+                        d.lo[1] + (0.3 + f * (u[1] - 0.3)) * d.side(1),
+                        d.lo[2] + (0.3 + f * (u[2] - 0.3)) * d.side(2),
+                    ]
+                })
+                .collect();
+            let built = CellList::build(&x, &d, 0.23, cell).unwrap();
+            // The vector scan (if the CPU has it) and the scalar one.
+            for avx2 in [built.avx2, false] {
+                let cl = CellList {
+                    avx2,
+                    ..built.clone()
+                };
+                for (i, &p) in x.iter().enumerate().step_by(5) {
+                    let r = 0.01 + 0.22 * (i % 11) as f64 / 10.0;
+                    let mut want: Vec<(u32, u64)> = Vec::new();
+                    cl.for_each_within(p, r, |j, _, r2| want.push((j as u32, r2.to_bits())));
+                    let (mut js, mut r2s) = (vec![7], vec![-1.0]);
+                    cl.collect_within(p, r, &mut js, &mut r2s);
+                    assert_eq!((js[0], r2s[0]), (7, -1.0), "appends");
+                    let got: Vec<(u32, u64)> = js[1..]
+                        .iter()
+                        .zip(&r2s[1..])
+                        .map(|(&j, &r2)| (j, r2.to_bits()))
+                        .collect();
+                    assert_eq!(
+                        got, want,
+                        "particle {i}, periodic {periodic:?}, avx2 {avx2}"
+                    );
+                    pairs += got.len();
+                }
+            }
+        }
+        eprintln!("collect_within = for_each_within bit for bit: {pairs} pairs");
+        assert!(pairs > 100_000, "{pairs}");
+    }
+
+    /// Every cell overlapping [p − r, p + r], cell by cell (the scan before the row runs and the
+    /// chord trimming), as the reference order.
+    fn cube_scan(cl: &CellList, p: Vec3, radius: f64) -> Vec<(u32, u64)> {
+        let mut out = Vec::new();
+        let mut lo_c = [0i64; 3];
+        let mut hi_c = [0i64; 3];
+        for d in 0..3 {
+            lo_c[d] = ((p[d] - radius - cl.lo[d]) / cl.cell[d]).floor() as i64;
+            hi_c[d] = ((p[d] + radius - cl.lo[d]) / cl.cell[d]).floor() as i64;
+            if !cl.periodic[d] {
+                lo_c[d] = lo_c[d].max(0);
+                hi_c[d] = hi_c[d].min(cl.n[d] - 1);
+            }
+        }
+        for oz in lo_c[2]..=hi_c[2] {
+            let Some((cz, sz)) = cl.axis(2, oz) else {
+                continue;
+            };
+            for oy in lo_c[1]..=hi_c[1] {
+                let Some((cy, sy)) = cl.axis(1, oy) else {
+                    continue;
+                };
+                for ox in lo_c[0]..=hi_c[0] {
+                    let Some((cx, sx)) = cl.axis(0, ox) else {
+                        continue;
+                    };
+                    let c = ((cz * cl.n[1] + cy) * cl.n[0] + cx) as usize;
+                    let q = [p[0] + sx, p[1] + sy, p[2] + sz];
+                    for k in cl.start[c] as usize..cl.start[c + 1] as usize {
+                        let dx = [
+                            q[0] - cl.pos[0][k],
+                            q[1] - cl.pos[1][k],
+                            q[2] - cl.pos[2][k],
+                        ];
+                        let r2 = dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2];
+                        if r2 < radius * radius {
+                            out.push((cl.idx[k], r2.to_bits()));
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The row runs with chord trimming find what the cell-by-cell cube scan finds, in its order
+    /// and with its r² bits: periodic, open and mixed boxes, crowded and sparse cells, queries
+    /// from near zero to the reach, and particles outside a periodic box (no trimming there).
+    #[test]
+    fn trimmed_rows_are_the_cube_scan_bit_for_bit() {
+        let mut seed = 17;
+        let mut pairs = 0usize;
+        for (periodic, cell, spill) in [
+            ([true; 3], 0.04, 0.0),
+            ([false; 3], 0.04, 0.0),
+            ([true, false, true], 0.1, 0.0),
+            ([true; 3], 0.02, 0.0),
+            ([true; 3], 0.04, 0.03),
+        ] {
+            let mut d = Domain::periodic_box([-0.5, 0.0, 0.0], [0.5, 0.6, 0.47]);
+            d.periodic = periodic;
+            let x: Vec<Vec3> = (0..3000)
+                .map(|i| {
+                    let u = [uniform(&mut seed), uniform(&mut seed), uniform(&mut seed)];
+                    let f = if i % 3 == 0 { 0.03 } else { 1.0 };
+                    std::array::from_fn(|k| {
+                        d.lo[k] + (0.7 + f * (u[k] - 0.7)) * d.side(k) * (1.0 + spill)
+                            - 0.5 * spill * d.side(k)
+                    })
+                })
+                .collect();
+            let cl = CellList::build(&x, &d, 0.23, cell).unwrap();
+            if spill > 0.0 {
+                assert!(cl.margin.iter().all(|m| m.is_infinite()));
+            }
+            for (i, &p) in x.iter().enumerate().step_by(3) {
+                let r = 0.23 * ((i % 13) as f64 / 12.0).max(0.01);
+                let mut got = Vec::new();
+                cl.for_each_within(p, r, |j, _, r2| got.push((j as u32, r2.to_bits())));
+                assert_eq!(
+                    got,
+                    cube_scan(&cl, p, r),
+                    "particle {i}, periodic {periodic:?}"
+                );
+                pairs += got.len();
+            }
+        }
+        eprintln!("trimmed rows = cube scan bit for bit: {pairs} pairs");
+        assert!(pairs > 100_000, "{pairs}");
     }
 
     #[test]
