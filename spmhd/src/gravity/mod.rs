@@ -30,7 +30,7 @@
 //! Entry points: [`Gravity::accelerations`] (a tree already built over x, m, h — the same tree
 //! serves the neighbour search) and [`Gravity::solve`] (builds it), both for an active set.
 pub mod groups;
-/// The mixed-precision (f32) AVX2 kernels of the open-box walk.
+/// The mixed-precision (f32) AVX2 kernels of the walk.
 #[cfg(target_arch = "x86_64")]
 mod pairs;
 pub mod problems;

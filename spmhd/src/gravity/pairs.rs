@@ -1,5 +1,5 @@
-//! Mixed-precision kernels of the walk (open boxes, AVX2 + FMA): the Newtonian pairs and the
-//! multipole (M2P) evaluations in 8-lane f32, sums carried in f64.
+//! Mixed-precision kernels of the walk (AVX2 + FMA): the Newtonian pairs and the multipole (M2P)
+//! evaluations in 8-lane f32, sums carried in f64.
 //!
 //! **Units and range.** Every separation is taken relative to the group's centre c in f64 and
 //! only then rounded to f32, in the group's own length unit L_g = s_A + R h_max,A, with masses in
@@ -21,8 +21,22 @@
 //! reach is ever taken as Newtonian unless its f32 r² is off by more than 1e-4, which needs
 //! |x − c| > 10³ r (the effect is then O((1e-4)²) of the pair: the softened force is C¹ at R).
 //!
-//! Periodic boxes keep the f64 kernels: a separation wrapped by ±L after rounding would lose
-//! 2⁻²⁴ L/r.
+//! **Periodic boxes** (the kernels with `P`). The caller takes each offset from c at its f64
+//! per-axis minimum image, |x_b − c| ≤ L/2 (nodes, particles, the target; for a rejected leaf the
+//! target's offset from the leaf's centre), before rounding; each pair's separation d is then
+//! wrapped once more in f32 per periodic axis, d ← d − L′ rint(d/L′) with L′ = L/L_g ([`Wrap32`]),
+//! the image of the f64 walk's second per-pair wrap (`walk::wrap1`; the two differ only for
+//! |d| within rounding of L/2, where both images are at the same r and the minimum-image force
+//! jumps anyway). A pair the f32 wrap leaves alone carries the rounding of its two offsets,
+//! ≤ 2⁻²⁴ (2 s_A + r), as in the open box. A wrapped pair had |x_b − c| > L/2 − s_A, is at
+//! r ≥ L/2 − s_A after the wrap and loses ≤ 2⁻²⁴ (L + s_A) (the offsets, L′, the result), i.e.
+//! ≤ 2⁻²⁴ (L + s_A)/(L/2 − s_A) ≤ 5·2⁻²⁴ = 3e-7 relative for s_A ≤ L/4; a rejected leaf's pairs
+//! likewise with its size ≤ L/4 (the leaf's offsets e_k). The caller keeps larger groups (one
+//! cut by the wrap, its centre across the box from its particles) on the f64 kernels and sums
+//! larger leaves from the group's own imaged list. The padding entries land anywhere once
+//! wrapped: r² is floored at [`R2_MIN`] there (no 0·∞), and the caller drops the padding's
+//! indices from the close list's within-reach output. r/L_g ≤ √3 L′/2 keeps r⁻⁵ normal in f32
+//! for L′ ≤ [`MAX_SPAN`].
 use crate::vec3::Vec3;
 use std::arch::x86_64::*;
 
@@ -34,6 +48,86 @@ pub(super) const BLOCK: usize = 16;
 const FAR32: f32 = 1e4;
 /// A close pair goes to the f64 softened pass when its f32 r² is below (1 + this) × reach².
 const REACH_MARGIN: f32 = 1e-4;
+/// Floor of a wrapped r² (group units): a padding entry may wrap onto the target, and with
+/// r² ≥ 1e-14, r⁻⁵ ≤ 1e35 stays finite, so its zero mass and quadrupole give exact zeros. Real
+/// entries are beyond the reach, r ≫ 1e-7 L_g.
+pub(super) const R2_MIN: f32 = 1e-14;
+/// Largest box side in group units for the periodic f32 kernels (module docs: r⁻⁵ stays a normal
+/// f32 for r ≤ √3·10⁶/2); a group in a box larger than this uses the f64 kernels.
+pub(super) const MAX_SPAN: f64 = 1e6;
+
+/// The periodic images in group units (module docs): per axis the side L′ = L/L_g and 1/L′,
+/// both 0 on open axes (where the wrap then subtracts exactly 0).
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct Wrap32 {
+    pub l: [f32; 3],
+    pub il: [f32; 3],
+}
+
+impl Wrap32 {
+    /// The images of a box with `sides` (0 on open axes) for a group of length unit 1/`il`.
+    pub fn new(sides: Vec3, il: f64) -> Self {
+        let l = sides.map(|s| (s * il) as f32);
+        Wrap32 {
+            l,
+            il: l.map(|v| if v > 0.0 { 1.0 / v } else { 0.0 }),
+        }
+    }
+}
+
+/// [`Wrap32`] in registers.
+struct WrapV {
+    l: [__m256; 3],
+    il: [__m256; 3],
+}
+
+#[inline(always)]
+unsafe fn wrapv(w: &Wrap32) -> WrapV {
+    WrapV {
+        l: [
+            _mm256_set1_ps(w.l[0]),
+            _mm256_set1_ps(w.l[1]),
+            _mm256_set1_ps(w.l[2]),
+        ],
+        il: [
+            _mm256_set1_ps(w.il[0]),
+            _mm256_set1_ps(w.il[1]),
+            _mm256_set1_ps(w.il[2]),
+        ],
+    }
+}
+
+/// d − L′ rint(d/L′) for one axis.
+#[inline(always)]
+unsafe fn wrap1(d: __m256, l: __m256, il: __m256) -> __m256 {
+    let n =
+        _mm256_round_ps::<{ _MM_FROUND_TO_NEAREST_INT | _MM_FROUND_NO_EXC }>(_mm256_mul_ps(d, il));
+    _mm256_fnmadd_ps(n, l, d)
+}
+
+/// Per-axis minimum image of 8 separations when P: d − L′ rint(d/L′) (module docs).
+#[inline(always)]
+unsafe fn wrap<const P: bool>(d: [__m256; 3], w: &WrapV) -> [__m256; 3] {
+    if !P {
+        return d;
+    }
+    [
+        wrap1(d[0], w.l[0], w.il[0]),
+        wrap1(d[1], w.l[1], w.il[1]),
+        wrap1(d[2], w.l[2], w.il[2]),
+    ]
+}
+
+/// r² of 8 separations, floored at [`R2_MIN`] when P (padding, module docs).
+#[inline(always)]
+unsafe fn norm2p<const P: bool>(d: &[__m256; 3]) -> __m256 {
+    let r2 = norm2(d);
+    if P {
+        _mm256_max_ps(r2, _mm256_set1_ps(R2_MIN))
+    } else {
+        r2
+    }
+}
 
 /// Multipoles in group units (SoA, padded to [`L32`]).
 #[derive(Default)]
@@ -303,18 +397,19 @@ unsafe fn norm2(d: &[__m256; 3]) -> __m256 {
     )
 }
 
-/// M2P of every node of `f` at the target t (group units) into `acc`.
+/// M2P of every node of `f` at the target t (group units) into `acc` (images `w` when P).
 #[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn m2p(f: &Nodes32, t: [f32; 3], acc: &mut Acc) {
+pub(super) unsafe fn m2p<const P: bool>(f: &Nodes32, t: [f32; 3], w: &Wrap32, acc: &mut Acc) {
     let n = f.len();
     assert!(n.is_multiple_of(L32) && f.x.len() == n && f.y.len() == n && f.z.len() == n);
     assert!(f.q.iter().all(|q| q.len() == n));
     let tv = sep(t);
+    let wv = wrapv(w);
     for b in (0..n).step_by(L32 * BLOCK) {
         let mut s = [_mm256_setzero_ps(); 4];
         for j in (b..n.min(b + L32 * BLOCK)).step_by(L32) {
-            let d = d3(&tv, &f.x, &f.y, &f.z, j);
-            let ri = rsqrt(norm2(&d));
+            let d = wrap::<P>(d3(&tv, &f.x, &f.y, &f.z, j), &wv);
+            let ri = rsqrt(norm2p::<P>(&d));
             m2p8(f, j, d, ri, &mut s);
         }
         flush(acc, &s);
@@ -323,18 +418,32 @@ pub(super) unsafe fn m2p(f: &Nodes32, t: [f32; 3], acc: &mut Acc) {
 
 /// Newtonian sum over entries `lo..hi` (a multiple of 8) of `p` at the target t, the entries'
 /// positions scaled by `sc` first (1 for a group's own lists; L/L_g for a leaf's offsets, t then
-/// being the target's offset from the leaf's centre): a = −m d/r³, φ = −m/r.
+/// being the target's offset from the leaf's centre): a = −m d/r³, φ = −m/r (images `w` when P).
 #[inline(always)]
-unsafe fn newton_in(p: &Parts32, lo: usize, hi: usize, t: [f32; 3], sc: f32, acc: &mut Acc) {
+unsafe fn newton_in<const P: bool>(
+    p: &Parts32,
+    lo: usize,
+    hi: usize,
+    t: [f32; 3],
+    sc: f32,
+    w: &Wrap32,
+    acc: &mut Acc,
+) {
     let tv = sep(t);
     let scv = _mm256_set1_ps(sc);
+    let wv = wrapv(w);
     for b in (lo..hi).step_by(L32 * BLOCK) {
         let mut s = [_mm256_setzero_ps(); 4];
         for j in (b..hi.min(b + L32 * BLOCK)).step_by(L32) {
-            let dx = _mm256_fnmadd_ps(ld(&p.x, j), scv, tv[0]);
-            let dy = _mm256_fnmadd_ps(ld(&p.y, j), scv, tv[1]);
-            let dz = _mm256_fnmadd_ps(ld(&p.z, j), scv, tv[2]);
-            let ri = rsqrt(norm2(&[dx, dy, dz]));
+            let [dx, dy, dz] = wrap::<P>(
+                [
+                    _mm256_fnmadd_ps(ld(&p.x, j), scv, tv[0]),
+                    _mm256_fnmadd_ps(ld(&p.y, j), scv, tv[1]),
+                    _mm256_fnmadd_ps(ld(&p.z, j), scv, tv[2]),
+                ],
+                &wv,
+            );
+            let ri = rsqrt(norm2p::<P>(&[dx, dy, dz]));
             let mri = _mm256_mul_ps(ld(&p.m, j), ri);
             let mr3 = _mm256_mul_ps(mri, _mm256_mul_ps(ri, ri));
             s[0] = _mm256_fnmadd_ps(mr3, dx, s[0]);
@@ -348,10 +457,10 @@ unsafe fn newton_in(p: &Parts32, lo: usize, hi: usize, t: [f32; 3], sc: f32, acc
 
 /// Newtonian sum over all of `p` (entries beyond every target's reach) at t.
 #[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn newton(p: &Parts32, t: [f32; 3], acc: &mut Acc) {
+pub(super) unsafe fn newton<const P: bool>(p: &Parts32, t: [f32; 3], w: &Wrap32, acc: &mut Acc) {
     let n = p.len();
     assert!(n.is_multiple_of(L32) && p.x.len() == n && p.y.len() == n && p.z.len() == n);
-    newton_in(p, 0, n, t, 1.0, acc);
+    newton_in::<P>(p, 0, n, t, 1.0, w, acc);
 }
 
 /// For each 8-bit mask, the positions of its set bits in increasing order (then zeros).
@@ -397,13 +506,17 @@ unsafe fn compact8(v: &mut Vec<u32>, j: u32, bits: u32) {
 
 /// Newtonian sum over the close list at the target (t, h_a in group units), the pairs within
 /// (1 + 1e-4) R max(h_a, h_b) in f32 masked out and their indices pushed to `inside` (module
-/// docs: the f64 softened pass decides them).
+/// docs: the f64 softened pass decides them). When P, with the images `w`, and the padding's
+/// indices (≥ `real`, the entries before padding) dropped from `inside`.
+#[allow(clippy::too_many_arguments)]
 #[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn close(
+pub(super) unsafe fn close<const P: bool>(
     p: &Parts32,
+    real: usize,
     t: [f32; 3],
     ha: f32,
     rk: f32,
+    w: &Wrap32,
     inside: &mut Vec<u32>,
     acc: &mut Acc,
 ) {
@@ -413,11 +526,12 @@ pub(super) unsafe fn close(
     let tv = sep(t);
     let hav = _mm256_set1_ps(ha);
     let rk2 = _mm256_set1_ps(rk * rk * (1.0 + REACH_MARGIN));
+    let wv = wrapv(w);
     for b in (0..n).step_by(L32 * BLOCK) {
         let mut s = [_mm256_setzero_ps(); 4];
         for j in (b..n.min(b + L32 * BLOCK)).step_by(L32) {
-            let d = d3(&tv, &p.x, &p.y, &p.z, j);
-            let r2 = norm2(&d);
+            let d = wrap::<P>(d3(&tv, &p.x, &p.y, &p.z, j), &wv);
+            let r2 = norm2p::<P>(&d);
             let hm = _mm256_max_ps(hav, ld(&p.h, j));
             let within = _mm256_cmp_ps::<_CMP_LT_OQ>(r2, _mm256_mul_ps(rk2, _mm256_mul_ps(hm, hm)));
             // Lanes within reach (r = 0 among them: NaN there) are masked, not multiplied.
@@ -432,15 +546,23 @@ pub(super) unsafe fn close(
         }
         flush(acc, &s);
     }
+    if P {
+        // The indices are increasing and the padding is last.
+        while inside.last().is_some_and(|&j| j as usize >= real) {
+            inside.pop();
+        }
+    }
 }
 
 /// The leaves tested per particle: M2P of the ones with r² > `open2` (group units) at t, the
-/// others' indices into `rej` (their particles are summed by [`leaf`]).
+/// others' indices into `rej` (their particles are summed by [`leaf`]); images `w` when P (the
+/// padding, open2 = 0, is never rejected: r² ≥ [`R2_MIN`] there).
 #[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn candidates(
+pub(super) unsafe fn candidates<const P: bool>(
     f: &Nodes32,
     open2: &[f32],
     t: [f32; 3],
+    w: &Wrap32,
     rej: &mut Vec<u32>,
     acc: &mut Acc,
 ) {
@@ -448,12 +570,13 @@ pub(super) unsafe fn candidates(
     assert!(n.is_multiple_of(L32) && f.x.len() == n && f.y.len() == n && f.z.len() == n);
     assert!(f.q.iter().all(|q| q.len() == n) && open2.len() == n);
     let tv = sep(t);
+    let wv = wrapv(w);
     rej.clear();
     for b in (0..n).step_by(L32 * BLOCK) {
         let mut s = [_mm256_setzero_ps(); 4];
         for j in (b..n.min(b + L32 * BLOCK)).step_by(L32) {
-            let d = d3(&tv, &f.x, &f.y, &f.z, j);
-            let r2 = norm2(&d);
+            let d = wrap::<P>(d3(&tv, &f.x, &f.y, &f.z, j), &wv);
+            let r2 = norm2p::<P>(&d);
             let open = _mm256_cmp_ps::<_CMP_LE_OQ>(r2, ld(open2, j));
             compact8(rej, j as u32, _mm256_movemask_ps(open) as u32);
             // Rejected lanes: ri = 0 zeroes every term (r² > 0 there: the leaf is beyond reach).
@@ -465,18 +588,20 @@ pub(super) unsafe fn candidates(
 }
 
 /// Newtonian sum over one leaf's particles (entries `lo..lo + len` of `lv`, len a multiple of 8)
-/// at t, the target's offset from the leaf's centre in group units; `sc` = 1/L_g in tree units.
+/// at t, the target's offset from the leaf's centre in group units; `sc` = 1/L_g in tree units;
+/// images `w` when P.
 #[target_feature(enable = "avx2,fma")]
-pub(super) unsafe fn leaf(
+pub(super) unsafe fn leaf<const P: bool>(
     lv: &Parts32,
     lo: usize,
     len: usize,
     t: [f32; 3],
     sc: f32,
+    w: &Wrap32,
     acc: &mut Acc,
 ) {
     let hi = lo + len;
     assert!(len.is_multiple_of(L32) && hi <= lv.m.len());
     assert!(lv.x.len() == lv.m.len() && lv.y.len() == lv.m.len() && lv.z.len() == lv.m.len());
-    newton_in(lv, lo, hi, t, sc, acc);
+    newton_in::<P>(lv, lo, hi, t, sc, w, acc);
 }

@@ -695,7 +695,8 @@ fn worst_difference(a: &GravityField, b: &GravityField) -> f64 {
 }
 
 /// The mixed-precision kernels (f32 Newtonian pairs and M2P, module `walk::pairs`) against the
-/// f64 portable walk, uniform and condensed spheres (open box; the periodic walk stays f64):
+/// f64 portable walk, uniform and condensed spheres (open box; periodic boxes in
+/// `mixed_precision_periodic_walk_keeps_accuracy`):
 /// * per particle, the difference is rounding: 2⁻²⁴ of the offsets from the group centre and
 ///   ≈ 2e-7 of 1/r per term, summed over terms that cancel in the net force; tol 1e-5 relative
 ///   (a, φ), i.e. ≤ 1 % of the tree's own RMS error 7e-4;
@@ -742,6 +743,87 @@ fn mixed_precision_walk_keeps_accuracy() {
         assert!(worst < 1e-5);
         assert!((ra - rb).abs() <= 1e-5 && (pa - pb).abs() <= 1e-5 && (ma - mb).abs() <= 1e-5);
         assert!(neta / maga < ra);
+        assert!(de < 1e-6);
+        assert_eq!(a.softened_pairs, b.softened_pairs);
+        assert!(rel(a.node_interactions, b.node_interactions) < 1e-4);
+        assert!(rel(a.pair_interactions, b.pair_interactions) < 1e-4);
+    }
+}
+
+/// The mixed-precision kernels in a periodic box (module `walk::pairs`: every offset from the
+/// group centre at its f64 minimum image, then one f32 wrap per pair) against the f64 portable
+/// periodic walk, in the unit box: a uniform random box, a condensed clump about the corner
+/// (every axis of it cut by the wrap, all pairs closer than L/2) and that clump over a uniform
+/// background, so that nodes, leaves and pairs are imaged across the wrap. Tolerances as for the
+/// open box (`mixed_precision_walk_keeps_accuracy`): 1e-5 relative per particle (a, φ) against the
+/// f64 walk, the same softened pairs, node and pair counts within 1e-4, E_pot within 1e-6.
+/// Against minimum-image direct summation each relative error e moves by ≤ 1e-5 (1 + e) (implied
+/// per particle by the first bound: ||a − r| − |b − r|| ≤ |a − b|), checked on the RMS, p99 and
+/// max. (The two walks may take different images of a pair with |d| within ~1e-7 L of L/2, where
+/// the minimum-image force itself jumps; none does here.)
+#[test]
+fn mixed_precision_periodic_walk_keeps_accuracy() {
+    let n = 8000;
+    let d = Domain::periodic_box([0.0; 3], [1.0; 3]);
+    let all: Vec<usize> = (0..n).collect();
+    let g = Gravity::new(GravityParams::default()).unwrap();
+    let m = vec![1.0 / n as f64; n];
+    let mut s = 43u64;
+    let box_point = |s: &mut u64| [uniform(s), uniform(s), uniform(s)];
+    // |p_k| < 0.195 about the corner, wrapped into the box; h grows with the distance from it.
+    let clump_point = |s: &mut u64| {
+        let p: Vec3 = std::array::from_fn(|_| 0.13 * (uniform(s) + uniform(s) + uniform(s) - 1.5));
+        let x = d.wrap(p);
+        (x, 0.01 + 0.1 * vec3::norm2(p).sqrt())
+    };
+    // h = 1.2 (V/N)^{1/3} for the uniform parts (N = n, or n/2 as background).
+    let h_uni = 1.2 / (n as f64).cbrt();
+    let h_bg = 1.2 * (2.0 / n as f64).cbrt();
+    let uni: Vec<(Vec3, f64)> = (0..n).map(|_| (box_point(&mut s), h_uni)).collect();
+    let clump: Vec<(Vec3, f64)> = (0..n).map(|_| clump_point(&mut s)).collect();
+    let clump_bg: Vec<(Vec3, f64)> = (0..n)
+        .map(|i| {
+            if i % 2 == 0 {
+                (box_point(&mut s), h_bg)
+            } else {
+                clump_point(&mut s)
+            }
+        })
+        .collect();
+    for (name, set) in [
+        ("uniform box", uni),
+        ("corner clump", clump),
+        ("corner clump + background", clump_bg),
+    ] {
+        let x: Vec<Vec3> = set.iter().map(|p| p.0).collect();
+        let h: Vec<f64> = set.iter().map(|p| p.1).collect();
+        let direct = g.direct(&x, &m, &h, &d, None, &all).unwrap();
+        let tree = Tree::build(&x, &m, &h, &d).unwrap();
+        let run = |k| {
+            walk::walk_with::<CubicM4>(&tree, g.softening(), 0.5, g.tuning(), None, &all, k)
+                .unwrap()
+        };
+        let (a, b) = (run(walk::Kernels::Mixed), run(walk::Kernels::Portable));
+        let worst = worst_difference(&a, &b);
+        let (ra, pa, ma) = errors(&a.accel, &direct.accel);
+        let (rb, pb, mb) = errors(&b.accel, &direct.accel);
+        let de = (a.potential_energy(&m) / b.potential_energy(&m) - 1.0).abs();
+        let rel = |p: u64, q: u64| (p as f64 - q as f64).abs() / q as f64;
+        eprintln!(
+            "periodic {name}: mixed vs f64 walk, worst relative difference {worst:.2e} (tol \
+             1e-5); against minimum-image direct: rms {ra:.6e} vs {rb:.6e}, p99 {pa:.6e} vs \
+             {pb:.6e}, max {ma:.6e} vs {mb:.6e} (tol 1e-5 (1 + e) each); E_pot rel {de:.2e} (tol \
+             1e-6); counts nodes {} vs {}, pairs {} vs {}, softened {} vs {}",
+            a.node_interactions,
+            b.node_interactions,
+            a.pair_interactions,
+            b.pair_interactions,
+            a.softened_pairs,
+            b.softened_pairs,
+        );
+        assert!(worst < 1e-5);
+        let close = |ea: f64, eb: f64| (ea - eb).abs() <= 1e-5 * (1.0 + eb);
+        assert!(close(ra, rb) && close(pa, pb) && close(ma, mb));
         assert!(de < 1e-6);
         assert_eq!(a.softened_pairs, b.softened_pairs);
         assert!(rel(a.node_interactions, b.node_interactions) < 1e-4);

@@ -61,17 +61,19 @@
 //! [`super::pair`] (with 1/h of both kept per particle, one division per pair).
 //!
 //! **Kernels.** The sums run in AVX2 + FMA kernels when the CPU has them (runtime detection;
-//! portable f64 loops otherwise, `Kernels`). In open boxes the Newtonian pairs and the M2P are
-//! evaluated in 8-lane f32 in the group's own units with f64 accumulation (module `pairs`:
-//! ≤ 5e-7 relative per particle against f64, tested); the softened pairs, the group expansion
-//! and every periodic sum stay f64, the softened pairs 4 per instruction
-//! (`softening::avx2`).
+//! portable f64 loops otherwise, `Kernels`). The Newtonian pairs and the M2P are evaluated in
+//! 8-lane f32 in the group's own units with f64 accumulation (module `pairs`: ≤ 5e-7 relative per
+//! particle against f64 in open boxes, tested; periodic boxes as below); the softened pairs and
+//! the group expansion stay f64, the softened pairs 4 per instruction (`softening::avx2`).
 //!
 //! Periodic boxes: every separation — particle–node and particle–particle — is taken at its
 //! per-axis minimum image (Phantom images a node once relative to A's centre of mass; per particle
 //! is the same except for groups that straddle the box edge, which a median split can produce when
 //! a clump is cut by the wrap). The group expansion is not used in periodic boxes (one image per
-//! group would differ from the per-particle image near L/2). No Ewald sum.
+//! group would differ from the per-particle image near L/2). No Ewald sum. On the f32 kernels
+//! every offset from A's centre (node, particle, target; a rejected leaf's centre from the target)
+//! is imaged in f64 first and each pair's f32 separation wrapped once more, the images of
+//! `nearest` and `wrap1` here (module `pairs`).
 use super::groups::{self, GroupGeom, GroupRule};
 use super::softening::{self, SoftPairs};
 use super::{pair_inv, GradH, GravityField, Softening};
@@ -89,11 +91,11 @@ use super::pairs;
 pub(crate) enum Kernels {
     /// The portable f64 loops (any CPU).
     Portable,
-    /// The f64 AVX2 + FMA kernels (the periodic walk's).
+    /// The f64 AVX2 + FMA kernels (tests; the walk's for a group whose units do not suit f32).
     #[cfg_attr(not(test), allow(dead_code))]
     Avx2,
     /// The f32 AVX2 + FMA kernels of [`pairs`] for the Newtonian pairs and the M2P, f64
-    /// elsewhere (the open-box walk's when the CPU has AVX2 and FMA).
+    /// elsewhere (the walk's when the CPU has AVX2 and FMA, open or periodic).
     Mixed,
 }
 
@@ -448,19 +450,24 @@ struct Lists32 {
     node: Vec<u32>,
     /// Candidates before padding.
     ncand: usize,
+    /// Close particles before padding.
+    nclose: usize,
+    /// The periodic images in the group's units.
+    wrap: pairs::Wrap32,
 }
 
 /// One target's Newtonian pairs, M2P and leaf test on the mixed-precision kernels (module
 /// `pairs`): the target at x (tree units), the group's centre c and length unit 1/`il`; the
 /// close pairs within the f32 reach mask are left in `s.inside`. Returns (a, φ, M2P nodes
-/// accepted per particle, direct pairs of the rejected leaves).
+/// accepted per particle, direct pairs of the rejected leaves). When P, the target's offsets
+/// from c and from each rejected leaf's centre are imaged in f64 (`nearest`) before rounding.
 ///
 /// # Safety
 /// The CPU must have AVX2 and FMA.
 #[cfg(target_arch = "x86_64")]
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-unsafe fn mixed_fields(
+unsafe fn mixed_fields<const P: bool>(
     c: &Ctx,
     s: &mut Scratch,
     rej: &mut Vec<u32>,
@@ -470,34 +477,39 @@ unsafe fn mixed_fields(
     il: f64,
 ) -> (Vec3, f64, u64, u64) {
     let m = &s.m32;
+    let l = c.sides;
     let to32 = |d: Vec3| [(d[0] * il) as f32, (d[1] * il) as f32, (d[2] * il) as f32];
-    let t = to32(vec3::sub(x, gc));
+    let t = to32(nearest::<P>(vec3::sub(x, gc), l));
+    let w = &m.wrap;
     let mut acc = pairs::zero();
-    pairs::m2p(&m.far, t, &mut acc);
-    pairs::newton(&m.newton, t, &mut acc);
-    pairs::close(
+    pairs::m2p::<P>(&m.far, t, w, &mut acc);
+    pairs::newton::<P>(&m.newton, t, w, &mut acc);
+    pairs::close::<P>(
         &m.close,
+        m.nclose,
         t,
         (ha * il) as f32,
         c.rk as f32,
+        w,
         &mut s.inside,
         &mut acc,
     );
     let (mut accepted, mut direct) = (0u64, 0u64);
     if m.ncand > 0 {
-        pairs::candidates(&m.cand, &m.open2, t, rej, &mut acc);
+        pairs::candidates::<P>(&m.cand, &m.open2, t, w, rej, &mut acc);
         let lv = &c.leaves32;
         for &j in rej.iter() {
             let kn = m.node[j as usize] as usize;
             let nd = &c.tree.nodes[kn];
-            let tl = to32(vec3::sub(x, nd.com));
+            let tl = to32(nearest::<P>(vec3::sub(x, nd.com), l));
             let lo = lv.at[kn] as usize;
-            pairs::leaf(
+            pairs::leaf::<P>(
                 &lv.p,
                 lo,
                 nd.len().next_multiple_of(pairs::L32),
                 tl,
                 il as f32,
+                w,
                 &mut acc,
             );
             direct += nd.len() as u64;
@@ -1310,7 +1322,7 @@ struct Ctx<'a> {
     slot: Vec<u32>,
     sides: Vec3,
     avx2: bool,
-    /// The open-box walk on the mixed-precision kernels ([`Kernels::Mixed`]).
+    /// The walk on the mixed-precision kernels ([`Kernels::Mixed`]).
     mixed: bool,
     /// The softened pairs on the vector kernel (`avx2` and the softening is the walk's kernel's).
     soft_avx2: bool,
@@ -1347,9 +1359,19 @@ fn group<K: Kernel, const P: bool>(
     s.newton.clear();
     // The mixed-precision kernels' units (module `pairs`): L_g = s_A + R h_max,A and 1/M.
     let il = 1.0 / (gsize + c.rk * ghmax);
-    // (A group of h = 0 particles has no length unit: f64 kernels.)
+    // A quarter of the smallest periodic side: groups and per-particle leaves up to this size
+    // keep the f32 rounding of wrapped pairs small (module `pairs`).
+    let quarter = 0.25
+        * l.iter()
+            .filter(|&&side| side > 0.0)
+            .fold(f64::INFINITY, |a, &b| a.min(b));
+    // (A group of h = 0 particles has no length unit, one far smaller than the box has its f32
+    // r⁻⁵ out of range, and one larger than a quarter of it (cut by the wrap) would round its
+    // wrapped pairs at 2⁻²⁴ L/r: f64 kernels.)
     #[cfg(target_arch = "x86_64")]
-    let mixed = c.mixed && !P && il.is_finite();
+    let mixed = c.mixed
+        && il.is_finite()
+        && (!P || (gsize <= quarter && l.iter().all(|&side| side * il <= pairs::MAX_SPAN)));
     #[cfg(not(target_arch = "x86_64"))]
     let mixed = false;
     let im = c.inv_mass;
@@ -1362,6 +1384,7 @@ fn group<K: Kernel, const P: bool>(
         m.cand.clear();
         m.open2.clear();
         m.node.clear();
+        m.wrap = pairs::Wrap32::new(l, il);
     }
     let wn = &c.wn[..];
     let mut k = 0usize;
@@ -1418,20 +1441,20 @@ fn group<K: Kernel, const P: bool>(
                 if is_close {
                     for j in nd.start..nd.end {
                         let ju = j as usize;
-                        let d = vec3::sub(tree.x[ju], gc);
+                        let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
                         s.close.push(vec3::add(gc, d), tree.m[ju], tree.h[ju], j);
                         m.close.push::<true>(d, tree.m[ju], tree.h[ju], il, im);
                     }
-                } else if c.leaf_open > 0.0 && lf != g {
-                    m.cand
-                        .push(vec3::sub(nd.com, gc), nd.mass, &nd.quad, il, im);
+                } else if c.leaf_open > 0.0 && lf != g && (!P || nd.size <= quarter) {
+                    let dc = nearest::<P>(vec3::sub(nd.com, gc), l);
+                    m.cand.push(dc, nd.mass, &nd.quad, il, im);
                     m.open2
                         .push((nd.size * nd.size * c.leaf_open * il * il) as f32);
                     m.node.push(lf);
                 } else {
                     for j in nd.start..nd.end {
                         let ju = j as usize;
-                        let d = vec3::sub(tree.x[ju], gc);
+                        let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
                         m.newton.push::<false>(d, tree.m[ju], 0.0, il, im);
                     }
                 }
@@ -1480,6 +1503,7 @@ fn group<K: Kernel, const P: bool>(
         n_far = m.far.len() as u64;
         n_pairs = (m.close.len() + m.newton.len()) as u64;
         m.ncand = m.cand.len();
+        m.nclose = m.close.len();
         m.far.pad();
         m.newton.pad::<false>();
         m.close.pad::<true>();
@@ -1503,7 +1527,8 @@ fn group<K: Kernel, const P: bool>(
         #[cfg(target_arch = "x86_64")]
         let (mut acc, mut phi) = if mixed {
             // SAFETY: `mixed` is true only when the CPU reports AVX2 and FMA (checked in `walk`).
-            let (a, p, na, np) = unsafe { mixed_fields(c, s, &mut rej, tree.x[ka], gc, ha, il) };
+            let (a, p, na, np) =
+                unsafe { mixed_fields::<P>(c, s, &mut rej, tree.x[ka], gc, ha, il) };
             counts[0] += na;
             counts[2] += np;
             (a, p)
@@ -1683,7 +1708,7 @@ pub(crate) fn walk<K: Kernel>(
 
 /// [`walk`] with the node groups ([`GroupRule::Nodes`], the solver's default) and the kernels
 /// `kernels` (tests; [`Kernels::Avx2`] and [`Kernels::Mixed`] fall back to the portable loops on
-/// a CPU without AVX2 and FMA, and the periodic walk never uses [`Kernels::Mixed`]).
+/// a CPU without AVX2 and FMA).
 #[cfg(test)]
 pub(crate) fn walk_with<K: Kernel>(
     tree: &Tree,
@@ -1764,7 +1789,7 @@ pub(crate) fn walk_rule<K: Kernel>(
         let _ = kernels;
         false
     };
-    let mixed = avx2 && !periodic && kernels.is_none_or(|k| k == Kernels::Mixed);
+    let mixed = avx2 && kernels.is_none_or(|k| k == Kernels::Mixed);
     let (parts, leaf_at) = leaf_parts(tree);
     let mass = tree.nodes.first().map_or(0.0, |r| r.mass);
     let inv_mass = if mass > 0.0 && mass.is_finite() {
