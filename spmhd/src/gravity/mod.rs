@@ -332,6 +332,30 @@ pub fn pair<K: Kernel>(
     pair_inv::<K>(s, r2, [ha, 1.0 / ha], [hb, 1.0 / hb], mb, ga, gb, same)
 }
 
+// Structure-of-arrays pushes with one capacity check, shared by the walk's lists (`walk`,
+// `pairs`) and the softened-pair staging (`softening`).
+
+/// Write x at index n = v.len() and grow the length by one.
+///
+/// # Safety
+/// `v.len() == n < v.capacity()`.
+#[inline(always)]
+unsafe fn put<T>(v: &mut Vec<T>, n: usize, x: T) {
+    debug_assert!(v.len() == n && n < v.capacity());
+    v.as_mut_ptr().add(n).write(x);
+    v.set_len(n + 1);
+}
+
+/// Room for at least `want` entries in every vector, returning the smallest capacity.
+fn reserve_all<'a, T: 'a>(vs: impl Iterator<Item = &'a mut Vec<T>>, want: usize) -> usize {
+    let mut cap = usize::MAX;
+    for v in vs {
+        v.reserve(want - v.len());
+        cap = cap.min(v.capacity());
+    }
+    cap
+}
+
 /// [`pair`] with each smoothing length given as [h, 1/h]: one division (1/r) per pair instead of
 /// seven (the tree walk keeps 1/h per particle).
 #[allow(clippy::too_many_arguments)]

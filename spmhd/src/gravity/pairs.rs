@@ -37,6 +37,7 @@
 //! wrapped: r² is floored at [`R2_MIN`] there (no 0·∞), and the caller drops the padding's
 //! indices from the close list's within-reach output. r/L_g ≤ √3 L′/2 keeps r⁻⁵ normal in f32
 //! for L′ ≤ [`MAX_SPAN`].
+use super::{put, reserve_all};
 use crate::vec3::Vec3;
 use std::arch::x86_64::*;
 
@@ -139,27 +140,6 @@ pub(super) struct Nodes32 {
     pub q: [Vec<f32>; 6],
     /// Entries every field has room for (one capacity check per push, as `walk::NodeList`).
     cap: usize,
-}
-
-/// Write x at index n = v.len() and grow the length by one.
-///
-/// # Safety
-/// `v.len() == n < v.capacity()`.
-#[inline(always)]
-unsafe fn put(v: &mut Vec<f32>, n: usize, x: f32) {
-    debug_assert!(v.len() == n && n < v.capacity());
-    v.as_mut_ptr().add(n).write(x);
-    v.set_len(n + 1);
-}
-
-/// Room for at least `want` entries in every vector, returning the smallest capacity.
-fn reserve_all<'a>(vs: impl Iterator<Item = &'a mut Vec<f32>>, want: usize) -> usize {
-    let mut cap = usize::MAX;
-    for v in vs {
-        v.reserve(want - v.len());
-        cap = cap.min(v.capacity());
-    }
-    cap
 }
 
 impl Nodes32 {

@@ -385,12 +385,7 @@ impl SoftPairs {
     #[cold]
     fn grow(&mut self) {
         let want = (2 * self.m.len()).max(64);
-        let mut cap = usize::MAX;
-        for v in self.fields() {
-            v.reserve(want - v.len());
-            cap = cap.min(v.capacity());
-        }
-        self.cap = cap;
+        self.cap = super::reserve_all(self.fields().into_iter(), want);
     }
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
@@ -403,10 +398,7 @@ impl SoftPairs {
         for (v, x) in self.fields().into_iter().zip(xs) {
             // SAFETY: every field has length n (they grow together, here, and `clear` empties
             // them all) and capacity ≥ cap > n.
-            unsafe {
-                v.as_mut_ptr().add(n).write(x);
-                v.set_len(n + 1);
-            }
+            unsafe { super::put(v, n, x) }
         }
     }
     pub fn pad(&mut self) {

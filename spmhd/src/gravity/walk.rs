@@ -76,7 +76,7 @@
 //! `nearest` and `wrap1` here (module `pairs`).
 use super::groups::{self, GroupGeom, GroupRule};
 use super::softening::{self, SoftPairs};
-use super::{pair_inv, GradH, GravityField, Softening};
+use super::{pair_inv, put, reserve_all, GradH, GravityField, Softening};
 use crate::error::{invalid, Result};
 use crate::kernel::Kernel;
 use crate::neighbours::tree::{Node, Tree};
@@ -171,27 +171,6 @@ struct NodeList {
     /// Entries every field has room for (the smallest capacity): `push` checks this once
     /// instead of once per field (the per-field checks were ~5 % of the walk's instructions).
     cap: usize,
-}
-
-/// Write x at index n = v.len() and grow the length by one.
-///
-/// # Safety
-/// `v.len() == n < v.capacity()`.
-#[inline(always)]
-unsafe fn put<T>(v: &mut Vec<T>, n: usize, x: T) {
-    debug_assert!(v.len() == n && n < v.capacity());
-    v.as_mut_ptr().add(n).write(x);
-    v.set_len(n + 1);
-}
-
-/// Room for at least `want` entries in every vector, returning the smallest capacity.
-fn reserve_all<'a, T: 'a>(vs: impl Iterator<Item = &'a mut Vec<T>>, want: usize) -> usize {
-    let mut cap = usize::MAX;
-    for v in vs {
-        v.reserve(want - v.len());
-        cap = cap.min(v.capacity());
-    }
-    cap
 }
 
 impl NodeList {
