@@ -34,6 +34,9 @@ use crate::cosmic_rays::NetworkPoint;
 use crate::cosmic_rays::TRANSFERS;
 use crate::solve::{lu_factor, lu_solve, StepFailed};
 
+#[cfg(target_arch = "x86_64")]
+mod padded;
+
 /// The ions in an order in which every ion–neutral transfer goes from an earlier ion to a later one:
 /// He⁺, H⁺, H3⁺, HCO⁺, O2⁺, C⁺, O⁺, S⁺, Si⁺, Mg⁺.
 pub const TOPOLOGICAL: [usize; ion::N_CR] = [
@@ -107,6 +110,9 @@ pub struct NetworkJacobian {
     dx: Vec<f64>,
     r: Vec<f64>,
     yr: [[f64; 1]; ion::N_CR],
+    /// MRN's Schur system S z = r in padded rows, r as its column 21 ([`padded`]).
+    #[cfg(target_arch = "x86_64")]
+    padded: padded::Padded,
 }
 
 impl NetworkJacobian {
@@ -155,9 +161,9 @@ impl NetworkJacobian {
     ) -> Result<(), StepFailed> {
         let (transfer, speed) = (&p.transfer, &p.ion_speed);
         match self.na {
-            1 => self.solve_n(transfer, speed, f, 1, refine),
+            1 => self.solve_n::<false>(transfer, speed, f, 1, refine),
             10 => self.solve_wide(transfer, speed, f, refine),
-            na => self.solve_n(transfer, speed, f, na, refine),
+            na => self.solve_n::<false>(transfer, speed, f, na, refine),
         }
     }
 
@@ -183,16 +189,19 @@ impl NetworkJacobian {
                 f: &mut [f64],
                 refine: bool,
             ) -> Result<(), StepFailed> {
-                this.solve_n(transfer, speed, f, 10, refine)
+                this.solve_n::<true>(transfer, speed, f, 10, refine)
             }
             // SAFETY: `avx` needs only the AVX instructions, and the CPU was just checked to have them.
             return unsafe { avx(self, transfer, speed, f, refine) };
         }
-        self.solve_n(transfer, speed, f, 10, refine)
+        self.solve_n::<false>(transfer, speed, f, 10, refine)
     }
 
+    /// `PADDED` (MRN only, na = 10): the Schur system built, equilibrated and factorised in
+    /// [`Padded`] rows with its right-hand side as an extra column ([`padded_schur`], [`padded_lu`]);
+    /// the same operations in the same order as the compact path, so the same bits.
     #[inline(always)]
-    fn solve_n(
+    fn solve_n<const PADDED: bool>(
         &mut self,
         transfer: &[f64; 19],
         speed: &[f64; ion::N_CR],
@@ -229,49 +238,81 @@ impl NetworkJacobian {
                 tau[k] += row[k];
             }
         }
-        // The Schur system S z = r: S compact m × m, r straight into z.
-        let s = &mut self.s[..m * m];
-        let z = &mut self.z[..m];
-        for (r, row) in s.chunks_exact_mut(m).take(g).enumerate() {
-            let bq = b[r] * sigma[0];
-            for ((t, &a), &cc) in row[..g].iter_mut().zip(&self.g0[r * g..(r + 1) * g]).zip(c) {
-                *t = a - bq * cc;
-            }
-            row[g] = u[r] - b[r] * sigma[1];
-            z[r] = f[r] - b[r] * sigma[2];
-        }
-        {
-            let row = &mut s[g * m..];
-            for (h, (t, &cc)) in row[..g].iter_mut().zip(c).enumerate() {
-                let w = if h % 2 == 0 { 1.0 } else { -1.0 };
-                *t = w - tau[0] * cc;
-            }
-            row[g] = -1.0 - tau[1];
-            z[g] = -tau[2];
-        }
-        // Equilibrate the rows (the ν row is O(1), the grain rows carry rate × density units), so that
-        // partial pivoting compares relative sizes; then factorise S in place.
-        for ((row, sc), zr) in s.chunks_exact_mut(m).zip(&mut self.scale).zip(z.iter_mut()) {
-            let big = row.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            *sc = if big > 0.0 && big.is_finite() {
-                1.0 / big
-            } else {
-                1.0
+        #[cfg(target_arch = "x86_64")]
+        let padded_done = PADDED && {
+            // Only from `solve_wide`'s AVX function, for na = 10.
+            use padded::{SchurInputs, M};
+            let z: &mut [f64; M] = (&mut self.z[..M]).try_into().expect("m = 21");
+            let scale: &mut [f64; M] = (&mut self.scale[..M]).try_into().expect("m = 21");
+            let perm: &mut [usize; M] = (&mut self.perm[..M]).try_into().expect("m = 21");
+            let inputs = SchurInputs {
+                g0: self.g0[..400].try_into().expect("20 × 20"),
+                b: b.try_into().expect("g = 20"),
+                c: c.try_into().expect("g = 20"),
+                u: u[..g].try_into().expect("g = 20"),
+                f: f[..g].try_into().expect("g = 20"),
+                sigma,
+                tau,
             };
-            for v in row.iter_mut() {
-                *v *= *sc;
+            // SAFETY: PADDED is set only by the AVX function of `solve_wide`, on a CPU with AVX.
+            unsafe {
+                padded::schur(&mut self.padded, &inputs, scale);
+                padded::lu(&mut self.padded, perm)?;
             }
-            *zr *= *sc;
+            for (zi, row) in z.iter_mut().zip(&self.padded.0) {
+                *zi = row[M];
+            }
+            padded::back(&self.padded, z);
+            true
+        };
+        #[cfg(not(target_arch = "x86_64"))]
+        let padded_done = false;
+        if !padded_done {
+            // The Schur system S z = r: S compact m × m, r straight into z.
+            let s = &mut self.s[..m * m];
+            let z = &mut self.z[..m];
+            for (r, row) in s.chunks_exact_mut(m).take(g).enumerate() {
+                let bq = b[r] * sigma[0];
+                for ((t, &a), &cc) in row[..g].iter_mut().zip(&self.g0[r * g..(r + 1) * g]).zip(c) {
+                    *t = a - bq * cc;
+                }
+                row[g] = u[r] - b[r] * sigma[1];
+                z[r] = f[r] - b[r] * sigma[2];
+            }
+            {
+                let row = &mut s[g * m..];
+                for (h, (t, &cc)) in row[..g].iter_mut().zip(c).enumerate() {
+                    let w = if h % 2 == 0 { 1.0 } else { -1.0 };
+                    *t = w - tau[0] * cc;
+                }
+                row[g] = -1.0 - tau[1];
+                z[g] = -tau[2];
+            }
+            // Equilibrate the rows (the ν row is O(1), the grain rows carry rate × density units), so that
+            // partial pivoting compares relative sizes; then factorise S in place.
+            for ((row, sc), zr) in s.chunks_exact_mut(m).zip(&mut self.scale).zip(z.iter_mut()) {
+                let big = row.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+                *sc = if big > 0.0 && big.is_finite() {
+                    1.0 / big
+                } else {
+                    1.0
+                };
+                for v in row.iter_mut() {
+                    *v *= *sc;
+                }
+                *zr *= *sc;
+            }
+            let sq = s;
+            let perm = &mut self.perm[..m];
+            match m {
+                3 => lu_factor(sq, 3, perm)?,
+                21 => lu_factor(sq, 21, perm)?,
+                _ => lu_factor(sq, m, perm)?,
+            }
+            let tmp = &mut self.tmp[..m];
+            lu_solve(sq, m, perm, z, tmp);
         }
-        let sq = s;
-        let perm = &mut self.perm[..m];
-        match m {
-            3 => lu_factor(sq, 3, perm)?,
-            21 => lu_factor(sq, 21, perm)?,
-            _ => lu_factor(sq, m, perm)?,
-        }
-        let tmp = &mut self.tmp[..m];
-        lu_solve(sq, m, perm, z, tmp);
+        let z = &mut self.z[..m];
         let dx = &mut self.dx[..n];
         back(y, c, g, z, |k| y[k][2], dx)?;
         if !refine {
@@ -305,6 +346,14 @@ impl NetworkJacobian {
             let v = if q < g { r[q] - b[q] * sy } else { -ty };
             *zq = v * self.scale[q];
         }
+        #[cfg(target_arch = "x86_64")]
+        if padded_done {
+            let perm: &[usize; padded::M] = self.perm[..m].try_into().expect("m = 21");
+            padded::solve(&self.padded, perm, z.try_into().expect("m = 21"));
+        } else {
+            lu_solve(&self.s[..m * m], m, &self.perm[..m], z, &mut self.tmp[..m]);
+        }
+        #[cfg(not(target_arch = "x86_64"))]
         lu_solve(&self.s[..m * m], m, &self.perm[..m], z, &mut self.tmp[..m]);
         let corr = &mut self.r[..n];
         back(&self.y, c, g, z, |k| yr[k][0], corr)?;
@@ -801,6 +850,52 @@ mod tests {
             assert!(be_s <= 1e-5);
             assert!(noise <= f64::EPSILON);
         }
+    }
+
+    /// MRN's padded AVX solve ([`padded`]) against the compact path compiled without AVX, bit for bit,
+    /// with and without refinement, on random systems of the network's shape (rates over many
+    /// decades, exact zeros in empty bins).
+    #[test]
+    fn padded_mrn_solve_is_bit_identical_to_the_compact_one() {
+        if !cfg!(target_arch = "x86_64") || !std::arch::is_x86_feature_detected!("avx") {
+            eprintln!("no AVX: the padded path is not taken");
+            return;
+        }
+        let m = model(10);
+        let n = m.len();
+        let mut rng = Rng(4242);
+        let mut compared = 0;
+        for trial in 0..300 {
+            let (mut p, mut x) = random_system(10, &mut rng);
+            if trial % 7 == 0 {
+                // An evaporated bin: no grains, no charge states (exact zeros in G₀, zero multipliers).
+                p.grain_total[3] = 0.0;
+                (x[6], x[7]) = (0.0, 0.0);
+            }
+            for refine in [false, true] {
+                let mut sj = NetworkJacobian::default();
+                sj.ensure(10);
+                let mut f = vec![0.0; n];
+                m.evaluate_structured(&p, &x, &mut f, &mut sj);
+                let (mut a, mut b) = (f.clone(), f.clone());
+                let mut sj2 = sj.clone();
+                let ra = sj.solve(&p, &mut a, refine);
+                let rb = sj2.solve_n::<false>(&p.transfer, &p.ion_speed, &mut b, 10, refine);
+                assert_eq!(ra.is_ok(), rb.is_ok(), "trial {trial}");
+                for i in 0..n {
+                    assert_eq!(
+                        a[i].to_bits(),
+                        b[i].to_bits(),
+                        "trial {trial}, {i}: {} vs {}",
+                        a[i],
+                        b[i]
+                    );
+                }
+                compared += ra.is_ok() as usize;
+            }
+        }
+        eprintln!("{compared} MRN solves compared, all bit-identical");
+        assert!(compared > 500);
     }
 
     /// A state that breaks the ions' diagonal dominance (negative n_e) is refused, f untouched.
