@@ -514,7 +514,7 @@ impl NetworkModel {
             add_dne(&mut jac[gp * n..(gp + 1) * n], -kep * x[gp]);
             jac[gp * n + gp] -= kep * ne;
         }
-        grain_grain_terms(na, x, &p.grain_total, &p.k_gg, &p.k_ct, f, jac, n);
+        grain_grain_terms::<false>(na, x, &p.grain_total, &p.k_gg, &p.k_ct, f, jac, n);
         ne
     }
 
@@ -581,8 +581,8 @@ impl NetworkModel {
         let (xg, xi) = x.split_at(g);
         let ne = xg.chunks_exact(2).map(|q| q[0] - q[1]).sum::<f64>() + xi.iter().sum::<f64>();
         f.fill(0.0);
+        // Every entry of G₀ is assigned before it is accumulated (`grain_grain_terms::<true>`).
         let jg = &mut jac.g0[..g * g];
-        jg.fill(0.0);
         let (cg0, cgm) = (&p.capture_g0[..na], &p.capture_gneg[..na]);
         let (ke0, kep, total) = (&p.k_e_g0[..na], &p.k_e_gpos[..na], &p.grain_total[..na]);
         let (bv, cv, u) = (&mut jac.b[..g], &mut jac.c[..g], &mut jac.u[..n]);
@@ -627,13 +627,14 @@ impl NetworkModel {
             f[gm] += ke0[j] * ne * g0 + bv[gm] * flux;
             u[gm] = ke0[j] * g0;
             u[gp] = -kep[j] * x[gp];
-            jg[gp * g + gp] -= cg0[j] * flux + kep[j] * ne;
-            jg[gp * g + gm] -= cg0[j] * flux;
-            jg[gm * g + gp] -= ke0[j] * ne;
-            jg[gm * g + gm] -= cgm[j] * flux + ke0[j] * ne;
+            // The first terms of G₀'s diagonal 2 × 2 blocks: assigned as 0 − t (G₀ is not cleared).
+            jg[gp * g + gp] = 0.0 - (cg0[j] * flux + kep[j] * ne);
+            jg[gp * g + gm] = 0.0 - cg0[j] * flux;
+            jg[gm * g + gp] = 0.0 - ke0[j] * ne;
+            jg[gm * g + gm] = 0.0 - (cgm[j] * flux + ke0[j] * ne);
         }
         let (kgg, kct) = (&p.k_gg[..na * na], &p.k_ct[..na * na]);
-        grain_grain_terms(na, x, total, kgg, kct, f, jg, g);
+        grain_grain_terms::<true>(na, x, total, kgg, kct, f, jg, g);
         ne
     }
 }
@@ -642,9 +643,16 @@ impl NetworkModel {
 /// 2j (G+_j) and 2j + 1 (G−_j)): neutralisation G+_j + G−_l → G0 + G0 (rate k_gg) and charge
 /// transfer G±_j + G0_l → G0_j + G±_l (rate k_ct), n_G0,l = total_l − n_G+,l − n_G−,l. Shared by
 /// the dense and the structured assembly.
+///
+/// `ASSIGN` (the structured G₀, whose diagonal 2 × 2 blocks the caller has assigned): every entry
+/// outside those blocks is assigned at its first term, as 0 ± t, instead of accumulated into a cleared
+/// matrix, which gives the same bits. Entry (G+_j, G−_l) first receives k_jl x_G+_j at pair (j, l); the
+/// others of pair (j, l) outside the blocks, (G−_l, G+_j), (G+_l, G+_j), (G+_j, G+_l), (G−_l, G−_j),
+/// (G−_j, G+_l), (G−_j, G−_l), first at pair (j, l) if j < l and at pair (l, j) otherwise
+/// (`structured_g0_needs_no_clearing` fills G₀ with NaN first).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn grain_grain_terms(
+fn grain_grain_terms<const ASSIGN: bool>(
     na: usize,
     x: &[f64],
     total: &[f64],
@@ -654,40 +662,103 @@ fn grain_grain_terms(
     jac: &mut [f64],
     stride: usize,
 ) {
-    for j in 0..na {
+    // v ← v − t, or v ← 0 − t at a first term.
+    #[inline(always)]
+    fn sub(v: &mut f64, t: f64, first: bool) {
+        *v = if first { 0.0 - t } else { *v - t };
+    }
+    #[inline(always)]
+    fn add(v: &mut f64, t: f64, first: bool) {
+        *v = if first { 0.0 + t } else { *v + t };
+    }
+    // Pair (j, l); `off` = ASSIGN and j ≠ l, `first` = ASSIGN and j < l (constants at each call).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn pair(
+        (j, l, na, stride): (usize, usize, usize, usize),
+        x: &[f64],
+        total: &[f64],
+        kgg: &[f64],
+        kct: &[f64],
+        f: &mut [f64],
+        jac: &mut [f64],
+        off: bool,
+        first: bool,
+    ) {
         let gpj = 2 * j;
         let gmj = 2 * j + 1;
-        for l in 0..na {
-            let gpl = 2 * l;
-            let gml = 2 * l + 1;
-            // G+_j + G−_l → G0 + G0.
-            let k = kgg[j * na + l];
-            let r = k * x[gpj] * x[gml];
-            f[gpj] -= r;
-            f[gml] -= r;
-            jac[gpj * stride + gpj] -= k * x[gml];
-            jac[gpj * stride + gml] -= k * x[gpj];
-            jac[gml * stride + gpj] -= k * x[gml];
-            jac[gml * stride + gml] -= k * x[gpj];
-            if j == l {
-                continue;
-            }
-            // Charge transfer G±_j + G0_l → G0_j + G±_l.
-            let kc = kct[j * na + l];
-            let g0l = total[l] - x[gpl] - x[gml];
-            for (sj, sl) in [(gpj, gpl), (gmj, gml)] {
-                let r = kc * x[sj] * g0l;
-                f[sj] -= r;
-                f[sl] += r;
-                let d_own = kc * g0l;
-                let d_other = -kc * x[sj];
-                jac[sj * stride + sj] -= d_own;
-                jac[sl * stride + sj] += d_own;
-                jac[sj * stride + gpl] -= d_other;
-                jac[sj * stride + gml] -= d_other;
-                jac[sl * stride + gpl] += d_other;
-                jac[sl * stride + gml] += d_other;
-            }
+        let gpl = 2 * l;
+        let gml = 2 * l + 1;
+        // G+_j + G−_l → G0 + G0.
+        let k = kgg[j * na + l];
+        let r = k * x[gpj] * x[gml];
+        f[gpj] -= r;
+        f[gml] -= r;
+        jac[gpj * stride + gpj] -= k * x[gml];
+        sub(&mut jac[gpj * stride + gml], k * x[gpj], off);
+        sub(&mut jac[gml * stride + gpj], k * x[gml], first);
+        jac[gml * stride + gml] -= k * x[gpj];
+        if j == l {
+            return;
+        }
+        // Charge transfer G±_j + G0_l → G0_j + G±_l.
+        let kc = kct[j * na + l];
+        let g0l = total[l] - x[gpl] - x[gml];
+        // G+_j + G0_l → G0_j + G+_l.
+        let (sj, sl) = (gpj, gpl);
+        let r = kc * x[sj] * g0l;
+        f[sj] -= r;
+        f[sl] += r;
+        let d_own = kc * g0l;
+        let d_other = -kc * x[sj];
+        jac[sj * stride + sj] -= d_own;
+        add(&mut jac[sl * stride + sj], d_own, first);
+        sub(&mut jac[sj * stride + gpl], d_other, first);
+        jac[sj * stride + gml] -= d_other;
+        jac[sl * stride + gpl] += d_other;
+        jac[sl * stride + gml] += d_other;
+        // G−_j + G0_l → G0_j + G−_l.
+        let (sj, sl) = (gmj, gml);
+        let r = kc * x[sj] * g0l;
+        f[sj] -= r;
+        f[sl] += r;
+        let d_own = kc * g0l;
+        let d_other = -kc * x[sj];
+        jac[sj * stride + sj] -= d_own;
+        add(&mut jac[sl * stride + sj], d_own, first);
+        sub(&mut jac[sj * stride + gpl], d_other, first);
+        sub(&mut jac[sj * stride + gml], d_other, first);
+        jac[sl * stride + gpl] += d_other;
+        jac[sl * stride + gml] += d_other;
+    }
+    for j in 0..na {
+        // In pair order (l ascending): l < j, l = j, l > j, each with its constant flags.
+        for l in 0..j {
+            pair(
+                (j, l, na, stride),
+                x,
+                total,
+                kgg,
+                kct,
+                f,
+                jac,
+                ASSIGN,
+                false,
+            );
+        }
+        pair((j, j, na, stride), x, total, kgg, kct, f, jac, false, false);
+        for l in j + 1..na {
+            pair(
+                (j, l, na, stride),
+                x,
+                total,
+                kgg,
+                kct,
+                f,
+                jac,
+                ASSIGN,
+                ASSIGN,
+            );
         }
     }
 }

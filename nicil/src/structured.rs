@@ -852,6 +852,32 @@ mod tests {
         }
     }
 
+    /// The structured assembly assigns every entry of G₀ before accumulating into it, so G₀ needs no
+    /// clearing: filled with NaN beforehand, no NaN is left, and G₀ and f are bit for bit those of an
+    /// assembly into a cleared G₀.
+    #[test]
+    fn structured_g0_needs_no_clearing() {
+        let mut rng = Rng(99);
+        for na in [1usize, 2, 3, 10] {
+            let m = model(na);
+            let n = m.len();
+            for _ in 0..20 {
+                let (p, x) = random_system(na, &mut rng);
+                let mut assembled = [vec![], vec![]];
+                for (k, init) in [f64::NAN, 0.0].into_iter().enumerate() {
+                    let mut sj = NetworkJacobian::default();
+                    sj.ensure(na);
+                    sj.g0.fill(init);
+                    let mut f = vec![init; n];
+                    m.evaluate_structured(&p, &x, &mut f, &mut sj);
+                    assert!(sj.g0.iter().chain(&f).all(|v| !v.is_nan()), "na = {na}");
+                    assembled[k] = sj.g0.iter().chain(&f).map(|v| v.to_bits()).collect();
+                }
+                assert_eq!(assembled[0], assembled[1], "na = {na}");
+            }
+        }
+    }
+
     /// MRN's padded AVX solve ([`padded`]) against the compact path compiled without AVX, bit for bit,
     /// with and without refinement, on random systems of the network's shape (rates over many
     /// decades, exact zeros in empty bins).
