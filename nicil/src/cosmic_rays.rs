@@ -8,6 +8,9 @@ use crate::constants::{ion, neutral, G_NEWTON, ION_MASS, K_B, M_E, M_P, PI, Q_E}
 use crate::grains::{focus_neutral, focus_opposite, GrainBins};
 use crate::structured::NetworkJacobian;
 
+#[cfg(target_arch = "x86_64")]
+mod mrn_pairs;
+
 /// (α [cm³ s⁻¹], β, γ [K]) of k = α (T/300)^β exp(−γ/T) for NICIL's 30 reactions (UMIST, McElroy et al.
 /// 2013; spec §6.3 table, numbered from 0 here).
 pub const REACTIONS: [(f64, f64, f64); 30] = [
@@ -532,9 +535,9 @@ impl NetworkModel {
     ) -> f64 {
         // Literal sizes for one grain size and MRN (na = 10), so the compiler can drop the bounds checks.
         match self.na {
-            1 => self.evaluate_structured_n(p, x, f, jac, 1),
+            1 => self.evaluate_structured_n::<false>(p, x, f, jac, 1),
             10 => self.evaluate_structured_wide(p, x, f, jac),
-            na => self.evaluate_structured_n(p, x, f, jac, na),
+            na => self.evaluate_structured_n::<false>(p, x, f, jac, na),
         }
     }
 
@@ -558,16 +561,18 @@ impl NetworkModel {
                 f: &mut [f64],
                 jac: &mut NetworkJacobian,
             ) -> f64 {
-                this.evaluate_structured_n(p, x, f, jac, 10)
+                this.evaluate_structured_n::<true>(p, x, f, jac, 10)
             }
             // SAFETY: `avx` needs only the AVX instructions, and the CPU was just checked to have them.
             return unsafe { avx(self, p, x, f, jac) };
         }
-        self.evaluate_structured_n(p, x, f, jac, 10)
+        self.evaluate_structured_n::<false>(p, x, f, jac, 10)
     }
 
+    /// `MRN_AVX` (only from the AVX function of `evaluate_structured_wide`, na = 10): the grain–grain
+    /// terms by [`mrn_pairs`], the same bits.
     #[inline(always)]
-    fn evaluate_structured_n(
+    pub(crate) fn evaluate_structured_n<const MRN_AVX: bool>(
         &self,
         p: &NetworkPoint,
         x: &[f64],
@@ -634,6 +639,24 @@ impl NetworkModel {
             jg[gm * g + gm] = 0.0 - (cgm[j] * flux + ke0[j] * ne);
         }
         let (kgg, kct) = (&p.k_gg[..na * na], &p.k_ct[..na * na]);
+        #[cfg(target_arch = "x86_64")]
+        if MRN_AVX {
+            let arrays = (
+                x.try_into().expect("na = 10"),
+                total.try_into().expect("na = 10"),
+                kgg.try_into().expect("na = 10"),
+                kct.try_into().expect("na = 10"),
+                f.try_into().expect("na = 10"),
+                jg.try_into().expect("na = 10"),
+            );
+            // SAFETY: MRN_AVX is set only by the AVX function of `evaluate_structured_wide`.
+            unsafe {
+                mrn_pairs::grain_grain_mrn(
+                    arrays.0, arrays.1, arrays.2, arrays.3, arrays.4, arrays.5,
+                )
+            };
+            return ne;
+        }
         grain_grain_terms::<true>(na, x, total, kgg, kct, f, jg, g);
         ne
     }

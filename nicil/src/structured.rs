@@ -878,6 +878,49 @@ mod tests {
         }
     }
 
+    /// MRN's AVX grain–grain assembly (`cosmic_rays::mrn_pairs`) against the pair loop compiled
+    /// without it, bit for bit in f and every block, on random systems (and empty bins).
+    #[test]
+    fn mrn_pair_terms_are_bit_identical_to_the_pair_loop() {
+        if !cfg!(target_arch = "x86_64") || !std::arch::is_x86_feature_detected!("avx") {
+            eprintln!("no AVX: the MRN pair kernel is not taken");
+            return;
+        }
+        let m = model(10);
+        let n = m.len();
+        let mut rng = Rng(31337);
+        for trial in 0..300 {
+            let (mut p, mut x) = random_system(10, &mut rng);
+            if trial % 5 == 0 {
+                let j = trial % 10;
+                p.grain_total[j] = 0.0;
+                (x[2 * j], x[2 * j + 1]) = (0.0, 0.0);
+            }
+            let mut got = [vec![], vec![]];
+            for (k, fast) in [true, false].into_iter().enumerate() {
+                let mut sj = NetworkJacobian::default();
+                sj.ensure(10);
+                let mut f = vec![0.0; n];
+                if fast {
+                    m.evaluate_structured(&p, &x, &mut f, &mut sj);
+                } else {
+                    m.evaluate_structured_n::<false>(&p, &x, &mut f, &mut sj, 10);
+                }
+                got[k] = f
+                    .iter()
+                    .chain(&sj.g0)
+                    .chain(&sj.u)
+                    .chain(&sj.b)
+                    .chain(&sj.c)
+                    .chain(&sj.ion_diag)
+                    .chain(&sj.q)
+                    .map(|v| v.to_bits())
+                    .collect();
+            }
+            assert_eq!(got[0], got[1], "trial {trial}");
+        }
+    }
+
     /// MRN's padded AVX solve ([`padded`]) against the compact path compiled without AVX, bit for bit,
     /// with and without refinement, on random systems of the network's shape (rates over many
     /// decades, exact zeros in empty bins).
