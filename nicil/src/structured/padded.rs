@@ -102,15 +102,10 @@ pub(super) fn lu(a: &mut Padded, perm: &mut [usize; M]) -> Result<(), StepFailed
     Ok(())
 }
 
-/// Step K of [`lu`]: pivot, swap, then each lower row updated in the 4-vectors from the one holding
-/// column K + 1 (lanes at or left of K blended back); a zero multiplier skips the row's matrix part as
-/// `lu_factor` does, but its right-hand side still takes the −0·y of `lu_solve`'s substitution.
-#[target_feature(enable = "avx")]
-#[inline]
-fn lu_step<const K: usize>(
-    a: &mut [[f64; PAD]; M],
-    perm: &mut [usize; M],
-) -> Result<(), StepFailed> {
+/// Pivot search and row exchange of step K (the first row of largest |a_rK|, as `lu_factor`); fails
+/// on a zero or non-finite pivot.
+#[inline(always)]
+fn pivot<const K: usize>(a: &mut [[f64; PAD]; M], perm: &mut [usize; M]) -> Result<(), StepFailed> {
     let (mut piv, mut big) = (K, 0.0f64);
     for (r, row) in a.iter().enumerate().skip(K) {
         if row[K].abs() > big {
@@ -125,6 +120,19 @@ fn lu_step<const K: usize>(
         a.swap(K, piv);
         perm.swap(K, piv);
     }
+    Ok(())
+}
+
+/// Step K of [`lu`]: pivot, swap, then each lower row updated in the 4-vectors from the one holding
+/// column K + 1 (lanes at or left of K blended back); a zero multiplier skips the row's matrix part as
+/// `lu_factor` does, but its right-hand side still takes the −0·y of `lu_solve`'s substitution.
+#[target_feature(enable = "avx")]
+#[inline]
+fn lu_step<const K: usize>(
+    a: &mut [[f64; PAD]; M],
+    perm: &mut [usize; M],
+) -> Result<(), StepFailed> {
+    pivot::<K>(a, perm)?;
     let first = (K + 1) / 4;
     let (top, bottom) = a.split_at_mut(K + 1);
     let urow = &top[K];
