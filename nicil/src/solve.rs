@@ -118,6 +118,7 @@ fn lu_factor_wide(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), Ste
 
 /// Solves L U x = P b in place (b is overwritten by x) with the factors of [`lu_factor`]; `tmp` has
 /// length n.
+#[inline]
 pub fn lu_solve(a: &[f64], n: usize, perm: &[usize], b: &mut [f64], tmp: &mut [f64]) {
     match n {
         3 => lu_solve_fixed::<3>(a, perm, b),
