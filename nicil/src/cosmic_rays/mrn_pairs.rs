@@ -128,14 +128,6 @@ pub(super) fn grain_grain_mrn(
         fg[a] = [fp, fm];
     }
     // The other entries, rows G+_a and G−_a: columns G±_b from pairs (a, b) and (b, a).
-    // A and D transposed: A[b][a], D[b][a] in row a (padding lanes 0).
-    let (mut at, mut dt) = ([[0.0f64; 12]; N], [[0.0f64; 12]; N]);
-    for a in 0..N {
-        for b in 0..N {
-            at[a][b] = pa[b][a];
-            dt[a][b] = pd[b][a];
-        }
-    }
     let z = _mm256_setzero_pd();
     let lanes = [
         _mm256_set_pd(3.0, 2.0, 1.0, 0.0),
@@ -145,6 +137,12 @@ pub(super) fn grain_grain_mrn(
     let base = jg.as_mut_ptr();
     for a in 0..N {
         let below = _mm256_set1_pd(a as f64);
+        // Columns a of A and D: A[b][a], D[b][a] along b (padding lanes 0).
+        let (mut at, mut dt) = ([0.0f64; 12], [0.0f64; 12]);
+        for b in 0..N {
+            at[b] = pa[b][a];
+            dt[b] = pd[b][a];
+        }
         // SAFETY: rows 2a and 2a + 1 of the 20 × 20 matrix.
         let (rp, rm) = unsafe { (base.add(40 * a), base.add(40 * a + 20)) };
         for (v, &lane) in lanes.iter().enumerate() {
@@ -154,8 +152,8 @@ pub(super) fn grain_grain_mrn(
                 vec(&pb[a], v),
                 vec(&pe[a], v),
                 vec(&pf[a], v),
-                vec(&dt[a], v),
-                vec(&at[a], v),
+                vec(&dt, v),
+                vec(&at, v),
             );
             let pm = _mm256_sub_pd(_mm256_sub_pd(z, b), e);
             let pp_ = _mm256_blendv_pd(
