@@ -8,6 +8,9 @@ use crate::constants::{ion, neutral, G_NEWTON, ION_MASS, K_B, M_E, M_P, PI, Q_E}
 use crate::grains::{focus_neutral, focus_opposite, GrainBins};
 use crate::structured::NetworkJacobian;
 
+#[cfg(target_arch = "x86_64")]
+mod mrn_pairs;
+
 /// (α [cm³ s⁻¹], β, γ [K]) of k = α (T/300)^β exp(−γ/T) for NICIL's 30 reactions (UMIST, McElroy et al.
 /// 2013; spec §6.3 table, numbered from 0 here).
 pub const REACTIONS: [(f64, f64, f64); 30] = [
@@ -514,7 +517,7 @@ impl NetworkModel {
             add_dne(&mut jac[gp * n..(gp + 1) * n], -kep * x[gp]);
             jac[gp * n + gp] -= kep * ne;
         }
-        grain_grain_terms(na, x, &p.grain_total, &p.k_gg, &p.k_ct, f, jac, n);
+        grain_grain_terms::<false>(na, x, &p.grain_total, &p.k_gg, &p.k_ct, f, jac, n);
         ne
     }
 
@@ -532,9 +535,9 @@ impl NetworkModel {
     ) -> f64 {
         // Literal sizes for one grain size and MRN (na = 10), so the compiler can drop the bounds checks.
         match self.na {
-            1 => self.evaluate_structured_n(p, x, f, jac, 1),
+            1 => self.evaluate_structured_n::<false>(p, x, f, jac, 1),
             10 => self.evaluate_structured_wide(p, x, f, jac),
-            na => self.evaluate_structured_n(p, x, f, jac, na),
+            na => self.evaluate_structured_n::<false>(p, x, f, jac, na),
         }
     }
 
@@ -558,16 +561,18 @@ impl NetworkModel {
                 f: &mut [f64],
                 jac: &mut NetworkJacobian,
             ) -> f64 {
-                this.evaluate_structured_n(p, x, f, jac, 10)
+                this.evaluate_structured_n::<true>(p, x, f, jac, 10)
             }
             // SAFETY: `avx` needs only the AVX instructions, and the CPU was just checked to have them.
             return unsafe { avx(self, p, x, f, jac) };
         }
-        self.evaluate_structured_n(p, x, f, jac, 10)
+        self.evaluate_structured_n::<false>(p, x, f, jac, 10)
     }
 
+    /// `MRN_AVX` (only from the AVX function of `evaluate_structured_wide`, na = 10): the grain–grain
+    /// terms by [`mrn_pairs`], the same bits.
     #[inline(always)]
-    fn evaluate_structured_n(
+    pub(crate) fn evaluate_structured_n<const MRN_AVX: bool>(
         &self,
         p: &NetworkPoint,
         x: &[f64],
@@ -581,8 +586,8 @@ impl NetworkModel {
         let (xg, xi) = x.split_at(g);
         let ne = xg.chunks_exact(2).map(|q| q[0] - q[1]).sum::<f64>() + xi.iter().sum::<f64>();
         f.fill(0.0);
+        // Every entry of G₀ is assigned before it is accumulated (`grain_grain_terms::<true>`).
         let jg = &mut jac.g0[..g * g];
-        jg.fill(0.0);
         let (cg0, cgm) = (&p.capture_g0[..na], &p.capture_gneg[..na]);
         let (ke0, kep, total) = (&p.k_e_g0[..na], &p.k_e_gpos[..na], &p.grain_total[..na]);
         let (bv, cv, u) = (&mut jac.b[..g], &mut jac.c[..g], &mut jac.u[..n]);
@@ -627,13 +632,32 @@ impl NetworkModel {
             f[gm] += ke0[j] * ne * g0 + bv[gm] * flux;
             u[gm] = ke0[j] * g0;
             u[gp] = -kep[j] * x[gp];
-            jg[gp * g + gp] -= cg0[j] * flux + kep[j] * ne;
-            jg[gp * g + gm] -= cg0[j] * flux;
-            jg[gm * g + gp] -= ke0[j] * ne;
-            jg[gm * g + gm] -= cgm[j] * flux + ke0[j] * ne;
+            // The first terms of G₀'s diagonal 2 × 2 blocks: assigned as 0 − t (G₀ is not cleared).
+            jg[gp * g + gp] = 0.0 - (cg0[j] * flux + kep[j] * ne);
+            jg[gp * g + gm] = 0.0 - cg0[j] * flux;
+            jg[gm * g + gp] = 0.0 - ke0[j] * ne;
+            jg[gm * g + gm] = 0.0 - (cgm[j] * flux + ke0[j] * ne);
         }
         let (kgg, kct) = (&p.k_gg[..na * na], &p.k_ct[..na * na]);
-        grain_grain_terms(na, x, total, kgg, kct, f, jg, g);
+        #[cfg(target_arch = "x86_64")]
+        if MRN_AVX {
+            let arrays = (
+                x.try_into().expect("na = 10"),
+                total.try_into().expect("na = 10"),
+                kgg.try_into().expect("na = 10"),
+                kct.try_into().expect("na = 10"),
+                f.try_into().expect("na = 10"),
+                jg.try_into().expect("na = 10"),
+            );
+            // SAFETY: MRN_AVX is set only by the AVX function of `evaluate_structured_wide`.
+            unsafe {
+                mrn_pairs::grain_grain_mrn(
+                    arrays.0, arrays.1, arrays.2, arrays.3, arrays.4, arrays.5,
+                )
+            };
+            return ne;
+        }
+        grain_grain_terms::<true>(na, x, total, kgg, kct, f, jg, g);
         ne
     }
 }
@@ -642,9 +666,16 @@ impl NetworkModel {
 /// 2j (G+_j) and 2j + 1 (G−_j)): neutralisation G+_j + G−_l → G0 + G0 (rate k_gg) and charge
 /// transfer G±_j + G0_l → G0_j + G±_l (rate k_ct), n_G0,l = total_l − n_G+,l − n_G−,l. Shared by
 /// the dense and the structured assembly.
+///
+/// `ASSIGN` (the structured G₀, whose diagonal 2 × 2 blocks the caller has assigned): every entry
+/// outside those blocks is assigned at its first term, as 0 ± t, instead of accumulated into a cleared
+/// matrix, which gives the same bits. Entry (G+_j, G−_l) first receives k_jl x_G+_j at pair (j, l); the
+/// others of pair (j, l) outside the blocks, (G−_l, G+_j), (G+_l, G+_j), (G+_j, G+_l), (G−_l, G−_j),
+/// (G−_j, G+_l), (G−_j, G−_l), first at pair (j, l) if j < l and at pair (l, j) otherwise
+/// (`structured_g0_needs_no_clearing` fills G₀ with NaN first).
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-fn grain_grain_terms(
+fn grain_grain_terms<const ASSIGN: bool>(
     na: usize,
     x: &[f64],
     total: &[f64],
@@ -654,40 +685,103 @@ fn grain_grain_terms(
     jac: &mut [f64],
     stride: usize,
 ) {
-    for j in 0..na {
+    // v ← v − t, or v ← 0 − t at a first term.
+    #[inline(always)]
+    fn sub(v: &mut f64, t: f64, first: bool) {
+        *v = if first { 0.0 - t } else { *v - t };
+    }
+    #[inline(always)]
+    fn add(v: &mut f64, t: f64, first: bool) {
+        *v = if first { 0.0 + t } else { *v + t };
+    }
+    // Pair (j, l); `off` = ASSIGN and j ≠ l, `first` = ASSIGN and j < l (constants at each call).
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn pair(
+        (j, l, na, stride): (usize, usize, usize, usize),
+        x: &[f64],
+        total: &[f64],
+        kgg: &[f64],
+        kct: &[f64],
+        f: &mut [f64],
+        jac: &mut [f64],
+        off: bool,
+        first: bool,
+    ) {
         let gpj = 2 * j;
         let gmj = 2 * j + 1;
-        for l in 0..na {
-            let gpl = 2 * l;
-            let gml = 2 * l + 1;
-            // G+_j + G−_l → G0 + G0.
-            let k = kgg[j * na + l];
-            let r = k * x[gpj] * x[gml];
-            f[gpj] -= r;
-            f[gml] -= r;
-            jac[gpj * stride + gpj] -= k * x[gml];
-            jac[gpj * stride + gml] -= k * x[gpj];
-            jac[gml * stride + gpj] -= k * x[gml];
-            jac[gml * stride + gml] -= k * x[gpj];
-            if j == l {
-                continue;
-            }
-            // Charge transfer G±_j + G0_l → G0_j + G±_l.
-            let kc = kct[j * na + l];
-            let g0l = total[l] - x[gpl] - x[gml];
-            for (sj, sl) in [(gpj, gpl), (gmj, gml)] {
-                let r = kc * x[sj] * g0l;
-                f[sj] -= r;
-                f[sl] += r;
-                let d_own = kc * g0l;
-                let d_other = -kc * x[sj];
-                jac[sj * stride + sj] -= d_own;
-                jac[sl * stride + sj] += d_own;
-                jac[sj * stride + gpl] -= d_other;
-                jac[sj * stride + gml] -= d_other;
-                jac[sl * stride + gpl] += d_other;
-                jac[sl * stride + gml] += d_other;
-            }
+        let gpl = 2 * l;
+        let gml = 2 * l + 1;
+        // G+_j + G−_l → G0 + G0.
+        let k = kgg[j * na + l];
+        let r = k * x[gpj] * x[gml];
+        f[gpj] -= r;
+        f[gml] -= r;
+        jac[gpj * stride + gpj] -= k * x[gml];
+        sub(&mut jac[gpj * stride + gml], k * x[gpj], off);
+        sub(&mut jac[gml * stride + gpj], k * x[gml], first);
+        jac[gml * stride + gml] -= k * x[gpj];
+        if j == l {
+            return;
+        }
+        // Charge transfer G±_j + G0_l → G0_j + G±_l.
+        let kc = kct[j * na + l];
+        let g0l = total[l] - x[gpl] - x[gml];
+        // G+_j + G0_l → G0_j + G+_l.
+        let (sj, sl) = (gpj, gpl);
+        let r = kc * x[sj] * g0l;
+        f[sj] -= r;
+        f[sl] += r;
+        let d_own = kc * g0l;
+        let d_other = -kc * x[sj];
+        jac[sj * stride + sj] -= d_own;
+        add(&mut jac[sl * stride + sj], d_own, first);
+        sub(&mut jac[sj * stride + gpl], d_other, first);
+        jac[sj * stride + gml] -= d_other;
+        jac[sl * stride + gpl] += d_other;
+        jac[sl * stride + gml] += d_other;
+        // G−_j + G0_l → G0_j + G−_l.
+        let (sj, sl) = (gmj, gml);
+        let r = kc * x[sj] * g0l;
+        f[sj] -= r;
+        f[sl] += r;
+        let d_own = kc * g0l;
+        let d_other = -kc * x[sj];
+        jac[sj * stride + sj] -= d_own;
+        add(&mut jac[sl * stride + sj], d_own, first);
+        sub(&mut jac[sj * stride + gpl], d_other, first);
+        sub(&mut jac[sj * stride + gml], d_other, first);
+        jac[sl * stride + gpl] += d_other;
+        jac[sl * stride + gml] += d_other;
+    }
+    for j in 0..na {
+        // In pair order (l ascending): l < j, l = j, l > j, each with its constant flags.
+        for l in 0..j {
+            pair(
+                (j, l, na, stride),
+                x,
+                total,
+                kgg,
+                kct,
+                f,
+                jac,
+                ASSIGN,
+                false,
+            );
+        }
+        pair((j, j, na, stride), x, total, kgg, kct, f, jac, false, false);
+        for l in j + 1..na {
+            pair(
+                (j, l, na, stride),
+                x,
+                total,
+                kgg,
+                kct,
+                f,
+                jac,
+                ASSIGN,
+                ASSIGN,
+            );
         }
     }
 }
