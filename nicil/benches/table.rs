@@ -8,8 +8,11 @@
 //! same table (and the exact warm call) on 4096 points uniform in log ρ ∈ [−20, 0], log T ∈ [1, 5]
 //! (fixed seed), each in a different part of the table, so that a call mostly misses the caches as a
 //! simulation's particles in a large table would.
+//!
+//! `nicil_table_batch` is [`nicil::Table::eta_batch`] over the same two point sets (one call per
+//! iteration over the slices), its own group: it is not the single call and is reported apart.
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
-use nicil::{Config, Nicil, Table};
+use nicil::{Config, Eta, Nicil, Table};
 use std::hint::black_box;
 
 #[path = "common/exact.rs"]
@@ -90,6 +93,21 @@ fn bench(c: &mut Criterion) {
                 }
             })
         });
+        group.finish();
+        let mut group = c.benchmark_group("nicil_table_batch");
+        group.sample_size(20);
+        for (case, pts) in [("grid", &points), ("scattered", &far)] {
+            let column = |f: fn(&(f64, f64, f64)) -> f64| pts.iter().map(f).collect::<Vec<f64>>();
+            let (rho, t, b) = (column(|p| p.0), column(|p| p.1), column(|p| p.2));
+            let mut out = vec![Eta::default(); pts.len()];
+            group.throughput(Throughput::Elements(pts.len() as u64));
+            group.bench_function(BenchmarkId::new(case, label), |bch| {
+                bch.iter(|| {
+                    table.eta_batch(black_box(&rho), &t, &b, &mut out).unwrap();
+                    black_box(&out);
+                })
+            });
+        }
         group.finish();
     }
 }

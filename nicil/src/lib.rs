@@ -62,7 +62,7 @@ pub use coefficients::{Eta, Terms};
 pub use config::{Config, ConstantEta};
 pub use diagnostics::Diagnostics;
 pub use error::{ConfigError, NicilError};
-pub use table::{Grid, Table, TableData, TableNodes};
+pub use table::{BatchError, Grid, Table, TableData, TableNodes};
 pub use timestep::{Timesteps, CDT_DIFF, CDT_HALL};
 
 use constants::{ion, neutral, ION_MASS, M_E, M_P};

@@ -291,10 +291,15 @@ pub(super) fn sums_portable(
 /// with fused multiply-adds, so it agrees with [`sums_portable`] to rounding, not bitwise (test
 /// `avx2_and_portable_sums_agree`).
 ///
+/// Not a `#[target_feature]` function itself (those cannot be `#[inline(always)]`, and with two
+/// callers, the single call and the batch, LLVM no longer inlined it: +25 instructions per call):
+/// it is inlined into its callers, which enable AVX2 and FMA, and its intrinsics with it.
+///
 /// # Safety
-/// The CPU must support AVX2 and FMA.
+/// The CPU must support AVX2 and FMA, and the caller must be compiled with them enabled
+/// (`#[target_feature(enable = "avx2,fma")]`), else the intrinsics stay calls.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
+#[inline(always)]
 pub(super) unsafe fn sums_avx2(
     cell: &Cell,
     groups: &[Group],

@@ -16,7 +16,10 @@ use crate::solve::Workspace;
 use crate::{Config, ConfigError, Eta, Ionisation, Mode, Nicil, Output, StateView};
 use kernel::{ln_approx, Cell, Group, LANES};
 
+mod batch;
 mod kernel;
+
+pub use batch::BatchError;
 
 /// ln of a density taken as zero: nodes where an unknown is exactly 0 store this.
 const LN_ZERO: f64 = -700.0;

@@ -1,0 +1,253 @@
+//! [`Table::eta_batch`]: table mode over slices, several points in flight.
+//!
+//! A single call is one dependent chain (ln → cell record → its groups → sums → η), and on points
+//! scattered over a large table the two loads in it (the cell record, then its groups) each miss the
+//! caches. The batch runs a block of [`BLOCK`] points in three stages: the logarithms four points per
+//! 4-lane log and every cell located, its record prefetched; then every record read and its groups
+//! prefetched; then the sums and η of each point, whose groups are by then on their way. Each stage's
+//! arithmetic is the single call's, lane for lane, so every η is bit-identical to [`Table::eta`]'s.
+use super::{kernel, Table};
+use crate::error::NicilError;
+use crate::Eta;
+
+/// Points per block: enough loads in flight to overlap the misses, few enough that their groups
+/// (≈ 12 cache lines each for one grain size) stay in L1/L2 until their sums run.
+const BLOCK: usize = 8;
+
+/// A point of [`Table::eta_batch`] the table and the exact solve could not turn into η: its index in
+/// the slices and the error [`Table::eta`] returns there.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("point {index}: {error}")]
+pub struct BatchError {
+    /// Index of the point in the input slices.
+    pub index: usize,
+    /// What [`Table::eta`] reports at that point (the input's name and value for a bad input).
+    #[source]
+    pub error: NicilError,
+}
+
+impl Table {
+    /// η_OR, η_HE, η_AD [cm² s⁻¹] at every (ρ\[i\], T\[i\], B\[i\]) into `out[i]`: each exactly (to the
+    /// bit) what [`Table::eta`] returns there, from the table inside it and solved exactly (cold)
+    /// elsewhere. On the first point that fails, its index and error; `out` before it is written.
+    /// Panics if the slices differ in length.
+    pub fn eta_batch(
+        &self,
+        rho: &[f64],
+        t: &[f64],
+        b: &[f64],
+        out: &mut [Eta],
+    ) -> Result<(), BatchError> {
+        assert!(
+            rho.len() == t.len() && t.len() == b.len() && b.len() == out.len(),
+            "slice lengths differ"
+        );
+        #[cfg(target_arch = "x86_64")]
+        if self.avx2 {
+            // SAFETY: `avx2` is set only where the CPU reports AVX2 and FMA.
+            return unsafe { self.eta_batch_avx2(rho, t, b, out) };
+        }
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = self
+                .eta(rho[i], t[i], b[i])
+                .map_err(|error| BatchError { index: i, error })?;
+        }
+        Ok(())
+    }
+
+    /// [`Table::eta_batch`] with AVX2 and FMA, in blocks of [`BLOCK`] points.
+    ///
+    /// # Safety
+    /// The CPU must support AVX2 and FMA.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn eta_batch_avx2(
+        &self,
+        rho: &[f64],
+        t: &[f64],
+        b: &[f64],
+        out: &mut [Eta],
+    ) -> Result<(), BatchError> {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        /// A point's state between the stages.
+        #[derive(Clone, Copy, Default)]
+        struct Point {
+            /// Where it goes: 0 the table (cell `cell`), 1 the off-table path (inputs valid for the
+            /// 4-lane log, the table does not serve them), 2 [`Table::eta`] itself (an input the
+            /// 4-lane log does not take: B = 0, subnormal, NaN, …).
+            route: u8,
+            cell: usize,
+            wr: f64,
+            v: f64,
+            ln_b: f64,
+        }
+        let normal = |x: f64| (f64::MIN_POSITIVE..=f64::MAX).contains(&x);
+        let n = rho.len();
+        let mut base = 0;
+        while base < n {
+            let m = BLOCK.min(n - base);
+            let mut pts = [Point::default(); BLOCK];
+            let mut cells = [kernel::Cell::default(); BLOCK];
+            // Stage 1: ln ρ, ln T, ln B of four points per 4-lane log (lanes are independent, so each
+            // is the single call's value); the cell; its record prefetched.
+            for q in (0..m).step_by(kernel::LANES) {
+                let mut x = [[1.0; kernel::LANES]; 3];
+                let mut ok = [false; kernel::LANES];
+                for l in 0..kernel::LANES.min(m - q) {
+                    let i = base + q + l;
+                    let (r, tt, bb) = (rho[i], t[i], b[i]);
+                    ok[l] = normal(r) && normal(tt) && normal(bb);
+                    if ok[l] {
+                        (x[0][l], x[1][l], x[2][l]) = (r, tt, bb);
+                    }
+                }
+                let (lr, lt, lb) = (
+                    kernel::ln_avx2(x[0]),
+                    kernel::ln_avx2(x[1]),
+                    kernel::ln_avx2(x[2]),
+                );
+                for l in 0..kernel::LANES.min(m - q) {
+                    let p = &mut pts[q + l];
+                    if !ok[l] {
+                        p.route = 2;
+                        continue;
+                    }
+                    match self.locate_ln(t[base + q + l], lr[l], lt[l]) {
+                        Some((c, wr, v)) => {
+                            *p = Point {
+                                route: 0,
+                                cell: c,
+                                wr,
+                                v,
+                                ln_b: lb[l],
+                            };
+                            _mm_prefetch::<_MM_HINT_T0>(self.cells.as_ptr().add(c).cast());
+                        }
+                        None => p.route = 1,
+                    }
+                }
+            }
+            // Stage 2: each record read, its groups prefetched (a group is 4 cache lines).
+            for (p, cell) in pts[..m].iter_mut().zip(cells.iter_mut()) {
+                if p.route != 0 {
+                    continue;
+                }
+                // SAFETY: `locate_ln` returned a cell index.
+                *cell = *self.cells.get_unchecked(p.cell);
+                if !cell.ok {
+                    p.route = 1;
+                    continue;
+                }
+                let at = self.groups.as_ptr().add(cell.start as usize).cast::<i8>();
+                let lines = cell.n_groups as usize * (std::mem::size_of::<kernel::Group>() / 64);
+                for line in 0..lines {
+                    _mm_prefetch::<_MM_HINT_T0>(at.add(64 * line));
+                }
+            }
+            // Stage 3: η of each point, as the single call forms it.
+            for (j, (p, cell)) in pts[..m].iter().zip(&cells).enumerate() {
+                let i = base + j;
+                let eta = match p.route {
+                    0 => Ok(self.eta_cell(cell, p.wr, p.v, b[i], p.ln_b, None, true)),
+                    1 => self.eta_off_table(rho[i], t[i], b[i]),
+                    _ => self.eta(rho[i], t[i], b[i]),
+                };
+                *out.get_unchecked_mut(i) = eta.map_err(|error| BatchError { index: i, error })?;
+            }
+            base += m;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Config, Grid, Nicil};
+
+    /// The batch against the single call, bit for bit: the bench grid's range swept on a 37 × 41
+    /// lattice and 3 000 random points (fixed seed, including points off the table, at B = 0, with a
+    /// subnormal B and unsorted), at one grain size and MRN, for batch lengths that leave every
+    /// remainder of a block; and the index and error of a bad input.
+    #[test]
+    fn batch_is_bit_identical_to_single_calls() {
+        let mut s: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut uniform = || {
+            s = s
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (s >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut pts = Vec::new();
+        for i in 0..37 {
+            for k in 0..41 {
+                let rho = 10f64.powf(-20.0 + 20.0 * i as f64 / 36.0);
+                let t = 10f64.powf(1.0 + 4.0 * k as f64 / 40.0);
+                pts.push((rho, t, 1e-3 * rho.sqrt().max(1e-12) * 1e6));
+            }
+        }
+        for n in 0..3000 {
+            let rho = 10f64.powf(-21.0 + 22.0 * uniform());
+            let t = 10f64.powf(0.8 + 4.4 * uniform());
+            let b = match n % 97 {
+                0 => 0.0,
+                1 => 1e-310,
+                _ => 10f64.powf(-8.0 + 10.0 * uniform()),
+            };
+            pts.push((rho, t, b));
+        }
+        for na in [1, 10] {
+            let nicil = Nicil::new(Config {
+                na,
+                ..Config::default()
+            })
+            .unwrap();
+            let table = Table::build(
+                &nicil,
+                Grid::covering((-20.5, 0.5), 0.5, (0.9, 5.1), 0.25).unwrap(),
+            )
+            .unwrap();
+            let column = |f: fn(&(f64, f64, f64)) -> f64| pts.iter().map(f).collect::<Vec<f64>>();
+            let (rho, t, b) = (column(|p| p.0), column(|p| p.1), column(|p| p.2));
+            let single: Vec<Eta> = pts
+                .iter()
+                .map(|&(r, t, b)| table.eta(r, t, b).unwrap())
+                .collect();
+            let mut off = 0;
+            for len in [1, 3, 4, 5, 7, 8, 9, 15, 17, pts.len()] {
+                let len = len.min(pts.len() - off);
+                let mut out = vec![Eta::default(); len];
+                let r = off..off + len;
+                table
+                    .eta_batch(&rho[r.clone()], &t[r.clone()], &b[r.clone()], &mut out)
+                    .unwrap();
+                for (a, e) in out.iter().zip(&single[r]) {
+                    assert_eq!(
+                        [a.ohm, a.hall, a.ambi].map(f64::to_bits),
+                        [e.ohm, e.hall, e.ambi].map(f64::to_bits)
+                    );
+                }
+                off = (off + len) % pts.len();
+            }
+            let mut out = vec![Eta::default(); pts.len()];
+            table.eta_batch(&rho, &t, &b, &mut out).unwrap();
+            let same = out.iter().zip(&single).all(|(a, e)| {
+                [a.ohm, a.hall, a.ambi].map(f64::to_bits)
+                    == [e.ohm, e.hall, e.ambi].map(f64::to_bits)
+            });
+            let served = pts.iter().filter(|p| table.covers(p.0, p.1)).count();
+            eprintln!(
+                "na = {na}: {} points ({served} in the table), batch bit-identical: {same}",
+                pts.len()
+            );
+            assert!(same && served > 3000);
+            let mut bad_b = b.clone();
+            bad_b[13] = -2.0;
+            let e = table.eta_batch(&rho, &t, &bad_b, &mut out).unwrap_err();
+            assert_eq!(e.index, 13);
+            assert!(
+                matches!(e.error, NicilError::InvalidInput { name: "B", value, .. } if value == -2.0)
+            );
+        }
+    }
+}
