@@ -38,6 +38,10 @@ pub fn eta_code_law(src: &EtaSource, rho: f64, bmag: f64) -> [f64; 3] {
     }
 }
 
+/// Particles per chunk of the network-η loop: the unit of parallel work and of one
+/// [`nicil::Table::eta_batch`].
+const ETA_CHUNK: usize = 256;
+
 /// Compute η (code units) for every particle into `p.mhd.eta`, once per derivative evaluation after
 /// the density pass and the equation of state (ρ, B, P are current). Network mode solves the
 /// ionisation with each particle's warm start (or, with a `table`, interpolates inside it); an error
@@ -77,32 +81,65 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> 
             let mu = mu.unwrap_or_else(nicil::constants::mu_cold);
             let u = ni.units;
             let (ud, ub, ue) = (u.density(), u.b(), u.eta());
+            let named = |i: usize, (rc, t, bg): (f64, f64, f64), e: nicil::NicilError| {
+                invalid(
+                    &format!("particle {i} (rho = {rc:e} g/cm3, T = {t:e} K, B = {bg:e} G)"),
+                    "nicil",
+                    &e.to_string(),
+                )
+            };
+            let inputs = |i: usize| {
+                let t = temperature(pressure[i] / rho[i], &u, mu);
+                (rho[i] * ud, t, norm2(b[i]).sqrt() * ub)
+            };
+            let code = |e: nicil::Eta| Some([e.ohm / ue, e.hall / ue, e.ambi / ue]);
+            // Chunks of particles: the table's ones in one `eta_batch` (bit-identical to `eta` per
+            // point, several points in flight), the others solved exactly, warm.
             let res: Vec<std::result::Result<Option<[f64; 3]>, SpmhdError>> = net
                 .states
-                .par_iter_mut()
+                .par_chunks_mut(ETA_CHUNK)
                 .enumerate()
-                .map(|(i, st)| {
-                    if skip(i) {
-                        return Ok(None);
+                .flat_map_iter(|(c, states)| {
+                    let i0 = c * ETA_CHUNK;
+                    let mut res: Vec<_> = (0..states.len()).map(|_| Ok(None)).collect();
+                    let mut batch = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+                    for (k, st) in states.iter_mut().enumerate() {
+                        let i = i0 + k;
+                        if skip(i) {
+                            continue;
+                        }
+                        let x = inputs(i);
+                        match table {
+                            // Table mode inside the table; the exact solve, warm, outside it.
+                            Some(tb) if tb.covers(x.0, x.1) => {
+                                batch.0.push(k);
+                                batch.1.push(x.0);
+                                batch.2.push(x.1);
+                                batch.3.push(x.2);
+                            }
+                            _ => {
+                                res[k] = obj
+                                    .update(x.0, x.1, x.2, st)
+                                    .map(|o| code(o.eta))
+                                    .map_err(|e| named(i, x, e))
+                            }
+                        }
                     }
-                    let rc = rho[i] * ud;
-                    let t = temperature(pressure[i] / rho[i], &u, mu);
-                    let bg = norm2(b[i]).sqrt() * ub;
-                    // Table mode inside the table; the exact solve, warm, outside it.
-                    let eta = match table {
-                        Some(tb) if tb.covers(rc, t) => tb.eta(rc, t, bg),
-                        _ => obj.update(rc, t, bg, st).map(|o| o.eta),
-                    };
-                    eta.map(|e| Some([e.ohm / ue, e.hall / ue, e.ambi / ue]))
-                        .map_err(|e| {
-                            invalid(
-                                &format!(
-                                    "particle {i} (rho = {rc:e} g/cm3, T = {t:e} K, B = {bg:e} G)"
-                                ),
-                                "nicil",
-                                &e.to_string(),
-                            )
-                        })
+                    if let (Some(tb), false) = (table, batch.0.is_empty()) {
+                        let (ks, r, t, bg) = &batch;
+                        let mut out = vec![nicil::Eta::default(); ks.len()];
+                        let ok = tb.eta_batch(r, t, bg, &mut out).is_ok();
+                        for (n, &k) in ks.iter().enumerate() {
+                            // After a failure, each point on its own (the same η, and every error).
+                            let e = if ok {
+                                Ok(out[n])
+                            } else {
+                                tb.eta(r[n], t[n], bg[n])
+                            };
+                            res[k] = e.map(code).map_err(|e| named(i0 + k, inputs(i0 + k), e));
+                        }
+                    }
+                    res
                 })
                 .collect();
             for (i, r) in res.into_iter().enumerate() {
