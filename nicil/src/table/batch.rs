@@ -4,11 +4,18 @@
 //! scattered over a large table the two loads in it (the cell record, then its groups) each miss the
 //! caches. The batch runs a block of [`BLOCK`] points in three stages: the logarithms four points per
 //! 4-lane log and every cell located, its record prefetched; then every record read and its groups
-//! prefetched; then the sums and η of each point, whose groups are by then on their way. Each stage's
-//! arithmetic is the single call's, lane for lane, so every η is bit-identical to [`Table::eta`]'s.
+//! prefetched; then, four points at a time, each point's first pass over its groups, the lane totals
+//! of the four points in one vector per sum, ū of all four in one division, each point's second
+//! pass (S), and η of the four in vectors. Each step is the single call's arithmetic lane for lane
+//! (the same IEEE operations in the same order; no fused step where the single call has none), so
+//! every η is bit-identical to [`Table::eta`]'s; a point whose sums need the single call's special
+//! cases (σ_O ≤ 0 or NaN, σ_P or |σ_H| outside 1e±150, more groups than the scratch holds) takes
+//! the single call's scalar epilogue.
 use super::{kernel, Table};
 use crate::error::NicilError;
-use crate::Eta;
+use crate::{Eta, Terms};
+use kernel::{LANES, V};
+use std::mem::MaybeUninit;
 
 /// Points per block: enough loads in flight to overlap the misses, few enough that their groups
 /// (≈ 12 cache lines each for one grain size) stay in L1/L2 until their sums run.
@@ -68,7 +75,7 @@ impl Table {
         b: &[f64],
         out: &mut [Eta],
     ) -> Result<(), BatchError> {
-        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        use std::arch::x86_64::*;
         /// A point's state between the stages.
         #[derive(Clone, Copy, Default)]
         struct Point {
@@ -90,15 +97,40 @@ impl Table {
             let mut cells = [kernel::Cell::default(); BLOCK];
             // Stage 1: ln ρ, ln T, ln B of four points per 4-lane log (lanes are independent, so each
             // is the single call's value); the cell; its record prefetched.
-            for q in (0..m).step_by(kernel::LANES) {
-                let mut x = [[1.0; kernel::LANES]; 3];
-                let mut ok = [false; kernel::LANES];
-                for l in 0..kernel::LANES.min(m - q) {
-                    let i = base + q + l;
-                    let (r, tt, bb) = (rho[i], t[i], b[i]);
-                    ok[l] = normal(r) && normal(tt) && normal(bb);
-                    if ok[l] {
+            for q in (0..m).step_by(LANES) {
+                let nq = LANES.min(m - q);
+                let i = base + q;
+                let (mut x, ok) = if nq == LANES {
+                    // Four points: one load and one range test per input.
+                    let load = |s: &[f64]| -> V { s[i..i + LANES].try_into().unwrap() };
+                    let x = [load(rho), load(t), load(b)];
+                    let normal4 = |v: &V| {
+                        let v = _mm256_loadu_pd(v.as_ptr());
+                        _mm256_and_pd(
+                            _mm256_cmp_pd::<_CMP_GE_OQ>(v, _mm256_set1_pd(f64::MIN_POSITIVE)),
+                            _mm256_cmp_pd::<_CMP_LE_OQ>(v, _mm256_set1_pd(f64::MAX)),
+                        )
+                    };
+                    let all = _mm256_and_pd(
+                        _mm256_and_pd(normal4(&x[0]), normal4(&x[1])),
+                        normal4(&x[2]),
+                    );
+                    let bits = _mm256_movemask_pd(all);
+                    (x, [0, 1, 2, 3].map(|l| bits & (1 << l) != 0))
+                } else {
+                    let mut x = [[1.0; LANES]; 3];
+                    let mut ok = [false; LANES];
+                    for l in 0..nq {
+                        let (r, tt, bb) = (rho[i + l], t[i + l], b[i + l]);
+                        ok[l] = normal(r) && normal(tt) && normal(bb);
                         (x[0][l], x[1][l], x[2][l]) = (r, tt, bb);
+                    }
+                    (x, ok)
+                };
+                // Lanes the 4-lane log does not take go the single call's way; their log is of 1.
+                for (l, &good) in ok.iter().enumerate() {
+                    if !good {
+                        x.iter_mut().for_each(|v| v[l] = 1.0);
                     }
                 }
                 let (lr, lt, lb) = (
@@ -106,13 +138,13 @@ impl Table {
                     kernel::ln_avx2(x[1]),
                     kernel::ln_avx2(x[2]),
                 );
-                for l in 0..kernel::LANES.min(m - q) {
+                for l in 0..nq {
                     let p = &mut pts[q + l];
                     if !ok[l] {
                         p.route = 2;
                         continue;
                     }
-                    match self.locate_ln(t[base + q + l], lr[l], lt[l]) {
+                    match self.locate_ln(t[i + l], lr[l], lt[l]) {
                         Some((c, wr, v)) => {
                             *p = Point {
                                 route: 0,
@@ -144,20 +176,160 @@ impl Table {
                     _mm_prefetch::<_MM_HINT_T0>(at.add(64 * line));
                 }
             }
-            // Stage 3: η of each point, as the single call forms it.
-            for (j, (p, cell)) in pts[..m].iter().zip(&cells).enumerate() {
-                let i = base + j;
-                let eta = match p.route {
-                    0 => Ok(self.eta_cell(cell, p.wr, p.v, b[i], p.ln_b, None, true)),
-                    1 => self.eta_off_table(rho[i], t[i], b[i]),
-                    _ => self.eta(rho[i], t[i], b[i]),
+            // Stage 3, four points at a time: the sums, then η.
+            for q in (0..m).step_by(LANES) {
+                let nq = LANES.min(m - q);
+                let zero = _mm256_setzero_pd();
+                let mut acc = [[zero; LANES]; 7];
+                let mut scratch =
+                    [[MaybeUninit::<__m256d>::uninit(); 2 * kernel::SCRATCH_GROUPS]; LANES];
+                let mut in_vector = [false; LANES];
+                for l in 0..nq {
+                    let (p, cell) = (&pts[q + l], &cells[q + l]);
+                    let n_groups = cell.n_groups as usize;
+                    if p.route == 0 && n_groups <= kernel::SCRATCH_GROUPS {
+                        let start = cell.start as usize;
+                        // SAFETY: a cell's groups are `groups[start..start + n_groups]`.
+                        let groups = self.groups.get_unchecked(start..start + n_groups);
+                        let a = kernel::first_pass_avx2(
+                            cell,
+                            groups,
+                            p.wr,
+                            p.v,
+                            p.ln_b,
+                            &mut scratch[l],
+                        );
+                        for (k, x) in a.into_iter().enumerate() {
+                            acc[k][l] = x;
+                        }
+                        in_vector[l] = true;
+                    }
+                }
+                let total = |k: usize| kernel::totals4(acc[k][0], acc[k][1], acc[k][2], acc[k][3]);
+                let s = [0, 1, 2, 3, 4, 5, 6].map(total);
+                let terms = self.nicil.terms;
+                let spread = if terms.ambi {
+                    let mut mean = [0.0; LANES];
+                    _mm256_storeu_pd(mean.as_mut_ptr(), _mm256_div_pd(s[6], s[1]));
+                    let mut a = [zero; LANES];
+                    for l in 0..nq {
+                        if in_vector[l] {
+                            let n_groups = cells[q + l].n_groups as usize;
+                            let mean = _mm256_set1_pd(mean[l]);
+                            a[l] = kernel::spread_pass_avx2(&scratch[l], n_groups, mean);
+                        }
+                    }
+                    kernel::totals4(a[0], a[1], a[2], a[3])
+                } else {
+                    zero
                 };
-                *out.get_unchecked_mut(i) = eta.map_err(|error| BatchError { index: i, error })?;
+                let (eta, ok) = eta_of_sums4(terms, s, spread);
+                for l in 0..nq {
+                    let (i, p, cell) = (base + q + l, &pts[q + l], &cells[q + l]);
+                    let e = match p.route {
+                        0 if in_vector[l] && ok[l] => Ok(eta[l]),
+                        0 => Ok(self.eta_cell(cell, p.wr, p.v, b[i], p.ln_b, None, true)),
+                        1 => self.eta_off_table(rho[i], t[i], b[i]),
+                        _ => self.eta(rho[i], t[i], b[i]),
+                    };
+                    *out.get_unchecked_mut(i) =
+                        e.map_err(|error| BatchError { index: i, error })?;
+                }
             }
             base += m;
         }
         Ok(())
     }
+}
+
+/// η of four points from their sums (lane l of each vector: point l; in order σ_O, σ_P, the two σ_H
+/// forms with their absolute sums, Σ P s β, and S/σ_P in `spread`), the steps of [`Table::eta_cell`]
+/// in vectors: the better-conditioned σ_H form, σ_H = 0 below the rounding of its parts, η_OR =
+/// c²/(4π σ_O), η_HE = c² σ_H/(4π σ_⊥²), η_AD = c² σ_P (S/σ_P)/(4π σ_O σ_⊥²). A lane is valid (true)
+/// where σ_O > 0 and max(σ_P, |σ_H|) lies in (1e-150, 1e150), the case in which
+/// [`Table::eta_cell`] takes these same operations; elsewhere its own epilogue must run.
+///
+/// # Safety
+/// The CPU must support AVX2 and FMA, and the caller must enable them.
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+unsafe fn eta_of_sums4(
+    terms: Terms,
+    s: [std::arch::x86_64::__m256d; 7],
+    spread: std::arch::x86_64::__m256d,
+) -> ([Eta; LANES], [bool; LANES]) {
+    use crate::constants::{C2_OVER_4PI, EPS};
+    use std::arch::x86_64::*;
+    let [so, sp, ha, ha_abs, hb, hb_abs, _] = s;
+    let (zero, one, c) = (
+        _mm256_setzero_pd(),
+        _mm256_set1_pd(1.0),
+        _mm256_set1_pd(C2_OVER_4PI),
+    );
+    let sign = _mm256_set1_pd(-0.0);
+    let abs = |x: __m256d| _mm256_andnot_pd(sign, x);
+    let good = _mm256_cmp_pd::<_CMP_GT_OQ>(so, zero);
+    let inv_so = _mm256_div_pd(one, so);
+    let ohm = if terms.ohm {
+        _mm256_mul_pd(c, inv_so)
+    } else {
+        zero
+    };
+    let use_a = _mm256_cmp_pd::<_CMP_LE_OQ>(
+        _mm256_mul_pd(ha_abs, abs(hb)),
+        _mm256_mul_pd(hb_abs, abs(ha)),
+    );
+    let net = _mm256_blendv_pd(_mm256_xor_pd(hb, sign), ha, use_a);
+    let parts = _mm256_blendv_pd(hb_abs, ha_abs, use_a);
+    let a_net = abs(net);
+    let keep = _mm256_cmp_pd::<_CMP_GE_OQ>(
+        a_net,
+        _mm256_mul_pd(_mm256_set1_pd(5.0 * EPS), _mm256_add_pd(parts, a_net)),
+    );
+    let sh = if terms.hall || terms.ambi {
+        _mm256_and_pd(keep, net)
+    } else {
+        zero
+    };
+    // f64::max and max_pd agree unless |σ_H| is NaN, which then fails the range test.
+    let big = _mm256_max_pd(sp, abs(sh));
+    let in_range = _mm256_and_pd(
+        _mm256_cmp_pd::<_CMP_GT_OQ>(big, _mm256_set1_pd(1e-150)),
+        _mm256_cmp_pd::<_CMP_LT_OQ>(big, _mm256_set1_pd(1e150)),
+    );
+    let inv_r2 = _mm256_div_pd(
+        one,
+        _mm256_add_pd(_mm256_mul_pd(sp, sp), _mm256_mul_pd(sh, sh)),
+    );
+    let hall = if terms.hall {
+        _mm256_and_pd(
+            _mm256_cmp_pd::<_CMP_NEQ_UQ>(sh, zero),
+            _mm256_mul_pd(_mm256_mul_pd(c, sh), inv_r2),
+        )
+    } else {
+        zero
+    };
+    let ambi = if terms.ambi {
+        let x = _mm256_mul_pd(c, _mm256_mul_pd(sp, spread));
+        _mm256_mul_pd(_mm256_mul_pd(x, inv_so), inv_r2)
+    } else {
+        zero
+    };
+    let lanes = |x: __m256d| {
+        let mut a = [0.0; LANES];
+        _mm256_storeu_pd(a.as_mut_ptr(), x);
+        a
+    };
+    let (ohm, hall, ambi) = (lanes(ohm), lanes(hall), lanes(ambi));
+    let valid = _mm256_movemask_pd(_mm256_and_pd(good, in_range));
+    (
+        [0, 1, 2, 3].map(|l| Eta {
+            ohm: ohm[l],
+            hall: hall[l],
+            ambi: ambi[l],
+        }),
+        [0, 1, 2, 3].map(|l| valid & (1 << l) != 0),
+    )
 }
 
 #[cfg(test)]

@@ -317,14 +317,61 @@ pub(super) unsafe fn sums_avx2(
         heap.resize(2 * groups.len(), MaybeUninit::uninit());
         &mut heap
     };
+    let [so, sp, ha, ha_abs, hb, hb_abs, um] = first_pass_avx2(cell, groups, wr, v, ln_b, scratch);
+    let zero = _mm256_setzero_pd();
+    let lanes = |x: __m256d| {
+        let mut t = [0.0; LANES];
+        _mm256_storeu_pd(t.as_mut_ptr(), x);
+        t
+    };
+    let [t_so, t_sp, t_ha, t_ha_abs] = lanes(totals4(so, sp, ha, ha_abs));
+    let [t_hb, t_hb_abs, t_um, _] = lanes(totals4(hb, hb_abs, um, zero));
+    let mut out = Sums {
+        so: t_so,
+        sp: t_sp,
+        ha: t_ha,
+        ha_abs: t_ha_abs,
+        hb: t_hb,
+        hb_abs: t_hb_abs,
+        spread: 0.0,
+    };
+    if spread {
+        let mean = _mm256_set1_pd(t_um / out.sp);
+        let a = lanes(spread_pass_avx2(scratch, groups.len(), mean));
+        out.spread = (a[0] + a[1]) + (a[2] + a[3]);
+    }
+    out
+}
+
+/// Groups a point of [`first_pass_avx2`] may have with a scratch of 2 [`MAX_GROUPS`] vectors.
+#[cfg(target_arch = "x86_64")]
+pub(super) const SCRATCH_GROUPS: usize = MAX_GROUPS;
+
+/// The first pass of [`sums_avx2`] over `cell`'s groups: the lane accumulators of σ_O, σ_P, the two
+/// σ_H forms with their absolute sums and Σ P s β (in that order), and P_j, s_jβ_j of group k into
+/// `scratch[2k]`, `scratch[2k + 1]` (length ≥ 2 groups).
+///
+/// # Safety
+/// As [`sums_avx2`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(super) unsafe fn first_pass_avx2(
+    cell: &Cell,
+    groups: &[Group],
+    wr: f64,
+    v: f64,
+    ln_b: f64,
+    scratch: &mut [MaybeUninit<std::arch::x86_64::__m256d>],
+) -> [std::arch::x86_64::__m256d; 7] {
+    use std::arch::x86_64::*;
     let (v8, wr8, wr4) = (
         _mm256_set1_ps(v as f32),
         _mm256_set1_ps(wr as f32),
         _mm256_set1_pd(wr),
     );
     let lnb = _mm256_set1_pd(ln_b);
-    let (one, zero) = (_mm256_set1_pd(1.0), _mm256_setzero_pd());
-    let z = zero;
+    let one = _mm256_set1_pd(1.0);
+    let z = _mm256_setzero_pd();
     let (s0, u0) = line_starts(cell);
     // SAFETY (the loads below): group k reads entries s0 + 4k … s0 + 4k + 3 and u0 + 4k … u0 + 4k + 3,
     // inside the lines ([`line_starts`]).
@@ -368,41 +415,49 @@ pub(super) unsafe fn sums_avx2(
         sc[0].write(p);
         sc[1].write(u);
     }
-    // The lane totals (x₀ + x₁) + (x₂ + x₃) of four accumulators at once, in [`sums_in`]'s order:
-    // hadd pairs the lanes, the 128-bit halves are then swapped and added.
-    let totals = |a: __m256d, b: __m256d, c: __m256d, d: __m256d| {
-        let (ab, cd) = (_mm256_hadd_pd(a, b), _mm256_hadd_pd(c, d));
-        let lo = _mm256_permute2f128_pd::<0x20>(ab, cd);
-        let hi = _mm256_permute2f128_pd::<0x31>(ab, cd);
-        let mut t = [0.0; LANES];
-        _mm256_storeu_pd(t.as_mut_ptr(), _mm256_add_pd(lo, hi));
-        t
-    };
-    let [t_so, t_sp, t_ha, t_ha_abs] = totals(so, sp, ha, ha_abs);
-    let [t_hb, t_hb_abs, t_um, _] = totals(hb, hb_abs, um, zero);
-    let mut out = Sums {
-        so: t_so,
-        sp: t_sp,
-        ha: t_ha,
-        ha_abs: t_ha_abs,
-        hb: t_hb,
-        hb_abs: t_hb_abs,
-        spread: 0.0,
-    };
-    if spread {
-        let mean = _mm256_set1_pd(t_um / out.sp);
-        let mut acc = zero;
-        for sc in scratch[..2 * groups.len()].chunks_exact(2) {
-            // The first pass wrote both entries for every group.
-            let (p, u) = (sc[0].assume_init(), sc[1].assume_init());
-            let d = _mm256_sub_pd(u, mean);
-            acc = _mm256_fmadd_pd(_mm256_mul_pd(p, d), d, acc);
-        }
-        let mut a = [0.0; LANES];
-        _mm256_storeu_pd(a.as_mut_ptr(), acc);
-        out.spread = (a[0] + a[1]) + (a[2] + a[3]);
+    [so, sp, ha, ha_abs, hb, hb_abs, um]
+}
+
+/// The second pass of [`sums_avx2`]: the lane accumulator of Σ P_j (s_jβ_j − ū)² over the `n`
+/// groups whose P_j and s_jβ_j [`first_pass_avx2`] left in `scratch`, ū in every lane of `mean`.
+///
+/// # Safety
+/// As [`sums_avx2`]; `scratch[..2n]` written by [`first_pass_avx2`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(super) unsafe fn spread_pass_avx2(
+    scratch: &[MaybeUninit<std::arch::x86_64::__m256d>],
+    n: usize,
+    mean: std::arch::x86_64::__m256d,
+) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    let mut acc = _mm256_setzero_pd();
+    for sc in scratch[..2 * n].chunks_exact(2) {
+        let (p, u) = (sc[0].assume_init(), sc[1].assume_init());
+        let d = _mm256_sub_pd(u, mean);
+        acc = _mm256_fmadd_pd(_mm256_mul_pd(p, d), d, acc);
     }
-    out
+    acc
+}
+
+/// The lane totals (x₀ + x₁) + (x₂ + x₃) of four vectors, total of `a` in lane 0, …, `d` in lane 3
+/// ([`sums_in`]'s order): hadd pairs the lanes, the 128-bit halves are then swapped and added.
+///
+/// # Safety
+/// As [`sums_avx2`].
+#[cfg(target_arch = "x86_64")]
+#[inline(always)]
+pub(super) unsafe fn totals4(
+    a: std::arch::x86_64::__m256d,
+    b: std::arch::x86_64::__m256d,
+    c: std::arch::x86_64::__m256d,
+    d: std::arch::x86_64::__m256d,
+) -> std::arch::x86_64::__m256d {
+    use std::arch::x86_64::*;
+    let (ab, cd) = (_mm256_hadd_pd(a, b), _mm256_hadd_pd(c, d));
+    let lo = _mm256_permute2f128_pd::<0x20>(ab, cd);
+    let hi = _mm256_permute2f128_pd::<0x31>(ab, cd);
+    _mm256_add_pd(lo, hi)
 }
 
 /// [`ln_approx`] on four lanes, each a positive normal number (FMA in the series): the exponent
