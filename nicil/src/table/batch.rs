@@ -180,14 +180,17 @@ impl Table {
             for q in (0..m).step_by(LANES) {
                 let nq = LANES.min(m - q);
                 let zero = _mm256_setzero_pd();
-                let mut acc = [[zero; LANES]; 7];
+                // Every lane of every sum is written below (zeros for a point not summed here).
+                let mut acc = [[MaybeUninit::<__m256d>::uninit(); LANES]; 7];
                 let mut scratch =
                     [[MaybeUninit::<__m256d>::uninit(); 2 * kernel::SCRATCH_GROUPS]; LANES];
                 let mut in_vector = [false; LANES];
-                for l in 0..nq {
+                for l in 0..LANES {
                     let (p, cell) = (&pts[q + l], &cells[q + l]);
                     let n_groups = cell.n_groups as usize;
-                    if p.route == 0 && n_groups <= kernel::SCRATCH_GROUPS {
+                    if l >= nq || p.route != 0 || n_groups > kernel::SCRATCH_GROUPS {
+                        acc.iter_mut().for_each(|a| _ = a[l].write(zero));
+                    } else {
                         let start = cell.start as usize;
                         // SAFETY: a cell's groups are `groups[start..start + n_groups]`.
                         let groups = self.groups.get_unchecked(start..start + n_groups);
@@ -200,12 +203,15 @@ impl Table {
                             &mut scratch[l],
                         );
                         for (k, x) in a.into_iter().enumerate() {
-                            acc[k][l] = x;
+                            acc[k][l].write(x);
                         }
                         in_vector[l] = true;
                     }
                 }
-                let total = |k: usize| kernel::totals4(acc[k][0], acc[k][1], acc[k][2], acc[k][3]);
+                let total = |k: usize| {
+                    let a = acc[k].map(|x| x.assume_init());
+                    kernel::totals4(a[0], a[1], a[2], a[3])
+                };
                 let s = [0, 1, 2, 3, 4, 5, 6].map(total);
                 let terms = self.nicil.terms;
                 let spread = if terms.ambi {
