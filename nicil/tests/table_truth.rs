@@ -2,6 +2,7 @@
 //! quad precision): at the default resolution ([`Table::default_grid`]) every converged (`quad`) row of
 //! `v2_baro`, `v2_vsrho` and `v2_vsT` has η_OR, η_HE and η_AD within 1e-3 relative (the goal of issue
 //! 12). The bound is the goal itself, not a lock on what was measured; the measured worst is printed.
+//! The batch call ([`Table::eta_batch`]) over all rows at once returns the same η bit for bit.
 //! Also: the table round-trips through TOML, and B-independence (one table serves every B) holds.
 use nicil::{Config, Nicil, Table};
 
@@ -20,6 +21,7 @@ fn default_table_is_within_1e_3_of_the_truth() {
     .unwrap();
     let mut worst = [(0.0f64, 0.0, 0.0); 3];
     let mut n = 0;
+    let (mut points, mut single) = (Vec::new(), Vec::new());
     for name in ["v2_baro", "v2_vsrho", "v2_vsT"] {
         for r in read(name) {
             assert!(
@@ -29,6 +31,8 @@ fn default_table_is_within_1e_3_of_the_truth() {
                 r.t
             );
             let e = table.eta(r.rho, r.t, r.b).unwrap();
+            points.push((r.rho, r.t, r.b));
+            single.push(e);
             for (q, (x, y)) in [e.ohm, e.hall, e.ambi].into_iter().zip(r.eta).enumerate() {
                 let err = (x - y).abs() / y.abs();
                 if err > worst[q].0 {
@@ -46,6 +50,18 @@ fn default_table_is_within_1e_3_of_the_truth() {
     }
     assert!(n > 500);
     assert!(worst.iter().all(|w| w.0 <= 1e-3));
+    let column = |f: fn(&(f64, f64, f64)) -> f64| points.iter().map(f).collect::<Vec<f64>>();
+    let mut batch = vec![nicil::Eta::default(); points.len()];
+    table
+        .eta_batch(
+            &column(|p| p.0),
+            &column(|p| p.1),
+            &column(|p| p.2),
+            &mut batch,
+        )
+        .unwrap();
+    let bits = |e: &nicil::Eta| [e.ohm, e.hall, e.ambi].map(f64::to_bits);
+    assert!(batch.iter().zip(&single).all(|(a, b)| bits(a) == bits(b)));
 }
 
 /// Inside a cell the table is an interpolation, at a node it is the exact solve up to the f32 storage
