@@ -343,9 +343,129 @@ mod tests {
     use super::*;
     use crate::{Config, Grid, Nicil};
 
+    /// [`eta_of_sums4`] against the single call's epilogue ([`super::super::eta_of_sums`]) on 40 000
+    /// synthetic sums per choice of terms: random magnitudes over 1e-30 … 1e30 and the edge cases
+    /// (σ_O = 0, < 0, NaN; a net σ_H of exactly ±0 with zero parts; σ_P or |σ_H| beyond 1e±150).
+    /// Every lane it marks valid is bit-identical to the scalar η, and it marks valid exactly the lanes
+    /// with σ_O > 0 and max(σ_P, |σ_H|) in (1e-150, 1e150).
+    #[test]
+    fn vector_epilogue_is_bit_identical_to_the_scalar_one() {
+        #[cfg(target_arch = "x86_64")]
+        {
+            use kernel::Sums;
+            use std::arch::x86_64::*;
+            if !(std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma"))
+            {
+                return;
+            }
+            #[target_feature(enable = "avx2,fma")]
+            unsafe fn four(terms: Terms, s: &[Sums; 4]) -> ([Eta; 4], [bool; 4]) {
+                let v = |f: fn(&Sums) -> f64| {
+                    let a = s.each_ref().map(f);
+                    _mm256_loadu_pd(a.as_ptr())
+                };
+                let sums = [
+                    v(|x| x.so),
+                    v(|x| x.sp),
+                    v(|x| x.ha),
+                    v(|x| x.ha_abs),
+                    v(|x| x.hb),
+                    v(|x| x.hb_abs),
+                    _mm256_setzero_pd(),
+                ];
+                eta_of_sums4(terms, sums, v(|x| x.spread))
+            }
+            let mut seed: u64 = 0x1234_5678_9abc_def1;
+            let mut uniform = || {
+                seed = seed
+                    .wrapping_mul(6_364_136_223_846_793_005)
+                    .wrapping_add(1_442_695_040_888_963_407);
+                (seed >> 11) as f64 / (1u64 << 53) as f64
+            };
+            let mag = |lo: f64, hi: f64, u: f64| 10f64.powf(lo + (hi - lo) * u);
+            let mut sums = Vec::new();
+            for n in 0..40_000 {
+                let (u0, u1, u2, u3, u4, u5) = (
+                    uniform(),
+                    uniform(),
+                    uniform(),
+                    uniform(),
+                    uniform(),
+                    uniform(),
+                );
+                let so = mag(-30.0, 30.0, u0);
+                let sp = so * mag(-12.0, 0.0, u1);
+                let (ha_abs, hb_abs) = (sp * mag(-6.0, 3.0, u2), sp * mag(-6.0, 3.0, u3));
+                let (ha, hb) = (ha_abs * (2.0 * u4 - 1.0), hb_abs * (2.0 * u5 - 1.0));
+                let mut s = Sums {
+                    so,
+                    sp,
+                    ha,
+                    ha_abs,
+                    hb,
+                    hb_abs,
+                    spread: sp * mag(-8.0, 8.0, u0 * u1),
+                };
+                match n % 50 {
+                    0 => s.so = 0.0,
+                    1 => s.so = -1.0,
+                    2 => s.so = f64::NAN,
+                    3 => (s.ha, s.ha_abs, s.hb, s.hb_abs) = (0.0, 0.0, -0.0, 0.0),
+                    4 => (s.ha, s.ha_abs, s.hb, s.hb_abs) = (-0.0, 0.0, 0.0, 0.0),
+                    5 => s.sp = 1e-160,
+                    6 => (s.so, s.sp) = (1e170, 1e160),
+                    7 => (s.ha, s.ha_abs) = (1e155, 1e155),
+                    8 => s.ha = s.ha_abs * (1.0 - 1e-16),
+                    _ => {}
+                }
+                sums.push(s);
+            }
+            let (mut valid, mut n) = (0, 0);
+            for (ohm, hall, ambi) in [
+                (true, true, true),
+                (true, false, false),
+                (false, true, false),
+                (false, false, true),
+                (true, false, true),
+            ] {
+                let terms = Terms { ohm, hall, ambi };
+                for q in sums.chunks_exact(4) {
+                    let q: &[Sums; 4] = q.try_into().unwrap();
+                    // SAFETY: the CPU has AVX2 and FMA (checked above).
+                    let (eta, ok) = unsafe { four(terms, q) };
+                    for l in 0..4 {
+                        let e = super::super::eta_of_sums(terms, &q[l], None);
+                        let s = &q[l];
+                        let net = if s.ha_abs * s.hb.abs() <= s.hb_abs * s.ha.abs() {
+                            s.ha
+                        } else {
+                            -s.hb
+                        };
+                        let sh_big = if hall || ambi { net.abs() } else { 0.0 };
+                        let big = s.sp.max(sh_big);
+                        let expect = s.so > 0.0 && big > 1e-150 && big < 1e150;
+                        assert_eq!(ok[l], expect, "{s:?} {terms:?}");
+                        if ok[l] {
+                            let bits = |e: &Eta| [e.ohm, e.hall, e.ambi].map(f64::to_bits);
+                            assert_eq!(bits(&eta[l]), bits(&e), "{s:?} {terms:?}");
+                            valid += 1;
+                        }
+                        n += 1;
+                    }
+                }
+            }
+            eprintln!(
+                "{n} sums: {valid} valid lanes, every one bit-identical to the scalar epilogue"
+            );
+            assert!(valid > 150_000);
+        }
+    }
+
     /// The batch against the single call, bit for bit: the bench grid's range swept on a 37 × 41
     /// lattice and 3 000 random points (fixed seed, including points off the table, at B = 0, with a
-    /// subnormal B and unsorted), at one grain size and MRN, for batch lengths that leave every
+    /// subnormal B and unsorted), at one grain size, MRN and 16 sizes (cells of more than 10 groups,
+    /// the scalar epilogue with heap scratch), for batch lengths that leave every
     /// remainder of a block; and the index and error of a bad input.
     #[test]
     fn batch_is_bit_identical_to_single_calls() {
@@ -374,7 +494,7 @@ mod tests {
             };
             pts.push((rho, t, b));
         }
-        for na in [1, 10] {
+        for na in [1, 10, 16] {
             let nicil = Nicil::new(Config {
                 na,
                 ..Config::default()
@@ -414,8 +534,10 @@ mod tests {
                     == [e.ohm, e.hall, e.ambi].map(f64::to_bits)
             });
             let served = pts.iter().filter(|p| table.covers(p.0, p.1)).count();
+            let wide = table.cells.iter().filter(|c| c.n_groups > 10).count();
             eprintln!(
-                "na = {na}: {} points ({served} in the table), batch bit-identical: {same}",
+                "na = {na}: {} points ({served} in the table; {wide} cells of > 10 groups), batch \
+                 bit-identical: {same}",
                 pts.len()
             );
             assert!(same && served > 3000);

@@ -1105,7 +1105,7 @@ impl Table {
         sig: Option<&mut [f64; 4]>,
         avx2: bool,
     ) -> Eta {
-        use crate::constants::{C2_OVER_4PI, EPS};
+        use crate::constants::C2_OVER_4PI;
         let start = cell.start as usize;
         // SAFETY: a cell's groups are `groups[start..start + n_groups]` by construction.
         let groups = unsafe {
@@ -1151,56 +1151,7 @@ impl Table {
             let _ = avx2;
             kernel::sums_portable(cell, groups, wr, v, ln_b, terms.ambi)
         };
-        let so = s.so;
-        if so.is_nan() || so <= 0.0 {
-            if let Some(out) = sig {
-                *out = [0.0, 0.0, 0.0, f64::INFINITY];
-            }
-            return eta;
-        }
-        let inv_so = 1.0 / so;
-        if terms.ohm {
-            eta.ohm = C2_OVER_4PI * inv_so;
-        }
-        let sp = s.sp;
-        // κ = (Σ₊ + Σ₋)/|Σ₊ − Σ₋| of each form, compared without dividing (both are ≥ 1, or ∞ where
-        // the form's net sum is 0); σ_H = 0 below the rounding of its parts (exact path).
-        let use_a = s.ha_abs * s.hb.abs() <= s.hb_abs * s.ha.abs();
-        let (net, parts) = if use_a {
-            (s.ha, s.ha_abs)
-        } else {
-            (-s.hb, s.hb_abs)
-        };
-        let sh = if (terms.hall || terms.ambi) && net.abs() >= 5.0 * EPS * (parts + net.abs()) {
-            net
-        } else {
-            0.0
-        };
-        // 1/σ_⊥², unscaled where the squares cannot overflow or underflow (conductivities far inside
-        // 1e±150), else through hypot's scaling.
-        let big = sp.max(sh.abs());
-        let inv_r2 = if big > 1e-150 && big < 1e150 {
-            1.0 / (sp * sp + sh * sh)
-        } else {
-            let r = big * ((sp / big).powi(2) + (sh / big).powi(2)).sqrt();
-            (1.0 / r) / r
-        };
-        if terms.hall && sh != 0.0 {
-            eta.hall = C2_OVER_4PI * sh * inv_r2;
-        }
-        if terms.ambi {
-            // η_AD = (c²/4π) S/(σ_O(σ_P² + σ_H²)) with S = σ_P · spread.
-            eta.ambi = C2_OVER_4PI * (sp * s.spread) * inv_so * inv_r2;
-        }
-        if let Some(out) = sig {
-            let kh = if use_a {
-                s.ha_abs / s.ha.abs()
-            } else {
-                s.hb_abs / s.hb.abs()
-            };
-            *out = [so, sh, sp, kh];
-        }
-        eta
+        eta_of_sums(terms, &s, sig)
     }
 
     /// η_OR, η_HE, η_AD [cm² s⁻¹] at (ρ, T, B): from the table inside it, solved exactly (cold) where
@@ -1320,6 +1271,66 @@ impl Table {
         out.zbar = if total > 0.0 { charge / total } else { 0.0 };
         Ok(out)
     }
+}
+
+/// η from the sums of one point (σ_O, σ_P, the two σ_H forms, S/σ_P; see [`kernel::Sums`]) as
+/// [`Table::eta_cell`] forms it: the better-conditioned σ_H form, σ_H = 0 below the rounding of its
+/// parts, η_OR = c²/(4π σ_O), η_HE = c² σ_H/(4π σ_⊥²), η_AD = c² S/(4π σ_O σ_⊥²) (Wurster 2016,
+/// eqs. 25–27); σ_O, σ_H, σ_P and κ_H into `sig` when asked.
+#[inline(always)]
+fn eta_of_sums(terms: crate::Terms, s: &kernel::Sums, sig: Option<&mut [f64; 4]>) -> Eta {
+    use crate::constants::{C2_OVER_4PI, EPS};
+    let mut eta = Eta::default();
+    let so = s.so;
+    if so.is_nan() || so <= 0.0 {
+        if let Some(out) = sig {
+            *out = [0.0, 0.0, 0.0, f64::INFINITY];
+        }
+        return eta;
+    }
+    let inv_so = 1.0 / so;
+    if terms.ohm {
+        eta.ohm = C2_OVER_4PI * inv_so;
+    }
+    let sp = s.sp;
+    // κ = (Σ₊ + Σ₋)/|Σ₊ − Σ₋| of each form, compared without dividing (both are ≥ 1, or ∞ where
+    // the form's net sum is 0); σ_H = 0 below the rounding of its parts (exact path).
+    let use_a = s.ha_abs * s.hb.abs() <= s.hb_abs * s.ha.abs();
+    let (net, parts) = if use_a {
+        (s.ha, s.ha_abs)
+    } else {
+        (-s.hb, s.hb_abs)
+    };
+    let sh = if (terms.hall || terms.ambi) && net.abs() >= 5.0 * EPS * (parts + net.abs()) {
+        net
+    } else {
+        0.0
+    };
+    // 1/σ_⊥², unscaled where the squares cannot overflow or underflow (conductivities far inside
+    // 1e±150), else through hypot's scaling.
+    let big = sp.max(sh.abs());
+    let inv_r2 = if big > 1e-150 && big < 1e150 {
+        1.0 / (sp * sp + sh * sh)
+    } else {
+        let r = big * ((sp / big).powi(2) + (sh / big).powi(2)).sqrt();
+        (1.0 / r) / r
+    };
+    if terms.hall && sh != 0.0 {
+        eta.hall = C2_OVER_4PI * sh * inv_r2;
+    }
+    if terms.ambi {
+        // η_AD = (c²/4π) S/(σ_O(σ_P² + σ_H²)) with S = σ_P · spread.
+        eta.ambi = C2_OVER_4PI * (sp * s.spread) * inv_so * inv_r2;
+    }
+    if let Some(out) = sig {
+        let kh = if use_a {
+            s.ha_abs / s.ha.abs()
+        } else {
+            s.hb_abs / s.hb.abs()
+        };
+        *out = [so, sh, sp, kh];
+    }
+    eta
 }
 
 /// ⌊x⌋ for 0 ≤ x < 2⁶³ (a cell or bin coordinate, checked or clamped to its range by the caller): one
