@@ -55,6 +55,7 @@ use crate::state::{ActiveSet, Particles};
 use crate::timestep::bins::{BinError, BlockSteps, DynamicDtMax};
 use crate::timestep::Timesteps;
 use crate::vec3::*;
+use rayon::prelude::*;
 
 /// The scheduler and the per-particle times the block leapfrog needs between steps.
 #[derive(Clone, Debug, PartialEq)]
@@ -110,6 +111,60 @@ fn shift(p: &mut Particles, idx: impl Iterator<Item = usize>, s: impl Fn(usize) 
         }
     }
 }
+
+/// [`shift`] over every particle, y_i += s_i ẏ_i, one parallel pass per evolved array (each
+/// element is updated alone, so the result is that of the serial loop bit for bit).
+fn shift_all(p: &mut Particles, s: impl Fn(usize) -> f64 + Sync) {
+    let fixed = &p.fixed;
+    let moves = |i: usize| fixed.is_empty() || !fixed[i];
+    p.v.par_iter_mut()
+        .zip(p.a.par_iter())
+        .enumerate()
+        .with_min_len(PAR_MIN)
+        .for_each(|(i, (v, &a))| {
+            if moves(i) {
+                axpy(v, s(i), a);
+            }
+        });
+    if let Some(t) = p.thermal.as_mut() {
+        t.u.par_iter_mut()
+            .zip(t.dudt.par_iter())
+            .enumerate()
+            .with_min_len(PAR_MIN)
+            .for_each(|(i, (u, &d))| {
+                if moves(i) {
+                    *u += s(i) * d;
+                }
+            });
+    }
+    if let Some(m) = p.mhd.as_mut() {
+        m.b_rho
+            .par_iter_mut()
+            .zip(m.db_rho_dt.par_iter())
+            .enumerate()
+            .with_min_len(PAR_MIN)
+            .for_each(|(i, (b, &d))| {
+                if moves(i) {
+                    axpy(b, s(i), d);
+                }
+            });
+        if let Some(c) = m.cleaning.as_mut() {
+            c.psi
+                .par_iter_mut()
+                .zip(c.dpsidt.par_iter())
+                .enumerate()
+                .with_min_len(PAR_MIN)
+                .for_each(|(i, (q, &d))| {
+                    if moves(i) {
+                        *q += s(i) * d;
+                    }
+                });
+        }
+    }
+}
+
+/// Smallest slice of particles per rayon task in the O(N) passes of a substep.
+const PAR_MIN: usize = 4096;
 
 type Saved = (Vec3, f64, Vec3, f64);
 
@@ -218,22 +273,25 @@ impl BlockIntegrator {
         let t = self.steps.time();
         // 1. back to the mid-step values
         let tm = &self.t_mid;
-        shift(p, 0..n, |i| tm[i] - t);
+        shift_all(p, |i| tm[i] - t);
         // 2. drift with v_mid
         let dt = self.steps.begin_step();
-        for i in 0..n {
-            let v = p.v[i];
-            axpy(&mut p.x[i], dt, v);
-            p.x[i] = domain.wrap(p.x[i]);
-            // As the global leapfrog (boundary particles included: their stored ρ is kept).
-            p.h[i] *= (1.0 + dt * p.divv[i] / 3.0).clamp(0.8, 1.2);
-        }
+        p.x.par_iter_mut()
+            .zip(p.h.par_iter_mut())
+            .zip(p.v.par_iter().zip(p.divv.par_iter()))
+            .with_min_len(PAR_MIN)
+            .for_each(|((x, h), (&v, &divv))| {
+                axpy(x, dt, v);
+                *x = domain.wrap(*x);
+                // As the global leapfrog (boundary particles included: their stored ρ is kept).
+                *h *= (1.0 + dt * divv / 3.0).clamp(0.8, 1.2);
+            });
         let t1 = self.steps.time();
         self.steps.active(&mut self.active);
         let saved: Vec<Saved> = self.active.iter().map(|&a| save(p, a)).collect();
         // 3. predict everyone to t1
         let tm = &self.t_mid;
-        shift(p, 0..n, |i| t1 - tm[i]);
+        shift_all(p, |i| t1 - tm[i]);
         let all = self.active.len() == n;
         let hfact = physics.hfact();
         let set = if all {
@@ -243,11 +301,17 @@ impl BlockIntegrator {
             for &a in &self.active {
                 is_active[a] = true;
             }
-            for i in 0..n {
-                if !is_active[i] && !p.is_frozen(i) {
-                    p.rho[i] = p.m[i] * (hfact / p.h[i]).powi(3);
-                }
-            }
+            let frozen: &[bool] = if p.boundary_frozen { &p.fixed } else { &[] };
+            p.rho
+                .par_iter_mut()
+                .zip(p.m.par_iter().zip(p.h.par_iter()))
+                .enumerate()
+                .with_min_len(PAR_MIN)
+                .for_each(|(i, (rho, (&m, &h)))| {
+                    if !is_active[i] && (frozen.is_empty() || !frozen[i]) {
+                        *rho = m * (hfact / h).powi(3);
+                    }
+                });
             ActiveSet::some(n, self.active.iter().map(|&a| a as u32).collect())?
         };
         // 4. Cullen–Dehnen α over each active particle's own step (as the leapfrog's

@@ -178,28 +178,51 @@ impl BlockSteps {
     /// New bins for the active particles from their steps `dt[i]` (for `active[i]`), collapse.md §4.1:
     /// down at once, up one bin where that bin is synchronised, then the neighbour limiter
     /// n_a ≥ max_b n_b,old − 1; every neighbour is marked to wake to n_now − 1 at the latest.
+    /// The new bins read only `bin_old` and the marks are a maximum, so the active particles are
+    /// done in parallel with the serial loop's result; on an error the first in `active`'s order
+    /// is returned.
     pub fn assign<I: IntoIterator<Item = usize>>(
         &mut self,
         active: &[usize],
         dt: &[f64],
-        mut neighbours: impl FnMut(usize) -> I,
+        neighbours: impl Fn(usize) -> I + Sync,
     ) -> Result<(), BinError> {
+        use rayon::prelude::*;
+        use std::sync::atomic::{AtomicU8, Ordering};
         let wake_to = self.n_now().saturating_sub(1);
-        for (&a, &d) in active.iter().zip(dt) {
-            let want = checked_bin(a, d, self.dt_max)?;
-            let old = self.bin[a];
-            let mut n = if want > old {
-                want
-            } else if want < old && self.synchronised(old - 1) {
-                old - 1
-            } else {
-                old
-            };
-            for b in neighbours(a) {
-                n = n.max(self.bin_old[b].saturating_sub(1));
-                self.wake[b] = self.wake[b].max(wake_to);
-            }
-            self.bin[a] = n;
+        // SAFETY: AtomicU8 has the size, alignment and bit validity of u8, and `self.wake` is
+        // borrowed exclusively for the lifetime of the view.
+        let wake: &[AtomicU8] =
+            unsafe { &*(self.wake.as_mut_slice() as *mut [u8] as *const [AtomicU8]) };
+        let (bin, bin_old, dt_max) = (&self.bin, &self.bin_old, self.dt_max);
+        let n_max = self.n_max;
+        let frac = self.frac;
+        let synchronised = |n: u8| n <= n_max && frac.is_multiple_of(1u64 << (n_max - n));
+        let new: Vec<Result<u8, BinError>> = active
+            .par_iter()
+            .zip(dt)
+            .with_min_len(64)
+            .map(|(&a, &d)| {
+                let want = checked_bin(a, d, dt_max)?;
+                let old = bin[a];
+                let mut n = if want > old {
+                    want
+                } else if want < old && synchronised(old - 1) {
+                    old - 1
+                } else {
+                    old
+                };
+                for b in neighbours(a) {
+                    n = n.max(bin_old[b].saturating_sub(1));
+                    if wake[b].load(Ordering::Relaxed) < wake_to {
+                        wake[b].fetch_max(wake_to, Ordering::Relaxed);
+                    }
+                }
+                Ok(n)
+            })
+            .collect();
+        for (&a, n) in active.iter().zip(new) {
+            self.bin[a] = n?;
         }
         Ok(())
     }
@@ -209,20 +232,39 @@ impl BlockSteps {
     /// (deeper at once, shallower where the coarser substep grid meets the current time) and opens the
     /// next interval when this one is done. Returns the woken particles.
     pub fn end_step(&mut self, t_mid: &mut [f64]) -> Vec<usize> {
+        use rayon::prelude::*;
         let t_rel = self.frac as f64 * self.substep();
-        let mut woken = Vec::new();
         let n_now = self.n_now();
-        for b in 0..self.bin.len() {
-            let w = std::mem::take(&mut self.wake[b]);
-            if self.bin[b] < n_now && w > self.bin[b] {
-                let n = w.min(self.n_max);
-                self.bin[b] = n;
-                let dt_n = self.dt_of_bin(n);
-                t_mid[b] = self.t0 + ((t_rel / dt_n).floor() + 0.5) * dt_n;
-                woken.push(b);
-            }
-        }
-        let deepest = self.bin.iter().copied().max().unwrap_or(0);
+        let (n_max, t0, dt_max) = (self.n_max, self.t0, self.dt_max);
+        // Each particle alone (in parallel): its wake mark, bin and t_mid; then the woken ones
+        // in index order and the deepest bin.
+        let deepest = self
+            .bin
+            .par_iter_mut()
+            .zip(self.wake.par_iter_mut())
+            .zip(t_mid.par_iter_mut())
+            .with_min_len(4096)
+            .map(|((bin, wake), tm)| {
+                let w = std::mem::take(wake);
+                if *bin < n_now && w > *bin {
+                    let n = w.min(n_max);
+                    *bin = n;
+                    let dt_n = dt_max / 2f64.powi(n as i32);
+                    *tm = t0 + ((t_rel / dt_n).floor() + 0.5) * dt_n;
+                    // Flag for the collection below (bins are ≤ MAX_BIN < 128).
+                    *wake = 0x80;
+                }
+                *bin
+            })
+            .max()
+            .unwrap_or(0);
+        let woken: Vec<usize> = self
+            .wake
+            .par_iter_mut()
+            .enumerate()
+            .with_min_len(4096)
+            .filter_map(|(b, w)| (std::mem::take(w) == 0x80).then_some(b))
+            .collect();
         if deepest > self.n_max {
             self.frac <<= deepest - self.n_max;
             self.n_max = deepest;
@@ -384,7 +426,11 @@ mod tests {
                 woken: 0,
             }
         }
-        fn step(&mut self, dt_of: &impl Fn(usize, f64) -> f64, nb: &impl Fn(usize) -> Vec<usize>) {
+        fn step(
+            &mut self,
+            dt_of: &impl Fn(usize, f64) -> f64,
+            nb: &(impl Fn(usize) -> Vec<usize> + Sync),
+        ) {
             let t = self.bs.time();
             let n = self.x.len();
             for a in 0..n {
