@@ -11,12 +11,18 @@
 use super::domain::Domain;
 use crate::error::{Result, SpmhdError};
 use crate::vec3::Vec3;
+use rayon::prelude::*;
+
+/// Smallest slice of particles per rayon task in the build's per-particle passes.
+const PAR_MIN: usize = 4096;
 
 /// A cell list built for a fixed reach.
 #[derive(Clone, Debug)]
 pub struct CellList {
     lo: Vec3,
     cell: Vec3,
+    /// 1/cell[0], for the per-row chord trimming.
+    inv_cell_x: f64,
     side: Vec3,
     n: [i64; 3],
     periodic: [bool; 3],
@@ -62,10 +68,16 @@ impl CellList {
                 }
             } else {
                 let (mn, mx) = x
-                    .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), p| {
-                        (a.min(p[d]), b.max(p[d]))
-                    });
+                    .par_iter()
+                    .with_min_len(PAR_MIN)
+                    .fold(
+                        || (f64::INFINITY, f64::NEG_INFINITY),
+                        |(a, b), p| (a.min(p[d]), b.max(p[d])),
+                    )
+                    .reduce(
+                        || (f64::INFINITY, f64::NEG_INFINITY),
+                        |(a, b), (c, e)| (a.min(c), b.max(e)),
+                    );
                 let (mn, mx) = if x.is_empty() { (0.0, 1.0) } else { (mn, mx) };
                 lo[d] = mn;
                 side[d] = (mx - mn).max(reach) * (1.0 + 1e-12);
@@ -92,10 +104,14 @@ impl CellList {
             }
             ((c[2] * n[1] + c[1]) * n[0] + c[0]) as usize
         };
-        let cells: Vec<usize> = x.iter().map(cell_of).collect();
+        let cells: Vec<u32> = x
+            .par_iter()
+            .with_min_len(PAR_MIN)
+            .map(|p| cell_of(p) as u32)
+            .collect();
         let mut count = vec![0u32; ncell + 1];
         for &c in &cells {
-            count[c + 1] += 1;
+            count[c as usize + 1] += 1;
         }
         for c in 0..ncell {
             count[c + 1] += count[c];
@@ -105,6 +121,7 @@ impl CellList {
         let mut pos = [vec![0.0; x.len()], vec![0.0; x.len()], vec![0.0; x.len()]];
         let mut idx = vec![0u32; x.len()];
         for (i, &c) in cells.iter().enumerate() {
+            let c = c as usize;
             let k = fill[c] as usize;
             fill[c] += 1;
             for d in 0..3 {
@@ -114,8 +131,10 @@ impl CellList {
         }
         let mut margin = [0.0; 3];
         for d in 0..3 {
-            let outside =
-                domain.periodic[d] && x.iter().any(|p| p[d] < lo[d] || p[d] >= lo[d] + side[d]);
+            let outside = domain.periodic[d]
+                && x.par_iter()
+                    .with_min_len(PAR_MIN)
+                    .any(|p| p[d] < lo[d] || p[d] >= lo[d] + side[d]);
             margin[d] = if outside {
                 f64::INFINITY
             } else {
@@ -129,6 +148,7 @@ impl CellList {
         Ok(CellList {
             lo,
             cell,
+            inv_cell_x: 1.0 / cell[0],
             side,
             n,
             periodic: domain.periodic,
@@ -294,8 +314,10 @@ impl CellList {
                     continue;
                 }
                 let w = rem.sqrt() + self.margin[0];
-                let x0 = ((p[0] - w - self.lo[0]) / self.cell[0]).floor() as i64;
-                let x1 = ((p[0] + w - self.lo[0]) / self.cell[0]).floor() as i64;
+                // × 1/cell instead of ÷ cell: within a few ulp of the quotient, far inside the
+                // chord's margin, so the cells kept still hold every particle within r.
+                let x0 = ((p[0] - w - self.lo[0]) * self.inv_cell_x).floor() as i64;
+                let x1 = ((p[0] + w - self.lo[0]) * self.inv_cell_x).floor() as i64;
                 let row = (cz * self.n[1] + cy) * self.n[0];
                 let (mut ox, hx) = (lo_c[0].max(x0), hi_c[0].min(x1));
                 while ox <= hx {
