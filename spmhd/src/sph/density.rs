@@ -80,17 +80,27 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
     tol_h: f64,
 ) -> Result<(NeighbourList, DensityStats)> {
     let mut stats = DensityStats::default();
-    for (i, &h) in p.h.iter().enumerate() {
-        if !(h > 0.0 && h.is_finite()) {
-            return Err(SpmhdError::BadParticle {
-                index: i,
-                what: "h",
-                value: h,
-            });
-        }
+    if let Some(i) =
+        p.h.par_iter()
+            .position_first(|&h| !(h > 0.0 && h.is_finite()))
+    {
+        return Err(SpmhdError::BadParticle {
+            index: i,
+            what: "h",
+            value: p.h[i],
+        });
     }
-    let hmax = p.h.iter().cloned().fold(0.0, f64::max);
-    let hmin = p.h.iter().cloned().fold(f64::INFINITY, f64::min);
+    let (hmin, hmax) =
+        p.h.par_iter()
+            .with_min_len(4096)
+            .fold(
+                || (f64::INFINITY, 0.0f64),
+                |(lo, hi), &h| (lo.min(h), hi.max(h)),
+            )
+            .reduce(
+                || (f64::INFINITY, 0.0f64),
+                |(a, b), (c, d)| (a.min(c), b.max(d)),
+            );
     // Reach of the cell list: R h_max with a 25 % margin for h growing in the iteration, but no
     // more than half the shortest periodic side (thin slabs), where the images would overlap.
     let half_min = (0..3)
@@ -102,7 +112,9 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
     let x = &p.x;
     let m = &p.m;
     let n = x.len();
-    const CHUNK: usize = 256;
+    // Particles per rayon task: small, so that the active particles of a block step, which
+    // cluster in index ranges (the dense core), spread over many tasks.
+    const CHUNK: usize = 64;
     // A partial (block-timestep) evaluation: an inactive particle b's row needs only the active
     // particles within R h_b (the pairs that only b reaches, added to the active rows by
     // `gradients`; inactive rows are never read), found in a search over the active ones alone.
@@ -112,6 +124,7 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
         p.active_indices().collect()
     };
     let x_active: Vec<Vec3> = active.iter().map(|&a| x[a]).collect();
+    let abox = (!x_active.is_empty()).then(|| ActiveBox::new(&x_active, domain));
     loop {
         let cl = S::build(x, domain, reach, cell)?;
         let near = if active.is_empty() {
@@ -130,13 +143,25 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                 let mut counts = Vec::with_capacity(hi - lo);
                 for a in lo..hi {
                     let o = if let (Some(near), true) = (near.as_ref(), p.is_inactive(a)) {
-                        let o = gather_frozen::<K, S>(
-                            a, p.h[a], p.rho[a], p.omega[a], x, near, &mut buf,
-                        );
-                        for e in buf.j.iter_mut() {
-                            *e = active[*e as usize] as u32;
+                        let r = K::RADIUS * p.h[a];
+                        if r <= near.reach() && abox.as_ref().is_some_and(|b| b.far(x[a], r)) {
+                            // No active particle within R h: the row is empty.
+                            buf.clear();
+                            HOutcome::Done {
+                                h: p.h[a],
+                                rho: p.rho[a],
+                                omega: p.omega[a],
+                                iters: 0,
+                            }
+                        } else {
+                            let o = gather_frozen::<K, S>(
+                                a, p.h[a], p.rho[a], p.omega[a], x, near, &mut buf,
+                            );
+                            for e in buf.j.iter_mut() {
+                                *e = active[*e as usize] as u32;
+                            }
+                            o
                         }
-                        o
                     } else if p.skips_density(a) {
                         gather_frozen::<K, S>(a, p.h[a], p.rho[a], p.omega[a], x, &cl, &mut buf)
                     } else {
@@ -217,6 +242,68 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
             }
         }
         return Ok((list, stats));
+    }
+}
+
+/// The bounding box of a partial evaluation's active particles: an inactive particle whose ball
+/// R h misses it has no active particle within R h, so its gather is skipped (its row is empty
+/// either way).
+struct ActiveBox {
+    centre: Vec3,
+    half: Vec3,
+    /// Box side on periodic axes (nearest image), None on open ones.
+    period: [Option<f64>; 3],
+    /// Slack against rounding in the distance: 10⁻⁹ of the coordinates' scale.
+    eps: f64,
+}
+
+impl ActiveBox {
+    fn new(x: &[Vec3], domain: &Domain) -> Self {
+        let mut lo = [f64::INFINITY; 3];
+        let mut hi = [f64::NEG_INFINITY; 3];
+        for p in x {
+            for d in 0..3 {
+                lo[d] = lo[d].min(p[d]);
+                hi[d] = hi[d].max(p[d]);
+            }
+        }
+        let mut scale = 0.0f64;
+        let mut b = ActiveBox {
+            centre: [0.0; 3],
+            half: [0.0; 3],
+            period: [None; 3],
+            eps: 0.0,
+        };
+        for d in 0..3 {
+            b.centre[d] = 0.5 * (lo[d] + hi[d]);
+            b.half[d] = 0.5 * (hi[d] - lo[d]);
+            if domain.periodic[d] {
+                b.period[d] = Some(domain.side(d));
+                scale = scale.max(domain.lo[d].abs().max(domain.hi[d].abs()));
+            }
+            scale = scale.max(lo[d].abs().max(hi[d].abs()));
+        }
+        b.eps = 1e-9 * scale;
+        b
+    }
+
+    /// The ball of radius r about p (nearest image on periodic axes) misses the box, by more
+    /// than the rounding slack.
+    #[inline]
+    fn far(&self, p: Vec3, r: f64) -> bool {
+        let mut d2 = 0.0;
+        for d in 0..3 {
+            let mut t = (p[d] - self.centre[d]).abs();
+            if let Some(l) = self.period[d] {
+                t = t.rem_euclid(l);
+                t = t.min(l - t);
+            }
+            let g = t - self.half[d] - self.eps;
+            if g > 0.0 {
+                d2 += g * g;
+            }
+        }
+        d2 > r * r
     }
 }
 
@@ -332,6 +419,125 @@ pub fn recover_b(p: &mut Particles) {
     }
 }
 
+/// The arrays pass 2 reads per pair.
+struct PairInput<'a> {
+    x: &'a [Vec3],
+    v: &'a [Vec3],
+    m: &'a [f64],
+    h: &'a [f64],
+    acc: &'a [Vec3],
+    b: Option<&'a Vec<Vec3>>,
+    domain: &'a Domain,
+    need_ddivv: bool,
+}
+
+/// Σ_b m_b F_a/r (A_a − A_b)^i dx^k of pass 2 for A = v, B, and Σ_b m_b F_a/r (a_a − a_b)·dx.
+#[derive(Default)]
+struct PairSums {
+    dv: [[f64; 3]; 3],
+    diva: f64,
+    db: [[f64; 3]; 3],
+}
+
+/// Neighbours per block of [`pair_sums`].
+const PAIR_BLOCK: usize = 32;
+
+/// Pass 2's sums of active particle a over its gather row, and the pairs (j, a) that only j
+/// reaches (r ≥ R h_j) appended to `extra`. Per block of neighbours: the separations, then
+/// w = m_b F(r)/r with r = √r² for the block (a loop without a carried dependence, which the
+/// AVX2 build may run several pairs per instruction), then the sums in the row's order. Every
+/// pair's operations and the order of every sum are those of one loop over the row, so the
+/// result is the same bit for bit with or without AVX2 (no fused multiply-add is formed).
+#[inline]
+fn pair_sums<K: Kernel>(
+    inp: &PairInput,
+    a: usize,
+    row: &[u32],
+    hia: f64,
+    fnorm: f64,
+    extra: &mut Vec<(u32, u32)>,
+) -> PairSums {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is available.
+        return unsafe { pair_sums_avx2::<K>(inp, a, row, hia, fnorm, extra) };
+    }
+    pair_sums_body::<K>(inp, a, row, hia, fnorm, extra)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn pair_sums_avx2<K: Kernel>(
+    inp: &PairInput,
+    a: usize,
+    row: &[u32],
+    hia: f64,
+    fnorm: f64,
+    extra: &mut Vec<(u32, u32)>,
+) -> PairSums {
+    pair_sums_body::<K>(inp, a, row, hia, fnorm, extra)
+}
+
+#[inline(always)]
+fn pair_sums_body<K: Kernel>(
+    inp: &PairInput,
+    a: usize,
+    row: &[u32],
+    hia: f64,
+    fnorm: f64,
+    extra: &mut Vec<(u32, u32)>,
+) -> PairSums {
+    let (x, v, m, h, acc) = (inp.x, inp.v, inp.m, inp.h, inp.acc);
+    let xa = x[a];
+    let (va, aa) = (v[a], acc[a]);
+    let ba = inp.b.map(|bb| bb[a]).unwrap_or([0.0; 3]);
+    let mut s = PairSums::default();
+    let mut dxs = [[0.0f64; 3]; PAIR_BLOCK];
+    let mut r2s = [0.0f64; PAIR_BLOCK];
+    let mut ws = [0.0f64; PAIR_BLOCK];
+    for blk in row.chunks(PAIR_BLOCK) {
+        let nb = blk.len();
+        for (k, &jj) in blk.iter().enumerate() {
+            let j = jj as usize;
+            let dx = inp.domain.nearest(sub(xa, x[j]));
+            let r2 = norm2(dx);
+            dxs[k] = dx;
+            r2s[k] = r2;
+            if r2 >= K::RADIUS * K::RADIUS * h[j] * h[j] {
+                extra.push((jj, a as u32));
+            }
+        }
+        for k in 0..nb {
+            let r = r2s[k].sqrt();
+            let f = K::grad(r, hia, fnorm);
+            ws[k] = m[blk[k] as usize] * f / r; // m_b F / r, multiplies dx (= r r̂)
+        }
+        for (k, &jj) in blk.iter().enumerate() {
+            let j = jj as usize;
+            let w = ws[k];
+            let dx = dxs[k];
+            let vab = sub(va, v[j]);
+            for i in 0..3 {
+                for kk in 0..3 {
+                    s.dv[i][kk] += w * vab[i] * dx[kk];
+                }
+            }
+            if inp.need_ddivv {
+                s.diva += w * dot(sub(aa, acc[j]), dx);
+            }
+            if let Some(bb) = inp.b {
+                let bab = sub(ba, bb[j]);
+                for i in 0..3 {
+                    for kk in 0..3 {
+                        s.db[i][kk] += w * bab[i] * dx[kk];
+                    }
+                }
+            }
+        }
+    }
+    s
+}
+
 struct Grad {
     divv: f64,
     curlv: Vec3,
@@ -359,7 +565,8 @@ pub fn gradients<K: Kernel>(
         Some(mm) => (Some(&mm.b), !mm.gradb.is_empty()),
         None => (None, false),
     };
-    const CHUNK: usize = 512;
+    // Particles per rayon task (small for the block steps' clustered active sets, as above).
+    const CHUNK: usize = 128;
     #[allow(clippy::type_complexity)]
     let chunks: Vec<(Vec<u32>, Vec<u32>, Vec<Grad>, Vec<(u32, u32)>)> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
@@ -376,46 +583,33 @@ pub fn gradients<K: Kernel>(
                 let hia = 1.0 / ha;
                 // Bare ∇W (Ω enters through the −1/(Ω ρ) normalisation below).
                 let fnorm = K::grad_norm(hia, 1.0);
-                let (va, aa) = (v[a], acc[a]);
-                let ba = b.map(|bb| bb[a]).unwrap_or([0.0; 3]);
-                let mut dv = [[0.0; 3]; 3]; // Σ m v_ab^i r̂^j F
-                let mut diva = 0.0;
-                let mut db = [[0.0; 3]; 3];
                 let xa = x[a];
                 // An inactive (or frozen) particle only contributes its list; its sums are kept.
-                let skip = p.skips_density(a);
-                for &jj in gather.of(a) {
-                    let j = jj as usize;
-                    let dx = domain.nearest(sub(xa, x[j]));
-                    let r2 = norm2(dx);
-                    let hj = h[j];
-                    js.push(j as u32);
-                    if r2 >= K::RADIUS * K::RADIUS * hj * hj {
-                        extra.push((j as u32, a as u32));
-                    }
-                    if !skip {
-                        let r = r2.sqrt();
-                        let f = K::grad(r, hia, fnorm);
-                        let w = m[j] * f / r; // m_b F / r, multiplies dx (= r r̂)
-                        let vab = sub(va, v[j]);
-                        for i in 0..3 {
-                            for k in 0..3 {
-                                dv[i][k] += w * vab[i] * dx[k];
-                            }
-                        }
-                        if need_ddivv {
-                            diva += w * dot(sub(aa, acc[j]), dx);
-                        }
-                        if let Some(bb) = b {
-                            let bab = sub(ba, bb[j]);
-                            for i in 0..3 {
-                                for k in 0..3 {
-                                    db[i][k] += w * bab[i] * dx[k];
-                                }
-                            }
+                let row = gather.of(a);
+                js.extend_from_slice(row);
+                let s = if p.skips_density(a) {
+                    for &jj in row {
+                        let j = jj as usize;
+                        let r2 = norm2(domain.nearest(sub(xa, x[j])));
+                        if r2 >= K::RADIUS * K::RADIUS * h[j] * h[j] {
+                            extra.push((jj, a as u32));
                         }
                     }
-                }
+                    PairSums::default()
+                } else {
+                    let inp = PairInput {
+                        x,
+                        v,
+                        m,
+                        h,
+                        acc,
+                        b,
+                        domain,
+                        need_ddivv,
+                    };
+                    pair_sums::<K>(&inp, a, row, hia, fnorm, &mut extra)
+                };
+                let (dv, diva, db) = (s.dv, s.diva, s.db);
                 let norm = -1.0 / (omega[a] * rho[a]);
                 // ∂_k v^i = norm · dv[i][k]
                 let gv = |i: usize, k: usize| norm * dv[i][k];
@@ -468,37 +662,71 @@ pub fn gradients<K: Kernel>(
         })
         .collect();
     let mut extra: Vec<(u32, u32)> = chunks.iter().flat_map(|c| c.3.iter().copied()).collect();
-    extra.sort_unstable();
-    let total: usize = chunks.iter().map(|c| c.0.len()).sum::<usize>() + extra.len();
+    // The pairs are distinct, so any sort gives this order.
+    extra.par_sort_unstable();
+    // Row a: its own gather, then the pairs only the other side reaches in index order. The rows
+    // of each chunk are written into their own part of the list, the chunks in parallel.
+    let ranges: Vec<(usize, usize)> = (0..chunks.len())
+        .map(|c| {
+            let (lo, hi) = ((c * CHUNK) as u32, ((c + 1) * CHUNK).min(n) as u32);
+            (
+                extra.partition_point(|e| e.0 < lo),
+                extra.partition_point(|e| e.0 < hi),
+            )
+        })
+        .collect();
     let mut list = NeighbourList {
         start: Vec::with_capacity(n + 1),
-        j: if extra.is_empty() {
-            // Nearly uniform h: every pair is seen from both sides, copy the chunks in parallel.
-            concat_par(&chunks.iter().map(|c| &c.0[..]).collect::<Vec<_>>())
-        } else {
-            Vec::with_capacity(total)
-        },
+        j: Vec::new(),
     };
-    let merge = !extra.is_empty();
     list.start.push(0);
     let mut a = 0;
-    let mut e = 0;
-    let mut end = 0;
-    for (js, counts, grads, _) in chunks {
-        let mut off = 0;
-        for (cnt, g) in counts.into_iter().zip(grads) {
-            if merge {
-                list.j.extend_from_slice(&js[off..off + cnt as usize]);
-                while e < extra.len() && extra[e].0 as usize == a {
-                    list.j.push(extra[e].1);
-                    e += 1;
-                }
-                end = list.j.len();
-            } else {
-                end += cnt as usize;
+    for ((_, counts, _, _), &(e0, e1)) in chunks.iter().zip(&ranges) {
+        let mut e = e0;
+        for &cnt in counts {
+            let mut k = cnt as usize;
+            while e < e1 && extra[e].0 as usize == a {
+                k += 1;
+                e += 1;
             }
-            off += cnt as usize;
-            list.start.push(end);
+            let last = *list.start.last().unwrap();
+            list.start.push(last + k);
+            a += 1;
+        }
+    }
+    list.j = vec![0u32; *list.start.last().unwrap()];
+    {
+        let mut parts: Vec<&mut [u32]> = Vec::with_capacity(chunks.len());
+        let mut rest = &mut list.j[..];
+        for c in 0..chunks.len() {
+            let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+            let (head, tail) = rest.split_at_mut(list.start[hi] - list.start[lo]);
+            parts.push(head);
+            rest = tail;
+        }
+        let extra = &extra;
+        parts
+            .into_par_iter()
+            .zip(chunks.par_iter().zip(ranges.par_iter()))
+            .enumerate()
+            .for_each(|(c, (out, ((js, counts, _, _), &(mut e, e1))))| {
+                let (mut off, mut w) = (0, 0);
+                for (a, &cnt) in (c * CHUNK..).zip(counts) {
+                    let cnt = cnt as usize;
+                    out[w..w + cnt].copy_from_slice(&js[off..off + cnt]);
+                    off += cnt;
+                    w += cnt;
+                    while e < e1 && extra[e].0 as usize == a {
+                        out[w] = extra[e].1;
+                        w += 1;
+                        e += 1;
+                    }
+                }
+            });
+    }
+    let mut a = 0;
+    for (_, _, grads, _) in chunks {
+        for g in grads {
             if p.skips_density(a) {
                 a += 1;
                 continue;
@@ -519,4 +747,94 @@ pub fn gradients<K: Kernel>(
         }
     }
     list
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::CubicM4;
+
+    fn uniform(seed: &mut u64) -> f64 {
+        *seed = seed.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = *seed;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        z ^= z >> 31;
+        (z >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// The blocked pair sums (AVX2 build where available) equal one plain loop over the row,
+    /// bit for bit: same pairs, same operations, same order of every sum, same extra pairs.
+    #[test]
+    fn blocked_pair_sums_are_the_plain_loop_bit_for_bit() {
+        let mut seed = 11;
+        let n = 3000;
+        let mut r = || uniform(&mut seed);
+        let x: Vec<Vec3> = (0..n).map(|_| [r(), r(), r()]).collect();
+        let v: Vec<Vec3> = (0..n).map(|_| [r() - 0.5, r() - 0.5, r() - 0.5]).collect();
+        let acc: Vec<Vec3> = (0..n).map(|_| [r() - 0.5, r() - 0.5, r() - 0.5]).collect();
+        let b: Vec<Vec3> = (0..n).map(|_| [r() - 0.5, r() - 0.5, r() - 0.5]).collect();
+        let m: Vec<f64> = (0..n).map(|_| 1e-3 * (0.5 + r())).collect();
+        // h varying by 3× so that some pairs are reached from one side only.
+        let h: Vec<f64> = (0..n).map(|_| 0.04 + 0.08 * r()).collect();
+        let domain = Domain::periodic_box([0.0; 3], [1.0; 3]);
+        let inp = PairInput {
+            x: &x,
+            v: &v,
+            m: &m,
+            h: &h,
+            acc: &acc,
+            b: Some(&b),
+            domain: &domain,
+            need_ddivv: true,
+        };
+        let (mut pairs, mut extras) = (0, 0);
+        for a in (0..n).step_by(5) {
+            // Row: every j ≠ a within 2 h_a, in index order (the test does not need cell order).
+            let rr = CubicM4::RADIUS * h[a];
+            let row: Vec<u32> = (0..n)
+                .filter(|&j| j != a && norm2(domain.nearest(sub(x[a], x[j]))) < rr * rr)
+                .map(|j| j as u32)
+                .collect();
+            let hia = 1.0 / h[a];
+            let fnorm = CubicM4::grad_norm(hia, 1.0);
+            let (mut e1, mut e2) = (Vec::new(), Vec::new());
+            let got = pair_sums::<CubicM4>(&inp, a, &row, hia, fnorm, &mut e1);
+            // The plain loop of one pass over the row.
+            let mut want = PairSums::default();
+            for &jj in &row {
+                let j = jj as usize;
+                let dx = domain.nearest(sub(x[a], x[j]));
+                let r2 = norm2(dx);
+                if r2 >= CubicM4::RADIUS * CubicM4::RADIUS * h[j] * h[j] {
+                    e2.push((jj, a as u32));
+                }
+                let r = r2.sqrt();
+                let w = m[j] * CubicM4::grad(r, hia, fnorm) / r;
+                let vab = sub(v[a], v[j]);
+                let bab = sub(b[a], b[j]);
+                for i in 0..3 {
+                    for k in 0..3 {
+                        want.dv[i][k] += w * vab[i] * dx[k];
+                        want.db[i][k] += w * bab[i] * dx[k];
+                    }
+                }
+                want.diva += w * dot(sub(acc[a], acc[j]), dx);
+            }
+            assert_eq!(e1, e2);
+            for i in 0..3 {
+                for k in 0..3 {
+                    assert_eq!(got.dv[i][k].to_bits(), want.dv[i][k].to_bits(), "a {a}");
+                    assert_eq!(got.db[i][k].to_bits(), want.db[i][k].to_bits(), "a {a}");
+                }
+            }
+            assert_eq!(got.diva.to_bits(), want.diva.to_bits(), "a {a}");
+            pairs += row.len();
+            extras += e1.len();
+        }
+        assert!(
+            pairs > 20_000 && extras > 1_000,
+            "{pairs} pairs, {extras} one-sided"
+        );
+    }
 }
