@@ -8,7 +8,7 @@
 //! nicil's network η per particle); `fractions` e.g. `1,0.01` (default 1,0.1,0.01,0.001). Prints, per active fraction, the wall time per evaluation
 //! and per active particle. Timings on a shared machine are noisy: compare rows of one run.
 //!
-//!     cargo run --release -p spmhd --example partial_cost -- scene FILE.toml
+//!     cargo run --release -p spmhd --example partial_cost -- scene FILE.toml [DUMP]
 //!
 //! runs a scene file to its end (the threads from `RAYON_NUM_THREADS`) and prints the wall time of
 //! each evaluation stage and of the block integrator's own work (`evaluate::stage_times`), in
@@ -67,10 +67,14 @@ timesteps = "block"
     Scene::from_toml(&text).expect("scene")
 }
 
-/// Run a scene file to its end and print the per-stage split.
-fn run_scene(path: &str) {
+/// Run a scene file to its end (from a dump if given) and print the per-stage split.
+fn run_scene(path: &str, dump: Option<&String>) {
     let text = std::fs::read_to_string(path).expect("scene file");
-    let mut sim = Simulation::new(Scene::from_toml(&text).expect("scene")).expect("simulation");
+    let scene = Scene::from_toml(&text).expect("scene");
+    let mut sim = match dump {
+        Some(d) => Simulation::from_dump(scene, std::path::Path::new(d)).expect("restart"),
+        None => Simulation::new(scene).expect("simulation"),
+    };
     let cpu0 = spmhd::diagnostics::collapse::process_cpu_seconds().unwrap_or(0.0);
     let t0 = Instant::now();
     let summary = sim.run(|_, _| {}).expect("run");
@@ -108,7 +112,7 @@ fn run_scene(path: &str) {
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     if args.get(1).map(String::as_str) == Some("scene") {
-        run_scene(args.get(2).expect("scene FILE.toml"));
+        run_scene(args.get(2).expect("scene FILE.toml"), args.get(3));
         return;
     }
     let np: usize = args.get(1).and_then(|s| s.parse().ok()).unwrap_or(20_000);
