@@ -661,36 +661,41 @@ pub fn gradients<K: Kernel>(
             (js, counts, grads, extra)
         })
         .collect();
-    let mut extra: Vec<(u32, u32)> = chunks.iter().flat_map(|c| c.3.iter().copied()).collect();
-    // The pairs are distinct, so any sort gives this order.
-    extra.par_sort_unstable();
-    // Row a: its own gather, then the pairs only the other side reaches in index order. The rows
-    // of each chunk are written into their own part of the list, the chunks in parallel.
-    let ranges: Vec<(usize, usize)> = (0..chunks.len())
-        .map(|c| {
-            let (lo, hi) = ((c * CHUNK) as u32, ((c + 1) * CHUNK).min(n) as u32);
-            (
-                extra.partition_point(|e| e.0 < lo),
-                extra.partition_point(|e| e.0 < hi),
-            )
-        })
-        .collect();
+    // The pairs only the other side reaches, grouped by the row j that receives them: a
+    // counting sort on j, stable, so each row gets its a's in increasing order (the chunks and
+    // the rows within them were gathered in index order), as a sort of the (j, a) pairs would.
+    let mut first = vec![0u32; n + 1];
+    for c in &chunks {
+        for &(j, _) in &c.3 {
+            first[j as usize + 1] += 1;
+        }
+    }
+    for j in 0..n {
+        first[j + 1] += first[j];
+    }
+    let mut extra = vec![0u32; first[n] as usize];
+    {
+        let mut fill = first.clone();
+        for c in &chunks {
+            for &(j, a) in &c.3 {
+                extra[fill[j as usize] as usize] = a;
+                fill[j as usize] += 1;
+            }
+        }
+    }
+    // Row a: its own gather, then its one-sided pairs. The rows of each chunk are written into
+    // their own part of the list, the chunks in parallel.
     let mut list = NeighbourList {
         start: Vec::with_capacity(n + 1),
         j: Vec::new(),
     };
     list.start.push(0);
     let mut a = 0;
-    for ((_, counts, _, _), &(e0, e1)) in chunks.iter().zip(&ranges) {
-        let mut e = e0;
+    for (_, counts, _, _) in &chunks {
         for &cnt in counts {
-            let mut k = cnt as usize;
-            while e < e1 && extra[e].0 as usize == a {
-                k += 1;
-                e += 1;
-            }
             let last = *list.start.last().unwrap();
-            list.start.push(last + k);
+            list.start
+                .push(last + cnt as usize + (first[a + 1] - first[a]) as usize);
             a += 1;
         }
     }
@@ -704,23 +709,21 @@ pub fn gradients<K: Kernel>(
             parts.push(head);
             rest = tail;
         }
-        let extra = &extra;
+        let (extra, first) = (&extra, &first);
         parts
             .into_par_iter()
-            .zip(chunks.par_iter().zip(ranges.par_iter()))
+            .zip(chunks.par_iter())
             .enumerate()
-            .for_each(|(c, (out, ((js, counts, _, _), &(mut e, e1))))| {
+            .for_each(|(c, (out, (js, counts, _, _)))| {
                 let (mut off, mut w) = (0, 0);
                 for (a, &cnt) in (c * CHUNK..).zip(counts) {
                     let cnt = cnt as usize;
                     out[w..w + cnt].copy_from_slice(&js[off..off + cnt]);
                     off += cnt;
                     w += cnt;
-                    while e < e1 && extra[e].0 as usize == a {
-                        out[w] = extra[e].1;
-                        w += 1;
-                        e += 1;
-                    }
+                    let (e0, e1) = (first[a] as usize, first[a + 1] as usize);
+                    out[w..w + e1 - e0].copy_from_slice(&extra[e0..e1]);
+                    w += e1 - e0;
                 }
             });
     }
