@@ -408,6 +408,71 @@ impl SoftPairs {
     }
 }
 
+/// A group's close particles for the gathered softened pairs ([`avx2::gathered`]): positions
+/// at the image nearest the group's centre, m, h, 1/h, ζ, Ω (SoA), and after them one massless
+/// entry far away (index [`SoftClose::dummy`]) for the padding lanes.
+#[derive(Default)]
+pub(crate) struct SoftClose {
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub z: Vec<f64>,
+    pub m: Vec<f64>,
+    pub h: Vec<f64>,
+    pub hi: Vec<f64>,
+    pub z_: Vec<f64>,
+    pub o: Vec<f64>,
+    /// As [`SoftPairs::cap`].
+    cap: usize,
+}
+
+impl SoftClose {
+    fn fields(&mut self) -> [&mut Vec<f64>; 8] {
+        [
+            &mut self.x,
+            &mut self.y,
+            &mut self.z,
+            &mut self.m,
+            &mut self.h,
+            &mut self.hi,
+            &mut self.z_,
+            &mut self.o,
+        ]
+    }
+    pub fn clear(&mut self) {
+        for v in self.fields() {
+            v.clear();
+        }
+    }
+    #[cold]
+    fn grow(&mut self) {
+        let want = (2 * self.m.len()).max(64);
+        self.cap = super::reserve_all(self.fields().into_iter(), want);
+    }
+    /// One close particle: position x, mass, h, 1/h, ζ, Ω.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    pub fn push(&mut self, x: [f64; 3], m: f64, h: f64, hi: f64, z: f64, o: f64) {
+        let n = self.m.len();
+        if n >= self.cap {
+            self.grow();
+        }
+        let xs = [x[0], x[1], x[2], m, h, hi, z, o];
+        for (v, x) in self.fields().into_iter().zip(xs) {
+            // SAFETY: as in `SoftPairs::push`.
+            unsafe { super::put(v, n, x) }
+        }
+    }
+    /// Append the padding entry (after the last real one): massless, at 1e30 (finite r², no
+    /// softening), h = 1/h = Ω = 1.
+    pub fn close_list(&mut self) {
+        self.push([1e30; 3], 0.0, 1.0, 1.0, 0.0, 1.0);
+    }
+    /// Index of the padding entry ([`SoftClose::close_list`] called last).
+    pub fn dummy(&self) -> u32 {
+        (self.m.len() - 1) as u32
+    }
+}
+
 /// The softened pairs of [`super::pair_inv`], 4 per instruction (AVX2 + FMA): every piece of
 /// φ̃, φ̃′ and w′ is evaluated in every lane and the lane's own piece (the first with q < hi)
 /// selected by blends; lanes with q ≥ R on a side take the Newtonian terms there, lanes with
@@ -416,7 +481,7 @@ impl SoftPairs {
 /// `G`), potential m_b φ̃(q_a)/h_a.
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx2 {
-    use super::{SoftPairs, Softening};
+    use super::{SoftClose, SoftPairs, Softening};
     use std::arch::x86_64::*;
 
     use super::{Piece, MAX_COEF};
@@ -502,6 +567,108 @@ pub(crate) mod avx2 {
         }
     }
 
+    /// The target's constants of [`pairs_n`] and [`gathered_n`] (h_a, 1/h_a; ζ_a, Ω_a).
+    struct Target {
+        one: __m256d,
+        half: __m256d,
+        rk: __m256d,
+        hav: __m256d,
+        haiv: __m256d,
+        hai2: __m256d,
+        ga: __m256d,
+        cn: __m256d,
+        self_phi: __m256d,
+    }
+
+    #[inline(always)]
+    unsafe fn target(s: &Softening, [ha, hai]: [f64; 2], [za, oa]: [f64; 2]) -> Target {
+        let set = |x: f64| _mm256_set1_pd(x);
+        let hai2 = hai * hai;
+        Target {
+            one: set(1.0),
+            half: set(0.5),
+            rk: set(s.radius),
+            hav: set(ha),
+            haiv: set(hai),
+            hai2: set(hai2),
+            ga: set(za * s.cnorm * hai2 * hai2 / oa),
+            cn: set(s.cnorm),
+            self_phi: set(s.phi0 * hai),
+        }
+    }
+
+    /// One chunk of 4 pairs (separations d, r², m_b, h_b, 1/h_b, ζ_b, Ω_b) added to `acc`.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn chunk<
+        const G: bool,
+        const NPC: usize,
+        const NP: usize,
+        const ND: usize,
+        const NW: usize,
+    >(
+        pcs: &[Piece; NPC],
+        t: &Target,
+        d: [__m256d; 3],
+        r2: __m256d,
+        [m, hb, hbi, zb, ob]: [__m256d; 5],
+        acc: &mut [__m256d; 4],
+    ) {
+        let zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(r2, _mm256_setzero_pd());
+        let ri = _mm256_div_pd(t.one, _mm256_sqrt_pd(r2));
+        let ri2 = _mm256_mul_pd(ri, ri);
+        let r = _mm256_mul_pd(r2, ri);
+        let qa = _mm256_mul_pd(r, t.haiv);
+        let qb = _mm256_mul_pd(r, hbi);
+        // Side a: φ′ and φ.
+        let [pa, dpa, dwa] = eval::<true, G, NPC, NP, ND, NW>(pcs, qa, _mm256_mul_pd(t.hav, ri));
+        let mut fa = _mm256_mul_pd(dpa, t.hai2);
+        if G {
+            fa = _mm256_fmadd_pd(t.ga, dwa, fa);
+        }
+        let ina = _mm256_cmp_pd::<_CMP_LT_OQ>(qa, t.rk);
+        let fa = _mm256_blendv_pd(ri2, fa, ina);
+        let pa = _mm256_blendv_pd(
+            _mm256_sub_pd(_mm256_setzero_pd(), ri),
+            _mm256_mul_pd(pa, t.haiv),
+            ina,
+        );
+        // Side b: φ′ only.
+        let [_, dpb, dwb] = eval::<false, G, NPC, NP, ND, NW>(pcs, qb, _mm256_mul_pd(hb, ri));
+        let hbi2 = _mm256_mul_pd(hbi, hbi);
+        let mut fb = _mm256_mul_pd(dpb, hbi2);
+        if G {
+            let gb = _mm256_div_pd(
+                _mm256_mul_pd(_mm256_mul_pd(zb, t.cn), _mm256_mul_pd(hbi2, hbi2)),
+                ob,
+            );
+            fb = _mm256_fmadd_pd(gb, dwb, fb);
+        }
+        let inb = _mm256_cmp_pd::<_CMP_LT_OQ>(qb, t.rk);
+        let fb = _mm256_blendv_pd(ri2, fb, inb);
+        let f = _mm256_mul_pd(
+            _mm256_mul_pd(_mm256_mul_pd(m, t.half), _mm256_add_pd(fa, fb)),
+            ri,
+        );
+        let f = _mm256_andnot_pd(zero, f);
+        let phi = _mm256_blendv_pd(_mm256_mul_pd(m, pa), _mm256_mul_pd(m, t.self_phi), zero);
+        acc[0] = _mm256_fnmadd_pd(f, d[0], acc[0]);
+        acc[1] = _mm256_fnmadd_pd(f, d[1], acc[1]);
+        acc[2] = _mm256_fnmadd_pd(f, d[2], acc[2]);
+        acc[3] = _mm256_add_pd(acc[3], phi);
+    }
+
+    #[inline(always)]
+    unsafe fn finish(acc: &[__m256d; 4]) -> ([f64; 3], f64) {
+        let mut out = [0.0; 4];
+        for k in 0..4 {
+            let mut a = [0.0; 4];
+            _mm256_storeu_pd(a.as_mut_ptr(), acc[k]);
+            out[k] = (a[0] + a[1]) + (a[2] + a[3]);
+        }
+        ([out[0], out[1], out[2]], out[3])
+    }
+
     /// [`pairs`] for NPC pieces of at most NP, ND, NW coefficients.
     #[inline(always)]
     unsafe fn pairs_n<
@@ -513,8 +680,8 @@ pub(crate) mod avx2 {
     >(
         s: &Softening,
         p: &SoftPairs,
-        [ha, hai]: [f64; 2],
-        [za, oa]: [f64; 2],
+        h: [f64; 2],
+        g: [f64; 2],
     ) -> ([f64; 3], f64) {
         let pcs: &[Piece; NPC] = s.pieces[..].try_into().expect("piece count");
         let n = p.m.len();
@@ -524,69 +691,140 @@ pub(crate) mod avx2 {
             .all(|v| v.len() == n));
         assert!(!G || (p.z.len() == n && p.o.len() == n));
         let ld = |v: &[f64], j: usize| _mm256_loadu_pd(v.as_ptr().add(j));
-        let set = |x: f64| _mm256_set1_pd(x);
-        let (one, half, rk) = (set(1.0), set(0.5), set(s.radius));
-        let (hav, haiv) = (set(ha), set(hai));
-        let hai2 = hai * hai;
-        let ga = set(za * s.cnorm * hai2 * hai2 / oa);
-        let cn = set(s.cnorm);
-        let self_phi = set(s.phi0 * hai);
+        let t = target(s, h, g);
         let mut acc = [_mm256_setzero_pd(); 4];
         for j in (0..n).step_by(4) {
-            let r2 = ld(&p.r2, j);
-            let zero = _mm256_cmp_pd::<_CMP_EQ_OQ>(r2, _mm256_setzero_pd());
-            let ri = _mm256_div_pd(one, _mm256_sqrt_pd(r2));
-            let ri2 = _mm256_mul_pd(ri, ri);
-            let r = _mm256_mul_pd(r2, ri);
-            let qa = _mm256_mul_pd(r, haiv);
-            let hbi = ld(&p.hi, j);
-            let qb = _mm256_mul_pd(r, hbi);
-            // Side a: φ′ and φ.
-            let [pa, dpa, dwa] = eval::<true, G, NPC, NP, ND, NW>(pcs, qa, _mm256_mul_pd(hav, ri));
-            let mut fa = _mm256_mul_pd(dpa, set(hai2));
-            if G {
-                fa = _mm256_fmadd_pd(ga, dwa, fa);
-            }
-            let ina = _mm256_cmp_pd::<_CMP_LT_OQ>(qa, rk);
-            let fa = _mm256_blendv_pd(ri2, fa, ina);
-            let pa = _mm256_blendv_pd(
-                _mm256_sub_pd(_mm256_setzero_pd(), ri),
-                _mm256_mul_pd(pa, haiv),
-                ina,
+            let (zb, ob) = if G {
+                (ld(&p.z, j), ld(&p.o, j))
+            } else {
+                (_mm256_setzero_pd(), t.one)
+            };
+            chunk::<G, NPC, NP, ND, NW>(
+                pcs,
+                &t,
+                [ld(&p.dx, j), ld(&p.dy, j), ld(&p.dz, j)],
+                ld(&p.r2, j),
+                [ld(&p.m, j), ld(&p.h, j), ld(&p.hi, j), zb, ob],
+                &mut acc,
             );
-            // Side b: φ′ only.
-            let [_, dpb, dwb] =
-                eval::<false, G, NPC, NP, ND, NW>(pcs, qb, _mm256_mul_pd(ld(&p.h, j), ri));
-            let hbi2 = _mm256_mul_pd(hbi, hbi);
-            let mut fb = _mm256_mul_pd(dpb, hbi2);
-            if G {
-                let gb = _mm256_div_pd(
-                    _mm256_mul_pd(_mm256_mul_pd(ld(&p.z, j), cn), _mm256_mul_pd(hbi2, hbi2)),
-                    ld(&p.o, j),
-                );
-                fb = _mm256_fmadd_pd(gb, dwb, fb);
+        }
+        finish(&acc)
+    }
+
+    /// The softened pairs of target a at `xa` with the entries `idx` of the group's close list
+    /// `c` ([`SoftClose`]), read by gathers (no staging copy): each separation xa − x_b at its
+    /// per-axis minimum image (sides `l`, 0 on open axes) and r² = |d|² in the same operations as
+    /// the staged path (no FMA), so the sums are those of [`pairs`] on the staged pairs bit for
+    /// bit. `idx` is padded to a multiple of 4 with [`SoftClose::dummy`]. Returns (a, φ, the
+    /// pairs with r² < R² max(h_a, h_b)², i.e. the softened ones).
+    ///
+    /// # Safety
+    /// The CPU must have AVX2 and FMA; every index < `c.len()`.
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) unsafe fn gathered<const G: bool, const P: bool>(
+        s: &Softening,
+        c: &SoftClose,
+        idx: &[u32],
+        xa: [f64; 3],
+        l: [f64; 3],
+        h: [f64; 2],
+        g: [f64; 2],
+    ) -> ([f64; 3], f64, usize) {
+        const M: usize = MAX_COEF;
+        match s.shape() {
+            (2, 7, 6, 3) => gathered_n::<G, P, 2, 7, 6, 3>(s, c, idx, xa, l, h, g),
+            (1, 12, 11, 8) => gathered_n::<G, P, 1, 12, 11, 8>(s, c, idx, xa, l, h, g),
+            (3, 9, 8, 5) => gathered_n::<G, P, 3, 9, 8, 5>(s, c, idx, xa, l, h, g),
+            (1, ..) => gathered_n::<G, P, 1, M, M, M>(s, c, idx, xa, l, h, g),
+            (2, ..) => gathered_n::<G, P, 2, M, M, M>(s, c, idx, xa, l, h, g),
+            (3, ..) => gathered_n::<G, P, 3, M, M, M>(s, c, idx, xa, l, h, g),
+            _ => panic!("vector softened pairs: more than 3 kernel pieces"),
+        }
+    }
+
+    /// Per-axis minimum image of 4 separations (the scalar `walk::wrap1`: d − L if d > L/2,
+    /// d + L if d < −L/2; l = 0 on open axes).
+    #[inline(always)]
+    unsafe fn wrap<const P: bool>(d: __m256d, l: __m256d, hl: __m256d) -> __m256d {
+        if !P {
+            return d;
+        }
+        let up = _mm256_cmp_pd::<_CMP_GT_OQ>(d, hl);
+        let dn = _mm256_cmp_pd::<_CMP_LT_OQ>(d, _mm256_sub_pd(_mm256_setzero_pd(), hl));
+        let on = _mm256_cmp_pd::<_CMP_GT_OQ>(l, _mm256_setzero_pd());
+        let (up, dn) = (_mm256_and_pd(up, on), _mm256_and_pd(dn, on));
+        _mm256_blendv_pd(
+            _mm256_blendv_pd(d, _mm256_sub_pd(d, l), up),
+            _mm256_add_pd(d, l),
+            dn,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn gathered_n<
+        const G: bool,
+        const P: bool,
+        const NPC: usize,
+        const NP: usize,
+        const ND: usize,
+        const NW: usize,
+    >(
+        s: &Softening,
+        c: &SoftClose,
+        idx: &[u32],
+        xa: [f64; 3],
+        l: [f64; 3],
+        h: [f64; 2],
+        g: [f64; 2],
+    ) -> ([f64; 3], f64, usize) {
+        let pcs: &[Piece; NPC] = s.pieces[..].try_into().expect("piece count");
+        let n = idx.len();
+        assert!(n.is_multiple_of(4));
+        let nc = c.m.len();
+        assert!([&c.x, &c.y, &c.z, &c.h, &c.hi, &c.z_, &c.o]
+            .iter()
+            .all(|v| v.len() == nc));
+        let t = target(s, h, g);
+        let set = |x: f64| _mm256_set1_pd(x);
+        let xv = [set(xa[0]), set(xa[1]), set(xa[2])];
+        let lv = [set(l[0]), set(l[1]), set(l[2])];
+        let hl = [set(0.5 * l[0]), set(0.5 * l[1]), set(0.5 * l[2])];
+        let rk2 = set(s.radius * s.radius);
+        let mut acc = [_mm256_setzero_pd(); 4];
+        let mut within = 0usize;
+        for j in (0..n).step_by(4) {
+            let iv = _mm_loadu_si128(idx.as_ptr().add(j).cast());
+            let gat = |v: &[f64]| _mm256_i32gather_pd::<8>(v.as_ptr(), iv);
+            let mut d = [_mm256_setzero_pd(); 3];
+            for (k, v) in [&c.x, &c.y, &c.z].into_iter().enumerate() {
+                d[k] = wrap::<P>(_mm256_sub_pd(xv[k], gat(v)), lv[k], hl[k]);
             }
-            let inb = _mm256_cmp_pd::<_CMP_LT_OQ>(qb, rk);
-            let fb = _mm256_blendv_pd(ri2, fb, inb);
-            let m = ld(&p.m, j);
-            let f = _mm256_mul_pd(
-                _mm256_mul_pd(_mm256_mul_pd(m, half), _mm256_add_pd(fa, fb)),
-                ri,
+            let r2 = _mm256_add_pd(
+                _mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),
+                _mm256_mul_pd(d[2], d[2]),
             );
-            let f = _mm256_andnot_pd(zero, f);
-            let phi = _mm256_blendv_pd(_mm256_mul_pd(m, pa), _mm256_mul_pd(m, self_phi), zero);
-            acc[0] = _mm256_fnmadd_pd(f, ld(&p.dx, j), acc[0]);
-            acc[1] = _mm256_fnmadd_pd(f, ld(&p.dy, j), acc[1]);
-            acc[2] = _mm256_fnmadd_pd(f, ld(&p.dz, j), acc[2]);
-            acc[3] = _mm256_add_pd(acc[3], phi);
+            let hb = gat(&c.h);
+            let hm = _mm256_max_pd(t.hav, hb);
+            let inr = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(rk2, _mm256_mul_pd(hm, hm)));
+            within += (_mm256_movemask_pd(inr) as u32).count_ones() as usize;
+            let (zb, ob) = if G {
+                (gat(&c.z_), gat(&c.o))
+            } else {
+                (_mm256_setzero_pd(), t.one)
+            };
+            chunk::<G, NPC, NP, ND, NW>(
+                pcs,
+                &t,
+                d,
+                r2,
+                [gat(&c.m), hb, gat(&c.hi), zb, ob],
+                &mut acc,
+            );
         }
-        let mut out = [0.0; 4];
-        for k in 0..4 {
-            let mut a = [0.0; 4];
-            _mm256_storeu_pd(a.as_mut_ptr(), acc[k]);
-            out[k] = (a[0] + a[1]) + (a[2] + a[3]);
-        }
-        ([out[0], out[1], out[2]], out[3])
+        let (a, p) = finish(&acc);
+        (a, p, within)
     }
 }
 

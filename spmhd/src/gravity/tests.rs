@@ -959,3 +959,128 @@ fn vector_softened_pairs_match_scalar() {
     check::<WendlandC4>();
     check::<Quintic>();
 }
+
+/// The gathered softened pairs (`softening::avx2::gathered`, the mixed walk's) give the staged
+/// pairs' sums (`softening::avx2::pairs` on the separations the walk staged before: the per-axis
+/// minimum image of x_a − x_b, r² = |d|² without FMA) bit for bit, open and periodic, with and
+/// without the ζ terms, for the three kernels; and count the pairs within R max(h_a, h_b).
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
+    use crate::kernel::{Quintic, WendlandC4};
+    if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+        eprintln!("no AVX2/FMA: the vector softened pairs are not used on this CPU");
+        return;
+    }
+    fn wrap(d: f64, l: f64) -> f64 {
+        if l > 0.0 && d > 0.5 * l {
+            d - l
+        } else if l > 0.0 && d < -0.5 * l {
+            d + l
+        } else {
+            d
+        }
+    }
+    fn check<K: softening::SofteningKernel>() {
+        let s = Softening::of::<K>();
+        let rk = K::RADIUS;
+        let mut rng = 0x9E3779B97F4A7C15u64;
+        let mut u = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut cases = 0;
+        for periodic in [false, true] {
+            // Box side 1 on x and z when periodic (y open), the group near the x wrap.
+            let l = if periodic { [1.0, 0.0, 1.0] } else { [0.0; 3] };
+            for gradh in [false, true] {
+                for _ in 0..100 {
+                    let ha = 0.01 + 0.05 * u();
+                    let n = 5 + (u() * 40.0) as usize;
+                    let mut c = softening::SoftClose::default();
+                    let centre = [0.02, 0.5, 0.97];
+                    for _ in 0..n {
+                        let hb = ha * (0.3 + 2.7 * u());
+                        // Half of them across the x wrap when periodic (|d_x| > L/2).
+                        let across = if periodic && u() < 0.5 { 0.94 } else { 0.0 };
+                        let x = [
+                            centre[0] + across + 0.2 * (u() - 0.5),
+                            centre[1] + 0.2 * (u() - 0.5),
+                            centre[2] + 0.2 * (u() - 0.5),
+                        ];
+                        let (zb, ob) = (u() - 0.5, 0.5 + u());
+                        c.push(x, 0.1 + u(), hb, 1.0 / hb, zb, ob);
+                    }
+                    c.close_list();
+                    // The target is entry `a` itself (its self pair has d = 0).
+                    let a = (u() * n as f64) as usize;
+                    let xa = [c.x[a], c.y[a], c.z[a]];
+                    let (za, oa) = (c.z_[a], c.o[a]);
+                    let idx: Vec<u32> = (0..n as u32).filter(|_| u() < 0.7).collect();
+                    let mut sp = softening::SoftPairs::default();
+                    let mut within = 0;
+                    for &j in &idx {
+                        let j = j as usize;
+                        let d = [
+                            wrap(xa[0] - c.x[j], l[0]),
+                            wrap(xa[1] - c.y[j], l[1]),
+                            wrap(xa[2] - c.z[j], l[2]),
+                        ];
+                        let r2 = vec3::norm2(d);
+                        let hm = ha.max(c.h[j]);
+                        within += (r2 < rk * rk * hm * hm) as usize;
+                        let zb = if gradh { c.z_[j] } else { 0.0 };
+                        sp.push(d, r2, c.m[j], c.h[j], c.hi[j], zb, c.o[j]);
+                    }
+                    sp.pad();
+                    let mut idx = idx;
+                    while !idx.len().is_multiple_of(4) {
+                        idx.push(c.dummy());
+                    }
+                    let h = [ha, 1.0 / ha];
+                    let g = if gradh { [za, oa] } else { [0.0, 1.0] };
+                    let (staged, gathered) = unsafe {
+                        let st = if gradh {
+                            softening::avx2::pairs::<true>(&s, &sp, h, g)
+                        } else {
+                            softening::avx2::pairs::<false>(&s, &sp, h, g)
+                        };
+                        let ga = match (gradh, periodic) {
+                            (true, true) => {
+                                softening::avx2::gathered::<true, true>(&s, &c, &idx, xa, l, h, g)
+                            }
+                            (true, false) => {
+                                softening::avx2::gathered::<true, false>(&s, &c, &idx, xa, l, h, g)
+                            }
+                            (false, true) => {
+                                softening::avx2::gathered::<false, true>(&s, &c, &idx, xa, l, h, g)
+                            }
+                            (false, false) => {
+                                softening::avx2::gathered::<false, false>(&s, &c, &idx, xa, l, h, g)
+                            }
+                        };
+                        (st, ga)
+                    };
+                    assert_eq!(
+                        staged.0,
+                        gathered.0,
+                        "{} a periodic {periodic} gradh {gradh} n {n} idx {idx:?} a {a}",
+                        K::NAME
+                    );
+                    assert_eq!(staged.1.to_bits(), gathered.1.to_bits(), "{} φ", K::NAME);
+                    assert_eq!(within, gathered.2, "{} within", K::NAME);
+                    cases += 1;
+                }
+            }
+        }
+        eprintln!(
+            "{}: gathered = staged softened pairs bit for bit in {cases} cases",
+            K::NAME
+        );
+    }
+    check::<CubicM4>();
+    check::<WendlandC4>();
+    check::<Quintic>();
+}

@@ -64,7 +64,9 @@
 //! portable f64 loops otherwise, `Kernels`). The Newtonian pairs and the M2P are evaluated in
 //! 8-lane f32 in the group's own units with f64 accumulation (module `pairs`: ≤ 5e-7 relative per
 //! particle against f64 in open boxes, tested; periodic boxes as below); the softened pairs and
-//! the group expansion stay f64, the softened pairs 4 per instruction (`softening::avx2`).
+//! the group expansion stay f64, the softened pairs 4 per instruction (`softening::avx2`); on the
+//! mixed kernels they are read by gathers straight from the group's close list (`SoftClose`,
+//! indices from the f32 reach mask), with no per-target staging copy.
 //!
 //! Periodic boxes: every separation — particle–node and particle–particle — is taken at its
 //! per-axis minimum image (Phantom images a node once relative to A's centre of mass; per particle
@@ -75,7 +77,7 @@
 //! is imaged in f64 first and each pair's f32 separation wrapped once more, the images of
 //! `nearest` and `wrap1` here (module `pairs`).
 use super::groups::{self, GroupGeom, GroupRule};
-use super::softening::{self, SoftPairs};
+use super::softening::{self, SoftClose, SoftPairs};
 use super::{pair_inv, put, reserve_all, GradH, GravityField, Softening};
 use crate::error::{invalid, Result};
 use crate::kernel::Kernel;
@@ -410,6 +412,8 @@ struct Scratch {
     rej: Vec<u32>,
     /// Per target: its softened pairs for the vector kernel.
     soft: SoftPairs,
+    /// The close particles for the gathered softened pairs (mixed kernels with `soft_avx2`).
+    sclose: SoftClose,
     /// The f32 lists of the mixed-precision kernels ([`Kernels::Mixed`]), in the group's units.
     #[cfg(target_arch = "x86_64")]
     m32: Lists32,
@@ -1336,6 +1340,7 @@ fn group<K: Kernel, const P: bool>(
     s.leaves.clear();
     s.close.clear();
     s.newton.clear();
+    s.sclose.clear();
     // The mixed-precision kernels' units (module `pairs`): L_g = s_A + R h_max,A and 1/M.
     let il = 1.0 / (gsize + c.rk * ghmax);
     // A quarter of the smallest periodic side: groups and per-particle leaves up to this size
@@ -1354,6 +1359,9 @@ fn group<K: Kernel, const P: bool>(
     #[cfg(not(target_arch = "x86_64"))]
     let mixed = false;
     let im = c.inv_mass;
+    // The mixed kernels with the vector softened pairs read the close particles from `sclose`
+    // (gathered, `softening::avx2::gathered`); otherwise from `close`.
+    let gathered = mixed && c.soft_avx2;
     #[cfg(target_arch = "x86_64")]
     if mixed {
         let m = &mut s.m32;
@@ -1421,8 +1429,14 @@ fn group<K: Kernel, const P: bool>(
                     for j in nd.start..nd.end {
                         let ju = j as usize;
                         let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
-                        s.close.push(vec3::add(gc, d), tree.m[ju], tree.h[ju], j);
-                        m.close.push::<true>(d, tree.m[ju], tree.h[ju], il, im);
+                        let (mj, hj) = (tree.m[ju], tree.h[ju]);
+                        if gathered {
+                            let (z, o) = c.gh.as_ref().map_or((0.0, 1.0), |(z, o)| (z[ju], o[ju]));
+                            s.sclose.push(vec3::add(gc, d), mj, hj, c.hinv[ju], z, o);
+                        } else {
+                            s.close.push(vec3::add(gc, d), mj, hj, j);
+                        }
+                        m.close.push::<true>(d, mj, hj, il, im);
                     }
                 } else if c.leaf_open > 0.0 && lf != g && (!P || nd.size <= quarter) {
                     let dc = nearest::<P>(vec3::sub(nd.com, gc), l);
@@ -1459,6 +1473,9 @@ fn group<K: Kernel, const P: bool>(
         }
     }
     s.ncand = s.cand.m.len();
+    if gathered {
+        s.sclose.close_list();
+    }
     while !s.cand.m.len().is_multiple_of(LANES) {
         s.cand.push([FAR; 3], 0.0, &[0.0; 6]);
         s.open2.push(0.0);
@@ -1580,6 +1597,47 @@ fn group<K: Kernel, const P: bool>(
             ni = 0;
         }
         let ga = c.gh.as_ref().map(|(z, o)| (z[ka], o[ka]));
+        #[cfg(target_arch = "x86_64")]
+        if gathered {
+            let dummy = s.sclose.dummy();
+            while !s.inside.len().is_multiple_of(4) {
+                s.inside.push(dummy);
+            }
+            let g = ga.unwrap_or((0.0, 1.0));
+            // SAFETY: `gathered` implies `mixed`: the CPU reports AVX2 and FMA; the indices are
+            // the close list's (`pairs::close` drops the padding's) and the dummy.
+            let (a, p, nw) = unsafe {
+                if ga.is_some() {
+                    softening::avx2::gathered::<true, P>(
+                        c.soft,
+                        &s.sclose,
+                        &s.inside,
+                        xa,
+                        l,
+                        [ha, hai],
+                        [g.0, g.1],
+                    )
+                } else {
+                    softening::avx2::gathered::<false, P>(
+                        c.soft,
+                        &s.sclose,
+                        &s.inside,
+                        xa,
+                        l,
+                        [ha, hai],
+                        [g.0, g.1],
+                    )
+                }
+            };
+            acc = vec3::add(acc, a);
+            phi += p;
+            counts[0] += n_far;
+            counts[1] += n_local;
+            counts[2] += n_pairs;
+            counts[3] += nw as u64;
+            out[ka - gn.start as usize] = (acc, phi);
+            continue;
+        }
         #[cfg(target_arch = "x86_64")]
         if c.soft_avx2 {
             // The same pairs staged for the vector kernel (`softening::avx2::pairs`).
