@@ -408,9 +408,9 @@ impl SoftPairs {
     }
 }
 
-/// A group's close particles for the gathered softened pairs ([`avx2::gathered`]): positions
-/// at the image nearest the group's centre, m, h, 1/h, ζ, Ω (SoA), and after them one massless
-/// entry far away (index [`SoftClose::dummy`]) for the padding lanes.
+/// Particles for the gathered softened pairs ([`avx2::gathered`]): positions, m, h, 1/h, ζ, Ω
+/// (SoA; the walk's are every particle in tree order), and after them one massless entry far
+/// away (index [`SoftClose::dummy`]) for the padding lanes.
 #[derive(Default)]
 pub(crate) struct SoftClose {
     pub x: Vec<f64>,
@@ -437,11 +437,6 @@ impl SoftClose {
             &mut self.z_,
             &mut self.o,
         ]
-    }
-    pub fn clear(&mut self) {
-        for v in self.fields() {
-            v.clear();
-        }
     }
     #[cold]
     fn grow(&mut self) {
@@ -711,21 +706,26 @@ pub(crate) mod avx2 {
         finish(&acc)
     }
 
-    /// The softened pairs of target a at `xa` with the entries `idx` of the group's close list
-    /// `c` ([`SoftClose`]), read by gathers (no staging copy): each separation xa − x_b at its
-    /// per-axis minimum image (sides `l`, 0 on open axes) and r² = |d|² in the same operations as
-    /// the staged path (no FMA), so the sums are those of [`pairs`] on the staged pairs bit for
-    /// bit. `idx` is padded to a multiple of 4 with [`SoftClose::dummy`]. Returns (a, φ, the
-    /// pairs with r² < R² max(h_a, h_b)², i.e. the softened ones).
+    /// The softened pairs of target a at `xa` with the particles `ck[idx[j]]` of `c`
+    /// ([`SoftClose`]; `ck` a group's close list by position in `c`, `idx` the entries of it
+    /// within reach), read by gathers (no staging copy). Each partner is first put at its image
+    /// nearest the group's centre `gc`, x_b′ = gc + [x_b − gc], and the separation is
+    /// [xa − x_b′] ([·] the per-axis minimum image, sides `l`, 0 on open axes), r² = |d|² with
+    /// no FMA: the operations of the walk's staged path, so the sums are those of [`pairs`] on
+    /// the staged pairs bit for bit. `idx` is padded to a multiple of 4 with an entry of `ck`
+    /// naming [`SoftClose::dummy`]. Returns (a, φ, the pairs with r² < R² max(h_a, h_b)², i.e.
+    /// the softened ones).
     ///
     /// # Safety
-    /// The CPU must have AVX2 and FMA; every index < `c.len()`.
+    /// The CPU must have AVX2 and FMA; every `idx` < `ck.len()`, every `ck` < `c.len()`.
     #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx2,fma")]
     pub(crate) unsafe fn gathered<const G: bool, const P: bool>(
         s: &Softening,
         c: &SoftClose,
+        ck: &[u32],
         idx: &[u32],
+        gc: [f64; 3],
         xa: [f64; 3],
         l: [f64; 3],
         h: [f64; 2],
@@ -733,12 +733,12 @@ pub(crate) mod avx2 {
     ) -> ([f64; 3], f64, usize) {
         const M: usize = MAX_COEF;
         match s.shape() {
-            (2, 7, 6, 3) => gathered_n::<G, P, 2, 7, 6, 3>(s, c, idx, xa, l, h, g),
-            (1, 12, 11, 8) => gathered_n::<G, P, 1, 12, 11, 8>(s, c, idx, xa, l, h, g),
-            (3, 9, 8, 5) => gathered_n::<G, P, 3, 9, 8, 5>(s, c, idx, xa, l, h, g),
-            (1, ..) => gathered_n::<G, P, 1, M, M, M>(s, c, idx, xa, l, h, g),
-            (2, ..) => gathered_n::<G, P, 2, M, M, M>(s, c, idx, xa, l, h, g),
-            (3, ..) => gathered_n::<G, P, 3, M, M, M>(s, c, idx, xa, l, h, g),
+            (2, 7, 6, 3) => gathered_n::<G, P, 2, 7, 6, 3>(s, c, ck, idx, gc, xa, l, h, g),
+            (1, 12, 11, 8) => gathered_n::<G, P, 1, 12, 11, 8>(s, c, ck, idx, gc, xa, l, h, g),
+            (3, 9, 8, 5) => gathered_n::<G, P, 3, 9, 8, 5>(s, c, ck, idx, gc, xa, l, h, g),
+            (1, ..) => gathered_n::<G, P, 1, M, M, M>(s, c, ck, idx, gc, xa, l, h, g),
+            (2, ..) => gathered_n::<G, P, 2, M, M, M>(s, c, ck, idx, gc, xa, l, h, g),
+            (3, ..) => gathered_n::<G, P, 3, M, M, M>(s, c, ck, idx, gc, xa, l, h, g),
             _ => panic!("vector softened pairs: more than 3 kernel pieces"),
         }
     }
@@ -773,7 +773,9 @@ pub(crate) mod avx2 {
     >(
         s: &Softening,
         c: &SoftClose,
+        ck: &[u32],
         idx: &[u32],
+        gc: [f64; 3],
         xa: [f64; 3],
         l: [f64; 3],
         h: [f64; 2],
@@ -789,6 +791,7 @@ pub(crate) mod avx2 {
         let t = target(s, h, g);
         let set = |x: f64| _mm256_set1_pd(x);
         let xv = [set(xa[0]), set(xa[1]), set(xa[2])];
+        let gv = [set(gc[0]), set(gc[1]), set(gc[2])];
         let lv = [set(l[0]), set(l[1]), set(l[2])];
         let hl = [set(0.5 * l[0]), set(0.5 * l[1]), set(0.5 * l[2])];
         let rk2 = set(s.radius * s.radius);
@@ -796,10 +799,13 @@ pub(crate) mod avx2 {
         let mut within = 0usize;
         for j in (0..n).step_by(4) {
             let iv = _mm_loadu_si128(idx.as_ptr().add(j).cast());
-            let gat = |v: &[f64]| _mm256_i32gather_pd::<8>(v.as_ptr(), iv);
+            let kv = _mm_i32gather_epi32::<4>(ck.as_ptr().cast(), iv);
+            let gat = |v: &[f64]| _mm256_i32gather_pd::<8>(v.as_ptr(), kv);
             let mut d = [_mm256_setzero_pd(); 3];
             for (k, v) in [&c.x, &c.y, &c.z].into_iter().enumerate() {
-                d[k] = wrap::<P>(_mm256_sub_pd(xv[k], gat(v)), lv[k], hl[k]);
+                let xb =
+                    _mm256_add_pd(gv[k], wrap::<P>(_mm256_sub_pd(gat(v), gv[k]), lv[k], hl[k]));
+                d[k] = wrap::<P>(_mm256_sub_pd(xv[k], xb), lv[k], hl[k]);
             }
             let r2 = _mm256_add_pd(
                 _mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),

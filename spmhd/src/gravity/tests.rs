@@ -961,9 +961,11 @@ fn vector_softened_pairs_match_scalar() {
 }
 
 /// The gathered softened pairs (`softening::avx2::gathered`, the mixed walk's) give the staged
-/// pairs' sums (`softening::avx2::pairs` on the separations the walk staged before: the per-axis
-/// minimum image of x_a − x_b, r² = |d|² without FMA) bit for bit, open and periodic, with and
-/// without the ζ terms, for the three kernels; and count the pairs within R max(h_a, h_b).
+/// pairs' sums (`softening::avx2::pairs` on the separations the walk staged before: partner and
+/// target at their images nearest the group's centre, then the per-axis minimum image of
+/// x_a − x_b, r² = |d|² without FMA) bit for bit, open and periodic (pairs across the wrap),
+/// with and without the ζ terms, for the three kernels; and count the pairs within
+/// R max(h_a, h_b).
 #[cfg(target_arch = "x86_64")]
 #[test]
 fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
@@ -993,84 +995,92 @@ fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
         };
         let mut cases = 0;
         for periodic in [false, true] {
-            // Box side 1 on x and z when periodic (y open), the group near the x wrap.
+            // Box [0, 1) on x and z when periodic (y open), the group at the x wrap.
             let l = if periodic { [1.0, 0.0, 1.0] } else { [0.0; 3] };
             for gradh in [false, true] {
                 for _ in 0..100 {
                     let ha = 0.01 + 0.05 * u();
                     let n = 5 + (u() * 40.0) as usize;
-                    let mut c = softening::SoftClose::default();
-                    let centre = [0.02, 0.5, 0.97];
+                    let mut all = softening::SoftClose::default();
+                    let gc = [0.02, 0.5, 0.97];
                     for _ in 0..n {
                         let hb = ha * (0.3 + 2.7 * u());
-                        // Half of them across the x wrap when periodic (|d_x| > L/2).
+                        // Half of them across the x wrap when periodic (|x_b − c| > L/2).
                         let across = if periodic && u() < 0.5 { 0.94 } else { 0.0 };
                         let x = [
-                            centre[0] + across + 0.2 * (u() - 0.5),
-                            centre[1] + 0.2 * (u() - 0.5),
-                            centre[2] + 0.2 * (u() - 0.5),
+                            gc[0] + across + 0.2 * (u() - 0.5),
+                            gc[1] + 0.2 * (u() - 0.5),
+                            gc[2] + 0.2 * (u() - 0.5),
                         ];
                         let (zb, ob) = (u() - 0.5, 0.5 + u());
-                        c.push(x, 0.1 + u(), hb, 1.0 / hb, zb, ob);
+                        all.push(x, 0.1 + u(), hb, 1.0 / hb, zb, ob);
                     }
-                    c.close_list();
-                    // The target is entry `a` itself (its self pair has d = 0).
-                    let a = (u() * n as f64) as usize;
-                    let xa = [c.x[a], c.y[a], c.z[a]];
-                    let (za, oa) = (c.z_[a], c.o[a]);
-                    let idx: Vec<u32> = (0..n as u32).filter(|_| u() < 0.7).collect();
+                    all.close_list();
+                    // The group's close list: a subset of the particles in shuffled order.
+                    let mut ck: Vec<u32> = (0..n as u32).filter(|_| u() < 0.8).collect();
+                    for i in (1..ck.len()).rev() {
+                        ck.swap(i, (u() * (i + 1) as f64) as usize % (i + 1));
+                    }
+                    if ck.is_empty() {
+                        continue;
+                    }
+                    ck.push(all.dummy());
+                    let img = |k: usize| {
+                        let x = [all.x[k], all.y[k], all.z[k]];
+                        [
+                            gc[0] + wrap(x[0] - gc[0], l[0]),
+                            gc[1] + wrap(x[1] - gc[1], l[1]),
+                            gc[2] + wrap(x[2] - gc[2], l[2]),
+                        ]
+                    };
+                    // The target is one of the close particles (its self pair has d = 0).
+                    let a = ck[(u() * (ck.len() - 1) as f64) as usize] as usize;
+                    let xa = img(a);
+                    let (za, oa) = (all.z_[a], all.o[a]);
+                    let mut idx: Vec<u32> =
+                        (0..ck.len() as u32 - 1).filter(|_| u() < 0.7).collect();
                     let mut sp = softening::SoftPairs::default();
                     let mut within = 0;
                     for &j in &idx {
-                        let j = j as usize;
+                        let k = ck[j as usize] as usize;
+                        let xb = img(k);
                         let d = [
-                            wrap(xa[0] - c.x[j], l[0]),
-                            wrap(xa[1] - c.y[j], l[1]),
-                            wrap(xa[2] - c.z[j], l[2]),
+                            wrap(xa[0] - xb[0], l[0]),
+                            wrap(xa[1] - xb[1], l[1]),
+                            wrap(xa[2] - xb[2], l[2]),
                         ];
                         let r2 = vec3::norm2(d);
-                        let hm = ha.max(c.h[j]);
+                        let hm = ha.max(all.h[k]);
                         within += (r2 < rk * rk * hm * hm) as usize;
-                        let zb = if gradh { c.z_[j] } else { 0.0 };
-                        sp.push(d, r2, c.m[j], c.h[j], c.hi[j], zb, c.o[j]);
+                        let zb = if gradh { all.z_[k] } else { 0.0 };
+                        sp.push(d, r2, all.m[k], all.h[k], all.hi[k], zb, all.o[k]);
                     }
                     sp.pad();
-                    let mut idx = idx;
                     while !idx.len().is_multiple_of(4) {
-                        idx.push(c.dummy());
+                        idx.push(ck.len() as u32 - 1);
                     }
                     let h = [ha, 1.0 / ha];
                     let g = if gradh { [za, oa] } else { [0.0, 1.0] };
+                    let (c, i) = (&all, &idx[..]);
                     let (staged, gathered) = unsafe {
+                        use softening::avx2::gathered as ga;
                         let st = if gradh {
                             softening::avx2::pairs::<true>(&s, &sp, h, g)
                         } else {
                             softening::avx2::pairs::<false>(&s, &sp, h, g)
                         };
-                        let ga = match (gradh, periodic) {
-                            (true, true) => {
-                                softening::avx2::gathered::<true, true>(&s, &c, &idx, xa, l, h, g)
-                            }
-                            (true, false) => {
-                                softening::avx2::gathered::<true, false>(&s, &c, &idx, xa, l, h, g)
-                            }
-                            (false, true) => {
-                                softening::avx2::gathered::<false, true>(&s, &c, &idx, xa, l, h, g)
-                            }
-                            (false, false) => {
-                                softening::avx2::gathered::<false, false>(&s, &c, &idx, xa, l, h, g)
-                            }
+                        let gt = match (gradh, periodic) {
+                            (true, true) => ga::<true, true>(&s, c, &ck, i, gc, xa, l, h, g),
+                            (true, false) => ga::<true, false>(&s, c, &ck, i, gc, xa, l, h, g),
+                            (false, true) => ga::<false, true>(&s, c, &ck, i, gc, xa, l, h, g),
+                            (false, false) => ga::<false, false>(&s, c, &ck, i, gc, xa, l, h, g),
                         };
-                        (st, ga)
+                        (st, gt)
                     };
-                    assert_eq!(
-                        staged.0,
-                        gathered.0,
-                        "{} a periodic {periodic} gradh {gradh} n {n} idx {idx:?} a {a}",
-                        K::NAME
-                    );
-                    assert_eq!(staged.1.to_bits(), gathered.1.to_bits(), "{} φ", K::NAME);
-                    assert_eq!(within, gathered.2, "{} within", K::NAME);
+                    let what = format!("{} periodic {periodic} gradh {gradh}", K::NAME);
+                    assert_eq!(staged.0, gathered.0, "{what}: a");
+                    assert_eq!(staged.1.to_bits(), gathered.1.to_bits(), "{what}: φ");
+                    assert_eq!(within, gathered.2, "{what}: pairs within reach");
                     cases += 1;
                 }
             }
@@ -1079,6 +1089,7 @@ fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
             "{}: gathered = staged softened pairs bit for bit in {cases} cases",
             K::NAME
         );
+        assert!(cases > 300);
     }
     check::<CubicM4>();
     check::<WendlandC4>();

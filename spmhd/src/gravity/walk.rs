@@ -412,8 +412,9 @@ struct Scratch {
     rej: Vec<u32>,
     /// Per target: its softened pairs for the vector kernel.
     soft: SoftPairs,
-    /// The close particles for the gathered softened pairs (mixed kernels with `soft_avx2`).
-    sclose: SoftClose,
+    /// Tree position of each close particle, then [`Ctx::all`]'s padding entry, for the
+    /// gathered softened pairs (mixed kernels with `soft_avx2`).
+    ck: Vec<u32>,
     /// The f32 lists of the mixed-precision kernels ([`Kernels::Mixed`]), in the group's units.
     #[cfg(target_arch = "x86_64")]
     m32: Lists32,
@@ -1302,6 +1303,9 @@ struct Ctx<'a> {
     gh: Option<(Vec<f64>, Vec<f64>)>,
     /// 1/h in tree order.
     hinv: Vec<f64>,
+    /// Every particle in tree order for the gathered softened pairs (x, m, h, 1/h, ζ, Ω; then a
+    /// padding entry), empty unless `mixed` and `soft_avx2`.
+    all: SoftClose,
     slot: Vec<u32>,
     sides: Vec3,
     avx2: bool,
@@ -1340,7 +1344,7 @@ fn group<K: Kernel, const P: bool>(
     s.leaves.clear();
     s.close.clear();
     s.newton.clear();
-    s.sclose.clear();
+    s.ck.clear();
     // The mixed-precision kernels' units (module `pairs`): L_g = s_A + R h_max,A and 1/M.
     let il = 1.0 / (gsize + c.rk * ghmax);
     // A quarter of the smallest periodic side: groups and per-particle leaves up to this size
@@ -1359,8 +1363,9 @@ fn group<K: Kernel, const P: bool>(
     #[cfg(not(target_arch = "x86_64"))]
     let mixed = false;
     let im = c.inv_mass;
-    // The mixed kernels with the vector softened pairs read the close particles from `sclose`
-    // (gathered, `softening::avx2::gathered`); otherwise from `close`.
+    // The mixed kernels with the vector softened pairs gather the close particles from
+    // `Ctx::all` by tree position (`s.ck`, `softening::avx2::gathered`); otherwise they read
+    // `s.close`.
     let gathered = mixed && c.soft_avx2;
     #[cfg(target_arch = "x86_64")]
     if mixed {
@@ -1431,8 +1436,7 @@ fn group<K: Kernel, const P: bool>(
                         let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
                         let (mj, hj) = (tree.m[ju], tree.h[ju]);
                         if gathered {
-                            let (z, o) = c.gh.as_ref().map_or((0.0, 1.0), |(z, o)| (z[ju], o[ju]));
-                            s.sclose.push(vec3::add(gc, d), mj, hj, c.hinv[ju], z, o);
+                            s.ck.push(j);
                         } else {
                             s.close.push(vec3::add(gc, d), mj, hj, j);
                         }
@@ -1474,7 +1478,7 @@ fn group<K: Kernel, const P: bool>(
     }
     s.ncand = s.cand.m.len();
     if gathered {
-        s.sclose.close_list();
+        s.ck.push(c.all.dummy());
     }
     while !s.cand.m.len().is_multiple_of(LANES) {
         s.cand.push([FAR; 3], 0.0, &[0.0; 6]);
@@ -1599,7 +1603,7 @@ fn group<K: Kernel, const P: bool>(
         let ga = c.gh.as_ref().map(|(z, o)| (z[ka], o[ka]));
         #[cfg(target_arch = "x86_64")]
         if gathered {
-            let dummy = s.sclose.dummy();
+            let dummy = (s.ck.len() - 1) as u32;
             while !s.inside.len().is_multiple_of(4) {
                 s.inside.push(dummy);
             }
@@ -1610,8 +1614,10 @@ fn group<K: Kernel, const P: bool>(
                 if ga.is_some() {
                     softening::avx2::gathered::<true, P>(
                         c.soft,
-                        &s.sclose,
+                        &c.all,
+                        &s.ck,
                         &s.inside,
+                        gc,
                         xa,
                         l,
                         [ha, hai],
@@ -1620,8 +1626,10 @@ fn group<K: Kernel, const P: bool>(
                 } else {
                     softening::avx2::gathered::<false, P>(
                         c.soft,
-                        &s.sclose,
+                        &c.all,
+                        &s.ck,
                         &s.inside,
+                        gc,
                         xa,
                         l,
                         [ha, hai],
@@ -1834,6 +1842,16 @@ pub(crate) fn walk_rule<K: Kernel>(
     } else {
         1.0
     };
+    let hinv: Vec<f64> = tree.h.iter().map(|&h| 1.0 / h).collect();
+    let soft_avx2 = avx2 && soft.kernel_name() == K::NAME && soft.shape().0 <= 3;
+    let mut all = SoftClose::default();
+    if mixed && soft_avx2 {
+        for k in 0..n {
+            let (z, o) = gh.as_ref().map_or((0.0, 1.0), |(z, o)| (z[k], o[k]));
+            all.push(tree.x[k], tree.m[k], tree.h[k], hinv[k], z, o);
+        }
+        all.close_list();
+    }
     let ctx = Ctx {
         tree,
         wn: walk_nodes(tree),
@@ -1853,12 +1871,13 @@ pub(crate) fn walk_rule<K: Kernel>(
             -1.0
         },
         gh,
-        hinv: tree.h.iter().map(|&h| 1.0 / h).collect(),
+        hinv,
+        all,
         slot,
         sides,
         avx2,
         mixed,
-        soft_avx2: avx2 && soft.kernel_name() == K::NAME && soft.shape().0 <= 3,
+        soft_avx2,
         inv_mass,
         #[cfg(target_arch = "x86_64")]
         leaves32: if mixed {
