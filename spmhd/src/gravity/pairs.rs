@@ -37,7 +37,7 @@
 //! wrapped: r² is floored at [`R2_MIN`] there (no 0·∞), and the caller drops the padding's
 //! indices from the close list's within-reach output. r/L_g ≤ √3 L′/2 keeps r⁻⁵ normal in f32
 //! for L′ ≤ [`MAX_SPAN`].
-use super::{put, reserve_all};
+use super::reserve_all;
 use crate::vec3::Vec3;
 use std::arch::x86_64::*;
 
@@ -140,6 +140,9 @@ pub(super) struct Nodes32 {
     pub q: [Vec<f32>; 6],
     /// Entries every field has room for (one capacity check per push, as `walk::NodeList`).
     cap: usize,
+    /// Entries written: `push` writes past the fields' lengths and only [`Nodes32::pad`] sets
+    /// them (one length store per list instead of one per field and entry).
+    n: usize,
 }
 
 impl Nodes32 {
@@ -150,42 +153,61 @@ impl Nodes32 {
         for v in self.q.iter_mut() {
             v.clear();
         }
+        self.n = 0;
     }
     pub fn len(&self) -> usize {
-        self.m.len()
+        self.n
     }
     #[cold]
     fn grow(&mut self) {
-        let want = (2 * self.m.len()).max(64);
+        self.sync();
+        let want = (2 * self.n).max(64);
         let [x, y, z, m] = [&mut self.x, &mut self.y, &mut self.z, &mut self.m];
         self.cap = reserve_all([x, y, z, m].into_iter().chain(self.q.iter_mut()), want);
+    }
+    /// Every field's length to the entries written.
+    fn sync(&mut self) {
+        let n = self.n;
+        // SAFETY: entries < n of every field were written by `push` (n ≤ cap ≤ capacity).
+        unsafe {
+            for v in [&mut self.x, &mut self.y, &mut self.z, &mut self.m] {
+                v.set_len(n);
+            }
+            for v in self.q.iter_mut() {
+                v.set_len(n);
+            }
+        }
     }
     /// A node at d from the centre (f64), mass m, traceless quadrupole q, scaled by 1/L (length)
     /// and 1/M (mass).
     #[inline(always)]
     pub fn push(&mut self, d: Vec3, m: f64, q: &[f64; 6], il: f64, im: f64) {
-        let n = self.m.len();
+        let n = self.n;
         if n >= self.cap {
             self.grow();
         }
         let sq = im * il * il;
-        // SAFETY: every field has length n (they grow together, here and in `pad`, and `clear`
-        // empties them all) and capacity ≥ cap > n.
+        // SAFETY: every field has capacity ≥ cap > n (they grow together in `grow`); entries
+        // ≥ the fields' lengths are written only here, the lengths set in `sync`.
         unsafe {
-            put(&mut self.x, n, (d[0] * il) as f32);
-            put(&mut self.y, n, (d[1] * il) as f32);
-            put(&mut self.z, n, (d[2] * il) as f32);
-            put(&mut self.m, n, (m * im) as f32);
+            self.x.as_mut_ptr().add(n).write((d[0] * il) as f32);
+            self.y.as_mut_ptr().add(n).write((d[1] * il) as f32);
+            self.z.as_mut_ptr().add(n).write((d[2] * il) as f32);
+            self.m.as_mut_ptr().add(n).write((m * im) as f32);
             for k in 0..6 {
-                put(&mut self.q[k], n, (q[k] * sq) as f32);
+                self.q[k].as_mut_ptr().add(n).write((q[k] * sq) as f32);
             }
         }
+        self.n = n + 1;
     }
+    /// Pad to a multiple of [`L32`] with massless entries and set the fields' lengths (before
+    /// any kernel reads the list).
     pub fn pad(&mut self) {
-        while !self.m.len().is_multiple_of(L32) {
+        while !self.n.is_multiple_of(L32) {
             let d = [FAR32 as f64; 3];
             self.push(d, 0.0, &[0.0; 6], 1.0, 1.0);
         }
+        self.sync();
     }
 }
 
@@ -199,6 +221,9 @@ pub(super) struct Parts32 {
     pub h: Vec<f32>,
     /// As [`Nodes32`]'s.
     cap: usize,
+    /// As [`Nodes32`]'s (`h` only for lists pushed with `H`).
+    n: usize,
+    hn: bool,
 }
 
 impl Parts32 {
@@ -212,13 +237,28 @@ impl Parts32 {
         ] {
             v.clear();
         }
+        self.n = 0;
     }
     pub fn len(&self) -> usize {
-        self.m.len()
+        self.n
+    }
+    /// Every field's length to the entries written (`h` too if the list is pushed with `H`).
+    fn sync(&mut self) {
+        let n = self.n;
+        // SAFETY: as in `Nodes32::sync`; `h` only when its entries were written (`hn`).
+        unsafe {
+            for v in [&mut self.x, &mut self.y, &mut self.z, &mut self.m] {
+                v.set_len(n);
+            }
+            if self.hn {
+                self.h.set_len(n);
+            }
+        }
     }
     #[cold]
     fn grow(&mut self) {
-        let want = (2 * self.m.len()).max(64);
+        self.sync();
+        let want = (2 * self.n).max(64);
         let [x, y, z, m, h] = [
             &mut self.x,
             &mut self.y,
@@ -232,26 +272,31 @@ impl Parts32 {
     /// A list is pushed with one `H` only.
     #[inline(always)]
     pub fn push<const H: bool>(&mut self, d: Vec3, m: f64, h: f64, il: f64, im: f64) {
-        let n = self.m.len();
+        let n = self.n;
         if n >= self.cap {
             self.grow();
         }
-        // SAFETY: as in `Nodes32::push` (`h` has length n too when H: the list is pushed with
-        // one H only).
+        self.hn = H;
+        // SAFETY: as in `Nodes32::push` (a list is pushed with one H only, so with H every
+        // entry < n of `h` is written).
         unsafe {
-            put(&mut self.x, n, (d[0] * il) as f32);
-            put(&mut self.y, n, (d[1] * il) as f32);
-            put(&mut self.z, n, (d[2] * il) as f32);
-            put(&mut self.m, n, (m * im) as f32);
+            self.x.as_mut_ptr().add(n).write((d[0] * il) as f32);
+            self.y.as_mut_ptr().add(n).write((d[1] * il) as f32);
+            self.z.as_mut_ptr().add(n).write((d[2] * il) as f32);
+            self.m.as_mut_ptr().add(n).write((m * im) as f32);
             if H {
-                put(&mut self.h, n, (h * il) as f32);
+                self.h.as_mut_ptr().add(n).write((h * il) as f32);
             }
         }
+        self.n = n + 1;
     }
+    /// As [`Nodes32::pad`].
     pub fn pad<const H: bool>(&mut self) {
-        while !self.m.len().is_multiple_of(L32) {
+        while !self.n.is_multiple_of(L32) {
             self.push::<H>([FAR32 as f64; 3], 0.0, 0.0, 1.0, 1.0);
         }
+        self.hn = H;
+        self.sync();
     }
 }
 

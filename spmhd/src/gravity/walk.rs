@@ -1381,7 +1381,8 @@ fn group<K: Kernel, const P: bool>(
     let wn = &c.wn[..];
     let mut k = 0usize;
     while k < wn.len() {
-        let w = &wn[k];
+        // SAFETY: k < wn.len().
+        let w = unsafe { wn.get_unchecked(k) };
         if w.kind == EMPTY {
             k = w.skip as usize;
             continue;
