@@ -348,6 +348,7 @@ impl Softening {
 /// massless entries (r² = 1, h = 1): the separation x_a − x_b, r², m_b, h_b, 1/h_b and, with the
 /// gradient-of-h terms, ζ_b and Ω_b. A pair with r² = 0 is a's own (PM07's self term).
 #[derive(Default)]
+#[cfg_attr(not(test), allow(dead_code))]
 pub(crate) struct SoftPairs {
     pub dx: Vec<f64>,
     pub dy: Vec<f64>,
@@ -363,6 +364,7 @@ pub(crate) struct SoftPairs {
     cap: usize,
 }
 
+#[cfg_attr(not(test), allow(dead_code))]
 impl SoftPairs {
     pub fn clear(&mut self) {
         for v in self.fields() {
@@ -543,6 +545,7 @@ pub(crate) mod avx2 {
     ///
     /// # Safety
     /// The CPU must have AVX2 and FMA.
+    #[cfg_attr(not(test), allow(dead_code))]
     #[target_feature(enable = "avx2,fma")]
     pub(crate) unsafe fn pairs<const G: bool>(
         s: &Softening,
@@ -711,8 +714,9 @@ pub(crate) mod avx2 {
     /// within reach), read by gathers (no staging copy). Each partner is first put at its image
     /// nearest the group's centre `gc`, x_b′ = gc + [x_b − gc], and the separation is
     /// [xa − x_b′] ([·] the per-axis minimum image, sides `l`, 0 on open axes), r² = |d|² with
-    /// no FMA: the operations of the walk's staged path, so the sums are those of [`pairs`] on
-    /// the staged pairs bit for bit. `idx` is padded to a multiple of 4 with an entry of `ck`
+    /// no FMA (`F` false: the mixed walk's f64 r²) or as d_x² + (d_y² + d_z²) with FMA (`F`:
+    /// the f64 close kernel's): the operations of the walk's staged path, so the sums are those
+    /// of [`pairs`] on the staged pairs bit for bit. `idx` is padded to a multiple of 4 with an entry of `ck`
     /// naming [`SoftClose::dummy`]. Returns (a, φ, the pairs with r² < R² max(h_a, h_b)², i.e.
     /// the softened ones).
     ///
@@ -720,7 +724,7 @@ pub(crate) mod avx2 {
     /// The CPU must have AVX2 and FMA; every `idx` < `ck.len()`, every `ck` < `c.len()`.
     #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx2,fma")]
-    pub(crate) unsafe fn gathered<const G: bool, const P: bool>(
+    pub(crate) unsafe fn gathered<const G: bool, const P: bool, const F: bool>(
         s: &Softening,
         c: &SoftClose,
         ck: &[u32],
@@ -733,12 +737,12 @@ pub(crate) mod avx2 {
     ) -> ([f64; 3], f64, usize) {
         const M: usize = MAX_COEF;
         match s.shape() {
-            (2, 7, 6, 3) => gathered_n::<G, P, 2, 7, 6, 3>(s, c, ck, idx, gc, xa, l, h, g),
-            (1, 12, 11, 8) => gathered_n::<G, P, 1, 12, 11, 8>(s, c, ck, idx, gc, xa, l, h, g),
-            (3, 9, 8, 5) => gathered_n::<G, P, 3, 9, 8, 5>(s, c, ck, idx, gc, xa, l, h, g),
-            (1, ..) => gathered_n::<G, P, 1, M, M, M>(s, c, ck, idx, gc, xa, l, h, g),
-            (2, ..) => gathered_n::<G, P, 2, M, M, M>(s, c, ck, idx, gc, xa, l, h, g),
-            (3, ..) => gathered_n::<G, P, 3, M, M, M>(s, c, ck, idx, gc, xa, l, h, g),
+            (2, 7, 6, 3) => gathered_n::<G, P, F, 2, 7, 6, 3>(s, c, ck, idx, gc, xa, l, h, g),
+            (1, 12, 11, 8) => gathered_n::<G, P, F, 1, 12, 11, 8>(s, c, ck, idx, gc, xa, l, h, g),
+            (3, 9, 8, 5) => gathered_n::<G, P, F, 3, 9, 8, 5>(s, c, ck, idx, gc, xa, l, h, g),
+            (1, ..) => gathered_n::<G, P, F, 1, M, M, M>(s, c, ck, idx, gc, xa, l, h, g),
+            (2, ..) => gathered_n::<G, P, F, 2, M, M, M>(s, c, ck, idx, gc, xa, l, h, g),
+            (3, ..) => gathered_n::<G, P, F, 3, M, M, M>(s, c, ck, idx, gc, xa, l, h, g),
             _ => panic!("vector softened pairs: more than 3 kernel pieces"),
         }
     }
@@ -766,6 +770,7 @@ pub(crate) mod avx2 {
     unsafe fn gathered_n<
         const G: bool,
         const P: bool,
+        const F: bool,
         const NPC: usize,
         const NP: usize,
         const ND: usize,
@@ -807,10 +812,18 @@ pub(crate) mod avx2 {
                     _mm256_add_pd(gv[k], wrap::<P>(_mm256_sub_pd(gat(v), gv[k]), lv[k], hl[k]));
                 d[k] = wrap::<P>(_mm256_sub_pd(xv[k], xb), lv[k], hl[k]);
             }
-            let r2 = _mm256_add_pd(
-                _mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),
-                _mm256_mul_pd(d[2], d[2]),
-            );
+            let r2 = if F {
+                _mm256_fmadd_pd(
+                    d[0],
+                    d[0],
+                    _mm256_fmadd_pd(d[1], d[1], _mm256_mul_pd(d[2], d[2])),
+                )
+            } else {
+                _mm256_add_pd(
+                    _mm256_add_pd(_mm256_mul_pd(d[0], d[0]), _mm256_mul_pd(d[1], d[1])),
+                    _mm256_mul_pd(d[2], d[2]),
+                )
+            };
             let hb = gat(&c.h);
             let hm = _mm256_max_pd(t.hav, hb);
             let inr = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(rk2, _mm256_mul_pd(hm, hm)));

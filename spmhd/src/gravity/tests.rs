@@ -963,7 +963,7 @@ fn vector_softened_pairs_match_scalar() {
 /// The gathered softened pairs (`softening::avx2::gathered`, the mixed walk's) give the staged
 /// pairs' sums (`softening::avx2::pairs` on the separations the walk staged before: partner and
 /// target at their images nearest the group's centre, then the per-axis minimum image of
-/// x_a − x_b, r² = |d|² without FMA) bit for bit, open and periodic (pairs across the wrap),
+/// x_a − x_b, r² = |d|² with or without FMA) bit for bit, open and periodic (pairs across the wrap),
 /// with and without the ζ terms, for the three kernels; and count the pairs within
 /// R max(h_a, h_b).
 #[cfg(target_arch = "x86_64")]
@@ -994,8 +994,9 @@ fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
             (rng >> 11) as f64 / (1u64 << 53) as f64
         };
         let mut cases = 0;
-        for periodic in [false, true] {
-            // Box [0, 1) on x and z when periodic (y open), the group at the x wrap.
+        for (periodic, fma) in [(false, false), (true, false), (false, true), (true, true)] {
+            // Box [0, 1) on x and z when periodic (y open), the group at the x wrap; r² with
+            // FMA as the f64 close kernel takes it, or without as the mixed walk does.
             let l = if periodic { [1.0, 0.0, 1.0] } else { [0.0; 3] };
             for gradh in [false, true] {
                 for _ in 0..100 {
@@ -1049,7 +1050,11 @@ fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
                             wrap(xa[1] - xb[1], l[1]),
                             wrap(xa[2] - xb[2], l[2]),
                         ];
-                        let r2 = vec3::norm2(d);
+                        let r2 = if fma {
+                            d[0].mul_add(d[0], d[1].mul_add(d[1], d[2] * d[2]))
+                        } else {
+                            vec3::norm2(d)
+                        };
                         let hm = ha.max(all.h[k]);
                         within += (r2 < rk * rk * hm * hm) as usize;
                         let zb = if gradh { all.z_[k] } else { 0.0 };
@@ -1069,15 +1074,35 @@ fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
                         } else {
                             softening::avx2::pairs::<false>(&s, &sp, h, g)
                         };
-                        let gt = match (gradh, periodic) {
-                            (true, true) => ga::<true, true>(&s, c, &ck, i, gc, xa, l, h, g),
-                            (true, false) => ga::<true, false>(&s, c, &ck, i, gc, xa, l, h, g),
-                            (false, true) => ga::<false, true>(&s, c, &ck, i, gc, xa, l, h, g),
-                            (false, false) => ga::<false, false>(&s, c, &ck, i, gc, xa, l, h, g),
+                        let gt = match (gradh, periodic, fma) {
+                            (true, true, false) => {
+                                ga::<true, true, false>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (true, false, false) => {
+                                ga::<true, false, false>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (false, true, false) => {
+                                ga::<false, true, false>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (false, false, false) => {
+                                ga::<false, false, false>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (true, true, true) => {
+                                ga::<true, true, true>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (true, false, true) => {
+                                ga::<true, false, true>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (false, true, true) => {
+                                ga::<false, true, true>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (false, false, true) => {
+                                ga::<false, false, true>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
                         };
                         (st, gt)
                     };
-                    let what = format!("{} periodic {periodic} gradh {gradh}", K::NAME);
+                    let what = format!("{} periodic {periodic} gradh {gradh} fma {fma}", K::NAME);
                     assert_eq!(staged.0, gathered.0, "{what}: a");
                     assert_eq!(staged.1.to_bits(), gathered.1.to_bits(), "{what}: φ");
                     assert_eq!(within, gathered.2, "{what}: pairs within reach");
@@ -1089,7 +1114,7 @@ fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
             "{}: gathered = staged softened pairs bit for bit in {cases} cases",
             K::NAME
         );
-        assert!(cases > 300);
+        assert!(cases > 600);
     }
     check::<CubicM4>();
     check::<WendlandC4>();

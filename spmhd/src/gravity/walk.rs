@@ -77,7 +77,7 @@
 //! is imaged in f64 first and each pair's f32 separation wrapped once more, the images of
 //! `nearest` and `wrap1` here (module `pairs`).
 use super::groups::{self, GroupGeom, GroupRule};
-use super::softening::{self, SoftClose, SoftPairs};
+use super::softening::{self, SoftClose};
 use super::{pair_inv, put, reserve_all, GradH, GravityField, Softening};
 use crate::error::{invalid, Result};
 use crate::kernel::Kernel;
@@ -410,10 +410,8 @@ struct Scratch {
     ncand: usize,
     /// Per target: the candidate leaves it rejects.
     rej: Vec<u32>,
-    /// Per target: its softened pairs for the vector kernel.
-    soft: SoftPairs,
     /// Tree position of each close particle, then [`Ctx::all`]'s padding entry, for the
-    /// gathered softened pairs (mixed kernels with `soft_avx2`).
+    /// gathered softened pairs (`soft_avx2`).
     ck: Vec<u32>,
     /// The f32 lists of the mixed-precision kernels ([`Kernels::Mixed`]), in the group's units.
     #[cfg(target_arch = "x86_64")]
@@ -1304,7 +1302,7 @@ struct Ctx<'a> {
     /// 1/h in tree order.
     hinv: Vec<f64>,
     /// Every particle in tree order for the gathered softened pairs (x, m, h, 1/h, ζ, Ω; then a
-    /// padding entry), empty unless `mixed` and `soft_avx2`.
+    /// padding entry), empty unless `soft_avx2`.
     all: SoftClose,
     slot: Vec<u32>,
     sides: Vec3,
@@ -1363,10 +1361,9 @@ fn group<K: Kernel, const P: bool>(
     #[cfg(not(target_arch = "x86_64"))]
     let mixed = false;
     let im = c.inv_mass;
-    // The mixed kernels with the vector softened pairs gather the close particles from
-    // `Ctx::all` by tree position (`s.ck`, `softening::avx2::gathered`); otherwise they read
-    // `s.close`.
-    let gathered = mixed && c.soft_avx2;
+    // The vector softened pairs gather the close particles from `Ctx::all` by tree position
+    // (`s.ck`, `softening::avx2::gathered`); the scalar ones read `s.close`.
+    let gathered = c.soft_avx2;
     #[cfg(target_arch = "x86_64")]
     if mixed {
         let m = &mut s.m32;
@@ -1479,6 +1476,9 @@ fn group<K: Kernel, const P: bool>(
     }
     s.ncand = s.cand.m.len();
     if gathered {
+        if !mixed {
+            s.ck.extend_from_slice(&s.close.k);
+        }
         s.ck.push(c.all.dummy());
     }
     while !s.cand.m.len().is_multiple_of(LANES) {
@@ -1609,33 +1609,20 @@ fn group<K: Kernel, const P: bool>(
                 s.inside.push(dummy);
             }
             let g = ga.unwrap_or((0.0, 1.0));
-            // SAFETY: `gathered` implies `mixed`: the CPU reports AVX2 and FMA; the indices are
-            // the close list's (`pairs::close` drops the padding's) and the dummy.
+            // SAFETY: `gathered` is `soft_avx2`, which implies `avx2`: the CPU reports AVX2 and
+            // FMA; the indices are the close list's (the kernels never report a padding entry:
+            // `pairs::close` drops them, the f64 ones are beyond every reach) and the dummy.
+            // r² as the close kernel took it: without FMA on the mixed kernels (f64 from the
+            // f64 offsets), with FMA on the f64 ones (`avx2::newton`).
             let (a, p, nw) = unsafe {
-                if ga.is_some() {
-                    softening::avx2::gathered::<true, P>(
-                        c.soft,
-                        &c.all,
-                        &s.ck,
-                        &s.inside,
-                        gc,
-                        xa,
-                        l,
-                        [ha, hai],
-                        [g.0, g.1],
-                    )
-                } else {
-                    softening::avx2::gathered::<false, P>(
-                        c.soft,
-                        &c.all,
-                        &s.ck,
-                        &s.inside,
-                        gc,
-                        xa,
-                        l,
-                        [ha, hai],
-                        [g.0, g.1],
-                    )
+                use softening::avx2::gathered as gat;
+                let (cl, ck, ix) = (&c.all, &s.ck[..], &s.inside[..]);
+                let (h, g) = ([ha, hai], [g.0, g.1]);
+                match (ga.is_some(), mixed) {
+                    (true, true) => gat::<true, P, false>(c.soft, cl, ck, ix, gc, xa, l, h, g),
+                    (false, true) => gat::<false, P, false>(c.soft, cl, ck, ix, gc, xa, l, h, g),
+                    (true, false) => gat::<true, P, true>(c.soft, cl, ck, ix, gc, xa, l, h, g),
+                    (false, false) => gat::<false, P, true>(c.soft, cl, ck, ix, gc, xa, l, h, g),
                 }
             };
             acc = vec3::add(acc, a);
@@ -1644,54 +1631,6 @@ fn group<K: Kernel, const P: bool>(
             counts[1] += n_local;
             counts[2] += n_pairs;
             counts[3] += nw as u64;
-            out[ka - gn.start as usize] = (acc, phi);
-            continue;
-        }
-        #[cfg(target_arch = "x86_64")]
-        if c.soft_avx2 {
-            // The same pairs staged for the vector kernel (`softening::avx2::pairs`).
-            let sp = &mut s.soft;
-            sp.clear();
-            for &j in &s.inside {
-                let j = j as usize;
-                let kb = s.close.k[j] as usize;
-                let dx = nearest::<P>(
-                    [
-                        xa[0] - s.close.x[j],
-                        xa[1] - s.close.y[j],
-                        xa[2] - s.close.z[j],
-                    ],
-                    l,
-                );
-                let hb = s.close.h[j];
-                let r2 = if mixed {
-                    let r2 = vec3::norm2(dx);
-                    let hm = ha.max(hb);
-                    ni += (r2 < rk2 * hm * hm) as usize;
-                    r2
-                } else {
-                    s.r2[j]
-                };
-                let (zb, ob) = c.gh.as_ref().map_or((0.0, 1.0), |(z, o)| (z[kb], o[kb]));
-                let r2 = if kb == ka { 0.0 } else { r2 };
-                sp.push(dx, r2, s.close.m[j], hb, c.hinv[kb], zb, ob);
-            }
-            sp.pad();
-            // SAFETY: `soft_avx2` implies `avx2`: the CPU reports AVX2 and FMA.
-            let (a, p) = unsafe {
-                match ga {
-                    Some((za, oa)) => {
-                        softening::avx2::pairs::<true>(c.soft, sp, [ha, hai], [za, oa])
-                    }
-                    None => softening::avx2::pairs::<false>(c.soft, sp, [ha, hai], [0.0, 1.0]),
-                }
-            };
-            acc = vec3::add(acc, a);
-            phi += p;
-            counts[0] += n_far;
-            counts[1] += n_local;
-            counts[2] += n_pairs;
-            counts[3] += ni as u64;
             out[ka - gn.start as usize] = (acc, phi);
             continue;
         }
@@ -1846,7 +1785,7 @@ pub(crate) fn walk_rule<K: Kernel>(
     let hinv: Vec<f64> = tree.h.iter().map(|&h| 1.0 / h).collect();
     let soft_avx2 = avx2 && soft.kernel_name() == K::NAME && soft.shape().0 <= 3;
     let mut all = SoftClose::default();
-    if mixed && soft_avx2 {
+    if soft_avx2 {
         for k in 0..n {
             let (z, o) = gh.as_ref().map_or((0.0, 1.0), |(z, o)| (z[k], o[k]));
             all.push(tree.x[k], tree.m[k], tree.h[k], hinv[k], z, o);
