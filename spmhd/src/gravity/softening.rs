@@ -366,11 +366,6 @@ pub(crate) struct SoftPairs {
 
 #[cfg_attr(not(test), allow(dead_code))]
 impl SoftPairs {
-    pub fn clear(&mut self) {
-        for v in self.fields() {
-            v.clear();
-        }
-    }
     fn fields(&mut self) -> [&mut Vec<f64>; 9] {
         [
             &mut self.dx,
