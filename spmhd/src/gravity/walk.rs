@@ -64,9 +64,10 @@
 //! portable f64 loops otherwise, `Kernels`). The Newtonian pairs and the M2P are evaluated in
 //! 8-lane f32 in the group's own units with f64 accumulation (module `pairs`: ≤ 5e-7 relative per
 //! particle against f64 in open boxes, tested; periodic boxes as below); the softened pairs and
-//! the group expansion stay f64, the softened pairs 4 per instruction (`softening::avx2`); on the
-//! mixed kernels they are read by gathers straight from the group's close list (`SoftClose`,
-//! indices from the f32 reach mask), with no per-target staging copy.
+//! the group expansion stay f64, the softened pairs 4 per instruction (`softening::avx2`), read
+//! by gathers from a tree-order copy of every particle (`SoftClose`) through the group's close
+//! list of tree positions and the close kernel's within-reach indices, with no per-target staging
+//! copy.
 //!
 //! Periodic boxes: every separation — particle–node and particle–particle — is taken at its
 //! per-axis minimum image (Phantom images a node once relative to A's centre of mass; per particle
