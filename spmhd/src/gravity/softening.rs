@@ -418,9 +418,18 @@ pub(crate) struct SoftClose {
     pub hi: Vec<f64>,
     pub z_: Vec<f64>,
     pub o: Vec<f64>,
+    /// The same fields per particle in one 64-byte record (x, y, z, m, h, 1/h, ζ, Ω): the
+    /// kernel loads 4 records and transposes them (faster than 8 AVX2 gathers on the measured
+    /// CPU).
+    pub rec: Vec<Rec>,
     /// As [`SoftPairs::cap`].
     cap: usize,
 }
+
+/// One particle of [`SoftClose`] in one cache line.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(64))]
+pub(crate) struct Rec(pub [f64; 8]);
 
 impl SoftClose {
     fn fields(&mut self) -> [&mut Vec<f64>; 8] {
@@ -453,6 +462,7 @@ impl SoftClose {
             // SAFETY: as in `SoftPairs::push`.
             unsafe { super::put(v, n, x) }
         }
+        self.rec.push(Rec(xs));
     }
     /// Append the padding entry (after the last real one): massless, at 1e30 (finite r², no
     /// softening), h = 1/h = Ω = 1.
@@ -473,7 +483,7 @@ impl SoftClose {
 /// `G`), potential m_b φ̃(q_a)/h_a.
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod avx2 {
-    use super::{SoftClose, SoftPairs, Softening};
+    use super::{Rec, SoftClose, SoftPairs, Softening};
     use std::arch::x86_64::*;
 
     use super::{Piece, MAX_COEF};
@@ -760,6 +770,21 @@ pub(crate) mod avx2 {
         )
     }
 
+    /// Rows of 4 records' halves to columns (4 × 4 transpose).
+    #[inline(always)]
+    unsafe fn transpose4(v: [__m256d; 4]) -> [__m256d; 4] {
+        let t0 = _mm256_unpacklo_pd(v[0], v[1]);
+        let t1 = _mm256_unpackhi_pd(v[0], v[1]);
+        let t2 = _mm256_unpacklo_pd(v[2], v[3]);
+        let t3 = _mm256_unpackhi_pd(v[2], v[3]);
+        [
+            _mm256_permute2f128_pd::<0x20>(t0, t2),
+            _mm256_permute2f128_pd::<0x20>(t1, t3),
+            _mm256_permute2f128_pd::<0x31>(t0, t2),
+            _mm256_permute2f128_pd::<0x31>(t1, t3),
+        ]
+    }
+
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     unsafe fn gathered_n<
@@ -797,14 +822,29 @@ pub(crate) mod avx2 {
         let rk2 = set(s.radius * s.radius);
         let mut acc = [_mm256_setzero_pd(); 4];
         let mut within = 0usize;
+        assert!(c.rec.len() == nc);
+        let rec: *const Rec = c.rec.as_ptr();
         for j in (0..n).step_by(4) {
-            let iv = _mm_loadu_si128(idx.as_ptr().add(j).cast());
-            let kv = _mm_i32gather_epi32::<4>(ck.as_ptr().cast(), iv);
-            let gat = |v: &[f64]| _mm256_i32gather_pd::<8>(v.as_ptr(), kv);
+            // The 4 partners' records, transposed: f = x, y, z, m, h, 1/h, ζ, Ω.
+            let r0 = rec.add(ck[idx[j] as usize] as usize).cast::<f64>();
+            let r1 = rec.add(ck[idx[j + 1] as usize] as usize).cast::<f64>();
+            let r2p = rec.add(ck[idx[j + 2] as usize] as usize).cast::<f64>();
+            let r3 = rec.add(ck[idx[j + 3] as usize] as usize).cast::<f64>();
+            let a = transpose4([
+                _mm256_load_pd(r0),
+                _mm256_load_pd(r1),
+                _mm256_load_pd(r2p),
+                _mm256_load_pd(r3),
+            ]);
+            let b = transpose4([
+                _mm256_load_pd(r0.add(4)),
+                _mm256_load_pd(r1.add(4)),
+                _mm256_load_pd(r2p.add(4)),
+                _mm256_load_pd(r3.add(4)),
+            ]);
             let mut d = [_mm256_setzero_pd(); 3];
-            for (k, v) in [&c.x, &c.y, &c.z].into_iter().enumerate() {
-                let xb =
-                    _mm256_add_pd(gv[k], wrap::<P>(_mm256_sub_pd(gat(v), gv[k]), lv[k], hl[k]));
+            for k in 0..3 {
+                let xb = _mm256_add_pd(gv[k], wrap::<P>(_mm256_sub_pd(a[k], gv[k]), lv[k], hl[k]));
                 d[k] = wrap::<P>(_mm256_sub_pd(xv[k], xb), lv[k], hl[k]);
             }
             let r2 = if F {
@@ -819,23 +859,16 @@ pub(crate) mod avx2 {
                     _mm256_mul_pd(d[2], d[2]),
                 )
             };
-            let hb = gat(&c.h);
+            let hb = b[0];
             let hm = _mm256_max_pd(t.hav, hb);
             let inr = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, _mm256_mul_pd(rk2, _mm256_mul_pd(hm, hm)));
             within += (_mm256_movemask_pd(inr) as u32).count_ones() as usize;
             let (zb, ob) = if G {
-                (gat(&c.z_), gat(&c.o))
+                (b[2], b[3])
             } else {
                 (_mm256_setzero_pd(), t.one)
             };
-            chunk::<G, NPC, NP, ND, NW>(
-                pcs,
-                &t,
-                d,
-                r2,
-                [gat(&c.m), hb, gat(&c.hi), zb, ob],
-                &mut acc,
-            );
+            chunk::<G, NPC, NP, ND, NW>(pcs, &t, d, r2, [a[3], hb, b[1], zb, ob], &mut acc);
         }
         let (a, p) = finish(&acc);
         (a, p, within)
