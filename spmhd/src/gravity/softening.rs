@@ -716,7 +716,7 @@ pub(crate) mod avx2 {
 
     /// The softened pairs of target a at `xa` with the particles `ck[idx[j]]` of `c`
     /// ([`SoftClose`]; `ck` a group's close list by position in `c`, `idx` the entries of it
-    /// within reach), read by gathers (no staging copy). Each partner is first put at its image
+    /// within reach), read as records (no staging copy). Each partner is first put at its image
     /// nearest the group's centre `gc`, x_b′ = gc + [x_b − gc], and the separation is
     /// [xa − x_b′] ([·] the per-axis minimum image, sides `l`, 0 on open axes), r² = |d|² with
     /// no FMA (`F` false: the mixed walk's f64 r²) or as d_x² + (d_y² + d_z²) with FMA (`F`:

@@ -65,9 +65,9 @@
 //! 8-lane f32 in the group's own units with f64 accumulation (module `pairs`: ≤ 5e-7 relative per
 //! particle against f64 in open boxes, tested; periodic boxes as below); the softened pairs and
 //! the group expansion stay f64, the softened pairs 4 per instruction (`softening::avx2`), read
-//! by gathers from a tree-order copy of every particle (`SoftClose`) through the group's close
-//! list of tree positions and the close kernel's within-reach indices, with no per-target staging
-//! copy.
+//! from a tree-order copy of every particle (`SoftClose`, one 64-byte record each, 4 records
+//! transposed per step) through the group's close list of tree positions and the close kernel's
+//! within-reach indices, with no per-target staging copy.
 //!
 //! Periodic boxes: every separation — particle–node and particle–particle — is taken at its
 //! per-axis minimum image (Phantom images a node once relative to A's centre of mass; per particle
