@@ -959,3 +959,164 @@ fn vector_softened_pairs_match_scalar() {
     check::<WendlandC4>();
     check::<Quintic>();
 }
+
+/// The gathered softened pairs (`softening::avx2::gathered`, the mixed walk's) give the staged
+/// pairs' sums (`softening::avx2::pairs` on the separations the walk staged before: partner and
+/// target at their images nearest the group's centre, then the per-axis minimum image of
+/// x_a − x_b, r² = |d|² with or without FMA) bit for bit, open and periodic (pairs across the wrap),
+/// with and without the ζ terms, for the three kernels; and count the pairs within
+/// R max(h_a, h_b).
+#[cfg(target_arch = "x86_64")]
+#[test]
+fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
+    use crate::kernel::{Quintic, WendlandC4};
+    if !(is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma")) {
+        eprintln!("no AVX2/FMA: the vector softened pairs are not used on this CPU");
+        return;
+    }
+    fn wrap(d: f64, l: f64) -> f64 {
+        if l > 0.0 && d > 0.5 * l {
+            d - l
+        } else if l > 0.0 && d < -0.5 * l {
+            d + l
+        } else {
+            d
+        }
+    }
+    fn check<K: softening::SofteningKernel>() {
+        let s = Softening::of::<K>();
+        let rk = K::RADIUS;
+        let mut rng = 0x9E3779B97F4A7C15u64;
+        let mut u = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut cases = 0;
+        for (periodic, fma) in [(false, false), (true, false), (false, true), (true, true)] {
+            // Box [0, 1) on x and z when periodic (y open), the group at the x wrap; r² with
+            // FMA as the f64 close kernel takes it, or without as the mixed walk does.
+            let l = if periodic { [1.0, 0.0, 1.0] } else { [0.0; 3] };
+            for gradh in [false, true] {
+                for _ in 0..100 {
+                    let ha = 0.01 + 0.05 * u();
+                    let n = 5 + (u() * 40.0) as usize;
+                    let mut all = softening::SoftClose::default();
+                    let gc = [0.02, 0.5, 0.97];
+                    for _ in 0..n {
+                        let hb = ha * (0.3 + 2.7 * u());
+                        // Half of them across the x wrap when periodic (|x_b − c| > L/2).
+                        let across = if periodic && u() < 0.5 { 0.94 } else { 0.0 };
+                        let x = [
+                            gc[0] + across + 0.2 * (u() - 0.5),
+                            gc[1] + 0.2 * (u() - 0.5),
+                            gc[2] + 0.2 * (u() - 0.5),
+                        ];
+                        let (zb, ob) = (u() - 0.5, 0.5 + u());
+                        all.push(x, 0.1 + u(), hb, 1.0 / hb, zb, ob);
+                    }
+                    all.close_list();
+                    // The group's close list: a subset of the particles in shuffled order.
+                    let mut ck: Vec<u32> = (0..n as u32).filter(|_| u() < 0.8).collect();
+                    for i in (1..ck.len()).rev() {
+                        ck.swap(i, (u() * (i + 1) as f64) as usize % (i + 1));
+                    }
+                    if ck.is_empty() {
+                        continue;
+                    }
+                    ck.push(all.dummy());
+                    let img = |k: usize| {
+                        let x = [all.x[k], all.y[k], all.z[k]];
+                        [
+                            gc[0] + wrap(x[0] - gc[0], l[0]),
+                            gc[1] + wrap(x[1] - gc[1], l[1]),
+                            gc[2] + wrap(x[2] - gc[2], l[2]),
+                        ]
+                    };
+                    // The target is one of the close particles (its self pair has d = 0).
+                    let a = ck[(u() * (ck.len() - 1) as f64) as usize] as usize;
+                    let xa = img(a);
+                    let (za, oa) = (all.z_[a], all.o[a]);
+                    let mut idx: Vec<u32> =
+                        (0..ck.len() as u32 - 1).filter(|_| u() < 0.7).collect();
+                    let mut sp = softening::SoftPairs::default();
+                    let mut within = 0;
+                    for &j in &idx {
+                        let k = ck[j as usize] as usize;
+                        let xb = img(k);
+                        let d = [
+                            wrap(xa[0] - xb[0], l[0]),
+                            wrap(xa[1] - xb[1], l[1]),
+                            wrap(xa[2] - xb[2], l[2]),
+                        ];
+                        let r2 = if fma {
+                            d[0].mul_add(d[0], d[1].mul_add(d[1], d[2] * d[2]))
+                        } else {
+                            vec3::norm2(d)
+                        };
+                        let hm = ha.max(all.h[k]);
+                        within += (r2 < rk * rk * hm * hm) as usize;
+                        let zb = if gradh { all.z_[k] } else { 0.0 };
+                        sp.push(d, r2, all.m[k], all.h[k], all.hi[k], zb, all.o[k]);
+                    }
+                    sp.pad();
+                    while !idx.len().is_multiple_of(4) {
+                        idx.push(ck.len() as u32 - 1);
+                    }
+                    let h = [ha, 1.0 / ha];
+                    let g = if gradh { [za, oa] } else { [0.0, 1.0] };
+                    let (c, i) = (&all, &idx[..]);
+                    let (staged, gathered) = unsafe {
+                        use softening::avx2::gathered as ga;
+                        let st = if gradh {
+                            softening::avx2::pairs::<true>(&s, &sp, h, g)
+                        } else {
+                            softening::avx2::pairs::<false>(&s, &sp, h, g)
+                        };
+                        let gt = match (gradh, periodic, fma) {
+                            (true, true, false) => {
+                                ga::<true, true, false>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (true, false, false) => {
+                                ga::<true, false, false>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (false, true, false) => {
+                                ga::<false, true, false>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (false, false, false) => {
+                                ga::<false, false, false>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (true, true, true) => {
+                                ga::<true, true, true>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (true, false, true) => {
+                                ga::<true, false, true>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (false, true, true) => {
+                                ga::<false, true, true>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                            (false, false, true) => {
+                                ga::<false, false, true>(&s, c, &ck, i, gc, xa, l, h, g)
+                            }
+                        };
+                        (st, gt)
+                    };
+                    let what = format!("{} periodic {periodic} gradh {gradh} fma {fma}", K::NAME);
+                    assert_eq!(staged.0, gathered.0, "{what}: a");
+                    assert_eq!(staged.1.to_bits(), gathered.1.to_bits(), "{what}: φ");
+                    assert_eq!(within, gathered.2, "{what}: pairs within reach");
+                    cases += 1;
+                }
+            }
+        }
+        eprintln!(
+            "{}: gathered = staged softened pairs bit for bit in {cases} cases",
+            K::NAME
+        );
+        assert!(cases > 600);
+    }
+    check::<CubicM4>();
+    check::<WendlandC4>();
+    check::<Quintic>();
+}

@@ -64,7 +64,10 @@
 //! portable f64 loops otherwise, `Kernels`). The Newtonian pairs and the M2P are evaluated in
 //! 8-lane f32 in the group's own units with f64 accumulation (module `pairs`: ≤ 5e-7 relative per
 //! particle against f64 in open boxes, tested; periodic boxes as below); the softened pairs and
-//! the group expansion stay f64, the softened pairs 4 per instruction (`softening::avx2`).
+//! the group expansion stay f64, the softened pairs 4 per instruction (`softening::avx2`), read
+//! from a tree-order copy of every particle (`SoftClose`, one 64-byte record each, 4 records
+//! transposed per step) through the group's close list of tree positions and the close kernel's
+//! within-reach indices, with no per-target staging copy.
 //!
 //! Periodic boxes: every separation — particle–node and particle–particle — is taken at its
 //! per-axis minimum image (Phantom images a node once relative to A's centre of mass; per particle
@@ -75,7 +78,7 @@
 //! is imaged in f64 first and each pair's f32 separation wrapped once more, the images of
 //! `nearest` and `wrap1` here (module `pairs`).
 use super::groups::{self, GroupGeom, GroupRule};
-use super::softening::{self, SoftPairs};
+use super::softening::{self, SoftClose};
 use super::{pair_inv, put, reserve_all, GradH, GravityField, Softening};
 use crate::error::{invalid, Result};
 use crate::kernel::Kernel;
@@ -408,8 +411,9 @@ struct Scratch {
     ncand: usize,
     /// Per target: the candidate leaves it rejects.
     rej: Vec<u32>,
-    /// Per target: its softened pairs for the vector kernel.
-    soft: SoftPairs,
+    /// Tree position of each close particle, then [`Ctx::all`]'s padding entry, for the
+    /// gathered softened pairs (`soft_avx2`).
+    ck: Vec<u32>,
     /// The f32 lists of the mixed-precision kernels ([`Kernels::Mixed`]), in the group's units.
     #[cfg(target_arch = "x86_64")]
     m32: Lists32,
@@ -1298,6 +1302,9 @@ struct Ctx<'a> {
     gh: Option<(Vec<f64>, Vec<f64>)>,
     /// 1/h in tree order.
     hinv: Vec<f64>,
+    /// Every particle in tree order for the gathered softened pairs (x, m, h, 1/h, ζ, Ω; then a
+    /// padding entry), empty unless `soft_avx2`.
+    all: SoftClose,
     slot: Vec<u32>,
     sides: Vec3,
     avx2: bool,
@@ -1336,6 +1343,7 @@ fn group<K: Kernel, const P: bool>(
     s.leaves.clear();
     s.close.clear();
     s.newton.clear();
+    s.ck.clear();
     // The mixed-precision kernels' units (module `pairs`): L_g = s_A + R h_max,A and 1/M.
     let il = 1.0 / (gsize + c.rk * ghmax);
     // A quarter of the smallest periodic side: groups and per-particle leaves up to this size
@@ -1354,6 +1362,9 @@ fn group<K: Kernel, const P: bool>(
     #[cfg(not(target_arch = "x86_64"))]
     let mixed = false;
     let im = c.inv_mass;
+    // The vector softened pairs gather the close particles from `Ctx::all` by tree position
+    // (`s.ck`, `softening::avx2::gathered`); the scalar ones read `s.close`.
+    let gathered = c.soft_avx2;
     #[cfg(target_arch = "x86_64")]
     if mixed {
         let m = &mut s.m32;
@@ -1368,7 +1379,8 @@ fn group<K: Kernel, const P: bool>(
     let wn = &c.wn[..];
     let mut k = 0usize;
     while k < wn.len() {
-        let w = &wn[k];
+        // SAFETY: k < wn.len().
+        let w = unsafe { wn.get_unchecked(k) };
         if w.kind == EMPTY {
             k = w.skip as usize;
             continue;
@@ -1421,8 +1433,13 @@ fn group<K: Kernel, const P: bool>(
                     for j in nd.start..nd.end {
                         let ju = j as usize;
                         let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
-                        s.close.push(vec3::add(gc, d), tree.m[ju], tree.h[ju], j);
-                        m.close.push::<true>(d, tree.m[ju], tree.h[ju], il, im);
+                        let (mj, hj) = (tree.m[ju], tree.h[ju]);
+                        if gathered {
+                            s.ck.push(j);
+                        } else {
+                            s.close.push(vec3::add(gc, d), mj, hj, j);
+                        }
+                        m.close.push::<true>(d, mj, hj, il, im);
                     }
                 } else if c.leaf_open > 0.0 && lf != g && (!P || nd.size <= quarter) {
                     let dc = nearest::<P>(vec3::sub(nd.com, gc), l);
@@ -1459,6 +1476,12 @@ fn group<K: Kernel, const P: bool>(
         }
     }
     s.ncand = s.cand.m.len();
+    if gathered {
+        if !mixed {
+            s.ck.extend_from_slice(&s.close.k);
+        }
+        s.ck.push(c.all.dummy());
+    }
     while !s.cand.m.len().is_multiple_of(LANES) {
         s.cand.push([FAR; 3], 0.0, &[0.0; 6]);
         s.open2.push(0.0);
@@ -1581,42 +1604,26 @@ fn group<K: Kernel, const P: bool>(
         }
         let ga = c.gh.as_ref().map(|(z, o)| (z[ka], o[ka]));
         #[cfg(target_arch = "x86_64")]
-        if c.soft_avx2 {
-            // The same pairs staged for the vector kernel (`softening::avx2::pairs`).
-            let sp = &mut s.soft;
-            sp.clear();
-            for &j in &s.inside {
-                let j = j as usize;
-                let kb = s.close.k[j] as usize;
-                let dx = nearest::<P>(
-                    [
-                        xa[0] - s.close.x[j],
-                        xa[1] - s.close.y[j],
-                        xa[2] - s.close.z[j],
-                    ],
-                    l,
-                );
-                let hb = s.close.h[j];
-                let r2 = if mixed {
-                    let r2 = vec3::norm2(dx);
-                    let hm = ha.max(hb);
-                    ni += (r2 < rk2 * hm * hm) as usize;
-                    r2
-                } else {
-                    s.r2[j]
-                };
-                let (zb, ob) = c.gh.as_ref().map_or((0.0, 1.0), |(z, o)| (z[kb], o[kb]));
-                let r2 = if kb == ka { 0.0 } else { r2 };
-                sp.push(dx, r2, s.close.m[j], hb, c.hinv[kb], zb, ob);
+        if gathered {
+            let dummy = (s.ck.len() - 1) as u32;
+            while !s.inside.len().is_multiple_of(4) {
+                s.inside.push(dummy);
             }
-            sp.pad();
-            // SAFETY: `soft_avx2` implies `avx2`: the CPU reports AVX2 and FMA.
-            let (a, p) = unsafe {
-                match ga {
-                    Some((za, oa)) => {
-                        softening::avx2::pairs::<true>(c.soft, sp, [ha, hai], [za, oa])
-                    }
-                    None => softening::avx2::pairs::<false>(c.soft, sp, [ha, hai], [0.0, 1.0]),
+            let g = ga.unwrap_or((0.0, 1.0));
+            // SAFETY: `gathered` is `soft_avx2`, which implies `avx2`: the CPU reports AVX2 and
+            // FMA; the indices are the close list's (the kernels never report a padding entry:
+            // `pairs::close` drops them, the f64 ones are beyond every reach) and the dummy.
+            // r² as the close kernel took it: without FMA on the mixed kernels (f64 from the
+            // f64 offsets), with FMA on the f64 ones (`avx2::newton`).
+            let (a, p, nw) = unsafe {
+                use softening::avx2::gathered as gat;
+                let (cl, ck, ix) = (&c.all, &s.ck[..], &s.inside[..]);
+                let (h, g) = ([ha, hai], [g.0, g.1]);
+                match (ga.is_some(), mixed) {
+                    (true, true) => gat::<true, P, false>(c.soft, cl, ck, ix, gc, xa, l, h, g),
+                    (false, true) => gat::<false, P, false>(c.soft, cl, ck, ix, gc, xa, l, h, g),
+                    (true, false) => gat::<true, P, true>(c.soft, cl, ck, ix, gc, xa, l, h, g),
+                    (false, false) => gat::<false, P, true>(c.soft, cl, ck, ix, gc, xa, l, h, g),
                 }
             };
             acc = vec3::add(acc, a);
@@ -1624,7 +1631,7 @@ fn group<K: Kernel, const P: bool>(
             counts[0] += n_far;
             counts[1] += n_local;
             counts[2] += n_pairs;
-            counts[3] += ni as u64;
+            counts[3] += nw as u64;
             out[ka - gn.start as usize] = (acc, phi);
             continue;
         }
@@ -1776,6 +1783,16 @@ pub(crate) fn walk_rule<K: Kernel>(
     } else {
         1.0
     };
+    let hinv: Vec<f64> = tree.h.iter().map(|&h| 1.0 / h).collect();
+    let soft_avx2 = avx2 && soft.kernel_name() == K::NAME && soft.shape().0 <= 3;
+    let mut all = SoftClose::default();
+    if soft_avx2 {
+        for k in 0..n {
+            let (z, o) = gh.as_ref().map_or((0.0, 1.0), |(z, o)| (z[k], o[k]));
+            all.push(tree.x[k], tree.m[k], tree.h[k], hinv[k], z, o);
+        }
+        all.close_list();
+    }
     let ctx = Ctx {
         tree,
         wn: walk_nodes(tree),
@@ -1795,12 +1812,13 @@ pub(crate) fn walk_rule<K: Kernel>(
             -1.0
         },
         gh,
-        hinv: tree.h.iter().map(|&h| 1.0 / h).collect(),
+        hinv,
+        all,
         slot,
         sides,
         avx2,
         mixed,
-        soft_avx2: avx2 && soft.kernel_name() == K::NAME && soft.shape().0 <= 3,
+        soft_avx2,
         inv_mass,
         #[cfg(target_arch = "x86_64")]
         leaves32: if mixed {
