@@ -39,8 +39,11 @@ use crate::timestep::Timesteps;
 use crate::vec3::*;
 use rayon::prelude::*;
 
-/// Per-particle quantities the pair loop reads for both a and b.
+/// Per-particle quantities the pair loop reads for both a and b. `repr(C)` with the fields read
+/// per neighbour first (x … d), so the vector path gathers them by slot and touches 168 of the
+/// 232 bytes.
 #[derive(Clone, Copy, Default)]
+#[repr(C)]
 struct Pre {
     x: Vec3,
     v: Vec3,
@@ -51,22 +54,143 @@ struct Pre {
     fnorm: f64,
     rho: f64,
     rho2inv: f64,
-    p: f64,
     /// (P + ½B²)/ρ²
     piso: f64,
     /// v_w = √(c_s² + v_A²)
     vw: f64,
     alpha: f64,
-    u: f64,
     /// ψ = c_h ψ̃
     psi: f64,
-    res_alpha: f64,
-    res_v: f64,
     /// Non-ideal D (zero without non-ideal terms).
     d: Vec3,
+    p: f64,
+    u: f64,
+    res_alpha: f64,
+    res_v: f64,
     /// Non-ideal heating per unit mass and (dt_O, dt_H, dt_A).
     q_ni: f64,
     dt_ni: [f64; 3],
+}
+
+/// The terms a scene's pair sum includes (fixed for one evaluation).
+struct PairTerms<'a> {
+    visc_on: bool,
+    beta: f64,
+    energy: bool,
+    cond_on: bool,
+    alpha_u: f64,
+    has_mhd: bool,
+    resist: &'a Resistivity,
+    cleaning: bool,
+    ni_on: bool,
+}
+
+/// One active particle's neighbour sums.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Sums {
+    acc: Vec3,
+    du: f64,
+    du_res: f64,
+    db: Vec3,
+    divb_sym: f64,
+    vsigmax: f64,
+}
+
+/// Signal speed for the Courant condition: Phantom's β_AV = 2 whatever the viscosity.
+const BETA_DT: f64 = 2.0;
+
+/// The pair sums of particle `a` over `nbrs`, one neighbour at a time (module docs).
+#[inline(always)]
+fn pair_sums<K: Kernel>(
+    pre: &[Pre],
+    a: usize,
+    nbrs: &[u32],
+    domain: &Domain,
+    t: &PairTerms,
+) -> Sums {
+    let pa = pre[a];
+    let mut acc = [0.0; 3];
+    let mut du = 0.0;
+    let mut du_res = 0.0;
+    let mut db = [0.0; 3];
+    let mut divb_sym = 0.0;
+    let mut vsigmax: f64 = 0.0;
+    for &jj in nbrs {
+        let pb = &pre[jj as usize];
+        let dx = domain.nearest(sub(pa.x, pb.x));
+        let r2 = norm2(dx);
+        let rinv = 1.0 / r2.sqrt();
+        let r = r2 * rinv;
+        let rhat = scale(dx, rinv);
+        let fa = K::grad(r, pa.hinv, pa.fnorm);
+        let fb = K::grad(r, pb.hinv, pb.fnorm);
+        let vab = sub(pa.v, pb.v);
+        let projv = dot(vab, rhat);
+        vsigmax = vsigmax.max(pa.vw.max(pb.vw) - BETA_DT * projv);
+        let (qa, qb) = if t.visc_on && projv < 0.0 {
+            (
+                pair_q(pa.alpha, pa.vw, t.beta, projv, pa.rho),
+                pair_q(pb.alpha, pb.vw, t.beta, projv, pb.rho),
+            )
+        } else {
+            (0.0, 0.0)
+        };
+        let mb = pb.m;
+        let fa_r2 = fa * pa.rho2inv;
+        let fb_r2 = fb * pb.rho2inv;
+        let iso = (pa.piso + qa * pa.rho2inv) * fa + (pb.piso + qb * pb.rho2inv) * fb;
+        axpy(&mut acc, -mb * iso, rhat);
+        if t.energy {
+            du += mb * (pa.p + qa) * fa_r2 * projv;
+            if t.cond_on {
+                let side = |q: &Pre| conductivity::Side {
+                    p: q.p,
+                    rho: q.rho,
+                    u: q.u,
+                };
+                du += conductivity::pair_du(t.alpha_u, side(&pa), side(pb), mb, fa, fb);
+            }
+        }
+        if t.has_mhd {
+            let (ta, tb) =
+                induction::pair_tension(&mut acc, mb, (pa.b, fa_r2), (pb.b, fb_r2), rhat);
+            divb_sym += mb * (ta + tb);
+            induction::pair_induction(&mut db, mb, ta, vab);
+            // Artificial resistivity.
+            if !matches!(t.resist, Resistivity::None) {
+                let sa = ResSide {
+                    f_rho2: fa_r2,
+                    alpha: pa.res_alpha,
+                    vsig: pa.res_v,
+                };
+                let sb = ResSide {
+                    f_rho2: fb_r2,
+                    alpha: pb.res_alpha,
+                    vsig: pb.res_v,
+                };
+                let c = mb * pair_coefficient(t.resist, vab, rhat, sa, sb);
+                let bab = sub(pa.b, pb.b);
+                axpy(&mut db, c, bab);
+                du_res -= 0.5 * c * norm2(bab);
+            }
+            // Cleaning: symmetric gradient of ψ.
+            if t.cleaning {
+                axpy(&mut db, -mb * (pa.psi * fa_r2 + pb.psi * fb_r2), rhat);
+            }
+            // Non-ideal: −m_b [D_a × r̂ F_a/ρ_a² + D_b × r̂ F_b/ρ_b²] (spec §4).
+            if t.ni_on {
+                pair_induction(&mut db, mb, (pa.d, fa_r2), (pb.d, fb_r2), rhat);
+            }
+        }
+    }
+    Sums {
+        acc,
+        du,
+        du_res,
+        db,
+        divb_sym,
+        vsigmax,
+    }
 }
 
 struct Out {
@@ -88,6 +212,19 @@ pub fn force<K: Kernel>(
     physics: &Physics,
     ts: &TimestepParams,
 ) -> Timesteps {
+    force_with::<K>(p, list, domain, physics, ts, true)
+}
+
+/// [`force`], with the AVX2 pair sums allowed or not (`allow_simd = false`: the scalar sums
+/// everywhere, for the bit-for-bit comparison in the tests).
+fn force_with<K: Kernel>(
+    p: &mut Particles,
+    list: &NeighbourList,
+    domain: &Domain,
+    physics: &Physics,
+    ts: &TimestepParams,
+    allow_simd: bool,
+) -> Timesteps {
     let n = p.len();
     let mhd = physics.mhd.as_ref();
     let cleaning = mhd.and_then(|m| m.cleaning.clone());
@@ -105,8 +242,6 @@ pub fn force<K: Kernel>(
         Viscosity::Constant { alpha, beta } => (true, alpha, beta),
         Viscosity::CullenDehnen { beta, .. } => (true, 0.0, beta),
     };
-    // Signal speed for the Courant condition uses Phantom's β_AV = 2 whatever the viscosity.
-    let beta_dt = 2.0;
     let energy = p.thermal.is_some();
     let alpha_u = physics.conductivity.unwrap_or(0.0);
     let cond_on = energy && alpha_u > 0.0;
@@ -198,6 +333,18 @@ pub fn force<K: Kernel>(
         .collect();
 
     let has_mhd = p.mhd.is_some();
+    let terms = PairTerms {
+        visc_on,
+        beta,
+        energy,
+        cond_on,
+        alpha_u,
+        has_mhd,
+        resist: &resist,
+        cleaning: cleaning.is_some(),
+        ni_on,
+    };
+    let simd = allow_simd && avx2::supports::<K>(&terms);
     let grav = p.gravity.as_ref().map(|g| &g.accel[..]);
     // Inactive particles (block timesteps) keep their rates: only the active ones' pairs are summed.
     let out: Vec<Option<Out>> = (0..n)
@@ -207,80 +354,25 @@ pub fn force<K: Kernel>(
                 return None;
             }
             let pa = pre[a];
-            let mut acc = [0.0; 3];
-            let mut du = 0.0;
-            let mut du_res = 0.0;
-            let mut db = [0.0; 3];
-            let mut divb_sym = 0.0;
-            let mut vsigmax: f64 = 0.0;
-            for &jj in list.of(a) {
-                let pb = &pre[jj as usize];
-                let dx = domain.nearest(sub(pa.x, pb.x));
-                let r2 = norm2(dx);
-                let rinv = 1.0 / r2.sqrt();
-                let r = r2 * rinv;
-                let rhat = scale(dx, rinv);
-                let fa = K::grad(r, pa.hinv, pa.fnorm);
-                let fb = K::grad(r, pb.hinv, pb.fnorm);
-                let vab = sub(pa.v, pb.v);
-                let projv = dot(vab, rhat);
-                vsigmax = vsigmax.max(pa.vw.max(pb.vw) - beta_dt * projv);
-                let (qa, qb) = if visc_on && projv < 0.0 {
-                    (
-                        pair_q(pa.alpha, pa.vw, beta, projv, pa.rho),
-                        pair_q(pb.alpha, pb.vw, beta, projv, pb.rho),
-                    )
-                } else {
-                    (0.0, 0.0)
-                };
-                let mb = pb.m;
-                let fa_r2 = fa * pa.rho2inv;
-                let fb_r2 = fb * pb.rho2inv;
-                let iso = (pa.piso + qa * pa.rho2inv) * fa + (pb.piso + qb * pb.rho2inv) * fb;
-                axpy(&mut acc, -mb * iso, rhat);
-                if energy {
-                    du += mb * (pa.p + qa) * fa_r2 * projv;
-                    if cond_on {
-                        let side = |q: &Pre| conductivity::Side {
-                            p: q.p,
-                            rho: q.rho,
-                            u: q.u,
-                        };
-                        du += conductivity::pair_du(alpha_u, side(&pa), side(pb), mb, fa, fb);
-                    }
+            let nbrs = list.of(a);
+            let Sums {
+                mut acc,
+                mut du,
+                du_res,
+                db,
+                divb_sym,
+                vsigmax,
+            } = if simd {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `simd` is set only where AVX2 was detected at run time.
+                unsafe {
+                    avx2::pair_sums_cubic(&pre, a, nbrs, domain, &terms)
                 }
-                if has_mhd {
-                    let (ta, tb) =
-                        induction::pair_tension(&mut acc, mb, (pa.b, fa_r2), (pb.b, fb_r2), rhat);
-                    divb_sym += mb * (ta + tb);
-                    induction::pair_induction(&mut db, mb, ta, vab);
-                    // Artificial resistivity.
-                    if !matches!(resist, Resistivity::None) {
-                        let sa = ResSide {
-                            f_rho2: fa_r2,
-                            alpha: pa.res_alpha,
-                            vsig: pa.res_v,
-                        };
-                        let sb = ResSide {
-                            f_rho2: fb_r2,
-                            alpha: pb.res_alpha,
-                            vsig: pb.res_v,
-                        };
-                        let c = mb * pair_coefficient(&resist, vab, rhat, sa, sb);
-                        let bab = sub(pa.b, pb.b);
-                        axpy(&mut db, c, bab);
-                        du_res -= 0.5 * c * norm2(bab);
-                    }
-                    // Cleaning: symmetric gradient of ψ.
-                    if cleaning.is_some() {
-                        axpy(&mut db, -mb * (pa.psi * fa_r2 + pb.psi * fb_r2), rhat);
-                    }
-                    // Non-ideal: −m_b [D_a × r̂ F_a/ρ_a² + D_b × r̂ F_b/ρ_b²] (spec §4).
-                    if ni_on {
-                        pair_induction(&mut db, mb, (pa.d, fa_r2), (pb.d, fb_r2), rhat);
-                    }
-                }
-            }
+                #[cfg(not(target_arch = "x86_64"))]
+                unreachable!()
+            } else {
+                pair_sums::<K>(&pre, a, nbrs, domain, &terms)
+            };
             let h = 1.0 / pa.hinv;
             let mut dpsi = 0.0;
             let mut dtclean = f64::INFINITY;
@@ -370,4 +462,446 @@ pub fn force<K: Kernel>(
         t.ambipolar = f64::INFINITY;
     }
     t
+}
+
+/// The pair sums four neighbours at a time in AVX2 (f64 lanes), for the cubic kernel and the
+/// terms of the MHD scenes (no conductivity; artificial resistivity `none` or `price2018`). Each
+/// lane does the scalar [`pair_sums`]' operations in the same order (no FMA, IEEE division and
+/// square root, the kernel's two pieces and every switch blended), and the lanes' terms are then
+/// added to the sums one neighbour after another in list order, so the sums are the scalar ones
+/// bit for bit (`avx2_pair_sums_are_scalar_bit_for_bit`). A short last chunk repeats its last
+/// neighbour in the unused lanes, which are never added (the running max may see them: a
+/// repeated value does not change a max).
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    use super::{PairTerms, Pre, Sums, BETA_DT};
+    use crate::kernel::{CubicM4, Kernel};
+    use crate::mhd::resistivity::Resistivity;
+    use crate::neighbours::Domain;
+    use std::arch::x86_64::*;
+    use std::mem::offset_of;
+
+    /// f64 slots per [`Pre`] record.
+    const STRIDE: i64 = (std::mem::size_of::<Pre>() / 8) as i64;
+    const X: usize = offset_of!(Pre, x) / 8;
+    const V: usize = offset_of!(Pre, v) / 8;
+    const B: usize = offset_of!(Pre, b) / 8;
+    const M: usize = offset_of!(Pre, m) / 8;
+    const HINV: usize = offset_of!(Pre, hinv) / 8;
+    const FNORM: usize = offset_of!(Pre, fnorm) / 8;
+    const RHO: usize = offset_of!(Pre, rho) / 8;
+    const RHO2INV: usize = offset_of!(Pre, rho2inv) / 8;
+    const PISO: usize = offset_of!(Pre, piso) / 8;
+    const VW: usize = offset_of!(Pre, vw) / 8;
+    const ALPHA: usize = offset_of!(Pre, alpha) / 8;
+    const PSI: usize = offset_of!(Pre, psi) / 8;
+    const D: usize = offset_of!(Pre, d) / 8;
+
+    /// True if this path computes the scene's pair sums (and the CPU has AVX2).
+    pub(super) fn supports<K: Kernel>(t: &PairTerms) -> bool {
+        std::any::TypeId::of::<K>() == std::any::TypeId::of::<CubicM4>()
+            && t.has_mhd
+            && !t.cond_on
+            && matches!(t.resist, Resistivity::None | Resistivity::Price2018 { .. })
+            && is_x86_feature_detected!("avx2")
+    }
+
+    /// Cubic M4 w′(q) per lane: q(9q/4 − 3) for q < 1, −¾(2 − q)² for 1 ≤ q < 2, 0 beyond
+    /// (`kernel::cubic`, the same operations).
+    #[inline(always)]
+    unsafe fn dw_cubic(q: __m256d) -> __m256d {
+        let inner = _mm256_mul_pd(
+            q,
+            _mm256_sub_pd(_mm256_mul_pd(_mm256_set1_pd(2.25), q), _mm256_set1_pd(3.0)),
+        );
+        let t = _mm256_sub_pd(_mm256_set1_pd(2.0), q);
+        let outer = _mm256_mul_pd(_mm256_mul_pd(_mm256_set1_pd(-0.75), t), t);
+        let lt1 = _mm256_cmp_pd::<_CMP_LT_OQ>(q, _mm256_set1_pd(1.0));
+        let lt2 = _mm256_cmp_pd::<_CMP_LT_OQ>(q, _mm256_set1_pd(CubicM4::RADIUS));
+        _mm256_and_pd(_mm256_blendv_pd(outer, inner, lt1), lt2)
+    }
+
+    #[inline(always)]
+    unsafe fn dot(a: &[__m256d; 3], b: &[__m256d; 3]) -> __m256d {
+        _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(a[0], b[0]), _mm256_mul_pd(a[1], b[1])),
+            _mm256_mul_pd(a[2], b[2]),
+        )
+    }
+
+    #[inline(always)]
+    unsafe fn cross(a: &[__m256d; 3], b: &[__m256d; 3]) -> [__m256d; 3] {
+        [
+            _mm256_sub_pd(_mm256_mul_pd(a[1], b[2]), _mm256_mul_pd(a[2], b[1])),
+            _mm256_sub_pd(_mm256_mul_pd(a[2], b[0]), _mm256_mul_pd(a[0], b[2])),
+            _mm256_sub_pd(_mm256_mul_pd(a[0], b[1]), _mm256_mul_pd(a[1], b[0])),
+        ]
+    }
+
+    #[inline(always)]
+    unsafe fn lanes(v: __m256d) -> [f64; 4] {
+        let mut o = [0.0; 4];
+        _mm256_storeu_pd(o.as_mut_ptr(), v);
+        o
+    }
+
+    #[inline(always)]
+    unsafe fn lanes3(v: &[__m256d; 3]) -> [[f64; 4]; 3] {
+        [lanes(v[0]), lanes(v[1]), lanes(v[2])]
+    }
+
+    /// [`super::pair_sums`] for `CubicM4`, four neighbours per step (module docs).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2, and [`supports`] must hold for `t`; every index in `nbrs` must
+    /// be < `pre.len()`.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn pair_sums_cubic(
+        pre: &[Pre],
+        a: usize,
+        nbrs: &[u32],
+        domain: &Domain,
+        t: &PairTerms,
+    ) -> Sums {
+        let pa = &pre[a];
+        let base = pre.as_ptr() as *const f64;
+        let set = |x: f64| _mm256_set1_pd(x);
+        let v3 = |x: [f64; 3]| [set(x[0]), set(x[1]), set(x[2])];
+        let (xa, va, ba, da) = (v3(pa.x), v3(pa.v), v3(pa.b), v3(pa.d));
+        let (hinv_a, fnorm_a, rho_a, r2i_a) =
+            (set(pa.hinv), set(pa.fnorm), set(pa.rho), set(pa.rho2inv));
+        let (piso_a, vw_a, alpha_a, psi_a, p_a) = (
+            set(pa.piso),
+            set(pa.vw),
+            set(pa.alpha),
+            set(pa.psi),
+            set(pa.p),
+        );
+        let zero = _mm256_setzero_pd();
+        let neg0 = set(-0.0);
+        let (beta, beta_dt, mhalf, half) = (set(t.beta), set(BETA_DT), set(-0.5), set(0.5));
+        let res_ab = match *t.resist {
+            Resistivity::Price2018 { alpha_b } => Some(set(0.5 * alpha_b)),
+            _ => None,
+        };
+        // Minimum image (`Domain::nearest`): (L/2, −L/2, L) per periodic axis.
+        let per: [Option<[__m256d; 3]>; 3] = std::array::from_fn(|d| {
+            domain.periodic[d].then(|| {
+                let l = domain.hi[d] - domain.lo[d];
+                [set(0.5 * l), set(-0.5 * l), set(l)]
+            })
+        });
+        let mut s = Sums::default();
+        let mut vmax = zero;
+        for chunk in nbrs.chunks(4) {
+            let n = chunk.len();
+            let last = chunk[n - 1];
+            let idx: [i64; 4] =
+                std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(last) as i64 * STRIDE);
+            let vi = _mm256_loadu_si256(idx.as_ptr() as *const __m256i);
+            macro_rules! g {
+                ($slot:expr) => {
+                    _mm256_i64gather_pd::<8>(base.add($slot), vi)
+                };
+            }
+            let mut dx = [zero; 3];
+            for k in 0..3 {
+                let d = _mm256_sub_pd(xa[k], g!(X + k));
+                dx[k] = match per[k] {
+                    Some([hl, mhl, l]) => {
+                        let gt = _mm256_cmp_pd::<_CMP_GT_OQ>(d, hl);
+                        let lt = _mm256_cmp_pd::<_CMP_LT_OQ>(d, mhl);
+                        let d1 = _mm256_blendv_pd(d, _mm256_add_pd(d, l), lt);
+                        _mm256_blendv_pd(d1, _mm256_sub_pd(d, l), gt)
+                    }
+                    None => d,
+                };
+            }
+            let r2 = dot(&dx, &dx);
+            let rinv = _mm256_div_pd(set(1.0), _mm256_sqrt_pd(r2));
+            let r = _mm256_mul_pd(r2, rinv);
+            let rh = [
+                _mm256_mul_pd(dx[0], rinv),
+                _mm256_mul_pd(dx[1], rinv),
+                _mm256_mul_pd(dx[2], rinv),
+            ];
+            let fa = _mm256_mul_pd(dw_cubic(_mm256_mul_pd(r, hinv_a)), fnorm_a);
+            let fb = _mm256_mul_pd(dw_cubic(_mm256_mul_pd(r, g!(HINV))), g!(FNORM));
+            let vab = [
+                _mm256_sub_pd(va[0], g!(V)),
+                _mm256_sub_pd(va[1], g!(V + 1)),
+                _mm256_sub_pd(va[2], g!(V + 2)),
+            ];
+            let projv = dot(&vab, &rh);
+            let vw_b = g!(VW);
+            let vsig = _mm256_sub_pd(_mm256_max_pd(vw_a, vw_b), _mm256_mul_pd(beta_dt, projv));
+            // NaN-ignoring like f64::max: the running max is the second operand.
+            vmax = _mm256_max_pd(vsig, vmax);
+            let (rho_b, r2i_b) = (g!(RHO), g!(RHO2INV));
+            let (qa, qb) = if t.visc_on {
+                let approach = _mm256_cmp_pd::<_CMP_LT_OQ>(projv, zero);
+                let q = |alpha: __m256d, vw: __m256d, rho: __m256d| {
+                    let vs = _mm256_max_pd(
+                        _mm256_sub_pd(_mm256_mul_pd(alpha, vw), _mm256_mul_pd(beta, projv)),
+                        zero,
+                    );
+                    let q = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(mhalf, rho), vs), projv);
+                    _mm256_and_pd(q, approach)
+                };
+                (q(alpha_a, vw_a, rho_a), q(g!(ALPHA), vw_b, rho_b))
+            } else {
+                (zero, zero)
+            };
+            let mb = g!(M);
+            let nmb = _mm256_xor_pd(mb, neg0);
+            let fa_r2 = _mm256_mul_pd(fa, r2i_a);
+            let fb_r2 = _mm256_mul_pd(fb, r2i_b);
+            let iso = _mm256_add_pd(
+                _mm256_mul_pd(_mm256_add_pd(piso_a, _mm256_mul_pd(qa, r2i_a)), fa),
+                _mm256_mul_pd(_mm256_add_pd(g!(PISO), _mm256_mul_pd(qb, r2i_b)), fb),
+            );
+            let s_iso = _mm256_mul_pd(nmb, iso);
+            let t_iso = lanes3(&[
+                _mm256_mul_pd(s_iso, rh[0]),
+                _mm256_mul_pd(s_iso, rh[1]),
+                _mm256_mul_pd(s_iso, rh[2]),
+            ]);
+            let t_du = t.energy.then(|| {
+                lanes(_mm256_mul_pd(
+                    _mm256_mul_pd(_mm256_mul_pd(mb, _mm256_add_pd(p_a, qa)), fa_r2),
+                    projv,
+                ))
+            });
+            // Ideal MHD (`mhd::induction`).
+            let bb = [g!(B), g!(B + 1), g!(B + 2)];
+            let ta = _mm256_mul_pd(dot(&ba, &rh), fa_r2);
+            let tb = _mm256_mul_pd(dot(&bb, &rh), fb_r2);
+            let (sa, sb) = (_mm256_mul_pd(mb, ta), _mm256_mul_pd(mb, tb));
+            let t_ta = lanes3(&[
+                _mm256_mul_pd(sa, ba[0]),
+                _mm256_mul_pd(sa, ba[1]),
+                _mm256_mul_pd(sa, ba[2]),
+            ]);
+            let t_tb = lanes3(&[
+                _mm256_mul_pd(sb, bb[0]),
+                _mm256_mul_pd(sb, bb[1]),
+                _mm256_mul_pd(sb, bb[2]),
+            ]);
+            let t_divb = lanes(_mm256_mul_pd(mb, _mm256_add_pd(ta, tb)));
+            let si = _mm256_mul_pd(nmb, ta);
+            let t_ind = lanes3(&[
+                _mm256_mul_pd(si, vab[0]),
+                _mm256_mul_pd(si, vab[1]),
+                _mm256_mul_pd(si, vab[2]),
+            ]);
+            // Artificial resistivity, Price et al. (2018) (`mhd::resistivity::price2018`).
+            let t_res = res_ab.map(|hab| {
+                let cr = cross(&vab, &rh);
+                let vs = _mm256_sqrt_pd(dot(&cr, &cr));
+                let c = _mm256_mul_pd(
+                    mb,
+                    _mm256_mul_pd(_mm256_mul_pd(hab, vs), _mm256_add_pd(fa_r2, fb_r2)),
+                );
+                let bab = [
+                    _mm256_sub_pd(ba[0], bb[0]),
+                    _mm256_sub_pd(ba[1], bb[1]),
+                    _mm256_sub_pd(ba[2], bb[2]),
+                ];
+                let heat = _mm256_mul_pd(_mm256_mul_pd(half, c), dot(&bab, &bab));
+                (
+                    lanes3(&[
+                        _mm256_mul_pd(c, bab[0]),
+                        _mm256_mul_pd(c, bab[1]),
+                        _mm256_mul_pd(c, bab[2]),
+                    ]),
+                    lanes(heat),
+                )
+            });
+            let t_clean = t.cleaning.then(|| {
+                let sc = _mm256_mul_pd(
+                    nmb,
+                    _mm256_add_pd(_mm256_mul_pd(psi_a, fa_r2), _mm256_mul_pd(g!(PSI), fb_r2)),
+                );
+                lanes3(&[
+                    _mm256_mul_pd(sc, rh[0]),
+                    _mm256_mul_pd(sc, rh[1]),
+                    _mm256_mul_pd(sc, rh[2]),
+                ])
+            });
+            // Non-ideal (`nonideal::terms::pair_induction`).
+            let t_ni = t.ni_on.then(|| {
+                let db_ = [g!(D), g!(D + 1), g!(D + 2)];
+                let (ca, cb) = (cross(&da, &rh), cross(&db_, &rh));
+                let term = |k: usize| {
+                    _mm256_mul_pd(
+                        nmb,
+                        _mm256_add_pd(_mm256_mul_pd(ca[k], fa_r2), _mm256_mul_pd(cb[k], fb_r2)),
+                    )
+                };
+                lanes3(&[term(0), term(1), term(2)])
+            });
+            // The neighbours' terms in list order, each sum in the scalar loop's order.
+            for l in 0..n {
+                for k in 0..3 {
+                    s.acc[k] += t_iso[k][l];
+                    s.acc[k] += t_ta[k][l];
+                    s.acc[k] += t_tb[k][l];
+                }
+                if let Some(e) = &t_du {
+                    s.du += e[l];
+                }
+                s.divb_sym += t_divb[l];
+                for k in 0..3 {
+                    s.db[k] += t_ind[k][l];
+                }
+                if let Some((tr, heat)) = &t_res {
+                    for k in 0..3 {
+                        s.db[k] += tr[k][l];
+                    }
+                    s.du_res -= heat[l];
+                }
+                if let Some(tc) = &t_clean {
+                    for k in 0..3 {
+                        s.db[k] += tc[k][l];
+                    }
+                }
+                if let Some(tn) = &t_ni {
+                    for k in 0..3 {
+                        s.db[k] += tn[k][l];
+                    }
+                }
+            }
+        }
+        if !nbrs.is_empty() {
+            s.vsigmax = lanes(vmax).into_iter().fold(0.0, f64::max);
+        }
+        s
+    }
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+mod avx2 {
+    pub(super) fn supports<K: crate::kernel::Kernel>(_: &super::PairTerms) -> bool {
+        false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kernel::CubicM4;
+
+    /// A small deterministic generator (64-bit LCG, top 53 bits) for the test's records.
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self
+                .0
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn range(&mut self, lo: f64, hi: f64) -> f64 {
+            lo + (hi - lo) * self.next()
+        }
+    }
+
+    /// 600 random records in a unit box periodic in x and y (open in z), h from 0.05 to 0.15 so
+    /// that pairs fall inside q < 1, 1 ≤ q < 2 and beyond 2h on either side, approach and recede,
+    /// cross the periodic edges, and list lengths are not multiples of 4; each list in a shuffled
+    /// order. The AVX2 sums equal the scalar sums bit for bit for every combination of the terms
+    /// the vector path covers (viscosity, energy, Price 2018 resistivity, cleaning, non-ideal D).
+    #[test]
+    fn avx2_pair_sums_are_scalar_bit_for_bit() {
+        if !is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2: nothing to compare");
+            return;
+        }
+        let mut g = Lcg(12345);
+        let n = 600;
+        let domain = Domain {
+            lo: [0.0; 3],
+            hi: [1.0; 3],
+            periodic: [true, true, false],
+        };
+        let pre: Vec<Pre> = (0..n)
+            .map(|_| {
+                let h = g.range(0.05, 0.15);
+                let rho = g.range(0.5, 2.0);
+                let p = g.range(0.1, 1.0);
+                let b = [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0)];
+                let b2 = norm2(b);
+                Pre {
+                    x: [g.next(), g.next(), g.next()],
+                    v: [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0)],
+                    b,
+                    m: g.range(0.5, 1.5) / n as f64,
+                    hinv: 1.0 / h,
+                    fnorm: CubicM4::grad_norm(1.0 / h, 1.0 / g.range(0.8, 1.2)),
+                    rho,
+                    rho2inv: 1.0 / (rho * rho),
+                    piso: (p + 0.5 * b2) / (rho * rho),
+                    vw: g.range(0.1, 2.0),
+                    alpha: g.range(0.0, 1.0),
+                    psi: g.range(-0.1, 0.1),
+                    d: [g.range(-0.1, 0.1), g.range(-0.1, 0.1), g.range(-0.1, 0.1)],
+                    p,
+                    ..Pre::default()
+                }
+            })
+            .collect();
+        let mut lists: Vec<Vec<u32>> = (0..n)
+            .map(|a| {
+                (0..n)
+                    .filter(|&b| {
+                        let r = norm2(domain.nearest(sub(pre[a].x, pre[b].x))).sqrt();
+                        b != a && r < 2.0 / pre[a].hinv.min(pre[b].hinv)
+                    })
+                    .map(|b| b as u32)
+                    .collect()
+            })
+            .collect();
+        for l in lists.iter_mut() {
+            for i in (1..l.len()).rev() {
+                let j = (g.next() * (i + 1) as f64) as usize;
+                l.swap(i, j.min(i));
+            }
+        }
+        let lengths: Vec<usize> = lists.iter().map(|l| l.len()).collect();
+        assert!(lengths.iter().any(|&l| l % 4 != 0) && lengths.iter().all(|&l| l > 4));
+        let bits = |s: &Sums| {
+            let mut v: Vec<u64> = s.acc.iter().chain(&s.db).map(|x| x.to_bits()).collect();
+            v.extend([s.du, s.du_res, s.divb_sym, s.vsigmax].map(f64::to_bits));
+            v
+        };
+        let mut combos = 0;
+        for mask in 0..32u32 {
+            let resist = if mask & 4 != 0 {
+                Resistivity::Price2018 { alpha_b: 0.7 }
+            } else {
+                Resistivity::None
+            };
+            let t = PairTerms {
+                visc_on: mask & 1 != 0,
+                beta: 2.0,
+                energy: mask & 2 != 0,
+                cond_on: false,
+                alpha_u: 0.0,
+                has_mhd: true,
+                resist: &resist,
+                cleaning: mask & 8 != 0,
+                ni_on: mask & 16 != 0,
+            };
+            assert!(avx2::supports::<CubicM4>(&t));
+            for a in 0..n {
+                let s = pair_sums::<CubicM4>(&pre, a, &lists[a], &domain, &t);
+                // SAFETY: AVX2 detected above; the indices are < n.
+                let v = unsafe { avx2::pair_sums_cubic(&pre, a, &lists[a], &domain, &t) };
+                assert_eq!(bits(&s), bits(&v), "particle {a}, terms {mask:#07b}");
+            }
+            combos += 1;
+        }
+        let pairs: usize = lengths.iter().sum();
+        eprintln!("{combos} term sets x {pairs} pairs: AVX2 = scalar bit for bit");
+    }
 }
