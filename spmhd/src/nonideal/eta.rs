@@ -43,6 +43,9 @@ pub fn eta_code_law(src: &EtaSource, rho: f64, bmag: f64) -> [f64; 3] {
 /// ionisation with each particle's warm start (or, with a `table`, interpolates inside it); an error
 /// names the particle and its ρ, T, B.
 ///
+/// The exact solve writes into one [`nicil::Output`] per rayon job (`update_into`: the same
+/// solve as `update`, without a 384-byte result built and moved per particle).
+///
 /// With `needed` (block timesteps), only the particles marked there get a new η: the active ones
 /// and every particle in an active one's force list, which is all the force loop reads. Phantom
 /// evaluates η for all particles every substep (collapse.md §4.2 step 4); the others' η is never
@@ -81,7 +84,7 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> 
                 .states
                 .par_iter_mut()
                 .enumerate()
-                .map(|(i, st)| {
+                .map_init(nicil::Output::default, |out, (i, st)| {
                     if skip(i) {
                         return Ok(None);
                     }
@@ -91,7 +94,7 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> 
                     // Table mode inside the table; the exact solve, warm, outside it.
                     let eta = match table {
                         Some(tb) if tb.covers(rc, t) => tb.eta(rc, t, bg),
-                        _ => obj.update(rc, t, bg, st).map(|o| o.eta),
+                        _ => obj.update_into(rc, t, bg, st, out).map(|()| out.eta),
                     };
                     eta.map(|e| Some([e.ohm / ue, e.hall / ue, e.ambi / ue]))
                         .map_err(|e| {
