@@ -545,9 +545,19 @@ mod avx2 {
         o
     }
 
+    /// Rows x, y, z, w of four lanes each → four (x, y, z, w) vectors, one per lane.
     #[inline(always)]
-    unsafe fn lanes3(v: &[__m256d; 3]) -> [[f64; 4]; 3] {
-        [lanes(v[0]), lanes(v[1]), lanes(v[2])]
+    unsafe fn transpose(x: __m256d, y: __m256d, z: __m256d, w: __m256d) -> [__m256d; 4] {
+        let t0 = _mm256_unpacklo_pd(x, y);
+        let t1 = _mm256_unpackhi_pd(x, y);
+        let t2 = _mm256_unpacklo_pd(z, w);
+        let t3 = _mm256_unpackhi_pd(z, w);
+        [
+            _mm256_permute2f128_pd::<0x20>(t0, t2),
+            _mm256_permute2f128_pd::<0x20>(t1, t3),
+            _mm256_permute2f128_pd::<0x31>(t0, t2),
+            _mm256_permute2f128_pd::<0x31>(t1, t3),
+        ]
     }
 
     /// [`super::pair_sums`] for `CubicM4`, four neighbours per step (module docs).
@@ -593,6 +603,7 @@ mod avx2 {
         });
         let mut s = Sums::default();
         let mut vmax = zero;
+        let (mut acc4, mut db4) = (zero, zero);
         for chunk in nbrs.chunks(4) {
             let n = chunk.len();
             let last = chunk[n - 1];
@@ -661,11 +672,6 @@ mod avx2 {
                 _mm256_mul_pd(_mm256_add_pd(g!(PISO), _mm256_mul_pd(qb, r2i_b)), fb),
             );
             let s_iso = _mm256_mul_pd(nmb, iso);
-            let t_iso = lanes3(&[
-                _mm256_mul_pd(s_iso, rh[0]),
-                _mm256_mul_pd(s_iso, rh[1]),
-                _mm256_mul_pd(s_iso, rh[2]),
-            ]);
             let t_du = t.energy.then(|| {
                 lanes(_mm256_mul_pd(
                     _mm256_mul_pd(_mm256_mul_pd(mb, _mm256_add_pd(p_a, qa)), fa_r2),
@@ -677,24 +683,35 @@ mod avx2 {
             let ta = _mm256_mul_pd(dot(&ba, &rh), fa_r2);
             let tb = _mm256_mul_pd(dot(&bb, &rh), fb_r2);
             let (sa, sb) = (_mm256_mul_pd(mb, ta), _mm256_mul_pd(mb, tb));
-            let t_ta = lanes3(&[
+            // Per-neighbour (x, y, z, w) terms of [acc, ∇·B_sym] and [d(B/ρ)/dt, du_res]; w = −0
+            // where a set has nothing for that sum (x + (−0) = x exactly).
+            let t_iso = transpose(
+                _mm256_mul_pd(s_iso, rh[0]),
+                _mm256_mul_pd(s_iso, rh[1]),
+                _mm256_mul_pd(s_iso, rh[2]),
+                _mm256_mul_pd(mb, _mm256_add_pd(ta, tb)),
+            );
+            let t_ta = transpose(
                 _mm256_mul_pd(sa, ba[0]),
                 _mm256_mul_pd(sa, ba[1]),
                 _mm256_mul_pd(sa, ba[2]),
-            ]);
-            let t_tb = lanes3(&[
+                neg0,
+            );
+            let t_tb = transpose(
                 _mm256_mul_pd(sb, bb[0]),
                 _mm256_mul_pd(sb, bb[1]),
                 _mm256_mul_pd(sb, bb[2]),
-            ]);
-            let t_divb = lanes(_mm256_mul_pd(mb, _mm256_add_pd(ta, tb)));
+                neg0,
+            );
             let si = _mm256_mul_pd(nmb, ta);
-            let t_ind = lanes3(&[
+            let t_ind = transpose(
                 _mm256_mul_pd(si, vab[0]),
                 _mm256_mul_pd(si, vab[1]),
                 _mm256_mul_pd(si, vab[2]),
-            ]);
-            // Artificial resistivity, Price et al. (2018) (`mhd::resistivity::price2018`).
+                neg0,
+            );
+            // Artificial resistivity, Price et al. (2018) (`mhd::resistivity::price2018`); the
+            // heating −½ c |B_ab|² goes in w as an added negation (x − h = x + (−h) exactly).
             let t_res = res_ab.map(|hab| {
                 let cr = cross(&vab, &rh);
                 let vs = _mm256_sqrt_pd(dot(&cr, &cr));
@@ -708,13 +725,11 @@ mod avx2 {
                     _mm256_sub_pd(ba[2], bb[2]),
                 ];
                 let heat = _mm256_mul_pd(_mm256_mul_pd(half, c), dot(&bab, &bab));
-                (
-                    lanes3(&[
-                        _mm256_mul_pd(c, bab[0]),
-                        _mm256_mul_pd(c, bab[1]),
-                        _mm256_mul_pd(c, bab[2]),
-                    ]),
-                    lanes(heat),
+                transpose(
+                    _mm256_mul_pd(c, bab[0]),
+                    _mm256_mul_pd(c, bab[1]),
+                    _mm256_mul_pd(c, bab[2]),
+                    _mm256_xor_pd(heat, neg0),
                 )
             });
             let t_clean = t.cleaning.then(|| {
@@ -722,11 +737,12 @@ mod avx2 {
                     nmb,
                     _mm256_add_pd(_mm256_mul_pd(psi_a, fa_r2), _mm256_mul_pd(g!(PSI), fb_r2)),
                 );
-                lanes3(&[
+                transpose(
                     _mm256_mul_pd(sc, rh[0]),
                     _mm256_mul_pd(sc, rh[1]),
                     _mm256_mul_pd(sc, rh[2]),
-                ])
+                    neg0,
+                )
             });
             // Non-ideal (`nonideal::terms::pair_induction`).
             let t_ni = t.ni_on.then(|| {
@@ -738,40 +754,42 @@ mod avx2 {
                         _mm256_add_pd(_mm256_mul_pd(ca[k], fa_r2), _mm256_mul_pd(cb[k], fb_r2)),
                     )
                 };
-                lanes3(&[term(0), term(1), term(2)])
+                transpose(term(0), term(1), term(2), neg0)
             });
             // The neighbours' terms in list order, each sum in the scalar loop's order.
-            for l in 0..n {
-                for k in 0..3 {
-                    s.acc[k] += t_iso[k][l];
-                    s.acc[k] += t_ta[k][l];
-                    s.acc[k] += t_tb[k][l];
-                }
+            let mut add = |l: usize| {
+                acc4 = _mm256_add_pd(acc4, t_iso[l]);
+                acc4 = _mm256_add_pd(acc4, t_ta[l]);
+                acc4 = _mm256_add_pd(acc4, t_tb[l]);
                 if let Some(e) = &t_du {
                     s.du += e[l];
                 }
-                s.divb_sym += t_divb[l];
-                for k in 0..3 {
-                    s.db[k] += t_ind[k][l];
-                }
-                if let Some((tr, heat)) = &t_res {
-                    for k in 0..3 {
-                        s.db[k] += tr[k][l];
-                    }
-                    s.du_res -= heat[l];
+                db4 = _mm256_add_pd(db4, t_ind[l]);
+                if let Some(tr) = &t_res {
+                    db4 = _mm256_add_pd(db4, tr[l]);
                 }
                 if let Some(tc) = &t_clean {
-                    for k in 0..3 {
-                        s.db[k] += tc[k][l];
-                    }
+                    db4 = _mm256_add_pd(db4, tc[l]);
                 }
                 if let Some(tn) = &t_ni {
-                    for k in 0..3 {
-                        s.db[k] += tn[k][l];
-                    }
+                    db4 = _mm256_add_pd(db4, tn[l]);
+                }
+            };
+            if n == 4 {
+                for l in 0..4 {
+                    add(l);
+                }
+            } else {
+                for l in 0..n {
+                    add(l);
                 }
             }
         }
+        let (a4, d4) = (lanes(acc4), lanes(db4));
+        s.acc = [a4[0], a4[1], a4[2]];
+        s.divb_sym = a4[3];
+        s.db = [d4[0], d4[1], d4[2]];
+        s.du_res = d4[3];
         if !nbrs.is_empty() {
             s.vsigmax = lanes(vmax).into_iter().fold(0.0, f64::max);
         }
