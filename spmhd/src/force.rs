@@ -922,4 +922,97 @@ mod tests {
         let pairs: usize = lengths.iter().sum();
         eprintln!("{combos} term sets x {pairs} pairs: AVX2 = scalar bit for bit");
     }
+
+    /// The whole force evaluation with and without the AVX2 pair sums, on a perturbed 10³ lattice
+    /// in a periodic box (adiabatic, constant viscosity, Price 2018 resistivity, cleaning, Børve;
+    /// random v, u, ψ and a field with random components): every rate and timestep the same bits,
+    /// all particles active and with every third one active.
+    #[test]
+    fn force_with_and_without_avx2_is_bit_for_bit() {
+        use crate::config::{Cleaning, Mhd};
+        use crate::kernel::KernelKind;
+        use crate::setups::lattice::{lattice, Lattice};
+        use crate::sph::eos::Eos;
+        if !is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2: nothing to compare");
+            return;
+        }
+        let ph = Physics {
+            kernel: KernelKind::Cubic,
+            hfact: None,
+            tol_h: 1e-5,
+            eos: Eos::Adiabatic { gamma: 5.0 / 3.0 },
+            viscosity: Viscosity::Constant {
+                alpha: 1.0,
+                beta: 2.0,
+            },
+            conductivity: None,
+            mhd: Some(Mhd {
+                resistivity: Resistivity::Price2018 { alpha_b: 1.0 },
+                cleaning: Some(Cleaning::default()),
+                borve: true,
+                ..Mhd::default()
+            }),
+            gravity: None,
+            neighbours: Default::default(),
+        };
+        let ts = TimestepParams::default();
+        let dom = Domain::periodic_box([0.0; 3], [1.0; 3]);
+        let n = 10;
+        let dx = 1.0 / n as f64;
+        let x = lattice(Lattice::Cubic, &dom, n).unwrap();
+        let np = x.len();
+        let mut g = Lcg(777);
+        let mut p = Particles::new(np, &ph);
+        for i in 0..np {
+            let jig = [g.range(-0.3, 0.3), g.range(-0.3, 0.3), g.range(-0.3, 0.3)];
+            p.x[i] = dom.wrap(add(x[i], scale(jig, dx)));
+            p.m[i] = 1.0 / np as f64;
+            p.h[i] = ph.hfact() * dx;
+            p.v[i] = [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0)];
+            p.thermal.as_mut().unwrap().u[i] = g.range(0.5, 1.5);
+            p.mhd.as_mut().unwrap().cleaning.as_mut().unwrap().psi[i] = g.range(-0.1, 0.1);
+        }
+        let bs: Vec<Vec3> = (0..np)
+            .map(|_| [g.range(-1.0, 1.0), g.range(-1.0, 1.0), g.range(-1.0, 1.0)])
+            .collect();
+        let xs = p.x.clone();
+        p.set_b(ph.hfact(), |y| bs[xs.iter().position(|&z| z == y).unwrap()]);
+        let info = crate::evaluate::derivs(&mut p, &dom, &ph, &ts).unwrap();
+        let rates = |q: &Particles| {
+            let m = q.mhd.as_ref().unwrap();
+            let mut v: Vec<u64> =
+                q.a.iter()
+                    .chain(&m.db_rho_dt)
+                    .flatten()
+                    .map(|x| x.to_bits())
+                    .collect();
+            v.extend(q.thermal.as_ref().unwrap().dudt.iter().map(|x| x.to_bits()));
+            v.extend(
+                m.cleaning
+                    .as_ref()
+                    .unwrap()
+                    .dpsidt
+                    .iter()
+                    .map(|x| x.to_bits()),
+            );
+            v.extend(q.dt_own.iter().map(|x| x.to_bits()));
+            v
+        };
+        for every in [1, 3] {
+            let mut base = p.clone();
+            if every > 1 {
+                base.inactive = (0..np).map(|i| i % every != 0).collect();
+            }
+            let (mut p1, mut p0) = (base.clone(), base);
+            let t1 = force_with::<CubicM4>(&mut p1, &info.list, &dom, &ph, &ts, true);
+            let t0 = force_with::<CubicM4>(&mut p0, &info.list, &dom, &ph, &ts, false);
+            assert_eq!(format!("{t1:?}"), format!("{t0:?}"));
+            assert!(rates(&p1) == rates(&p0), "rates differ (every {every})");
+        }
+        eprintln!(
+            "{np} particles, {} pairs: AVX2 force = scalar force bit for bit",
+            info.list.j.len()
+        );
+    }
 }
