@@ -24,6 +24,9 @@
 //! from `Kernel::grad`.
 //! Each pair is evaluated from both sides (a gather loop), so the loop is parallel without
 //! write conflicts and every particle's sum is done in a fixed order (bitwise reproducible).
+//! For the cubic kernel with MHD (no conductivity, resistivity `none` or `price2018`) the pair sums
+//! run four neighbours at a time in AVX2 (`avx2`), the same operations restated per lane and the
+//! same bits as the scalar `pair_sums`.
 use crate::config::{Physics, Resistivity, TimestepParams, Viscosity};
 use crate::kernel::Kernel;
 use crate::mhd::borve::borve_taper;
