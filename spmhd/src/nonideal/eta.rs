@@ -47,6 +47,9 @@ const ETA_CHUNK: usize = 256;
 /// ionisation with each particle's warm start (or, with a `table`, interpolates inside it); an error
 /// names the particle and its ρ, T, B.
 ///
+/// The exact solve writes into one [`nicil::Output`] per chunk of particles (`update_into`: the same
+/// solve as `update`, without a 384-byte result built and moved per particle).
+///
 /// With `needed` (block timesteps), only the particles marked there get a new η: the active ones
 /// and every particle in an active one's force list, which is all the force loop reads. Phantom
 /// evaluates η for all particles every substep (collapse.md §4.2 step 4); the others' η is never
@@ -103,6 +106,8 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> 
                     let i0 = c * ETA_CHUNK;
                     let mut res: Vec<_> = (0..states.len()).map(|_| Ok(None)).collect();
                     let mut batch = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+                    // One nicil result per chunk, filled in place by the exact solve.
+                    let mut out = nicil::Output::default();
                     for (k, st) in states.iter_mut().enumerate() {
                         let i = i0 + k;
                         if skip(i) {
@@ -119,8 +124,8 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> 
                             }
                             _ => {
                                 res[k] = obj
-                                    .update(x.0, x.1, x.2, st)
-                                    .map(|o| code(o.eta))
+                                    .update_into(x.0, x.1, x.2, st, &mut out)
+                                    .map(|()| code(out.eta))
                                     .map_err(|e| named(i, x, e))
                             }
                         }
