@@ -405,64 +405,32 @@ impl SoftPairs {
     }
 }
 
-/// Particles for the gathered softened pairs ([`avx2::gathered`]): positions, m, h, 1/h, ζ, Ω
-/// (SoA; the walk's are every particle in tree order), and after them one massless entry far
-/// away (index [`SoftClose::dummy`]) for the padding lanes.
+/// Particles for the gathered softened pairs ([`avx2::gathered`]): one 64-byte record per
+/// particle (x, y, z, m, h, 1/h, ζ, Ω; the walk's are every particle in tree order), and after
+/// them one massless entry far away (index [`SoftClose::dummy`]) for the padding lanes. The
+/// kernel loads 4 records and transposes them (faster than 8 AVX2 gathers on the measured CPU).
 #[derive(Default)]
 pub(crate) struct SoftClose {
-    pub x: Vec<f64>,
-    pub y: Vec<f64>,
-    pub z: Vec<f64>,
-    pub m: Vec<f64>,
-    pub h: Vec<f64>,
-    pub hi: Vec<f64>,
-    pub z_: Vec<f64>,
-    pub o: Vec<f64>,
-    /// The same fields per particle in one 64-byte record (x, y, z, m, h, 1/h, ζ, Ω): the
-    /// kernel loads 4 records and transposes them (faster than 8 AVX2 gathers on the measured
-    /// CPU).
     pub rec: Vec<Rec>,
-    /// As [`SoftPairs::cap`].
-    cap: usize,
 }
 
-/// One particle of [`SoftClose`] in one cache line.
+/// One particle of [`SoftClose`] in one cache line: x, y, z, m, h, 1/h, ζ, Ω.
 #[derive(Clone, Copy, Debug)]
 #[repr(C, align(64))]
 pub(crate) struct Rec(pub [f64; 8]);
 
-impl SoftClose {
-    fn fields(&mut self) -> [&mut Vec<f64>; 8] {
-        [
-            &mut self.x,
-            &mut self.y,
-            &mut self.z,
-            &mut self.m,
-            &mut self.h,
-            &mut self.hi,
-            &mut self.z_,
-            &mut self.o,
-        ]
-    }
-    #[cold]
-    fn grow(&mut self) {
-        let want = (2 * self.m.len()).max(64);
-        self.cap = super::reserve_all(self.fields().into_iter(), want);
-    }
-    /// One close particle: position x, mass, h, 1/h, ζ, Ω.
-    #[allow(clippy::too_many_arguments)]
+impl Rec {
+    /// Position x, mass, h, 1/h, ζ, Ω.
     #[inline(always)]
+    pub fn new(x: [f64; 3], m: f64, h: f64, hi: f64, z: f64, o: f64) -> Self {
+        Rec([x[0], x[1], x[2], m, h, hi, z, o])
+    }
+}
+
+impl SoftClose {
+    /// One close particle: position x, mass, h, 1/h, ζ, Ω.
     pub fn push(&mut self, x: [f64; 3], m: f64, h: f64, hi: f64, z: f64, o: f64) {
-        let n = self.m.len();
-        if n >= self.cap {
-            self.grow();
-        }
-        let xs = [x[0], x[1], x[2], m, h, hi, z, o];
-        for (v, x) in self.fields().into_iter().zip(xs) {
-            // SAFETY: as in `SoftPairs::push`.
-            unsafe { super::put(v, n, x) }
-        }
-        self.rec.push(Rec(xs));
+        self.rec.push(Rec::new(x, m, h, hi, z, o));
     }
     /// Append the padding entry (after the last real one): massless, at 1e30 (finite r², no
     /// softening), h = 1/h = Ω = 1.
@@ -471,7 +439,7 @@ impl SoftClose {
     }
     /// Index of the padding entry ([`SoftClose::close_list`] called last).
     pub fn dummy(&self) -> u32 {
-        (self.m.len() - 1) as u32
+        (self.rec.len() - 1) as u32
     }
 }
 
@@ -726,7 +694,7 @@ pub(crate) mod avx2 {
     /// the softened ones).
     ///
     /// # Safety
-    /// The CPU must have AVX2 and FMA; every `idx` < `ck.len()`, every `ck` < `c.len()`.
+    /// The CPU must have AVX2 and FMA; every `idx` < `ck.len()`, every `ck` < `c.rec.len()`.
     #[allow(clippy::too_many_arguments)]
     #[target_feature(enable = "avx2,fma")]
     pub(crate) unsafe fn gathered<const G: bool, const P: bool, const F: bool>(
@@ -809,10 +777,6 @@ pub(crate) mod avx2 {
         let pcs: &[Piece; NPC] = s.pieces[..].try_into().expect("piece count");
         let n = idx.len();
         assert!(n.is_multiple_of(4));
-        let nc = c.m.len();
-        assert!([&c.x, &c.y, &c.z, &c.h, &c.hi, &c.z_, &c.o]
-            .iter()
-            .all(|v| v.len() == nc));
         let t = target(s, h, g);
         let set = |x: f64| _mm256_set1_pd(x);
         let xv = [set(xa[0]), set(xa[1]), set(xa[2])];
@@ -822,7 +786,6 @@ pub(crate) mod avx2 {
         let rk2 = set(s.radius * s.radius);
         let mut acc = [_mm256_setzero_pd(); 4];
         let mut within = 0usize;
-        assert!(c.rec.len() == nc);
         let rec: *const Rec = c.rec.as_ptr();
         for j in (0..n).step_by(4) {
             // The 4 partners' records, transposed: f = x, y, z, m, h, 1/h, ζ, Ω.

@@ -1027,7 +1027,7 @@ fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
                     }
                     ck.push(all.dummy());
                     let img = |k: usize| {
-                        let x = [all.x[k], all.y[k], all.z[k]];
+                        let x = [all.rec[k].0[0], all.rec[k].0[1], all.rec[k].0[2]];
                         [
                             gc[0] + wrap(x[0] - gc[0], l[0]),
                             gc[1] + wrap(x[1] - gc[1], l[1]),
@@ -1037,7 +1037,7 @@ fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
                     // The target is one of the close particles (its self pair has d = 0).
                     let a = ck[(u() * (ck.len() - 1) as f64) as usize] as usize;
                     let xa = img(a);
-                    let (za, oa) = (all.z_[a], all.o[a]);
+                    let (za, oa) = (all.rec[a].0[6], all.rec[a].0[7]);
                     let mut idx: Vec<u32> =
                         (0..ck.len() as u32 - 1).filter(|_| u() < 0.7).collect();
                     let mut sp = softening::SoftPairs::default();
@@ -1055,10 +1055,11 @@ fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
                         } else {
                             vec3::norm2(d)
                         };
-                        let hm = ha.max(all.h[k]);
+                        let hm = ha.max(all.rec[k].0[4]);
                         within += (r2 < rk * rk * hm * hm) as usize;
-                        let zb = if gradh { all.z_[k] } else { 0.0 };
-                        sp.push(d, r2, all.m[k], all.h[k], all.hi[k], zb, all.o[k]);
+                        let zb = if gradh { all.rec[k].0[6] } else { 0.0 };
+                        let f = all.rec[k].0;
+                        sp.push(d, r2, f[3], f[4], f[5], zb, f[7]);
                     }
                     sp.pad();
                     while !idx.len().is_multiple_of(4) {

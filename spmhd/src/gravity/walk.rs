@@ -1787,10 +1787,13 @@ pub(crate) fn walk_rule<K: Kernel>(
     let soft_avx2 = avx2 && soft.kernel_name() == K::NAME && soft.shape().0 <= 3;
     let mut all = SoftClose::default();
     if soft_avx2 {
-        for k in 0..n {
-            let (z, o) = gh.as_ref().map_or((0.0, 1.0), |(z, o)| (z[k], o[k]));
-            all.push(tree.x[k], tree.m[k], tree.h[k], hinv[k], z, o);
-        }
+        all.rec = (0..n)
+            .into_par_iter()
+            .map(|k| {
+                let (z, o) = gh.as_ref().map_or((0.0, 1.0), |(z, o)| (z[k], o[k]));
+                softening::Rec::new(tree.x[k], tree.m[k], tree.h[k], hinv[k], z, o)
+            })
+            .collect();
         all.close_list();
     }
     let ctx = Ctx {
