@@ -702,14 +702,7 @@ mod tests {
     use super::*;
     use crate::neighbours::CellList;
 
-    fn uniform(seed: &mut u64) -> f64 {
-        *seed = seed.wrapping_add(0x9E3779B97F4A7C15);
-        let mut z = *seed;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
+    use crate::gravity::problems::uniform;
 
     #[test]
     fn node_count_matches_the_build() {

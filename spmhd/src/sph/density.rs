@@ -757,14 +757,7 @@ mod tests {
     use super::*;
     use crate::kernel::CubicM4;
 
-    fn uniform(seed: &mut u64) -> f64 {
-        *seed = seed.wrapping_add(0x9E3779B97F4A7C15);
-        let mut z = *seed;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
-        z ^= z >> 31;
-        (z >> 11) as f64 / (1u64 << 53) as f64
-    }
+    use crate::gravity::problems::uniform;
 
     /// The blocked pair sums (AVX2 build where available) equal one plain loop over the row,
     /// bit for bit: same pairs, same operations, same order of every sum, same extra pairs.
