@@ -40,6 +40,28 @@
 use super::reserve_all;
 use crate::vec3::Vec3;
 use std::arch::x86_64::*;
+use std::sync::atomic::{AtomicU8, Ordering};
+
+pub(super) mod avx512;
+
+/// Environment variable that, set to `0`, keeps the walk on the AVX2 kernels on a CPU with
+/// AVX-512 (to compare the two in one binary).
+pub(crate) const AVX512_ENV: &str = "NIMHD_GRAVITY_AVX512";
+
+/// Whether the kernels below run their AVX-512 copies ([`avx512`]): the CPU has AVX-512 F and
+/// DQ and [`AVX512_ENV`] is not `0`. Decided once per process.
+pub(crate) fn avx512_on() -> bool {
+    static ON: AtomicU8 = AtomicU8::new(0);
+    match ON.load(Ordering::Relaxed) {
+        1 => false,
+        2 => true,
+        _ => {
+            let on = avx512::detected() && std::env::var(AVX512_ENV).map_or(true, |v| v != "0");
+            ON.store(1 + on as u8, Ordering::Relaxed);
+            on
+        }
+    }
+}
 
 /// f32 lanes per instruction.
 pub(super) const L32: usize = 8;
@@ -428,6 +450,16 @@ pub(super) unsafe fn m2p<const P: bool>(f: &Nodes32, t: [f32; 3], w: &Wrap32, ac
     let n = f.len();
     assert!(n.is_multiple_of(L32) && f.x.len() == n && f.y.len() == n && f.z.len() == n);
     assert!(f.q.iter().all(|q| q.len() == n));
+    if avx512_on() {
+        return avx512::m2p::<P>(f, t, w, acc);
+    }
+    m2p_avx2::<P>(f, t, w, acc)
+}
+
+/// [`m2p`] on 8 lanes.
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn m2p_avx2<const P: bool>(f: &Nodes32, t: [f32; 3], w: &Wrap32, acc: &mut Acc) {
+    let n = f.len();
     let tv = sep(t);
     let wv = wrapv(w);
     for b in (0..n).step_by(L32 * BLOCK) {
@@ -485,7 +517,22 @@ unsafe fn newton_in<const P: bool>(
 pub(super) unsafe fn newton<const P: bool>(p: &Parts32, t: [f32; 3], w: &Wrap32, acc: &mut Acc) {
     let n = p.len();
     assert!(n.is_multiple_of(L32) && p.x.len() == n && p.y.len() == n && p.z.len() == n);
-    newton_in::<P>(p, 0, n, t, 1.0, w, acc);
+    assert!(p.m.len() == n);
+    if avx512_on() {
+        return avx512::newton::<P>(p, t, w, acc);
+    }
+    newton_avx2::<P>(p, t, w, acc)
+}
+
+/// [`newton`] on 8 lanes.
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn newton_avx2<const P: bool>(
+    p: &Parts32,
+    t: [f32; 3],
+    w: &Wrap32,
+    acc: &mut Acc,
+) {
+    newton_in::<P>(p, 0, p.len(), t, 1.0, w, acc);
 }
 
 /// For each 8-bit mask, the positions of its set bits in increasing order (then zeros).
@@ -547,7 +594,32 @@ pub(super) unsafe fn close<const P: bool>(
 ) {
     let n = p.len();
     assert!(n.is_multiple_of(L32) && p.x.len() == n && p.y.len() == n && p.z.len() == n);
-    assert!(p.h.len() == n);
+    assert!(p.h.len() == n && p.m.len() == n);
+    if avx512_on() {
+        avx512::close::<P>(p, t, ha, rk, w, inside, acc);
+    } else {
+        close_avx2::<P>(p, t, ha, rk, w, inside, acc);
+    }
+    if P {
+        // The indices are increasing and the padding is last.
+        while inside.last().is_some_and(|&j| j as usize >= real) {
+            inside.pop();
+        }
+    }
+}
+
+/// [`close`] on 8 lanes, the padding's indices kept.
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn close_avx2<const P: bool>(
+    p: &Parts32,
+    t: [f32; 3],
+    ha: f32,
+    rk: f32,
+    w: &Wrap32,
+    inside: &mut Vec<u32>,
+    acc: &mut Acc,
+) {
+    let n = p.len();
     let tv = sep(t);
     let hav = _mm256_set1_ps(ha);
     let rk2 = _mm256_set1_ps(rk * rk * (1.0 + REACH_MARGIN));
@@ -571,12 +643,6 @@ pub(super) unsafe fn close<const P: bool>(
         }
         flush(acc, &s);
     }
-    if P {
-        // The indices are increasing and the padding is last.
-        while inside.last().is_some_and(|&j| j as usize >= real) {
-            inside.pop();
-        }
-    }
 }
 
 /// The leaves tested per particle: M2P of the ones with r² > `open2` (group units) at t, the
@@ -593,7 +659,24 @@ pub(super) unsafe fn candidates<const P: bool>(
 ) {
     let n = f.len();
     assert!(n.is_multiple_of(L32) && f.x.len() == n && f.y.len() == n && f.z.len() == n);
-    assert!(f.q.iter().all(|q| q.len() == n) && open2.len() == n);
+    assert!(f.q.iter().all(|q| q.len() == n) && open2.len() == n && f.m.len() == n);
+    if avx512_on() {
+        return avx512::candidates::<P>(f, open2, t, w, rej, acc);
+    }
+    candidates_avx2::<P>(f, open2, t, w, rej, acc)
+}
+
+/// [`candidates`] on 8 lanes.
+#[target_feature(enable = "avx2,fma")]
+pub(super) unsafe fn candidates_avx2<const P: bool>(
+    f: &Nodes32,
+    open2: &[f32],
+    t: [f32; 3],
+    w: &Wrap32,
+    rej: &mut Vec<u32>,
+    acc: &mut Acc,
+) {
+    let n = f.len();
     let tv = sep(t);
     let wv = wrapv(w);
     rej.clear();
@@ -628,5 +711,9 @@ pub(super) unsafe fn leaf<const P: bool>(
     let hi = lo + len;
     assert!(len.is_multiple_of(L32) && hi <= lv.m.len());
     assert!(lv.x.len() == lv.m.len() && lv.y.len() == lv.m.len() && lv.z.len() == lv.m.len());
+    // A leaf of ≤ 8 particles fills half a 16-lane chunk: the 8-lane kernel is cheaper there.
+    if len > L32 && avx512_on() {
+        return avx512::leaf::<P>(lv, lo, len, t, sc, w, acc);
+    }
     newton_in::<P>(lv, lo, hi, t, sc, w, acc);
 }
