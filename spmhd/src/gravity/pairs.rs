@@ -564,12 +564,14 @@ static SET_COUNT: [u8; 256] = {
     t
 };
 
-/// Append j + k for each set bit k of the 8-bit `bits`: one table load, add and store.
+/// Append j + k for each set bit k of the 8-bit `bits`: one table load, add and store. The
+/// caller reserved room for 8 more entries than it appends in all (no call in the loop: a call
+/// would spill every vector register, none is callee-saved).
 #[inline(always)]
 unsafe fn compact8(v: &mut Vec<u32>, j: u32, bits: u32) {
     let n = v.len();
-    v.reserve(L32);
-    // SAFETY: capacity ≥ n + 8 after `reserve`; the length grows over the written slots only.
+    debug_assert!(v.capacity() >= n + L32);
+    // SAFETY: capacity ≥ n + 8 (caller); the length grows over the written slots only.
     let ks = _mm256_loadu_si256(SET_BITS[(bits & 0xff) as usize].as_ptr().cast());
     let idx = _mm256_add_epi32(ks, _mm256_set1_epi32(j as i32));
     _mm256_storeu_si256(v.as_mut_ptr().add(n).cast(), idx);
@@ -624,6 +626,8 @@ pub(super) unsafe fn close_avx2<const P: bool>(
     let hav = _mm256_set1_ps(ha);
     let rk2 = _mm256_set1_ps(rk * rk * (1.0 + REACH_MARGIN));
     let wv = wrapv(w);
+    // Room for every entry and one 8-lane store past them (`compact8`).
+    inside.reserve(n + L32);
     for b in (0..n).step_by(L32 * BLOCK) {
         let mut s = [_mm256_setzero_ps(); 4];
         for j in (b..n.min(b + L32 * BLOCK)).step_by(L32) {
@@ -680,6 +684,7 @@ pub(super) unsafe fn candidates_avx2<const P: bool>(
     let tv = sep(t);
     let wv = wrapv(w);
     rej.clear();
+    rej.reserve(n + L32);
     for b in (0..n).step_by(L32 * BLOCK) {
         let mut s = [_mm256_setzero_ps(); 4];
         for j in (b..n.min(b + L32 * BLOCK)).step_by(L32) {

@@ -19,10 +19,12 @@ const BLOCK: usize = 8;
 /// The mask of the 8-entry tail.
 const TAIL: __mmask16 = 0x00ff;
 
-/// Whether the CPU runs these kernels (AVX-512 F and DQ, besides the AVX2 and FMA the caller
+/// Whether the CPU runs these kernels (AVX-512 F and DQ, POPCNT, besides the AVX2 and FMA the caller
 /// checked).
 pub(crate) fn detected() -> bool {
-    is_x86_feature_detected!("avx512f") && is_x86_feature_detected!("avx512dq")
+    is_x86_feature_detected!("avx512f")
+        && is_x86_feature_detected!("avx512dq")
+        && is_x86_feature_detected!("popcnt")
 }
 
 /// f64 accumulators of (a_x, a_y, a_z, φ), 8 lanes each.
@@ -195,7 +197,7 @@ macro_rules! blocks {
 }
 
 /// [`super::m2p`] in 16 lanes.
-#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+#[target_feature(enable = "avx512f,avx512dq,avx2,fma,popcnt")]
 pub(in crate::gravity) unsafe fn m2p<const P: bool>(
     f: &Nodes32,
     t: [f32; 3],
@@ -284,7 +286,7 @@ unsafe fn newton_in<const P: bool>(
 }
 
 /// [`super::newton`] in 16 lanes.
-#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+#[target_feature(enable = "avx512f,avx512dq,avx2,fma,popcnt")]
 pub(in crate::gravity) unsafe fn newton<const P: bool>(
     p: &Parts32,
     t: [f32; 3],
@@ -296,7 +298,7 @@ pub(in crate::gravity) unsafe fn newton<const P: bool>(
 
 /// [`super::leaf`] in 16 lanes.
 #[allow(clippy::too_many_arguments)]
-#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+#[target_feature(enable = "avx512f,avx512dq,avx2,fma,popcnt")]
 pub(in crate::gravity) unsafe fn leaf<const P: bool>(
     lv: &Parts32,
     lo: usize,
@@ -310,13 +312,15 @@ pub(in crate::gravity) unsafe fn leaf<const P: bool>(
 }
 
 /// Append j + k for each set bit k of `bits` (`vpcompressd` in a register, one 16-lane store).
+/// The caller reserved room for 16 more entries than it appends in all (no call in the loop:
+/// a call would spill every vector register, none is callee-saved).
 #[inline(always)]
 unsafe fn compact16(v: &mut Vec<u32>, j: u32, bits: __mmask16) {
     let n = v.len();
-    v.reserve(L);
+    debug_assert!(v.capacity() >= n + L);
     let iota = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
     let idx = _mm512_add_epi32(iota, _mm512_set1_epi32(j as i32));
-    // SAFETY: capacity ≥ n + 16 after `reserve`; the length grows over the written slots only.
+    // SAFETY: capacity ≥ n + 16 (caller); the length grows over the written slots only.
     _mm512_storeu_si512(
         v.as_mut_ptr().add(n).cast(),
         _mm512_maskz_compress_epi32(bits, idx),
@@ -326,7 +330,7 @@ unsafe fn compact16(v: &mut Vec<u32>, j: u32, bits: __mmask16) {
 
 /// [`super::close`] in 16 lanes (the caller drops the padding's indices when P).
 #[allow(clippy::too_many_arguments)]
-#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+#[target_feature(enable = "avx512f,avx512dq,avx2,fma,popcnt")]
 pub(in crate::gravity) unsafe fn close<const P: bool>(
     p: &Parts32,
     t: [f32; 3],
@@ -342,6 +346,8 @@ pub(in crate::gravity) unsafe fn close<const P: bool>(
     let rk2 = _mm512_set1_ps(rk * rk * (1.0 + REACH_MARGIN));
     let wv = wrapv(w);
     let mut a = [_mm512_setzero_pd(); 4];
+    // Room for every entry and one 16-lane store past them (`compact16`).
+    inside.reserve(n + L);
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     unsafe fn one<const P: bool, const T: bool>(
@@ -385,7 +391,7 @@ pub(in crate::gravity) unsafe fn close<const P: bool>(
 }
 
 /// [`super::candidates`] in 16 lanes.
-#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+#[target_feature(enable = "avx512f,avx512dq,avx2,fma,popcnt")]
 pub(in crate::gravity) unsafe fn candidates<const P: bool>(
     f: &Nodes32,
     open2: &[f32],
@@ -398,6 +404,7 @@ pub(in crate::gravity) unsafe fn candidates<const P: bool>(
     let tv = sep(t);
     let wv = wrapv(w);
     rej.clear();
+    rej.reserve(n + L);
     let mut a = [_mm512_setzero_pd(); 4];
     #[inline(always)]
     unsafe fn one<const P: bool, const T: bool>(
