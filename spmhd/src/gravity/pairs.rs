@@ -48,8 +48,9 @@ pub(super) mod avx512;
 /// AVX-512 (to compare the two in one binary).
 pub(crate) const AVX512_ENV: &str = "NIMHD_GRAVITY_AVX512";
 
-/// Whether the kernels below run their AVX-512 copies ([`avx512`]): the CPU has AVX-512 F and
-/// DQ and [`AVX512_ENV`] is not `0`. Decided once per process.
+/// Whether the kernels below run their AVX-512 copies ([`avx512`]) and the softened pairs their
+/// AVX-512 VL build (`softening::avx2::gathered_vl`): the CPU has AVX-512 F, DQ and VL and
+/// POPCNT ([`avx512::detected`]) and [`AVX512_ENV`] is not `0`. Decided once per process.
 pub(crate) fn avx512_on() -> bool {
     static ON: AtomicU8 = AtomicU8::new(0);
     match ON.load(Ordering::Relaxed) {

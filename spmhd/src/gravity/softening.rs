@@ -708,6 +708,68 @@ pub(crate) mod avx2 {
         h: [f64; 2],
         g: [f64; 2],
     ) -> ([f64; 3], f64, usize) {
+        if super::super::pairs::avx512_on() {
+            return gathered_vl::<G, P, F>(s, c, ck, idx, gc, xa, l, h, g);
+        }
+        gathered_avx2::<G, P, F>(s, c, ck, idx, gc, xa, l, h, g)
+    }
+
+    /// [`gathered`] compiled for AVX-512 VL: the same 4-lane code (bit for bit the same sums)
+    /// with 32 vector registers instead of 16 (the AVX2 build spills the target's constants
+    /// and the pieces' temporaries).
+    ///
+    /// # Safety
+    /// As [`gathered`], and the CPU must have AVX-512 F and VL.
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+    pub(crate) unsafe fn gathered_vl<const G: bool, const P: bool, const F: bool>(
+        s: &Softening,
+        c: &SoftClose,
+        ck: &[u32],
+        idx: &[u32],
+        gc: [f64; 3],
+        xa: [f64; 3],
+        l: [f64; 3],
+        h: [f64; 2],
+        g: [f64; 2],
+    ) -> ([f64; 3], f64, usize) {
+        gathered_shapes::<G, P, F>(s, c, ck, idx, gc, xa, l, h, g)
+    }
+
+    /// [`gathered`] on AVX2 alone.
+    ///
+    /// # Safety
+    /// As [`gathered`].
+    #[allow(clippy::too_many_arguments)]
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) unsafe fn gathered_avx2<const G: bool, const P: bool, const F: bool>(
+        s: &Softening,
+        c: &SoftClose,
+        ck: &[u32],
+        idx: &[u32],
+        gc: [f64; 3],
+        xa: [f64; 3],
+        l: [f64; 3],
+        h: [f64; 2],
+        g: [f64; 2],
+    ) -> ([f64; 3], f64, usize) {
+        gathered_shapes::<G, P, F>(s, c, ck, idx, gc, xa, l, h, g)
+    }
+
+    /// [`gathered_n`] for the softening's piece shape.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    unsafe fn gathered_shapes<const G: bool, const P: bool, const F: bool>(
+        s: &Softening,
+        c: &SoftClose,
+        ck: &[u32],
+        idx: &[u32],
+        gc: [f64; 3],
+        xa: [f64; 3],
+        l: [f64; 3],
+        h: [f64; 2],
+        g: [f64; 2],
+    ) -> ([f64; 3], f64, usize) {
         const M: usize = MAX_COEF;
         match s.shape() {
             (2, 7, 6, 3) => gathered_n::<G, P, F, 2, 7, 6, 3>(s, c, ck, idx, gc, xa, l, h, g),

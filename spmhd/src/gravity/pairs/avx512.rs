@@ -19,11 +19,12 @@ const BLOCK: usize = 8;
 /// The mask of the 8-entry tail.
 const TAIL: __mmask16 = 0x00ff;
 
-/// Whether the CPU runs these kernels (AVX-512 F and DQ, POPCNT, besides the AVX2 and FMA the caller
-/// checked).
+/// Whether the CPU has what these kernels and `softening::avx2::gathered_vl` need: AVX-512 F,
+/// DQ and VL, and POPCNT (the caller checked AVX2 and FMA).
 pub(crate) fn detected() -> bool {
     is_x86_feature_detected!("avx512f")
         && is_x86_feature_detected!("avx512dq")
+        && is_x86_feature_detected!("avx512vl")
         && is_x86_feature_detected!("popcnt")
 }
 
