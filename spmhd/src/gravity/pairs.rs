@@ -1,5 +1,6 @@
 //! Mixed-precision kernels of the walk (AVX2 + FMA): the Newtonian pairs and the multipole (M2P)
-//! evaluations in 8-lane f32, sums carried in f64.
+//! evaluations in 8-lane f32, sums carried in f64. On a CPU with AVX-512 each public kernel runs
+//! its 16-lane copy in [`avx512`] instead ([`avx512_on`]; same formulae, different rounding).
 //!
 //! **Units and range.** Every separation is taken relative to the group's centre c in f64 and
 //! only then rounded to f32, in the group's own length unit L_g = s_A + R h_max,A, with masses in
