@@ -776,7 +776,8 @@ fn mixed_precision_walk_keeps_accuracy() {
 /// open box (`mixed_precision_walk_keeps_accuracy`): 1e-5 relative per particle (a, φ) against the
 /// f64 walk (|a| floored at 0.1 × the median: `worst_difference_floored`; the uniform box's
 /// weakest field, 2.4 % of the median, differs by 1.6e-5 of itself on the AVX-512 kernels and
-/// 7.3e-6 on the AVX2 ones, 4e-7 and 2e-7 of the median; RMS 2.8e-7 and 3.0e-7 of it), the same softened pairs, node and pair counts within 1e-4, E_pot within 1e-6.
+/// 7.3e-6 on the AVX2 ones, 4e-7 and 2e-7 of the median; RMS 2.8e-7 and 3.0e-7 of it), the
+/// same softened pairs, node and pair counts within 1e-4, E_pot within 1e-6.
 /// Against minimum-image direct summation each relative error e moves by ≤ 1e-5 (1 + e) (implied
 /// per particle by the first bound: ||a − r| − |b − r|| ≤ |a − b|), checked on the RMS, p99 and
 /// max. (The two walks may take different images of a pair with |d| within ~1e-7 L of L/2, where
@@ -832,9 +833,10 @@ fn mixed_precision_periodic_walk_keeps_accuracy() {
         let rel = |p: u64, q: u64| (p as f64 - q as f64).abs() / q as f64;
         eprintln!(
             "periodic {name}: mixed vs f64 walk, worst relative difference {worst:.2e} (tol \
-             1e-5; |a| floored at 0.1 median, {plain:.2e} unfloored); against minimum-image direct: rms {ra:.6e} vs {rb:.6e}, p99 {pa:.6e} vs \
-             {pb:.6e}, max {ma:.6e} vs {mb:.6e} (tol 1e-5 (1 + e) each); E_pot rel {de:.2e} (tol \
-             1e-6); counts nodes {} vs {}, pairs {} vs {}, softened {} vs {}",
+             1e-5; |a| floored at 0.1 median, {plain:.2e} unfloored); against minimum-image \
+             direct: rms {ra:.6e} vs {rb:.6e}, p99 {pa:.6e} vs {pb:.6e}, max {ma:.6e} vs \
+             {mb:.6e} (tol 1e-5 (1 + e) each); E_pot rel {de:.2e} (tol 1e-6); counts nodes {} \
+             vs {}, pairs {} vs {}, softened {} vs {}",
             a.node_interactions,
             b.node_interactions,
             a.pair_interactions,
