@@ -7,7 +7,7 @@ use crate::error::Result;
 use crate::force::force;
 use crate::neighbours::tree::TreeSearch;
 use crate::neighbours::{CellList, Domain, NeighbourList};
-use crate::sph::density::{density_h, gradients, recover_b, DensityStats};
+use crate::sph::density::{density_h_zeta, gradients, recover_b, DensityStats};
 use crate::sph::eos::equation_of_state;
 use crate::sph::viscosity::update_alpha_loc;
 use crate::state::{ActiveSet, Particles, SplitCache};
@@ -161,20 +161,21 @@ fn stages(
     use stage_times::lap;
     with_kernel!(physics.kernel, K, {
         let t = std::time::Instant::now();
+        // ζ of the gravity stage is summed inside the h–ρ loop (same neighbours, h and ρ as Ω).
+        let soft = physics
+            .gravity
+            .is_some()
+            .then(|| crate::gravity::Softening::for_kind(physics.kernel));
         let (gather, density) = match physics.neighbours {
             NeighbourSearchKind::CellList => {
-                density_h::<K, CellList>(p, domain, hfact, physics.tol_h)?
+                density_h_zeta::<K, CellList>(p, domain, hfact, physics.tol_h, soft.as_ref())?
             }
             NeighbourSearchKind::Tree => {
-                density_h::<K, TreeSearch>(p, domain, hfact, physics.tol_h)?
+                density_h_zeta::<K, TreeSearch>(p, domain, hfact, physics.tol_h, soft.as_ref())?
             }
         };
         let t = lap(0, t);
         stage_times::count_iterations(density.iterations, density.iterated);
-        if physics.gravity.is_some() {
-            let soft = crate::gravity::Softening::for_kind(physics.kernel);
-            crate::gravity::stage::update_zeta(p, &gather, domain, &soft);
-        }
         let t = lap(1, t);
         recover_b(p);
         let list = Arc::new(gradients::<K>(p, &gather, domain, cd.is_some()));

@@ -1,10 +1,12 @@
 //! Self-gravity as a stage of one evaluation (`evaluate`), only for a scene with
 //! `[physics.gravity]`:
 //!
-//! 1. right after the h–ρ iteration, [`update_zeta`]: ζ_a = −(h_a/3ρ_a)(1/h_a²) Σ_b m_b ψ(q_ab)
-//!    (PM07 eq. 26, [`super::zeta`]) over the density loop's own gather neighbours (r < R h_a at
-//!    the converged h) plus a itself — the same neighbours, h and ρ as Ω, so ζ and Ω belong to one
-//!    iteration;
+//! 1. in the h–ρ iteration (`sph::density::density_h_zeta`, which `evaluate` calls with the
+//!    scene's softening): ζ_a = −(h_a/3ρ_a)(1/h_a²) Σ_b m_b ψ(q_ab) (PM07 eq. 26, [`super::zeta`])
+//!    over the density loop's own gather neighbours (r < R h_a at the converged h) plus a itself —
+//!    the same neighbours, h and ρ as Ω, so ζ and Ω belong to one iteration. [`update_zeta`] is
+//!    the same sum as a separate pass over the finished gather list, bit for bit (the reference
+//!    of the density loop's test);
 //! 2. before the hydrodynamic force loop, [`update_gravity`]: a tree over (x, m, h) is built anew
 //!    at every evaluation of all particles (positions move every step and h with them; a rebuild
 //!    costs a small fraction of the walk, `nimhd bench gravity`) and refitted at the partial ones
@@ -27,7 +29,8 @@ use crate::state::{Particles, TreeCache};
 use crate::vec3::{norm2, sub};
 use rayon::prelude::*;
 
-/// ζ of every active particle from the density loop's gather list (row a = particle a).
+/// ζ of every active particle from the density loop's gather list (row a = particle a): the sum
+/// `density_h_zeta` forms inside the h–ρ loop, as a separate pass.
 pub fn update_zeta(p: &mut Particles, gather: &NeighbourList, domain: &Domain, soft: &Softening) {
     let (x, m, h, rho) = (&p.x, &p.m, &p.h, &p.rho);
     let inactive = &p.inactive;

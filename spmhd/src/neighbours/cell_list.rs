@@ -353,6 +353,8 @@ impl CellList {
 }
 
 impl super::NeighbourSearch for CellList {
+    // dx = q − x_j per axis with q = p when no image is involved, then (dx² + dy²) + dz².
+    const EXACT_R2: bool = true;
     fn build(x: &[Vec3], domain: &Domain, reach: f64, min_radius: f64) -> Result<Self> {
         CellList::build(x, domain, reach, min_radius)
     }

@@ -24,6 +24,11 @@ pub trait NeighbourSearch: Sized + Sync {
     /// The largest query radius answered exactly (∞ for a search without a limit).
     fn reach(&self) -> f64;
 
+    /// r² of a pair found without a periodic image is norm2(p − x_j) bit for bit (dx per axis,
+    /// then (dx² + dy²) + dz², no fused multiply-add), so a caller may use it in place of
+    /// `norm2(domain.nearest(sub(p, x_j)))` (false unless a search guarantees it).
+    const EXACT_R2: bool = false;
+
     /// Call `f(j, dx, r²)` for every particle j with |p − x_j| < `radius` (≤ [`Self::reach`]),
     /// dx = p − x_j with the nearest image on periodic axes, in an order fixed by the build (so
     /// sums over the result are reproducible).

@@ -18,6 +18,7 @@
 //! no Newton iteration and no gradient sums, only the gather that completes the active ones'
 //! lists (pairs only the inactive side reaches).
 use crate::error::{Result, SpmhdError};
+use crate::gravity::Softening;
 use crate::kernel::Kernel;
 use crate::neighbours::{concat_par, Domain, NeighbourList, NeighbourSearch};
 use crate::state::Particles;
@@ -63,6 +64,8 @@ enum HOutcome {
         rho: f64,
         omega: f64,
         iters: usize,
+        /// ζ at the converged h and ρ (only when asked for, and only for active particles).
+        zeta: Option<f64>,
     },
     NeedReach(f64),
     Failed {
@@ -79,6 +82,27 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
     hfact: f64,
     tol_h: f64,
 ) -> Result<(NeighbourList, DensityStats)> {
+    density_h_zeta::<K, S>(p, domain, hfact, tol_h, None)
+}
+
+/// [`density_h`], and with `soft` (a scene with self-gravity, `p.gravity` allocated) also ζ of
+/// every active particle from the same gather: ζ_a = −(h_a/3ρ_a)(1/h_a²) Σ_b m_b ψ(q_ab), the sum
+/// over a itself and its gather row at the converged h and ρ (PM07 eq. 26,
+/// [`crate::gravity::zeta`]), so ζ and Ω belong to one iteration. The sum runs in the row's order
+/// with r = √r² and q = r/h_a as [`crate::gravity::stage::update_zeta`] does over the finished
+/// list, so ζ is that function's bit for bit: r² is the search's own where it is |x_a − x_b|²
+/// exactly ([`NeighbourSearch::EXACT_R2`] and a ball R h_a inside the box, so no periodic image is
+/// involved), else the nearest image of x_a − x_b.
+pub fn density_h_zeta<K: Kernel, S: NeighbourSearch>(
+    p: &mut Particles,
+    domain: &Domain,
+    hfact: f64,
+    tol_h: f64,
+    soft: Option<&Softening>,
+) -> Result<(NeighbourList, DensityStats)> {
+    let soft = soft.filter(|_| p.gravity.is_some());
+    let psi0 = soft.map_or(0.0, |s| s.psi(0.0));
+    let inner = InnerBox::new(domain);
     let mut stats = DensityStats::default();
     if let Some(i) =
         p.h.par_iter()
@@ -142,7 +166,7 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                 let mut js = Vec::with_capacity((hi - lo) * 128);
                 let mut counts = Vec::with_capacity(hi - lo);
                 for a in lo..hi {
-                    let o = if let (Some(near), true) = (near.as_ref(), p.is_inactive(a)) {
+                    let mut o = if let (Some(near), true) = (near.as_ref(), p.is_inactive(a)) {
                         let r = K::RADIUS * p.h[a];
                         if r <= near.reach() && abox.as_ref().is_some_and(|b| b.far(x[a], r)) {
                             // No active particle within R h: the row is empty.
@@ -152,6 +176,7 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                                 rho: p.rho[a],
                                 omega: p.omega[a],
                                 iters: 0,
+                                zeta: None,
                             }
                         } else {
                             let o = gather_frozen::<K, S>(
@@ -168,11 +193,38 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                         iterate_h::<K, S>(a, p.h[a], x, m, &cl, hfact, tol_h, &mut buf)
                     };
                     let before = js.len();
-                    if let HOutcome::Done { h, .. } = o {
+                    if let HOutcome::Done {
+                        h,
+                        rho,
+                        ref mut zeta,
+                        ..
+                    } = o
+                    {
                         let r2max = K::RADIUS * K::RADIUS * h * h;
-                        for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
-                            if r2 < r2max && j as usize != a {
-                                js.push(j);
+                        match soft.filter(|_| !p.is_inactive(a)) {
+                            None => {
+                                for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
+                                    if r2 < r2max && j as usize != a {
+                                        js.push(j);
+                                    }
+                                }
+                            }
+                            Some(sf) => {
+                                let exact = S::EXACT_R2 && inner.holds(x[a], K::RADIUS * h);
+                                let s = gather_psi(
+                                    sf,
+                                    a,
+                                    h,
+                                    m[a] * psi0,
+                                    x,
+                                    m,
+                                    domain,
+                                    &buf,
+                                    r2max,
+                                    exact,
+                                    &mut js,
+                                );
+                                *zeta = Some(crate::gravity::zeta(h, rho, s));
                             }
                         }
                     }
@@ -227,11 +279,15 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                     rho,
                     omega,
                     iters,
+                    zeta,
                 } = o
                 {
                     p.h[a] = h;
                     p.rho[a] = rho;
                     p.omega[a] = omega;
+                    if let (Some(z), Some(g)) = (zeta, p.gravity.as_mut()) {
+                        g.zeta[a] = z;
+                    }
                     stats.max_iterations = stats.max_iterations.max(iters);
                     if iters > 0 {
                         stats.iterations += iters;
@@ -307,6 +363,78 @@ impl ActiveBox {
     }
 }
 
+/// The periodic box less a slack: a ball R h about p inside it on every periodic axis has no
+/// neighbour through a periodic image, so the search's q − x_b (its query point unshifted) is
+/// x_a − x_b, the nearest image, exactly.
+struct InnerBox {
+    lo: Vec3,
+    hi: Vec3,
+    periodic: [bool; 3],
+    /// 10⁻⁹ of the box coordinates' scale, far above the rounding of x ± r.
+    eps: f64,
+}
+
+impl InnerBox {
+    fn new(domain: &Domain) -> Self {
+        let scale = (0..3)
+            .filter(|&d| domain.periodic[d])
+            .map(|d| domain.lo[d].abs().max(domain.hi[d].abs()))
+            .fold(0.0f64, f64::max);
+        InnerBox {
+            lo: domain.lo,
+            hi: domain.hi,
+            periodic: domain.periodic,
+            eps: 1e-9 * scale,
+        }
+    }
+
+    #[inline]
+    fn holds(&self, p: Vec3, r: f64) -> bool {
+        let r = r * (1.0 + 1e-9) + self.eps;
+        (0..3).all(|d| !self.periodic[d] || (p[d] - r > self.lo[d] && p[d] + r < self.hi[d]))
+    }
+}
+
+/// Append the gather row of a (candidates with r² < `r2max`, j ≠ a, in order) to `js` and return
+/// `self_term` + Σ_b m_b ψ(r_ab/h) over it, r = √r² from the search if `exact`, else from the
+/// nearest image (the sum of [`crate::gravity::stage::update_zeta`], term by term).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn gather_psi(
+    soft: &Softening,
+    a: usize,
+    h: f64,
+    self_term: f64,
+    x: &[Vec3],
+    m: &[f64],
+    domain: &Domain,
+    buf: &Candidates,
+    r2max: f64,
+    exact: bool,
+    js: &mut Vec<u32>,
+) -> f64 {
+    let hi = 1.0 / h;
+    let mut s = self_term;
+    if exact {
+        for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
+            if r2 < r2max && j as usize != a {
+                js.push(j);
+                s += m[j as usize] * soft.psi(r2.sqrt() * hi);
+            }
+        }
+    } else {
+        let xa = x[a];
+        for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
+            if r2 < r2max && j as usize != a {
+                js.push(j);
+                let r = norm2(domain.nearest(sub(xa, x[j as usize]))).sqrt();
+                s += m[j as usize] * soft.psi(r * hi);
+            }
+        }
+    }
+    s
+}
+
 /// A frozen boundary particle: no iteration, its stored h, ρ, Ω; only the candidates within R h
 /// for the neighbour list.
 fn gather_frozen<K: Kernel, S: NeighbourSearch>(
@@ -328,6 +456,7 @@ fn gather_frozen<K: Kernel, S: NeighbourSearch>(
         rho,
         omega,
         iters: 0,
+        zeta: None,
     }
 }
 
@@ -401,6 +530,7 @@ fn iterate_h<K: Kernel, S: NeighbourSearch>(
                 rho: rho_h,
                 omega,
                 iters: it,
+                zeta: None,
             };
         }
         h = hnew;
@@ -756,8 +886,111 @@ pub fn gradients<K: Kernel>(
 mod tests {
     use super::*;
     use crate::kernel::CubicM4;
+    use crate::neighbours::CellList;
 
     use crate::gravity::problems::uniform;
+
+    /// Particles for the ζ test: half uniform in the box, half in a clump about `c` (which may
+    /// straddle a periodic face), masses varying by 2×, h near its converged value.
+    fn zeta_cloud(domain: &Domain, c: Vec3, n: usize, seed: &mut u64) -> Particles {
+        use crate::state::Storage;
+        let mut p = Particles::new(
+            n,
+            Storage {
+                gravity: true,
+                ..Default::default()
+            },
+        );
+        for i in 0..n {
+            let u = [uniform(seed), uniform(seed), uniform(seed)];
+            p.x[i] = std::array::from_fn(|d| {
+                let l = domain.side(d);
+                let t = if i % 2 == 0 {
+                    domain.lo[d] + u[d] * l
+                } else {
+                    c[d] + 0.15 * l * (u[d] - 0.5)
+                };
+                if domain.periodic[d] {
+                    domain.wrap([t; 3])[d]
+                } else {
+                    t
+                }
+            });
+            p.m[i] = (0.5 + 0.5 * uniform(seed)) / n as f64;
+            p.h[i] = if i % 2 == 0 { 0.08 } else { 0.03 } * (0.9 + 0.2 * uniform(seed));
+        }
+        p
+    }
+
+    fn zeta_case<S: NeighbourSearch>(mut p: Particles, domain: &Domain) -> (usize, usize) {
+        let soft = Softening::of::<CubicM4>();
+        let hfact = 1.2;
+        // Reference: density_h, then the separate ζ pass over its gather list.
+        let mut q = p.clone();
+        let (want_list, _) = density_h::<CubicM4, S>(&mut q, domain, hfact, 1e-4).unwrap();
+        crate::gravity::stage::update_zeta(&mut q, &want_list, domain, &soft);
+        let (list, _) =
+            density_h_zeta::<CubicM4, S>(&mut p, domain, hfact, 1e-4, Some(&soft)).unwrap();
+        assert_eq!(list, want_list);
+        let same = |u: &[f64], v: &[f64], what: &str| {
+            let bad = u
+                .iter()
+                .zip(v)
+                .position(|(a, b)| a.to_bits() != b.to_bits());
+            assert!(bad.is_none(), "{what} of particle {bad:?} differs");
+        };
+        same(&p.h, &q.h, "h");
+        same(&p.rho, &q.rho, "ρ");
+        same(&p.omega, &q.omega, "Ω");
+        let (zp, zq) = (
+            &p.gravity.as_ref().unwrap().zeta,
+            &q.gravity.as_ref().unwrap().zeta,
+        );
+        same(zp, zq, "ζ");
+        let inner = InnerBox::new(domain);
+        let edge = (0..p.len())
+            .filter(|&a| !p.is_inactive(a) && !inner.holds(p.x[a], CubicM4::RADIUS * p.h[a]))
+            .count();
+        let set = (0..p.len()).filter(|&a| zp[a] != 0.0).count();
+        (set, edge)
+    }
+
+    /// ζ summed inside the h–ρ loop is the separate pass `update_zeta` over the finished gather
+    /// list, bit for bit (and h, ρ, Ω, the list unchanged): cell list and tree, periodic (balls
+    /// through a face included), open and mixed boxes, all active, a partial active set (the
+    /// inactive keep their ζ) and frozen boundary particles (ζ from their stored h and ρ).
+    #[test]
+    fn zeta_in_the_density_loop_is_update_zeta_bit_for_bit() {
+        let mut seed = 23;
+        let (mut set, mut edge) = (0, 0);
+        for periodic in [[true; 3], [false; 3], [true, false, true]] {
+            let mut d = Domain::periodic_box([-0.5, 0.0, 0.0], [0.5, 1.0, 1.0]);
+            d.periodic = periodic;
+            for c in [[0.1, 0.5, 0.5], [0.49, 0.02, 0.97]] {
+                let p = zeta_cloud(&d, c, 3000, &mut seed);
+                for (s, e) in [
+                    zeta_case::<CellList>(p.clone(), &d),
+                    zeta_case::<crate::neighbours::tree::TreeSearch>(p.clone(), &d),
+                ] {
+                    assert_eq!(s, p.len());
+                    set += s;
+                    edge += e;
+                }
+                // Converged h, then a partial evaluation with frozen boundary particles.
+                let mut p = p;
+                density_h::<CubicM4, CellList>(&mut p, &d, 1.2, 1e-4).unwrap();
+                p.inactive = (0..p.len()).map(|i| i % 3 != 0).collect();
+                p.fixed = (0..p.len()).map(|i| i % 7 == 0).collect();
+                p.boundary_frozen = true;
+                let (s, _) = zeta_case::<CellList>(p.clone(), &d);
+                let want = (0..p.len()).filter(|&a| !p.is_inactive(a)).count();
+                assert_eq!(s, want, "ζ of the active ones only");
+                zeta_case::<crate::neighbours::tree::TreeSearch>(p, &d);
+            }
+        }
+        eprintln!("ζ bit for bit: {set} particles, {edge} with a ball through a periodic face");
+        assert!(edge > 500, "{edge}");
+    }
 
     /// The blocked pair sums (AVX2 build where available) equal one plain loop over the row,
     /// bit for bit: same pairs, same operations, same order of every sum, same extra pairs.
