@@ -16,6 +16,36 @@ use rayon::prelude::*;
 /// Smallest slice of particles per rayon task in the build's per-particle passes.
 const PAR_MIN: usize = 4096;
 
+/// Slots after the last particle in `pos` and `idx`, so that a block of four starting at any
+/// particle's slot can be loaded (its lanes past the run are masked off).
+const PAD: usize = 3;
+
+/// Left-packing permutations for the AVX2 scan: row m lists, in increasing order, the 32-bit
+/// lanes of the set bits of the 4-lane mask m, `w` 32-bit lanes per element (2 for f64, 1 for
+/// u32), padded with lane 0.
+const fn pack_table(w: usize) -> [[i32; 8]; 16] {
+    let mut t = [[0i32; 8]; 16];
+    let mut m = 0;
+    while m < 16 {
+        let (mut k, mut l) = (0, 0);
+        while l < 4 {
+            if (m >> l) & 1 == 1 {
+                let mut c = 0;
+                while c < w {
+                    t[m][k * w + c] = (l * w + c) as i32;
+                    c += 1;
+                }
+                k += 1;
+            }
+            l += 1;
+        }
+        m += 1;
+    }
+    t
+}
+static PACK_F64: [[i32; 8]; 16] = pack_table(2);
+static PACK_U32: [[i32; 8]; 16] = pack_table(1);
+
 /// A cell list built for a fixed reach.
 #[derive(Clone, Debug)]
 pub struct CellList {
@@ -118,8 +148,10 @@ impl CellList {
         }
         let start = count.clone();
         let mut fill = count;
-        let mut pos = [vec![0.0; x.len()], vec![0.0; x.len()], vec![0.0; x.len()]];
-        let mut idx = vec![0u32; x.len()];
+        // PAD slots past the end, never reported: the AVX2 scan loads whole blocks of four.
+        let len = x.len() + PAD;
+        let mut pos = [vec![0.0; len], vec![0.0; len], vec![0.0; len]];
+        let mut idx = vec![0u32; len];
         for (i, &c) in cells.iter().enumerate() {
             let c = c as usize;
             let k = fill[c] as usize;
@@ -198,7 +230,7 @@ impl CellList {
         self.for_each_cell(p, radius, |q, s, e| self.scan(q, r2max, s..e, js, r2s));
     }
 
-    /// The scalar pair test over slots `range` (also the tail of the AVX2 scan).
+    /// The scalar pair test over slots `range` (the path without AVX2).
     #[inline(always)]
     fn scan(
         &self,
@@ -219,12 +251,17 @@ impl CellList {
         }
     }
 
+    /// The AVX2 scan: per block of four slots r² and a compare, then the hits' (j, r²) left-packed
+    /// by a permutation (table row = the compare's mask) and stored as four lanes, of which the
+    /// first popcount(mask) are kept: no branch per hit. A run's last block is masked to the run
+    /// (the loads past it read the next cells' slots or the padding, never reported).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn collect_avx2(&self, p: Vec3, radius: f64, js: &mut Vec<u32>, r2s: &mut Vec<f64>) {
         use std::arch::x86_64::*;
         let r2max = radius * radius;
         let [xs, ys, zs] = &self.pos;
+        let idx = &self.idx;
         let lim = _mm256_set1_pd(r2max);
         self.for_each_cell(p, radius, |q, s, e| {
             let (qx, qy, qz) = (
@@ -232,37 +269,48 @@ impl CellList {
                 _mm256_set1_pd(q[1]),
                 _mm256_set1_pd(q[2]),
             );
-            js.reserve(e - s);
-            r2s.reserve(e - s);
+            // Room for every slot of the run plus the three lanes a last store writes past it.
+            js.reserve(e - s + 3);
+            r2s.reserve(e - s + 3);
+            let mut w = js.len();
+            debug_assert_eq!(w, r2s.len());
+            let (jp, rp) = (js.as_mut_ptr(), r2s.as_mut_ptr());
             let mut k = s;
-            while k + 4 <= e {
-                // SAFETY: k + 4 ≤ e ≤ len of each coordinate array.
-                let (dx, dy, dz) = unsafe {
-                    (
+            while k < e {
+                // SAFETY: k < e ≤ n, and pos, idx hold n + PAD ≥ k + 4 slots; the stores write
+                // lanes w..w + 4 with w ≤ len + (k − s) < len + (e − s): within the reserve.
+                unsafe {
+                    let (dx, dy, dz) = (
                         _mm256_sub_pd(qx, _mm256_loadu_pd(xs.as_ptr().add(k))),
                         _mm256_sub_pd(qy, _mm256_loadu_pd(ys.as_ptr().add(k))),
                         _mm256_sub_pd(qz, _mm256_loadu_pd(zs.as_ptr().add(k))),
-                    )
-                };
-                let r2 = _mm256_add_pd(
-                    _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
-                    _mm256_mul_pd(dz, dz),
-                );
-                let mut m = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, lim)) as u32;
-                if m != 0 {
-                    let mut lanes = [0.0f64; 4];
-                    // SAFETY: four f64 into a four-element array.
-                    unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), r2) };
-                    while m != 0 {
-                        let l = m.trailing_zeros() as usize;
-                        js.push(self.idx[k + l]);
-                        r2s.push(lanes[l]);
-                        m &= m - 1;
+                    );
+                    let r2 = _mm256_add_pd(
+                        _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy)),
+                        _mm256_mul_pd(dz, dz),
+                    );
+                    let mut m = _mm256_movemask_pd(_mm256_cmp_pd::<_CMP_LT_OQ>(r2, lim)) as usize;
+                    if e - k < 4 {
+                        m &= (1 << (e - k)) - 1;
                     }
+                    let pf = _mm256_loadu_si256(PACK_F64[m].as_ptr() as *const __m256i);
+                    let pu = _mm256_loadu_si256(PACK_U32[m].as_ptr() as *const __m256i);
+                    let r2p = _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(r2), pf));
+                    let iv = _mm256_castsi128_si256(_mm_loadu_si128(
+                        idx.as_ptr().add(k) as *const __m128i
+                    ));
+                    let ip = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(iv, pu));
+                    _mm256_storeu_pd(rp.add(w), r2p);
+                    _mm_storeu_si128(jp.add(w) as *mut __m128i, ip);
+                    w += m.count_ones() as usize;
                 }
                 k += 4;
             }
-            self.scan(q, r2max, k..e, js, r2s);
+            // SAFETY: lanes up to w were written above (w ≤ capacity).
+            unsafe {
+                js.set_len(w);
+                r2s.set_len(w);
+            }
         });
     }
 
