@@ -336,6 +336,13 @@ impl Softening {
         -(p + q * dp)
     }
 
+    /// The pieces as (hi, c, φ̃ coefficients, φ̃′ coefficients), lowest power first, in order:
+    /// what [`Self::psi`] evaluates, for a vector ψ elsewhere (the density loop's ζ sum).
+    pub(crate) fn psi_pieces(&self) -> Vec<(f64, f64, Vec<f64>, Vec<f64>)> {
+        let each = |p: &Piece| (p.hi, p.c, p.phi().to_vec(), p.dphi().to_vec());
+        self.pieces.iter().map(each).collect()
+    }
+
     /// Polynomial coefficients of φ̃ on the piece containing q (with the 1/q coefficient −c first),
     /// for tests and documentation.
     pub fn phi_coefficients(&self, q: f64) -> (f64, Vec<f64>) {

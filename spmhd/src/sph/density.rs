@@ -17,6 +17,7 @@
 //! So do the particles outside a block-timestep evaluation's active set (`Particles::inactive`):
 //! no Newton iteration and no gradient sums, only the gather that completes the active ones'
 //! lists (pairs only the inactive side reaches).
+use super::psi::Psi;
 use crate::error::{Result, SpmhdError};
 use crate::gravity::Softening;
 use crate::kernel::Kernel;
@@ -102,6 +103,8 @@ pub fn density_h_zeta<K: Kernel, S: NeighbourSearch>(
 ) -> Result<(NeighbourList, DensityStats)> {
     let soft = soft.filter(|_| p.gravity.is_some());
     let psi0 = soft.map_or(0.0, |s| s.psi(0.0));
+    let psi = soft.map(Psi::new);
+    let soft = psi.as_ref();
     let inner = InnerBox::new(domain);
     let mut stats = DensityStats::default();
     if let Some(i) =
@@ -162,6 +165,7 @@ pub fn density_h_zeta<K: Kernel, S: NeighbourSearch>(
             .map(|c| {
                 let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
                 let mut buf = Candidates::default();
+                let mut zs = PsiScratch::default();
                 let mut outs = Vec::with_capacity(hi - lo);
                 let mut js = Vec::with_capacity((hi - lo) * 128);
                 let mut counts = Vec::with_capacity(hi - lo);
@@ -223,6 +227,7 @@ pub fn density_h_zeta<K: Kernel, S: NeighbourSearch>(
                                     r2max,
                                     exact,
                                     &mut js,
+                                    &mut zs,
                                 );
                                 *zeta = Some(crate::gravity::zeta(h, rho, s));
                             }
@@ -395,13 +400,21 @@ impl InnerBox {
     }
 }
 
+/// The gather row's q = r/h and m_b of [`gather_psi`] (reused over a task's particles).
+#[derive(Default)]
+struct PsiScratch {
+    q: Vec<f64>,
+    m: Vec<f64>,
+}
+
 /// Append the gather row of a (candidates with r² < `r2max`, j ≠ a, in order) to `js` and return
 /// `self_term` + Σ_b m_b ψ(r_ab/h) over it, r = √r² from the search if `exact`, else from the
-/// nearest image (the sum of [`crate::gravity::stage::update_zeta`], term by term).
+/// nearest image: the sum of [`crate::gravity::stage::update_zeta`], term by term and in its
+/// order (ψ of the whole row first, four per instruction, then the sum).
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn gather_psi(
-    soft: &Softening,
+    psi: &Psi,
     a: usize,
     h: f64,
     self_term: f64,
@@ -412,25 +425,28 @@ fn gather_psi(
     r2max: f64,
     exact: bool,
     js: &mut Vec<u32>,
+    zs: &mut PsiScratch,
 ) -> f64 {
     let hi = 1.0 / h;
+    zs.q.clear();
+    zs.m.clear();
+    let xa = x[a];
+    for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
+        if r2 < r2max && j as usize != a {
+            js.push(j);
+            let r = if exact {
+                r2.sqrt()
+            } else {
+                norm2(domain.nearest(sub(xa, x[j as usize]))).sqrt()
+            };
+            zs.q.push(r * hi);
+            zs.m.push(m[j as usize]);
+        }
+    }
+    psi.fill(&mut zs.q);
     let mut s = self_term;
-    if exact {
-        for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
-            if r2 < r2max && j as usize != a {
-                js.push(j);
-                s += m[j as usize] * soft.psi(r2.sqrt() * hi);
-            }
-        }
-    } else {
-        let xa = x[a];
-        for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
-            if r2 < r2max && j as usize != a {
-                js.push(j);
-                let r = norm2(domain.nearest(sub(xa, x[j as usize]))).sqrt();
-                s += m[j as usize] * soft.psi(r * hi);
-            }
-        }
+    for (&mb, &ps) in zs.m.iter().zip(&zs.q) {
+        s += mb * ps;
     }
     s
 }
@@ -495,17 +511,7 @@ fn iterate_h<K: Kernel, S: NeighbourSearch>(
         let hi = 1.0 / h;
         let hi2 = hi * hi;
         let r2max = K::RADIUS * K::RADIUS * h * h;
-        let mut sum_w = 0.0;
-        let mut sum_dwdh = 0.0;
-        for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
-            if r2 < r2max {
-                let q = (r2 * hi2).sqrt();
-                let (w, dw) = K::w_dw(q);
-                let mj = m[j as usize];
-                sum_w += mj * w;
-                sum_dwdh += mj * (3.0 * w + q * dw);
-            }
-        }
+        let (sum_w, sum_dwdh) = newton_sums::<K>(buf, m, hi2, r2max);
         let c = K::CNORM * hi2 * hi;
         let rho_sum = c * sum_w;
         let drhodh = -c * hi * sum_dwdh;
@@ -536,6 +542,130 @@ fn iterate_h<K: Kernel, S: NeighbourSearch>(
         h = hnew;
     }
     HOutcome::Failed { h, change }
+}
+
+/// Neighbours per block of [`newton_sums`].
+const NEWTON_BLOCK: usize = 32;
+
+/// Σ_b m_b w(q_ab) and Σ_b m_b (3w + q w′) over the candidates with r² < `r2max`, q = √(r² /h²).
+/// Per block of candidates the terms first (a loop without a carried dependence, which the
+/// AVX2 build may run several candidates per instruction; a candidate outside R h gives +0),
+/// then the two sums in the candidates' order. A +0 term leaves a sum unchanged (neither sum
+/// can be −0: they start at +0 and no term is −0), so the sums are those of one loop that
+/// skips the outside candidates, bit for bit (no fused multiply-add is formed).
+#[inline]
+fn newton_sums<K: Kernel>(buf: &Candidates, m: &[f64], hi2: f64, r2max: f64) -> (f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is available.
+        return unsafe { newton_sums_avx2::<K>(buf, m, hi2, r2max) };
+    }
+    newton_sums_body::<K>(buf, m, hi2, r2max)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn newton_sums_avx2<K: Kernel>(
+    buf: &Candidates,
+    m: &[f64],
+    hi2: f64,
+    r2max: f64,
+) -> (f64, f64) {
+    if K::NAME == crate::kernel::CubicM4::NAME {
+        // SAFETY: AVX2 is enabled here.
+        return unsafe { newton_sums_cubic_avx2(buf, m, hi2, r2max) };
+    }
+    newton_sums_body::<K>(buf, m, hi2, r2max)
+}
+
+/// [`newton_sums_body`] for the cubic M4 in AVX2 intrinsics, four candidates per instruction:
+/// each lane evaluates both pieces of `CubicM4::w_dw` with its operations in its order and
+/// selects by q < 1; the terms of candidates outside R h are +0; the sums then run lane by lane
+/// in the candidates' order, so the result is the scalar loop's bit for bit.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn newton_sums_cubic_avx2(buf: &Candidates, m: &[f64], hi2: f64, r2max: f64) -> (f64, f64) {
+    use std::arch::x86_64::*;
+    debug_assert!(m.len() < i32::MAX as usize);
+    let n = buf.r2.len();
+    let n4 = n / 4 * 4;
+    let set = |v: f64| _mm256_set1_pd(v);
+    let (vhi2, vlim) = (set(hi2), set(r2max));
+    let (mut sum_w, mut sum_dwdh) = (0.0, 0.0);
+    let (mut ws, mut ds) = ([0.0f64; 4], [0.0f64; 4]);
+    let mut k = 0;
+    while k < n4 {
+        // SAFETY: k + 4 ≤ n = len of r2 and j; every j indexes m.
+        unsafe {
+            let r2 = _mm256_loadu_pd(buf.r2.as_ptr().add(k));
+            let q = _mm256_sqrt_pd(_mm256_mul_pd(r2, vhi2));
+            // q < 1: w = 1 − 1.5 q q + 0.75 q q q, w′ = q (2.25 q − 3).
+            let w_in = _mm256_add_pd(
+                _mm256_sub_pd(set(1.0), _mm256_mul_pd(_mm256_mul_pd(set(1.5), q), q)),
+                _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(set(0.75), q), q), q),
+            );
+            let dw_in = _mm256_mul_pd(q, _mm256_sub_pd(_mm256_mul_pd(set(2.25), q), set(3.0)));
+            // 1 ≤ q: t = 2 − q, w = 0.25 t t t, w′ = −0.75 t t.
+            let t = _mm256_sub_pd(set(2.0), q);
+            let w_out = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(set(0.25), t), t), t);
+            let dw_out = _mm256_mul_pd(_mm256_mul_pd(set(-0.75), t), t);
+            let lt1 = _mm256_cmp_pd::<_CMP_LT_OQ>(q, set(1.0));
+            let w = _mm256_blendv_pd(w_out, w_in, lt1);
+            let dw = _mm256_blendv_pd(dw_out, dw_in, lt1);
+            let idx = _mm_loadu_si128(buf.j.as_ptr().add(k) as *const __m128i);
+            let mj = _mm256_i32gather_pd::<8>(m.as_ptr(), idx);
+            let inside = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, vlim);
+            let tw = _mm256_and_pd(_mm256_mul_pd(mj, w), inside);
+            let td = _mm256_and_pd(
+                _mm256_mul_pd(
+                    mj,
+                    _mm256_add_pd(_mm256_mul_pd(set(3.0), w), _mm256_mul_pd(q, dw)),
+                ),
+                inside,
+            );
+            _mm256_storeu_pd(ws.as_mut_ptr(), tw);
+            _mm256_storeu_pd(ds.as_mut_ptr(), td);
+        }
+        for l in 0..4 {
+            sum_w += ws[l];
+            sum_dwdh += ds[l];
+        }
+        k += 4;
+    }
+    for (&j, &r2) in buf.j[n4..].iter().zip(&buf.r2[n4..]) {
+        if r2 < r2max {
+            let q = (r2 * hi2).sqrt();
+            let (w, dw) = crate::kernel::CubicM4::w_dw(q);
+            let mj = m[j as usize];
+            sum_w += mj * w;
+            sum_dwdh += mj * (3.0 * w + q * dw);
+        }
+    }
+    (sum_w, sum_dwdh)
+}
+
+#[inline(always)]
+fn newton_sums_body<K: Kernel>(buf: &Candidates, m: &[f64], hi2: f64, r2max: f64) -> (f64, f64) {
+    let mut ws = [0.0f64; NEWTON_BLOCK];
+    let mut ds = [0.0f64; NEWTON_BLOCK];
+    let (mut sum_w, mut sum_dwdh) = (0.0, 0.0);
+    for (bj, br2) in buf.j.chunks(NEWTON_BLOCK).zip(buf.r2.chunks(NEWTON_BLOCK)) {
+        let nb = bj.len();
+        for k in 0..nb {
+            let r2 = br2[k];
+            let q = (r2 * hi2).sqrt();
+            let (w, dw) = K::w_dw(q);
+            let mj = m[bj[k] as usize];
+            let inside = r2 < r2max;
+            ws[k] = if inside { mj * w } else { 0.0 };
+            ds[k] = if inside { mj * (3.0 * w + q * dw) } else { 0.0 };
+        }
+        for k in 0..nb {
+            sum_w += ws[k];
+            sum_dwdh += ds[k];
+        }
+    }
+    (sum_w, sum_dwdh)
 }
 
 /// B = ρ (B/ρ) with the converged density (spec §2).
@@ -990,6 +1120,53 @@ mod tests {
         }
         eprintln!("ζ bit for bit: {set} particles, {edge} with a ball through a periodic face");
         assert!(edge > 500, "{edge}");
+    }
+
+    fn newton_case<K: Kernel>(seed: &mut u64) -> usize {
+        let n = 2000;
+        let m: Vec<f64> = (0..n).map(|_| 1e-3 * (0.5 + uniform(seed))).collect();
+        let mut count = 0;
+        for len in [0usize, 1, 3, 31, 32, 33, 77, 150, 400] {
+            let h = 0.1 * (0.5 + uniform(seed));
+            let rbuf = RBUF * K::RADIUS * h;
+            let buf = Candidates {
+                j: (0..len)
+                    .map(|_| (uniform(seed) * n as f64) as u32)
+                    .collect(),
+                r2: (0..len).map(|_| (rbuf * uniform(seed)).powi(2)).collect(),
+            };
+            let hi = 1.0 / h;
+            let (hi2, r2max) = (hi * hi, K::RADIUS * K::RADIUS * h * h);
+            let got = newton_sums::<K>(&buf, &m, hi2, r2max);
+            let (mut sw, mut sd) = (0.0f64, 0.0f64);
+            for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
+                if r2 < r2max {
+                    let q = (r2 * hi2).sqrt();
+                    let (w, dw) = K::w_dw(q);
+                    let mj = m[j as usize];
+                    sw += mj * w;
+                    sd += mj * (3.0 * w + q * dw);
+                    count += 1;
+                }
+            }
+            assert_eq!(got.0.to_bits(), sw.to_bits(), "{} len {len}", K::NAME);
+            assert_eq!(got.1.to_bits(), sd.to_bits(), "{} len {len}", K::NAME);
+        }
+        count
+    }
+
+    /// The blocked Newton sums (AVX2 build where available) equal the loop that skips the
+    /// candidates outside R h, bit for bit, for every kernel and block tails.
+    #[test]
+    fn blocked_newton_sums_are_the_skipping_loop_bit_for_bit() {
+        let mut seed = 31;
+        let mut inside = 0;
+        for _ in 0..20 {
+            inside += newton_case::<CubicM4>(&mut seed);
+            inside += newton_case::<crate::kernel::Quintic>(&mut seed);
+            inside += newton_case::<crate::kernel::WendlandC4>(&mut seed);
+        }
+        assert!(inside > 20_000, "{inside}");
     }
 
     /// The blocked pair sums (AVX2 build where available) equal one plain loop over the row,

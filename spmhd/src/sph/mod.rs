@@ -7,4 +7,5 @@ pub mod barotropic;
 pub mod conductivity;
 pub mod density;
 pub mod eos;
+mod psi;
 pub mod viscosity;
