@@ -17,7 +17,9 @@
 //! So do the particles outside a block-timestep evaluation's active set (`Particles::inactive`):
 //! no Newton iteration and no gradient sums, only the gather that completes the active ones'
 //! lists (pairs only the inactive side reaches).
+use super::psi::Psi;
 use crate::error::{Result, SpmhdError};
+use crate::gravity::Softening;
 use crate::kernel::Kernel;
 use crate::neighbours::{concat_par, Domain, NeighbourList, NeighbourSearch};
 use crate::state::Particles;
@@ -63,6 +65,8 @@ enum HOutcome {
         rho: f64,
         omega: f64,
         iters: usize,
+        /// ζ at the converged h and ρ (only when asked for, and only for active particles).
+        zeta: Option<f64>,
     },
     NeedReach(f64),
     Failed {
@@ -79,6 +83,29 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
     hfact: f64,
     tol_h: f64,
 ) -> Result<(NeighbourList, DensityStats)> {
+    density_h_zeta::<K, S>(p, domain, hfact, tol_h, None)
+}
+
+/// [`density_h`], and with `soft` (a scene with self-gravity, `p.gravity` allocated) also ζ of
+/// every active particle from the same gather: ζ_a = −(h_a/3ρ_a)(1/h_a²) Σ_b m_b ψ(q_ab), the sum
+/// over a itself and its gather row at the converged h and ρ (PM07 eq. 26,
+/// [`crate::gravity::zeta`]), so ζ and Ω belong to one iteration. The sum runs in the row's order
+/// with r = √r² and q = r/h_a as [`crate::gravity::stage::update_zeta`] does over the finished
+/// list, so ζ is that function's bit for bit: r² is the search's own where it is |x_a − x_b|²
+/// exactly ([`NeighbourSearch::EXACT_R2`] and a ball R h_a inside the box, so no periodic image is
+/// involved), else the nearest image of x_a − x_b.
+pub fn density_h_zeta<K: Kernel, S: NeighbourSearch>(
+    p: &mut Particles,
+    domain: &Domain,
+    hfact: f64,
+    tol_h: f64,
+    soft: Option<&Softening>,
+) -> Result<(NeighbourList, DensityStats)> {
+    let soft = soft.filter(|_| p.gravity.is_some());
+    let psi0 = soft.map_or(0.0, |s| s.psi(0.0));
+    let psi = soft.map(Psi::new);
+    let soft = psi.as_ref();
+    let inner = InnerBox::new(domain);
     let mut stats = DensityStats::default();
     if let Some(i) =
         p.h.par_iter()
@@ -138,11 +165,12 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
             .map(|c| {
                 let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
                 let mut buf = Candidates::default();
+                let mut zs = PsiScratch::default();
                 let mut outs = Vec::with_capacity(hi - lo);
                 let mut js = Vec::with_capacity((hi - lo) * 128);
                 let mut counts = Vec::with_capacity(hi - lo);
                 for a in lo..hi {
-                    let o = if let (Some(near), true) = (near.as_ref(), p.is_inactive(a)) {
+                    let mut o = if let (Some(near), true) = (near.as_ref(), p.is_inactive(a)) {
                         let r = K::RADIUS * p.h[a];
                         if r <= near.reach() && abox.as_ref().is_some_and(|b| b.far(x[a], r)) {
                             // No active particle within R h: the row is empty.
@@ -152,6 +180,7 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                                 rho: p.rho[a],
                                 omega: p.omega[a],
                                 iters: 0,
+                                zeta: None,
                             }
                         } else {
                             let o = gather_frozen::<K, S>(
@@ -168,11 +197,39 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                         iterate_h::<K, S>(a, p.h[a], x, m, &cl, hfact, tol_h, &mut buf)
                     };
                     let before = js.len();
-                    if let HOutcome::Done { h, .. } = o {
+                    if let HOutcome::Done {
+                        h,
+                        rho,
+                        ref mut zeta,
+                        ..
+                    } = o
+                    {
                         let r2max = K::RADIUS * K::RADIUS * h * h;
-                        for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
-                            if r2 < r2max && j as usize != a {
-                                js.push(j);
+                        match soft.filter(|_| !p.is_inactive(a)) {
+                            None => {
+                                for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
+                                    if r2 < r2max && j as usize != a {
+                                        js.push(j);
+                                    }
+                                }
+                            }
+                            Some(sf) => {
+                                let exact = S::EXACT_R2 && inner.holds(x[a], K::RADIUS * h);
+                                let s = gather_psi(
+                                    sf,
+                                    a,
+                                    h,
+                                    m[a] * psi0,
+                                    x,
+                                    m,
+                                    domain,
+                                    &buf,
+                                    r2max,
+                                    exact,
+                                    &mut js,
+                                    &mut zs,
+                                );
+                                *zeta = Some(crate::gravity::zeta(h, rho, s));
                             }
                         }
                     }
@@ -227,11 +284,15 @@ pub fn density_h<K: Kernel, S: NeighbourSearch>(
                     rho,
                     omega,
                     iters,
+                    zeta,
                 } = o
                 {
                     p.h[a] = h;
                     p.rho[a] = rho;
                     p.omega[a] = omega;
+                    if let (Some(z), Some(g)) = (zeta, p.gravity.as_mut()) {
+                        g.zeta[a] = z;
+                    }
                     stats.max_iterations = stats.max_iterations.max(iters);
                     if iters > 0 {
                         stats.iterations += iters;
@@ -307,6 +368,89 @@ impl ActiveBox {
     }
 }
 
+/// The periodic box less a slack: a ball R h about p inside it on every periodic axis has no
+/// neighbour through a periodic image, so the search's q − x_b (its query point unshifted) is
+/// x_a − x_b, the nearest image, exactly.
+struct InnerBox {
+    lo: Vec3,
+    hi: Vec3,
+    periodic: [bool; 3],
+    /// 10⁻⁹ of the box coordinates' scale, far above the rounding of x ± r.
+    eps: f64,
+}
+
+impl InnerBox {
+    fn new(domain: &Domain) -> Self {
+        let scale = (0..3)
+            .filter(|&d| domain.periodic[d])
+            .map(|d| domain.lo[d].abs().max(domain.hi[d].abs()))
+            .fold(0.0f64, f64::max);
+        InnerBox {
+            lo: domain.lo,
+            hi: domain.hi,
+            periodic: domain.periodic,
+            eps: 1e-9 * scale,
+        }
+    }
+
+    #[inline]
+    fn holds(&self, p: Vec3, r: f64) -> bool {
+        let r = r * (1.0 + 1e-9) + self.eps;
+        (0..3).all(|d| !self.periodic[d] || (p[d] - r > self.lo[d] && p[d] + r < self.hi[d]))
+    }
+}
+
+/// The gather row's q = r/h and m_b of [`gather_psi`] (reused over a task's particles).
+#[derive(Default)]
+struct PsiScratch {
+    q: Vec<f64>,
+    m: Vec<f64>,
+}
+
+/// Append the gather row of a (candidates with r² < `r2max`, j ≠ a, in order) to `js` and return
+/// `self_term` + Σ_b m_b ψ(r_ab/h) over it, r = √r² from the search if `exact`, else from the
+/// nearest image: the sum of [`crate::gravity::stage::update_zeta`], term by term and in its
+/// order (ψ of the whole row first, four per instruction, then the sum).
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn gather_psi(
+    psi: &Psi,
+    a: usize,
+    h: f64,
+    self_term: f64,
+    x: &[Vec3],
+    m: &[f64],
+    domain: &Domain,
+    buf: &Candidates,
+    r2max: f64,
+    exact: bool,
+    js: &mut Vec<u32>,
+    zs: &mut PsiScratch,
+) -> f64 {
+    let hi = 1.0 / h;
+    zs.q.clear();
+    zs.m.clear();
+    let xa = x[a];
+    for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
+        if r2 < r2max && j as usize != a {
+            js.push(j);
+            let r = if exact {
+                r2.sqrt()
+            } else {
+                norm2(domain.nearest(sub(xa, x[j as usize]))).sqrt()
+            };
+            zs.q.push(r * hi);
+            zs.m.push(m[j as usize]);
+        }
+    }
+    psi.fill(&mut zs.q);
+    let mut s = self_term;
+    for (&mb, &ps) in zs.m.iter().zip(&zs.q) {
+        s += mb * ps;
+    }
+    s
+}
+
 /// A frozen boundary particle: no iteration, its stored h, ρ, Ω; only the candidates within R h
 /// for the neighbour list.
 fn gather_frozen<K: Kernel, S: NeighbourSearch>(
@@ -328,6 +472,7 @@ fn gather_frozen<K: Kernel, S: NeighbourSearch>(
         rho,
         omega,
         iters: 0,
+        zeta: None,
     }
 }
 
@@ -366,17 +511,7 @@ fn iterate_h<K: Kernel, S: NeighbourSearch>(
         let hi = 1.0 / h;
         let hi2 = hi * hi;
         let r2max = K::RADIUS * K::RADIUS * h * h;
-        let mut sum_w = 0.0;
-        let mut sum_dwdh = 0.0;
-        for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
-            if r2 < r2max {
-                let q = (r2 * hi2).sqrt();
-                let (w, dw) = K::w_dw(q);
-                let mj = m[j as usize];
-                sum_w += mj * w;
-                sum_dwdh += mj * (3.0 * w + q * dw);
-            }
-        }
+        let (sum_w, sum_dwdh) = newton_sums::<K>(buf, m, hi2, r2max);
         let c = K::CNORM * hi2 * hi;
         let rho_sum = c * sum_w;
         let drhodh = -c * hi * sum_dwdh;
@@ -401,11 +536,136 @@ fn iterate_h<K: Kernel, S: NeighbourSearch>(
                 rho: rho_h,
                 omega,
                 iters: it,
+                zeta: None,
             };
         }
         h = hnew;
     }
     HOutcome::Failed { h, change }
+}
+
+/// Neighbours per block of [`newton_sums`].
+const NEWTON_BLOCK: usize = 32;
+
+/// Σ_b m_b w(q_ab) and Σ_b m_b (3w + q w′) over the candidates with r² < `r2max`, q = √(r² /h²).
+/// Per block of candidates the terms first (a loop without a carried dependence, which the
+/// AVX2 build may run several candidates per instruction; a candidate outside R h gives +0),
+/// then the two sums in the candidates' order. A +0 term leaves a sum unchanged (neither sum
+/// can be −0: they start at +0 and no term is −0), so the sums are those of one loop that
+/// skips the outside candidates, bit for bit (no fused multiply-add is formed).
+#[inline]
+fn newton_sums<K: Kernel>(buf: &Candidates, m: &[f64], hi2: f64, r2max: f64) -> (f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx2") {
+        // SAFETY: AVX2 is available.
+        return unsafe { newton_sums_avx2::<K>(buf, m, hi2, r2max) };
+    }
+    newton_sums_body::<K>(buf, m, hi2, r2max)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn newton_sums_avx2<K: Kernel>(
+    buf: &Candidates,
+    m: &[f64],
+    hi2: f64,
+    r2max: f64,
+) -> (f64, f64) {
+    if K::NAME == crate::kernel::CubicM4::NAME {
+        // SAFETY: AVX2 is enabled here.
+        return unsafe { newton_sums_cubic_avx2(buf, m, hi2, r2max) };
+    }
+    newton_sums_body::<K>(buf, m, hi2, r2max)
+}
+
+/// [`newton_sums_body`] for the cubic M4 in AVX2 intrinsics, four candidates per instruction:
+/// each lane evaluates both pieces of `CubicM4::w_dw` with its operations in its order and
+/// selects by q < 1; the terms of candidates outside R h are +0; the sums then run lane by lane
+/// in the candidates' order, so the result is the scalar loop's bit for bit.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn newton_sums_cubic_avx2(buf: &Candidates, m: &[f64], hi2: f64, r2max: f64) -> (f64, f64) {
+    use std::arch::x86_64::*;
+    debug_assert!(m.len() < i32::MAX as usize);
+    let n = buf.r2.len();
+    let n4 = n / 4 * 4;
+    let set = |v: f64| _mm256_set1_pd(v);
+    let (vhi2, vlim) = (set(hi2), set(r2max));
+    let (mut sum_w, mut sum_dwdh) = (0.0, 0.0);
+    let (mut ws, mut ds) = ([0.0f64; 4], [0.0f64; 4]);
+    let mut k = 0;
+    while k < n4 {
+        // SAFETY: k + 4 ≤ n = len of r2 and j; every j indexes m.
+        unsafe {
+            let r2 = _mm256_loadu_pd(buf.r2.as_ptr().add(k));
+            let q = _mm256_sqrt_pd(_mm256_mul_pd(r2, vhi2));
+            // q < 1: w = 1 − 1.5 q q + 0.75 q q q, w′ = q (2.25 q − 3).
+            let w_in = _mm256_add_pd(
+                _mm256_sub_pd(set(1.0), _mm256_mul_pd(_mm256_mul_pd(set(1.5), q), q)),
+                _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(set(0.75), q), q), q),
+            );
+            let dw_in = _mm256_mul_pd(q, _mm256_sub_pd(_mm256_mul_pd(set(2.25), q), set(3.0)));
+            // 1 ≤ q: t = 2 − q, w = 0.25 t t t, w′ = −0.75 t t.
+            let t = _mm256_sub_pd(set(2.0), q);
+            let w_out = _mm256_mul_pd(_mm256_mul_pd(_mm256_mul_pd(set(0.25), t), t), t);
+            let dw_out = _mm256_mul_pd(_mm256_mul_pd(set(-0.75), t), t);
+            let lt1 = _mm256_cmp_pd::<_CMP_LT_OQ>(q, set(1.0));
+            let w = _mm256_blendv_pd(w_out, w_in, lt1);
+            let dw = _mm256_blendv_pd(dw_out, dw_in, lt1);
+            let idx = _mm_loadu_si128(buf.j.as_ptr().add(k) as *const __m128i);
+            let mj = _mm256_i32gather_pd::<8>(m.as_ptr(), idx);
+            let inside = _mm256_cmp_pd::<_CMP_LT_OQ>(r2, vlim);
+            let tw = _mm256_and_pd(_mm256_mul_pd(mj, w), inside);
+            let td = _mm256_and_pd(
+                _mm256_mul_pd(
+                    mj,
+                    _mm256_add_pd(_mm256_mul_pd(set(3.0), w), _mm256_mul_pd(q, dw)),
+                ),
+                inside,
+            );
+            _mm256_storeu_pd(ws.as_mut_ptr(), tw);
+            _mm256_storeu_pd(ds.as_mut_ptr(), td);
+        }
+        for l in 0..4 {
+            sum_w += ws[l];
+            sum_dwdh += ds[l];
+        }
+        k += 4;
+    }
+    for (&j, &r2) in buf.j[n4..].iter().zip(&buf.r2[n4..]) {
+        if r2 < r2max {
+            let q = (r2 * hi2).sqrt();
+            let (w, dw) = crate::kernel::CubicM4::w_dw(q);
+            let mj = m[j as usize];
+            sum_w += mj * w;
+            sum_dwdh += mj * (3.0 * w + q * dw);
+        }
+    }
+    (sum_w, sum_dwdh)
+}
+
+#[inline(always)]
+fn newton_sums_body<K: Kernel>(buf: &Candidates, m: &[f64], hi2: f64, r2max: f64) -> (f64, f64) {
+    let mut ws = [0.0f64; NEWTON_BLOCK];
+    let mut ds = [0.0f64; NEWTON_BLOCK];
+    let (mut sum_w, mut sum_dwdh) = (0.0, 0.0);
+    for (bj, br2) in buf.j.chunks(NEWTON_BLOCK).zip(buf.r2.chunks(NEWTON_BLOCK)) {
+        let nb = bj.len();
+        for k in 0..nb {
+            let r2 = br2[k];
+            let q = (r2 * hi2).sqrt();
+            let (w, dw) = K::w_dw(q);
+            let mj = m[bj[k] as usize];
+            let inside = r2 < r2max;
+            ws[k] = if inside { mj * w } else { 0.0 };
+            ds[k] = if inside { mj * (3.0 * w + q * dw) } else { 0.0 };
+        }
+        for k in 0..nb {
+            sum_w += ws[k];
+            sum_dwdh += ds[k];
+        }
+    }
+    (sum_w, sum_dwdh)
 }
 
 /// B = ρ (B/ρ) with the converged density (spec §2).
@@ -756,8 +1016,158 @@ pub fn gradients<K: Kernel>(
 mod tests {
     use super::*;
     use crate::kernel::CubicM4;
+    use crate::neighbours::CellList;
 
     use crate::gravity::problems::uniform;
+
+    /// Particles for the ζ test: half uniform in the box, half in a clump about `c` (which may
+    /// straddle a periodic face), masses varying by 2×, h near its converged value.
+    fn zeta_cloud(domain: &Domain, c: Vec3, n: usize, seed: &mut u64) -> Particles {
+        use crate::state::Storage;
+        let mut p = Particles::new(
+            n,
+            Storage {
+                gravity: true,
+                ..Default::default()
+            },
+        );
+        for i in 0..n {
+            let u = [uniform(seed), uniform(seed), uniform(seed)];
+            p.x[i] = std::array::from_fn(|d| {
+                let l = domain.side(d);
+                let t = if i % 2 == 0 {
+                    domain.lo[d] + u[d] * l
+                } else {
+                    c[d] + 0.15 * l * (u[d] - 0.5)
+                };
+                if domain.periodic[d] {
+                    domain.wrap([t; 3])[d]
+                } else {
+                    t
+                }
+            });
+            p.m[i] = (0.5 + 0.5 * uniform(seed)) / n as f64;
+            p.h[i] = if i % 2 == 0 { 0.08 } else { 0.03 } * (0.9 + 0.2 * uniform(seed));
+        }
+        p
+    }
+
+    fn zeta_case<S: NeighbourSearch>(mut p: Particles, domain: &Domain) -> (usize, usize) {
+        let soft = Softening::of::<CubicM4>();
+        let hfact = 1.2;
+        // Reference: density_h, then the separate ζ pass over its gather list.
+        let mut q = p.clone();
+        let (want_list, _) = density_h::<CubicM4, S>(&mut q, domain, hfact, 1e-4).unwrap();
+        crate::gravity::stage::update_zeta(&mut q, &want_list, domain, &soft);
+        let (list, _) =
+            density_h_zeta::<CubicM4, S>(&mut p, domain, hfact, 1e-4, Some(&soft)).unwrap();
+        assert_eq!(list, want_list);
+        let same = |u: &[f64], v: &[f64], what: &str| {
+            let bad = u
+                .iter()
+                .zip(v)
+                .position(|(a, b)| a.to_bits() != b.to_bits());
+            assert!(bad.is_none(), "{what} of particle {bad:?} differs");
+        };
+        same(&p.h, &q.h, "h");
+        same(&p.rho, &q.rho, "ρ");
+        same(&p.omega, &q.omega, "Ω");
+        let (zp, zq) = (
+            &p.gravity.as_ref().unwrap().zeta,
+            &q.gravity.as_ref().unwrap().zeta,
+        );
+        same(zp, zq, "ζ");
+        let inner = InnerBox::new(domain);
+        let edge = (0..p.len())
+            .filter(|&a| !p.is_inactive(a) && !inner.holds(p.x[a], CubicM4::RADIUS * p.h[a]))
+            .count();
+        let set = (0..p.len()).filter(|&a| zp[a] != 0.0).count();
+        (set, edge)
+    }
+
+    /// ζ summed inside the h–ρ loop is the separate pass `update_zeta` over the finished gather
+    /// list, bit for bit (and h, ρ, Ω, the list unchanged): cell list and tree, periodic (balls
+    /// through a face included), open and mixed boxes, all active, a partial active set (the
+    /// inactive keep their ζ) and frozen boundary particles (ζ from their stored h and ρ).
+    #[test]
+    fn zeta_in_the_density_loop_is_update_zeta_bit_for_bit() {
+        let mut seed = 23;
+        let (mut set, mut edge) = (0, 0);
+        for periodic in [[true; 3], [false; 3], [true, false, true]] {
+            let mut d = Domain::periodic_box([-0.5, 0.0, 0.0], [0.5, 1.0, 1.0]);
+            d.periodic = periodic;
+            for c in [[0.1, 0.5, 0.5], [0.49, 0.02, 0.97]] {
+                let p = zeta_cloud(&d, c, 3000, &mut seed);
+                for (s, e) in [
+                    zeta_case::<CellList>(p.clone(), &d),
+                    zeta_case::<crate::neighbours::tree::TreeSearch>(p.clone(), &d),
+                ] {
+                    assert_eq!(s, p.len());
+                    set += s;
+                    edge += e;
+                }
+                // Converged h, then a partial evaluation with frozen boundary particles.
+                let mut p = p;
+                density_h::<CubicM4, CellList>(&mut p, &d, 1.2, 1e-4).unwrap();
+                p.inactive = (0..p.len()).map(|i| i % 3 != 0).collect();
+                p.fixed = (0..p.len()).map(|i| i % 7 == 0).collect();
+                p.boundary_frozen = true;
+                let (s, _) = zeta_case::<CellList>(p.clone(), &d);
+                let want = (0..p.len()).filter(|&a| !p.is_inactive(a)).count();
+                assert_eq!(s, want, "ζ of the active ones only");
+                zeta_case::<crate::neighbours::tree::TreeSearch>(p, &d);
+            }
+        }
+        eprintln!("ζ bit for bit: {set} particles, {edge} with a ball through a periodic face");
+        assert!(edge > 500, "{edge}");
+    }
+
+    fn newton_case<K: Kernel>(seed: &mut u64) -> usize {
+        let n = 2000;
+        let m: Vec<f64> = (0..n).map(|_| 1e-3 * (0.5 + uniform(seed))).collect();
+        let mut count = 0;
+        for len in [0usize, 1, 3, 31, 32, 33, 77, 150, 400] {
+            let h = 0.1 * (0.5 + uniform(seed));
+            let rbuf = RBUF * K::RADIUS * h;
+            let buf = Candidates {
+                j: (0..len)
+                    .map(|_| (uniform(seed) * n as f64) as u32)
+                    .collect(),
+                r2: (0..len).map(|_| (rbuf * uniform(seed)).powi(2)).collect(),
+            };
+            let hi = 1.0 / h;
+            let (hi2, r2max) = (hi * hi, K::RADIUS * K::RADIUS * h * h);
+            let got = newton_sums::<K>(&buf, &m, hi2, r2max);
+            let (mut sw, mut sd) = (0.0f64, 0.0f64);
+            for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
+                if r2 < r2max {
+                    let q = (r2 * hi2).sqrt();
+                    let (w, dw) = K::w_dw(q);
+                    let mj = m[j as usize];
+                    sw += mj * w;
+                    sd += mj * (3.0 * w + q * dw);
+                    count += 1;
+                }
+            }
+            assert_eq!(got.0.to_bits(), sw.to_bits(), "{} len {len}", K::NAME);
+            assert_eq!(got.1.to_bits(), sd.to_bits(), "{} len {len}", K::NAME);
+        }
+        count
+    }
+
+    /// The blocked Newton sums (AVX2 build where available) equal the loop that skips the
+    /// candidates outside R h, bit for bit, for every kernel and block tails.
+    #[test]
+    fn blocked_newton_sums_are_the_skipping_loop_bit_for_bit() {
+        let mut seed = 31;
+        let mut inside = 0;
+        for _ in 0..20 {
+            inside += newton_case::<CubicM4>(&mut seed);
+            inside += newton_case::<crate::kernel::Quintic>(&mut seed);
+            inside += newton_case::<crate::kernel::WendlandC4>(&mut seed);
+        }
+        assert!(inside > 20_000, "{inside}");
+    }
 
     /// The blocked pair sums (AVX2 build where available) equal one plain loop over the row,
     /// bit for bit: same pairs, same operations, same order of every sum, same extra pairs.
