@@ -1121,3 +1121,92 @@ fn gathered_softened_pairs_are_the_staged_ones_bit_for_bit() {
     check::<WendlandC4>();
     check::<Quintic>();
 }
+
+/// The joint traversal of 4 groups (`walk::lists::traverse_joint`, task gwalk3).
+mod joint_traversal {
+    use super::*;
+    use crate::gravity::groups::{GroupRule, PARTIAL_RULE};
+    use crate::gravity::walk::{Kernels, Traversal};
+
+    /// Every group's lists are those of its own traversal, in the same order, so the field is the
+    /// per-group walk's bit for bit (a, φ and every interaction count equal), for the scalar and
+    /// the AVX2 lane tests, on every kernel, in open and periodic boxes (a clump cut by the wrap),
+    /// for the node groups and the active-particle groups of block steps (every 7th particle
+    /// active, so batches of sparse groups), with and without ζ terms.
+    #[test]
+    fn joint_traversal_gives_the_per_group_walk_bit_for_bit() {
+        let n = 6000;
+        let g = Gravity::new(GravityParams::default()).unwrap();
+        let (xs, ms, hs) = sphere(n, true, 29);
+        let d_open = open();
+        let d_per = Domain::periodic_box([0.0; 3], [1.0; 3]);
+        // The sphere shifted to straddle the periodic corner.
+        let xp: Vec<Vec3> = xs
+            .iter()
+            .map(|x| d_per.wrap(vec3::scale(*x, 0.4)))
+            .collect();
+        let hp: Vec<f64> = hs.iter().map(|h| 0.4 * h).collect();
+        let zeta: Vec<f64> = (0..n).map(|i| 0.01 * ((i % 13) as f64 - 6.0)).collect();
+        let omega: Vec<f64> = (0..n).map(|i| 1.0 + 0.02 * (i % 5) as f64).collect();
+        let all: Vec<usize> = (0..n).collect();
+        let sparse: Vec<usize> = (0..n).step_by(7).collect();
+        let mut cases = 0;
+        for (name, x, h, dom) in [("open", &xs, &hs, &d_open), ("periodic", &xp, &hp, &d_per)] {
+            let tree = Tree::build(x, &ms, h, dom).unwrap();
+            for (rule, active) in [
+                (GroupRule::Nodes, &all),
+                (GroupRule::Nodes, &sparse),
+                (PARTIAL_RULE, &sparse),
+            ] {
+                for kernels in [Kernels::Portable, Kernels::Avx2, Kernels::Mixed] {
+                    for gradh in [false, true] {
+                        let gh = gradh.then_some(GradH {
+                            zeta: &zeta,
+                            omega: &omega,
+                        });
+                        let run = |t| {
+                            walk::walk_rule::<CubicM4>(
+                                &tree,
+                                g.softening(),
+                                0.5,
+                                g.tuning(),
+                                rule,
+                                gh,
+                                active,
+                                Some(kernels),
+                                Some(t),
+                            )
+                            .unwrap()
+                        };
+                        let base = run(Traversal::PerGroup);
+                        let mut ts = vec![Traversal::JointScalar];
+                        #[cfg(target_arch = "x86_64")]
+                        if is_x86_feature_detected!("avx2") && is_x86_feature_detected!("fma") {
+                            ts.push(Traversal::JointAvx2);
+                        }
+                        for t in ts {
+                            let f = run(t);
+                            let what = format!("{name} {rule:?} {kernels:?} gradh {gradh} {t:?}");
+                            assert_eq!(f.node_interactions, base.node_interactions, "{what}");
+                            assert_eq!(f.local_interactions, base.local_interactions, "{what}");
+                            assert_eq!(f.pair_interactions, base.pair_interactions, "{what}");
+                            assert_eq!(f.softened_pairs, base.softened_pairs, "{what}");
+                            for i in 0..active.len() {
+                                for k in 0..3 {
+                                    assert_eq!(
+                                        f.accel[i][k].to_bits(),
+                                        base.accel[i][k].to_bits(),
+                                        "{what}, particle {i}"
+                                    );
+                                }
+                                assert_eq!(f.phi[i].to_bits(), base.phi[i].to_bits(), "{what}");
+                            }
+                            cases += 1;
+                        }
+                    }
+                }
+            }
+        }
+        eprintln!("{cases} joint-traversal cases equal the per-group walk bit for bit");
+    }
+}

@@ -89,6 +89,12 @@ use rayon::prelude::*;
 #[cfg(target_arch = "x86_64")]
 use super::pairs;
 
+mod lists;
+pub(super) use lists::walk_nodes;
+use lists::WalkNode;
+#[cfg(test)]
+pub(super) use lists::{EMPTY, INTERNAL, LEAF};
+
 /// Which kernels evaluate the walk's sums.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub(crate) enum Kernels {
@@ -174,6 +180,9 @@ struct NodeList {
     /// Entries every field has room for (the smallest capacity): `push` checks this once
     /// instead of once per field (the per-field checks were ~5 % of the walk's instructions).
     cap: usize,
+    /// Entries written: `push` writes past the fields' lengths and [`NodeList::pad`] sets them
+    /// (one length store per list instead of one per field and entry, as `pairs::Nodes32`).
+    n: usize,
 }
 
 impl NodeList {
@@ -184,35 +193,58 @@ impl NodeList {
         for v in self.q.iter_mut() {
             v.clear();
         }
+        self.n = 0;
+    }
+    /// Entries pushed (padding included once padded).
+    fn len(&self) -> usize {
+        self.n
+    }
+    /// Every field's length to the entries written.
+    fn sync(&mut self) {
+        let n = self.n;
+        // SAFETY: entries < n of every field were written by `push` (capacity ≥ cap ≥ n).
+        unsafe {
+            for v in [&mut self.x, &mut self.y, &mut self.z, &mut self.m] {
+                v.set_len(n);
+            }
+            for v in self.q.iter_mut() {
+                v.set_len(n);
+            }
+        }
     }
     #[cold]
     fn grow(&mut self) {
-        let want = (2 * self.m.len()).max(64);
+        self.sync();
+        let want = (2 * self.n).max(64);
         let [x, y, z, m] = [&mut self.x, &mut self.y, &mut self.z, &mut self.m];
         self.cap = reserve_all([x, y, z, m].into_iter().chain(self.q.iter_mut()), want);
     }
     #[inline]
     fn push(&mut self, c: Vec3, m: f64, q: &[f64; 6]) {
-        let n = self.m.len();
+        let n = self.n;
         if n >= self.cap {
             self.grow();
         }
-        // SAFETY: every field has length n (they only grow together, here, and `clear` empties
-        // them all) and capacity ≥ cap > n.
+        // SAFETY: every field has capacity ≥ cap > n (they grow together, in `grow`); entries
+        // ≥ the fields' lengths are written only here, the lengths set in `sync`.
         unsafe {
-            put(&mut self.x, n, c[0]);
-            put(&mut self.y, n, c[1]);
-            put(&mut self.z, n, c[2]);
-            put(&mut self.m, n, m);
+            self.x.as_mut_ptr().add(n).write(c[0]);
+            self.y.as_mut_ptr().add(n).write(c[1]);
+            self.z.as_mut_ptr().add(n).write(c[2]);
+            self.m.as_mut_ptr().add(n).write(m);
             for k in 0..6 {
-                put(&mut self.q[k], n, q[k]);
+                self.q[k].as_mut_ptr().add(n).write(q[k]);
             }
         }
+        self.n = n + 1;
     }
+    /// Pad to a multiple of LANES with massless entries and set the fields' lengths (before
+    /// any kernel reads the list).
     fn pad(&mut self) {
-        while !self.m.len().is_multiple_of(LANES) {
+        while !self.n.is_multiple_of(LANES) {
             self.push([FAR; 3], 0.0, &[0.0; 6]);
         }
+        self.sync();
     }
 }
 
@@ -1210,60 +1242,6 @@ unsafe fn fields_avx2<const P: bool>(
     (vec3::add(vec3::add(a1, a2), a3), p1 + p2 + p3)
 }
 
-/// What the traversal reads of one node, packed (48 bytes, the tree's pre-order): the walk is a
-/// forward scan over this array, to `k + 1` when a node is opened and to `skip` (the first node
-/// after k's subtree) when it is accepted or finished, so it needs no stack and reads memory in
-/// increasing order; the full [`Node`] (box, mass, quadrupole) is read only for the box test and
-/// for an accepted node.
-#[derive(Clone, Copy, Debug, Default)]
-#[repr(C)]
-pub(super) struct WalkNode {
-    com: Vec3,
-    size: f64,
-    hmax: f64,
-    /// First node after this node's subtree.
-    pub(super) skip: u32,
-    /// 0 internal, 1 leaf, 2 empty (no particle: skipped whole).
-    pub(super) kind: u32,
-}
-
-pub(super) const INTERNAL: u32 = 0;
-pub(super) const LEAF: u32 = 1;
-pub(super) const EMPTY: u32 = 2;
-
-/// The packed traversal array of `tree` (see [`WalkNode`]). Pre-order puts the left child at
-/// k + 1 and the right child's subtree right after the left's, so skip(left) = right and
-/// skip(right) = skip(k), set parent before children in one forward pass.
-pub(super) fn walk_nodes(tree: &Tree) -> Vec<WalkNode> {
-    let n = tree.nodes.len();
-    let mut w = vec![WalkNode::default(); n];
-    if n > 0 {
-        w[0].skip = n as u32;
-    }
-    for (k, nd) in tree.nodes.iter().enumerate() {
-        let skip = w[k].skip;
-        w[k] = WalkNode {
-            com: nd.com,
-            size: nd.size,
-            hmax: nd.hmax,
-            skip,
-            kind: if nd.is_empty() {
-                EMPTY
-            } else if nd.is_leaf() {
-                LEAF
-            } else {
-                INTERNAL
-            },
-        };
-        if !nd.is_leaf() {
-            debug_assert_eq!(nd.left as usize, k + 1);
-            w[nd.left as usize].skip = nd.right;
-            w[nd.right as usize].skip = skip;
-        }
-    }
-    w
-}
-
 /// The particles of every leaf, in tree order, each leaf padded to a multiple of LANES, and each
 /// leaf's first entry by node index: the per-particle leaf test sums a rejected leaf straight
 /// from here (no copy per group; every separation is wrapped in the kernel).
@@ -1317,7 +1295,25 @@ struct Ctx<'a> {
     /// The leaves' particles for the mixed-precision leaf test (empty unless `mixed`).
     #[cfg(target_arch = "x86_64")]
     leaves32: pairs::Leaves32,
+    /// The target groups' rule ([`super::groups`]).
+    rule: GroupRule,
+    /// How the groups are traversed.
+    traversal: Traversal,
 }
+
+/// How the groups' traversals run: each on its own ([`lists::traverse`]), or
+/// [`lists::JOINT`] consecutive groups in one scan ([`lists::traverse_joint`]) with the opening
+/// test of the lanes in scalar code or in AVX2. All three give every group the same lists.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Traversal {
+    PerGroup,
+    #[cfg_attr(not(test), allow(dead_code))]
+    JointScalar,
+    JointAvx2,
+}
+
+/// One target group's node and its slice of the results.
+type Job<'a> = (u32, &'a mut [(Vec3, f64)]);
 
 /// Interaction counts of one group: (per-particle nodes, expansion nodes, pairs, softened pairs),
 /// each summed over the group's active particles.
@@ -1332,12 +1328,47 @@ fn group<K: Kernel, const P: bool>(
     a: &GroupGeom,
     out: &mut [(Vec3, f64)],
 ) -> Counts {
-    let tree = c.tree;
+    let u = start::<P>(c, s, a);
+    lists::traverse::<P>(c, s, a, &u);
+    finish::<K, P>(c, s, a, &u, out)
+}
+
+/// Up to [`lists::JOINT`] consecutive groups (tree order) with one joint traversal
+/// ([`lists::traverse_joint`]: each group's lists exactly those of its own traversal), then each
+/// group's lists and sums as in [`group`].
+fn batch<K: Kernel, const P: bool>(c: &Ctx, s: &mut [Scratch], jobs: &mut [Job]) -> Counts {
+    let a: Vec<GroupGeom> = jobs
+        .iter()
+        .map(|(g, _)| groups::geometry(c.tree, &c.slot, *g, c.rule))
+        .collect();
+    let mut counts = [0u64; 4];
+    if jobs.len() == 1 || c.traversal == Traversal::PerGroup {
+        for ((_, out), (ga, si)) in jobs.iter_mut().zip(a.iter().zip(s.iter_mut())) {
+            let r = group::<K, P>(c, si, ga, out);
+            (0..4).for_each(|i| counts[i] += r[i]);
+        }
+        return counts;
+    }
+    let u: Vec<lists::Units> = a
+        .iter()
+        .zip(s.iter_mut())
+        .map(|(ga, si)| start::<P>(c, si, ga))
+        .collect();
+    lists::traverse_joint::<P>(c, s, &a, &u);
+    for (i, (_, out)) in jobs.iter_mut().enumerate() {
+        let r = finish::<K, P>(c, &mut s[i], &a[i], &u[i], out);
+        (0..4).for_each(|q| counts[q] += r[q]);
+    }
+    counts
+}
+
+/// A group's units ([`lists::Units`]) and its lists cleared, before the traversal.
+fn start<const P: bool>(c: &Ctx, s: &mut Scratch, a: &GroupGeom) -> lists::Units {
     let l = c.sides;
     // The group A's geometry, read here only: centre, size, h_max, box (via `gn`) and range
     // (`super::groups`: the node's, or its active particles').
-    let (g, gn) = (a.node, &a.shape);
-    let (gc, gsize, ghmax) = (gn.com, gn.size, gn.hmax);
+    let gn = &a.shape;
+    let (gsize, ghmax) = (gn.size, gn.hmax);
     s.far.clear();
     s.loc.clear();
     s.leaves.clear();
@@ -1376,117 +1407,31 @@ fn group<K: Kernel, const P: bool>(
         m.node.clear();
         m.wrap = pairs::Wrap32::new(l, il);
     }
-    let wn = &c.wn[..];
-    let mut k = 0usize;
-    while k < wn.len() {
-        // SAFETY: k < wn.len().
-        let w = unsafe { wn.get_unchecked(k) };
-        if w.kind == EMPTY {
-            k = w.skip as usize;
-            continue;
-        }
-        if k != g as usize {
-            // Image of S's COM nearest to A's COM (Phantom's criterion, collapse.md §3.2).
-            let dc = nearest::<P>(vec3::sub(w.com, gc), l);
-            let sizes = gsize + w.size;
-            let r2 = vec3::norm2(dc);
-            if sizes * sizes < c.theta2 * r2 {
-                let reach = c.rk * ghmax.max(w.hmax);
-                if beyond_reach::<P>(r2, sizes, reach, gn, &tree.nodes[k], l) {
-                    let nd = &tree.nodes[k];
-                    if gsize <= c.lambda * w.size {
-                        s.loc.push(vec3::scale(dc, -1.0), nd.mass, &nd.quad);
-                    } else if mixed {
-                        #[cfg(target_arch = "x86_64")]
-                        s.m32.far.push(dc, nd.mass, &nd.quad, il, im);
-                    } else {
-                        s.far.push(vec3::add(gc, dc), nd.mass, &nd.quad);
-                    }
-                    k = w.skip as usize;
-                    continue;
-                }
-            }
-        }
-        if w.kind == LEAF {
-            s.leaves.push(k as u32);
-            k = w.skip as usize;
-        } else {
-            k += 1;
-        }
+    lists::Units {
+        il,
+        im,
+        quarter,
+        mixed,
+        gathered,
     }
-    // Direct particles at the image nearest to A's centre, split by the leaf-box test; leaves
-    // beyond the reach are tested again per particle when μ > 0.
-    s.cand.clear();
-    s.open2.clear();
-    s.seg.clear();
-    s.len.clear();
-    for &lf in &s.leaves {
-        let nd = &tree.nodes[lf as usize];
-        let reach = c.rk * ghmax.max(nd.hmax);
-        let r2 = vec3::norm2(nearest::<P>(vec3::sub(nd.com, gc), l));
-        let is_close = !beyond_reach::<P>(r2, gsize + nd.size, reach, gn, nd, l);
-        if mixed {
-            #[cfg(target_arch = "x86_64")]
-            {
-                let m = &mut s.m32;
-                if is_close {
-                    for j in nd.start..nd.end {
-                        let ju = j as usize;
-                        let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
-                        let (mj, hj) = (tree.m[ju], tree.h[ju]);
-                        if gathered {
-                            s.ck.push(j);
-                        } else {
-                            s.close.push(vec3::add(gc, d), mj, hj, j);
-                        }
-                        m.close.push::<true>(d, mj, hj, il, im);
-                    }
-                } else if c.leaf_open > 0.0 && lf != g && (!P || nd.size <= quarter) {
-                    let dc = nearest::<P>(vec3::sub(nd.com, gc), l);
-                    m.cand.push(dc, nd.mass, &nd.quad, il, im);
-                    m.open2
-                        .push((nd.size * nd.size * c.leaf_open * il * il) as f32);
-                    m.node.push(lf);
-                } else {
-                    for j in nd.start..nd.end {
-                        let ju = j as usize;
-                        let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
-                        m.newton.push::<false>(d, tree.m[ju], 0.0, il, im);
-                    }
-                }
-            }
-            continue;
-        }
-        let list = if is_close {
-            &mut s.close
-        } else if c.leaf_open > 0.0 && lf != g {
-            let dc = nearest::<P>(vec3::sub(nd.com, gc), l);
-            s.cand.push(vec3::add(gc, dc), nd.mass, &nd.quad);
-            s.open2.push(nd.size * nd.size * c.leaf_open);
-            s.seg.push(c.leaf_at[lf as usize]);
-            s.len.push(nd.len() as u32);
-            continue;
-        } else {
-            &mut s.newton
-        };
-        for j in nd.start..nd.end {
-            let ju = j as usize;
-            let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
-            list.push(vec3::add(gc, d), tree.m[ju], tree.h[ju], j);
-        }
-    }
-    s.ncand = s.cand.m.len();
-    if gathered {
-        if !mixed {
-            s.ck.extend_from_slice(&s.close.k);
-        }
-        s.ck.push(c.all.dummy());
-    }
-    while !s.cand.m.len().is_multiple_of(LANES) {
-        s.cand.push([FAR; 3], 0.0, &[0.0; 6]);
-        s.open2.push(0.0);
-    }
-    let n_local = s.loc.m.len() as u64;
+}
+
+/// After the traversal: the leaves' lists ([`lists::build_lists`]) and the sums at every active
+/// particle of the group into `out`.
+fn finish<K: Kernel, const P: bool>(
+    c: &Ctx,
+    s: &mut Scratch,
+    a: &GroupGeom,
+    u: &lists::Units,
+    out: &mut [(Vec3, f64)],
+) -> Counts {
+    let tree = c.tree;
+    let l = c.sides;
+    let gn = &a.shape;
+    let gc = gn.com;
+    let (il, mixed, gathered) = (u.il, u.mixed, u.gathered);
+    lists::build_lists::<P>(c, s, a, u);
+    let n_local = s.loc.len() as u64;
     s.loc.pad();
     #[cfg(target_arch = "x86_64")]
     let local = if c.avx2 {
@@ -1497,7 +1442,7 @@ fn group<K: Kernel, const P: bool>(
     };
     #[cfg(not(target_arch = "x86_64"))]
     let local = Local::of(&s.loc);
-    let mut n_far = s.far.m.len() as u64;
+    let mut n_far = s.far.len() as u64;
     let mut n_pairs = (s.close.m.len() + s.newton.m.len()) as u64;
     #[cfg(target_arch = "x86_64")]
     if mixed {
@@ -1689,7 +1634,7 @@ pub(crate) fn walk<K: Kernel>(
     gradh: Option<GradH>,
     active: &[usize],
 ) -> Result<GravityField> {
-    walk_rule::<K>(tree, soft, theta, tuning, rule, gradh, active, None)
+    walk_rule::<K>(tree, soft, theta, tuning, rule, gradh, active, None, None)
 }
 
 /// [`walk`] with the node groups ([`GroupRule::Nodes`], the solver's default) and the kernels
@@ -1714,6 +1659,7 @@ pub(crate) fn walk_with<K: Kernel>(
         gradh,
         active,
         Some(kernels),
+        None,
     )
 }
 
@@ -1728,6 +1674,7 @@ pub(crate) fn walk_rule<K: Kernel>(
     gradh: Option<GradH>,
     active: &[usize],
     kernels: Option<Kernels>,
+    traversal: Option<Traversal>,
 ) -> Result<GravityField> {
     let n = tree.len();
     tuning.validate()?;
@@ -1829,6 +1776,12 @@ pub(crate) fn walk_rule<K: Kernel>(
         } else {
             Default::default()
         },
+        rule,
+        traversal: match traversal {
+            Some(t) if t != Traversal::JointAvx2 || avx2 => t,
+            _ if avx2 => Traversal::JointAvx2,
+            _ => Traversal::PerGroup,
+        },
     };
     // Results in tree order; each group owns the disjoint slice of its particle range.
     let mut res: Vec<(Vec3, f64)> = vec![([0.0; 3], 0.0); n];
@@ -1845,16 +1798,29 @@ pub(crate) fn walk_rule<K: Kernel>(
             at = nd.end as usize;
         }
     }
-    let counts: Counts = jobs
+    // Batches of consecutive groups for the joint traversal (one group each when per group).
+    let per = if ctx.traversal == Traversal::PerGroup {
+        1
+    } else {
+        lists::JOINT
+    };
+    let mut batches: Vec<Vec<Job>> = Vec::with_capacity(jobs.len() / per + 1);
+    let mut it = jobs.into_iter().peekable();
+    while it.peek().is_some() {
+        batches.push(it.by_ref().take(per).collect());
+    }
+    let counts: Counts = batches
         .into_par_iter()
-        .map_init(Scratch::default, |s, (g, out)| {
-            let a = groups::geometry(tree, &ctx.slot, g, rule);
-            if periodic {
-                group::<K, true>(&ctx, s, &a, out)
-            } else {
-                group::<K, false>(&ctx, s, &a, out)
-            }
-        })
+        .map_init(
+            || (0..per).map(|_| Scratch::default()).collect::<Vec<_>>(),
+            |s, mut b| {
+                if periodic {
+                    batch::<K, true>(&ctx, s, &mut b)
+                } else {
+                    batch::<K, false>(&ctx, s, &mut b)
+                }
+            },
+        )
         .reduce(
             || [0; 4],
             |a, b| [a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]],
