@@ -152,12 +152,12 @@ pub(super) fn build_lists<const P: bool>(c: &Ctx, s: &mut Scratch, a: &GroupGeom
                     if gathered {
                         s.ck.extend(nd.start..nd.end);
                     }
-                    for j in nd.start..nd.end {
-                        let ju = j as usize;
-                        let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
-                        let (mj, hj) = (tree.m[ju], tree.h[ju]);
+                    let r = nd.start as usize..nd.end as usize;
+                    let (xs, ms, hs) = (&tree.x[r.clone()], &tree.m[r.clone()], &tree.h[r]);
+                    for (i, ((x, &mj), &hj)) in xs.iter().zip(ms).zip(hs).enumerate() {
+                        let d = nearest::<P>(vec3::sub(*x, gc), l);
                         if !gathered {
-                            s.close.push(vec3::add(gc, d), mj, hj, j);
+                            s.close.push(vec3::add(gc, d), mj, hj, nd.start + i as u32);
                         }
                         m.close.push::<true>(d, mj, hj, il, im);
                     }
@@ -168,10 +168,10 @@ pub(super) fn build_lists<const P: bool>(c: &Ctx, s: &mut Scratch, a: &GroupGeom
                         .push((nd.size * nd.size * c.leaf_open * il * il) as f32);
                     m.node.push(lf);
                 } else {
-                    for j in nd.start..nd.end {
-                        let ju = j as usize;
-                        let d = nearest::<P>(vec3::sub(tree.x[ju], gc), l);
-                        m.newton.push::<false>(d, tree.m[ju], 0.0, il, im);
+                    let r = nd.start as usize..nd.end as usize;
+                    for (x, &mj) in tree.x[r.clone()].iter().zip(&tree.m[r]) {
+                        let d = nearest::<P>(vec3::sub(*x, gc), l);
+                        m.newton.push::<false>(d, mj, 0.0, il, im);
                     }
                 }
             }
@@ -214,8 +214,8 @@ pub(super) const JOINT: usize = 4;
 /// (module docs of [`super`]); `dc` the image of S's centre nearest A's.
 #[inline(always)]
 fn accept(c: &Ctx, s: &mut Scratch, gn_size: f64, gc: Vec3, dc: Vec3, k: usize, u: &Units) {
-    let nd = &c.tree.nodes[k];
-    let size = c.wn[k].size;
+    // SAFETY: k < c.wn.len() = c.tree.nodes.len() (`walk_nodes`), checked by the callers' loops.
+    let (nd, size) = unsafe { (c.tree.nodes.get_unchecked(k), c.wn.get_unchecked(k).size) };
     if gn_size <= c.lambda * size {
         s.loc.push(vec3::scale(dc, -1.0), nd.mass, &nd.quad);
     } else if u.mixed {
@@ -476,6 +476,7 @@ fn joint<const P: bool, T: LaneTest>(
     let wn = &c.wn[..];
     let end = wn.len() as u32;
     let nl = a.len();
+    assert!(nl <= JOINT && s.len() >= nl && u.len() == nl && c.tree.nodes.len() == wn.len());
     // Unused lanes wait past the end.
     let mut until = [end; JOINT];
     until[..nl].fill(0);
@@ -496,10 +497,19 @@ fn joint<const P: bool, T: LaneTest>(
             while bits != 0 {
                 let i = bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                let gn = &a[i].shape;
+                // SAFETY: only lanes < nl are ever active (the others wait past the end), and
+                // a, s and u hold ≥ nl entries (asserted above).
+                let (ga, si, ui) = unsafe {
+                    (
+                        a.get_unchecked(i),
+                        s.get_unchecked_mut(i),
+                        u.get_unchecked(i),
+                    )
+                };
+                let gn = &ga.shape;
                 let dc = nearest::<P>(vec3::sub(w.com, gn.com), c.sides);
-                accept(c, &mut s[i], gn.size, gn.com, dc, k, &u[i]);
-                until[i] = w.skip;
+                accept(c, si, gn.size, gn.com, dc, k, ui);
+                until[i & (JOINT - 1)] = w.skip;
             }
             rest &= !acc;
             if w.kind != LEAF && rest != 0 {
@@ -511,14 +521,15 @@ fn joint<const P: bool, T: LaneTest>(
             while bits != 0 {
                 let i = bits.trailing_zeros() as usize;
                 bits &= bits - 1;
-                s[i].leaves.push(ku);
+                // SAFETY: as above.
+                unsafe { s.get_unchecked_mut(i) }.leaves.push(ku);
             }
         }
         let mut bits = rest;
         while bits != 0 {
             let i = bits.trailing_zeros() as usize;
             bits &= bits - 1;
-            until[i] = w.skip;
+            until[i & (JOINT - 1)] = w.skip;
         }
         k = t.next(&until) as usize;
     }
