@@ -18,7 +18,10 @@
 //!
 //! The traversal is a forward scan over a packed copy of the tree's pre-order node array (centre
 //! of mass, size, h_max and a skip pointer to the first node after the subtree): an opened node
-//! continues at k + 1, an accepted or finished one at its skip pointer, with no stack.
+//! continues at k + 1, an accepted or finished one at its skip pointer, with no stack (module
+//! `lists`, with the list building). A joint scan for 4 consecutive groups with the opening test
+//! in AVX2 gives each group the same lists bit for bit (`lists::traverse_joint`); it is not the
+//! default (`DEFAULT_TRAVERSAL`).
 //!
 //! Otherwise a leaf S goes to A's direct list and an internal S is opened.
 //!
@@ -1309,8 +1312,14 @@ pub(crate) enum Traversal {
     PerGroup,
     #[cfg_attr(not(test), allow(dead_code))]
     JointScalar,
+    #[cfg_attr(not(test), allow(dead_code))]
     JointAvx2,
 }
+
+/// The walk's traversal. The joint AVX2 traversal takes 20 % fewer traversal instructions
+/// (5.8 % of the bench's walk) but measured ≈ 3 % *more* CPU time than the per-group one
+/// (alternated runs, BENCHMARKS.md, `gwalk3`), so it is not the default.
+const DEFAULT_TRAVERSAL: Traversal = Traversal::PerGroup;
 
 /// One target group's node and its slice of the results.
 type Job<'a> = (u32, &'a mut [(Vec3, f64)]);
@@ -1779,8 +1788,7 @@ pub(crate) fn walk_rule<K: Kernel>(
         rule,
         traversal: match traversal {
             Some(t) if t != Traversal::JointAvx2 || avx2 => t,
-            _ if avx2 => Traversal::JointAvx2,
-            _ => Traversal::PerGroup,
+            _ => DEFAULT_TRAVERSAL,
         },
     };
     // Results in tree order; each group owns the disjoint slice of its particle range.
