@@ -25,8 +25,10 @@
 //! Each pair is evaluated from both sides (a gather loop), so the loop is parallel without
 //! write conflicts and every particle's sum is done in a fixed order (bitwise reproducible).
 //! For the cubic kernel with MHD (no conductivity, resistivity `none` or `price2018`) the pair sums
-//! run four neighbours at a time in AVX2 (`avx2`), the same operations restated per lane and the
-//! same bits as the scalar `pair_sums`.
+//! run eight neighbours at a time in AVX-512 (`avx512`) or four in AVX2 (`avx2`), whichever the
+//! CPU has; the same operations restated per lane and the same bits as the scalar `pair_sums`.
+//! `SPMHD_FORCE_SIMD` = `scalar`, `avx2`, `avx2vl` or `avx512` picks a path (if the CPU has it),
+//! to compare them in one binary.
 use crate::config::{Physics, Resistivity, TimestepParams, Viscosity};
 use crate::kernel::Kernel;
 use crate::mhd::borve::borve_taper;
@@ -97,6 +99,57 @@ struct Sums {
     db: Vec3,
     divb_sym: f64,
     vsigmax: f64,
+}
+
+/// Which implementation of the pair sums a force evaluation uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum PairPath {
+    /// [`pair_sums`], one neighbour at a time.
+    Scalar,
+    /// `avx2::pair_sums_cubic`, four neighbours per step.
+    Avx2,
+    /// The same, compiled with AVX-512F/VL enabled (32 vector registers).
+    Avx2Vl,
+    /// `avx512::pair_sums_cubic`, eight neighbours per step.
+    Avx512,
+}
+
+impl PairPath {
+    /// True if the CPU can run this path.
+    fn available(self) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        {
+            let avx2 = is_x86_feature_detected!("avx2");
+            match self {
+                PairPath::Scalar => true,
+                PairPath::Avx2 => avx2,
+                PairPath::Avx2Vl | PairPath::Avx512 => avx2 && avx512::detected(),
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            self == PairPath::Scalar
+        }
+    }
+
+    /// The widest available path, or the one `SPMHD_FORCE_SIMD` names if available (read once).
+    fn chosen() -> PairPath {
+        static CHOSEN: std::sync::OnceLock<PairPath> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            let named = match std::env::var("SPMHD_FORCE_SIMD").as_deref() {
+                Ok("scalar") => Some(PairPath::Scalar),
+                Ok("avx2") => Some(PairPath::Avx2),
+                Ok("avx2vl") => Some(PairPath::Avx2Vl),
+                Ok("avx512") => Some(PairPath::Avx512),
+                _ => None,
+            };
+            named
+                .into_iter()
+                .chain([PairPath::Avx512, PairPath::Avx2, PairPath::Scalar])
+                .find(|p| p.available())
+                .unwrap_or(PairPath::Scalar)
+        })
+    }
 }
 
 /// Signal speed for the Courant condition: Phantom's β_AV = 2 whatever the viscosity.
@@ -196,6 +249,32 @@ fn pair_sums<K: Kernel>(
     }
 }
 
+/// The pair sums of `a` on `path`, which must be available on this CPU and, unless it is
+/// `Scalar`, supported for the terms (`avx2::supports`); every index in `nbrs` < `pre.len()`,
+/// and for `Avx512` `pre.len()` · (f64 slots of a `Pre`) < 2³¹.
+#[inline(always)]
+fn pair_sums_on<K: Kernel>(
+    path: PairPath,
+    pre: &[Pre],
+    a: usize,
+    nbrs: &[u32],
+    domain: &Domain,
+    t: &PairTerms,
+) -> Sums {
+    match path {
+        PairPath::Scalar => pair_sums::<K>(pre, a, nbrs, domain, t),
+        // SAFETY (all three): the caller's conditions above.
+        #[cfg(target_arch = "x86_64")]
+        PairPath::Avx2 => unsafe { avx2::pair_sums_cubic(pre, a, nbrs, domain, t) },
+        #[cfg(target_arch = "x86_64")]
+        PairPath::Avx2Vl => unsafe { avx2::pair_sums_cubic_vl(pre, a, nbrs, domain, t) },
+        #[cfg(target_arch = "x86_64")]
+        PairPath::Avx512 => unsafe { avx512::pair_sums_cubic(pre, a, nbrs, domain, t) },
+        #[cfg(not(target_arch = "x86_64"))]
+        _ => unreachable!(),
+    }
+}
+
 struct Out {
     a: Vec3,
     dudt: f64,
@@ -215,18 +294,41 @@ pub fn force<K: Kernel>(
     physics: &Physics,
     ts: &TimestepParams,
 ) -> Timesteps {
-    force_with::<K>(p, list, domain, physics, ts, true)
+    force_with::<K>(p, list, domain, physics, ts, PairPath::chosen())
 }
 
-/// [`force`], with the AVX2 pair sums allowed or not (`allow_simd = false`: the scalar sums
-/// everywhere, for the bit-for-bit comparison in the tests).
+/// [`force`] with the pair sums named `path` (`scalar`, `avx2`, `avx2vl`, `avx512`): `None` if the
+/// name is unknown or the CPU lacks that path. For comparing the paths' cost in one process
+/// (`examples/force_paths.rs`); the rates are the same bits on every path.
+#[doc(hidden)]
+pub fn force_on_path<K: Kernel>(
+    path: &str,
+    p: &mut Particles,
+    list: &NeighbourList,
+    domain: &Domain,
+    physics: &Physics,
+    ts: &TimestepParams,
+) -> Option<Timesteps> {
+    let path = match path {
+        "scalar" => PairPath::Scalar,
+        "avx2" => PairPath::Avx2,
+        "avx2vl" => PairPath::Avx2Vl,
+        "avx512" => PairPath::Avx512,
+        _ => return None,
+    };
+    path.available()
+        .then(|| force_with::<K>(p, list, domain, physics, ts, path))
+}
+
+/// [`force`] with the pair sums of `path` where the scene's terms allow a vector path (the
+/// scalar sums elsewhere; the tests compare the paths bit for bit). `path` must be available.
 fn force_with<K: Kernel>(
     p: &mut Particles,
     list: &NeighbourList,
     domain: &Domain,
     physics: &Physics,
     ts: &TimestepParams,
-    allow_simd: bool,
+    path: PairPath,
 ) -> Timesteps {
     let n = p.len();
     let mhd = physics.mhd.as_ref();
@@ -347,7 +449,15 @@ fn force_with<K: Kernel>(
         cleaning: cleaning.is_some(),
         ni_on,
     };
-    let simd = allow_simd && avx2::supports::<K>(&terms);
+    assert!(path.available());
+    let path = match path {
+        _ if !avx2::supports::<K>(&terms) => PairPath::Scalar,
+        // The 32-bit gather offsets of the eight-lane path.
+        PairPath::Avx512 if n * std::mem::size_of::<Pre>() / 8 >= i32::MAX as usize => {
+            PairPath::Avx2
+        }
+        p => p,
+    };
     let grav = p.gravity.as_ref().map(|g| &g.accel[..]);
     // Inactive particles (block timesteps) keep their rates: only the active ones' pairs are summed.
     let out: Vec<Option<Out>> = (0..n)
@@ -365,17 +475,7 @@ fn force_with<K: Kernel>(
                 db,
                 divb_sym,
                 vsigmax,
-            } = if simd {
-                #[cfg(target_arch = "x86_64")]
-                // SAFETY: `simd` is set only where AVX2 was detected at run time.
-                unsafe {
-                    avx2::pair_sums_cubic(&pre, a, nbrs, domain, &terms)
-                }
-                #[cfg(not(target_arch = "x86_64"))]
-                unreachable!()
-            } else {
-                pair_sums::<K>(&pre, a, nbrs, domain, &terms)
-            };
+            } = pair_sums_on::<K>(path, &pre, a, nbrs, domain, &terms);
             let h = 1.0 / pa.hinv;
             let mut dpsi = 0.0;
             let mut dtclean = f64::INFINITY;
@@ -469,6 +569,8 @@ fn force_with<K: Kernel>(
 
 #[cfg(target_arch = "x86_64")]
 mod avx2;
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 
 #[cfg(not(target_arch = "x86_64"))]
 mod avx2 {
@@ -500,11 +602,13 @@ mod tests {
     /// 600 random records in a unit box periodic in x and y (open in z), h from 0.05 to 0.15 so
     /// that pairs fall inside q < 1, 1 ≤ q < 2 and beyond 2h on either side, approach and recede,
     /// cross the periodic edges, and list lengths are not multiples of 4; each list in a shuffled
-    /// order. The AVX2 sums equal the scalar sums bit for bit for every combination of the terms
-    /// the vector path covers (viscosity, energy, Price 2018 resistivity, cleaning, non-ideal D).
+    /// order. The AVX2 and AVX-512 sums equal the scalar sums bit for bit for every combination
+    /// of the terms the vector paths cover (viscosity, energy, Price 2018 resistivity, cleaning,
+    /// non-ideal D).
     #[test]
-    fn avx2_pair_sums_are_scalar_bit_for_bit() {
-        if !is_x86_feature_detected!("avx2") {
+    fn vector_pair_sums_are_scalar_bit_for_bit() {
+        let paths = vector_paths();
+        if paths.is_empty() {
             eprintln!("no AVX2: nothing to compare");
             return;
         }
@@ -586,27 +690,41 @@ mod tests {
             assert!(avx2::supports::<CubicM4>(&t));
             for a in 0..n {
                 let s = pair_sums::<CubicM4>(&pre, a, &lists[a], &domain, &t);
-                // SAFETY: AVX2 detected above; the indices are < n.
-                let v = unsafe { avx2::pair_sums_cubic(&pre, a, &lists[a], &domain, &t) };
-                assert_eq!(bits(&s), bits(&v), "particle {a}, terms {mask:#07b}");
+                for &path in &paths {
+                    let v = pair_sums_on::<CubicM4>(path, &pre, a, &lists[a], &domain, &t);
+                    assert_eq!(
+                        bits(&s),
+                        bits(&v),
+                        "{path:?}, particle {a}, terms {mask:#07b}"
+                    );
+                }
             }
             combos += 1;
         }
         let pairs: usize = lengths.iter().sum();
-        eprintln!("{combos} term sets x {pairs} pairs: AVX2 = scalar bit for bit");
+        eprintln!("{combos} term sets x {pairs} pairs: {paths:?} = scalar bit for bit");
     }
 
-    /// The whole force evaluation with and without the AVX2 pair sums, on a perturbed 10³ lattice
+    /// The vector paths this CPU can run.
+    fn vector_paths() -> Vec<PairPath> {
+        [PairPath::Avx2, PairPath::Avx2Vl, PairPath::Avx512]
+            .into_iter()
+            .filter(|p| p.available())
+            .collect()
+    }
+
+    /// The whole force evaluation with and without the vector pair sums, on a perturbed 10³ lattice
     /// in a periodic box (adiabatic, constant viscosity, Price 2018 resistivity, cleaning, Børve;
     /// random v, u, ψ and a field with random components): every rate and timestep the same bits,
     /// all particles active and with every third one active.
     #[test]
-    fn force_with_and_without_avx2_is_bit_for_bit() {
+    fn force_with_and_without_simd_is_bit_for_bit() {
         use crate::config::{Cleaning, Mhd};
         use crate::kernel::KernelKind;
         use crate::setups::lattice::{lattice, Lattice};
         use crate::sph::eos::Eos;
-        if !is_x86_feature_detected!("avx2") {
+        let paths = vector_paths();
+        if paths.is_empty() {
             eprintln!("no AVX2: nothing to compare");
             return;
         }
@@ -677,14 +795,20 @@ mod tests {
             if every > 1 {
                 base.inactive = (0..np).map(|i| i % every != 0).collect();
             }
-            let (mut p1, mut p0) = (base.clone(), base);
-            let t1 = force_with::<CubicM4>(&mut p1, &info.list, &dom, &ph, &ts, true);
-            let t0 = force_with::<CubicM4>(&mut p0, &info.list, &dom, &ph, &ts, false);
-            assert_eq!(format!("{t1:?}"), format!("{t0:?}"));
-            assert!(rates(&p1) == rates(&p0), "rates differ (every {every})");
+            let mut p0 = base.clone();
+            let t0 = force_with::<CubicM4>(&mut p0, &info.list, &dom, &ph, &ts, PairPath::Scalar);
+            for &path in &paths {
+                let mut p1 = base.clone();
+                let t1 = force_with::<CubicM4>(&mut p1, &info.list, &dom, &ph, &ts, path);
+                assert_eq!(format!("{t1:?}"), format!("{t0:?}"), "{path:?}");
+                assert!(
+                    rates(&p1) == rates(&p0),
+                    "{path:?}: rates differ (every {every})"
+                );
+            }
         }
         eprintln!(
-            "{np} particles, {} pairs: AVX2 force = scalar force bit for bit",
+            "{np} particles, {} pairs: {paths:?} force = scalar force bit for bit",
             info.list.j.len()
         );
     }
