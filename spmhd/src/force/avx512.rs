@@ -1,5 +1,7 @@
 //! The pair sums eight neighbours at a time in AVX-512 (f64 zmm lanes), for the same kernel and
 //! terms as [`super::avx2`] (cubic M4, MHD, no conductivity, resistivity `none` or `price2018`).
+//! The neighbours' first sixteen slots are read as rows of eight and transposed in registers, not
+//! gathered (on this Zen 4 gathers are the costliest part of the pair term).
 //! Each lane does the scalar [`super::pair_sums`]' operations in the scalar order (no FMA, IEEE
 //! division and square root, the kernel's two pieces, the minimum image and the viscosity switch
 //! chosen by mask); the lanes' (x, y, z, w) terms are then added to the 256-bit sums one
@@ -15,7 +17,7 @@ use std::arch::x86_64::*;
 use std::mem::offset_of;
 
 /// f64 slots per [`Pre`] record.
-const STRIDE: i32 = (std::mem::size_of::<Pre>() / 8) as i32;
+const SLOTS: usize = std::mem::size_of::<Pre>() / 8;
 const X: usize = offset_of!(Pre, x) / 8;
 const V: usize = offset_of!(Pre, v) / 8;
 const B: usize = offset_of!(Pre, b) / 8;
@@ -29,6 +31,20 @@ const VW: usize = offset_of!(Pre, vw) / 8;
 const ALPHA: usize = offset_of!(Pre, alpha) / 8;
 const PSI: usize = offset_of!(Pre, psi) / 8;
 const D: usize = offset_of!(Pre, d) / 8;
+// Slots 0–15 are loaded as two rows of eight: x, v, b, m, hinv, fnorm, rho, rho2inv, piso, vw.
+const _: () = assert!(
+    X == 0
+        && V == 3
+        && B == 6
+        && M == 9
+        && HINV == 10
+        && FNORM == 11
+        && RHO == 12
+        && RHO2INV == 13
+        && PISO == 14
+        && VW == 15
+        && SLOTS >= 16
+);
 
 /// True if the CPU has the AVX-512 subsets this path uses (F, VL, DQ).
 pub(super) fn detected() -> bool {
@@ -93,6 +109,37 @@ unsafe fn transpose(x: V8, y: V8, z: V8, w: V8) -> [__m256d; 8] {
     [l(u0), l(u1), h(u0), h(u1), l(u2), l(u3), h(u2), h(u3)]
 }
 
+/// Eight rows of eight → eight columns: `out[f][l] = rows[l][f]` (unpack, then two rounds of
+/// 128-bit block shuffles).
+#[inline(always)]
+unsafe fn transpose8x8(r: [V8; 8]) -> [V8; 8] {
+    // t[2k] per block b: (r_2k[2b], r_2k+1[2b]); t[2k+1]: (r_2k[2b+1], r_2k+1[2b+1]).
+    let t: [V8; 8] = std::array::from_fn(|i| {
+        let (a, b) = (r[i & !1], r[i | 1]);
+        if i % 2 == 0 {
+            _mm512_unpacklo_pd(a, b)
+        } else {
+            _mm512_unpackhi_pd(a, b)
+        }
+    });
+    // Blocks (0, 2 | 0, 2) = 0x88 and (1, 3 | 1, 3) = 0xDD of two inputs.
+    let (e, o) = (
+        |a: V8, b: V8| _mm512_shuffle_f64x2::<0x88>(a, b),
+        |a: V8, b: V8| _mm512_shuffle_f64x2::<0xDD>(a, b),
+    );
+    // j = 0, 1 (even/odd field): v = [t_j, t_j+2] and [t_j+4, t_j+6], blocks (0, 2) and (1, 3).
+    let mut out = [_mm512_setzero_pd(); 8];
+    for j in 0..2 {
+        let (v0, v1) = (e(t[j], t[j + 2]), o(t[j], t[j + 2]));
+        let (v2, v3) = (e(t[j + 4], t[j + 6]), o(t[j + 4], t[j + 6]));
+        out[j] = e(v0, v2);
+        out[j + 4] = o(v0, v2);
+        out[j + 2] = e(v1, v3);
+        out[j + 6] = o(v1, v3);
+    }
+    out
+}
+
 #[inline(always)]
 unsafe fn lanes4(v: __m256d) -> [f64; 4] {
     let mut o = [0.0; 4];
@@ -125,7 +172,8 @@ fn lanes_upto(n: usize, mut f: impl FnMut(usize)) {
 ///
 /// # Safety
 /// The CPU must support AVX-512F/VL/DQ ([`detected`]), `super::avx2::supports` must hold for
-/// `t`; every index in `nbrs` must be < `pre.len()`, and `pre.len() * STRIDE` < 2³¹.
+/// `t`; every index in `nbrs` must be < `pre.len()`, and `pre.len()` · (slots of a `Pre`) < 2³¹
+/// (32-bit gather offsets).
 #[target_feature(enable = "avx2,avx512f,avx512vl,avx512dq")]
 pub(super) unsafe fn pair_sums_cubic(
     pre: &[Pre],
@@ -162,23 +210,30 @@ pub(super) unsafe fn pair_sums_cubic(
             [set(0.5 * l), set(-0.5 * l), set(l)]
         })
     });
-    let stride = _mm256_set1_epi32(STRIDE);
+    let stride = _mm256_set1_epi32(SLOTS as i32);
     let mut s = Sums::default();
     let mut vmax = zero;
     let (mut acc4, mut db4) = (_mm256_setzero_pd(), _mm256_setzero_pd());
     for chunk in nbrs.chunks(8) {
         let n = chunk.len();
-        let slots = if n == 8 {
-            _mm256_loadu_si256(chunk.as_ptr() as *const __m256i)
-        } else {
-            let last = chunk[n - 1];
-            let idx: [u32; 8] = std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(last));
-            _mm256_loadu_si256(idx.as_ptr() as *const __m256i)
-        };
-        let vi = _mm256_mullo_epi32(slots, stride);
+        let last = chunk[n - 1];
+        let idx: [u32; 8] = std::array::from_fn(|l| chunk.get(l).copied().unwrap_or(last));
+        // Slots 0–15 (x … vw) of the eight records: two 8 × 8 transposes of contiguous loads,
+        // much cheaper than gathers on Zen 4; the later slots (alpha, psi, d) are gathered (a third
+        // transpose for them was slower: more live registers).
+        let rec: [*const f64; 8] = std::array::from_fn(|l| base.add(idx[l] as usize * SLOTS));
+        let lo8 = transpose8x8(std::array::from_fn(|l| _mm512_loadu_pd(rec[l])));
+        let hi8 = transpose8x8(std::array::from_fn(|l| _mm512_loadu_pd(rec[l].add(8))));
+        let vi = _mm256_mullo_epi32(_mm256_loadu_si256(idx.as_ptr() as *const __m256i), stride);
         macro_rules! g {
             ($slot:expr) => {
-                _mm512_i32gather_pd::<8>(vi, base.add($slot))
+                if $slot < 8 {
+                    lo8[$slot % 8]
+                } else if $slot < 16 {
+                    hi8[$slot % 8]
+                } else {
+                    _mm512_i32gather_pd::<8>(vi, base.add($slot))
+                }
             };
         }
         let mut dx = [zero; 3];
