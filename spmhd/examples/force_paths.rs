@@ -5,7 +5,7 @@
 //!
 //! Restarts `SCENE` from `DUMP`, evaluates all rates once (for the neighbour list), then runs
 //! `force` over all particles `rounds` times (default 20) on each path of `paths` (default
-//! `avx2,avx2vl,avx512`) in turn, and prints per path the process CPU time per evaluation and
+//! `avx2,avx512`) in turn, and prints per path the process CPU time per evaluation and
 //! per pair, and whether the rates are bitwise those of the first path.
 use spmhd::diagnostics::collapse::process_cpu_seconds;
 use spmhd::evaluate::derivs;
@@ -24,7 +24,7 @@ fn main() {
     let paths: Vec<String> = args
         .get(4)
         .map(String::as_str)
-        .unwrap_or("avx2,avx2vl,avx512")
+        .unwrap_or("avx2,avx512")
         .split(',')
         .map(str::to_string)
         .collect();

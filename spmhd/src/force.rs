@@ -27,7 +27,7 @@
 //! For the cubic kernel with MHD (no conductivity, resistivity `none` or `price2018`) the pair sums
 //! run eight neighbours at a time in AVX-512 (`avx512`) or four in AVX2 (`avx2`), whichever the
 //! CPU has; the same operations restated per lane and the same bits as the scalar `pair_sums`.
-//! `SPMHD_FORCE_SIMD` = `scalar`, `avx2`, `avx2vl` or `avx512` picks a path (if the CPU has it),
+//! `SPMHD_FORCE_SIMD` = `scalar`, `avx2` or `avx512` picks a path (if the CPU has it),
 //! to compare them in one binary.
 use crate::config::{Physics, Resistivity, TimestepParams, Viscosity};
 use crate::kernel::Kernel;
@@ -108,8 +108,6 @@ enum PairPath {
     Scalar,
     /// `avx2::pair_sums_cubic`, four neighbours per step.
     Avx2,
-    /// The same, compiled with AVX-512F/VL enabled (32 vector registers).
-    Avx2Vl,
     /// `avx512::pair_sums_cubic`, eight neighbours per step.
     Avx512,
 }
@@ -123,7 +121,7 @@ impl PairPath {
             match self {
                 PairPath::Scalar => true,
                 PairPath::Avx2 => avx2,
-                PairPath::Avx2Vl | PairPath::Avx512 => avx2 && avx512::detected(),
+                PairPath::Avx512 => avx2 && avx512::detected(),
             }
         }
         #[cfg(not(target_arch = "x86_64"))]
@@ -139,7 +137,6 @@ impl PairPath {
             let named = match std::env::var("SPMHD_FORCE_SIMD").as_deref() {
                 Ok("scalar") => Some(PairPath::Scalar),
                 Ok("avx2") => Some(PairPath::Avx2),
-                Ok("avx2vl") => Some(PairPath::Avx2Vl),
                 Ok("avx512") => Some(PairPath::Avx512),
                 _ => None,
             };
@@ -263,11 +260,9 @@ fn pair_sums_on<K: Kernel>(
 ) -> Sums {
     match path {
         PairPath::Scalar => pair_sums::<K>(pre, a, nbrs, domain, t),
-        // SAFETY (all three): the caller's conditions above.
+        // SAFETY (both): the caller's conditions above.
         #[cfg(target_arch = "x86_64")]
         PairPath::Avx2 => unsafe { avx2::pair_sums_cubic(pre, a, nbrs, domain, t) },
-        #[cfg(target_arch = "x86_64")]
-        PairPath::Avx2Vl => unsafe { avx2::pair_sums_cubic_vl(pre, a, nbrs, domain, t) },
         #[cfg(target_arch = "x86_64")]
         PairPath::Avx512 => unsafe { avx512::pair_sums_cubic(pre, a, nbrs, domain, t) },
         #[cfg(not(target_arch = "x86_64"))]
@@ -297,7 +292,7 @@ pub fn force<K: Kernel>(
     force_with::<K>(p, list, domain, physics, ts, PairPath::chosen())
 }
 
-/// [`force`] with the pair sums named `path` (`scalar`, `avx2`, `avx2vl`, `avx512`): `None` if the
+/// [`force`] with the pair sums named `path` (`scalar`, `avx2`, `avx512`): `None` if the
 /// name is unknown or the CPU lacks that path. For comparing the paths' cost in one process
 /// (`examples/force_paths.rs`); the rates are the same bits on every path.
 #[doc(hidden)]
@@ -312,7 +307,6 @@ pub fn force_on_path<K: Kernel>(
     let path = match path {
         "scalar" => PairPath::Scalar,
         "avx2" => PairPath::Avx2,
-        "avx2vl" => PairPath::Avx2Vl,
         "avx512" => PairPath::Avx512,
         _ => return None,
     };
@@ -707,7 +701,7 @@ mod tests {
 
     /// The vector paths this CPU can run.
     fn vector_paths() -> Vec<PairPath> {
-        [PairPath::Avx2, PairPath::Avx2Vl, PairPath::Avx512]
+        [PairPath::Avx2, PairPath::Avx512]
             .into_iter()
             .filter(|p| p.available())
             .collect()
