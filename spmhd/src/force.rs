@@ -45,8 +45,8 @@ use crate::vec3::*;
 use rayon::prelude::*;
 
 /// Per-particle quantities the pair loop reads for both a and b. `repr(C)` with the fields read
-/// per neighbour first (x … d), so the vector path gathers them by slot and touches 168 of the
-/// 232 bytes.
+/// per neighbour first (x … d), so the vector paths read them by slot (gathered, or for the
+/// first sixteen as two rows of eight, `avx512`) and touch 168 of the 232 bytes.
 #[derive(Clone, Copy, Default)]
 #[repr(C)]
 struct Pre {
