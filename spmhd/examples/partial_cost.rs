@@ -102,6 +102,16 @@ fn run_scene(path: &str, dump: Option<&String>) {
         (wall - sum) * 1e6 / ps
     );
     println!("cpu_total,{cpu:.3},{:.3}", cpu * 1e6 / ps);
+    println!(
+        "substep_active_from,substeps,particle_steps,wall_s,ms_per_substep,us_per_particle_step"
+    );
+    for (lo, k, a, s) in spmhd::evaluate::stage_times::substeps() {
+        println!(
+            "{lo},{k},{a},{s:.3},{:.3},{:.3}",
+            s * 1e3 / k as f64,
+            s * 1e6 / a.max(1) as f64
+        );
+    }
     let (it, np) = spmhd::evaluate::stage_times::iterations();
     println!(
         "# h-rho Newton iterations: {it} over {np} particle iterations, {:.3} per particle",

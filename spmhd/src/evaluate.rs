@@ -62,6 +62,36 @@ pub mod stage_times {
         )
     }
 
+    /// Block substeps by active count: bucket k holds those with 2^k ≤ active < 2^(k+1).
+    const BUCKETS: usize = 33;
+    static SUB_N: [AtomicU64; BUCKETS] = [const { AtomicU64::new(0) }; BUCKETS];
+    static SUB_ACTIVE: [AtomicU64; BUCKETS] = [const { AtomicU64::new(0) }; BUCKETS];
+    static SUB_NS: [AtomicU64; BUCKETS] = [const { AtomicU64::new(0) }; BUCKETS];
+
+    /// Add one block substep of `active` particles that took the wall time since `t0`.
+    pub fn count_substep(active: usize, t0: Instant) {
+        let k = (usize::BITS - active.max(1).leading_zeros() - 1) as usize;
+        SUB_N[k].fetch_add(1, Ordering::Relaxed);
+        SUB_ACTIVE[k].fetch_add(active as u64, Ordering::Relaxed);
+        SUB_NS[k].fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
+    }
+
+    /// The occupied buckets of [`count_substep`]: (smallest active count 2^k, substeps,
+    /// particle-steps, wall seconds).
+    pub fn substeps() -> Vec<(u64, u64, u64, f64)> {
+        (0..BUCKETS)
+            .filter(|&k| SUB_N[k].load(Ordering::Relaxed) > 0)
+            .map(|k| {
+                (
+                    1u64 << k,
+                    SUB_N[k].load(Ordering::Relaxed),
+                    SUB_ACTIVE[k].load(Ordering::Relaxed),
+                    SUB_NS[k].load(Ordering::Relaxed) as f64 * 1e-9,
+                )
+            })
+            .collect()
+    }
+
     /// Seconds per stage so far.
     pub fn seconds() -> Vec<(&'static str, f64)> {
         NAMES

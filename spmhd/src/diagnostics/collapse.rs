@@ -9,7 +9,7 @@ use crate::setups::sphere_in_box::CodeUnits;
 use crate::sph::barotropic::barotropic_energy;
 use crate::sph::eos::Eos;
 use crate::state::Particles;
-use crate::vec3::{axpy, cross, norm2, Vec3};
+use crate::vec3::{cross, norm2, Vec3};
 
 /// One state's global quantities (code units).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -34,12 +34,26 @@ pub struct Monitors {
 /// [`Monitors`] of `p` with its energies `e`; the error names a particle whose density the
 /// barotropic EOS refuses.
 pub fn monitors(p: &Particles, e: &Energies, eos: &Eos) -> Result<Monitors> {
+    use rayon::prelude::*;
     let mut m = Monitors::default();
-    for (i, &r) in p.rho.iter().enumerate() {
-        if r > m.rho_max {
-            m.rho_max = r;
-            m.i_rho_max = i;
-        }
+    // The first particle of the largest ρ > 0 (NaN never wins), as a serial `r > max` scan.
+    if let Some((r, i)) = p
+        .rho
+        .par_iter()
+        .enumerate()
+        .with_min_len(4096)
+        .filter(|&(_, &r)| r > 0.0)
+        .map(|(i, &r)| (r, i))
+        .reduce_with(|a, b| {
+            if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
+                b
+            } else {
+                a
+            }
+        })
+    {
+        m.rho_max = r;
+        m.i_rho_max = i;
     }
     if let Some(mhd) = p.mhd.as_ref() {
         m.b_at_rho_max = norm2(mhd.b[m.i_rho_max]).sqrt();
@@ -47,16 +61,41 @@ pub fn monitors(p: &Particles, e: &Energies, eos: &Eos) -> Result<Monitors> {
             m.eta_at_rho_max = *eta;
         }
     }
-    let mut mom = [0.0; 3];
-    for i in 0..p.len() {
-        axpy(&mut m.l, p.m[i], cross(p.x[i], p.v[i]));
-        axpy(&mut mom, p.m[i], p.v[i]);
+    let baro = match eos {
+        Eos::PhantomBarotropic(b) => Some(b.build()?),
+        _ => None,
+    };
+    // [m r × v, m v, m u_b(ρ) (NaN where the EOS refuses ρ)], summed in particle order.
+    let t = super::terms(p.len(), |i| {
+        let (mi, c, v) = (p.m[i], cross(p.x[i], p.v[i]), p.v[i]);
+        let ub = baro
+            .as_ref()
+            .map_or(0.0, |b| b.u_b(p.rho[i]).map_or(f64::NAN, |u| mi * u));
+        [
+            mi * c[0],
+            mi * c[1],
+            mi * c[2],
+            mi * v[0],
+            mi * v[1],
+            mi * v[2],
+            ub,
+        ]
+    });
+    let (mut mom, mut ub) = ([0.0; 3], 0.0);
+    for [l0, l1, l2, p0, p1, p2, u] in t {
+        m.l[0] += l0;
+        m.l[1] += l1;
+        m.l[2] += l2;
+        mom[0] += p0;
+        mom[1] += p1;
+        mom[2] += p2;
+        ub += u;
     }
     m.momentum = norm2(mom).sqrt();
-    let ub = match eos {
-        Eos::PhantomBarotropic(b) => barotropic_energy(&b.build()?, &p.m, &p.rho)?,
-        _ => 0.0,
-    };
+    if let Some(b) = baro.as_ref().filter(|_| ub.is_nan()) {
+        // The serial sum names the first particle with a bad density.
+        ub = barotropic_energy(b, &p.m, &p.rho)?;
+    }
     m.e_cons = e.kinetic + e.magnetic + e.potential + e.thermal + ub;
     Ok(m)
 }

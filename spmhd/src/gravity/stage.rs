@@ -69,7 +69,16 @@ pub fn update_gravity(p: &mut Particles, params: GravityParams, domain: &Domain)
     let grav =
         Gravity::new(params)?.with_groups(if all { GroupRule::Nodes } else { PARTIAL_RULE })?;
     let keep = p.dt_own.len() == n;
-    let active: Vec<usize> = p.active_indices().collect();
+    let active: Vec<usize> = if all {
+        (0..n).collect()
+    } else {
+        let inactive = &p.inactive;
+        (0..n)
+            .into_par_iter()
+            .with_min_len(4096)
+            .filter(|&a| !inactive[a])
+            .collect()
+    };
     let Some(g) = p.gravity.as_mut() else {
         return Err(crate::error::invalid(
             "particles.gravity",

@@ -90,42 +90,16 @@ fn bin_err(e: BinError) -> crate::SpmhdError {
     invalid("block timesteps", "", &e.to_string())
 }
 
-/// y_i += s_i ẏ_i for the given particles, except boundary particles (never kicked).
-fn shift(p: &mut Particles, idx: impl Iterator<Item = usize>, s: impl Fn(usize) -> f64) {
-    for i in idx {
-        if p.is_boundary(i) {
-            continue;
-        }
-        let si = s(i);
-        let a = p.a[i];
-        axpy(&mut p.v[i], si, a);
-        if let Some(t) = p.thermal.as_mut() {
-            t.u[i] += si * t.dudt[i];
-        }
-        if let Some(m) = p.mhd.as_mut() {
-            let d = m.db_rho_dt[i];
-            axpy(&mut m.b_rho[i], si, d);
-            if let Some(c) = m.cleaning.as_mut() {
-                c.psi[i] += si * c.dpsidt[i];
-            }
-        }
-    }
-}
-
-/// [`shift`] over every particle, y_i += s_i ẏ_i, one parallel pass per evolved array (each
-/// element is updated alone, so the result is that of the serial loop bit for bit).
-fn shift_all(p: &mut Particles, s: impl Fn(usize) -> f64 + Sync) {
+/// y_i ← (y_i + s_i ẏ_i) + r_i ẏ_i for u, B/ρ and ψ̃ of every particle but the boundary ones,
+/// one parallel pass per array (v is shifted in the drift's pass); boundary particles are never
+/// kicked.
+fn shift_others_twice(
+    p: &mut Particles,
+    s: impl Fn(usize) -> f64 + Sync,
+    r: impl Fn(usize) -> f64 + Sync,
+) {
     let fixed = &p.fixed;
     let moves = |i: usize| fixed.is_empty() || !fixed[i];
-    p.v.par_iter_mut()
-        .zip(p.a.par_iter())
-        .enumerate()
-        .with_min_len(PAR_MIN)
-        .for_each(|(i, (v, &a))| {
-            if moves(i) {
-                axpy(v, s(i), a);
-            }
-        });
     if let Some(t) = p.thermal.as_mut() {
         t.u.par_iter_mut()
             .zip(t.dudt.par_iter())
@@ -134,6 +108,7 @@ fn shift_all(p: &mut Particles, s: impl Fn(usize) -> f64 + Sync) {
             .for_each(|(i, (u, &d))| {
                 if moves(i) {
                     *u += s(i) * d;
+                    *u += r(i) * d;
                 }
             });
     }
@@ -146,6 +121,7 @@ fn shift_all(p: &mut Particles, s: impl Fn(usize) -> f64 + Sync) {
             .for_each(|(i, (b, &d))| {
                 if moves(i) {
                     axpy(b, s(i), d);
+                    axpy(b, r(i), d);
                 }
             });
         if let Some(c) = m.cleaning.as_mut() {
@@ -157,6 +133,7 @@ fn shift_all(p: &mut Particles, s: impl Fn(usize) -> f64 + Sync) {
                 .for_each(|(i, (q, &d))| {
                     if moves(i) {
                         *q += s(i) * d;
+                        *q += r(i) * d;
                     }
                 });
         }
@@ -178,6 +155,74 @@ fn save(p: &Particles, i: usize) -> Saved {
             .and_then(|m| m.cleaning.as_ref())
             .map_or(0.0, |c| c.psi[i]),
     )
+}
+
+/// Particle i's (v, u, B/ρ, ψ̃) shifted by s, y + s ẏ (boundary particles unchanged).
+fn mid(p: &Particles, i: usize, s: f64) -> Saved {
+    let mut y = save(p, i);
+    if p.is_boundary(i) {
+        return y;
+    }
+    axpy(&mut y.0, s, p.a[i]);
+    if let Some(t) = p.thermal.as_ref() {
+        y.1 += s * t.dudt[i];
+    }
+    if let Some(m) = p.mhd.as_ref() {
+        axpy(&mut y.2, s, m.db_rho_dt[i]);
+        if let Some(c) = m.cleaning.as_ref() {
+            y.3 += s * c.dpsidt[i];
+        }
+    }
+    y
+}
+
+/// The kick of step 6 for particle i from its saved mid-step values y: (y + s ẏ) + b ẏ
+/// (boundary particles unchanged).
+fn kick(p: &Particles, i: usize, mut y: Saved, s: f64, b: f64) -> Saved {
+    if p.is_boundary(i) {
+        return y;
+    }
+    for f in [s, b] {
+        axpy(&mut y.0, f, p.a[i]);
+        if let Some(t) = p.thermal.as_ref() {
+            y.1 += f * t.dudt[i];
+        }
+        if let Some(m) = p.mhd.as_ref() {
+            axpy(&mut y.2, f, m.db_rho_dt[i]);
+            if let Some(c) = m.cleaning.as_ref() {
+                y.3 += f * c.dpsidt[i];
+            }
+        }
+    }
+    y
+}
+
+/// [`restore`] of every particle i from `y[i].1`, one parallel pass per array.
+fn store_all(p: &mut Particles, y: &[(f64, Saved)]) {
+    p.v.par_iter_mut()
+        .zip(y.par_iter())
+        .with_min_len(PAR_MIN)
+        .for_each(|(v, y)| *v = y.1 .0);
+    if let Some(t) = p.thermal.as_mut() {
+        t.u.par_iter_mut()
+            .zip(y.par_iter())
+            .with_min_len(PAR_MIN)
+            .for_each(|(u, y)| *u = y.1 .1);
+    }
+    if let Some(m) = p.mhd.as_mut() {
+        m.b_rho
+            .par_iter_mut()
+            .zip(y.par_iter())
+            .with_min_len(PAR_MIN)
+            .for_each(|(b, y)| *b = y.1 .2);
+        if let Some(c) = m.cleaning.as_mut() {
+            c.psi
+                .par_iter_mut()
+                .zip(y.par_iter())
+                .with_min_len(PAR_MIN)
+                .for_each(|(q, y)| *q = y.1 .3);
+        }
+    }
 }
 
 fn restore(p: &mut Particles, i: usize, s: &Saved) {
@@ -260,8 +305,9 @@ impl BlockIntegrator {
         physics: &Physics,
         ts: &TimestepParams,
     ) -> Result<BlockStepInfo> {
-        use crate::evaluate::stage_times::lap;
-        let clock = std::time::Instant::now();
+        use crate::evaluate::stage_times::{count_substep, lap};
+        let start = std::time::Instant::now();
+        let clock = start;
         let n = p.len();
         if p.dt_own.len() != n {
             p.dt_own = vec![f64::INFINITY; n];
@@ -271,47 +317,46 @@ impl BlockIntegrator {
             self.open_interval(p, domain, physics, ts)?;
         let interval = self.steps.dt_max();
         let t = self.steps.time();
-        // 1. back to the mid-step values
-        let tm = &self.t_mid;
-        shift_all(p, |i| tm[i] - t);
-        // 2. drift with v_mid
         let dt = self.steps.begin_step();
-        p.x.par_iter_mut()
-            .zip(p.h.par_iter_mut())
-            .zip(p.v.par_iter().zip(p.divv.par_iter()))
-            .with_min_len(PAR_MIN)
-            .for_each(|((x, h), (&v, &divv))| {
-                axpy(x, dt, v);
-                *x = domain.wrap(*x);
-                // As the global leapfrog (boundary particles included: their stored ρ is kept).
-                *h *= (1.0 + dt * divv / 3.0).clamp(0.8, 1.2);
-            });
         let t1 = self.steps.time();
         self.steps.active(&mut self.active);
-        let saved: Vec<Saved> = self.active.iter().map(|&a| save(p, a)).collect();
-        // 3. predict everyone to t1
-        let tm = &self.t_mid;
-        shift_all(p, |i| t1 - tm[i]);
         let all = self.active.len() == n;
+        // The active ones' mid-step values y_mid = y + (t_mid − t) ẏ, restored before their kick.
+        let tm = &self.t_mid;
+        let saved: Vec<Saved> = self.active.iter().map(|&a| mid(p, a, tm[a] - t)).collect();
+        // 1.–3. in one pass per array: y_mid = y + (t_mid − t) ẏ, the drift with v_mid and
+        // y* = y_mid + (t1 − t_mid) ẏ, each with the rounding of the separate passes.
         let hfact = physics.hfact();
+        let (bins, n_now) = (self.steps.bins(), self.steps.n_now());
+        let frozen: &[bool] = if p.boundary_frozen { &p.fixed } else { &[] };
+        let fixed = &p.fixed;
+        let moves = |i: usize| fixed.is_empty() || !fixed[i];
+        p.x.par_iter_mut()
+            .zip(p.h.par_iter_mut())
+            .zip(p.v.par_iter_mut())
+            .zip(p.rho.par_iter_mut())
+            .enumerate()
+            .with_min_len(PAR_MIN)
+            .for_each(|(i, (((x, h), v), rho))| {
+                if moves(i) {
+                    axpy(v, tm[i] - t, p.a[i]);
+                }
+                axpy(x, dt, *v);
+                *x = domain.wrap(*x);
+                // As the global leapfrog (boundary particles included: their stored ρ is kept).
+                *h *= (1.0 + dt * p.divv[i] / 3.0).clamp(0.8, 1.2);
+                if moves(i) {
+                    axpy(v, t1 - tm[i], p.a[i]);
+                }
+                // An inactive particle's ρ follows its predicted h.
+                if !all && bins[i] < n_now && (frozen.is_empty() || !frozen[i]) {
+                    *rho = p.m[i] * (hfact / *h).powi(3);
+                }
+            });
+        shift_others_twice(p, |i| tm[i] - t, |i| t1 - tm[i]);
         let set = if all {
             ActiveSet::all(n)
         } else {
-            let mut is_active = vec![false; n];
-            for &a in &self.active {
-                is_active[a] = true;
-            }
-            let frozen: &[bool] = if p.boundary_frozen { &p.fixed } else { &[] };
-            p.rho
-                .par_iter_mut()
-                .zip(p.m.par_iter().zip(p.h.par_iter()))
-                .enumerate()
-                .with_min_len(PAR_MIN)
-                .for_each(|(i, (rho, (&m, &h)))| {
-                    if !is_active[i] && (frozen.is_empty() || !frozen[i]) {
-                        *rho = m * (hfact / h).powi(3);
-                    }
-                });
             ActiveSet::some(n, self.active.iter().map(|&a| a as u32).collect())?
         };
         // 4. Cullen–Dehnen α over each active particle's own step (as the leapfrog's
@@ -342,21 +387,44 @@ impl BlockIntegrator {
             .map_err(bin_err)?;
         if self.steps.interval_done() {
             if let Some(d) = self.dynamic.as_mut() {
-                let rho_max = p.rho.iter().copied().fold(0.0, f64::max);
+                let rho_max = p
+                    .rho
+                    .par_iter()
+                    .with_min_len(PAR_MIN)
+                    .copied()
+                    .reduce(|| 0.0, f64::max);
                 let f = d.decide(rho_max, t1, self.steps.dt_max());
                 if f != 1.0 {
                     self.steps.rescale_dt_max(f);
                 }
             }
         }
-        // 6. kick the active ones to their new mid-steps and predict them back to t1
-        for (k, &a) in self.active.iter().enumerate() {
-            restore(p, a, &saved[k]);
-            let s = t1 - self.t_mid[a] + 0.5 * self.steps.step_of(a);
-            self.t_mid[a] += s;
-            let back = t1 - self.t_mid[a];
-            shift(p, std::iter::once(a), |_| s);
-            shift(p, std::iter::once(a), |_| back);
+        // 6. kick the active ones to their new mid-steps and predict them back to t1: the new
+        // values from each particle alone (in parallel), then stored
+        let (tm, steps, pr) = (&self.t_mid, &self.steps, &*p);
+        let kicked: Vec<(f64, Saved)> = self
+            .active
+            .par_iter()
+            .zip(saved.par_iter())
+            .with_min_len(256)
+            .map(|(&a, sv)| {
+                let s = t1 - tm[a] + 0.5 * steps.step_of(a);
+                let t_mid = tm[a] + s;
+                (t_mid, kick(pr, a, *sv, s, t1 - t_mid))
+            })
+            .collect();
+        if all {
+            self.t_mid
+                .par_iter_mut()
+                .zip(kicked.par_iter())
+                .with_min_len(PAR_MIN)
+                .for_each(|(t, k)| *t = k.0);
+            store_all(p, &kicked);
+        } else {
+            for (&a, (t_mid, y)) in self.active.iter().zip(&kicked) {
+                self.t_mid[a] = *t_mid;
+                restore(p, a, y);
+            }
         }
         // 7. close the substep
         self.steps.end_step(&mut self.t_mid);
@@ -364,6 +432,7 @@ impl BlockIntegrator {
         diffusion_evaluations += self.close_interval(p, domain, physics, interval)?;
         let bins = self.steps.bins();
         lap(9, clock);
+        count_substep(self.active.len(), start);
         Ok(BlockStepInfo {
             dt,
             limits: info.dt,

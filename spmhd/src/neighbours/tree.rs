@@ -170,7 +170,20 @@ fn check_inputs(x: &[Vec3], m: &[f64], h: &[f64]) -> Result<()> {
     if x.len() >= u32::MAX as usize {
         return Err(invalid("particle count", x.len(), "must be < 2³²−1"));
     }
-    for (i, p) in x.iter().enumerate() {
+    // The first bad particle, found in parallel (this runs at every build and refit).
+    let bad = |i: usize| {
+        !(x[i].iter().all(|v| v.is_finite())
+            && m[i].is_finite()
+            && m[i] >= 0.0
+            && h[i].is_finite()
+            && h[i] > 0.0)
+    };
+    if let Some(i) = (0..x.len())
+        .into_par_iter()
+        .with_min_len(4096)
+        .find_first(|&i| bad(i))
+    {
+        let p = &x[i];
         if let Some(&v) = p.iter().find(|v| !v.is_finite()) {
             return Err(SpmhdError::BadParticle {
                 index: i,
@@ -412,9 +425,24 @@ impl Tree {
                 &format!("the tree was built over {} particles", self.order.len()),
             ));
         }
-        let domain = self.domain.clone();
-        let xw: Vec<Vec3> = x.par_iter().map(|&p| domain.wrap(p)).collect();
-        self.fill(&xw, m, h);
+        // In place: the wrap and the gather in tree order in one pass per array.
+        let (order, domain) = (&self.order, &self.domain);
+        self.x
+            .par_iter_mut()
+            .zip(order.par_iter())
+            .with_min_len(4096)
+            .for_each(|(y, &i)| *y = domain.wrap(x[i as usize]));
+        self.m
+            .par_iter_mut()
+            .zip(order.par_iter())
+            .with_min_len(4096)
+            .for_each(|(y, &i)| *y = m[i as usize]);
+        self.h
+            .par_iter_mut()
+            .zip(order.par_iter())
+            .with_min_len(4096)
+            .for_each(|(y, &i)| *y = h[i as usize]);
+        moments_rec(&mut self.nodes, 0, &self.x, &self.m, &self.h);
         Ok(())
     }
 

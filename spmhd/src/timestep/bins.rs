@@ -162,9 +162,21 @@ impl BlockSteps {
     }
     /// The particles whose steps end now, in index order.
     pub fn active(&self, out: &mut Vec<usize>) {
+        use rayon::prelude::*;
         out.clear();
         let n_now = self.n_now();
-        out.extend((0..self.bin.len()).filter(|&a| self.bin[a] >= n_now));
+        if n_now == 0 {
+            out.extend(0..self.bin.len());
+            return;
+        }
+        // In parallel (rayon keeps the order); this runs at every substep over all particles.
+        let bin = &self.bin;
+        out.par_extend(
+            (0..bin.len())
+                .into_par_iter()
+                .with_min_len(4096)
+                .filter(|&a| bin[a] >= n_now),
+        );
     }
 
     /// Advances by one substep and returns its length dt_{n_max}; afterwards [`Self::active`] lists the
