@@ -31,11 +31,7 @@ pub(crate) fn terms<const K: usize>(
     t: impl Fn(usize) -> [f64; K] + Sync,
 ) -> Vec<[f64; K]> {
     use rayon::prelude::*;
-    (0..n)
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(&t)
-        .collect()
+    (0..n).into_par_iter().with_min_len(4096).map(&t).collect()
 }
 
 /// Σ ½ m v², Σ m u, Σ ½ m B²/ρ, h|∇·B|/|B| and the stored E_pot: every sum in particle order

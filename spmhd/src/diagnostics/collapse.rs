@@ -253,3 +253,84 @@ pub fn process_cpu_seconds() -> Option<f64> {
         None
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gravity::problems::uniform;
+    use crate::scene::Scene;
+    use crate::simulation::Simulation;
+
+    /// The parallel terms with in-order sums give the serial loops' sums bit for bit.
+    #[test]
+    fn sums_are_the_serial_loops_bit_for_bit() {
+        let text = include_str!("../../../examples/scenes/collapse_ideal_8k.toml");
+        let sim = Simulation::new(Scene::from_toml(text).unwrap()).unwrap();
+        let mut p = sim.particles.clone();
+        assert!(
+            p.len() > 2 * 4096,
+            "both halves of the parallel split are exercised"
+        );
+        let mut s = 11;
+        let n = p.len();
+        let mhd = p.mhd.as_mut().unwrap();
+        for i in 0..n {
+            for d in 0..3 {
+                p.v[i][d] = uniform(&mut s) - 0.5;
+                mhd.b[i][d] = (uniform(&mut s) - 0.5) * if i % 7 == 0 { 1e-9 } else { 1.0 };
+            }
+            mhd.divb[i] = uniform(&mut s) - 0.5;
+            p.rho[i] *= 1.0 + 1e3 * uniform(&mut s);
+        }
+        let e = energies(&p);
+        let (mut kin, mut mag, mut dmean, mut dmax, mut cnt) = (0.0, 0.0, 0.0, 0.0f64, 0usize);
+        let mhd = p.mhd.as_ref().unwrap();
+        let bmax2 = mhd.b.iter().map(|b| norm2(*b)).fold(0.0, f64::max);
+        for i in 0..p.len() {
+            kin += 0.5 * p.m[i] * norm2(p.v[i]);
+            let b2 = norm2(mhd.b[i]);
+            mag += 0.5 * p.m[i] * b2 / p.rho[i];
+            if b2 > 1e-12 * bmax2 && b2 > 0.0 {
+                let d = p.h[i] * mhd.divb[i].abs() / b2.sqrt();
+                dmean += d;
+                dmax = dmax.max(d);
+                cnt += 1;
+            }
+        }
+        assert!(cnt < p.len());
+        assert_eq!(e.kinetic.to_bits(), kin.to_bits());
+        assert_eq!(e.magnetic.to_bits(), mag.to_bits());
+        assert_eq!(e.divb_mean.to_bits(), (dmean / cnt as f64).to_bits());
+        assert_eq!(e.divb_max.to_bits(), dmax.to_bits());
+
+        let eos = &sim.scene.physics.eos;
+        let m = monitors(&p, &e, eos).unwrap();
+        let (mut rmax, mut imax) = (0.0, 0);
+        let (mut l, mut mom) = ([0.0; 3], [0.0; 3]);
+        for i in 0..p.len() {
+            if p.rho[i] > rmax {
+                (rmax, imax) = (p.rho[i], i);
+            }
+            let c = cross(p.x[i], p.v[i]);
+            for d in 0..3 {
+                l[d] += p.m[i] * c[d];
+                mom[d] += p.m[i] * p.v[i][d];
+            }
+        }
+        let Eos::PhantomBarotropic(b) = eos else {
+            panic!("the 8k collapse is barotropic")
+        };
+        let ub = barotropic_energy(&b.build().unwrap(), &p.m, &p.rho).unwrap();
+        assert_eq!((m.rho_max, m.i_rho_max), (rmax, imax));
+        assert_eq!(m.l.map(f64::to_bits), l.map(f64::to_bits));
+        assert_eq!(m.momentum.to_bits(), norm2(mom).sqrt().to_bits());
+        let e_cons = e.kinetic + e.magnetic + e.potential + e.thermal + ub;
+        assert_eq!(m.e_cons.to_bits(), e_cons.to_bits());
+
+        // A refused density is named as by the serial sum.
+        p.rho[5000] = -1.0;
+        p.rho[6000] = f64::NAN;
+        let err = monitors(&p, &energies(&p), eos).unwrap_err().to_string();
+        assert!(err.contains("5000"), "{err}");
+    }
+}

@@ -381,6 +381,22 @@ impl DynamicDtMax {
 mod tests {
     use super::*;
 
+    /// The parallel active list is the serial filter, in index order.
+    #[test]
+    fn active_list_is_the_ordered_filter() {
+        let mut seed = 3u64;
+        let bins: Vec<u8> = (0..20_000)
+            .map(|_| (crate::gravity::problems::uniform(&mut seed) * 6.0) as u8)
+            .collect();
+        for frac in [0, 1, 2, 4, 6, 8, 32] {
+            let s = BlockSteps::from_parts(1.0, 0.0, frac, bins.clone()).unwrap();
+            let mut got = vec![7];
+            s.active(&mut got);
+            let want: Vec<usize> = (0..bins.len()).filter(|&a| s.is_active(a)).collect();
+            assert_eq!(got, want, "frac {frac}");
+        }
+    }
+
     #[test]
     fn bins_of_steps() {
         assert_eq!(bin_for(2.0, 1.0), Some(0));
