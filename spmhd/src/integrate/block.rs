@@ -323,7 +323,13 @@ impl BlockIntegrator {
         let all = self.active.len() == n;
         // The active ones' mid-step values y_mid = y + (t_mid − t) ẏ, restored before their kick.
         let tm = &self.t_mid;
-        let saved: Vec<Saved> = self.active.iter().map(|&a| mid(p, a, tm[a] - t)).collect();
+        let pr = &*p;
+        let saved: Vec<Saved> = self
+            .active
+            .par_iter()
+            .with_min_len(256)
+            .map(|&a| mid(pr, a, tm[a] - t))
+            .collect();
         // 1.–3. in one pass per array: y_mid = y + (t_mid − t) ẏ, the drift with v_mid and
         // y* = y_mid + (t1 − t_mid) ẏ, each with the rounding of the separate passes.
         let hfact = physics.hfact();
