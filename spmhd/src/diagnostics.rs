@@ -22,26 +22,35 @@ pub struct Energies {
     pub divb_max: f64,
 }
 
-/// The per-particle terms `t(i)` of 0..n, computed in parallel, for sums the caller adds up in
-/// index order: the rounding of the serial loop `s += t(i)` bit for bit, with only the additions
-/// left serial (these sums run after every substep, and their terms — a division and a square
-/// root, or a logarithm of the barotropic energy — were the main thread's serial work).
-pub(crate) fn terms<const K: usize>(
+/// `add(t(i))` for i = 0..n in index order, the terms computed in parallel (on one thread
+/// directly): sums in `add` get the rounding of the serial loop `s += t(i)` bit for bit, with
+/// only the additions left serial (these sums run after every substep, and their terms — a
+/// division and a square root, or a logarithm of the barotropic energy — were the main thread's
+/// serial work).
+pub(crate) fn fold_terms<const K: usize>(
     n: usize,
     t: impl Fn(usize) -> [f64; K] + Sync,
-) -> Vec<[f64; K]> {
+    mut add: impl FnMut([f64; K]),
+) {
     use rayon::prelude::*;
-    (0..n).into_par_iter().with_min_len(4096).map(&t).collect()
+    if rayon::current_num_threads() == 1 {
+        (0..n).for_each(|i| add(t(i)));
+    } else {
+        let terms: Vec<[f64; K]> = (0..n).into_par_iter().with_min_len(4096).map(&t).collect();
+        terms.into_iter().for_each(add);
+    }
 }
 
 /// Σ ½ m v², Σ m u, Σ ½ m B²/ρ, h|∇·B|/|B| and the stored E_pot: every sum in particle order
-/// (the serial loop's rounding, [`terms`]).
+/// (the serial loop's rounding, [`fold_terms`]).
 pub fn energies(p: &Particles) -> Energies {
     use rayon::prelude::*;
     let mut e = Energies::default();
-    for [k] in terms(p.len(), |i| [0.5 * p.m[i] * norm2(p.v[i])]) {
-        e.kinetic += k;
-    }
+    fold_terms(
+        p.len(),
+        |i| [0.5 * p.m[i] * norm2(p.v[i])],
+        |[k]| e.kinetic += k,
+    );
     if let Some(t) = p.thermal.as_ref() {
         e.thermal = p.m.iter().zip(&t.u).map(|(m, u)| m * u).sum();
     }
@@ -55,24 +64,27 @@ pub fn energies(p: &Particles) -> Energies {
                 .reduce(|| 0.0, f64::max);
         let floor2 = 1e-12 * bmax2;
         // [½ m B²/ρ, h|∇·B|/|B| or 0, 1 if counted]
-        let t = terms(p.len(), |i| {
-            let b2 = norm2(m.b[i]);
-            let mag = 0.5 * p.m[i] * b2 / p.rho[i];
-            if b2 > floor2 && b2 > 0.0 {
-                [mag, p.h[i] * m.divb[i].abs() / b2.sqrt(), 1.0]
-            } else {
-                [mag, 0.0, 0.0]
-            }
-        });
         let mut cnt = 0usize;
-        for [mag, d, counted] in t {
-            e.magnetic += mag;
-            if counted != 0.0 {
-                e.divb_mean += d;
-                e.divb_max = e.divb_max.max(d);
-                cnt += 1;
-            }
-        }
+        fold_terms(
+            p.len(),
+            |i| {
+                let b2 = norm2(m.b[i]);
+                let mag = 0.5 * p.m[i] * b2 / p.rho[i];
+                if b2 > floor2 && b2 > 0.0 {
+                    [mag, p.h[i] * m.divb[i].abs() / b2.sqrt(), 1.0]
+                } else {
+                    [mag, 0.0, 0.0]
+                }
+            },
+            |[mag, d, counted]| {
+                e.magnetic += mag;
+                if counted != 0.0 {
+                    e.divb_mean += d;
+                    e.divb_max = e.divb_max.max(d);
+                    cnt += 1;
+                }
+            },
+        );
         if cnt > 0 {
             e.divb_mean /= cnt as f64;
         }

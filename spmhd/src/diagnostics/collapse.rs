@@ -66,31 +66,34 @@ pub fn monitors(p: &Particles, e: &Energies, eos: &Eos) -> Result<Monitors> {
         _ => None,
     };
     // [m r × v, m v, m u_b(ρ) (NaN where the EOS refuses ρ)], summed in particle order.
-    let t = super::terms(p.len(), |i| {
-        let (mi, c, v) = (p.m[i], cross(p.x[i], p.v[i]), p.v[i]);
-        let ub = baro
-            .as_ref()
-            .map_or(0.0, |b| b.u_b(p.rho[i]).map_or(f64::NAN, |u| mi * u));
-        [
-            mi * c[0],
-            mi * c[1],
-            mi * c[2],
-            mi * v[0],
-            mi * v[1],
-            mi * v[2],
-            ub,
-        ]
-    });
     let (mut mom, mut ub) = ([0.0; 3], 0.0);
-    for [l0, l1, l2, p0, p1, p2, u] in t {
-        m.l[0] += l0;
-        m.l[1] += l1;
-        m.l[2] += l2;
-        mom[0] += p0;
-        mom[1] += p1;
-        mom[2] += p2;
-        ub += u;
-    }
+    super::fold_terms(
+        p.len(),
+        |i| {
+            let (mi, c, v) = (p.m[i], cross(p.x[i], p.v[i]), p.v[i]);
+            let ub = baro
+                .as_ref()
+                .map_or(0.0, |b| b.u_b(p.rho[i]).map_or(f64::NAN, |u| mi * u));
+            [
+                mi * c[0],
+                mi * c[1],
+                mi * c[2],
+                mi * v[0],
+                mi * v[1],
+                mi * v[2],
+                ub,
+            ]
+        },
+        |[l0, l1, l2, p0, p1, p2, u]| {
+            m.l[0] += l0;
+            m.l[1] += l1;
+            m.l[2] += l2;
+            mom[0] += p0;
+            mom[1] += p1;
+            mom[2] += p2;
+            ub += u;
+        },
+    );
     m.momentum = norm2(mom).sqrt();
     if let Some(b) = baro.as_ref().filter(|_| ub.is_nan()) {
         // The serial sum names the first particle with a bad density.
