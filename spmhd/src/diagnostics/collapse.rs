@@ -9,7 +9,7 @@ use crate::setups::sphere_in_box::CodeUnits;
 use crate::sph::barotropic::barotropic_energy;
 use crate::sph::eos::Eos;
 use crate::state::Particles;
-use crate::vec3::{axpy, cross, norm2, Vec3};
+use crate::vec3::{cross, norm2, Vec3};
 
 /// One state's global quantities (code units).
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -34,12 +34,26 @@ pub struct Monitors {
 /// [`Monitors`] of `p` with its energies `e`; the error names a particle whose density the
 /// barotropic EOS refuses.
 pub fn monitors(p: &Particles, e: &Energies, eos: &Eos) -> Result<Monitors> {
+    use rayon::prelude::*;
     let mut m = Monitors::default();
-    for (i, &r) in p.rho.iter().enumerate() {
-        if r > m.rho_max {
-            m.rho_max = r;
-            m.i_rho_max = i;
-        }
+    // The first particle of the largest ρ > 0 (NaN never wins), as a serial `r > max` scan.
+    if let Some((r, i)) = p
+        .rho
+        .par_iter()
+        .enumerate()
+        .with_min_len(4096)
+        .filter(|&(_, &r)| r > 0.0)
+        .map(|(i, &r)| (r, i))
+        .reduce_with(|a, b| {
+            if b.0 > a.0 || (b.0 == a.0 && b.1 < a.1) {
+                b
+            } else {
+                a
+            }
+        })
+    {
+        m.rho_max = r;
+        m.i_rho_max = i;
     }
     if let Some(mhd) = p.mhd.as_ref() {
         m.b_at_rho_max = norm2(mhd.b[m.i_rho_max]).sqrt();
@@ -47,16 +61,44 @@ pub fn monitors(p: &Particles, e: &Energies, eos: &Eos) -> Result<Monitors> {
             m.eta_at_rho_max = *eta;
         }
     }
-    let mut mom = [0.0; 3];
-    for i in 0..p.len() {
-        axpy(&mut m.l, p.m[i], cross(p.x[i], p.v[i]));
-        axpy(&mut mom, p.m[i], p.v[i]);
-    }
-    m.momentum = norm2(mom).sqrt();
-    let ub = match eos {
-        Eos::PhantomBarotropic(b) => barotropic_energy(&b.build()?, &p.m, &p.rho)?,
-        _ => 0.0,
+    let baro = match eos {
+        Eos::PhantomBarotropic(b) => Some(b.build()?),
+        _ => None,
     };
+    // [m r × v, m v, m u_b(ρ) (NaN where the EOS refuses ρ)], summed in particle order.
+    let (mut mom, mut ub) = ([0.0; 3], 0.0);
+    super::fold_terms(
+        p.len(),
+        |i| {
+            let (mi, c, v) = (p.m[i], cross(p.x[i], p.v[i]), p.v[i]);
+            let ub = baro
+                .as_ref()
+                .map_or(0.0, |b| b.u_b(p.rho[i]).map_or(f64::NAN, |u| mi * u));
+            [
+                mi * c[0],
+                mi * c[1],
+                mi * c[2],
+                mi * v[0],
+                mi * v[1],
+                mi * v[2],
+                ub,
+            ]
+        },
+        |[l0, l1, l2, p0, p1, p2, u]| {
+            m.l[0] += l0;
+            m.l[1] += l1;
+            m.l[2] += l2;
+            mom[0] += p0;
+            mom[1] += p1;
+            mom[2] += p2;
+            ub += u;
+        },
+    );
+    m.momentum = norm2(mom).sqrt();
+    if let Some(b) = baro.as_ref().filter(|_| ub.is_nan()) {
+        // The serial sum names the first particle with a bad density.
+        ub = barotropic_energy(b, &p.m, &p.rho)?;
+    }
     m.e_cons = e.kinetic + e.magnetic + e.potential + e.thermal + ub;
     Ok(m)
 }
@@ -212,5 +254,86 @@ pub fn process_cpu_seconds() -> Option<f64> {
     #[cfg(not(unix))]
     {
         None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::gravity::problems::uniform;
+    use crate::scene::Scene;
+    use crate::simulation::Simulation;
+
+    /// The parallel terms with in-order sums give the serial loops' sums bit for bit.
+    #[test]
+    fn sums_are_the_serial_loops_bit_for_bit() {
+        let text = include_str!("../../../examples/scenes/collapse_ideal_8k.toml");
+        let sim = Simulation::new(Scene::from_toml(text).unwrap()).unwrap();
+        let mut p = sim.particles.clone();
+        assert!(
+            p.len() > 2 * 4096,
+            "both halves of the parallel split are exercised"
+        );
+        let mut s = 11;
+        let n = p.len();
+        let mhd = p.mhd.as_mut().unwrap();
+        for i in 0..n {
+            for d in 0..3 {
+                p.v[i][d] = uniform(&mut s) - 0.5;
+                mhd.b[i][d] = (uniform(&mut s) - 0.5) * if i % 7 == 0 { 1e-9 } else { 1.0 };
+            }
+            mhd.divb[i] = uniform(&mut s) - 0.5;
+            p.rho[i] *= 1.0 + 1e3 * uniform(&mut s);
+        }
+        let e = energies(&p);
+        let (mut kin, mut mag, mut dmean, mut dmax, mut cnt) = (0.0, 0.0, 0.0, 0.0f64, 0usize);
+        let mhd = p.mhd.as_ref().unwrap();
+        let bmax2 = mhd.b.iter().map(|b| norm2(*b)).fold(0.0, f64::max);
+        for i in 0..p.len() {
+            kin += 0.5 * p.m[i] * norm2(p.v[i]);
+            let b2 = norm2(mhd.b[i]);
+            mag += 0.5 * p.m[i] * b2 / p.rho[i];
+            if b2 > 1e-12 * bmax2 && b2 > 0.0 {
+                let d = p.h[i] * mhd.divb[i].abs() / b2.sqrt();
+                dmean += d;
+                dmax = dmax.max(d);
+                cnt += 1;
+            }
+        }
+        assert!(cnt < p.len());
+        assert_eq!(e.kinetic.to_bits(), kin.to_bits());
+        assert_eq!(e.magnetic.to_bits(), mag.to_bits());
+        assert_eq!(e.divb_mean.to_bits(), (dmean / cnt as f64).to_bits());
+        assert_eq!(e.divb_max.to_bits(), dmax.to_bits());
+
+        let eos = &sim.scene.physics.eos;
+        let m = monitors(&p, &e, eos).unwrap();
+        let (mut rmax, mut imax) = (0.0, 0);
+        let (mut l, mut mom) = ([0.0; 3], [0.0; 3]);
+        for i in 0..p.len() {
+            if p.rho[i] > rmax {
+                (rmax, imax) = (p.rho[i], i);
+            }
+            let c = cross(p.x[i], p.v[i]);
+            for d in 0..3 {
+                l[d] += p.m[i] * c[d];
+                mom[d] += p.m[i] * p.v[i][d];
+            }
+        }
+        let Eos::PhantomBarotropic(b) = eos else {
+            panic!("the 8k collapse is barotropic")
+        };
+        let ub = barotropic_energy(&b.build().unwrap(), &p.m, &p.rho).unwrap();
+        assert_eq!((m.rho_max, m.i_rho_max), (rmax, imax));
+        assert_eq!(m.l.map(f64::to_bits), l.map(f64::to_bits));
+        assert_eq!(m.momentum.to_bits(), norm2(mom).sqrt().to_bits());
+        let e_cons = e.kinetic + e.magnetic + e.potential + e.thermal + ub;
+        assert_eq!(m.e_cons.to_bits(), e_cons.to_bits());
+
+        // A refused density is named as by the serial sum.
+        p.rho[5000] = -1.0;
+        p.rho[6000] = f64::NAN;
+        let err = monitors(&p, &energies(&p), eos).unwrap_err().to_string();
+        assert!(err.contains("5000"), "{err}");
     }
 }

@@ -162,9 +162,21 @@ impl BlockSteps {
     }
     /// The particles whose steps end now, in index order.
     pub fn active(&self, out: &mut Vec<usize>) {
+        use rayon::prelude::*;
         out.clear();
         let n_now = self.n_now();
-        out.extend((0..self.bin.len()).filter(|&a| self.bin[a] >= n_now));
+        if n_now == 0 {
+            out.extend(0..self.bin.len());
+            return;
+        }
+        // In parallel (rayon keeps the order); this runs at every substep over all particles.
+        let bin = &self.bin;
+        out.par_extend(
+            (0..bin.len())
+                .into_par_iter()
+                .with_min_len(4096)
+                .filter(|&a| bin[a] >= n_now),
+        );
     }
 
     /// Advances by one substep and returns its length dt_{n_max}; afterwards [`Self::active`] lists the
@@ -368,6 +380,22 @@ impl DynamicDtMax {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The parallel active list is the serial filter, in index order.
+    #[test]
+    fn active_list_is_the_ordered_filter() {
+        let mut seed = 3u64;
+        let bins: Vec<u8> = (0..20_000)
+            .map(|_| (crate::gravity::problems::uniform(&mut seed) * 6.0) as u8)
+            .collect();
+        for frac in [0, 1, 2, 4, 6, 8, 32] {
+            let s = BlockSteps::from_parts(1.0, 0.0, frac, bins.clone()).unwrap();
+            let mut got = vec![7];
+            s.active(&mut got);
+            let want: Vec<usize> = (0..bins.len()).filter(|&a| s.is_active(a)).collect();
+            assert_eq!(got, want, "frac {frac}");
+        }
+    }
 
     #[test]
     fn bins_of_steps() {
