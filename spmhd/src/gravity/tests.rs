@@ -1171,6 +1171,39 @@ mod kernels32 {
         p
     }
 
+    /// The four kernels of `path` with periodicity `P`: M2P into `acc[0]`, Newtonian into
+    /// `acc[1]`, the close list into `acc[2]` (within-reach indices into `ins`) and the leaf test
+    /// into `acc[3]` (rejected leaves into `rj`).
+    ///
+    /// # Safety
+    /// AVX2 + FMA, and AVX-512 for [`Path::Avx512`]; the lists padded to 8 with every field at
+    /// their length.
+    #[allow(clippy::type_complexity)]
+    unsafe fn run<const P: bool>(
+        path: Path,
+        (f, p, c, open2): (&Nodes32, &Parts32, &Parts32, &[f32]),
+        t32: [f32; 3],
+        ha: f32,
+        rk: f32,
+        w: &Wrap32,
+        (ins, rj, acc): (&mut Vec<u32>, &mut Vec<u32>, &mut [pairs::Acc; 4]),
+    ) {
+        match path {
+            Path::Avx2 => {
+                pairs::m2p_avx2::<P>(f, t32, w, &mut acc[0]);
+                pairs::newton_avx2::<P>(p, t32, w, &mut acc[1]);
+                pairs::close_avx2::<P>(c, t32, ha, rk, w, ins, &mut acc[2]);
+                pairs::candidates_avx2::<P>(f, open2, t32, w, rj, &mut acc[3]);
+            }
+            Path::Avx512 => {
+                avx512::m2p::<P>(f, t32, w, &mut acc[0]);
+                avx512::newton::<P>(p, t32, w, &mut acc[1]);
+                avx512::close::<P>(c, t32, ha, rk, w, ins, &mut acc[2]);
+                avx512::candidates::<P>(f, open2, t32, w, rj, &mut acc[3]);
+            }
+        }
+    }
+
     /// The images of the unit-cube box in group units: side `l` on every axis, or open.
     fn images(l: Option<f32>) -> Wrap32 {
         match l {
@@ -1335,93 +1368,12 @@ mod kernels32 {
                         let got = unsafe {
                             let mut acc = [pairs::zero(); 4];
                             let (mut ins, mut rj) = (Vec::new(), Vec::new());
-                            match path {
-                                Path::Avx2 => {
-                                    if per {
-                                        pairs::m2p_avx2::<true>(&f, t32, &w, &mut acc[0]);
-                                        pairs::newton_avx2::<true>(&p, t32, &w, &mut acc[1]);
-                                        pairs::close_avx2::<true>(
-                                            &c,
-                                            t32,
-                                            ha,
-                                            rk,
-                                            &w,
-                                            &mut ins,
-                                            &mut acc[2],
-                                        );
-                                        pairs::candidates_avx2::<true>(
-                                            &f,
-                                            &open2,
-                                            t32,
-                                            &w,
-                                            &mut rj,
-                                            &mut acc[3],
-                                        );
-                                    } else {
-                                        pairs::m2p_avx2::<false>(&f, t32, &w, &mut acc[0]);
-                                        pairs::newton_avx2::<false>(&p, t32, &w, &mut acc[1]);
-                                        pairs::close_avx2::<false>(
-                                            &c,
-                                            t32,
-                                            ha,
-                                            rk,
-                                            &w,
-                                            &mut ins,
-                                            &mut acc[2],
-                                        );
-                                        pairs::candidates_avx2::<false>(
-                                            &f,
-                                            &open2,
-                                            t32,
-                                            &w,
-                                            &mut rj,
-                                            &mut acc[3],
-                                        );
-                                    }
-                                }
-                                Path::Avx512 => {
-                                    if per {
-                                        avx512::m2p::<true>(&f, t32, &w, &mut acc[0]);
-                                        avx512::newton::<true>(&p, t32, &w, &mut acc[1]);
-                                        avx512::close::<true>(
-                                            &c,
-                                            t32,
-                                            ha,
-                                            rk,
-                                            &w,
-                                            &mut ins,
-                                            &mut acc[2],
-                                        );
-                                        avx512::candidates::<true>(
-                                            &f,
-                                            &open2,
-                                            t32,
-                                            &w,
-                                            &mut rj,
-                                            &mut acc[3],
-                                        );
-                                    } else {
-                                        avx512::m2p::<false>(&f, t32, &w, &mut acc[0]);
-                                        avx512::newton::<false>(&p, t32, &w, &mut acc[1]);
-                                        avx512::close::<false>(
-                                            &c,
-                                            t32,
-                                            ha,
-                                            rk,
-                                            &w,
-                                            &mut ins,
-                                            &mut acc[2],
-                                        );
-                                        avx512::candidates::<false>(
-                                            &f,
-                                            &open2,
-                                            t32,
-                                            &w,
-                                            &mut rj,
-                                            &mut acc[3],
-                                        );
-                                    }
-                                }
+                            let lists = (&f, &p, &c, &open2[..]);
+                            let outs = (&mut ins, &mut rj, &mut acc);
+                            if per {
+                                run::<true>(path, lists, t32, ha, rk, &w, outs);
+                            } else {
+                                run::<false>(path, lists, t32, ha, rk, &w, outs);
                             }
                             if per {
                                 ins.retain(|&j| (j as usize) < real);
