@@ -7,7 +7,8 @@
 //! minimum-image arithmetic is done per pair. This is exact as long as reach ≤ L/2 on every periodic
 //! axis (checked at build), which also guarantees that no two images of one particle are both found.
 //! Positions are copied in cell order as three coordinate arrays (SoA), so a query streams through
-//! contiguous memory and [`CellList::collect_within`] tests four candidates per AVX2 instruction.
+//! contiguous memory and [`CellList::collect_within`] tests eight candidates per AVX-512
+//! instruction (four per AVX2 one; [`ScanPath`] names the paths, chosen at run time).
 use super::domain::Domain;
 use crate::error::{Result, SpmhdError};
 use crate::vec3::Vec3;
@@ -16,9 +17,93 @@ use rayon::prelude::*;
 /// Smallest slice of particles per rayon task in the build's per-particle passes.
 const PAR_MIN: usize = 4096;
 
-/// Slots after the last particle in `pos` and `idx`, so that a block of four starting at any
-/// particle's slot can be loaded (its lanes past the run are masked off).
-const PAD: usize = 3;
+/// Slots after the last particle in `pos` and `idx`, so that a block of eight (AVX-512) or four
+/// (AVX2) starting at any particle's slot can be loaded (its lanes past the run are masked off).
+const PAD: usize = 7;
+
+/// Runs of at least this many slots are scanned by the AVX-512 path block by block, skipping the
+/// blocks whose bounding box lies beyond the radius.
+const SKIP_RUN: usize = 32;
+
+/// Environment variable that, set to `0`, keeps [`CellList::collect_within`] on the AVX2 scan on
+/// a CPU with AVX-512 (to compare the two in one binary).
+pub const AVX512_ENV: &str = "NIMHD_CELLS_AVX512";
+
+/// The candidate scan of [`CellList::collect_within`]: every path appends the same (j, r²), in the
+/// same order, with the same r² bits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ScanPath {
+    /// One slot at a time.
+    Scalar,
+    /// Four slots per compare, hits left-packed by a permutation table.
+    Avx2,
+    /// Eight slots per compare (AVX-512 F), hits left-packed by `vcompress` in registers
+    /// (AVX-512 VL for the 32-bit indices) and stored whole.
+    Avx512,
+}
+
+impl ScanPath {
+    /// Whether this CPU runs the path.
+    pub fn supported(self) -> bool {
+        match self {
+            ScanPath::Scalar => true,
+            #[cfg(target_arch = "x86_64")]
+            ScanPath::Avx2 => is_x86_feature_detected!("avx2"),
+            #[cfg(target_arch = "x86_64")]
+            ScanPath::Avx512 => {
+                is_x86_feature_detected!("avx512f")
+                    && is_x86_feature_detected!("avx512vl")
+                    && is_x86_feature_detected!("popcnt")
+            }
+            #[cfg(not(target_arch = "x86_64"))]
+            _ => false,
+        }
+    }
+
+    /// The fastest supported path: AVX-512 unless [`AVX512_ENV`] is `0`, then AVX2, then scalar.
+    /// Decided once per process.
+    pub fn best() -> ScanPath {
+        static BEST: std::sync::OnceLock<ScanPath> = std::sync::OnceLock::new();
+        *BEST.get_or_init(|| {
+            let wide = std::env::var(AVX512_ENV).map_or(true, |v| v != "0");
+            if wide && ScanPath::Avx512.supported() {
+                ScanPath::Avx512
+            } else if ScanPath::Avx2.supported() {
+                ScanPath::Avx2
+            } else {
+                ScanPath::Scalar
+            }
+        })
+    }
+}
+
+/// Per-query counts of [`CellList::scan_stats`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ScanStats {
+    /// (z, y) rows whose slab lies within the radius (each costs a chord √ and two floors).
+    pub rows: u64,
+    /// Non-empty slot ranges scanned (one per row run holding particles).
+    pub runs: u64,
+    /// Slots tested.
+    pub slots: u64,
+    /// Slots within the radius.
+    pub hits: u64,
+    /// Aligned blocks of eight slots touched by the runs.
+    pub blocks: u64,
+    /// Of those, the blocks whose bounding box (of the run's slots in it) meets the ball.
+    pub blocks_near: u64,
+}
+
+impl std::ops::AddAssign for ScanStats {
+    fn add_assign(&mut self, o: ScanStats) {
+        self.rows += o.rows;
+        self.runs += o.runs;
+        self.slots += o.slots;
+        self.hits += o.hits;
+        self.blocks += o.blocks;
+        self.blocks_near += o.blocks_near;
+    }
+}
 
 /// Left-packing permutations for the AVX2 scan: row m lists, in increasing order, the 32-bit
 /// lanes of the set bits of the 4-lane mask m, `w` 32-bit lanes per element (2 for f64, 1 for
@@ -61,8 +146,16 @@ pub struct CellList {
     pos: [Vec<f64>; 3],
     idx: Vec<u32>,
     reach: f64,
-    /// AVX2 available (checked once at build) for [`CellList::collect_within`].
-    avx2: bool,
+    /// The scan of [`CellList::collect_within`] ([`ScanPath::best`] at build).
+    path: ScanPath,
+    /// Bounding box of each aligned block of eight slots (slots ≥ n excluded), as f32 rounded
+    /// outwards: low x, y, z then high x, y, z; n.div_ceil(8) + 8 entries, the last eight empty
+    /// (+∞ low, −∞ high). A slot within r of q is in a block whose box's distance² from q,
+    /// computed as r² is (gap per axis, then (g_x² + g_y²) + g_z²), is ≤ that slot's r²: every
+    /// rounding is monotonic and each gap is ≤ |q − x| per axis.
+    bbox: [Vec<f32>; 6],
+    /// Runs of at least this many slots skip far blocks in the AVX-512 scan ([`SKIP_RUN`]).
+    skip_run: usize,
     /// How much nearer than its cell's nominal bounds a particle may lie, per axis: 10⁻⁸ of a
     /// cell (rounding in the cell assignment), ∞ if a particle lies outside the box on a periodic
     /// axis (its cell is then clamped, not its own: the queries scan whole cubes of cells).
@@ -148,7 +241,7 @@ impl CellList {
         }
         let start = count.clone();
         let mut fill = count;
-        // PAD slots past the end, never reported: the AVX2 scan loads whole blocks of four.
+        // PAD slots past the end, never reported: the vector scans load whole blocks.
         let len = x.len() + PAD;
         let mut pos = [vec![0.0; len], vec![0.0; len], vec![0.0; len]];
         let mut idx = vec![0u32; len];
@@ -161,6 +254,7 @@ impl CellList {
             }
             idx[k] = i as u32;
         }
+        let bbox = block_boxes(&pos, x.len());
         let mut margin = [0.0; 3];
         for d in 0..3 {
             let outside = domain.periodic[d]
@@ -173,10 +267,6 @@ impl CellList {
                 1e-8 * cell[d]
             };
         }
-        #[cfg(target_arch = "x86_64")]
-        let avx2 = is_x86_feature_detected!("avx2");
-        #[cfg(not(target_arch = "x86_64"))]
-        let avx2 = false;
         Ok(CellList {
             lo,
             cell,
@@ -188,7 +278,9 @@ impl CellList {
             pos,
             idx,
             reach,
-            avx2,
+            path: ScanPath::best(),
+            bbox,
+            skip_run: SKIP_RUN,
             margin,
         })
     }
@@ -196,6 +288,67 @@ impl CellList {
     /// The largest query radius this list answers exactly.
     pub fn reach(&self) -> f64 {
         self.reach
+    }
+
+    /// The scan [`CellList::collect_within`] runs.
+    pub fn path(&self) -> ScanPath {
+        self.path
+    }
+
+    /// Force the scan of [`CellList::collect_within`] (for tests and comparisons); false, and no
+    /// change, if the CPU does not run `path`.
+    pub fn set_path(&mut self, path: ScanPath) -> bool {
+        let ok = path.supported();
+        if ok {
+            self.path = path;
+        }
+        ok
+    }
+
+    /// Set the shortest run whose far blocks the AVX-512 scan skips (`usize::MAX`: none), for
+    /// comparisons; the answers do not depend on it.
+    pub fn set_skip_run(&mut self, slots: usize) {
+        self.skip_run = slots.max(1);
+    }
+
+    /// The particles in slot order (cell by cell, x fastest; by index within a cell).
+    pub fn slot_order(&self) -> &[u32] {
+        &self.idx[..self.idx.len() - PAD]
+    }
+
+    /// What a query of `radius` at p visits: rows, non-empty runs, slots and hits.
+    pub fn scan_stats(&self, p: Vec3, radius: f64) -> ScanStats {
+        let r2max = radius * radius;
+        let [xs, ys, zs] = &self.pos;
+        let mut st = ScanStats::default();
+        self.for_each_row(
+            p,
+            radius,
+            || st.rows += 1,
+            |q, s, e| {
+                st.runs += 1;
+                st.slots += (e - s) as u64;
+                let mut b = s / 8 * 8;
+                while b < e {
+                    let (k0, k1) = (b.max(s), (b + 8).min(e));
+                    let mut d2 = 0.0;
+                    for (d, c) in [xs, ys, zs].iter().enumerate() {
+                        let lo = c[k0..k1].iter().cloned().fold(f64::INFINITY, f64::min);
+                        let hi = c[k0..k1].iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+                        let g = (lo - q[d]).max(q[d] - hi).max(0.0);
+                        d2 += g * g;
+                    }
+                    st.blocks += 1;
+                    st.blocks_near += (d2 < r2max) as u64;
+                    b += 8;
+                }
+                for k in s..e {
+                    let dx = [q[0] - xs[k], q[1] - ys[k], q[2] - zs[k]];
+                    st.hits += (dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2] < r2max) as u64;
+                }
+            },
+        );
+        st
     }
 
     /// Call `f(j, dx, r²)` for every particle j with |p − x_j| < radius, where dx = p − x_j (the
@@ -217,14 +370,15 @@ impl CellList {
 
     /// Append (j, r²) of every particle j with |p − x_j| < radius to `js`, `r2s`: the pairs and
     /// order of [`CellList::for_each_within`], r² the same bits (dx = q − x_j per axis, then
-    /// (dx² + dy²) + dz², no fused multiply-add), four slots per AVX2 compare where available.
+    /// (dx² + dy²) + dz², no fused multiply-add), by the scan [`CellList::path`].
     #[inline]
     pub fn collect_within(&self, p: Vec3, radius: f64, js: &mut Vec<u32>, r2s: &mut Vec<f64>) {
         #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: AVX2 was detected at build.
-            unsafe { self.collect_avx2(p, radius, js, r2s) };
-            return;
+        match self.path {
+            // SAFETY: the path is supported (checked by `best` or `set_path`).
+            ScanPath::Avx512 => return unsafe { self.collect_avx512(p, radius, js, r2s) },
+            ScanPath::Avx2 => return unsafe { self.collect_avx2(p, radius, js, r2s) },
+            ScanPath::Scalar => {}
         }
         let r2max = radius * radius;
         self.for_each_cell(p, radius, |q, s, e| self.scan(q, r2max, s..e, js, r2s));
@@ -257,6 +411,7 @@ impl CellList {
     /// (the loads past it read the next cells' slots or the padding, never reported).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
+    #[inline(never)]
     unsafe fn collect_avx2(&self, p: Vec3, radius: f64, js: &mut Vec<u32>, r2s: &mut Vec<f64>) {
         use std::arch::x86_64::*;
         let r2max = radius * radius;
@@ -314,6 +469,112 @@ impl CellList {
         });
     }
 
+    /// The AVX-512 scan: per block of eight slots r² (the AVX2 scan's operations) and a compare
+    /// into a mask; the hits' r² and j left-packed by `vcompresspd`/`vpcompressd` in registers
+    /// (the memory form is slow on Zen 4) and stored as eight lanes, of which the first
+    /// popcount(mask) are kept. A run of at least [`SKIP_RUN`] slots (a crowded cell: the dense
+    /// core of a collapse, where the cells are capped at 4 per particle) first tests the bounding
+    /// boxes of eight aligned blocks per instruction and scans only the blocks whose box is
+    /// nearer than the radius ([`CellList::bbox`]: no hit is skipped, the order is kept).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f,avx512vl,popcnt")]
+    #[inline(never)]
+    unsafe fn collect_avx512(&self, p: Vec3, radius: f64, js: &mut Vec<u32>, r2s: &mut Vec<f64>) {
+        use std::arch::x86_64::*;
+        let r2max = radius * radius;
+        let [xs, ys, zs] = &self.pos;
+        let idx = &self.idx;
+        let lim = _mm512_set1_pd(r2max);
+        let zero = _mm512_setzero_pd();
+        self.for_each_cell(p, radius, |q, s, e| {
+            let (qx, qy, qz) = (
+                _mm512_set1_pd(q[0]),
+                _mm512_set1_pd(q[1]),
+                _mm512_set1_pd(q[2]),
+            );
+            // Room for every slot of the run plus the eight lanes a last store may write past
+            // it (blocks start at or before the run's first slot).
+            js.reserve(e - s + 8);
+            r2s.reserve(e - s + 8);
+            let mut w = js.len();
+            debug_assert_eq!(w, r2s.len());
+            let (jp, rp) = (js.as_mut_ptr(), r2s.as_mut_ptr());
+            // Slots k..k + 8 with lanes outside `valid` masked off.
+            // SAFETY (of every call): k + 8 ≤ n + PAD, so pos and idx hold the loaded slots; the
+            // stores write lanes w..w + 8 with w ≤ len + (hits so far) ≤ len + (e − s): within
+            // the reserve.
+            let mut block = |k: usize, valid: u8| unsafe {
+                let (dx, dy, dz) = (
+                    _mm512_sub_pd(qx, _mm512_loadu_pd(xs.as_ptr().add(k))),
+                    _mm512_sub_pd(qy, _mm512_loadu_pd(ys.as_ptr().add(k))),
+                    _mm512_sub_pd(qz, _mm512_loadu_pd(zs.as_ptr().add(k))),
+                );
+                let r2 = _mm512_add_pd(
+                    _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy)),
+                    _mm512_mul_pd(dz, dz),
+                );
+                let m = _mm512_mask_cmp_pd_mask::<_CMP_LT_OQ>(valid, r2, lim);
+                let iv = _mm256_loadu_si256(idx.as_ptr().add(k) as *const __m256i);
+                _mm512_storeu_pd(rp.add(w), _mm512_maskz_compress_pd(m, r2));
+                _mm256_storeu_si256(
+                    jp.add(w) as *mut __m256i,
+                    _mm256_maskz_compress_epi32(m, iv),
+                );
+                w += m.count_ones() as usize;
+            };
+            if e - s < self.skip_run {
+                let mut k = s;
+                while k + 8 <= e {
+                    block(k, 0xff);
+                    k += 8;
+                }
+                if k < e {
+                    block(k, ((1u32 << (e - k)) - 1) as u8);
+                }
+            } else {
+                let [lx, ly, lz, hx, hy, hz] = &self.bbox;
+                let (b0, b1) = (s / 8, e.div_ceil(8));
+                let mut g = b0;
+                while g < b1 {
+                    // SAFETY: the box arrays hold n.div_ceil(8) + 8 ≥ g + 8 entries.
+                    let near = unsafe {
+                        let ld = |v: &Vec<f32>| _mm512_cvtps_pd(_mm256_loadu_ps(v.as_ptr().add(g)));
+                        let gap = |lo: __m512d, hi: __m512d, q: __m512d| {
+                            _mm512_max_pd(
+                                _mm512_max_pd(_mm512_sub_pd(lo, q), _mm512_sub_pd(q, hi)),
+                                zero,
+                            )
+                        };
+                        let (gx, gy, gz) = (
+                            gap(ld(lx), ld(hx), qx),
+                            gap(ld(ly), ld(hy), qy),
+                            gap(ld(lz), ld(hz), qz),
+                        );
+                        let d2 = _mm512_add_pd(
+                            _mm512_add_pd(_mm512_mul_pd(gx, gx), _mm512_mul_pd(gy, gy)),
+                            _mm512_mul_pd(gz, gz),
+                        );
+                        _mm512_cmp_pd_mask::<_CMP_LT_OQ>(d2, lim)
+                    };
+                    let mut near = near as u32 & ((1u32 << (b1 - g).min(8)) - 1);
+                    while near != 0 {
+                        let k = (g + near.trailing_zeros() as usize) * 8;
+                        near &= near - 1;
+                        let lo = s.saturating_sub(k).min(8);
+                        let hi = (e - k).min(8);
+                        block(k, (((1u32 << hi) - 1) & !((1u32 << lo) - 1)) as u8);
+                    }
+                    g += 8;
+                }
+            }
+            // SAFETY: lanes up to w were written above (w ≤ capacity).
+            unsafe {
+                js.set_len(w);
+                r2s.set_len(w);
+            }
+        });
+    }
+
     /// Call `g(q, s, e)` for the cells within `radius` of p, in (z, y, x) offset order: q = p
     /// shifted by the cells' periodic image, s..e their slots. Of the cells overlapping
     /// [p − r, p + r] on each axis, a (z, y) row is skipped if its slab is farther than r from p,
@@ -324,7 +585,19 @@ impl CellList {
     /// per run. The skipped cells hold no particle within r, so the particles found, their order
     /// and r² are those of a scan of every overlapping cell.
     #[inline(always)]
-    fn for_each_cell(&self, p: Vec3, radius: f64, mut g: impl FnMut(Vec3, usize, usize)) {
+    fn for_each_cell(&self, p: Vec3, radius: f64, g: impl FnMut(Vec3, usize, usize)) {
+        self.for_each_row(p, radius, || {}, g)
+    }
+
+    /// [`CellList::for_each_cell`], calling `row()` for every (z, y) row within the radius.
+    #[inline(always)]
+    fn for_each_row(
+        &self,
+        p: Vec3,
+        radius: f64,
+        mut row_hook: impl FnMut(),
+        mut g: impl FnMut(Vec3, usize, usize),
+    ) {
         debug_assert!(radius <= self.reach * (1.0 + 1e-12));
         let r2max = radius * radius;
         let mut lo_c = [0i64; 3];
@@ -361,6 +634,7 @@ impl CellList {
                 if rem <= 0.0 {
                     continue;
                 }
+                row_hook();
                 let w = rem.sqrt() + self.margin[0];
                 // × 1/cell instead of ÷ cell: within a few ulp of the quotient, far inside the
                 // chord's margin, so the cells kept still hold every particle within r.
@@ -398,6 +672,47 @@ impl CellList {
             None
         }
     }
+}
+
+/// [`CellList::bbox`] of slots 0..n of `pos`.
+fn block_boxes(pos: &[Vec<f64>; 3], n: usize) -> [Vec<f32>; 6] {
+    let nb = n.div_ceil(8) + 8;
+    let mut out: [Vec<f32>; 6] = std::array::from_fn(|c| {
+        vec![
+            if c < 3 {
+                f32::INFINITY
+            } else {
+                f32::NEG_INFINITY
+            };
+            nb
+        ]
+    });
+    let (lo, hi) = out.split_at_mut(3);
+    for d in 0..3 {
+        lo[d][..n.div_ceil(8)]
+            .par_iter_mut()
+            .zip(hi[d][..n.div_ceil(8)].par_iter_mut())
+            .enumerate()
+            .with_min_len(PAR_MIN / 8)
+            .for_each(|(b, (l, h))| {
+                let c = &pos[d][8 * b..(8 * b + 8).min(n)];
+                let (mn, mx) = c
+                    .iter()
+                    .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, z), &v| {
+                        (a.min(v), z.max(v))
+                    });
+                let (mut fl, mut fh) = (mn as f32, mx as f32);
+                if fl as f64 > mn {
+                    fl = fl.next_down();
+                }
+                if (fh as f64) < mx {
+                    fh = fh.next_up();
+                }
+                *l = fl;
+                *h = fh;
+            });
+    }
+    out
 }
 
 impl super::NeighbourSearch for CellList {
@@ -542,9 +857,9 @@ mod tests {
         assert!(pairs > 1000, "the test must see neighbours ({pairs} pairs)");
     }
 
-    /// `collect_within` (AVX2 where available) against `for_each_within`: the same pairs in the
+    /// `collect_within` against `for_each_within`: the same pairs in the
     /// same order with the same r² bits, on periodic, open and mixed boxes, cells from a few
-    /// slots to crowded ones (the tail of every 4-wide block included).
+    /// slots to crowded ones (the tails of the 8- and 4-wide blocks included), on every scan path.
     #[test]
     fn collect_within_is_for_each_within_bit_for_bit() {
         let mut seed = 5;
@@ -570,12 +885,23 @@ mod tests {
                 })
                 .collect();
             let built = CellList::build(&x, &d, 0.23, cell).unwrap();
-            // The vector scan (if the CPU has it) and the scalar one.
-            for avx2 in [built.avx2, false] {
-                let cl = CellList {
-                    avx2,
-                    ..built.clone()
-                };
+            // Every scan this CPU runs (the test asserts which ran).
+            // AVX-512 with far blocks skipped in every run, in long runs only, and never.
+            let paths = [
+                (ScanPath::Avx512, 1),
+                (ScanPath::Avx512, SKIP_RUN),
+                (ScanPath::Avx512, usize::MAX),
+                (ScanPath::Avx2, SKIP_RUN),
+                (ScanPath::Scalar, SKIP_RUN),
+            ];
+            for (path, skip) in paths {
+                let mut cl = built.clone();
+                if !cl.set_path(path) {
+                    eprintln!("{path:?} not supported on this CPU: not tested");
+                    continue;
+                }
+                assert_eq!(cl.path(), path);
+                cl.set_skip_run(skip);
                 for (i, &p) in x.iter().enumerate().step_by(5) {
                     let r = 0.01 + 0.22 * (i % 11) as f64 / 10.0;
                     let mut want: Vec<(u32, u64)> = Vec::new();
@@ -590,7 +916,7 @@ mod tests {
                         .collect();
                     assert_eq!(
                         got, want,
-                        "particle {i}, periodic {periodic:?}, avx2 {avx2}"
+                        "particle {i}, periodic {periodic:?}, {path:?}, skip runs ≥ {skip}"
                     );
                     pairs += got.len();
                 }
@@ -689,6 +1015,42 @@ mod tests {
         }
         eprintln!("trimmed rows = cube scan bit for bit: {pairs} pairs");
         assert!(pairs > 100_000, "{pairs}");
+    }
+
+    /// Every block's stored box holds its slots' coordinates (as f64) and the padding boxes are
+    /// empty, with crowded and sparse cells and a last block of one slot.
+    #[test]
+    fn block_boxes_bound_their_slots() {
+        let mut seed = 23;
+        let d = Domain::periodic_box([-0.5, 0.0, 0.0], [0.5, 0.6, 0.47]);
+        let x: Vec<Vec3> = (0..2001)
+            .map(|i| {
+                let f = if i % 2 == 0 { 1.0 } else { 0.02 };
+                std::array::from_fn(|k| {
+                    d.lo[k] + (0.4 + f * (uniform(&mut seed) - 0.4)) * d.side(k)
+                })
+            })
+            .collect();
+        let cl = CellList::build(&x, &d, 0.23, 0.05).unwrap();
+        let n = x.len();
+        let nb = n.div_ceil(8);
+        assert_eq!(cl.bbox[0].len(), nb + 8);
+        for b in 0..nb + 8 {
+            for dd in 0..3 {
+                let (lo, hi) = (cl.bbox[dd][b] as f64, cl.bbox[dd + 3][b] as f64);
+                if b >= nb {
+                    assert!(lo == f64::INFINITY && hi == f64::NEG_INFINITY);
+                    continue;
+                }
+                for k in 8 * b..(8 * b + 8).min(n) {
+                    let v = cl.pos[dd][k];
+                    assert!(
+                        lo <= v && v <= hi,
+                        "block {b} axis {dd}: {v} not in [{lo}, {hi}]"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
