@@ -18,8 +18,10 @@ fn main() {
     let args: Vec<String> = std::env::args().collect();
     let path = args.get(1).expect("usage: cell_scan DUMP [ROUNDS]");
     let rounds: usize = args.get(2).map_or(3, |s| s.parse().expect("rounds"));
-    // `cells`: query in the cell list's slot order (spatial) instead of index order.
+    // `cells`: query in the cell list's slot order (spatial) instead of index order; `core`: the
+    // quarter of the particles with the smallest h only (the dense core), in index order.
     let cell_order = args.get(3).is_some_and(|s| s == "cells");
+    let core = args.get(3).is_some_and(|s| s == "core");
     let snap = spmhd::io::dump::read(std::path::Path::new(path)).expect("dump");
     let (x, h, domain) = (&snap.particles.x, &snap.particles.h, &snap.domain);
     let n = x.len();
@@ -98,9 +100,16 @@ fn main() {
     let mut best = vec![f64::INFINITY; paths.len()];
     let order: Vec<usize> = if cell_order {
         cl.slot_order().iter().map(|&i| i as usize).collect()
+    } else if core {
+        let mut by_h: Vec<usize> = (0..n).collect();
+        by_h.sort_by(|&a, &b| h[a].total_cmp(&h[b]));
+        by_h.truncate(n / 4);
+        by_h.sort_unstable();
+        by_h
     } else {
         (0..n).collect()
     };
+    let q = order.len() as f64;
     let run = |cl: &CellList| -> (f64, Vec<u32>, Vec<u64>) {
         let (mut js, mut r2s) = (Vec::with_capacity(512), Vec::with_capacity(512));
         let (mut jall, mut rall) = (Vec::new(), Vec::new());
@@ -117,7 +126,7 @@ fn main() {
             }
         }
         let s = t.elapsed().as_secs_f64();
-        assert!(quick || sum as u64 == st.hits);
+        assert!(quick || core || sum as u64 == st.hits);
         (s, jall, rall)
     };
     cl.set_path(ScanPath::Scalar);
