@@ -18,6 +18,7 @@
 //! no Newton iteration and no gradient sums, only the gather that completes the active ones'
 //! lists (pairs only the inactive side reaches).
 use super::psi::Psi;
+use super::simd::SimdPath;
 use crate::error::{Result, SpmhdError};
 use crate::gravity::Softening;
 use crate::kernel::Kernel;
@@ -25,6 +26,9 @@ use crate::neighbours::{concat_par, Domain, NeighbourList, NeighbourSearch};
 use crate::state::Particles;
 use crate::vec3::*;
 use rayon::prelude::*;
+
+#[cfg(target_arch = "x86_64")]
+mod avx512;
 
 /// Maximum Newton iterations before the density loop gives up (Phantom: 100, spec §2).
 pub const MAX_ITER: usize = 100;
@@ -101,9 +105,23 @@ pub fn density_h_zeta<K: Kernel, S: NeighbourSearch>(
     tol_h: f64,
     soft: Option<&Softening>,
 ) -> Result<(NeighbourList, DensityStats)> {
+    density_h_zeta_with::<K, S>(SimdPath::chosen(), p, domain, hfact, tol_h, soft)
+}
+
+/// [`density_h_zeta`] on the vector path `path` (the same bits on every path; an unavailable
+/// path falls back to a narrower one).
+pub fn density_h_zeta_with<K: Kernel, S: NeighbourSearch>(
+    path: SimdPath,
+    p: &mut Particles,
+    domain: &Domain,
+    hfact: f64,
+    tol_h: f64,
+    soft: Option<&Softening>,
+) -> Result<(NeighbourList, DensityStats)> {
+    let path = usable(path);
     let soft = soft.filter(|_| p.gravity.is_some());
     let psi0 = soft.map_or(0.0, |s| s.psi(0.0));
-    let psi = soft.map(Psi::new);
+    let psi = soft.map(|s| Psi::on(s, path));
     let soft = psi.as_ref();
     let inner = InnerBox::new(domain);
     let mut stats = DensityStats::default();
@@ -194,7 +212,7 @@ pub fn density_h_zeta<K: Kernel, S: NeighbourSearch>(
                     } else if p.skips_density(a) {
                         gather_frozen::<K, S>(a, p.h[a], p.rho[a], p.omega[a], x, &cl, &mut buf)
                     } else {
-                        iterate_h::<K, S>(a, p.h[a], x, m, &cl, hfact, tol_h, &mut buf)
+                        iterate_h::<K, S>(path, a, p.h[a], x, m, &cl, hfact, tol_h, &mut buf)
                     };
                     let before = js.len();
                     if let HOutcome::Done {
@@ -216,6 +234,7 @@ pub fn density_h_zeta<K: Kernel, S: NeighbourSearch>(
                             Some(sf) => {
                                 let exact = S::EXACT_R2 && inner.holds(x[a], K::RADIUS * h);
                                 let s = gather_psi(
+                                    path,
                                     sf,
                                     a,
                                     h,
@@ -414,6 +433,7 @@ struct PsiScratch {
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn gather_psi(
+    path: SimdPath,
     psi: &Psi,
     a: usize,
     h: f64,
@@ -430,6 +450,17 @@ fn gather_psi(
     let hi = 1.0 / h;
     zs.q.clear();
     zs.m.clear();
+    #[cfg(target_arch = "x86_64")]
+    if exact && path == SimdPath::Avx512 {
+        // SAFETY: AVX-512 F/VL/DQ checked by `usable`; the candidates index m.
+        unsafe { avx512::filter_exact(a, hi, r2max, m, &buf.j, &buf.r2, js, &mut zs.q, &mut zs.m) };
+        psi.fill(&mut zs.q);
+        let mut s = self_term;
+        for (&mb, &ps) in zs.m.iter().zip(&zs.q) {
+            s += mb * ps;
+        }
+        return s;
+    }
     let xa = x[a];
     for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
         if r2 < r2max && j as usize != a {
@@ -479,6 +510,7 @@ fn gather_frozen<K: Kernel, S: NeighbourSearch>(
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn iterate_h<K: Kernel, S: NeighbourSearch>(
+    path: SimdPath,
     a: usize,
     h0: f64,
     x: &[Vec3],
@@ -511,7 +543,7 @@ fn iterate_h<K: Kernel, S: NeighbourSearch>(
         let hi = 1.0 / h;
         let hi2 = hi * hi;
         let r2max = K::RADIUS * K::RADIUS * h * h;
-        let (sum_w, sum_dwdh) = newton_sums::<K>(buf, m, hi2, r2max);
+        let (sum_w, sum_dwdh) = newton_sums::<K>(path, buf, m, hi2, r2max);
         let c = K::CNORM * hi2 * hi;
         let rho_sum = c * sum_w;
         let drhodh = -c * hi * sum_dwdh;
@@ -554,9 +586,20 @@ const NEWTON_BLOCK: usize = 32;
 /// can be −0: they start at +0 and no term is −0), so the sums are those of one loop that
 /// skips the outside candidates, bit for bit (no fused multiply-add is formed).
 #[inline]
-fn newton_sums<K: Kernel>(buf: &Candidates, m: &[f64], hi2: f64, r2max: f64) -> (f64, f64) {
+fn newton_sums<K: Kernel>(
+    path: SimdPath,
+    buf: &Candidates,
+    m: &[f64],
+    hi2: f64,
+    r2max: f64,
+) -> (f64, f64) {
     #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
+    if path == SimdPath::Avx512 && K::NAME == crate::kernel::CubicM4::NAME {
+        // SAFETY: AVX-512 F/VL/DQ checked by `usable`; the candidates index m.
+        return unsafe { avx512::newton_sums_cubic(&buf.j, &buf.r2, m, hi2, r2max) };
+    }
+    #[cfg(target_arch = "x86_64")]
+    if path.avx2() {
         // SAFETY: AVX2 is available.
         return unsafe { newton_sums_avx2::<K>(buf, m, hi2, r2max) };
     }
@@ -668,6 +711,14 @@ fn newton_sums_body<K: Kernel>(buf: &Candidates, m: &[f64], hi2: f64, r2max: f64
     (sum_w, sum_dwdh)
 }
 
+/// `path` if the CPU has it, else the widest narrower one it has.
+fn usable(path: SimdPath) -> SimdPath {
+    [path, SimdPath::Avx2, SimdPath::Scalar]
+        .into_iter()
+        .find(|q| *q <= path && q.available())
+        .unwrap_or(SimdPath::Scalar)
+}
+
 /// B = ρ (B/ρ) with the converged density (spec §2).
 pub fn recover_b(p: &mut Particles) {
     if let Some(mhd) = p.mhd.as_mut() {
@@ -708,8 +759,12 @@ const PAIR_BLOCK: usize = 32;
 /// AVX2 build may run several pairs per instruction), then the sums in the row's order. Every
 /// pair's operations and the order of every sum are those of one loop over the row, so the
 /// result is the same bit for bit with or without AVX2 (no fused multiply-add is formed).
+#[allow(clippy::too_many_arguments)]
 #[inline]
 fn pair_sums<K: Kernel>(
+    path: SimdPath,
+    #[cfg(target_arch = "x86_64")] recs: Option<&[avx512::Rec]>,
+    #[cfg(not(target_arch = "x86_64"))] _recs: Option<&[()]>,
     inp: &PairInput,
     a: usize,
     row: &[u32],
@@ -718,7 +773,13 @@ fn pair_sums<K: Kernel>(
     extra: &mut Vec<(u32, u32)>,
 ) -> PairSums {
     #[cfg(target_arch = "x86_64")]
-    if std::is_x86_feature_detected!("avx2") {
+    if let Some(recs) = recs.filter(|_| K::NAME == crate::kernel::CubicM4::NAME) {
+        // SAFETY: AVX-512 F/VL/DQ checked by `usable` (the records exist only on that path);
+        // `recs` packs every particle of `inp`.
+        return unsafe { avx512::pair_sums_cubic(recs, inp, a, row, hia, fnorm, extra) };
+    }
+    #[cfg(target_arch = "x86_64")]
+    if path.avx2() {
         // SAFETY: AVX2 is available.
         return unsafe { pair_sums_avx2::<K>(inp, a, row, hia, fnorm, extra) };
     }
@@ -819,12 +880,61 @@ pub fn gradients<K: Kernel>(
     domain: &Domain,
     need_ddivv: bool,
 ) -> NeighbourList {
+    gradients_with::<K>(SimdPath::chosen(), p, gather, domain, need_ddivv)
+}
+
+/// The packed records of the AVX-512 pair sums, kept between evaluations (no allocation and no
+/// page faults per call); a caller that finds it in use packs into its own.
+#[cfg(target_arch = "x86_64")]
+static PACKED: std::sync::Mutex<Vec<avx512::Rec>> = std::sync::Mutex::new(Vec::new());
+
+/// [`gradients`] on the vector path `path` (the same bits on every path).
+pub fn gradients_with<K: Kernel>(
+    path: SimdPath,
+    p: &mut Particles,
+    gather: &NeighbourList,
+    domain: &Domain,
+    need_ddivv: bool,
+) -> NeighbourList {
+    let path = usable(path);
     let n = p.len();
     let (x, v, m, h, rho, omega, acc) = (&p.x, &p.v, &p.m, &p.h, &p.rho, &p.omega, &p.a);
     let (b, want_gradb) = match p.mhd.as_ref() {
         Some(mm) => (Some(&mm.b), !mm.gradb.is_empty()),
         None => (None, false),
     };
+    // The AVX-512 sums read packed records of every particle: O(N) to build, so only where the
+    // active pairs outweigh it (a partial evaluation with few active particles takes AVX2).
+    let eight = path == SimdPath::Avx512
+        && K::NAME == crate::kernel::CubicM4::NAME
+        && (p.inactive.is_empty() || 8 * p.active_indices().count() >= n);
+    #[cfg(target_arch = "x86_64")]
+    let mut own = Vec::new();
+    #[cfg(target_arch = "x86_64")]
+    let mut guard = eight.then(|| PACKED.try_lock().ok()).flatten();
+    #[cfg(target_arch = "x86_64")]
+    let recs: Option<&[avx512::Rec]> = if eight {
+        let inp = PairInput {
+            x,
+            v,
+            m,
+            h,
+            acc,
+            b,
+            domain,
+            need_ddivv,
+        };
+        let buf = match guard.as_mut() {
+            Some(g) => &mut **g,
+            None => &mut own,
+        };
+        avx512::pack(&inp, buf);
+        Some(&buf[..])
+    } else {
+        None
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let recs: Option<&[()]> = None;
     // Particles per rayon task (small for the block steps' clustered active sets, as above).
     const CHUNK: usize = 128;
     #[allow(clippy::type_complexity)]
@@ -867,7 +977,7 @@ pub fn gradients<K: Kernel>(
                         domain,
                         need_ddivv,
                     };
-                    pair_sums::<K>(&inp, a, row, hia, fnorm, &mut extra)
+                    pair_sums::<K>(path, recs, &inp, a, row, hia, fnorm, &mut extra)
                 };
                 let (dv, diva, db) = (s.dv, s.diva, s.db);
                 let norm = -1.0 / (omega[a] * rho[a]);
@@ -1052,7 +1162,27 @@ mod tests {
         p
     }
 
-    fn zeta_case<S: NeighbourSearch>(mut p: Particles, domain: &Domain) -> (usize, usize) {
+    /// The paths this CPU can run.
+    fn paths() -> Vec<SimdPath> {
+        [SimdPath::Scalar, SimdPath::Avx2, SimdPath::Avx512]
+            .into_iter()
+            .filter(|q| q.available())
+            .collect()
+    }
+
+    fn zeta_case<S: NeighbourSearch>(p: Particles, domain: &Domain) -> (usize, usize) {
+        let mut out = (0, 0);
+        for path in paths() {
+            out = zeta_case_on::<S>(path, p.clone(), domain);
+        }
+        out
+    }
+
+    fn zeta_case_on<S: NeighbourSearch>(
+        path: SimdPath,
+        mut p: Particles,
+        domain: &Domain,
+    ) -> (usize, usize) {
         let soft = Softening::of::<CubicM4>();
         let hfact = 1.2;
         // Reference: density_h, then the separate ζ pass over its gather list.
@@ -1060,14 +1190,18 @@ mod tests {
         let (want_list, _) = density_h::<CubicM4, S>(&mut q, domain, hfact, 1e-4).unwrap();
         crate::gravity::stage::update_zeta(&mut q, &want_list, domain, &soft);
         let (list, _) =
-            density_h_zeta::<CubicM4, S>(&mut p, domain, hfact, 1e-4, Some(&soft)).unwrap();
+            density_h_zeta_with::<CubicM4, S>(path, &mut p, domain, hfact, 1e-4, Some(&soft))
+                .unwrap();
         assert_eq!(list, want_list);
         let same = |u: &[f64], v: &[f64], what: &str| {
             let bad = u
                 .iter()
                 .zip(v)
                 .position(|(a, b)| a.to_bits() != b.to_bits());
-            assert!(bad.is_none(), "{what} of particle {bad:?} differs");
+            assert!(
+                bad.is_none(),
+                "{what} of particle {bad:?} differs ({path:?})"
+            );
         };
         same(&p.h, &q.h, "h");
         same(&p.rho, &q.rho, "ρ");
@@ -1137,7 +1271,10 @@ mod tests {
             };
             let hi = 1.0 / h;
             let (hi2, r2max) = (hi * hi, K::RADIUS * K::RADIUS * h * h);
-            let got = newton_sums::<K>(&buf, &m, hi2, r2max);
+            let got: Vec<_> = paths()
+                .into_iter()
+                .map(|path| newton_sums::<K>(path, &buf, &m, hi2, r2max))
+                .collect();
             let (mut sw, mut sd) = (0.0f64, 0.0f64);
             for (&j, &r2) in buf.j.iter().zip(&buf.r2) {
                 if r2 < r2max {
@@ -1149,8 +1286,10 @@ mod tests {
                     count += 1;
                 }
             }
-            assert_eq!(got.0.to_bits(), sw.to_bits(), "{} len {len}", K::NAME);
-            assert_eq!(got.1.to_bits(), sd.to_bits(), "{} len {len}", K::NAME);
+            for g in got {
+                assert_eq!(g.0.to_bits(), sw.to_bits(), "{} len {len}", K::NAME);
+                assert_eq!(g.1.to_bits(), sd.to_bits(), "{} len {len}", K::NAME);
+            }
         }
         count
     }
@@ -1169,10 +1308,12 @@ mod tests {
         assert!(inside > 20_000, "{inside}");
     }
 
-    /// The blocked pair sums (AVX2 build where available) equal one plain loop over the row,
-    /// bit for bit: same pairs, same operations, same order of every sum, same extra pairs.
+    /// Every path's pair sums (the blocked scalar loop, its AVX2 build, the AVX-512 sums from
+    /// packed records) equal one plain loop over the row, bit for bit: same pairs, same
+    /// operations, same order of every sum, same one-sided pairs; with and without B and
+    /// d(∇·v)/dt, in a periodic and an open box.
     #[test]
-    fn blocked_pair_sums_are_the_plain_loop_bit_for_bit() {
+    fn pair_sums_of_every_path_are_the_plain_loop_bit_for_bit() {
         let mut seed = 11;
         let n = 3000;
         let mut r = || uniform(&mut seed);
@@ -1183,64 +1324,153 @@ mod tests {
         let m: Vec<f64> = (0..n).map(|_| 1e-3 * (0.5 + r())).collect();
         // h varying by 3× so that some pairs are reached from one side only.
         let h: Vec<f64> = (0..n).map(|_| 0.04 + 0.08 * r()).collect();
-        let domain = Domain::periodic_box([0.0; 3], [1.0; 3]);
-        let inp = PairInput {
-            x: &x,
-            v: &v,
-            m: &m,
-            h: &h,
-            acc: &acc,
-            b: Some(&b),
-            domain: &domain,
-            need_ddivv: true,
-        };
-        let (mut pairs, mut extras) = (0, 0);
-        for a in (0..n).step_by(5) {
-            // Row: every j ≠ a within 2 h_a, in index order (the test does not need cell order).
-            let rr = CubicM4::RADIUS * h[a];
-            let row: Vec<u32> = (0..n)
-                .filter(|&j| j != a && norm2(domain.nearest(sub(x[a], x[j]))) < rr * rr)
-                .map(|j| j as u32)
-                .collect();
-            let hia = 1.0 / h[a];
-            let fnorm = CubicM4::grad_norm(hia, 1.0);
-            let (mut e1, mut e2) = (Vec::new(), Vec::new());
-            let got = pair_sums::<CubicM4>(&inp, a, &row, hia, fnorm, &mut e1);
-            // The plain loop of one pass over the row.
-            let mut want = PairSums::default();
-            for &jj in &row {
-                let j = jj as usize;
-                let dx = domain.nearest(sub(x[a], x[j]));
-                let r2 = norm2(dx);
-                if r2 >= CubicM4::RADIUS * CubicM4::RADIUS * h[j] * h[j] {
-                    e2.push((jj, a as u32));
-                }
-                let r = r2.sqrt();
-                let w = m[j] * CubicM4::grad(r, hia, fnorm) / r;
-                let vab = sub(v[a], v[j]);
-                let bab = sub(b[a], b[j]);
-                for i in 0..3 {
-                    for k in 0..3 {
-                        want.dv[i][k] += w * vab[i] * dx[k];
-                        want.db[i][k] += w * bab[i] * dx[k];
+        let (mut pairs, mut extras, mut runs) = (0, 0, 0);
+        for periodic in [true, false] {
+            let mut domain = Domain::periodic_box([0.0; 3], [1.0; 3]);
+            domain.periodic = [periodic; 3];
+            for (with_b, need_ddivv) in [(true, true), (false, true), (true, false), (false, false)]
+            {
+                let inp = PairInput {
+                    x: &x,
+                    v: &v,
+                    m: &m,
+                    h: &h,
+                    acc: &acc,
+                    b: with_b.then_some(&b),
+                    domain: &domain,
+                    need_ddivv,
+                };
+                #[cfg(target_arch = "x86_64")]
+                let mut recs = Vec::new();
+                #[cfg(target_arch = "x86_64")]
+                avx512::pack(&inp, &mut recs);
+                for a in (0..n).step_by(7) {
+                    // Row: every j ≠ a within 2 h_a, in index order (cell order not needed).
+                    let rr = CubicM4::RADIUS * h[a];
+                    let row: Vec<u32> = (0..n)
+                        .filter(|&j| j != a && norm2(domain.nearest(sub(x[a], x[j]))) < rr * rr)
+                        .map(|j| j as u32)
+                        .collect();
+                    let hia = 1.0 / h[a];
+                    let fnorm = CubicM4::grad_norm(hia, 1.0);
+                    // The plain loop of one pass over the row.
+                    let mut want = PairSums::default();
+                    let mut e2 = Vec::new();
+                    for &jj in &row {
+                        let j = jj as usize;
+                        let dx = domain.nearest(sub(x[a], x[j]));
+                        let r2 = norm2(dx);
+                        if r2 >= CubicM4::RADIUS * CubicM4::RADIUS * h[j] * h[j] {
+                            e2.push((jj, a as u32));
+                        }
+                        let r = r2.sqrt();
+                        let w = m[j] * CubicM4::grad(r, hia, fnorm) / r;
+                        let vab = sub(v[a], v[j]);
+                        let bab = sub(b[a], b[j]);
+                        for i in 0..3 {
+                            for k in 0..3 {
+                                want.dv[i][k] += w * vab[i] * dx[k];
+                                if with_b {
+                                    want.db[i][k] += w * bab[i] * dx[k];
+                                }
+                            }
+                        }
+                        if need_ddivv {
+                            want.diva += w * dot(sub(acc[a], acc[j]), dx);
+                        }
                     }
+                    for path in paths() {
+                        #[cfg(target_arch = "x86_64")]
+                        let rp = (path == SimdPath::Avx512).then_some(&recs[..]);
+                        #[cfg(not(target_arch = "x86_64"))]
+                        let rp: Option<&[()]> = None;
+                        let mut e1 = Vec::new();
+                        let got =
+                            pair_sums::<CubicM4>(path, rp, &inp, a, &row, hia, fnorm, &mut e1);
+                        assert_eq!(e1, e2, "{path:?}");
+                        for i in 0..3 {
+                            for k in 0..3 {
+                                let (g, w) = (got.dv[i][k], want.dv[i][k]);
+                                assert_eq!(g.to_bits(), w.to_bits(), "dv a {a} {path:?}");
+                                let (g, w) = (got.db[i][k], want.db[i][k]);
+                                assert_eq!(g.to_bits(), w.to_bits(), "db a {a} {path:?}");
+                            }
+                        }
+                        assert_eq!(got.diva.to_bits(), want.diva.to_bits(), "a {a} {path:?}");
+                        runs += 1;
+                    }
+                    pairs += row.len();
+                    extras += e2.len();
                 }
-                want.diva += w * dot(sub(acc[a], acc[j]), dx);
             }
-            assert_eq!(e1, e2);
-            for i in 0..3 {
-                for k in 0..3 {
-                    assert_eq!(got.dv[i][k].to_bits(), want.dv[i][k].to_bits(), "a {a}");
-                    assert_eq!(got.db[i][k].to_bits(), want.db[i][k].to_bits(), "a {a}");
-                }
-            }
-            assert_eq!(got.diva.to_bits(), want.diva.to_bits(), "a {a}");
-            pairs += row.len();
-            extras += e1.len();
         }
+        eprintln!("{pairs} pairs, {extras} one-sided, {runs} path runs");
         assert!(
-            pairs > 20_000 && extras > 1_000,
+            pairs > 100_000 && extras > 5_000,
             "{pairs} pairs, {extras} one-sided"
         );
+    }
+
+    /// `gradients` on every path gives the scalar path's gradients and force list bit for bit,
+    /// all active and in a partial evaluation (which may take the AVX2 sums).
+    #[test]
+    fn gradients_of_every_path_are_scalar_bit_for_bit() {
+        use crate::state::Storage;
+        let mut seed = 5;
+        let n = 4000;
+        let mut p = Particles::new(
+            n,
+            Storage {
+                mhd: Some(crate::state::MhdStorage {
+                    gradb: true,
+                    ..Default::default()
+                }),
+                alpha0: Some(1.0),
+                ..Default::default()
+            },
+        );
+        for i in 0..n {
+            p.x[i] = [uniform(&mut seed), uniform(&mut seed), uniform(&mut seed)];
+            p.v[i] = [uniform(&mut seed) - 0.5, uniform(&mut seed), 0.1];
+            p.a[i] = [uniform(&mut seed), 0.2, uniform(&mut seed) - 0.5];
+            p.m[i] = 1.0 / n as f64;
+            p.h[i] = 0.06 * (0.8 + 0.4 * uniform(&mut seed));
+        }
+        if let Some(mm) = p.mhd.as_mut() {
+            for i in 0..n {
+                mm.b_rho[i] = [uniform(&mut seed), 1.0, uniform(&mut seed) - 0.5];
+            }
+        }
+        let d = Domain::periodic_box([0.0; 3], [1.0; 3]);
+        let (gather, _) = density_h::<CubicM4, CellList>(&mut p, &d, 1.2, 1e-4).unwrap();
+        recover_b(&mut p);
+        for inactive in [
+            vec![],
+            (0..n).map(|i| i % 5 != 0).collect(),
+            (0..n).map(|i| i % 40 != 0).collect(),
+        ] {
+            let mut q = p.clone();
+            q.inactive = inactive;
+            let want_list = gradients_with::<CubicM4>(SimdPath::Scalar, &mut q, &gather, &d, true);
+            for path in paths() {
+                let mut r = p.clone();
+                r.inactive = q.inactive.clone();
+                let list = gradients_with::<CubicM4>(path, &mut r, &gather, &d, true);
+                assert_eq!(list, want_list, "{path:?}");
+                let bits = |p: &Particles| -> Vec<u64> {
+                    let mm = p.mhd.as_ref().unwrap();
+                    p.divv
+                        .iter()
+                        .chain(&p.ddivvdt)
+                        .chain(p.curlv.iter().flatten())
+                        .chain(&mm.divb)
+                        .chain(mm.curlb.iter().flatten())
+                        .chain(&mm.gradb)
+                        .map(|x| x.to_bits())
+                        .collect()
+                };
+                assert_eq!(bits(&r), bits(&q), "{path:?}");
+            }
+        }
     }
 }

@@ -8,4 +8,5 @@ pub mod conductivity;
 pub mod density;
 pub mod eos;
 mod psi;
+pub mod simd;
 pub mod viscosity;

@@ -1,5 +1,6 @@
 //! ψ(q) = −(φ̃(q) + q φ̃′(q)) of a [`Softening`] (so that ∂φ(r, h)/∂h = ψ(q)/h², PM07 eq. 26)
-//! over an array of q, four per AVX2 instruction: the ζ sum of the density loop.
+//! over an array of q, four per AVX2 instruction or eight per AVX-512 one: the ζ sum of the
+//! density loop.
 //!
 //! Each lane does the operations of [`Softening::psi`] in its order: the piece containing q (the
 //! first with q < hi), Horner from the highest coefficient starting at 0, then −c/q and +(c/q)/q
@@ -7,6 +8,7 @@
 //! separate (no fused multiply-add is formed), and 1/q is a correctly rounded division, so every
 //! value is `Softening::psi`'s bit for bit (test `vector_psi_is_softening_psi_bit_for_bit`). A
 //! vector evaluates every piece that one of its lanes needs and selects per lane.
+use super::simd::SimdPath;
 use crate::gravity::Softening;
 
 #[derive(Clone)]
@@ -21,7 +23,8 @@ struct Piece {
 pub(crate) struct Psi {
     radius: f64,
     pieces: Vec<Piece>,
-    avx2: bool,
+    /// The vector path ([`super::simd`]): scalar, AVX2 or AVX-512 (masked last step).
+    path: SimdPath,
 }
 
 #[inline(always)]
@@ -36,15 +39,18 @@ impl Psi {
             .into_iter()
             .map(|(hi, c, phi, dphi)| Piece { hi, c, phi, dphi })
             .collect();
-        #[cfg(target_arch = "x86_64")]
-        let avx2 = is_x86_feature_detected!("avx2");
-        #[cfg(not(target_arch = "x86_64"))]
-        let avx2 = false;
         Psi {
             radius: soft.radius(),
             pieces,
-            avx2,
+            path: SimdPath::chosen(),
         }
+    }
+
+    /// The same on `path` (which the CPU must have).
+    pub(crate) fn on(soft: &Softening, path: SimdPath) -> Self {
+        let mut p = Psi::new(soft);
+        p.path = path;
+        p
     }
 
     /// ψ(q), one value ([`Softening::psi`]'s operations).
@@ -71,8 +77,14 @@ impl Psi {
     /// Replace every q in `q` by ψ(q).
     pub(crate) fn fill(&self, q: &mut [f64]) {
         #[cfg(target_arch = "x86_64")]
-        if self.avx2 {
-            // SAFETY: AVX2 was detected in `new`.
+        if self.path == SimdPath::Avx512 {
+            // SAFETY: the path is one the CPU has.
+            unsafe { self.fill_avx512(q) };
+            return;
+        }
+        #[cfg(target_arch = "x86_64")]
+        if self.path.avx2() {
+            // SAFETY: the path is one the CPU has.
             unsafe { self.fill_avx2(q) };
             return;
         }
@@ -134,6 +146,56 @@ impl Psi {
             *v = self.one(*v);
         }
     }
+
+    /// [`Psi::fill_avx2`] eight lanes at a time, the last step masked.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,avx512f,avx512vl,avx512dq")]
+    unsafe fn fill_avx512(&self, q: &mut [f64]) {
+        use std::arch::x86_64::*;
+        let set = |v: f64| _mm512_set1_pd(v);
+        let zero = _mm512_setzero_pd();
+        let horner8 = |p: &[f64], x: __m512d| {
+            p.iter()
+                .rev()
+                .fold(zero, |acc, &a| _mm512_add_pd(_mm512_mul_pd(acc, x), set(a)))
+        };
+        let (one, rad, neg0) = (set(1.0), set(self.radius), set(-0.0));
+        let last = self.pieces.len() - 1;
+        let mut k = 0;
+        while k < q.len() {
+            let len = (q.len() - k).min(8);
+            let tail = (((1u32 << len) - 1) & 0xff) as u8;
+            // SAFETY: the lanes < len are inside q.
+            let x = unsafe { _mm512_maskz_loadu_pd(tail, q.as_ptr().add(k)) };
+            let qi = _mm512_div_pd(one, x);
+            let inside = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(x, rad) & tail;
+            let mut open: u8 = 0xff;
+            let mut out = zero;
+            for (i, p) in self.pieces.iter().enumerate() {
+                let take = if i == last {
+                    open
+                } else {
+                    open & _mm512_cmp_pd_mask::<_CMP_LT_OQ>(x, set(p.hi))
+                };
+                if take & inside != 0 {
+                    let (mut f, mut df) = (horner8(&p.phi, x), horner8(&p.dphi, x));
+                    if p.c != 0.0 {
+                        let c = set(p.c);
+                        f = _mm512_sub_pd(f, _mm512_mul_pd(c, qi));
+                        df = _mm512_add_pd(df, _mm512_mul_pd(_mm512_mul_pd(c, qi), qi));
+                    }
+                    let s = _mm512_add_pd(f, _mm512_mul_pd(x, df));
+                    let psi = _mm512_xor_pd(s, neg0); // −s, exactly
+                    out = _mm512_mask_blend_pd(take, out, psi);
+                }
+                open &= !take;
+            }
+            out = _mm512_maskz_mov_pd(inside, out);
+            // SAFETY: as the load.
+            unsafe { _mm512_mask_storeu_pd(q.as_mut_ptr().add(k), tail, out) };
+            k += 8;
+        }
+    }
 }
 
 #[cfg(test)]
@@ -158,20 +220,24 @@ mod tests {
                 q.extend([p.0, f64::from_bits(p.0.to_bits() - 1), 1e-300]);
             }
             let want: Vec<u64> = q.iter().map(|&x| soft.psi(x).to_bits()).collect();
-            let psi = Psi::new(&soft);
-            for avx2 in [psi.avx2, false] {
-                let p = Psi {
-                    avx2,
-                    pieces: psi.pieces.clone(),
-                    radius: psi.radius,
-                };
+            let paths = [SimdPath::Avx512, SimdPath::Avx2, SimdPath::Scalar];
+            for path in paths.into_iter().filter(|p| p.available()) {
+                let p = Psi::on(&soft, path);
+                // Every length of the masked last step.
+                for len in 0..9.min(q.len()) {
+                    let mut a = q[..len].to_vec();
+                    p.fill(&mut a);
+                    for (v, &w) in a.iter().zip(&want) {
+                        assert_eq!(v.to_bits(), w, "{path:?} len {len}");
+                    }
+                }
                 let mut got = q.clone();
                 p.fill(&mut got);
                 let got: Vec<u64> = got.iter().map(|v| v.to_bits()).collect();
                 let bad = got.iter().zip(&want).position(|(a, b)| a != b);
                 assert!(
                     bad.is_none(),
-                    "{}: avx2 {avx2}, q = {:?}",
+                    "{}: {path:?}, q = {:?}",
                     soft.kernel_name(),
                     bad.map(|i| q[i])
                 );
