@@ -429,7 +429,8 @@ struct PsiScratch {
 /// Append the gather row of a (candidates with r² < `r2max`, j ≠ a, in order) to `js` and return
 /// `self_term` + Σ_b m_b ψ(r_ab/h) over it, r = √r² from the search if `exact`, else from the
 /// nearest image: the sum of [`crate::gravity::stage::update_zeta`], term by term and in its
-/// order (ψ of the whole row first, four per instruction, then the sum).
+/// order (ψ of the whole row first, four or eight per instruction, then the sum). On the AVX-512
+/// path an `exact` row is filtered by [`avx512::filter_exact`] (the same j, q and m_b).
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn gather_psi(
@@ -584,7 +585,8 @@ const NEWTON_BLOCK: usize = 32;
 /// AVX2 build may run several candidates per instruction; a candidate outside R h gives +0),
 /// then the two sums in the candidates' order. A +0 term leaves a sum unchanged (neither sum
 /// can be −0: they start at +0 and no term is −0), so the sums are those of one loop that
-/// skips the outside candidates, bit for bit (no fused multiply-add is formed).
+/// skips the outside candidates, bit for bit (no fused multiply-add is formed). `path`: the cubic
+/// kernel's AVX2 or AVX-512 intrinsics ([`avx512::newton_sums_cubic`]), the same sums.
 #[inline]
 fn newton_sums<K: Kernel>(
     path: SimdPath,
@@ -758,7 +760,8 @@ const PAIR_BLOCK: usize = 32;
 /// w = m_b F(r)/r with r = √r² for the block (a loop without a carried dependence, which the
 /// AVX2 build may run several pairs per instruction), then the sums in the row's order. Every
 /// pair's operations and the order of every sum are those of one loop over the row, so the
-/// result is the same bit for bit with or without AVX2 (no fused multiply-add is formed).
+/// result is the same bit for bit with or without AVX2 (no fused multiply-add is formed). With
+/// `recs` (the AVX-512 path, cubic kernel) the sums of [`avx512::pair_sums_cubic`], the same bits.
 #[allow(clippy::too_many_arguments)]
 #[inline]
 fn pair_sums<K: Kernel>(
