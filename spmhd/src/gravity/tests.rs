@@ -1491,3 +1491,115 @@ mod joint_traversal {
         eprintln!("{cases} joint-traversal cases equal the per-group walk bit for bit");
     }
 }
+
+/// Branch `gwalk4`: the AVX-512 close-list push.
+mod gwalk4 {
+    use super::uniform;
+    use crate::vec3::Vec3;
+
+    /// `pairs::avx512::push_leaf` appends exactly what `Parts32::push::<true>` does for each
+    /// particle at its per-axis minimum image from c: every field bit for bit, on leaves of 1 to
+    /// 10 particles (the 8-lane body and every tail), open and periodic axes, offsets past ±L/2
+    /// both ways, appended to lists of every length mod 8.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn leaf_push_is_the_scalar_push_bit_for_bit() {
+        use super::super::pairs::{avx512, Parts32};
+        if !avx512::detected() {
+            eprintln!("no AVX-512 on this CPU: nothing to compare");
+            return;
+        }
+        let wrap = |d: f64, l: f64, p: bool| {
+            if p && l > 0.0 {
+                if d > 0.5 * l {
+                    d - l
+                } else if d < -0.5 * l {
+                    d + l
+                } else {
+                    d
+                }
+            } else {
+                d
+            }
+        };
+        let mut s = 11u64;
+        let mut cases = 0;
+        for case in 0..600 {
+            let periodic = case % 2 == 1;
+            // Axis 1 open even in the periodic cases (l = 0 there).
+            let l: Vec3 = if periodic { [1.0, 0.0, 0.7] } else { [0.0; 3] };
+            let c: Vec3 = [uniform(&mut s), uniform(&mut s), uniform(&mut s)];
+            let il = 1.0 / (0.01 + 0.3 * uniform(&mut s));
+            let im = 1.0 / (1.0 + uniform(&mut s));
+            let pre = case % 8;
+            let len = 1 + (case / 8) % 10;
+            let pts: Vec<Vec3> = (0..pre + len)
+                .map(|_| {
+                    [
+                        uniform(&mut s),
+                        2.0 * uniform(&mut s) - 1.0,
+                        0.7 * uniform(&mut s),
+                    ]
+                })
+                .collect();
+            let m: Vec<f64> = (0..pre + len).map(|_| uniform(&mut s)).collect();
+            let h: Vec<f64> = (0..pre + len).map(|_| 0.05 * uniform(&mut s)).collect();
+            let (mut a, mut b) = (Parts32::default(), Parts32::default());
+            for j in 0..pre + len {
+                let d = [
+                    wrap(pts[j][0] - c[0], l[0], periodic),
+                    wrap(pts[j][1] - c[1], l[1], periodic),
+                    wrap(pts[j][2] - c[2], l[2], periodic),
+                ];
+                a.push::<true>(d, m[j], h[j], il, im);
+                if j < pre {
+                    b.push::<true>(d, m[j], h[j], il, im);
+                }
+            }
+            let r = pre..pre + len;
+            // SAFETY: AVX-512 F and DQ detected above; three slices of one range.
+            unsafe {
+                if periodic {
+                    avx512::push_leaf::<true>(
+                        &mut b,
+                        &pts[r.clone()],
+                        &m[r.clone()],
+                        &h[r],
+                        c,
+                        l,
+                        il,
+                        im,
+                    );
+                } else {
+                    avx512::push_leaf::<false>(
+                        &mut b,
+                        &pts[r.clone()],
+                        &m[r.clone()],
+                        &h[r],
+                        c,
+                        l,
+                        il,
+                        im,
+                    );
+                }
+            }
+            assert_eq!(a.len(), b.len());
+            a.pad::<true>();
+            b.pad::<true>();
+            for (u, v) in [
+                (&a.x, &b.x),
+                (&a.y, &b.y),
+                (&a.z, &b.z),
+                (&a.m, &b.m),
+                (&a.h, &b.h),
+            ] {
+                assert_eq!(u.len(), v.len());
+                for (p, q) in u.iter().zip(v.iter()) {
+                    assert_eq!(p.to_bits(), q.to_bits(), "case {case}");
+                }
+            }
+            cases += 1;
+        }
+        eprintln!("{cases} leaf pushes equal the scalar pushes bit for bit");
+    }
+}

@@ -1416,12 +1416,17 @@ fn start<const P: bool>(c: &Ctx, s: &mut Scratch, a: &GroupGeom) -> lists::Units
         m.node.clear();
         m.wrap = pairs::Wrap32::new(l, il);
     }
+    #[cfg(target_arch = "x86_64")]
+    let push16 = mixed && pairs::avx512_on();
+    #[cfg(not(target_arch = "x86_64"))]
+    let push16 = false;
     lists::Units {
         il,
         im,
         quarter,
         mixed,
         gathered,
+        push16,
     }
 }
 

@@ -435,3 +435,100 @@ pub(in crate::gravity) unsafe fn candidates<const P: bool>(
     );
     fold(&a, acc);
 }
+
+/// One leaf's particles appended to a close list (`Parts32` with h), 8 per step, each as
+/// `Parts32::push::<true>((x − c) at its per-axis minimum image, m, h, il, im)` would append it:
+/// the same f64 subtraction, the image d − l (d > l/2) or d + l (d < −l/2) on the periodic axes
+/// (`l` > 0, only when P), the products by 1/L_g and 1/M in f64, each rounded once to f32; so the
+/// list is bit for bit the scalar loop's. The 8 positions (24 contiguous f64) are read with
+/// (masked) loads and split into x, y, z by two `vpermt2pd` each; every chunk stores 8 entries,
+/// past the length in the tail (the list's capacity is grown to cover them first).
+///
+/// # Safety
+/// The CPU must have AVX-512 F and DQ; `xs`, `ms` and `hs` must have the same length.
+#[target_feature(enable = "avx512f,avx512dq,avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+pub(in crate::gravity) unsafe fn push_leaf<const P: bool>(
+    list: &mut Parts32,
+    xs: &[crate::vec3::Vec3],
+    ms: &[f64],
+    hs: &[f64],
+    c: crate::vec3::Vec3,
+    l: crate::vec3::Vec3,
+    il: f64,
+    im: f64,
+) {
+    let len = xs.len();
+    debug_assert!(ms.len() == len && hs.len() == len);
+    while list.n + len + 8 > list.cap {
+        list.grow();
+    }
+    list.hn = true;
+    let px = xs.as_ptr() as *const f64;
+    let (cv, lv, hl, per): ([__m512d; 3], [__m512d; 3], [__m512d; 3], [bool; 3]) = {
+        let mut cv = [_mm512_setzero_pd(); 3];
+        let mut lv = cv;
+        let mut hl = cv;
+        let mut per = [false; 3];
+        for k in 0..3 {
+            cv[k] = _mm512_set1_pd(c[k]);
+            lv[k] = _mm512_set1_pd(l[k]);
+            hl[k] = _mm512_set1_pd(0.5 * l[k]);
+            per[k] = P && l[k] > 0.0;
+        }
+        (cv, lv, hl, per)
+    };
+    let (ilv, imv) = (_mm512_set1_pd(il), _mm512_set1_pd(im));
+    // Lane k of x, y, z: f64 3k, 3k+1, 3k+2 of the 24 loaded; stage one picks the first 6 (x)
+    // or 5 (y, z) from the first two registers, stage two the rest from the third (index 8+).
+    let s1 = [
+        _mm512_setr_epi64(0, 3, 6, 9, 12, 15, 0, 0),
+        _mm512_setr_epi64(1, 4, 7, 10, 13, 0, 0, 0),
+        _mm512_setr_epi64(2, 5, 8, 11, 14, 0, 0, 0),
+    ];
+    let s2 = [
+        _mm512_setr_epi64(0, 1, 2, 3, 4, 5, 10, 13),
+        _mm512_setr_epi64(0, 1, 2, 3, 4, 8, 11, 14),
+        _mm512_setr_epi64(0, 1, 2, 3, 4, 9, 12, 15),
+    ];
+    let mut j = 0usize;
+    while j < len {
+        let r = (len - j).min(8);
+        // Masks of the 3r valid f64 over the three registers, and of the r valid lanes.
+        let bits = (1u32 << (3 * r)) - 1;
+        let (k0, k1, k2) = (bits as u8, (bits >> 8) as u8, (bits >> 16) as u8);
+        let p = px.add(3 * j);
+        let v0 = _mm512_maskz_loadu_pd(k0, p);
+        let v1 = _mm512_maskz_loadu_pd(k1, p.add(8));
+        let v2 = _mm512_maskz_loadu_pd(k2, p.add(16));
+        let lanes = ((1u32 << r) - 1) as u8;
+        let n = list.n;
+        let out = [&mut list.x, &mut list.y, &mut list.z];
+        for k in 0..3 {
+            let t = _mm512_permutex2var_pd(v0, s1[k], v1);
+            let x = _mm512_permutex2var_pd(t, s2[k], v2);
+            let mut d = _mm512_sub_pd(x, cv[k]);
+            if per[k] {
+                let gt = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(d, hl[k]);
+                let lt =
+                    _mm512_cmp_pd_mask::<_CMP_LT_OQ>(d, _mm512_sub_pd(_mm512_setzero_pd(), hl[k]));
+                d = _mm512_mask_sub_pd(d, gt, d, lv[k]);
+                d = _mm512_mask_add_pd(d, lt, d, lv[k]);
+            }
+            let f = _mm512_cvtpd_ps(_mm512_mul_pd(d, ilv));
+            _mm256_storeu_ps(out[k].as_mut_ptr().add(n), f);
+        }
+        let m = _mm512_maskz_loadu_pd(lanes, ms.as_ptr().add(j));
+        let h = _mm512_maskz_loadu_pd(lanes, hs.as_ptr().add(j));
+        _mm256_storeu_ps(
+            list.m.as_mut_ptr().add(n),
+            _mm512_cvtpd_ps(_mm512_mul_pd(m, imv)),
+        );
+        _mm256_storeu_ps(
+            list.h.as_mut_ptr().add(n),
+            _mm512_cvtpd_ps(_mm512_mul_pd(h, ilv)),
+        );
+        list.n = n + r;
+        j += r;
+    }
+}

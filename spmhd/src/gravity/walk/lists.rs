@@ -69,6 +69,10 @@ pub(super) struct Units {
     pub quarter: f64,
     pub mixed: bool,
     pub gathered: bool,
+    /// The close list's particles pushed a leaf at a time in AVX-512
+    /// (`pairs::avx512::push_leaf`, the scalar pushes bit for bit): `mixed` and
+    /// `pairs::avx512_on`.
+    pub push16: bool,
 }
 
 /// The traversal for group A (module docs of [`super`], conditions 1 and 2): accepted nodes into
@@ -154,6 +158,23 @@ pub(super) fn build_lists<const P: bool>(c: &Ctx, s: &mut Scratch, a: &GroupGeom
                     }
                     let r = nd.start as usize..nd.end as usize;
                     let (xs, ms, hs) = (&tree.x[r.clone()], &tree.m[r.clone()], &tree.h[r]);
+                    if gathered && u.push16 {
+                        // SAFETY: `push16` only when the CPU has AVX-512 F and DQ
+                        // (`pairs::avx512_on`); the three slices are one range's.
+                        unsafe {
+                            crate::gravity::pairs::avx512::push_leaf::<P>(
+                                &mut m.close,
+                                xs,
+                                ms,
+                                hs,
+                                gc,
+                                l,
+                                il,
+                                im,
+                            )
+                        };
+                        continue;
+                    }
                     for (i, ((x, &mj), &hj)) in xs.iter().zip(ms).zip(hs).enumerate() {
                         let d = nearest::<P>(vec3::sub(*x, gc), l);
                         if !gathered {
