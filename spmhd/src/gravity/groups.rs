@@ -79,8 +79,18 @@ pub(crate) fn active_prefix(slot: &[u32]) -> Vec<u32> {
 }
 
 /// The groups of `rule` in tree order (disjoint, increasing particle ranges), each holding at
-/// least one active particle. `count` from [`active_prefix`].
-pub(crate) fn select(tree: &Tree, count: &[u32], group_size: usize, rule: GroupRule) -> Vec<u32> {
+/// least one active particle. `count` from [`active_prefix`]. A node that fits the rule but is
+/// larger than `max_size` (s_S > `max_size`) is split further, down to leaves: in a periodic box
+/// the walk passes `max_size` = L/4, the largest group its f32 kernels take (module docs of
+/// [`super::pairs`]), and a group that large accepts almost no node (θ r > s_A + s_S with
+/// r ≤ √3 L/2), so it paid nearly all N particles as f64 pairs.
+pub(crate) fn select(
+    tree: &Tree,
+    count: &[u32],
+    group_size: usize,
+    rule: GroupRule,
+    max_size: f64,
+) -> Vec<u32> {
     let mut groups = Vec::new();
     let mut stack = vec![0u32];
     while let Some(k) = stack.pop() {
@@ -95,7 +105,7 @@ pub(crate) fn select(tree: &Tree, count: &[u32], group_size: usize, rule: GroupR
                 na <= group_size && nd.len() <= span.saturating_mul(group_size)
             }
         };
-        if nd.is_leaf() || fits {
+        if nd.is_leaf() || (fits && nd.size <= max_size) {
             groups.push(k);
         } else {
             stack.push(nd.right);

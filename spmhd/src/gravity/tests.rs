@@ -1492,9 +1492,12 @@ mod joint_traversal {
     }
 }
 
-/// Branch `gwalk4`: the AVX-512 close-list push.
+/// Branch `gwalk4`: the AVX-512 close-list push and the periodic group size limit.
 mod gwalk4 {
+    use super::super::groups::{active_prefix, select, GroupRule, PARTIAL_RULE};
     use super::uniform;
+    use crate::neighbours::tree::Tree;
+    use crate::neighbours::Domain;
     use crate::vec3::Vec3;
 
     /// `pairs::avx512::push_leaf` appends exactly what `Parts32::push::<true>` does for each
@@ -1601,5 +1604,74 @@ mod gwalk4 {
             cases += 1;
         }
         eprintln!("{cases} leaf pushes equal the scalar pushes bit for bit");
+    }
+
+    /// A periodic sphere-in-box (a dense clump and a sparse background, as the collapse's):
+    /// the groups with a size limit are leaves or no larger than it, and they cover exactly the
+    /// active particles the unlimited groups cover, each once; some unlimited group is larger
+    /// than the limit (the case is exercised), for the node rule with all particles active and
+    /// the partial rule with every 5th.
+    #[test]
+    fn size_limited_groups_cover_the_same_particles() {
+        let d = Domain::periodic_box([0.0; 3], [1.0; 3]);
+        let mut s = 5u64;
+        let (nc, nb) = (3000, 300);
+        let mut x = Vec::new();
+        for _ in 0..nc {
+            let mut p = [0.0; 3];
+            for k in 0..3 {
+                p[k] = 0.5 + 0.08 * (uniform(&mut s) + uniform(&mut s) + uniform(&mut s) - 1.5);
+            }
+            x.push(p);
+        }
+        for _ in 0..nb {
+            x.push([uniform(&mut s), uniform(&mut s), uniform(&mut s)]);
+        }
+        let n = x.len();
+        let m = vec![1.0 / n as f64; n];
+        let h: Vec<f64> = (0..n).map(|i| if i < nc { 0.01 } else { 0.15 }).collect();
+        let tree = Tree::build(&x, &m, &h, &d).unwrap();
+        let quarter = 0.25;
+        for (rule, every) in [(GroupRule::Nodes, 1), (PARTIAL_RULE, 5)] {
+            let mut slot = vec![u32::MAX; n];
+            for (k, &i) in tree.order.iter().enumerate() {
+                if (i as usize).is_multiple_of(every) {
+                    slot[k] = i;
+                }
+            }
+            let count = active_prefix(&slot);
+            let free = select(&tree, &count, 32, rule, f64::INFINITY);
+            let cut = select(&tree, &count, 32, rule, quarter);
+            assert!(free.iter().any(|&k| tree.nodes[k as usize].size > quarter));
+            assert!(cut.len() > free.len());
+            let cover = |g: &[u32]| {
+                let mut seen = vec![0u8; n];
+                let mut end = 0;
+                for &k in g {
+                    let nd = &tree.nodes[k as usize];
+                    assert!(nd.start >= end, "groups in tree order, disjoint");
+                    end = nd.end;
+                    assert!(count[nd.end as usize] > count[nd.start as usize]);
+                    for p in nd.start..nd.end {
+                        seen[p as usize] += 1;
+                    }
+                }
+                (0..n)
+                    .filter(|&p| slot[p] != u32::MAX)
+                    .map(|p| seen[p])
+                    .collect::<Vec<_>>()
+            };
+            assert!(cover(&free).iter().all(|&c| c == 1));
+            assert!(cover(&cut).iter().all(|&c| c == 1));
+            for &k in &cut {
+                let nd = &tree.nodes[k as usize];
+                assert!(nd.is_leaf() || nd.size <= quarter);
+            }
+            eprintln!(
+                "{rule:?}: {} groups, {} with the size limit L/4",
+                free.len(),
+                cut.len()
+            );
+        }
     }
 }

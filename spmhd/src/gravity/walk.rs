@@ -79,7 +79,10 @@
 //! group would differ from the per-particle image near L/2). No Ewald sum. On the f32 kernels
 //! every offset from A's centre (node, particle, target; a rejected leaf's centre from the target)
 //! is imaged in f64 first and each pair's f32 separation wrapped once more, the images of
-//! `nearest` and `wrap1` here (module `pairs`).
+//! `nearest` and `wrap1` here (module `pairs`). A node that fits the group rule but is larger
+//! than a quarter of the smallest periodic side is split further (`groups::select`): such a
+//! group (the sparse background of a sphere-in-box) accepts almost no node and was summed
+//! nearly pair by pair in f64 (8 % of the 8k collapse's evaluations, 18 % of its pairs).
 use super::groups::{self, GroupGeom, GroupRule};
 use super::softening::{self, SoftClose};
 use super::{pair_inv, put, reserve_all, GradH, GravityField, Softening};
@@ -1718,8 +1721,6 @@ pub(crate) fn walk_rule<K: Kernel>(
             tree.order.iter().map(|&i| g.omega[i as usize]).collect(),
         )
     });
-    // Groups by `rule` (module `groups`), in tree order (disjoint, increasing particle ranges).
-    let groups = groups::select(tree, &groups::active_prefix(&slot), tuning.group_size, rule);
     let periodic = tree.domain.periodic.iter().any(|&p| p);
     let mut sides = [0.0; 3];
     for d in 0..3 {
@@ -1727,6 +1728,21 @@ pub(crate) fn walk_rule<K: Kernel>(
             sides[d] = tree.domain.side(d);
         }
     }
+    // Groups by `rule` (module `groups`), in tree order (disjoint, increasing particle ranges);
+    // periodic: none larger than a quarter of the smallest periodic side unless a leaf (the
+    // f32 kernels' limit, `start`).
+    let max_size = 0.25
+        * sides
+            .iter()
+            .filter(|&&side| side > 0.0)
+            .fold(f64::INFINITY, |a, &b| a.min(b));
+    let groups = groups::select(
+        tree,
+        &groups::active_prefix(&slot),
+        tuning.group_size,
+        rule,
+        max_size,
+    );
     #[cfg(target_arch = "x86_64")]
     let avx2 = kernels != Some(Kernels::Portable)
         && is_x86_feature_detected!("avx2")

@@ -186,7 +186,7 @@ fn group_geometry_bounds_its_active_particles() {
         }
         let count = active_prefix(&slot);
         let g = DEFAULT_TUNING.group_size;
-        let groups = select(&tree, &count, g, PARTIAL_RULE);
+        let groups = select(&tree, &count, g, PARTIAL_RULE, f64::INFINITY);
         let mut covered = 0;
         for &k in &groups {
             let a = geometry(&tree, &slot, k, PARTIAL_RULE);
@@ -216,7 +216,10 @@ fn group_geometry_bounds_its_active_particles() {
         }
         assert_eq!(covered, active.len(), "every active particle in one group");
         if frac == 1.0 {
-            assert_eq!(groups, select(&tree, &count, g, GroupRule::Nodes));
+            assert_eq!(
+                groups,
+                select(&tree, &count, g, GroupRule::Nodes, f64::INFINITY)
+            );
         }
     }
 }
