@@ -14,9 +14,9 @@ use spmhd::gravity::Softening;
 use spmhd::kernel::{CubicM4, KernelKind};
 use spmhd::neighbours::CellList;
 use spmhd::scene::Scene;
+use spmhd::simd::SimdPath;
 use spmhd::simulation::Simulation;
 use spmhd::sph::density::{density_h_zeta_with, gradients_with, recover_b};
-use spmhd::sph::simd::SimdPath;
 use spmhd::state::Particles;
 
 fn bits(p: &Particles, lists: &[&spmhd::neighbours::NeighbourList]) -> Vec<u64> {

@@ -27,7 +27,7 @@
 //! For the cubic kernel with MHD (no conductivity, resistivity `none` or `price2018`) the pair sums
 //! run eight neighbours at a time in AVX-512 (`avx512`) or four in AVX2 (`avx2`), whichever the
 //! CPU has; the same operations restated per lane and the same bits as the scalar `pair_sums`.
-//! `SPMHD_FORCE_SIMD` = `scalar`, `avx2` or `avx512` picks a path (if the CPU has it),
+//! `SPMHD_SIMD` = `scalar`, `avx2` or `avx512` (`crate::simd`) picks a path (if the CPU has it),
 //! to compare them in one binary.
 use crate::config::{Physics, Resistivity, TimestepParams, Viscosity};
 use crate::kernel::Kernel;
@@ -37,6 +37,7 @@ use crate::mhd::induction;
 use crate::mhd::resistivity::{pair_coefficient, tp13_alpha, ResSide};
 use crate::neighbours::{Domain, NeighbourList};
 use crate::nonideal::terms::{d_vector, heating, pair_induction, timesteps};
+use crate::simd::SimdPath;
 use crate::sph::conductivity;
 use crate::sph::viscosity::pair_q;
 use crate::state::Particles;
@@ -102,7 +103,7 @@ struct Sums {
 }
 
 /// Which implementation of the pair sums a force evaluation uses.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 enum PairPath {
     /// [`pair_sums`], one neighbour at a time.
     Scalar,
@@ -130,19 +131,18 @@ impl PairPath {
         }
     }
 
-    /// The widest available path, or the one `SPMHD_FORCE_SIMD` names if available (read once).
+    /// The widest available path no wider than [`SimdPath::chosen`] (`SPMHD_SIMD`; read once).
     fn chosen() -> PairPath {
         static CHOSEN: std::sync::OnceLock<PairPath> = std::sync::OnceLock::new();
         *CHOSEN.get_or_init(|| {
-            let named = match std::env::var("SPMHD_FORCE_SIMD").as_deref() {
-                Ok("scalar") => Some(PairPath::Scalar),
-                Ok("avx2") => Some(PairPath::Avx2),
-                Ok("avx512") => Some(PairPath::Avx512),
-                _ => None,
+            let named = match SimdPath::chosen() {
+                SimdPath::Scalar => PairPath::Scalar,
+                SimdPath::Avx2 => PairPath::Avx2,
+                SimdPath::Avx512 => PairPath::Avx512,
             };
-            named
+            [named, PairPath::Avx2, PairPath::Scalar]
                 .into_iter()
-                .chain([PairPath::Avx512, PairPath::Avx2, PairPath::Scalar])
+                .filter(|&p| p <= named)
                 .find(|p| p.available())
                 .unwrap_or(PairPath::Scalar)
         })

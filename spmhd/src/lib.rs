@@ -105,6 +105,7 @@ pub mod nonideal;
 pub mod reference;
 pub mod scene;
 pub mod setups;
+pub mod simd;
 pub mod simulation;
 pub mod sph;
 pub mod state;

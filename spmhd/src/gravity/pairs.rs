@@ -39,26 +39,24 @@
 //! indices from the close list's within-reach output. r/L_g ≤ √3 L′/2 keeps r⁻⁵ normal in f32
 //! for L′ ≤ [`MAX_SPAN`].
 use super::reserve_all;
+use crate::simd::SimdPath;
 use crate::vec3::Vec3;
 use std::arch::x86_64::*;
 use std::sync::atomic::{AtomicU8, Ordering};
 
 pub(super) mod avx512;
 
-/// Environment variable that, set to `0`, keeps the walk on the AVX2 kernels on a CPU with
-/// AVX-512 (to compare the two in one binary).
-pub(crate) const AVX512_ENV: &str = "NIMHD_GRAVITY_AVX512";
-
 /// Whether the kernels below run their AVX-512 copies ([`avx512`]) and the softened pairs their
 /// AVX-512 VL build (`softening::avx2::gathered_vl`): the CPU has AVX-512 F, DQ and VL and
-/// POPCNT ([`avx512::detected`]) and [`AVX512_ENV`] is not `0`. Decided once per process.
+/// POPCNT ([`avx512::detected`]) and `SPMHD_SIMD` ([`SimdPath::chosen`]) does not name a narrower
+/// path (`avx2` or `scalar` keep the walk on its AVX2 kernels). Decided once per process.
 pub(crate) fn avx512_on() -> bool {
     static ON: AtomicU8 = AtomicU8::new(0);
     match ON.load(Ordering::Relaxed) {
         1 => false,
         2 => true,
         _ => {
-            let on = avx512::detected() && std::env::var(AVX512_ENV).map_or(true, |v| v != "0");
+            let on = avx512::detected() && SimdPath::chosen() == SimdPath::Avx512;
             ON.store(1 + on as u8, Ordering::Relaxed);
             on
         }

@@ -11,6 +11,7 @@
 //! instruction (four per AVX2 one; [`ScanPath`] names the paths, chosen at run time).
 use super::domain::Domain;
 use crate::error::{Result, SpmhdError};
+use crate::simd::SimdPath;
 use crate::vec3::Vec3;
 use rayon::prelude::*;
 
@@ -24,10 +25,6 @@ const PAD: usize = 7;
 /// Runs of at least this many slots are scanned by the AVX-512 path block by block, skipping the
 /// blocks whose bounding box lies beyond the radius.
 const SKIP_RUN: usize = 32;
-
-/// Environment variable that, set to `0`, keeps [`CellList::collect_within`] on the AVX2 scan on
-/// a CPU with AVX-512 (to compare the two in one binary).
-pub const AVX512_ENV: &str = "NIMHD_CELLS_AVX512";
 
 /// The candidate scan of [`CellList::collect_within`]: every path appends the same (j, r²), in the
 /// same order, with the same r² bits.
@@ -60,15 +57,15 @@ impl ScanPath {
         }
     }
 
-    /// The fastest supported path: AVX-512 unless [`AVX512_ENV`] is `0`, then AVX2, then scalar.
+    /// The fastest supported path no wider than `SPMHD_SIMD` names ([`SimdPath::chosen`]).
     /// Decided once per process.
     pub fn best() -> ScanPath {
         static BEST: std::sync::OnceLock<ScanPath> = std::sync::OnceLock::new();
         *BEST.get_or_init(|| {
-            let wide = std::env::var(AVX512_ENV).map_or(true, |v| v != "0");
-            if wide && ScanPath::Avx512.supported() {
+            let chosen = SimdPath::chosen();
+            if chosen == SimdPath::Avx512 && ScanPath::Avx512.supported() {
                 ScanPath::Avx512
-            } else if ScanPath::Avx2.supported() {
+            } else if chosen >= SimdPath::Avx2 && ScanPath::Avx2.supported() {
                 ScanPath::Avx2
             } else {
                 ScanPath::Scalar

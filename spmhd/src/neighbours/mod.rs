@@ -7,7 +7,7 @@ mod domain;
 mod list;
 pub mod tree;
 
-pub use cell_list::{CellList, ScanPath, ScanStats, AVX512_ENV as CELLS_AVX512_ENV};
+pub use cell_list::{CellList, ScanPath, ScanStats};
 pub use domain::Domain;
 pub(crate) use list::concat_par;
 pub use list::NeighbourList;

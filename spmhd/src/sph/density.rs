@@ -18,11 +18,11 @@
 //! no Newton iteration and no gradient sums, only the gather that completes the active ones'
 //! lists (pairs only the inactive side reaches).
 use super::psi::Psi;
-use super::simd::SimdPath;
 use crate::error::{Result, SpmhdError};
 use crate::gravity::Softening;
 use crate::kernel::Kernel;
 use crate::neighbours::{concat_par, Domain, NeighbourList, NeighbourSearch};
+use crate::simd::SimdPath;
 use crate::state::Particles;
 use crate::vec3::*;
 use rayon::prelude::*;

@@ -8,5 +8,4 @@ pub mod conductivity;
 pub mod density;
 pub mod eos;
 mod psi;
-pub mod simd;
 pub mod viscosity;

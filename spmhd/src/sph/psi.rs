@@ -8,8 +8,8 @@
 //! separate (no fused multiply-add is formed), and 1/q is a correctly rounded division, so every
 //! value is `Softening::psi`'s bit for bit (test `vector_psi_is_softening_psi_bit_for_bit`). A
 //! vector evaluates every piece that one of its lanes needs and selects per lane.
-use super::simd::SimdPath;
 use crate::gravity::Softening;
+use crate::simd::SimdPath;
 
 #[derive(Clone)]
 struct Piece {

@@ -1,9 +1,12 @@
-//! The vector path of the density loop's sums (h–ρ Newton sums, the ζ filter, the gradient pair
-//! sums, ψ): `SPMHD_SIMD` = `scalar`, `avx2` or `avx512` names one (if the CPU has it; read once,
-//! here), else the widest the CPU has. Every path gives the same bits (tests in `density`), so the
-//! switch decides the cost only. The force loop keeps its own `SPMHD_FORCE_SIMD`.
+//! The vector path of every hot loop: the density loop's sums (h–ρ Newton sums, the ζ filter, the
+//! gradient pair sums, ψ), the candidate scan of the cell list, the force pair sums and the
+//! gravity walk's kernels. `SPMHD_SIMD` = `scalar`, `avx2` or `avx512` names one (if the CPU has
+//! it; read once, here), else the widest the CPU has. A loop without code for the named width
+//! takes the next narrower one it has (the gravity walk's narrowest is AVX2). Every path of the
+//! SPH loops gives the same bits as their scalar code (tests in `density`, `cell_list`, `force`);
+//! the walk's AVX2 and AVX-512 kernels agree to f32 rounding (tests in `gravity`).
 
-/// A vector path of the density loop.
+/// A vector path of the hot loops.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum SimdPath {
     /// Scalar code (the reference).
