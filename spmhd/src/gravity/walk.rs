@@ -19,9 +19,9 @@
 //! The traversal is a forward scan over a packed copy of the tree's pre-order node array (centre
 //! of mass, size, h_max and a skip pointer to the first node after the subtree): an opened node
 //! continues at k + 1, an accepted or finished one at its skip pointer, with no stack (module
-//! `lists`, with the list building). A joint scan for 4 consecutive groups with the opening test
-//! in AVX2 gives each group the same lists bit for bit (`lists::traverse_joint`); it is not the
-//! default (`DEFAULT_TRAVERSAL`).
+//! `lists`, with the list building). A joint scan of 4 groups at once, with the opening test in
+//! AVX2, was tried: 20 % fewer traversal instructions but ≈ 3 % more time (`BENCHMARKS.md`,
+//! `gwalk3`), so each group scans on its own.
 //!
 //! Otherwise a leaf S goes to A's direct list and an internal S is opened.
 //!
@@ -1303,29 +1303,7 @@ struct Ctx<'a> {
     leaves32: pairs::Leaves32,
     /// The target groups' rule ([`super::groups`]).
     rule: GroupRule,
-    /// How the groups are traversed.
-    traversal: Traversal,
 }
-
-/// How the groups' traversals run: each on its own ([`lists::traverse`]), or
-/// [`lists::JOINT`] consecutive groups in one scan ([`lists::traverse_joint`]) with the opening
-/// test of the lanes in scalar code or in AVX2. All three give every group the same lists.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub(crate) enum Traversal {
-    PerGroup,
-    #[cfg_attr(not(test), allow(dead_code))]
-    JointScalar,
-    #[cfg_attr(not(test), allow(dead_code))]
-    JointAvx2,
-}
-
-/// The walk's traversal. The joint AVX2 traversal takes 20 % fewer traversal instructions
-/// (5.8 % of the bench's walk) but measured ≈ 3 % *more* CPU time than the per-group one
-/// (alternated runs, BENCHMARKS.md, `gwalk3`), so it is not the default.
-const DEFAULT_TRAVERSAL: Traversal = Traversal::PerGroup;
-
-/// One target group's node and its slice of the results.
-type Job<'a> = (u32, &'a mut [(Vec3, f64)]);
 
 /// Interaction counts of one group: (per-particle nodes, expansion nodes, pairs, softened pairs),
 /// each summed over the group's active particles.
@@ -1343,35 +1321,6 @@ fn group<K: Kernel, const P: bool>(
     let u = start::<P>(c, s, a);
     lists::traverse::<P>(c, s, a, &u);
     finish::<K, P>(c, s, a, &u, out)
-}
-
-/// Up to [`lists::JOINT`] consecutive groups (tree order) with one joint traversal
-/// ([`lists::traverse_joint`]: each group's lists exactly those of its own traversal), then each
-/// group's lists and sums as in [`group`].
-fn batch<K: Kernel, const P: bool>(c: &Ctx, s: &mut [Scratch], jobs: &mut [Job]) -> Counts {
-    let a: Vec<GroupGeom> = jobs
-        .iter()
-        .map(|(g, _)| groups::geometry(c.tree, &c.slot, *g, c.rule))
-        .collect();
-    let mut counts = [0u64; 4];
-    if jobs.len() == 1 || c.traversal == Traversal::PerGroup {
-        for ((_, out), (ga, si)) in jobs.iter_mut().zip(a.iter().zip(s.iter_mut())) {
-            let r = group::<K, P>(c, si, ga, out);
-            (0..4).for_each(|i| counts[i] += r[i]);
-        }
-        return counts;
-    }
-    let u: Vec<lists::Units> = a
-        .iter()
-        .zip(s.iter_mut())
-        .map(|(ga, si)| start::<P>(c, si, ga))
-        .collect();
-    lists::traverse_joint::<P>(c, s, &a, &u);
-    for (i, (_, out)) in jobs.iter_mut().enumerate() {
-        let r = finish::<K, P>(c, &mut s[i], &a[i], &u[i], out);
-        (0..4).for_each(|q| counts[q] += r[q]);
-    }
-    counts
 }
 
 /// A group's units ([`lists::Units`]) and its lists cleared, before the traversal.
@@ -1651,7 +1600,7 @@ pub(crate) fn walk<K: Kernel>(
     gradh: Option<GradH>,
     active: &[usize],
 ) -> Result<GravityField> {
-    walk_rule::<K>(tree, soft, theta, tuning, rule, gradh, active, None, None)
+    walk_rule::<K>(tree, soft, theta, tuning, rule, gradh, active, None)
 }
 
 /// [`walk`] with the node groups ([`GroupRule::Nodes`], the solver's default) and the kernels
@@ -1676,7 +1625,6 @@ pub(crate) fn walk_with<K: Kernel>(
         gradh,
         active,
         Some(kernels),
-        None,
     )
 }
 
@@ -1691,7 +1639,6 @@ pub(crate) fn walk_rule<K: Kernel>(
     gradh: Option<GradH>,
     active: &[usize],
     kernels: Option<Kernels>,
-    traversal: Option<Traversal>,
 ) -> Result<GravityField> {
     let n = tree.len();
     tuning.validate()?;
@@ -1807,10 +1754,6 @@ pub(crate) fn walk_rule<K: Kernel>(
             Default::default()
         },
         rule,
-        traversal: match traversal {
-            Some(t) if t != Traversal::JointAvx2 || avx2 => t,
-            _ => DEFAULT_TRAVERSAL,
-        },
     };
     // Results in tree order; each group owns the disjoint slice of its particle range.
     let mut res: Vec<(Vec3, f64)> = vec![([0.0; 3], 0.0); n];
@@ -1827,29 +1770,16 @@ pub(crate) fn walk_rule<K: Kernel>(
             at = nd.end as usize;
         }
     }
-    // Batches of consecutive groups for the joint traversal (one group each when per group).
-    let per = if ctx.traversal == Traversal::PerGroup {
-        1
-    } else {
-        lists::JOINT
-    };
-    let mut batches: Vec<Vec<Job>> = Vec::with_capacity(jobs.len() / per + 1);
-    let mut it = jobs.into_iter().peekable();
-    while it.peek().is_some() {
-        batches.push(it.by_ref().take(per).collect());
-    }
-    let counts: Counts = batches
+    let counts: Counts = jobs
         .into_par_iter()
-        .map_init(
-            || (0..per).map(|_| Scratch::default()).collect::<Vec<_>>(),
-            |s, mut b| {
-                if periodic {
-                    batch::<K, true>(&ctx, s, &mut b)
-                } else {
-                    batch::<K, false>(&ctx, s, &mut b)
-                }
-            },
-        )
+        .map_init(Scratch::default, |s, (g, out)| {
+            let a = groups::geometry(ctx.tree, &ctx.slot, g, ctx.rule);
+            if periodic {
+                group::<K, true>(&ctx, s, &a, out)
+            } else {
+                group::<K, false>(&ctx, s, &a, out)
+            }
+        })
         .reduce(
             || [0; 4],
             |a, b| [a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]],
