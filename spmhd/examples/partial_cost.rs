@@ -93,7 +93,9 @@ fn run_scene(path: &str, dump: Option<&String>) {
     println!("stage,wall_s,us_per_particle_step");
     let mut sum = 0.0;
     for (name, s) in spmhd::evaluate::stage_times::seconds() {
-        sum += s;
+        if name != "gravity_tree" {
+            sum += s; // gravity_tree is a part of gravity
+        }
         println!("{name},{s:.3},{:.3}", s * 1e6 / ps);
     }
     println!(
@@ -111,6 +113,14 @@ fn run_scene(path: &str, dump: Option<&String>) {
             s * 1e3 / k as f64,
             s * 1e6 / a.max(1) as f64
         );
+    }
+    println!(
+        "substep_active_from,{}",
+        spmhd::evaluate::stage_times::NAMES.join(",")
+    );
+    for (lo, s) in spmhd::evaluate::stage_times::substep_stages() {
+        let row: Vec<String> = s.iter().map(|t| format!("{t:.3}")).collect();
+        println!("{lo},{}", row.join(","));
     }
     let (it, np) = spmhd::evaluate::stage_times::iterations();
     println!(

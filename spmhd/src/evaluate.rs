@@ -22,8 +22,9 @@ pub mod stage_times {
     use std::sync::atomic::{AtomicU64, Ordering};
     use std::time::Instant;
 
-    /// The stages, in the order they run.
-    pub const NAMES: [&str; 10] = [
+    /// The stages, in the order they run ("gravity_tree": the tree build or refit, a part of
+    /// "gravity"; "diagnostics": the step record after a substep, `Simulation::record`).
+    pub const NAMES: [&str; 12] = [
         "density_h",
         "zeta",
         "recover_b_gradients",
@@ -34,14 +35,21 @@ pub mod stage_times {
         "force",
         "block_substep",
         "block_bins",
+        "gravity_tree",
+        "diagnostics",
     ];
-    static NS: [AtomicU64; 10] = [const { AtomicU64::new(0) }; 10];
+    const STAGES: usize = NAMES.len();
+    static NS: [AtomicU64; STAGES] = [const { AtomicU64::new(0) }; STAGES];
+    /// The stages' time since the last [`count_substep`] (moved into its bucket there).
+    static NS_STEP: [AtomicU64; STAGES] = [const { AtomicU64::new(0) }; STAGES];
 
     /// Add the time since `t0` to stage `k` (an index into [`NAMES`]) and return now.
     #[inline]
     pub fn lap(k: usize, t0: Instant) -> Instant {
         let now = Instant::now();
-        NS[k].fetch_add((now - t0).as_nanos() as u64, Ordering::Relaxed);
+        let ns = (now - t0).as_nanos() as u64;
+        NS[k].fetch_add(ns, Ordering::Relaxed);
+        NS_STEP[k].fetch_add(ns, Ordering::Relaxed);
         now
     }
 
@@ -67,13 +75,47 @@ pub mod stage_times {
     static SUB_N: [AtomicU64; BUCKETS] = [const { AtomicU64::new(0) }; BUCKETS];
     static SUB_ACTIVE: [AtomicU64; BUCKETS] = [const { AtomicU64::new(0) }; BUCKETS];
     static SUB_NS: [AtomicU64; BUCKETS] = [const { AtomicU64::new(0) }; BUCKETS];
+    static SUB_STAGE: [[AtomicU64; STAGES]; BUCKETS] =
+        [const { [const { AtomicU64::new(0) }; STAGES] }; BUCKETS];
 
-    /// Add one block substep of `active` particles that took the wall time since `t0`.
+    /// Bucket k of an active count: 2^k ≤ active < 2^(k+1).
+    fn bucket(active: usize) -> usize {
+        (usize::BITS - active.max(1).leading_zeros() - 1) as usize
+    }
+
+    /// Add one block substep of `active` particles that took the wall time since `t0`; the
+    /// stage times since the previous call go to its bucket ([`substep_stages`]).
     pub fn count_substep(active: usize, t0: Instant) {
-        let k = (usize::BITS - active.max(1).leading_zeros() - 1) as usize;
+        let k = bucket(active);
         SUB_N[k].fetch_add(1, Ordering::Relaxed);
         SUB_ACTIVE[k].fetch_add(active as u64, Ordering::Relaxed);
         SUB_NS[k].fetch_add(t0.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        for (s, t) in SUB_STAGE[k].iter().zip(NS_STEP.iter()) {
+            s.fetch_add(t.swap(0, Ordering::Relaxed), Ordering::Relaxed);
+        }
+    }
+
+    /// The step record's time (stage "diagnostics") of the substep of `active` particles
+    /// counted last, moved to its bucket.
+    pub fn count_diagnostics(active: usize, t0: Instant) {
+        let ns = t0.elapsed().as_nanos() as u64;
+        NS[STAGES - 1].fetch_add(ns, Ordering::Relaxed);
+        SUB_STAGE[bucket(active)][STAGES - 1].fetch_add(ns, Ordering::Relaxed);
+    }
+
+    /// Seconds per stage of the substeps of each occupied bucket of [`count_substep`]:
+    /// (smallest active count 2^k, seconds per stage in [`NAMES`]' order).
+    pub fn substep_stages() -> Vec<(u64, Vec<f64>)> {
+        (0..BUCKETS)
+            .filter(|&k| SUB_N[k].load(Ordering::Relaxed) > 0)
+            .map(|k| {
+                let s = SUB_STAGE[k]
+                    .iter()
+                    .map(|t| t.load(Ordering::Relaxed) as f64 * 1e-9)
+                    .collect();
+                (1u64 << k, s)
+            })
+            .collect()
     }
 
     /// The occupied buckets of [`count_substep`]: (smallest active count 2^k, substeps,

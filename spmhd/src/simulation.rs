@@ -3,7 +3,9 @@
 //! every `dump_interval` and at the end (`io::dump`), restarts that continue both. The front end
 //! (`nimhd run`) adds only the progress bar and prints the summary.
 use crate::config::Timestepping;
-use crate::diagnostics::collapse::{monitors, process_cpu_seconds, CollapseMonitor, Monitors};
+use crate::diagnostics::collapse::{
+    densest, monitors, process_cpu_seconds, CollapseMonitor, Monitors,
+};
 use crate::diagnostics::{energies, Energies};
 use crate::error::{Result, SpmhdError};
 use crate::evaluate::derivs;
@@ -416,6 +418,18 @@ impl Simulation {
 
     /// Advance one step; `stop_at` caps the step so a dump time is hit exactly.
     pub fn advance(&mut self, stop_at: Option<f64>) -> Result<StepRecord> {
+        self.advance_recorded(stop_at, None)
+    }
+
+    /// [`Self::advance`]; with `log_every`, a block substep's record holds the sums of
+    /// [`Monitors`] (E_cons, L, |Σ m v|) only where they are read — a step the log writes
+    /// (`step % log_every == 0` or the last), a synchronised one (the collapse record's E_cons
+    /// and L_z) — and NaN elsewhere (the run loop's other substeps, whose rows are not written).
+    fn advance_recorded(
+        &mut self,
+        stop_at: Option<f64>,
+        log_every: Option<u64>,
+    ) -> Result<StepRecord> {
         if self.block.is_some() {
             let (dt, limit, info) = self.advance_block()?;
             self.step += 1;
@@ -425,6 +439,7 @@ impl Simulation {
                 limit,
                 (0, info.density_iterations, info.diffusion_evaluations),
                 (info.active + info.reevaluated, info.bin_min, info.bin_max),
+                log_every,
             );
         }
         let r = &self.scene.run;
@@ -473,6 +488,7 @@ impl Simulation {
                 info.diffusion_evaluations,
             ),
             (n, 0, 0),
+            None,
         )
     }
 
@@ -506,18 +522,27 @@ impl Simulation {
         limit: Limit,
         (velocity_iterations, density_iterations, diffusion_evaluations): (usize, usize, usize),
         (active, bin_min, bin_max): (usize, u8, u8),
+        log_every: Option<u64>,
     ) -> Result<StepRecord> {
+        let clock = Instant::now();
         let e = energies(&self.particles);
-        let mon = monitors(&self.particles, &e, &self.scene.physics.eos)?;
+        let synced = self.synchronised();
+        let mut mon = densest(&self.particles);
+        if let (Some(c), Some(stop)) = (self.collapse.as_ref(), self.scene.run.rho_max) {
+            self.reached_rho_max |= mon.rho_max * c.units.density() >= stop;
+        }
+        let full =
+            synced || log_every.is_none_or(|k| self.step.is_multiple_of(k)) || self.finished();
+        if full {
+            mon = monitors(&self.particles, &e, &self.scene.physics.eos)?;
+        } else {
+            (mon.e_cons, mon.l, mon.momentum) = (f64::NAN, [f64::NAN; 3], f64::NAN);
+        }
         self.particle_steps += active as u64;
         if let Some(c) = self.collapse.as_mut() {
             // ρ_max and |B| of the densest particle (always in the deepest, active bin) every
             // step; E_cons and L are those of the last step (synchronised only at interval ends).
-            let synced = self.block.as_ref().is_none_or(|b| b.at_interval_start());
             c.record(self.time, &mon, active, synced);
-            if let Some(stop) = self.scene.run.rho_max {
-                self.reached_rho_max |= c.rho_max_cgs() >= stop;
-            }
         }
         // With block timesteps, only a synchronised state is a state of the system: between
         // interval ends the inactive particles hold predictions and their stored φ is from their
@@ -540,6 +565,9 @@ impl Simulation {
                     threshold: m.divb_stop_max,
                 });
             }
+        }
+        if self.block.is_some() {
+            crate::evaluate::stage_times::count_diagnostics(active, clock);
         }
         Ok(StepRecord {
             step: self.step,
@@ -586,7 +614,7 @@ impl Simulation {
             self.write_phantom_dump(&phantom_path(&dir, self.step))?;
         }
         while !self.finished() {
-            let rec = self.advance(dump_at)?;
+            let rec = self.advance_recorded(dump_at, Some(out.log_every))?;
             if rec.step % out.log_every == 0 || self.finished() {
                 log.row(&rec.log_row())?;
             }

@@ -31,9 +31,10 @@ pub struct Monitors {
     pub momentum: f64,
 }
 
-/// [`Monitors`] of `p` with its energies `e`; the error names a particle whose density the
-/// barotropic EOS refuses.
-pub fn monitors(p: &Particles, e: &Energies, eos: &Eos) -> Result<Monitors> {
+/// The densest particle's part of [`Monitors`] (ρ_max, its index, |B| and η there; the sums
+/// E_cons, L and |Σ m v| left zero): one parallel maximum, what the stop condition and the
+/// threshold record need after every substep.
+pub fn densest(p: &Particles) -> Monitors {
     use rayon::prelude::*;
     let mut m = Monitors::default();
     // The first particle of the largest ρ > 0 (NaN never wins), as a serial `r > max` scan.
@@ -61,6 +62,13 @@ pub fn monitors(p: &Particles, e: &Energies, eos: &Eos) -> Result<Monitors> {
             m.eta_at_rho_max = *eta;
         }
     }
+    m
+}
+
+/// [`Monitors`] of `p` with its energies `e`; the error names a particle whose density the
+/// barotropic EOS refuses.
+pub fn monitors(p: &Particles, e: &Energies, eos: &Eos) -> Result<Monitors> {
+    let mut m = densest(p);
     let baro = match eos {
         Eos::PhantomBarotropic(b) => Some(b.build()?),
         _ => None,

@@ -93,8 +93,10 @@ pub fn update_gravity(p: &mut Particles, params: GravityParams, domain: &Domain)
         zeta: &g.zeta,
         omega: &p.omega,
     });
+    let clock = std::time::Instant::now();
     let field = if all || !keep {
         let tree = Tree::build(&p.x, &p.m, &p.h, domain)?;
+        crate::evaluate::stage_times::lap(10, clock);
         let f = grav.accelerations(&tree, gradh, &active)?;
         if keep {
             g.built_at.clone_from(&p.x);
@@ -114,6 +116,7 @@ pub fn update_gravity(p: &mut Particles, params: GravityParams, domain: &Domain)
             None => Box::new(Tree::build(&p.x, &p.m, &p.h, domain)?),
         };
         tree.refit(&p.x, &p.m, &p.h)?;
+        crate::evaluate::stage_times::lap(10, clock);
         let f = grav.accelerations(&tree, gradh, &active)?;
         g.tree = TreeCache(Some(tree));
         f

@@ -434,17 +434,29 @@ impl BlockIntegrator {
         }
         // 7. close the substep
         self.steps.end_step(&mut self.t_mid);
-        crate::sph::density::recover_b(p);
+        // B = ρ (B/ρ): an inactive particle's already holds that of its predicted B/ρ and ρ
+        // (the evaluation's recovery, after which neither changed), so only the kicked ones.
+        if all {
+            crate::sph::density::recover_b(p);
+        } else if let Some(m) = p.mhd.as_mut() {
+            for &a in &self.active {
+                m.b[a] = scale(m.b_rho[a], p.rho[a]);
+            }
+        }
         diffusion_evaluations += self.close_interval(p, domain, physics, interval)?;
-        let bins = self.steps.bins();
+        let (bin_min, bin_max) = self
+            .steps
+            .bins()
+            .iter()
+            .fold((u8::MAX, 0), |(lo, hi), &b| (lo.min(b), hi.max(b)));
         lap(9, clock);
         count_substep(self.active.len(), start);
         Ok(BlockStepInfo {
             dt,
             limits: info.dt,
             active: self.active.len(),
-            bin_min: bins.iter().copied().min().unwrap_or(0),
-            bin_max: bins.iter().copied().max().unwrap_or(0),
+            bin_min: if n == 0 { 0 } else { bin_min },
+            bin_max,
             density_iterations: info.density.max_iterations,
             diffusion_evaluations,
             reevaluated,
