@@ -224,10 +224,18 @@ impl BlockSteps {
                 } else {
                     old
                 };
-                for b in neighbours(a) {
-                    n = n.max(bin_old[b].saturating_sub(1));
-                    if wake[b].load(Ordering::Relaxed) < wake_to {
-                        wake[b].fetch_max(wake_to, Ordering::Relaxed);
+                if wake_to == 0 {
+                    // n_now ≤ 1 (all active at n_now = 0): no mark is below 0, so none is
+                    // raised; the limiter alone, without a second read per neighbour.
+                    for b in neighbours(a) {
+                        n = n.max(bin_old[b].saturating_sub(1));
+                    }
+                } else {
+                    for b in neighbours(a) {
+                        n = n.max(bin_old[b].saturating_sub(1));
+                        if wake[b].load(Ordering::Relaxed) < wake_to {
+                            wake[b].fetch_max(wake_to, Ordering::Relaxed);
+                        }
                     }
                 }
                 Ok(n)
