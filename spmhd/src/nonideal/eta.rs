@@ -38,9 +38,14 @@ pub fn eta_code_law(src: &EtaSource, rho: f64, bmag: f64) -> [f64; 3] {
     }
 }
 
-/// Particles per chunk of the network-η loop: the unit of parallel work and of one
-/// [`nicil::Table::eta_batch`].
+/// Particles per chunk of the network-η loop at most: the unit of parallel work and of one
+/// [`nicil::Table::eta_batch`]. Chunks hold only the particles that need η, and a small set
+/// (a partial block substep) is cut finer, down to [`ETA_CHUNK_MIN`], so that every thread gets
+/// a share: with chunks of all particles, the few active ones of a deep bin sat in one or two
+/// chunks and so on one thread.
 const ETA_CHUNK: usize = 256;
+/// Particles per chunk of the network-η loop at least.
+const ETA_CHUNK_MIN: usize = 8;
 
 /// Compute η (code units) for every particle into `p.mhd.eta`, once per derivative evaluation after
 /// the density pass and the equation of state (ρ, B, P are current). Network mode solves the
@@ -96,23 +101,28 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> 
                 (rho[i] * ud, t, norm2(b[i]).sqrt() * ub)
             };
             let code = |e: nicil::Eta| Some([e.ohm / ue, e.hall / ue, e.ambi / ue]);
+            // The particles that need η, in index order, with their warm states.
+            let mut work: Vec<(usize, &mut nicil::Ionisation)> = net
+                .states
+                .iter_mut()
+                .enumerate()
+                .filter(|(i, _)| !skip(*i))
+                .collect();
+            let chunk =
+                (work.len() / (8 * rayon::current_num_threads())).clamp(ETA_CHUNK_MIN, ETA_CHUNK);
             // Chunks of particles: the table's ones in one `eta_batch` (bit-identical to `eta` per
             // point, several points in flight), the others solved exactly, warm.
-            let res: Vec<std::result::Result<Option<[f64; 3]>, SpmhdError>> = net
-                .states
-                .par_chunks_mut(ETA_CHUNK)
-                .enumerate()
-                .flat_map_iter(|(c, states)| {
-                    let i0 = c * ETA_CHUNK;
-                    let mut res: Vec<_> = (0..states.len()).map(|_| Ok(None)).collect();
+            type Res = std::result::Result<Option<[f64; 3]>, SpmhdError>;
+            let res: Vec<(usize, Res)> = work
+                .par_chunks_mut(chunk)
+                .flat_map_iter(|part| {
+                    let mut res: Vec<(usize, Res)> =
+                        part.iter().map(|(i, _)| (*i, Ok(None))).collect();
                     let mut batch = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
                     // One nicil result per chunk, filled in place by the exact solve.
                     let mut out = nicil::Output::default();
-                    for (k, st) in states.iter_mut().enumerate() {
-                        let i = i0 + k;
-                        if skip(i) {
-                            continue;
-                        }
+                    for (k, (i, st)) in part.iter_mut().enumerate() {
+                        let i = *i;
                         let x = inputs(i);
                         match table {
                             // Table mode inside the table; the exact solve, warm, outside it.
@@ -123,7 +133,7 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> 
                                 batch.3.push(x.2);
                             }
                             _ => {
-                                res[k] = obj
+                                res[k].1 = obj
                                     .update_into(x.0, x.1, x.2, st, &mut out)
                                     .map(|()| code(out.eta))
                                     .map_err(|e| named(i, x, e))
@@ -141,13 +151,14 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> 
                             } else {
                                 tb.eta(r[n], t[n], bg[n])
                             };
-                            res[k] = e.map(code).map_err(|e| named(i0 + k, inputs(i0 + k), e));
+                            let i = res[k].0;
+                            res[k].1 = e.map(code).map_err(|e| named(i, inputs(i), e));
                         }
                     }
                     res
                 })
                 .collect();
-            for (i, r) in res.into_iter().enumerate() {
+            for (i, r) in res {
                 if let Some(e) = r? {
                     m.eta[i] = e;
                 }
