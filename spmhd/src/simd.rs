@@ -6,6 +6,10 @@
 //! SPH loops gives the same bits as their scalar code (tests in `density`, `cell_list`, `force`);
 //! the walk's AVX2 and AVX-512 kernels agree to f32 rounding (tests in `gravity`).
 
+/// AVX-512 helpers shared by the eight-lane loops.
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod avx512;
+
 /// A vector path of the hot loops.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum SimdPath {

@@ -10,9 +10,9 @@
 //! lanes, which are never added (a repeated value does not change the running max).
 
 use super::{PairTerms, Pre, Sums, BETA_DT};
-use crate::kernel::{CubicM4, Kernel};
 use crate::mhd::resistivity::Resistivity;
 use crate::neighbours::Domain;
+use crate::simd::avx512::{dot, dw_cubic, lanes8, nearest, periodic_images, transpose8x8, V8};
 use std::arch::x86_64::*;
 use std::mem::offset_of;
 
@@ -53,31 +53,6 @@ pub(super) fn detected() -> bool {
         && is_x86_feature_detected!("avx512dq")
 }
 
-type V8 = __m512d;
-
-/// Cubic M4 w′(q) per lane: q(9q/4 − 3) for q < 1, −¾(2 − q)² for 1 ≤ q < 2, 0 beyond (and for
-/// NaN q), the operations of `kernel::cubic`.
-#[inline(always)]
-unsafe fn dw_cubic(q: V8) -> V8 {
-    let inner = _mm512_mul_pd(
-        q,
-        _mm512_sub_pd(_mm512_mul_pd(_mm512_set1_pd(2.25), q), _mm512_set1_pd(3.0)),
-    );
-    let t = _mm512_sub_pd(_mm512_set1_pd(2.0), q);
-    let outer = _mm512_mul_pd(_mm512_mul_pd(_mm512_set1_pd(-0.75), t), t);
-    let lt1 = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, _mm512_set1_pd(1.0));
-    let lt2 = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, _mm512_set1_pd(CubicM4::RADIUS));
-    _mm512_maskz_mov_pd(lt2, _mm512_mask_blend_pd(lt1, outer, inner))
-}
-
-#[inline(always)]
-unsafe fn dot(a: &[V8; 3], b: &[V8; 3]) -> V8 {
-    _mm512_add_pd(
-        _mm512_add_pd(_mm512_mul_pd(a[0], b[0]), _mm512_mul_pd(a[1], b[1])),
-        _mm512_mul_pd(a[2], b[2]),
-    )
-}
-
 #[inline(always)]
 unsafe fn cross(a: &[V8; 3], b: &[V8; 3]) -> [V8; 3] {
     [
@@ -109,48 +84,10 @@ unsafe fn transpose(x: V8, y: V8, z: V8, w: V8) -> [__m256d; 8] {
     [l(u0), l(u1), h(u0), h(u1), l(u2), l(u3), h(u2), h(u3)]
 }
 
-/// Eight rows of eight → eight columns: `out[f][l] = rows[l][f]` (unpack, then two rounds of
-/// 128-bit block shuffles).
-#[inline(always)]
-unsafe fn transpose8x8(r: [V8; 8]) -> [V8; 8] {
-    // t[2k] per block b: (r_2k[2b], r_2k+1[2b]); t[2k+1]: (r_2k[2b+1], r_2k+1[2b+1]).
-    let t: [V8; 8] = std::array::from_fn(|i| {
-        let (a, b) = (r[i & !1], r[i | 1]);
-        if i % 2 == 0 {
-            _mm512_unpacklo_pd(a, b)
-        } else {
-            _mm512_unpackhi_pd(a, b)
-        }
-    });
-    // Blocks (0, 2 | 0, 2) = 0x88 and (1, 3 | 1, 3) = 0xDD of two inputs.
-    let (e, o) = (
-        |a: V8, b: V8| _mm512_shuffle_f64x2::<0x88>(a, b),
-        |a: V8, b: V8| _mm512_shuffle_f64x2::<0xDD>(a, b),
-    );
-    // j = 0, 1 (even/odd field): v = [t_j, t_j+2] and [t_j+4, t_j+6], blocks (0, 2) and (1, 3).
-    let mut out = [_mm512_setzero_pd(); 8];
-    for j in 0..2 {
-        let (v0, v1) = (e(t[j], t[j + 2]), o(t[j], t[j + 2]));
-        let (v2, v3) = (e(t[j + 4], t[j + 6]), o(t[j + 4], t[j + 6]));
-        out[j] = e(v0, v2);
-        out[j + 4] = o(v0, v2);
-        out[j + 2] = e(v1, v3);
-        out[j + 6] = o(v1, v3);
-    }
-    out
-}
-
 #[inline(always)]
 unsafe fn lanes4(v: __m256d) -> [f64; 4] {
     let mut o = [0.0; 4];
     _mm256_storeu_pd(o.as_mut_ptr(), v);
-    o
-}
-
-#[inline(always)]
-unsafe fn lanes8(v: V8) -> [f64; 8] {
-    let mut o = [0.0; 8];
-    _mm512_storeu_pd(o.as_mut_ptr(), v);
     o
 }
 
@@ -203,13 +140,7 @@ pub(super) unsafe fn pair_sums_cubic(
         Resistivity::Price2018 { alpha_b } => Some(set(0.5 * alpha_b)),
         _ => None,
     };
-    // Minimum image (`Domain::nearest`): (L/2, −L/2, L) per periodic axis.
-    let per: [Option<[V8; 3]>; 3] = std::array::from_fn(|d| {
-        domain.periodic[d].then(|| {
-            let l = domain.hi[d] - domain.lo[d];
-            [set(0.5 * l), set(-0.5 * l), set(l)]
-        })
-    });
+    let per = periodic_images(domain);
     let stride = _mm256_set1_epi32(SLOTS as i32);
     let mut s = Sums::default();
     let mut vmax = zero;
@@ -238,16 +169,7 @@ pub(super) unsafe fn pair_sums_cubic(
         }
         let mut dx = [zero; 3];
         for k in 0..3 {
-            let d = _mm512_sub_pd(xa[k], g!(X + k));
-            dx[k] = match per[k] {
-                Some([hl, mhl, l]) => {
-                    let gt = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(d, hl);
-                    let lt = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(d, mhl);
-                    let d1 = _mm512_mask_blend_pd(lt, d, _mm512_add_pd(d, l));
-                    _mm512_mask_blend_pd(gt, d1, _mm512_sub_pd(d, l))
-                }
-                None => d,
-            };
+            dx[k] = nearest(_mm512_sub_pd(xa[k], g!(X + k)), per[k]);
         }
         let r2 = dot(&dx, &dx);
         let rinv = _mm512_div_pd(set(1.0), _mm512_sqrt_pd(r2));

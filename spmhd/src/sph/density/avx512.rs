@@ -13,6 +13,7 @@
 
 use super::{PairInput, PairSums};
 use crate::kernel::{CubicM4, Kernel};
+use crate::simd::avx512::{dot, dw_cubic, lanes8, nearest, periodic_images, transpose8x8, V8};
 use rayon::prelude::*;
 use std::arch::x86_64::*;
 
@@ -43,56 +44,6 @@ pub(super) fn pack(inp: &PairInput, out: &mut Vec<Rec>) {
         });
 }
 
-type V8 = __m512d;
-
-/// `out[c][l] = rows[l][c]`: unpack pairs, then two rounds of two-source permutes.
-#[inline(always)]
-unsafe fn transpose8(r: [V8; 8]) -> [V8; 8] {
-    // t_{2p} = (r_{2p}[2i], r_{2p+1}[2i]) per 128-bit block i, t_{2p+1} the odd columns.
-    let t: [V8; 8] = std::array::from_fn(|i| {
-        let (a, b) = (r[i & !1], r[i | 1]);
-        if i & 1 == 0 {
-            _mm512_unpacklo_pd(a, b)
-        } else {
-            _mm512_unpackhi_pd(a, b)
-        }
-    });
-    // u: four rows of columns (c, c + 4): blocks (0, 2) or (1, 3) of two t's interleaved.
-    let even = _mm512_set_epi64(13, 12, 5, 4, 9, 8, 1, 0);
-    let odd = _mm512_set_epi64(15, 14, 7, 6, 11, 10, 3, 2);
-    let p = |a: V8, b: V8, i: __m512i| _mm512_permutex2var_pd(a, i, b);
-    // Rows 0–3: cols (0,4), (2,6), (1,5), (3,7); rows 4–7 the same.
-    let u = [
-        p(t[0], t[2], even),
-        p(t[0], t[2], odd),
-        p(t[1], t[3], even),
-        p(t[1], t[3], odd),
-        p(t[4], t[6], even),
-        p(t[4], t[6], odd),
-        p(t[5], t[7], even),
-        p(t[5], t[7], odd),
-    ];
-    let lo = |a: V8, b: V8| _mm512_shuffle_f64x2::<0x44>(a, b);
-    let hi = |a: V8, b: V8| _mm512_shuffle_f64x2::<0xEE>(a, b);
-    [
-        lo(u[0], u[4]),
-        lo(u[2], u[6]),
-        lo(u[1], u[5]),
-        lo(u[3], u[7]),
-        hi(u[0], u[4]),
-        hi(u[2], u[6]),
-        hi(u[1], u[5]),
-        hi(u[3], u[7]),
-    ]
-}
-
-#[inline(always)]
-unsafe fn lanes(v: V8) -> [f64; 8] {
-    let mut o = [0.0; 8];
-    _mm512_storeu_pd(o.as_mut_ptr(), v);
-    o
-}
-
 /// [`super::pair_sums_body`] for `CubicM4` from the packed records (module docs).
 ///
 /// # Safety
@@ -118,13 +69,7 @@ pub(super) unsafe fn pair_sums_cubic(
     let with_acc = inp.need_ddivv;
     let zero = _mm512_setzero_pd();
     let (vhia, vfnorm, r2k) = (set(hia), set(fnorm), set(CubicM4::RADIUS * CubicM4::RADIUS));
-    // Minimum image (`Domain::nearest`): (L/2, −L/2, L) per periodic axis.
-    let per: [Option<[V8; 3]>; 3] = std::array::from_fn(|d| {
-        inp.domain.periodic[d].then(|| {
-            let l = inp.domain.hi[d] - inp.domain.lo[d];
-            [set(0.5 * l), set(-0.5 * l), set(l)]
-        })
-    });
+    let per = periodic_images(inp.domain);
     let base = recs.as_ptr() as *const f64;
     // Sums: dv[0][0..3], dv[1][0..3], dv[2][0..2] | dv[2][2], diva, db[0][0..3], db[1][0..3] |
     // db[2][0..3].
@@ -136,24 +81,9 @@ pub(super) unsafe fn pair_sums_cubic(
         let rec: [*const f64; 8] = std::array::from_fn(|l| {
             base.add(chunk.get(l).copied().unwrap_or(last) as usize * SLOTS)
         });
-        let f0 = transpose8(std::array::from_fn(|l| _mm512_load_pd(rec[l])));
-        let mut dx = [zero; 3];
-        for k in 0..3 {
-            let d = _mm512_sub_pd(xa[k], f0[k]);
-            dx[k] = match per[k] {
-                Some([hl, mhl, l]) => {
-                    let gt = _mm512_cmp_pd_mask::<_CMP_GT_OQ>(d, hl);
-                    let lt = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(d, mhl);
-                    let d1 = _mm512_mask_blend_pd(lt, d, _mm512_add_pd(d, l));
-                    _mm512_mask_blend_pd(gt, d1, _mm512_sub_pd(d, l))
-                }
-                None => d,
-            };
-        }
-        let r2 = _mm512_add_pd(
-            _mm512_add_pd(_mm512_mul_pd(dx[0], dx[0]), _mm512_mul_pd(dx[1], dx[1])),
-            _mm512_mul_pd(dx[2], dx[2]),
-        );
+        let f0 = transpose8x8(std::array::from_fn(|l| _mm512_load_pd(rec[l])));
+        let dx: [V8; 3] = std::array::from_fn(|k| nearest(_mm512_sub_pd(xa[k], f0[k]), per[k]));
+        let r2 = dot(&dx, &dx);
         // r ≥ R h_j: the pair that only j's row would not hold.
         let lim = _mm512_mul_pd(_mm512_mul_pd(r2k, f0[7]), f0[7]);
         let mut one = _mm512_cmp_pd_mask::<_CMP_GE_OQ>(r2, lim) & (((1u32 << n) - 1) as u8);
@@ -164,19 +94,13 @@ pub(super) unsafe fn pair_sums_cubic(
         }
         let r = _mm512_sqrt_pd(r2);
         // F = w′(r/h_a) · fnorm (`Kernel::grad`), w = m_b F / r.
-        let q = _mm512_mul_pd(r, vhia);
-        let inner = _mm512_mul_pd(q, _mm512_sub_pd(_mm512_mul_pd(set(2.25), q), set(3.0)));
-        let t = _mm512_sub_pd(set(2.0), q);
-        let outer = _mm512_mul_pd(_mm512_mul_pd(set(-0.75), t), t);
-        let lt1 = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, set(1.0));
-        let lt2 = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, set(CubicM4::RADIUS));
-        let dw = _mm512_maskz_mov_pd(lt2, _mm512_mask_blend_pd(lt1, outer, inner));
+        let dw = dw_cubic(_mm512_mul_pd(r, vhia));
         let w = _mm512_div_pd(_mm512_mul_pd(f0[6], _mm512_mul_pd(dw, vfnorm)), r);
         let tv: [V8; 3] =
             std::array::from_fn(|i| _mm512_mul_pd(w, _mm512_sub_pd(va[i], f0[3 + i])));
         let dv = |i: usize, k: usize| _mm512_mul_pd(tv[i], dx[k]);
         let (f1, tb) = if with_b || with_acc {
-            let f1 = transpose8(std::array::from_fn(|l| _mm512_load_pd(rec[l].add(8))));
+            let f1 = transpose8x8(std::array::from_fn(|l| _mm512_load_pd(rec[l].add(8))));
             let tb: [V8; 3] =
                 std::array::from_fn(|i| _mm512_mul_pd(w, _mm512_sub_pd(ba[i], f1[i])));
             (f1, tb)
@@ -185,16 +109,12 @@ pub(super) unsafe fn pair_sums_cubic(
         };
         let diva = if with_acc {
             let u: [V8; 3] = std::array::from_fn(|i| _mm512_sub_pd(aa[i], f1[3 + i]));
-            let d = _mm512_add_pd(
-                _mm512_add_pd(_mm512_mul_pd(u[0], dx[0]), _mm512_mul_pd(u[1], dx[1])),
-                _mm512_mul_pd(u[2], dx[2]),
-            );
-            _mm512_mul_pd(w, d)
+            _mm512_mul_pd(w, dot(&u, &dx))
         } else {
             zero
         };
         let db = |i: usize, k: usize| _mm512_mul_pd(tb[i], dx[k]);
-        let g0 = transpose8([
+        let g0 = transpose8x8([
             dv(0, 0),
             dv(0, 1),
             dv(0, 2),
@@ -204,7 +124,7 @@ pub(super) unsafe fn pair_sums_cubic(
             dv(2, 0),
             dv(2, 1),
         ]);
-        let g1 = transpose8([
+        let g1 = transpose8x8([
             dv(2, 2),
             diva,
             db(0, 0),
@@ -219,13 +139,13 @@ pub(super) unsafe fn pair_sums_cubic(
             s1 = _mm512_add_pd(s1, g1[l]);
         }
         if with_b {
-            let g2 = transpose8([db(2, 0), db(2, 1), db(2, 2), zero, zero, zero, zero, zero]);
+            let g2 = transpose8x8([db(2, 0), db(2, 1), db(2, 2), zero, zero, zero, zero, zero]);
             for &g in &g2[..n] {
                 s2 = _mm512_add_pd(s2, g);
             }
         }
     }
-    let (l0, l1, l2) = (lanes(s0), lanes(s1), lanes(s2));
+    let (l0, l1, l2) = (lanes8(s0), lanes8(s1), lanes8(s2));
     let mut s = PairSums::default();
     for i in 0..3 {
         for k in 0..3 {
@@ -348,7 +268,7 @@ pub(super) unsafe fn newton_sums_cubic(
                 _mm512_add_pd(_mm512_mul_pd(set(3.0), w), _mm512_mul_pd(q, dw)),
             ),
         );
-        let (ws, ds) = (lanes(tw), lanes(td));
+        let (ws, ds) = (lanes8(tw), lanes8(td));
         for l in 0..len {
             sum_w += ws[l];
             sum_dwdh += ds[l];
