@@ -1424,14 +1424,8 @@ mod gwalk4 {
             return;
         }
         let wrap = |d: f64, l: f64, p: bool| {
-            if p && l > 0.0 {
-                if d > 0.5 * l {
-                    d - l
-                } else if d < -0.5 * l {
-                    d + l
-                } else {
-                    d
-                }
+            if p {
+                super::super::walk::wrap1::<true>(d, l)
             } else {
                 d
             }

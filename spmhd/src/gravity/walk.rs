@@ -546,7 +546,7 @@ unsafe fn mixed_fields<const P: bool>(
 
 /// Per-axis minimum image of one separation component (periodic axes have `l` > 0).
 #[inline(always)]
-fn wrap1<const P: bool>(d: f64, l: f64) -> f64 {
+pub(super) fn wrap1<const P: bool>(d: f64, l: f64) -> f64 {
     if P && l > 0.0 {
         if d > 0.5 * l {
             d - l
