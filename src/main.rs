@@ -53,6 +53,8 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    // Substeps free and reallocate O(N) buffers: keep the memory rather than fault it back in.
+    spmhd::memory::keep_freed_memory();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Table(args) => table::run(args),

@@ -130,6 +130,7 @@ fn run_scene(path: &str, dump: Option<&String>) {
 }
 
 fn main() {
+    spmhd::memory::keep_freed_memory();
     let args: Vec<String> = std::env::args().collect();
     if args.get(1).map(String::as_str) == Some("scene") {
         run_scene(args.get(2).expect("scene FILE.toml"), args.get(3));

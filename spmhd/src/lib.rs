@@ -99,6 +99,7 @@ pub mod gravity;
 pub mod integrate;
 pub mod io;
 pub mod kernel;
+pub mod memory;
 pub mod mhd;
 pub mod neighbours;
 pub mod nonideal;
