@@ -152,6 +152,14 @@ impl PairPath {
 /// Signal speed for the Courant condition: Phantom's β_AV = 2 whatever the viscosity.
 const BETA_DT: f64 = 2.0;
 
+/// Particles per rayon task of the pair loop at most. Rayon splits a parallel loop into about
+/// four pieces per thread and splits further only what another thread steals, so the piece a
+/// thread is already running stays whole: the active particles of a block substep cluster in
+/// index ranges (the dense core), and all of them could sit in one thread's piece while the other
+/// thread idles. Capping the piece length (`with_max_len`) keeps every piece small enough to
+/// share. The same cap (one chunk per task) is on the density, gradient, η and gravity-walk loops.
+const FORCE_TASK: usize = 64;
+
 /// The pair sums of particle `a` over `nbrs`, one neighbour at a time (module docs).
 #[inline(always)]
 fn pair_sums<K: Kernel>(
@@ -456,6 +464,7 @@ fn force_with<K: Kernel>(
     // Inactive particles (block timesteps) keep their rates: only the active ones' pairs are summed.
     let out: Vec<Option<Out>> = (0..n)
         .into_par_iter()
+        .with_max_len(FORCE_TASK)
         .map(|a| {
             if p.is_inactive(a) {
                 return None;

@@ -1772,6 +1772,8 @@ pub(crate) fn walk_rule<K: Kernel>(
     }
     let counts: Counts = jobs
         .into_par_iter()
+        // One group per task (`force::FORCE_TASK` says why).
+        .with_max_len(1)
         .map_init(Scratch::default, |s, (g, out)| {
             let a = groups::geometry(ctx.tree, &ctx.slot, g, ctx.rule);
             if periodic {

@@ -115,6 +115,8 @@ pub fn update_eta(p: &mut Particles, ni: &NonIdeal, needed: Option<&[bool]>) -> 
             type Res = std::result::Result<Option<[f64; 3]>, SpmhdError>;
             let res: Vec<(usize, Res)> = work
                 .par_chunks_mut(chunk)
+                // One chunk per task (`force::FORCE_TASK` says why).
+                .with_max_len(1)
                 .flat_map_iter(|part| {
                     let mut res: Vec<(usize, Res)> =
                         part.iter().map(|(i, _)| (*i, Ok(None))).collect();
