@@ -1,6 +1,7 @@
 //! The neighbour list in compressed-sparse-row form: particle a's neighbours are
 //! `j[start[a]..start[a + 1]]`.
 use rayon::prelude::*;
+use std::mem::MaybeUninit;
 
 /// The pairs each particle interacts with in the force loop: j with |r_aj| < R max(h_a, h_j).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -21,17 +22,42 @@ impl NeighbourList {
 
 /// Concatenate slices into one vector, copying in parallel (the neighbour lists are tens of MB).
 pub(crate) fn concat_par(parts: &[&[u32]]) -> Vec<u32> {
-    let total = parts.iter().map(|p| p.len()).sum();
-    let mut out = vec![0u32; total];
-    let mut dst: Vec<&mut [u32]> = Vec::with_capacity(parts.len());
-    let mut rest = &mut out[..];
-    for p in parts {
-        let (a, b) = rest.split_at_mut(p.len());
-        dst.push(a);
+    let lens: Vec<usize> = parts.iter().map(|p| p.len()).collect();
+    fill_par(&lens, |k, out| {
+        for (d, &s) in out.iter_mut().zip(parts[k]) {
+            d.write(s);
+        }
+        parts[k].len()
+    })
+}
+
+/// A vector of consecutive pieces of lengths `lens`, written in parallel without zeroing it
+/// first (a substep builds two lists of ~10 MB at 47 884 particles; zeroing them was a serial
+/// memset): `fill(k, piece)` writes piece k from its start and returns how many it wrote, which
+/// must be all of it (checked: a short piece panics before the vector is used).
+pub(crate) fn fill_par(
+    lens: &[usize],
+    fill: impl Fn(usize, &mut [MaybeUninit<u32>]) -> usize + Sync,
+) -> Vec<u32> {
+    let total: usize = lens.iter().sum();
+    let mut out: Vec<u32> = Vec::with_capacity(total);
+    let mut pieces: Vec<&mut [MaybeUninit<u32>]> = Vec::with_capacity(lens.len());
+    let mut rest = &mut out.spare_capacity_mut()[..total];
+    for &l in lens {
+        let (a, b) = rest.split_at_mut(l);
+        pieces.push(a);
         rest = b;
     }
-    dst.into_par_iter()
-        .zip(parts.par_iter())
-        .for_each(|(d, s)| d.copy_from_slice(s));
+    let complete = pieces
+        .into_par_iter()
+        .enumerate()
+        .with_max_len(1)
+        .all(|(k, piece)| {
+            let l = piece.len();
+            fill(k, piece) == l
+        });
+    assert!(complete, "a neighbour-list piece was not filled");
+    // SAFETY: the pieces tile the first `total` elements and each was written in full.
+    unsafe { out.set_len(total) };
     out
 }

@@ -9,8 +9,8 @@ pub mod tree;
 
 pub use cell_list::{CellList, ScanPath, ScanStats};
 pub use domain::Domain;
-pub(crate) use list::concat_par;
 pub use list::NeighbourList;
+pub(crate) use list::{concat_par, fill_par};
 
 use crate::error::Result;
 use crate::vec3::Vec3;

@@ -21,7 +21,7 @@ use super::psi::Psi;
 use crate::error::{Result, SpmhdError};
 use crate::gravity::Softening;
 use crate::kernel::Kernel;
-use crate::neighbours::{concat_par, Domain, NeighbourList, NeighbourSearch};
+use crate::neighbours::{concat_par, fill_par, Domain, NeighbourList, NeighbourSearch};
 use crate::simd::SimdPath;
 use crate::state::Particles;
 use crate::vec3::*;
@@ -180,6 +180,8 @@ pub fn density_h_zeta_with<K: Kernel, S: NeighbourSearch>(
         #[allow(clippy::type_complexity)]
         let res: Vec<(Vec<HOutcome>, Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
+            // One chunk per task (`force::FORCE_TASK` says why).
+            .with_max_len(1)
             .map(|c| {
                 let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
                 let mut buf = Candidates::default();
@@ -293,34 +295,55 @@ pub fn density_h_zeta_with<K: Kernel, S: NeighbourSearch>(
             j: concat_par(&res.iter().map(|r| &r.1[..]).collect::<Vec<_>>()),
         };
         list.start.push(0);
-        let mut a = 0;
-        for (outs, _, counts) in res {
-            for (o, cnt) in outs.into_iter().zip(counts) {
+        for (_, _, counts) in &res {
+            for &cnt in counts {
                 let last = *list.start.last().unwrap();
                 list.start.push(last + cnt as usize);
-                if let HOutcome::Done {
-                    h,
-                    rho,
-                    omega,
-                    iters,
-                    zeta,
-                } = o
-                {
-                    p.h[a] = h;
-                    p.rho[a] = rho;
-                    p.omega[a] = omega;
-                    if let (Some(z), Some(g)) = (zeta, p.gravity.as_mut()) {
-                        g.zeta[a] = z;
-                    }
-                    stats.max_iterations = stats.max_iterations.max(iters);
-                    if iters > 0 {
-                        stats.iterations += iters;
-                        stats.iterated += 1;
-                    }
-                }
-                a += 1;
             }
         }
+        // h, ρ, Ω (and ζ) into the particle arrays, chunk by chunk in parallel.
+        let mut zeta = p.gravity.as_mut().map(|g| &mut g.zeta[..]);
+        let zeta_chunks: Vec<Option<&mut [f64]>> = match zeta.as_mut() {
+            Some(z) => z.chunks_mut(CHUNK).map(Some).collect(),
+            None => (0..res.len()).map(|_| None).collect(),
+        };
+        let (max_iter, iters, iterated) =
+            p.h.par_chunks_mut(CHUNK)
+                .zip(p.rho.par_chunks_mut(CHUNK))
+                .zip(p.omega.par_chunks_mut(CHUNK))
+                .zip(zeta_chunks)
+                .zip(res.par_iter())
+                .with_max_len(4)
+                .map(|((((hs, rhos), omegas), mut zs), (outs, _, _))| {
+                    let mut st = (0, 0, 0);
+                    for (k, o) in outs.iter().enumerate() {
+                        if let HOutcome::Done {
+                            h,
+                            rho,
+                            omega,
+                            iters,
+                            zeta,
+                        } = *o
+                        {
+                            hs[k] = h;
+                            rhos[k] = rho;
+                            omegas[k] = omega;
+                            if let (Some(z), Some(zs)) = (zeta, zs.as_mut()) {
+                                zs[k] = z;
+                            }
+                            st.0 = st.0.max(iters);
+                            if iters > 0 {
+                                st.1 += iters;
+                                st.2 += 1;
+                            }
+                        }
+                    }
+                    st
+                })
+                .reduce(|| (0, 0, 0), |a, b| (a.0.max(b.0), a.1 + b.1, a.2 + b.2));
+        stats.max_iterations = stats.max_iterations.max(max_iter);
+        stats.iterations += iters;
+        stats.iterated += iterated;
         return Ok((list, stats));
     }
 }
@@ -943,6 +966,8 @@ pub fn gradients_with<K: Kernel>(
     #[allow(clippy::type_complexity)]
     let chunks: Vec<(Vec<u32>, Vec<u32>, Vec<Grad>, Vec<(u32, u32)>)> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
+        // One chunk per task (`force::FORCE_TASK` says why).
+        .with_max_len(1)
         .map(|c| {
             let lo = c * CHUNK;
             let hi = (lo + CHUNK).min(n);
@@ -1072,57 +1097,69 @@ pub fn gradients_with<K: Kernel>(
             a += 1;
         }
     }
-    list.j = vec![0u32; *list.start.last().unwrap()];
-    {
-        let mut parts: Vec<&mut [u32]> = Vec::with_capacity(chunks.len());
-        let mut rest = &mut list.j[..];
-        for c in 0..chunks.len() {
-            let (lo, hi) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-            let (head, tail) = rest.split_at_mut(list.start[hi] - list.start[lo]);
-            parts.push(head);
-            rest = tail;
+    let lens: Vec<usize> = (0..chunks.len())
+        .map(|c| list.start[((c + 1) * CHUNK).min(n)] - list.start[c * CHUNK])
+        .collect();
+    list.j = fill_par(&lens, |c, out| {
+        let (js, counts) = (&chunks[c].0, &chunks[c].1);
+        let (mut off, mut w) = (0, 0);
+        for (a, &cnt) in (c * CHUNK..).zip(counts) {
+            let cnt = cnt as usize;
+            for (d, &s) in out[w..w + cnt].iter_mut().zip(&js[off..off + cnt]) {
+                d.write(s);
+            }
+            off += cnt;
+            w += cnt;
+            let (e0, e1) = (first[a] as usize, first[a + 1] as usize);
+            for (d, &s) in out[w..w + e1 - e0].iter_mut().zip(&extra[e0..e1]) {
+                d.write(s);
+            }
+            w += e1 - e0;
         }
-        let (extra, first) = (&extra, &first);
-        parts
-            .into_par_iter()
-            .zip(chunks.par_iter())
-            .enumerate()
-            .for_each(|(c, (out, (js, counts, _, _)))| {
-                let (mut off, mut w) = (0, 0);
-                for (a, &cnt) in (c * CHUNK..).zip(counts) {
-                    let cnt = cnt as usize;
-                    out[w..w + cnt].copy_from_slice(&js[off..off + cnt]);
-                    off += cnt;
-                    w += cnt;
-                    let (e0, e1) = (first[a] as usize, first[a + 1] as usize);
-                    out[w..w + e1 - e0].copy_from_slice(&extra[e0..e1]);
-                    w += e1 - e0;
-                }
-            });
+        w
+    });
+    // The sums into the particle arrays, chunk by chunk in parallel; a skipped particle (inactive
+    // or frozen) keeps its own.
+    let (fixed, frozen, inactive) = (&p.fixed, p.boundary_frozen, &p.inactive);
+    let kept = |a: usize| {
+        (frozen && !fixed.is_empty() && fixed[a]) || (!inactive.is_empty() && inactive[a])
+    };
+    let grads: Vec<&[Grad]> = chunks.iter().map(|c| &c.2[..]).collect();
+    scatter(&mut p.divv, &grads, CHUNK, &kept, |g| g.divv);
+    scatter(&mut p.curlv, &grads, CHUNK, &kept, |g| g.curlv);
+    if need_ddivv {
+        scatter(&mut p.ddivvdt, &grads, CHUNK, &kept, |g| g.ddivvdt);
     }
-    let mut a = 0;
-    for (_, _, grads, _) in chunks {
-        for g in grads {
-            if p.skips_density(a) {
-                a += 1;
-                continue;
-            }
-            p.divv[a] = g.divv;
-            p.curlv[a] = g.curlv;
-            if need_ddivv {
-                p.ddivvdt[a] = g.ddivvdt;
-            }
-            if let Some(mm) = p.mhd.as_mut() {
-                mm.divb[a] = g.divb;
-                mm.curlb[a] = g.curlb;
-                if want_gradb {
-                    mm.gradb[a] = g.gradb;
-                }
-            }
-            a += 1;
+    if let Some(mm) = p.mhd.as_mut() {
+        scatter(&mut mm.divb, &grads, CHUNK, &kept, |g| g.divb);
+        scatter(&mut mm.curlb, &grads, CHUNK, &kept, |g| g.curlb);
+        if want_gradb {
+            scatter(&mut mm.gradb, &grads, CHUNK, &kept, |g| g.gradb);
         }
     }
     list
+}
+
+/// `dst[a] = f(sums[a])` for every particle a that is not `kept`, with the sums in chunks of
+/// `chunk` particles, in parallel over the chunks.
+fn scatter<S: Sync, T: Send>(
+    dst: &mut [T],
+    sums: &[&[S]],
+    chunk: usize,
+    kept: &(impl Fn(usize) -> bool + Sync),
+    f: impl Fn(&S) -> T + Sync,
+) {
+    dst.par_chunks_mut(chunk)
+        .zip(sums.par_iter())
+        .enumerate()
+        .with_max_len(4)
+        .for_each(|(c, (d, s))| {
+            for (k, (d, s)) in d.iter_mut().zip(s.iter()).enumerate() {
+                if !kept(c * chunk + k) {
+                    *d = f(s);
+                }
+            }
+        });
 }
 
 #[cfg(test)]
