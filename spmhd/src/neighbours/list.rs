@@ -61,3 +61,29 @@ pub(crate) fn fill_par(
     unsafe { out.set_len(total) };
     out
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn concat_par_is_the_concatenation() {
+        let parts: Vec<Vec<u32>> = (0..300u32)
+            .map(|k| (0..k % 17).map(|i| k * 100 + i).collect())
+            .collect();
+        let refs: Vec<&[u32]> = parts.iter().map(|p| &p[..]).collect();
+        assert_eq!(concat_par(&refs), parts.concat());
+        assert!(concat_par(&[]).is_empty());
+    }
+
+    #[test]
+    #[should_panic(expected = "not filled")]
+    fn fill_par_refuses_a_short_piece() {
+        fill_par(&[3, 4], |k, out| {
+            for d in out.iter_mut().take(3) {
+                d.write(k as u32);
+            }
+            3
+        });
+    }
+}
