@@ -4,8 +4,9 @@
 //! lists, per-chunk results). glibc's allocator hands large freed blocks back to the kernel
 //! (`munmap`, or trimming the top of an arena), so the next substep faults the same pages in again
 //! and zeroes them, and every unmap flushes the TLB of the other threads too. On the 47 884-particle
-//! non-ideal collapse at two threads that was 677 000 page faults in the last 35 s of the run,
-//! against 41 000 on one thread (`perf stat -e page-faults`, `BENCHMARKS.md`).
+//! non-ideal collapse at two threads that was 581 000–677 000 page faults from its dump 384 to the
+//! end, against 41 000 on one thread and 34 000 with this setting (`perf stat -e page-faults`,
+//! `BENCHMARKS.md`).
 //! [`keep_freed_memory`] keeps freed memory in the process instead: the run's footprint stays at
 //! its peak, which is what the next substep needs anyway.
 
