@@ -23,7 +23,7 @@ use crate::gravity::Softening;
 use crate::kernel::Kernel;
 use crate::neighbours::{concat_par, fill_par, Domain, NeighbourList, NeighbourSearch};
 use crate::simd::SimdPath;
-use crate::state::Particles;
+use crate::state::{DensitySkips, Particles};
 use crate::vec3::*;
 use rayon::prelude::*;
 
@@ -1120,10 +1120,8 @@ pub fn gradients_with<K: Kernel>(
     });
     // The sums into the particle arrays, chunk by chunk in parallel; a skipped particle (inactive
     // or frozen) keeps its own.
-    let (fixed, frozen, inactive) = (&p.fixed, p.boundary_frozen, &p.inactive);
-    let kept = |a: usize| {
-        (frozen && !fixed.is_empty() && fixed[a]) || (!inactive.is_empty() && inactive[a])
-    };
+    let skips = DensitySkips::of(&p.fixed, p.boundary_frozen, &p.inactive);
+    let kept = |a: usize| skips.skips(a);
     let grads: Vec<&[Grad]> = chunks.iter().map(|c| &c.2[..]).collect();
     scatter(&mut p.divv, &grads, CHUNK, &kept, |g| g.divv);
     scatter(&mut p.curlv, &grads, CHUNK, &kept, |g| g.curlv);

@@ -83,6 +83,32 @@ impl PartialEq for TreeCache {
     }
 }
 
+/// [`Particles::skips_density`] from the three fields it reads, so that a loop can ask it while
+/// it writes other arrays of the same particles.
+#[derive(Clone, Copy, Debug)]
+pub struct DensitySkips<'a> {
+    fixed: &'a [bool],
+    frozen: bool,
+    inactive: &'a [bool],
+}
+
+impl<'a> DensitySkips<'a> {
+    /// From `Particles::fixed`, `Particles::boundary_frozen` and `Particles::inactive`.
+    pub fn of(fixed: &'a [bool], frozen: bool, inactive: &'a [bool]) -> Self {
+        DensitySkips {
+            fixed,
+            frozen,
+            inactive,
+        }
+    }
+
+    /// Particle `i` keeps its h, ρ, Ω and gradients.
+    pub fn skips(&self, i: usize) -> bool {
+        (self.frozen && !self.fixed.is_empty() && self.fixed[i])
+            || (!self.inactive.is_empty() && self.inactive[i])
+    }
+}
+
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Particles {
     pub x: Vec<Vec3>,
@@ -263,7 +289,7 @@ impl Particles {
     /// The density loop leaves particle `i`'s h, ρ, Ω and gradients as they are: a frozen
     /// boundary particle or an inactive one.
     pub fn skips_density(&self, i: usize) -> bool {
-        self.is_frozen(i) || self.is_inactive(i)
+        DensitySkips::of(&self.fixed, self.boundary_frozen, &self.inactive).skips(i)
     }
 
     pub fn len(&self) -> usize {
