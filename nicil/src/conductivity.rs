@@ -48,7 +48,7 @@ pub struct Conductivities {
 }
 
 impl Conductivities {
-    /// S/(σ_O (σ_P² + σ_H²)) [s], so that η_AD = (c²/4π)·ambi_ratio.
+    /// S/(σ_O (σ_P² + σ_H²)) \[s\], so that η_AD = (c²/4π)·ambi_ratio.
     pub fn ambi_ratio(&self) -> f64 {
         self.ambi_ratio
     }
@@ -66,7 +66,7 @@ pub fn fitted_rates(t: f64) -> (f64, f64, f64, f64) {
 }
 
 impl CollisionModel {
-    /// `pn_h2` is the H2 polarisability [Å³], `delta_gn` the grain drag enhancement; grains as (radius, mass [g]).
+    /// `pn_h2` is the H2 polarisability \[Å³\], `delta_gn` the grain drag enhancement; grains as (radius, mass \[g\]).
     pub fn new(pn_h2: f64, delta_gn: f64, grains: &[(f64, f64)]) -> CollisionModel {
         const M_H2: f64 = crate::constants::NEUTRAL_MASS[crate::constants::neutral::H2];
         let langevin = ION_MASS.map(|m| {
@@ -97,7 +97,7 @@ impl CollisionModel {
     }
 
     /// Conductivities from the charged populations. `ions` are the 13 ion densities, `grains` the
-    /// (n_G+, n_G−) of each bin, ρ_n the neutral mass density and μ_n the neutral mean mass [m_p].
+    /// (n_G+, n_G−) of each bin, ρ_n the neutral mass density and μ_n the neutral mean mass \[m_p\].
     /// B = 0 gives the B → 0 limit: σ_P = σ_O, σ_H = 0 and S = 0.
     ///
     /// ν_jn = ρ_n⟨σv⟩_j/(m_p(μ_n+μ_j)), β_j = e B/(m_j c ν_jn) and σ_j = n_j e²/(m_j ν_jn), so that

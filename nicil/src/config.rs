@@ -75,15 +75,15 @@ pub struct Config {
     pub warn_approx: bool,
     /// Dust mass fraction: ρ_dust = fdg ρ, ρ_gas = (1 − fdg) ρ.
     pub fdg: f64,
-    /// Grain radius for na = 1 [cm].
+    /// Grain radius for na = 1 \[cm\].
     pub a0_grain: f64,
-    /// Smallest MRN radius [cm].
+    /// Smallest MRN radius \[cm\].
     pub an_grain: f64,
-    /// Largest MRN radius [cm].
+    /// Largest MRN radius \[cm\].
     pub ax_grain: f64,
     /// Slope of dn/da.
     pub grain_slope: f64,
-    /// Grain radii passed in [cm] (NICIL's `a_grain_in`); each bin then holds an equal dust mass.
+    /// Grain radii passed in \[cm\] (NICIL's `a_grain_in`); each bin then holds an equal dust mass.
     pub a_grain: Option<Vec<f64>>,
     /// Grain material density [g cm⁻³].
     pub rho_bulk: f64,
@@ -98,7 +98,7 @@ pub struct Config {
     pub sigma_cr: f64,
     /// Enhancement of the grain–neutral drag rate.
     pub delta_gn: f64,
-    /// H2 polarisability [Å³].
+    /// H2 polarisability \[Å³\].
     #[cfg_attr(feature = "serde", serde(rename = "pnH2"))]
     pub pn_h2: f64,
     /// Sticking probability of ions on grains.

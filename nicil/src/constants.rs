@@ -10,19 +10,19 @@ pub const PI: f64 = 3.1415926536;
 pub const FOUR_PI: f64 = 12.5663706144;
 /// Speed of light [cm s⁻¹].
 pub const C_LIGHT: f64 = 2.997924e10;
-/// Elementary charge [esu].
+/// Elementary charge \[esu\].
 pub const Q_E: f64 = 4.8032068e-10;
-/// Electron mass [g].
+/// Electron mass \[g\].
 pub const M_E: f64 = 9.10938291e-28;
-/// Proton mass [g].
+/// Proton mass \[g\].
 pub const M_P: f64 = 1.67262158e-24;
 /// Boltzmann constant [erg K⁻¹].
 pub const K_B: f64 = 1.38066e-16;
-/// Gravitational constant [cgs].
+/// Gravitational constant \[cgs\].
 pub const G_NEWTON: f64 = 6.67408e-8;
 /// Planck constant [erg s].
 pub const H_PLANCK: f64 = 6.6260755e-27;
-/// One electronvolt [erg].
+/// One electronvolt \[erg\].
 pub const EV: f64 = 1.60217657e-12;
 /// Machine epsilon as NICIL uses it.
 pub const EPS: f64 = f64::EPSILON;
@@ -181,14 +181,14 @@ pub const ION_PARENT: [Option<usize>; ion::N_CR] = [
     Some(neutral::MG),
 ];
 
-/// One thermally ionisable species: its neutral, its ion, χ [eV] and g(ion)/g(neutral) [V2:501-524].
+/// One thermally ionisable species: its neutral, its ion, χ \[eV\] and g(ion)/g(neutral) \[V2:501-524\].
 #[derive(Clone, Copy, Debug)]
 pub struct SahaSpecies {
     /// Index in [`neutral`].
     pub neutral: usize,
     /// Index in [`ion`].
     pub ion: usize,
-    /// Ionisation potential χ [eV].
+    /// Ionisation potential χ \[eV\].
     pub chi_ev: f64,
     /// Statistical-weight ratio g(ion)/g(neutral).
     pub g_ratio: f64,
@@ -258,10 +258,10 @@ pub const SAHA_SPECIES: [SahaSpecies; 10] = [
     },
 ];
 
-/// H2 dissociation energy [eV] [V2:498].
+/// H2 dissociation energy \[eV\] \[V2:498\].
 pub const CHI_H2_DISSOCIATION_EV: f64 = 4.476;
 
-/// Converts an energy in eV to a temperature χ/k_B [K].
+/// Converts an energy in eV to a temperature χ/k_B \[K\].
 pub fn ev_to_kelvin(chi_ev: f64) -> f64 {
     chi_ev * EV / K_B
 }

@@ -11,7 +11,7 @@ use crate::structured::NetworkJacobian;
 #[cfg(target_arch = "x86_64")]
 mod mrn_pairs;
 
-/// (α [cm³ s⁻¹], β, γ [K]) of k = α (T/300)^β exp(−γ/T) for NICIL's 30 reactions (UMIST, McElroy et al.
+/// (α \[cm³ s⁻¹\], β, γ \[K\]) of k = α (T/300)^β exp(−γ/T) for NICIL's 30 reactions (UMIST, McElroy et al.
 /// 2013; spec §6.3 table, numbered from 0 here).
 pub const REACTIONS: [(f64, f64, f64); 30] = [
     (1.36e-9, -0.14, -3.4),   // 1  H3+ + CO → HCO+ + H2
@@ -215,10 +215,10 @@ pub struct NetworkPoint {
     pub recombination: [f64; ion::N_CR],
     /// Grain number density per bin (after evaporation) [cm⁻³].
     pub grain_total: Vec<f64>,
-    /// Ion capture by neutral grains, [ion][bin]: `ion_speed[i]·capture_g0[j]`. Not filled by
+    /// Ion capture by neutral grains, [ion]\[bin\]: `ion_speed\[i\]·capture_g0\[j\]`. Not filled by
     /// [`NetworkModel::prepare`] (the solver uses the factors); [`NetworkPoint::derive_ion_capture`] fills it.
     pub k_ion_g0: Vec<f64>,
-    /// Ion capture by negative grains, [ion][bin]: `ion_speed[i]·capture_gneg[j]`.
+    /// Ion capture by negative grains, [ion]\[bin\]: `ion_speed\[i\]·capture_gneg\[j\]`.
     pub k_ion_gneg: Vec<f64>,
     /// ProbI √(8π k_B/m_i) of each network ion: the ion factor of the capture rates, which separate as
     /// k_ij = s_i c_j (spec §6.3: ion speed times a_j² √T times the focusing factor of bin j).
@@ -231,9 +231,9 @@ pub struct NetworkPoint {
     pub k_e_g0: Vec<f64>,
     /// Electron capture by positive grains, per bin.
     pub k_e_gpos: Vec<f64>,
-    /// G⁺_j + G⁻_l → G0 + G0, [j][l].
+    /// G⁺_j + G⁻_l → G0 + G0, \[j\]\[l\].
     pub k_gg: Vec<f64>,
-    /// G^±_j + G0_l → G0_j + G^±_l, [j][l] (zero on the diagonal).
+    /// G^±_j + G0_l → G0_j + G^±_l, \[j\]\[l\] (zero on the diagonal).
     pub k_ct: Vec<f64>,
     /// n(H2) + 2n(H) + n(He), the scale of NICIL's floors and guesses.
     pub scale: f64,
@@ -246,7 +246,7 @@ pub struct NetworkPoint {
 }
 
 impl NetworkPoint {
-    /// Fills the [ion][bin] capture rates of the dense Jacobian from their factors, k_ij = s_i c_j.
+    /// Fills the [ion]\[bin\] capture rates of the dense Jacobian from their factors, k_ij = s_i c_j.
     pub fn derive_ion_capture(&mut self) {
         let na = self.capture_g0.len();
         self.k_ion_g0.resize(ion::N_CR * na, 0.0);
@@ -525,7 +525,7 @@ impl NetworkModel {
     /// its Jacobian in the block form of [`crate::structured`]: J = J₀ + u wᵀ with wᵀx = n_e, the
     /// ion–ion block of J₀ triangular, and the ion–grain blocks rank one because the capture rates
     /// separate, k_ij = s_i c_j: B₀ = b sᵀ, C₀ = q cᵀ. `jac` must be sized for this network
-    /// ([`NetworkJacobian::ensure`]). Returns n_e.
+    /// (`NetworkJacobian::ensure`). Returns n_e.
     pub fn evaluate_structured(
         &self,
         p: &NetworkPoint,

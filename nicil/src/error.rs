@@ -160,9 +160,9 @@ pub enum NicilError {
         quantity: &'static str,
         /// Density [g cm⁻³].
         rho: f64,
-        /// Temperature [K].
+        /// Temperature \[K\].
         temperature: f64,
-        /// Magnetic field [G].
+        /// Magnetic field \[G\].
         b: f64,
     },
     /// The thermal (Saha) electron density did not converge (NICIL's fatal `ierr_neTconv`).
@@ -170,7 +170,7 @@ pub enum NicilError {
     ThermalNotConverged {
         /// Density [g cm⁻³].
         rho: f64,
-        /// Temperature [K].
+        /// Temperature \[K\].
         temperature: f64,
         /// Last electron density [cm⁻³].
         n_e: f64,

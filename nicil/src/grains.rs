@@ -5,9 +5,9 @@ use crate::constants::{FOUR_PI, K_B, M_P, PI, Q_E};
 /// The grain population: one bin (single size) or an MRN-type distribution (spec §6.1).
 #[derive(Clone, Debug, PartialEq)]
 pub struct GrainBins {
-    /// Bin radius a_j [cm].
+    /// Bin radius a_j \[cm\].
     pub radius: Vec<f64>,
-    /// Grain mass m_g,j = (4π/3) a_j³ ρ_bulk [g].
+    /// Grain mass m_g,j = (4π/3) a_j³ ρ_bulk \[g\].
     pub mass: Vec<f64>,
     /// n_G,j / ρ before evaporation [cm⁻³ per g cm⁻³] (ρ is the total density).
     pub number_per_rho: Vec<f64>,
@@ -65,7 +65,7 @@ impl GrainBins {
     }
 }
 
-/// Fraction of the grains that survive evaporation at T [K]: a piecewise-linear fit meant to mimic
+/// Fraction of the grains that survive evaporation at T \[K\]: a piecewise-linear fit meant to mimic
 /// Lenzuni, Gail & Henning (1995), as NICIL 2.1.1 defines it [V2:1432-1455].
 pub fn evaporation_factor(t: f64) -> f64 {
     if t <= 725.0 {

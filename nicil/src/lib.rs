@@ -1,7 +1,7 @@
 //! # nicil — Non-Ideal mhd Coefficient and Ionisation Library
 //!
 //! A Rust port of NICIL 2.1.1 (Wurster 2016, PASA 33:e041; Wurster 2021, MNRAS 501:5873). From the total
-//! density ρ [g cm⁻³], temperature T [K] and field strength B [G] it computes the ionisation (cosmic rays
+//! density ρ \[g cm⁻³\], temperature T \[K\] and field strength B \[G\] it computes the ionisation (cosmic rays
 //! and thermal), the grain charges, the conductivities and the non-ideal MHD coefficients η_OR, η_HE and
 //! η_AD [cm² s⁻¹]. Everything is cgs.
 //!
@@ -174,7 +174,7 @@ pub struct Output {
     pub zbar: f64,
     /// Cosmic-ray ionisation rate used [s⁻¹].
     pub zeta: f64,
-    /// Neutral mean mass [m_p].
+    /// Neutral mean mass \[m_p\].
     pub mu_n: f64,
     /// NICIL's `itry`: −1 converged from the incoming state, −2 from the built-in first guess (the
     /// interpolated solution table, [`Grid::GUESS`]), g ≥ 0 from NICIL's fallback guess g, 262 none.
@@ -676,7 +676,7 @@ impl Nicil {
             .collect()
     }
 
-    /// Non-ideal timesteps for η at smoothing length h [cm], with `Cdt_diff` and `Cdt_hall`.
+    /// Non-ideal timesteps for η at smoothing length h \[cm\], with `Cdt_diff` and `Cdt_hall`.
     pub fn timesteps(&self, eta: &Eta, h: f64) -> Timesteps {
         timestep::timesteps(eta, h, self.cfg.cdt_diff, self.cfg.cdt_hall)
     }

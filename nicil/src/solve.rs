@@ -82,7 +82,7 @@ pub struct NetworkSolution {
 /// In-place LU factorisation P A = L U with partial pivoting (Golub & Van Loan, Alg. 3.4.1), row-major
 /// n × n in `a[..n*n]`. Fails if a pivot is zero or not finite.
 ///
-/// One implementation ([`lu_factor_n`]) serves every size; the single-grain (12 unknowns) and MRN
+/// One implementation (`lu_factor_n`) serves every size; the single-grain (12 unknowns) and MRN
 /// (na = 10, 30 unknowns) networks, and their structured Schur systems (3 and 21), call it with a
 /// literal size so the compiler can unroll it.
 pub fn lu_factor(a: &mut [f64], n: usize, perm: &mut [usize]) -> Result<(), StepFailed> {

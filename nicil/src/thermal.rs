@@ -1,7 +1,7 @@
 //! Thermal (Saha) ionisation of the ten species NICIL considers, single ionisation only (spec §5.2).
 use crate::constants::{ion, neutral, SahaSpecies, EPS, H_PLANCK, K_B, M_E, PI, SAHA_SPECIES};
 
-/// Saha prefactor 2 (g⁺/g) (2π m_e k_B/h²)^{3/2} of each species [cm⁻³ K^{-3/2}], and χ/k_B [K].
+/// Saha prefactor 2 (g⁺/g) (2π m_e k_B/h²)^{3/2} of each species \[cm⁻³ K^{-3/2}\], and χ/k_B \[K\].
 #[derive(Clone, Debug)]
 pub struct Saha {
     prefactor: [f64; 10],

@@ -14,15 +14,15 @@ pub const CDT_DIFF: f64 = 0.12;
 /// want the physical constant use this one).
 pub const CDT_HALL: f64 = 0.25 / std::f64::consts::PI;
 
-/// dt_OR, dt_HE, dt_AD [s] for smoothing length h [cm].
+/// dt_OR, dt_HE, dt_AD \[s\] for smoothing length h \[cm\].
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[non_exhaustive]
 pub struct Timesteps {
-    /// dt_OR [s].
+    /// dt_OR \[s\].
     pub ohm: f64,
-    /// dt_HE [s].
+    /// dt_HE \[s\].
     pub hall: f64,
-    /// dt_AD [s].
+    /// dt_AD \[s\].
     pub ambi: f64,
 }
 

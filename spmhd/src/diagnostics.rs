@@ -42,7 +42,7 @@ pub(crate) fn fold_terms<const K: usize>(
 }
 
 /// Σ ½ m v², Σ m u, Σ ½ m B²/ρ, h|∇·B|/|B| and the stored E_pot: every sum in particle order
-/// (the serial loop's rounding, [`fold_terms`]).
+/// (the serial loop's rounding, `fold_terms`).
 pub fn energies(p: &Particles) -> Energies {
     use rayon::prelude::*;
     let mut e = Energies::default();

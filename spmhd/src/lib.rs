@@ -31,7 +31,7 @@
 //! | [`io`] | dumps (restartable), the CSV step log |
 //! | [`diagnostics`] | energies, ∇·B |
 //! | [`setups`] | the `Problem` trait and one struct per problem, one registry line each |
-//! | [`reference`] | 1-D reference solutions (shock tubes, Hall shock, C-shock), one shared RK4 |
+//! | [`reference`](mod@reference) | 1-D reference solutions (shock tubes, Hall shock, C-shock), one shared RK4 |
 //! | [`simd`] / [`memory`] | the vector width every hot loop obeys (`SPMHD_SIMD`); the allocator setting a driver calls first |
 //!
 //! Physics a scene does not name is not allocated nor computed.

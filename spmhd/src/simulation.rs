@@ -94,7 +94,7 @@ pub struct StepRecord {
     pub bin_max: u8,
     /// ρ_max, |B| and η there, E_cons, L, momentum after the step.
     pub monitors: Monitors,
-    /// Process CPU time when the step ended [s] (0 where unavailable).
+    /// Process CPU time when the step ended \[s\] (0 where unavailable).
     pub cpu_s: f64,
 }
 

@@ -29,7 +29,7 @@ const LN_ZERO: f64 = -700.0;
 /// with it, so a cell that straddles one takes the node on the point's own side.
 const EVAPORATION_JUMPS: [f64; 4] = [1009.0, 1274.0, 1305.0, 1700.0];
 
-/// A regular grid in (log₁₀ ρ [g cm⁻³], log₁₀ T [K]): `n_rho` × `n_t` nodes from the lower corner.
+/// A regular grid in (log₁₀ ρ \[g cm⁻³\], log₁₀ T \[K\]): `n_rho` × `n_t` nodes from the lower corner.
 #[derive(Clone, Copy, Debug, PartialEq)]
 #[cfg_attr(feature = "serde", derive(serde::Serialize, serde::Deserialize))]
 #[non_exhaustive]
@@ -263,7 +263,7 @@ impl TableData {
     }
 }
 
-/// Temperatures [K] where NICIL's grain evaporation factor ([`crate::grains::evaporation_factor`]) has
+/// Temperatures \[K\] where NICIL's grain evaporation factor ([`crate::grains::evaporation_factor`]) has
 /// a kink or a jump: the table's T axis has a node on each side of every one of them, so no cell
 /// straddles one and the interpolation in T stays smooth inside each piece.
 pub const EVAPORATION_BREAKS: [f64; 9] = [
@@ -274,7 +274,7 @@ pub const EVAPORATION_BREAKS: [f64; 9] = [
 /// is left out of a table cell: the η it moves are ≲ 1e-9 relative, a millionth of the ≤ 1e-3 goal.
 const DROP_SHARE: f64 = 1e-6;
 
-/// Above this temperature [K] thermal ionisation sets the species, and they change over a few hundredths
+/// Above this temperature \[K\] thermal ionisation sets the species, and they change over a few hundredths
 /// of a dex as each alkali ionises fully and H2 dissociates (ln n_e has |∂²/∂(log T)²| up to ~500):
 /// the T spacing there is the grid's divided by [`HOT_REFINE`] (by default).
 pub const HOT_T: f64 = 400.0;
@@ -309,7 +309,7 @@ pub struct TableNodes {
     pub d_log_rho: f64,
     /// Number of ρ nodes (≥ 2).
     pub n_rho: usize,
-    /// T [K] at the ends of the T segments, ascending (segment s is `t_breaks[s]..=t_breaks[s+1]`).
+    /// T \[K\] at the ends of the T segments, ascending (segment s is `t_breaks\[s\]..=t_breaks\[s+1\]`).
     pub t_breaks: Vec<f64>,
     /// Cells of each T segment (uniform in log₁₀ T inside it; ≥ 1). A segment has cells + 1 nodes of
     /// its own: the nodes at a shared break are solved on each side of it.
@@ -949,7 +949,7 @@ impl Table {
     }
 
     /// Memory the evaluation uses (the per-cell cubics, cell records, lane carriers and the T index)
-    /// [bytes].
+    /// \[bytes\].
     pub fn memory_bytes(&self) -> usize {
         self.groups.len() * std::mem::size_of::<Group>()
             + self.cells.len() * std::mem::size_of::<Cell>()

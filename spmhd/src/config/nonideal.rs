@@ -46,7 +46,7 @@ impl Units {
     pub fn velocity(&self) -> f64 {
         self.udist / self.utime
     }
-    /// √(4π umass/udist)/utime [G] (μ0 = 1 in code units, spec §10).
+    /// √(4π umass/udist)/utime \[G\] (μ0 = 1 in code units, spec §10).
     pub fn b(&self) -> f64 {
         (4.0 * std::f64::consts::PI * self.umass / self.udist).sqrt() / self.utime
     }
@@ -116,7 +116,7 @@ pub enum EtaSource {
 pub struct NetworkTable {
     /// log₁₀ ρ [g cm⁻³] range.
     pub log_rho: [f64; 2],
-    /// log₁₀ T [K] range.
+    /// log₁₀ T \[K\] range.
     #[serde(rename = "log_T")]
     pub log_t: [f64; 2],
     /// Node spacing in log₁₀ ρ (default nicil's 0.1).

@@ -244,7 +244,7 @@ impl CollapseMonitor {
     }
 }
 
-/// CPU time of this process (user + system, all threads) [s]; None where not available.
+/// CPU time of this process (user + system, all threads) \[s\]; None where not available.
 pub fn process_cpu_seconds() -> Option<f64> {
     #[cfg(unix)]
     {

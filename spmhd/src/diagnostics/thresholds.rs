@@ -9,7 +9,7 @@ pub struct Thresholds {
     pub exponents: Vec<i32>,
     /// First crossing time of each, once reached.
     pub t: Vec<Option<f64>>,
-    /// |B| [G] of the densest particle at that crossing.
+    /// |B| \[G\] of the densest particle at that crossing.
     pub b: Vec<Option<f64>>,
     /// The latest evaluation (t, log₁₀ ρ_max, log₁₀ |B|), from which the next crossing is
     /// interpolated.
@@ -28,7 +28,7 @@ impl Thresholds {
         }
     }
 
-    /// One evaluation: time, ρ_max [g cm⁻³] and |B| [G] of the densest particle.
+    /// One evaluation: time, ρ_max \[g cm⁻³\] and |B| \[G\] of the densest particle.
     pub fn record(&mut self, t: f64, rho_max: f64, b_max: f64) {
         let (lr, lb) = (rho_max.log10(), b_max.max(f64::MIN_POSITIVE).log10());
         for (k, &n) in self.exponents.iter().enumerate() {

@@ -173,7 +173,7 @@ impl R<'_> {
     }
 }
 
-/// A borrowed view of a simulation's state for [`write`] (no copy of the particles).
+/// A borrowed view of a simulation's state for [`write`](fn@write) (no copy of the particles).
 #[derive(Clone, Copy, Debug)]
 pub struct SnapshotRef<'a> {
     pub time: f64,
@@ -186,7 +186,7 @@ pub struct SnapshotRef<'a> {
 }
 
 impl Snapshot {
-    /// The view [`write`] takes.
+    /// The view [`write`](fn@write) takes.
     pub fn view(&self) -> SnapshotRef<'_> {
         SnapshotRef {
             time: self.time,

@@ -46,7 +46,7 @@ pub struct LogRow {
     pub lz: f64,
     #[serde(default)]
     pub momentum: f64,
-    /// CPU time of the process when the step ended [s] (user + system, all threads; 0 where the
+    /// CPU time of the process when the step ended \[s\] (user + system, all threads; 0 where the
     /// platform does not give it, and in older logs).
     #[serde(default)]
     pub cpu_s: f64,

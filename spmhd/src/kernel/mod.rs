@@ -1,7 +1,7 @@
 //! Smoothing kernels W(r, h) = (C_norm / h³) w(q), q = r/h, in 3D (spec §1).
 //!
 //! All kernels implement [`Kernel`], one file each (a new kernel: one file, a [`KernelKind`]
-//! variant and its arm in [`with_kernel!`]); the loops are generic over it, so each kernel is a monomorphised
+//! variant and its arm in [`with_kernel!`](crate::with_kernel)); the loops are generic over it, so each kernel is a monomorphised
 //! copy of the loop with its polynomial inlined. [`KernelKind`] is the run-time choice in a scene.
 use serde::{Deserialize, Serialize};
 

@@ -21,7 +21,7 @@
 //!
 //! ## Units (spec §10; Phantom `units.f90`:135-143)
 //! With code units (udist, umass, utime) in cm, g, s and μ0 = 1:
-//! unit_density = umass/udist³, unit_velocity = udist/utime, unit_B = √(4π umass/udist)/utime [G],
+//! unit_density = umass/udist³, unit_velocity = udist/utime, unit_B = √(4π umass/udist)/utime \[G\],
 //! unit_eta = udist²/utime [cm² s⁻¹]. Defaults are 1 (cgs base units, as Phantom's tests).
 pub mod eta;
 pub mod split;

@@ -102,7 +102,7 @@ pub fn close_packed_counts(dx: f64, ly: f64, lz: f64) -> (usize, usize) {
     (ny - ny % 2, nz - nz % 3)
 }
 
-/// A close-packed block of n[0] × n[1] × n[2] points with x spacing `dx` kept as given and the
+/// A close-packed block of n\[0\] × n\[1\] × n\[2\] points with x spacing `dx` kept as given and the
 /// rows and layers stretched to fill `ly`, `lz` (dy = l_y/n_y, dz = l_z/n_z; periodic in y, z when
 /// n_y is even and n_z a multiple of 3), starting at `lo`, with Phantom's close-packed offsets
 /// (`set_unifdis`, `src/setup/set_unifdis.f90`): row j of layer k sits at

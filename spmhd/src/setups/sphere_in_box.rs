@@ -24,22 +24,22 @@ use serde::{Deserialize, Serialize};
 pub const PHANTOM_PI: f64 = 3.1415926536;
 /// Gravitational constant [cm³ g⁻¹ s⁻²] (`physcon.f90:35`).
 pub const G_CGS: f64 = 6.672041e-8;
-/// Solar mass [g] (`physcon.f90:62`).
+/// Solar mass \[g\] (`physcon.f90:62`).
 pub const SOLAR_MASS_G: f64 = 1.9891e33;
-/// Year [s] (`physcon.f90:97`).
+/// Year \[s\] (`physcon.f90:97`).
 pub const YEAR_S: f64 = 3.1556926e7;
 
 /// Code units with G = 1 and μ0 = 1 (`units.f90:104-153`): utime = √(udist³/(G umass)),
-/// umagfd = umass/(utime √(umass udist/(4π))) [G] so that B_code = B_G/umagfd.
+/// umagfd = umass/(utime √(umass udist/(4π))) \[G\] so that B_code = B_G/umagfd.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CodeUnits {
-    /// [cm]
+    /// \[cm\]
     pub udist: f64,
-    /// [g]
+    /// \[g\]
     pub umass: f64,
-    /// [s]
+    /// \[s\]
     pub utime: f64,
-    /// [G]
+    /// \[G\]
     pub umagfd: f64,
 }
 
@@ -69,7 +69,7 @@ impl CodeUnits {
     pub fn velocity(&self) -> f64 {
         self.udist / self.utime
     }
-    /// [erg]
+    /// \[erg\]
     pub fn energy(&self) -> f64 {
         self.umass * self.velocity().powi(2)
     }
@@ -359,10 +359,10 @@ pub struct SphereInBoxParams {
     /// Requested sphere particles (`np`); the sphere gets the smallest lattice count ≥ np.
     #[serde(default = "default_np")]
     pub np: usize,
-    /// Distance unit [cm] (`dist_unit`).
+    /// Distance unit \[cm\] (`dist_unit`).
     #[serde(default = "default_udist")]
     pub udist: f64,
-    /// Mass unit [g] (`mass_unit`).
+    /// Mass unit \[g\] (`mass_unit`).
     #[serde(default = "default_umass")]
     pub umass: f64,
     /// Sphere radius, code units (`r_sphere`).
@@ -386,10 +386,10 @@ pub struct SphereInBoxParams {
     /// Mass-to-flux ratio in units of the critical value (`masstoflux`); 0 gives B = 0.
     #[serde(default = "default_masstoflux")]
     pub masstoflux: f64,
-    /// If set, the field strength [G] instead of the mass-to-flux ratio (Phantom's `mu_not_B = F`).
+    /// If set, the field strength \[G\] instead of the mass-to-flux ratio (Phantom's `mu_not_B = F`).
     #[serde(default)]
     pub bzero_gauss: Option<f64>,
-    /// Angle between B and the rotation axis [degrees] (`ang_Bomega`).
+    /// Angle between B and the rotation axis \[degrees\] (`ang_Bomega`).
     #[serde(default = "default_ang_bomega")]
     pub ang_bomega: f64,
     /// h = h_fact (m/ρ)^{1/3} of the kernel (cubic: 1.2).
