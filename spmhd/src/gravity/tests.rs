@@ -1465,32 +1465,14 @@ mod gwalk4 {
                 }
             }
             let r = pre..pre + len;
+            type Push = unsafe fn(&mut Parts32, &[Vec3], &[f64], &[f64], Vec3, Vec3, f64, f64);
+            let push: Push = if periodic {
+                avx512::push_leaf::<true>
+            } else {
+                avx512::push_leaf::<false>
+            };
             // SAFETY: AVX-512 F and DQ detected above; three slices of one range.
-            unsafe {
-                if periodic {
-                    avx512::push_leaf::<true>(
-                        &mut b,
-                        &pts[r.clone()],
-                        &m[r.clone()],
-                        &h[r],
-                        c,
-                        l,
-                        il,
-                        im,
-                    );
-                } else {
-                    avx512::push_leaf::<false>(
-                        &mut b,
-                        &pts[r.clone()],
-                        &m[r.clone()],
-                        &h[r],
-                        c,
-                        l,
-                        il,
-                        im,
-                    );
-                }
-            }
+            unsafe { push(&mut b, &pts[r.clone()], &m[r.clone()], &h[r], c, l, il, im) };
             assert_eq!(a.len(), b.len());
             a.pad::<true>();
             b.pad::<true>();
