@@ -302,9 +302,8 @@ pub fn density_h_zeta_with<K: Kernel, S: NeighbourSearch>(
             }
         }
         // h, ρ, Ω (and ζ) into the particle arrays, chunk by chunk in parallel.
-        let mut zeta = p.gravity.as_mut().map(|g| &mut g.zeta[..]);
-        let zeta_chunks: Vec<Option<&mut [f64]>> = match zeta.as_mut() {
-            Some(z) => z.chunks_mut(CHUNK).map(Some).collect(),
+        let zeta_chunks: Vec<Option<&mut [f64]>> = match p.gravity.as_mut() {
+            Some(g) => g.zeta.chunks_mut(CHUNK).map(Some).collect(),
             None => (0..res.len()).map(|_| None).collect(),
         };
         let (max_iter, iters, iterated) =
@@ -1120,31 +1119,30 @@ pub fn gradients_with<K: Kernel>(
     });
     // The sums into the particle arrays, chunk by chunk in parallel; a skipped particle (inactive
     // or frozen) keeps its own.
-    let skips = DensitySkips::of(&p.fixed, p.boundary_frozen, &p.inactive);
-    let kept = |a: usize| skips.skips(a);
+    let kept = DensitySkips::of(&p.fixed, p.boundary_frozen, &p.inactive);
     let grads: Vec<&[Grad]> = chunks.iter().map(|c| &c.2[..]).collect();
-    scatter(&mut p.divv, &grads, CHUNK, &kept, |g| g.divv);
-    scatter(&mut p.curlv, &grads, CHUNK, &kept, |g| g.curlv);
+    scatter(&mut p.divv, &grads, CHUNK, kept, |g| g.divv);
+    scatter(&mut p.curlv, &grads, CHUNK, kept, |g| g.curlv);
     if need_ddivv {
-        scatter(&mut p.ddivvdt, &grads, CHUNK, &kept, |g| g.ddivvdt);
+        scatter(&mut p.ddivvdt, &grads, CHUNK, kept, |g| g.ddivvdt);
     }
     if let Some(mm) = p.mhd.as_mut() {
-        scatter(&mut mm.divb, &grads, CHUNK, &kept, |g| g.divb);
-        scatter(&mut mm.curlb, &grads, CHUNK, &kept, |g| g.curlb);
+        scatter(&mut mm.divb, &grads, CHUNK, kept, |g| g.divb);
+        scatter(&mut mm.curlb, &grads, CHUNK, kept, |g| g.curlb);
         if want_gradb {
-            scatter(&mut mm.gradb, &grads, CHUNK, &kept, |g| g.gradb);
+            scatter(&mut mm.gradb, &grads, CHUNK, kept, |g| g.gradb);
         }
     }
     list
 }
 
-/// `dst[a] = f(sums[a])` for every particle a that is not `kept`, with the sums in chunks of
-/// `chunk` particles, in parallel over the chunks.
+/// `dst[a] = f(sums[a])` for every particle a that `kept` does not skip, with the sums in chunks
+/// of `chunk` particles, in parallel over the chunks.
 fn scatter<S: Sync, T: Send>(
     dst: &mut [T],
     sums: &[&[S]],
     chunk: usize,
-    kept: &(impl Fn(usize) -> bool + Sync),
+    kept: DensitySkips,
     f: impl Fn(&S) -> T + Sync,
 ) {
     dst.par_chunks_mut(chunk)
@@ -1153,7 +1151,7 @@ fn scatter<S: Sync, T: Send>(
         .with_max_len(4)
         .for_each(|(c, (d, s))| {
             for (k, (d, s)) in d.iter_mut().zip(s.iter()).enumerate() {
-                if !kept(c * chunk + k) {
+                if !kept.skips(c * chunk + k) {
                     *d = f(s);
                 }
             }
